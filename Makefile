@@ -1,0 +1,39 @@
+# The two commands of the README: `make demo` and `make test`. Both set everything up.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: setup system demo test lint bench fig12 clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+setup: $(STAMP) system
+
+system:
+	@bash scripts/ensure_llvm.sh
+
+demo: setup
+	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method bisection --out out/demo/rig-bisection.json
+	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method analytic --out out/demo/rig-analytic.json
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+test: setup lint
+	$(PY) -m pytest -q
+
+bench: setup
+	$(PY) benchmarks/error_model.py
+	$(PY) benchmarks/fig12.py --out out/fig12
+
+fig12: setup
+	$(PY) benchmarks/fig12.py --out out/fig12
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .ruff_cache

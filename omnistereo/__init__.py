@@ -1,0 +1,1 @@
+"""omnistereo: command line and pipeline."""

@@ -1,0 +1,115 @@
+"""The ``omnistereo`` command line: thin commands that parse, validate and call one function.
+
+Exit status: 0 success, 2 bad input (one line on stderr, no traceback), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from rich.console import Console
+from rich.table import Table
+
+from scenes.errors import InputError
+
+# wide enough for the rig table when piped (rich falls back to 80 columns)
+out = Console(width=None if sys.stdout.isatty() else 120)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports bad usage as one line (exit 2) instead of usage + message."""
+
+    def error(self, message):
+        raise InputError(f"{self.prog}: {message}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="omnistereo",
+        description="Design, render and measure two-omni-camera stereo rigs (Shih & Tsai).",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    d = sub.add_parser("design", help="optimize camera poses and mirrors for a room")
+    d.add_argument("room", type=Path, help="room spec (TOML)")
+    d.add_argument("--method", choices=["bisection", "analytic"], default="bisection")
+    d.add_argument("--out", type=Path, help="write the rig JSON here")
+    d.set_defaults(func=cmd_design)
+    return p
+
+
+def cmd_design(args) -> int:
+    from optimize.design import design
+    from scenes.rig import save_rig
+    from scenes.room import load_room
+
+    rig = design(load_room(args.room), args.method)
+    print_rig(rig, title=f"{args.room.name}: {args.method}")
+    if args.out is not None:
+        save_rig(rig, args.out)
+        out.print(f"rig written to {args.out}")
+    return 0
+
+
+def print_rig(rig, title: str = "") -> None:
+    t = Table(title=title)
+    for col in ("camera", "position [m]", "axis", "eps", "phi_max [deg]", "2tau [deg]", "px"):
+        t.add_column(col, justify="right")
+    for c in rig.cameras:
+        t.add_row(
+            c.name,
+            "(" + ", ".join(f"{x:+.3f}" for x in c.position) + ")",
+            "(" + ", ".join(f"{x:+.3f}" for x in c.axis) + ")",
+            f"{c.eccentricity:.4f}",
+            f"{c.phi_max_deg:.2f}",
+            f"{c.perspective_fov_deg:.1f}",
+            str(c.image_size),
+        )
+    out.print(t)
+    crit = rig.criterion or {}
+    extra = rig.model_extra or {}
+    if crit:
+        out.print(
+            f"{crit['name']} = {crit['value']:.5f} {crit.get('unit', '')}"
+            f" over {crit.get('over', 'the measurement points')}"
+            + (f" (normalized {crit['normalized_value']:.5f})" if "normalized_value" in crit else "")
+        )
+    if "regular" in extra:
+        r = extra["regular"]
+        out.print(
+            f"normalized: D_x = {r['D_x']:.4f}, D_y = {r['D_y']:.4f} (xi_y = {r['xi_y']:.4f}),"
+            f" unit = {r['unit_m']:.3f} m"
+        )
+        for note in r.get("notes", []):
+            out.print(f"note: {note}")
+    if "coverage_3d" in extra:
+        cv = extra["coverage_3d"]
+        ew = cv["E_w_seen"]
+        out.print(
+            f"whole measurement box ({cv['samples']} samples every {cv['step_m']} m): "
+            f"{100 * cv['in_both_views']:.1f}% in both views"
+            + (f", E_w there = {ew:.5f} m/px" if ew is not None and math.isfinite(ew) else "")
+        )
+    if "seconds" in extra:
+        out.print(f"time: {1e3 * extra['seconds']:.2f} ms")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run one command, map errors to exit codes and one-line messages."""
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except InputError as err:
+        print(f"omnistereo: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("omnistereo: interrupted", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,130 @@
+r"""The paper's analytic 3D measurement error E(P) (Theorem 2), in 3D and vectorized.
+
+For a point ``P`` seen by two omni-cameras at ``O1``, ``O2``:
+
+.. math::
+    E(P) = \max(E_1, E_2) = \frac{\sqrt{G_1^2 + 2 G_1 G_2 |\cos\beta| + G_2^2}\,\sqrt{dA}}
+                                {\sin\beta},\qquad
+    G_i = \frac{|O_i P|}{\sqrt{R(\varepsilon_i, f_i, \phi_i)}}
+
+where ``beta`` (the paper's ``theta2 - theta1``) is the parallax angle at ``P`` between the two
+viewing rays, ``phi_i`` the angle between ray ``i`` and camera ``i``'s own optical axis, and ``R``
+the resolution of eq. (10) taken from :mod:`scenes.camera`. The paper derives it in the plane
+of the two cameras and the point; the same expression holds in 3D because ``beta`` and the
+distances are those of that plane. ``dA`` is the image area of the detection error, px^2
+(default 1): with it ``E`` is in the units of the positions (metres) per pixel.
+
+Degenerate points, on the baseline (``sin beta = 0``), at a camera centre, or outside a
+camera's view (``phi > phi_max``), get ``+inf``; never NaN.
+
+References
+----------
+Theorem 2, eqs. (20)-(21); eq. (25) for ``E_w``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.camera import OmniCamera, resolution
+
+# cos(phi) may exceed cos(phi_max) by rounding on points exactly on the cone.
+_CONE_TOL = 1e-12
+
+
+@dataclass(frozen=True)
+class CameraArrays:
+    """Many cameras at once, as arrays that broadcast against each other.
+
+    Attributes
+    ----------
+    position : (..., 3) float, metres (world)
+    axis : (..., 3) float, unit optical axes (world)
+    eps : (...) float, mirror eccentricities
+    f : (...) float, pinhole focal lengths, pixels
+    phi_max : (...) float, half omni viewing angles, radians
+    """
+
+    position: np.ndarray
+    axis: np.ndarray
+    eps: np.ndarray
+    f: np.ndarray
+    phi_max: np.ndarray
+
+    @classmethod
+    def from_cameras(cls, cameras: list[OmniCamera], cam2worlds) -> CameraArrays:
+        T = np.asarray(cam2worlds, dtype=float)
+        return cls(
+            position=T[..., :3, 3],
+            axis=T[..., :3, 2],
+            eps=np.array([c.eccentricity for c in cameras]),
+            f=np.array([c.f for c in cameras]),
+            phi_max=np.array([c.phi_max for c in cameras]),
+        )
+
+    def take(self, index) -> CameraArrays:
+        """Select cameras along the leading axis."""
+        return CameraArrays(
+            self.position[index],
+            self.axis[index],
+            np.asarray(self.eps)[index],
+            np.asarray(self.f)[index],
+            np.asarray(self.phi_max)[index],
+        )
+
+
+def _ray_terms(P, cam: CameraArrays):
+    """Unit rays from one camera to the points, their lengths and ``1/sqrt(R)`` (inf outside)."""
+    pos = np.asarray(cam.position, dtype=float)
+    axis = np.asarray(cam.axis, dtype=float)
+    # (..., 1, 3) against (n, 3): candidates x points
+    v = P - pos[..., None, :]
+    r = np.linalg.norm(v, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = v / r[..., None]
+    cphi = np.einsum("...nk,...k->...n", d, axis)
+    eps = np.asarray(cam.eps, dtype=float)[..., None]
+    f = np.asarray(cam.f, dtype=float)[..., None]
+    cmax = np.cos(np.asarray(cam.phi_max, dtype=float))[..., None]
+    phi = np.arccos(np.clip(cphi, -1.0, 1.0))
+    R = resolution(eps, f, phi)
+    ok = (r > 0) & (cphi >= cmax - _CONE_TOL) & (R > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_sqrt_R = np.where(ok, 1.0 / np.sqrt(np.where(ok, R, 1.0)), np.inf)
+    return d, r, inv_sqrt_R, ok
+
+
+def point_errors(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.0):
+    """E(P) of Theorem 2 for every (camera pair, point).
+
+    Parameters
+    ----------
+    P_world : (n, 3) float, metres
+    cam1, cam2 : CameraArrays with leading shape ``(...)`` (e.g. ``(k,)`` candidate rigs or
+        ``()`` for one rig)
+    dA : float, px^2
+        Image area of the detection error.
+
+    Returns
+    -------
+    E : (..., n) float, metres (per sqrt(dA) pixel); ``+inf`` at degenerate points
+    """
+    P = np.asarray(P_world, dtype=float)
+    d1, r1, k1, ok1 = _ray_terms(P, cam1)
+    d2, r2, k2, ok2 = _ray_terms(P, cam2)
+    cos_b = np.einsum("...k,...k->...", d1, d2)
+    sin_b = np.linalg.norm(np.cross(d1, d2), axis=-1)
+    ok = ok1 & ok2 & (sin_b > 0)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        G1 = np.where(ok, r1 * k1, 0.0)
+        G2 = np.where(ok, r2 * k2, 0.0)
+        num = np.sqrt(G1 * G1 + 2.0 * G1 * G2 * np.abs(cos_b) + G2 * G2)
+        E = np.where(ok, num * np.sqrt(dA) / np.where(ok, sin_b, 1.0), np.inf)
+    return E
+
+
+def worst_error(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.0):
+    """``E_w`` = max of E over the points (eq. 25), shape ``(...)``."""
+    return point_errors(P_world, cam1, cam2, dA).max(axis=-1)

@@ -1,0 +1,155 @@
+"""The room spec (TOML): where 3D data must be measured and where cameras may be mounted.
+
+Format (metres and degrees)::
+
+    [camera]
+    perspective_fov_deg = 60     # 2 tau_max of the pinhole, in (0, 180)
+    image_size = 600             # square omni-image, pixels
+    # eccentricity = 1.6571      # optional: a fixed mirror (hardware mode); omitted -> designed
+    # mirror_rim_radius = 0.03   # optional, metres; physical size only matters to renders
+
+    [measurement]                # where 3D data must be measured
+    box = { min = [-5.0, 0.0, 0.0], max = [5.0, 2.5, 5.0] }
+    # step = 0.1                 # optional sample spacing, metres
+
+    [placement]                  # where cameras may be mounted (a box may be flat)
+    box = { min = [-5.0, -0.5, 2.5], max = [5.0, 0.0, 2.5] }
+
+Unknown keys, ``min > max``, a region with no shape, an impossible camera: :class:`InputError`
+with a one-line message naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from scenes.errors import InputError
+
+Vec3 = tuple[float, float, float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _finite(v: Vec3) -> Vec3:
+    if not all(math.isfinite(x) for x in v):
+        raise ValueError("coordinates must be finite numbers")
+    return v
+
+
+class Box(_Strict):
+    """Axis-aligned box, metres; may be flat or even a segment or a point."""
+
+    min: Vec3
+    max: Vec3
+
+    _fin_min = field_validator("min")(_finite)
+    _fin_max = field_validator("max")(_finite)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        bad = [k for k, (a, b) in enumerate(zip(self.min, self.max, strict=True)) if a > b]
+        if bad:
+            axis = "xyz"[bad[0]]
+            raise ValueError(f"min > max along {axis} ({self.min[bad[0]]} > {self.max[bad[0]]})")
+        return self
+
+    @property
+    def lo(self) -> np.ndarray:
+        return np.asarray(self.min, dtype=float)
+
+    @property
+    def hi(self) -> np.ndarray:
+        return np.asarray(self.max, dtype=float)
+
+    def corners(self) -> np.ndarray:
+        """The 8 corners (with repeats when flat), (8, 3) metres."""
+        lo, hi = self.lo, self.hi
+        idx = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], dtype=bool)
+        return np.where(idx, hi, lo)
+
+    def grid(self, step: float) -> np.ndarray:
+        """Samples every ``step`` metres (ends included), (n, 3) metres."""
+        axes = [
+            np.linspace(a, b, max(1, round((b - a) / step) + 1)) for a, b in zip(self.lo, self.hi,
+                                                                                   strict=True)
+        ]
+        g = np.meshgrid(*axes, indexing="ij")
+        return np.stack([x.ravel() for x in g], -1)
+
+
+class Region(_Strict):
+    """A region of the room; a box for now (other shapes extend this section)."""
+
+    box: Box | None = None
+    step: float | None = Field(default=None, gt=0, description="sample spacing, metres")
+
+    @model_validator(mode="after")
+    def _not_empty(self):
+        if self.box is None:
+            raise ValueError("region is empty: give a box = { min = [...], max = [...] }")
+        return self
+
+
+class CameraSpec(_Strict):
+    perspective_fov_deg: float = Field(gt=0, lt=180)
+    image_size: int = Field(ge=16)
+    eccentricity: float | None = Field(default=None, gt=1)
+    mirror_rim_radius: float | None = Field(default=None, gt=0)
+
+    @field_validator("eccentricity", "perspective_fov_deg", "mirror_rim_radius")
+    @classmethod
+    def _finite_number(cls, v):
+        if v is not None and not math.isfinite(v):
+            raise ValueError("must be a finite number")
+        return v
+
+
+class Room(_Strict):
+    camera: CameraSpec
+    measurement: Region
+    placement: Region
+
+
+def _one_line(err: ValidationError, source: str) -> str:
+    e = err.errors()[0]
+    loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
+    msg = e["msg"].removeprefix("Value error, ")
+    if e["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif e["type"] == "missing":
+        msg = "missing"
+    where = f"[{loc}]" if loc else ""
+    more = f" (+{len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
+    return f"{source}: {where} {msg}{more}".replace("  ", " ")
+
+
+def parse_room(data: dict, source: str = "room") -> Room:
+    """Validate a room spec already parsed from TOML."""
+    try:
+        return Room.model_validate(data)
+    except ValidationError as err:
+        raise InputError(_one_line(err, source)) from None
+
+
+def load_room(path) -> Room:
+    """Read and validate a room TOML file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{path}: not valid TOML ({err})") from None
+    return parse_room(data, str(path))
+
+
+EXAMPLES = Path(__file__).parent / "examples"
