@@ -76,7 +76,11 @@ def print_rig(rig, title: str = "") -> None:
         out.print(
             f"{crit['name']} = {crit['value']:.5f} {crit.get('unit', '')}"
             f" over {crit.get('over', 'the measurement points')}"
-            + (f" (normalized {crit['normalized_value']:.5f})" if "normalized_value" in crit else "")
+            + (
+                f" (normalized {crit['normalized_value']:.5f})"
+                if "normalized_value" in crit
+                else ""
+            )
         )
     if "regular" in extra:
         r = extra["regular"]

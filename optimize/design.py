@@ -34,7 +34,7 @@ def coverage_3d(rig: Rig, room) -> dict:
     seen = np.isfinite(E)
     return {
         "step_m": step,
-        "samples": int(len(P)),
+        "samples": len(P),
         "in_both_views": float(seen.mean()),
         "E_w_seen": float(E[seen].max()) if seen.any() else None,
     }

@@ -264,9 +264,7 @@ def design_regular(room, method: str = "bisection") -> RegularResult:
     dx_free = dx
     if dx > frame.dx_limit:
         dx = frame.dx_limit
-        notes.append(
-            f"D_x clipped from {dx_free:.4f} to the placement box's extent {dx:.4f}"
-        )
+        notes.append(f"D_x clipped from {dx_free:.4f} to the placement box's extent {dx:.4f}")
     alpha1, phi_max = view_of_edge(dx, frame.Dy)
     alpha1, phi_max = float(alpha1), float(phi_max)
     omni = OmniCamera.designed(

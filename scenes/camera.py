@@ -69,7 +69,8 @@ def eccentricity_for_view(phi_max, tau_max, check=True):
     Parameters
     ----------
     phi_max : float or array, radians
-        Half the omni viewing angle, in ``(tau_max, pi)``.
+        Half the omni viewing angle, in ``(tau_max, pi - tau_max)``: at ``pi - tau_max`` the
+        rim runs off to infinity along the mirror's asymptote (``eps = 1/cos(tau_max)``).
     tau_max : float or array, radians
         Half the pinhole's viewing angle, in ``(0, pi/2)``.
 
@@ -84,8 +85,8 @@ def eccentricity_for_view(phi_max, tau_max, check=True):
     Raises
     ------
     InputError
-        when ``phi_max <= tau_max`` (a mirror cannot narrow the view), ``phi_max >= pi`` or
-        ``tau_max`` outside ``(0, pi/2)``.
+        when ``phi_max <= tau_max`` (a mirror cannot narrow the view),
+        ``phi_max >= pi - tau_max`` (no finite mirror) or ``tau_max`` outside ``(0, pi/2)``.
 
     References
     ----------
@@ -96,12 +97,13 @@ def eccentricity_for_view(phi_max, tau_max, check=True):
     if not check:
         with np.errstate(divide="ignore", invalid="ignore"):
             eps = (np.sin(phi) + np.sin(tau)) / np.sin(phi - tau)
-        return np.where((phi > tau) & (phi < math.pi), eps, np.nan)
+        return np.where((phi > tau) & (phi < math.pi - tau), eps, np.nan)
     _check_tau(tau)
-    if np.any(~np.isfinite(phi)) or np.any(phi <= tau) or np.any(phi >= math.pi):
+    if np.any(~np.isfinite(phi)) or np.any(phi <= tau) or np.any(phi >= math.pi - tau):
+        fov = float(np.degrees(2 * tau).max())
         raise InputError(
             "omni viewing angle 2*phi_max must lie between the pinhole's viewing angle "
-            f"{np.degrees(2 * tau).max():.3f} deg and 360 deg"
+            f"{fov:.3f} deg and {360 - fov:.3f} deg (got {float(np.degrees(2 * phi).max()):.3f})"
         )
     eps = (np.sin(phi) + np.sin(tau)) / np.sin(phi - tau)
     return float(eps) if eps.ndim == 0 else eps
@@ -255,6 +257,12 @@ class OmniCamera:
         if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps > 1.0):
             raise InputError(f"eccentricity must be a finite number > 1, got {eps!r}")
         _check_tau(self.tau_max)
+        if eps <= 1.0 / math.cos(self.tau_max):
+            raise InputError(
+                f"eccentricity {eps:g} is too small for a {math.degrees(2 * self.tau_max):g} deg "
+                f"pinhole: its edge ray misses the mirror (needs eps > 1/cos(tau_max) = "
+                f"{1.0 / math.cos(self.tau_max):.6g})"
+            )
         if int(self.image_size) != self.image_size or self.image_size < 2:
             raise InputError(f"image_size must be an integer >= 2, got {self.image_size!r}")
         if not (math.isfinite(self.rim_radius) and self.rim_radius > 0):
@@ -417,7 +425,7 @@ class OmniCamera:
         w = P[..., 2:3] + self.xi * r
         dw = self.xi * P / r
         dw[..., 2] += 1.0
-        J = np.empty(P.shape[:-1] + (2, 3))
+        J = np.empty((*P.shape[:-1], 2, 3))
         for k in range(2):
             J[..., k, :] = -P[..., k : k + 1] * dw / w**2
             J[..., k, k] += 1.0 / w[..., 0]

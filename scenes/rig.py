@@ -98,9 +98,7 @@ class Rig(BaseModel):
         for i in range(len(P)):
             for j in range(i + 1, len(P)):
                 if np.linalg.norm(P[i] - P[j]) < MIN_BASELINE:
-                    raise ValueError(
-                        f"cameras {names[i]!r} and {names[j]!r} coincide: no baseline"
-                    )
+                    raise ValueError(f"cameras {names[i]!r} and {names[j]!r} coincide: no baseline")
         return self
 
     def omni_cameras(self) -> list[OmniCamera]:

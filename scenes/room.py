@@ -77,8 +77,8 @@ class Box(_Strict):
     def grid(self, step: float) -> np.ndarray:
         """Samples every ``step`` metres (ends included), (n, 3) metres."""
         axes = [
-            np.linspace(a, b, max(1, round((b - a) / step) + 1)) for a, b in zip(self.lo, self.hi,
-                                                                                   strict=True)
+            np.linspace(a, b, max(1, round((b - a) / step) + 1))
+            for a, b in zip(self.lo, self.hi, strict=True)
         ]
         g = np.meshgrid(*axes, indexing="ij")
         return np.stack([x.ravel() for x in g], -1)
@@ -118,7 +118,9 @@ class Room(_Strict):
 
 
 def _one_line(err: ValidationError, source: str) -> str:
-    e = err.errors()[0]
+    # a misspelt key also makes its intended key "missing": name the misspelling first
+    errors = sorted(err.errors(), key=lambda e: e["type"] != "extra_forbidden")
+    e = errors[0]
     loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
     msg = e["msg"].removeprefix("Value error, ")
     if e["type"] == "extra_forbidden":

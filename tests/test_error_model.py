@@ -1,0 +1,147 @@
+import math
+
+import numpy as np
+import pytest
+
+from optimize.error_model import CameraArrays, point_errors, worst_error
+from scenes.camera import OmniCamera, cam2world_from_axis
+from tests.tolerances import TOL
+
+
+def two_cameras(
+    eps=(2.0, 2.3),
+    fov=60,
+    size=600,
+    pos=((-1.0, -0.2, 0.3), (1.2, -0.1, 0.0)),
+    axes=((0.3, 1.0, 0.05), (-0.35, 1.0, -0.1)),
+):
+    cams = [OmniCamera.from_fov(e, fov, size) for e in eps]
+    T = np.stack([cam2world_from_axis(p, a) for p, a in zip(pos, axes, strict=True)])
+    arr = CameraArrays.from_cameras(cams, T)
+    return cams, T, arr.take(0), arr.take(1)
+
+
+def points_in_both(rng, cams, T, n):
+    P = rng.uniform([-3, 0.2, -2], [3, 4, 2], size=(4 * n, 3))
+    keep = np.ones(len(P), bool)
+    for cam, Ti in zip(cams, T, strict=True):
+        keep &= cam.in_view((P - Ti[:3, 3]) @ Ti[:3, :3])
+    return P[keep][:n]
+
+
+def test_theorem2_is_the_first_order_propagation_of_eq12(rng):
+    """E(P) = max over sign choices of |dT| with d(theta_i) = +-sqrt(dA / R_i) (eqs. 13, 19).
+
+    Built independently of error_model: the triangulation Jacobian of eq. (12) in the plane of
+    the two cameras and P, the angular errors from eq. (10) via the camera's own resolution.
+    """
+    cams, T, c1, c2 = two_cameras()
+    P = points_in_both(rng, cams, T, 200)
+    E = point_errors(P, c1, c2)
+    O1, O2 = T[0, :3, 3], T[1, :3, 3]
+    for k in range(len(P)):
+        # plane frame: X along the baseline, Y toward P, origin at the baseline's middle
+        ex = (O2 - O1) / np.linalg.norm(O2 - O1)
+        mid = 0.5 * (O1 + O2)
+        w = P[k] - mid - np.dot(P[k] - mid, ex) * ex
+        ey = w / np.linalg.norm(w)
+        D = 0.5 * np.linalg.norm(O2 - O1)
+        px, py = np.dot(P[k] - mid, ex), np.dot(P[k] - mid, ey)
+        th1, th2 = math.atan2(py, px + D), math.atan2(py, px - D)
+        s = math.sin(th2 - th1)
+        J = (2 * D / s**2) * np.array(
+            [
+                [math.sin(th2) * math.cos(th2), -math.sin(th1) * math.cos(th1)],
+                [math.sin(th2) ** 2, -(math.sin(th1) ** 2)],
+            ]
+        )
+        dth = []
+        for cam, Ti in zip(cams, T, strict=True):
+            d = P[k] - Ti[:3, 3]
+            phi = math.acos(np.dot(d, Ti[:3, 2]) / np.linalg.norm(d))
+            dth.append(1.0 / math.sqrt(cam.resolution(phi)))
+        worst = max(
+            np.linalg.norm(J @ (dth[0] * s1, dth[1] * s2)) for s1 in (1, -1) for s2 in (1, -1)
+        )
+        assert E[k] == pytest.approx(worst, rel=TOL["first_order_rel"])
+
+
+def test_theorem2_predicts_real_triangulation_of_turned_rays(rng):
+    """Turn each ray by d(theta) = eps*sqrt(1/R) in the epipolar plane, intersect: |P_e - P|."""
+    cams, T, c1, c2 = two_cameras()
+    P = points_in_both(rng, cams, T, 100)
+    E = point_errors(P, c1, c2)
+    O1, O2 = T[0, :3, 3], T[1, :3, 3]
+    h = 1e-5
+    for k in range(len(P)):
+        n = np.cross(O2 - O1, P[k] - O1)
+        n /= np.linalg.norm(n)
+        worst = 0.0
+        for s1 in (1, -1):
+            for s2 in (1, -1):
+                rays = []
+                for cam, Ti, s in ((cams[0], T[0], s1), (cams[1], T[1], s2)):
+                    d = P[k] - Ti[:3, 3]
+                    d /= np.linalg.norm(d)
+                    phi = math.acos(np.dot(d, Ti[:3, 2]))
+                    a = s * h / math.sqrt(cam.resolution(phi))
+                    rays.append(d * math.cos(a) + np.cross(n, d) * math.sin(a))
+                # exact intersection in the plane: O1 + t1 r1 = O2 + t2 r2
+                A = np.stack([rays[0], -rays[1]], 1)
+                t, *_ = np.linalg.lstsq(A, O2 - O1, rcond=None)
+                Pe = O1 + t[0] * rays[0]
+                worst = max(worst, np.linalg.norm(Pe - P[k]) / h)
+        assert E[k] == pytest.approx(worst, rel=TOL["linearization_rel"])
+
+
+def test_degenerate_points_are_inf_never_nan():
+    _cams, _T, c1, c2 = two_cameras(pos=((-1, 0, 0), (1, 0, 0)), axes=((0, 1, 0), (0, 1, 0)))
+    P = np.array(
+        [
+            [0.0, 0.0, 0.0],  # on the baseline, between the cameras
+            [3.0, 0.0, 0.0],  # on the baseline's line, outside
+            [-1.0, 0.0, 0.0],  # at a camera centre
+            [0.0, -5.0, 0.0],  # behind both cameras: outside the view
+            [0.0, 2.0, 0.0],  # a good point
+        ]
+    )
+    E = point_errors(P, c1, c2)
+    assert not np.isnan(E).any()
+    assert np.isinf(E[:4]).all()
+    assert np.isfinite(E[4]) and E[4] > 0
+
+
+def test_coincident_cameras_give_inf():
+    _cams, _T, c1, c2 = two_cameras(pos=((0, 0, 0), (0, 0, 0)))
+    E = point_errors(np.array([[0.0, 2.0, 0.0], [1.0, 3.0, 0.5]]), c1, c2)
+    assert np.isinf(E).all()
+
+
+def test_vectorized_over_candidates_equals_one_at_a_time(rng):
+    k = 40
+    pos1 = rng.uniform([-3, -1, 0], [-0.5, 0, 1], (k, 3))
+    pos2 = rng.uniform([0.5, -1, 0], [3, 0, 1], (k, 3))
+    ax1 = np.column_stack([rng.uniform(0, 0.5, k), np.ones(k), rng.uniform(-0.1, 0.1, k)])
+    ax2 = np.column_stack([rng.uniform(-0.5, 0, k), np.ones(k), rng.uniform(-0.1, 0.1, k)])
+    ax1 /= np.linalg.norm(ax1, axis=1, keepdims=True)
+    ax2 /= np.linalg.norm(ax2, axis=1, keepdims=True)
+    eps = rng.uniform(1.6, 3.0, k)
+    f = np.full(k, 519.6)
+    phim = np.full(k, 1.4)
+    c1 = CameraArrays(pos1, ax1, eps, f, phim)
+    c2 = CameraArrays(pos2, ax2, eps[::-1].copy(), f, phim)
+    P = rng.uniform([-2, 0.5, -1], [2, 3, 1], (60, 3))
+    E = point_errors(P, c1, c2)
+    assert E.shape == (k, 60)
+    for i in range(k):
+        np.testing.assert_array_equal(E[i], point_errors(P, c1.take(i), c2.take(i)))
+    np.testing.assert_array_equal(worst_error(P, c1, c2), E.max(axis=1))
+
+
+def test_error_scales_with_sqrt_dA_and_inverse_focal_length(rng):
+    cams, T, c1, c2 = two_cameras()
+    P = points_in_both(rng, cams, T, 50)
+    E = point_errors(P, c1, c2)
+    np.testing.assert_allclose(point_errors(P, c1, c2, dA=4.0), 2 * E, rtol=1e-14)
+    _cams2, _T2, d1, d2 = two_cameras(size=1200)  # double the pixels: f doubles
+    np.testing.assert_allclose(point_errors(P, d1, d2), E / 2, rtol=1e-12)

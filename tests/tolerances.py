@@ -1,0 +1,21 @@
+"""The one tolerance table of the test suite. Every bound a test asserts is named here."""
+
+TOL = {
+    # camera model (float64 closed forms)
+    "roundtrip_px": 1e-9,  # project(unproject(uv)) vs uv, pixels (issue 2)
+    "ray": 1e-12,  # unit-ray identities
+    "angle_rad": 1e-12,  # Theorem 1 / eq. 2 inverses
+    "resolution_rel": 1e-6,  # eq. 10 vs finite-difference area ratio (FD step limits it)
+    "jacobian_rel": 1e-6,  # analytic vs central-difference Jacobians
+    "opencv_px": 1e-6,  # cv2.omnidir.projectPoints vs project
+    "mirror_m": 1e-12,  # mirror points on the hyperboloid, reflection law (metres, unit vectors)
+    # error model
+    "first_order_rel": 1e-6,  # Theorem 2 vs propagation through eq. 12's Jacobian
+    "linearization_rel": 2e-3,  # Theorem 2 vs real triangulation of rays turned by 1e-5 rad
+    # Sec. VII.A reproduction (issue 2's bars)
+    "paper_position_m": 0.005,
+    "paper_axis": 0.002,
+    "paper_eps": 0.002,
+    # Claim 1: max over the edge vs max(E(O), E(W2))
+    "claim1_rel": 1e-9,
+}
