@@ -191,7 +191,9 @@ def test_points_outside_the_view_are_flagged_not_projected():
 
 def test_rim_and_centre_pixels():
     cam = OmniCamera.from_fov(2.0, 60, 600)
-    uv, _ok = cam.project(np.array([[0, 0, 1.0], [math.sin(cam.phi_max), 0, math.cos(cam.phi_max)]]))
+    uv, _ok = cam.project(
+        np.array([[0, 0, 1.0], [math.sin(cam.phi_max), 0, math.cos(cam.phi_max)]])
+    )
     # centre on the principal point, rim on the inscribed circle: u = W - 0.5
     np.testing.assert_allclose(uv, [[299.5, 299.5], [599.5, 299.5]], atol=1e-9)
 
