@@ -143,7 +143,7 @@ def test_fig12_difference_ratio_is_a_few_percent_not_under_0_4():
         ratios.append((e_prime - e_star) / e_star)
     ratios = np.array(ratios)
     assert np.all(ratios >= -1e-12)  # Algorithm 1 is optimal on its own criterion
-    assert 0.03 < ratios.max() < 0.05  # measured: 3.75 % near D_y = 0.3
+    assert 0.03 < ratios.max() < 0.05  # measured: 3.81 % near D_y = 0.25
     assert ratios[0] < 0.004  # only for tiny D_y is it below 0.4 %
 
 
