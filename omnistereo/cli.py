@@ -10,6 +10,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -39,6 +40,19 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--method", choices=["bisection", "analytic"], default="bisection")
     d.add_argument("--out", type=Path, help="write the rig JSON here")
     d.set_defaults(func=cmd_design)
+
+    r = sub.add_parser("render", help="render a rig's omni-images with exact corner labels")
+    r.add_argument("rig", type=Path, help="rig JSON (from design --out)")
+    r.add_argument("--out", type=Path, required=True, help="output directory")
+    r.add_argument("--targets", type=Path, help="boards (TOML); default: one board both see")
+    r.add_argument("--spp", type=int, default=16, help="samples per pixel")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--mode", choices=["analytic", "mesh"], default="analytic")
+    r.add_argument("--variant", choices=["cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb"])
+    r.add_argument("--exr", action="store_true", help="also write float RGB EXR")
+    r.add_argument("--aov", action="store_true", help="also write depth/position EXR")
+    r.add_argument("--room", type=Path, help="room TOML: add its walls around the scene")
+    r.set_defaults(func=cmd_render)
     return p
 
 
@@ -52,6 +66,47 @@ def cmd_design(args) -> int:
     if args.out is not None:
         save_rig(rig, args.out)
         out.print(f"rig written to {args.out}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    import logging
+
+    from render.engine import render_rig
+    from render.labels import default_boards
+    from scenes.rig import load_rig
+    from scenes.room import load_room
+    from scenes.targets import load_targets
+
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    rig = load_rig(args.rig)
+    boards = load_targets(args.targets) if args.targets else default_boards(rig)
+    walls = None
+    if args.room is not None:
+        room = load_room(args.room)
+        lo = np.minimum(room.measurement.box.lo, room.placement.box.lo) - 0.5
+        hi = np.maximum(room.measurement.box.hi, room.placement.box.hi) + 0.5
+        walls = (lo, hi)
+    labels = render_rig(
+        rig,
+        boards,
+        args.out,
+        mode=args.mode,
+        spp=args.spp,
+        seed=args.seed,
+        variant=args.variant,
+        exr=args.exr,
+        aov=args.aov,
+        walls=walls,
+    )
+    seen = {
+        cam: sum(p is not None for pts in per.values() for p in pts)
+        for cam, per in labels["observations"].items()
+    }
+    total = sum(len(b["corners_world"]) for b in labels["targets"])
+    for cam, t in labels["_timings"].items():
+        out.print(f"{cam}: {seen[cam]}/{total} corners in view, {t:.2f} s")
+    out.print(f"variant {labels['render']['variant']}, mode {args.mode}; wrote {args.out}")
     return 0
 
 

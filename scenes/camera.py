@@ -109,7 +109,19 @@ def eccentricity_for_view(phi_max, tau_max, check=True):
     return float(eps) if eps.ndim == 0 else eps
 
 
-def phi_from_tau(eps, tau):
+class NumpyOps:
+    """Array operations the closed forms need; :mod:`render` passes a Dr.Jit equivalent so that
+    the renderer's sensor runs these very formulas on the JIT."""
+
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+    atan = staticmethod(np.arctan)
+    atan2 = staticmethod(np.arctan2)
+    sqrt = staticmethod(np.sqrt)
+    select = staticmethod(np.where)
+
+
+def phi_from_tau(eps, tau, ops=NumpyOps):
     r"""Viewing angle ``phi`` of the scene ray imaged at pinhole angle ``tau`` (paper eq. 2).
 
     .. math:: \tan\phi = \frac{(\varepsilon^2-1)\sin\tau}{(\varepsilon^2+1)\cos\tau - 2\varepsilon}
@@ -120,15 +132,41 @@ def phi_from_tau(eps, tau):
     ----------
     eps : float or array, > 1
     tau : float or array, radians, >= 0
+    ops : namespace of array functions (numpy by default)
 
     Returns
     -------
     phi : array, radians in ``[0, pi)``
     """
-    eps = np.asarray(eps, dtype=float)
-    tau = np.asarray(tau, dtype=float)
+    if ops is NumpyOps:
+        eps = np.asarray(eps, dtype=float)
+        tau = np.asarray(tau, dtype=float)
     e2 = eps * eps
-    return np.arctan2((e2 - 1.0) * np.sin(tau), (e2 + 1.0) * np.cos(tau) - 2.0 * eps)
+    return ops.atan2((e2 - 1.0) * ops.sin(tau), (e2 + 1.0) * ops.cos(tau) - 2.0 * eps)
+
+
+def rays_from_offsets(du, dv, f, eps, ops=NumpyOps):
+    """Unit viewing rays (camera frame) of image offsets from the principal point (eqs. 2-3).
+
+    Parameters
+    ----------
+    du, dv : arrays, pixels from the principal point
+    f : float, pinhole focal length, pixels
+    eps : float, mirror eccentricity
+    ops : namespace of array functions (numpy by default, Dr.Jit in the renderer)
+
+    Returns
+    -------
+    x, y, z : arrays, the unit ray's components
+    tau : array, the pinhole angle (the rim is at ``tau_max``)
+    """
+    rho = ops.sqrt(du * du + dv * dv)
+    tau = ops.atan(rho / f)
+    phi = phi_from_tau(eps, tau, ops)
+    sphi = ops.sin(phi)
+    has_dir = rho > 0
+    inv = ops.select(has_dir, 1.0 / ops.select(has_dir, rho, 1.0), 0.0)
+    return sphi * du * inv, sphi * dv * inv, ops.cos(phi), tau
 
 
 def tau_from_phi(eps, phi):
@@ -445,17 +483,11 @@ class OmniCamera:
         """
         uv = np.asarray(uv, dtype=float)
         cx, cy = self.principal_point
-        du = uv[..., 0] - cx
-        dv = uv[..., 1] - cy
-        rho = np.hypot(du, dv)
-        tau = np.arctan(rho / self.f)
-        ok = np.isfinite(rho) & (tau <= self.tau_max + _VIEW_TOL)
-        phi = phi_from_tau(self.eccentricity, tau)
-        sphi = np.sin(phi)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cpsi = np.where(rho > 0, du / rho, 1.0)
-            spsi = np.where(rho > 0, dv / rho, 0.0)
-        rays = np.stack([sphi * cpsi, sphi * spsi, np.cos(phi)], axis=-1)
+        x, y, z, tau = rays_from_offsets(
+            uv[..., 0] - cx, uv[..., 1] - cy, self.f, self.eccentricity
+        )
+        ok = np.isfinite(tau) & (tau <= self.tau_max + _VIEW_TOL)
+        rays = np.stack([x, y, z], axis=-1)
         rays[~ok] = np.nan
         return rays, ok
 

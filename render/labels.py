@@ -1,0 +1,83 @@
+"""Exact labels of a render: each corner's model projection per camera, or None where unseen."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scenes.rig import CameraEntry, Rig
+from scenes.targets import Checkerboard, ray_hits_boards
+
+
+def corner_visibility(entry: CameraEntry, boards: list[Checkerboard]):
+    """Per board: (uv (n, 2) with NaN where unseen, visible (n,) bool).
+
+    A corner is seen when it is inside the omni view (``phi <= phi_max``), its board's
+    patterned side faces the camera, and no other board blocks the segment from the viewpoint.
+    """
+    cam = entry.camera()
+    T = entry.cam2world()
+    R, O = T[:3, :3], T[:3, 3]
+    out = {}
+    for k, b in enumerate(boards):
+        Pw = b.corners_world()
+        uv, ok = cam.project((Pw - O) @ R)
+        _, _, n = b.frame()
+        facing = (O - Pw) @ n > 0
+        blocked = ray_hits_boards(O, Pw, boards, skip=k)
+        vis = ok & facing & ~blocked
+        uv = uv.copy()
+        uv[~vis] = np.nan
+        out[b.name] = (uv, vis)
+    return out
+
+
+def observations(rig: Rig, boards: list[Checkerboard]) -> dict:
+    """``{camera: {board: [[u, v] or None, ...]}}`` in corner order (JSON-ready, no NaN)."""
+    obs = {}
+    for entry in rig.cameras:
+        per = {}
+        for name, (uv, vis) in corner_visibility(entry, boards).items():
+            per[name] = [
+                [float(p[0]), float(p[1])] if v else None for p, v in zip(uv, vis, strict=True)
+            ]
+        obs[entry.name] = per
+    return obs
+
+
+def default_boards(rig: Rig, rows: int = 7, cols: int = 10, square_px: float = 12.0):
+    """One board both cameras see: ahead of the rig's middle, facing it, world-Z up.
+
+    Distance along the mean optical axis: a quarter of the baseline (at least 0.5 m). Square
+    size: ``square_px`` pixels in the camera that resolves the board's centre worst (from the
+    resolution R of eq. 10: ``sqrt(R)`` pixels per radian).
+    """
+    P = np.array([c.position for c in rig.cameras], dtype=float)
+    A = np.array([c.axis for c in rig.cameras], dtype=float)
+    mid = P.mean(axis=0)
+    axis = A.mean(axis=0)
+    if np.linalg.norm(axis) < 1e-9:
+        axis = A[0]
+    axis = axis / np.linalg.norm(axis)
+    base = np.linalg.norm(P.max(axis=0) - P.min(axis=0))
+    dist = max(0.5, base / 4)
+    center = mid + dist * axis
+    square = 0.0
+    for entry in rig.cameras:
+        cam = entry.camera()
+        v = center - np.asarray(entry.position)
+        r = np.linalg.norm(v)
+        phi = np.arccos(np.clip(v @ np.asarray(entry.axis) / r, -1, 1))
+        square = max(square, square_px * r / np.sqrt(cam.resolution(phi)))
+    square = float(round(square, 3))
+    up = (0.0, 0.0, 1.0) if abs(axis[2]) < 0.9 else (0.0, 1.0, 0.0)
+    return [
+        Checkerboard(
+            "board0",
+            rows,
+            cols,
+            square,
+            tuple(float(x) for x in center),
+            tuple(float(-x) for x in axis),
+            up,
+        )
+    ]

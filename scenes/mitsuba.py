@@ -1,0 +1,249 @@
+"""Mitsuba 3 scene dictionaries for omni-camera rigs (pure functions; ``mi.load_dict`` input).
+
+* The omni-camera as a physical assembly: the hyperboloidal mirror as a triangle mesh built
+  with trimesh, with the mirror's analytic vertex normals, a perfect ``conductor`` whose
+  normals face the pinhole (Mitsuba's conductor is one-sided), and a ``perspective`` sensor at
+  the outer focus with the pinhole's viewing angle.
+* Checkerboards: a patterned rectangle (Mitsuba's ``checkerboard`` texture: each uv unit holds
+  two squares) in front of a white border rectangle. Boards are *self-lit* (``area``
+  emitters): every pixel's value is the board's radiance, so renders carry no lighting noise.
+* The room: optional walls and floor, dim grey emitters, so the background is not black.
+
+Tessellation of the mirror: rings uniform in the pinhole angle tau (one ring per
+``ring_px`` pixels of image radius, default 1) and ``4 x rings`` segments around. With analytic
+normals the reflected ray's error is then far below a pixel; the mesh-vs-analytic render test
+measures what is left.
+
+Mitsuba frames: ``look_at`` gives +X left, +Y up. The pinhole's look-at here uses
+``up = -y_c``, which makes its image the left-right mirror of the model image; the renderer
+flips it back (``render.engine``), so stored images are in the model's orientation.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from scenes.camera import OmniCamera
+from scenes.targets import Checkerboard
+
+#: radiance of the dark and light squares and of the border
+DARK, LIGHT = 0.05, 0.95
+WALL = 0.3
+
+
+def mirror_trimesh(cam: OmniCamera, ring_px: float = 1.0) -> trimesh.Trimesh:
+    """The mirror as a mesh in the camera frame, metres, with analytic vertex normals.
+
+    Vertices lie exactly on the hyperboloid at pinhole angles tau uniform in ``[0, tau_max]``;
+    faces wind counter-clockwise seen from the pinhole (+z).
+    """
+    n_rings = max(8, math.ceil((cam.image_size / 2) / ring_px))
+    n_seg = 4 * n_rings
+    tau = np.linspace(0.0, cam.tau_max, n_rings + 1)[1:]
+    # the pinhole ray at tau meets the mirror where the scene ray phi(tau) does
+    from scenes.camera import phi_from_tau
+
+    phi = phi_from_tau(cam.eccentricity, tau)
+    d = np.stack([np.sin(phi), np.zeros_like(phi), np.cos(phi)], -1)
+    M = cam.mirror_point(d)
+    r, z = M[:, 0], M[:, 2]
+    psi = np.linspace(0.0, 2 * np.pi, n_seg, endpoint=False)
+    ring_xyz = np.stack(
+        [
+            r[:, None] * np.cos(psi)[None, :],
+            r[:, None] * np.sin(psi)[None, :],
+            np.broadcast_to(z[:, None], (n_rings, n_seg)),
+        ],
+        -1,
+    ).reshape(-1, 3)
+    apex = np.array([[0.0, 0.0, cam.c - cam.a]])
+    V = np.vstack([apex, ring_xyz])
+    faces = []
+    # fan around the apex
+    j = np.arange(n_seg)
+    faces.append(np.stack([np.zeros(n_seg, int), 1 + j, 1 + (j + 1) % n_seg], -1))
+    for i in range(n_rings - 1):
+        a = 1 + i * n_seg + j
+        b = 1 + i * n_seg + (j + 1) % n_seg
+        c = a + n_seg
+        d_ = b + n_seg
+        faces.append(np.stack([a, c, d_], -1))
+        faces.append(np.stack([a, d_, b], -1))
+    F = np.vstack(faces)
+    normals = cam.mirror_normals(V)
+    mesh = trimesh.Trimesh(V, F, vertex_normals=normals, process=False)
+    # winding: face normals must face the pinhole like the vertex normals
+    if np.mean(mesh.face_normals[:, 2]) < 0:
+        mesh.faces = mesh.faces[:, ::-1]
+        mesh.vertex_normals = normals
+    return mesh
+
+
+def write_mirror_ply(cam: OmniCamera, path, ring_px: float = 1.0) -> Path:
+    """Write the mirror mesh (with vertex normals) as binary PLY for Mitsuba's ``ply`` loader."""
+    path = Path(path)
+    mesh = mirror_trimesh(cam, ring_px)
+    data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True)
+    path.write_bytes(data)
+    return path
+
+
+def _mat(T) -> list:
+    return np.asarray(T, dtype=float).tolist()
+
+
+def _transform(T):
+    import mitsuba as mi
+
+    return mi.ScalarTransform4f(_mat(T))
+
+
+def film_dict(size: int) -> dict:
+    return {
+        "type": "hdrfilm",
+        "width": int(size),
+        "height": int(size),
+        "rfilter": {"type": "box"},
+        "pixel_format": "rgb",
+        "component_format": "float32",
+    }
+
+
+def sampler_dict(spp: int, seed: int) -> dict:
+    return {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
+
+
+def pinhole_sensor(cam: OmniCamera, cam2world, spp: int, seed: int) -> dict:
+    """The physical pinhole at the outer focus, looking at the mirror (mesh mode)."""
+    import mitsuba as mi
+
+    T = np.asarray(cam2world, dtype=float)
+    R, O = T[:3, :3], T[:3, 3]
+    origin = O + R @ cam.pinhole
+    return {
+        "type": "perspective",
+        "fov": math.degrees(2 * cam.tau_max),
+        "fov_axis": "x",
+        "near_clip": 1e-3 * cam.c,
+        "far_clip": 1e4,
+        "to_world": mi.ScalarTransform4f().look_at(
+            origin=origin.tolist(), target=O.tolist(), up=(-R[:, 1]).tolist()
+        ),
+        "film": film_dict(cam.image_size),
+        "sampler": sampler_dict(spp, seed),
+    }
+
+
+def analytic_sensor(cam: OmniCamera, cam2world, spp: int, seed: int) -> dict:
+    """The analytic omni sensor (``render.omni_sensor``): rays from the effective viewpoint."""
+    return {
+        "type": "omni_analytic",
+        "eccentricity": cam.eccentricity,
+        "tau_max": cam.tau_max,
+        "to_world": _transform(cam2world),
+        "film": film_dict(cam.image_size),
+        "sampler": sampler_dict(spp, seed),
+    }
+
+
+def mirror_shape(cam2world, ply_path) -> dict:
+    return {
+        "type": "ply",
+        "filename": str(ply_path),
+        "face_normals": False,
+        "to_world": _transform(cam2world),
+        "bsdf": {"type": "conductor", "material": "none"},
+    }
+
+
+def _rect(center, right, up, normal, hw, hh) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 0] = right * hw
+    T[:3, 1] = up * hh
+    T[:3, 2] = normal
+    T[:3, 3] = center
+    return T
+
+
+def board_shapes(board: Checkerboard, offset: float = 1e-3) -> dict:
+    """Two self-lit rectangles: the pattern, and the white border just behind it.
+
+    The pattern rectangle maps local +x to ``right`` and local +y to ``-up`` so that texture
+    v grows downward; ``checkerboard`` colour0 is where ``floor(2u) + floor(2v)`` is even.
+    """
+    right, up, n = board.frame()
+    c = np.asarray(board.center, dtype=float)
+    hw, hh = board.pattern_half_size
+    bw, bh = board.board_half_size
+    # local (x, y, z) -> (right, -up, -n) would flip the side; keep z = n with y = up and
+    # mirror the texture instead: v = 1 - y01 puts v = 0 at the top edge
+    pattern = _rect(c, right, up, n, hw, hh)
+    border = _rect(c - offset * n * board.square, right, up, n, bw, bh)
+    import mitsuba as mi
+
+    to_uv = (
+        mi.ScalarTransform4f().scale([(board.cols + 1) / 2.0, (board.rows + 1) / 2.0, 1.0])
+        @ mi.ScalarTransform4f().translate([0.0, 1.0, 0.0])
+        @ mi.ScalarTransform4f().scale([1.0, -1.0, 1.0])
+    )
+    black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
+    return {
+        f"{board.name}_pattern": {
+            "type": "rectangle",
+            "to_world": _transform(pattern),
+            "bsdf": black,
+            "emitter": {
+                "type": "area",
+                "radiance": {
+                    "type": "checkerboard",
+                    "color0": {"type": "rgb", "value": [DARK] * 3},
+                    "color1": {"type": "rgb", "value": [LIGHT] * 3},
+                    "to_uv": to_uv,
+                },
+            },
+        },
+        f"{board.name}_border": {
+            "type": "rectangle",
+            "to_world": _transform(border),
+            "bsdf": black,
+            "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [LIGHT] * 3}},
+        },
+    }
+
+
+def room_shapes(lo, hi) -> dict:
+    """Floor, ceiling and four walls of the box ``lo``-``hi`` (metres), facing inward, dim."""
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    c = 0.5 * (lo + hi)
+    h = 0.5 * (hi - lo)
+    shapes = {}
+    e = np.eye(3)
+    for axis in range(3):
+        for side in (-1, 1):
+            normal = -side * e[axis]
+            a1, a2 = [e[k] for k in range(3) if k != axis]
+            hw, hh = [h[k] for k in range(3) if k != axis]
+            center = c + side * h[axis] * e[axis]
+            # right-handed: a1 x a2 must equal the normal
+            if np.dot(np.cross(a1, a2), normal) < 0:
+                a1 = -a1
+            shapes[f"wall_{'xyz'[axis]}{'-+'[side > 0]}"] = {
+                "type": "rectangle",
+                "to_world": _transform(_rect(center, a1, a2, normal, hw, hh)),
+                "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
+                "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [WALL] * 3}},
+            }
+    return shapes
+
+
+def scene_dict(sensor: dict, shapes: dict, max_depth: int, aov: bool = False) -> dict:
+    """Assemble a scene: one sensor, the shapes, a path integrator (optionally with AOVs)."""
+    integrator = {"type": "path", "max_depth": int(max_depth), "hide_emitters": False}
+    if aov:
+        integrator = {"type": "aov", "aovs": "dd:depth,pp:position", "integrator": integrator}
+    return {"type": "scene", "integrator": integrator, "sensor": sensor, **shapes}

@@ -1,0 +1,282 @@
+"""The renderer: geometry against the camera model, both sensor modes, labels, determinism.
+
+Marked slow (they render); sizes are kept small enough for `make test`.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from render.engine import render_camera, render_rig
+from render.labels import corner_visibility, default_boards, observations
+from render.variants import choose_variant, llvm_status
+from scenes.errors import InputError
+from scenes.rig import parse_rig, save_rig
+from scenes.targets import Checkerboard, load_targets, parse_targets
+
+pytestmark = pytest.mark.slow
+
+CAM = {"eccentricity": 2.0, "perspective_fov_deg": 60, "image_size": 600}
+
+
+def rig_of(size=600):
+    c = dict(CAM, image_size=size)
+    return parse_rig(
+        {
+            "cameras": [
+                dict(c, name="left", position=[0, 0, 1], axis=[0, 1, 0]),
+                dict(c, name="right", position=[1, 0, 1], axis=[0, 1, 0]),
+            ]
+        }
+    )
+
+
+def board_at(phi_deg, azimuth_deg=0.0, dist=1.0, square=0.05, origin=(0, 0, 1), name="b"):
+    """A board facing the left camera, its centre at angle phi from the axis (+Y)."""
+    p, a = math.radians(phi_deg), math.radians(azimuth_deg)
+    d = np.array([math.sin(p) * math.cos(a), math.cos(p), math.sin(p) * math.sin(a)])
+    return Checkerboard(
+        name, 7, 10, square, tuple(np.asarray(origin) + dist * d), tuple(-d), (0, 0, 1)
+    )
+
+
+@pytest.fixture(scope="module")
+def variant():
+    return choose_variant(None, "analytic")
+
+
+def subpix(img, uv, win=5):
+    pts = (uv.astype(np.float32) + np.float32(0.6)).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-5)
+    return cv2.cornerSubPix(img.astype(np.float32), pts, (win, win), (-1, -1), crit).reshape(-1, 2)
+
+
+def test_analytic_aov_positions_lie_on_the_model_rays(variant):
+    rig = rig_of(200)
+    entry = rig.cameras[0]
+    big = Checkerboard("wall", 7, 10, 0.5, (0, 3.0, 1), (0, -1, 0), (0, 0, 1))
+    # one sample per pixel: each AOV value is one ray's hit, somewhere inside its pixel
+    r = render_camera(entry, [big], mode="analytic", spp=1, seed=3, aov=True)
+    cam, T = entry.camera(), entry.cam2world()
+    hit = np.isfinite(r.depth)
+    # whole footprint on the board and inside the rim: erode the hit mask by one pixel
+    hit = cv2.erode(hit.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    yy, xx = np.mgrid[0:200, 0:200]
+    hit &= (xx - 99.5) ** 2 + (yy - 99.5) ** 2 < 99**2
+    assert hit.sum() > 1000
+    P = r.position[hit].astype(float)
+    uv, ok = cam.project((P - T[:3, 3]) @ T[:3, :3])
+    v, u = np.nonzero(hit)
+    err = uv - np.stack([u, v], -1)
+    # every hit projects back into its own pixel (box footprint), unbiased and uniformly spread
+    assert ok.all()
+    assert np.abs(err).max() <= 0.5 + 1e-3
+    assert np.abs(err.mean(axis=0)).max() < 0.01
+    np.testing.assert_allclose(err.std(axis=0), 1 / math.sqrt(12), atol=0.01)
+    # depth is the distance from the effective viewpoint
+    np.testing.assert_allclose(r.depth[hit], np.linalg.norm(P - T[:3, 3], axis=1), rtol=1e-4)
+
+
+def test_corners_appear_where_the_model_projects_them(variant):
+    """cornerSubPix seeded 0.6 px off the labels lands on them (analytic mode).
+
+    Centred board (phi = 0): the mean offset measures the pixel-centre convention; an
+    off-axis board (phi = 45 deg) adds the detector's own scatter on curved squares.
+    """
+    rig = rig_of()
+    e = rig.cameras[0]
+    for phi, mean_tol in ((0, 0.01), (45, 0.02)):
+        b = board_at(phi)
+        uv, vis = corner_visibility(e, [b])["b"]
+        assert vis.all()
+        img = render_camera(e, [b], mode="analytic", spp=64, seed=1).image[..., 0]
+        d = subpix(img, uv[vis]) - uv[vis]
+        assert np.abs(d.mean(axis=0)).max() < mean_tol
+        assert np.sqrt((d**2).sum(axis=1).mean()) < 0.15
+        assert np.abs(d).max() < 0.3
+
+
+def test_mesh_and_analytic_modes_agree(variant):
+    """Same board through the mirror mesh and through the analytic sensor.
+
+    Measured: mean corner shift 0.00 px on axis, 0.036 px at phi = 45 deg (a radial scale of
+    ~1.5e-4 that single-ray checks of the mesh do not show; see README).
+    """
+    rig = rig_of()
+    e = rig.cameras[0]
+    for phi in (0, 45):
+        b = board_at(phi)
+        uv, vis = corner_visibility(e, [b])["b"]
+        a = render_camera(e, [b], mode="analytic", spp=32, seed=1).image[..., 0]
+        m = render_camera(e, [b], mode="mesh", spp=32, seed=1).image[..., 0]
+        ca, cm = subpix(a, uv[vis]), subpix(m, uv[vis])
+        d = cm - ca
+        assert np.abs(d.mean(axis=0)).max() < 0.05
+        assert np.median(np.linalg.norm(d, axis=1)) < 0.1
+        assert np.abs(m - a).mean() < 0.01  # images agree pixel by pixel, up to edge noise
+
+
+def test_top_left_square_is_dark_and_pattern_side_faces_normal(variant):
+    rig = rig_of(300)
+    e = rig.cameras[0]
+    b = board_at(0, square=0.08)
+    cam, T = e.camera(), e.cam2world()
+    right, up, _ = b.frame()
+    c0 = b.corners_world()[0]  # corner (0, 0): top-left inner corner
+    centres = np.array([c0 + 0.5 * b.square * (-right + up), c0 + 0.5 * b.square * (right + up)])
+    uv, _ = cam.project((centres - T[:3, 3]) @ T[:3, :3])
+    img = render_camera(e, [b], mode="analytic", spp=4, seed=0).image[..., 0]
+    vals = [img[round(v), round(u)] for u, v in uv]
+    assert vals[0] < 0.2 < 0.8 < vals[1]  # top-left square dark, its right neighbour light
+    # seen from behind, the board is dark and its corners are not labelled
+    back = Checkerboard("b", 7, 10, 0.08, b.center, tuple(-np.asarray(b.normal)), (0, 0, 1))
+    assert not corner_visibility(e, [back])["b"][1].any()
+
+
+def test_occluded_corners_are_null():
+    rig = rig_of()
+    far = board_at(0, dist=2.0, square=0.05, name="far")
+    near = Checkerboard("near", 3, 4, 0.05, (0.0, 1.0, 1.0), (0, -1, 0), (0, 0, 1))
+    obs = observations(rig, [far, near])
+    left = obs["left"]
+    assert any(p is None for p in left["far"])  # the near board hides part of the far one
+    assert all(p is not None for p in left["near"])
+    ids = far.corner_ids()
+    hidden = [tuple(i) for i, p in zip(ids, left["far"], strict=True) if p is None]
+    assert (3, 4) in hidden or (3, 5) in hidden  # the middle of the far board
+
+
+def test_render_cli_outputs_and_determinism(tmp_path, variant):
+    from omnistereo.cli import main
+
+    rig = rig_of(160)
+    rp = tmp_path / "rig.json"
+    save_rig(rig, rp)
+    outs = []
+    for k, seed in enumerate((5, 5, 6)):
+        d = tmp_path / f"r{k}"
+        argv = ["render", str(rp), "--out", str(d), "--spp", "4", "--seed", str(seed), "--aov"]
+        assert main(argv) == 0
+        outs.append(d)
+    assert (outs[0] / "left.png").read_bytes() == (outs[1] / "left.png").read_bytes()
+    assert (outs[0] / "right.png").read_bytes() == (outs[1] / "right.png").read_bytes()
+    assert (outs[0] / "left.png").read_bytes() != (outs[2] / "left.png").read_bytes()
+    labels = json.loads((outs[0] / "labels.json").read_text())
+    assert set(labels) == {"cameras", "targets", "observations", "render"}
+    assert labels["render"] == {"variant": variant, "spp": 4, "seed": 5, "mode": "analytic"}
+    cam = labels["cameras"]["left"]
+    assert cam["image"] == "left.png" and cam["width"] == 160
+    assert set(cam["opencv_omnidir"]) == {"K", "xi", "D", "rvec", "tvec"}
+    t = labels["targets"][0]
+    assert len(t["corners_world"]) == t["rows"] * t["cols"]
+    assert len(labels["observations"]["left"][t["name"]]) == t["rows"] * t["cols"]
+    for name in ("left_depth.exr", "left_position.exr"):
+        assert (outs[0] / name).stat().st_size > 0
+    img = cv2.imread(str(outs[0] / "left.png"), cv2.IMREAD_UNCHANGED)
+    assert img.dtype == np.uint8 and img.shape[:2] == (160, 160)
+
+
+def test_targets_file(tmp_path):
+    p = tmp_path / "t.toml"
+    p.write_text(
+        '[[board]]\nname = "board0"\nrows = 7\ncols = 10\nsquare = 0.1\n'
+        "center = [0.0, 1.0, 2.5]\nnormal = [0.0, -1.0, 0.0]\n"
+    )
+    (b,) = load_targets(p)
+    assert b.up == (0.0, 0.0, 1.0) and b.corners_world().shape == (70, 3)
+    C = b.corners_world()
+    assert np.allclose(C[1] - C[0], [0.1, 0, 0]) and np.allclose(C[10] - C[0], [0, 0, -0.1])
+    with pytest.raises(InputError, match="unknown key"):
+        parse_targets(
+            {
+                "board": [
+                    dict(
+                        name="b",
+                        rows=7,
+                        cols=10,
+                        square=0.1,
+                        center=[0, 1, 0],
+                        normal=[0, -1, 0],
+                        colour="red",
+                    )
+                ]
+            }
+        )
+    with pytest.raises(InputError, match="parallel"):
+        parse_targets(
+            {
+                "board": [
+                    dict(
+                        name="b",
+                        rows=7,
+                        cols=10,
+                        square=0.1,
+                        center=[0, 1, 0],
+                        normal=[0, 0, 1],
+                        up=[0, 0, 2],
+                    )
+                ]
+            }
+        )
+
+
+def test_default_board_is_seen_by_both_cameras():
+    rig = rig_of()
+    (b,) = default_boards(rig)
+    for entry in rig.cameras:
+        assert corner_visibility(entry, [b])[b.name][1].all()
+
+
+def test_bad_render_requests(tmp_path):
+    rig = rig_of(64)
+    with pytest.raises(InputError, match="AOVs need"):
+        render_camera(rig.cameras[0], default_boards(rig), mode="mesh", aov=True)
+    with pytest.raises(InputError, match="unknown variant"):
+        choose_variant("gpu_magic")
+    with pytest.raises(InputError, match="spp"):
+        render_rig(rig, default_boards(rig), tmp_path, spp=0)
+
+
+LLVM15 = next(iter(sorted(Path("/usr/lib").glob("*/libLLVM-15.so*"))), None)
+
+
+@pytest.mark.skipif(LLVM15 is None, reason="no LLVM 15 library on this machine to force")
+def test_old_llvm_falls_back_to_scalar_with_a_warning(tmp_path):
+    """With drjit pointed at LLVM 15 the renderer must not abort: mesh mode falls back."""
+    rig = rig_of(48)
+    rp = tmp_path / "rig.json"
+    save_rig(rig, rp)
+    env = dict(os.environ, DRJIT_LIBLLVM_PATH=str(LLVM15))
+    code = "import sys; from omnistereo.cli import main; sys.exit(main(sys.argv[1:]))"
+    base = [sys.executable, "-c", code, "render", str(rp), "--spp", "1"]
+    r = subprocess.run(
+        [*base, "--out", str(tmp_path / "m"), "--mode", "mesh"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "falling back to scalar_rgb" in r.stderr
+    labels = json.loads((tmp_path / "m" / "labels.json").read_text())
+    assert labels["render"]["variant"] == "scalar_rgb"
+    r = subprocess.run(
+        [*base, "--out", str(tmp_path / "a"), "--mode", "analytic"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert r.returncode == 2 and "JIT variant" in r.stderr
+
+
+def test_llvm_status_here():
+    ok, why = llvm_status()
+    assert isinstance(ok, bool) and why
