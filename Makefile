@@ -29,7 +29,8 @@ test: setup lint
 	$(PY) -m pytest -q
 
 bench: setup
-	$(PY) benchmarks/error_model.py
+	$(PY) benchmarks/bench_error_model.py
+	$(PY) benchmarks/bench_render.py --scalar
 	$(PY) benchmarks/fig12.py --out out/fig12
 
 fig12: setup

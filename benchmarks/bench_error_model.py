@@ -3,7 +3,7 @@
 Prints times and their ratio, measured in this one run (machines here are shared and noisy:
 compare ratios, not seconds).
 
-    python benchmarks/error_model.py
+    python benchmarks/bench_error_model.py
 """
 
 from __future__ import annotations
