@@ -36,8 +36,14 @@ def main():
     rig = parse_rig(
         {
             "cameras": [
-                {"name": n, "position": [x, -0.5, 2.5], "axis": [-x / 20, 1, 0],
-                 "eccentricity": 2.0065, "perspective_fov_deg": 60, "image_size": args.size}
+                {
+                    "name": n,
+                    "position": [x, -0.5, 2.5],
+                    "axis": [-x / 20, 1, 0],
+                    "eccentricity": 2.0065,
+                    "perspective_fov_deg": 60,
+                    "image_size": args.size,
+                }
                 for n, x in (("left", -3.765), ("right", 3.765))
             ]
         }
@@ -81,8 +87,10 @@ def main():
         a16 = [r for r in rows if r[1] == "analytic" and r[2] == 16]
         m16 = [r for r in rows if r[1] == "mesh" and r[2] == 16 and r[0] == rows[0][0]]
         if a16 and m16:
-            print(f"analytic / mesh sustained speed at 16 spp ({rows[0][0]}): "
-                  f"{a16[0][4] / m16[0][4]:.2f}x")
+            print(
+                f"analytic / mesh sustained speed at 16 spp ({rows[0][0]}): "
+                f"{a16[0][4] / m16[0][4]:.2f}x"
+            )
 
 
 if __name__ == "__main__":

@@ -72,17 +72,20 @@ def render_camera(
         raise InputError("AOVs need --mode analytic (through a mirror mesh they report the mirror)")
     cam = entry.camera()
     T = entry.cam2world()
+    # mesh mode: camera-centred frame scaled to the mirror (see scenes.mitsuba, render frame);
+    # analytic mode: world frame, so AOV positions are world positions
+    frame = scn.render_frame(T[:3, 3], 1.0 / cam.rim_radius) if mode == "mesh" else None
     shapes = {}
     for b in boards:
-        shapes.update(scn.board_shapes(b))
+        shapes.update(scn.board_shapes(b, frame=frame))
     if walls is not None:
-        shapes.update(scn.room_shapes(*walls))
+        shapes.update(scn.room_shapes(*walls, frame=frame))
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="omnistereo-") as tmp:
         if mode == "mesh":
             ply = scn.write_mirror_ply(cam, Path(tmp) / "mirror.ply", ring_px)
-            shapes["mirror"] = scn.mirror_shape(T, ply)
-            sensor = scn.pinhole_sensor(cam, T, spp, seed)
+            shapes["mirror"] = scn.mirror_shape(T, ply, frame)
+            sensor = scn.pinhole_sensor(cam, T, spp, seed, frame)
             depth = 2  # pinhole -> mirror -> board (emitter)
         else:
             from render.omni_sensor import register

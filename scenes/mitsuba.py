@@ -14,6 +14,14 @@ Tessellation of the mirror: rings uniform in the pinhole angle tau (one ring per
 normals the reflected ray's error is then far below a pixel; the mesh-vs-analytic render test
 measures what is left.
 
+Render frame: Mitsuba offsets every spawned ray by ``(1 + max|p|) * RayEpsilon`` (about
+``1e-4 (1 + |p|)`` metres in single precision). After the mirror that offset displaces the
+reflected ray, which was measured as a radial image scale of 1.5e-4 at 1 m from the world
+origin and 0.25 px at 20 m. Mesh scenes are therefore built in a *render frame*: world
+translated so the camera's viewpoint is the origin and scaled so the mirror's rim radius is 1
+(``render_frame``; every builder takes its 4x4 ``frame``). A similarity leaves the image
+unchanged and makes the offset negligible.
+
 Mitsuba frames: ``look_at`` gives +X left, +Y up. The pinhole's look-at here uses
 ``up = -y_c``, which makes its image the left-right mirror of the model image; the renderer
 flips it back (``render.engine``), so stored images are in the model's orientation.
@@ -92,6 +100,18 @@ def write_mirror_ply(cam: OmniCamera, path, ring_px: float = 1.0) -> Path:
     return path
 
 
+def render_frame(origin, scale: float) -> np.ndarray:
+    """4x4 similarity world -> render frame: ``p' = scale * (p - origin)``."""
+    S = np.eye(4) * scale
+    S[3, 3] = 1.0
+    S[:3, 3] = -scale * np.asarray(origin, dtype=float)
+    return S
+
+
+def _apply(frame, T) -> np.ndarray:
+    return np.asarray(T, dtype=float) if frame is None else np.asarray(frame) @ T
+
+
 def _mat(T) -> list:
     return np.asarray(T, dtype=float).tolist()
 
@@ -117,18 +137,18 @@ def sampler_dict(spp: int, seed: int) -> dict:
     return {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
 
 
-def pinhole_sensor(cam: OmniCamera, cam2world, spp: int, seed: int) -> dict:
+def pinhole_sensor(cam: OmniCamera, cam2world, spp: int, seed: int, frame=None) -> dict:
     """The physical pinhole at the outer focus, looking at the mirror (mesh mode)."""
     import mitsuba as mi
 
-    T = np.asarray(cam2world, dtype=float)
+    T = _apply(frame, cam2world)
     R, O = T[:3, :3], T[:3, 3]
     origin = O + R @ cam.pinhole
     return {
         "type": "perspective",
         "fov": math.degrees(2 * cam.tau_max),
         "fov_axis": "x",
-        "near_clip": 1e-3 * cam.c,
+        "near_clip": 1e-3 * cam.c * np.linalg.norm(T[:3, 0]),
         "far_clip": 1e4,
         "to_world": mi.ScalarTransform4f().look_at(
             origin=origin.tolist(), target=O.tolist(), up=(-R[:, 1]).tolist()
@@ -150,12 +170,12 @@ def analytic_sensor(cam: OmniCamera, cam2world, spp: int, seed: int) -> dict:
     }
 
 
-def mirror_shape(cam2world, ply_path) -> dict:
+def mirror_shape(cam2world, ply_path, frame=None) -> dict:
     return {
         "type": "ply",
         "filename": str(ply_path),
         "face_normals": False,
-        "to_world": _transform(cam2world),
+        "to_world": _transform(_apply(frame, cam2world)),
         "bsdf": {"type": "conductor", "material": "none"},
     }
 
@@ -169,7 +189,7 @@ def _rect(center, right, up, normal, hw, hh) -> np.ndarray:
     return T
 
 
-def board_shapes(board: Checkerboard, offset: float = 1e-3) -> dict:
+def board_shapes(board: Checkerboard, offset: float = 1e-3, frame=None) -> dict:
     """Two self-lit rectangles: the pattern, and the white border just behind it.
 
     The pattern rectangle maps local +x to ``right`` and local +y to ``-up`` so that texture
@@ -181,8 +201,8 @@ def board_shapes(board: Checkerboard, offset: float = 1e-3) -> dict:
     bw, bh = board.board_half_size
     # local (x, y, z) -> (right, -up, -n) would flip the side; keep z = n with y = up and
     # mirror the texture instead: v = 1 - y01 puts v = 0 at the top edge
-    pattern = _rect(c, right, up, n, hw, hh)
-    border = _rect(c - offset * n * board.square, right, up, n, bw, bh)
+    pattern = _apply(frame, _rect(c, right, up, n, hw, hh))
+    border = _apply(frame, _rect(c - offset * n * board.square, right, up, n, bw, bh))
     import mitsuba as mi
 
     to_uv = (
@@ -215,7 +235,7 @@ def board_shapes(board: Checkerboard, offset: float = 1e-3) -> dict:
     }
 
 
-def room_shapes(lo, hi) -> dict:
+def room_shapes(lo, hi, frame=None) -> dict:
     """Floor, ceiling and four walls of the box ``lo``-``hi`` (metres), facing inward, dim."""
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
@@ -234,7 +254,7 @@ def room_shapes(lo, hi) -> dict:
                 a1 = -a1
             shapes[f"wall_{'xyz'[axis]}{'-+'[side > 0]}"] = {
                 "type": "rectangle",
-                "to_world": _transform(_rect(center, a1, a2, normal, hw, hh)),
+                "to_world": _transform(_apply(frame, _rect(center, a1, a2, normal, hw, hh))),
                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
                 "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [WALL] * 3}},
             }

@@ -106,20 +106,33 @@ def test_corners_appear_where_the_model_projects_them(variant):
 def test_mesh_and_analytic_modes_agree(variant):
     """Same board through the mirror mesh and through the analytic sensor.
 
-    Measured: mean corner shift 0.00 px on axis, 0.036 px at phi = 45 deg (a radial scale of
-    ~1.5e-4 that single-ray checks of the mesh do not show; see README).
+    Measured: image shift by gradient fit 0.002 px, mean cornerSubPix shift 0.001 px on axis
+    and 0.015 px at phi = 45 deg. Before the render frame (see scenes.mitsuba) Mitsuba's ray
+    spawn offset made it 0.024 px at 1 m from the world origin and 0.25 px at 20 m: the test
+    puts the camera 20 m out to keep that fixed.
     """
-    rig = rig_of()
+    c = dict(CAM)
+    rig = parse_rig(
+        {
+            "cameras": [
+                dict(c, name="left", position=[20, 0, 1], axis=[0, 1, 0]),
+                dict(c, name="right", position=[21, 0, 1], axis=[0, 1, 0]),
+            ]
+        }
+    )
     e = rig.cameras[0]
     for phi in (0, 45):
-        b = board_at(phi)
+        b = board_at(phi, origin=(20, 0, 1))
         uv, vis = corner_visibility(e, [b])["b"]
         a = render_camera(e, [b], mode="analytic", spp=32, seed=1).image[..., 0]
         m = render_camera(e, [b], mode="mesh", spp=32, seed=1).image[..., 0]
-        ca, cm = subpix(a, uv[vis]), subpix(m, uv[vis])
-        d = cm - ca
-        assert np.abs(d.mean(axis=0)).max() < 0.05
+        d = subpix(m, uv[vis]) - subpix(a, uv[vis])
+        assert np.abs(d.mean(axis=0)).max() < 0.03
         assert np.median(np.linalg.norm(d, axis=1)) < 0.1
+        # the whole image: least-squares shift of mesh against analytic, m - a = -grad(a) . s
+        g = np.stack([np.gradient(a, axis=1).ravel(), np.gradient(a, axis=0).ravel()], 1)
+        shift = np.linalg.lstsq(g, -(m - a).ravel(), rcond=None)[0]
+        assert np.abs(shift).max() < 0.01
         assert np.abs(m - a).mean() < 0.01  # images agree pixel by pixel, up to edge noise
 
 
