@@ -92,15 +92,16 @@ def test_corners_appear_where_the_model_projects_them(variant):
     """
     rig = rig_of()
     e = rig.cameras[0]
-    for phi, mean_tol in ((0, 0.01), (45, 0.02)):
-        b = board_at(phi)
-        uv, vis = corner_visibility(e, [b])["b"]
-        assert vis.all()
-        img = render_camera(e, [b], mode="analytic", spp=64, seed=1).image[..., 0]
-        d = subpix(img, uv[vis]) - uv[vis]
-        assert np.abs(d.mean(axis=0)).max() < mean_tol
-        assert np.sqrt((d**2).sum(axis=1).mean()) < 0.15
-        assert np.abs(d).max() < 0.3
+    for mode in ("analytic", "mesh"):
+        for phi, mean_tol in ((0, 0.01), (45, 0.02)):
+            b = board_at(phi)
+            uv, vis = corner_visibility(e, [b])["b"]
+            assert vis.all()
+            img = render_camera(e, [b], mode=mode, spp=64, seed=1).image[..., 0]
+            d = subpix(img, uv[vis]) - uv[vis]
+            assert np.abs(d.mean(axis=0)).max() < mean_tol, (mode, phi)
+            assert np.sqrt((d**2).sum(axis=1).mean()) < 0.15
+            assert np.abs(d).max() < 0.3
 
 
 def test_mesh_and_analytic_modes_agree(variant):
@@ -194,6 +195,33 @@ def test_render_cli_outputs_and_determinism(tmp_path, variant):
         assert (outs[0] / name).stat().st_size > 0
     img = cv2.imread(str(outs[0] / "left.png"), cv2.IMREAD_UNCHANGED)
     assert img.dtype == np.uint8 and img.shape[:2] == (160, 160)
+
+
+def test_render_the_rig_design_writes_for_the_example_room(tmp_path, variant):
+    from omnistereo.cli import main
+    from scenes.room import EXAMPLES
+
+    room = EXAMPLES / "paper-room.toml"
+    assert main(["design", str(room), "--out", str(tmp_path / "rig.json")]) == 0
+    out = tmp_path / "r"
+    argv = [
+        "render",
+        str(tmp_path / "rig.json"),
+        "--out",
+        str(out),
+        "--spp",
+        "2",
+        "--room",
+        str(room),
+    ]
+    assert main(argv) == 0
+    labels = json.loads((out / "labels.json").read_text())
+    for cam in ("left", "right"):
+        pts = labels["observations"][cam]["board0"]
+        assert all(p is not None for p in pts)
+        img = cv2.imread(str(out / f"{cam}.png"), cv2.IMREAD_GRAYSCALE)
+        u, v = np.array(pts).mean(axis=0)
+        assert img[round(v), round(u)] > 0  # the board is where the labels say, walls lit
 
 
 def test_targets_file(tmp_path):
