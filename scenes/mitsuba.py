@@ -40,7 +40,15 @@ from scenes.targets import Checkerboard
 
 #: radiance of the dark and light squares and of the border
 DARK, LIGHT = 0.05, 0.95
-WALL = 0.3
+#: radiance of the room's faces, by axis and side, so that corners of the room show
+WALL = {
+    ("x", -1): 0.30,
+    ("x", 1): 0.34,
+    ("y", -1): 0.26,
+    ("y", 1): 0.38,
+    ("z", -1): 0.18,
+    ("z", 1): 0.45,
+}
 
 
 def mirror_trimesh(cam: OmniCamera, ring_px: float = 1.0) -> trimesh.Trimesh:
@@ -256,7 +264,10 @@ def room_shapes(lo, hi, frame=None) -> dict:
                 "type": "rectangle",
                 "to_world": _transform(_apply(frame, _rect(center, a1, a2, normal, hw, hh))),
                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
-                "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [WALL] * 3}},
+                "emitter": {
+                    "type": "area",
+                    "radiance": {"type": "rgb", "value": [WALL["xyz"[axis], side]] * 3},
+                },
             }
     return shapes
 
