@@ -37,7 +37,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser("design", help="optimize camera poses and mirrors for a room")
     d.add_argument("room", type=Path, help="room spec (TOML)")
-    d.add_argument("--method", choices=["bisection", "analytic"], default="bisection")
+    d.add_argument("--method", choices=["bisection", "analytic", "search"], default="bisection")
+    d.add_argument(
+        "--criterion",
+        choices=["E", "det", "trace", "maxeig", "maxdiag"],
+        default="E",
+        help="search criterion: E (Theorem 2) or a covariance measure",
+    )
+    d.add_argument(
+        "--symmetric",
+        action="store_true",
+        help="search: only pairs mirrored about the measurement region's middle",
+    )
+    d.add_argument("--no-prune", action="store_true", help="search: evaluate every pair fully")
     d.add_argument("--out", type=Path, help="write the rig JSON here")
     d.set_defaults(func=cmd_design)
 
@@ -61,7 +73,12 @@ def cmd_design(args) -> int:
     from scenes.rig import save_rig
     from scenes.room import load_room
 
-    rig = design(load_room(args.room), args.method)
+    kw = {}
+    if args.method == "search":
+        kw = {"prune": not args.no_prune, "symmetric": args.symmetric}
+    elif args.symmetric or args.no_prune:
+        raise InputError("--symmetric and --no-prune apply to --method search")
+    rig = design(load_room(args.room), args.method, args.criterion, **kw)
     print_rig(rig, title=f"{args.room.name}: {args.method}")
     if args.out is not None:
         save_rig(rig, args.out)
@@ -152,6 +169,14 @@ def print_rig(rig, title: str = "") -> None:
             f"whole measurement box ({cv['samples']} samples every {cv['step_m']} m): "
             f"{100 * cv['in_both_views']:.1f}% in both views"
             + (f", E_w there = {ew:.5f} m/px" if ew is not None and math.isfinite(ew) else "")
+        )
+    if "search" in extra:
+        st = extra["search"]
+        out.print(
+            f"search: {st['measurement_samples']} measurement x {st['placement_samples']} "
+            f"placement samples ({st['placements_feasible']} feasible), {st['pairs']} pairs: "
+            f"{st['pruned_by_bound']} cut by the G bound, {st['pruned_early']} stopped early, "
+            f"{st['point_evaluations']} point evaluations"
         )
     if "seconds" in extra:
         out.print(f"time: {1e3 * extra['seconds']:.2f} ms")

@@ -3,15 +3,25 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
 from optimize.error_model import CameraArrays, point_errors
 from optimize.regular import design_regular
+from scenes.camera import phi_from_tau
 from scenes.errors import InputError
 from scenes.rig import CameraEntry, Rig
 
 REGULAR_METHODS = ("bisection", "analytic")
+METHODS = (*REGULAR_METHODS, "search")
+CRITERION_UNITS = {
+    "E": "m/px",
+    "det": "m^6/px^6",
+    "trace": "m^2/px^2",
+    "maxeig": "m^2/px^2",
+    "maxdiag": "m^2/px^2",
+}
 #: default spacing of measurement samples used to report 3D coverage, metres
 DEFAULT_MEASUREMENT_STEP = 0.25
 
@@ -28,7 +38,7 @@ def coverage_3d(rig: Rig, room) -> dict:
     the samples that are.
     """
     step = room.measurement.step or DEFAULT_MEASUREMENT_STEP
-    P = room.measurement.box.grid(step)
+    P = room.measurement.samples(step, getattr(room, "base_dir", None))
     cams = rig_arrays(rig)
     E = point_errors(P, cams.take(0), cams.take(1))
     seen = np.isfinite(E)
@@ -40,10 +50,79 @@ def coverage_3d(rig: Rig, room) -> dict:
     }
 
 
-def design(room, method: str = "bisection") -> Rig:
+def _entry(name, pos, axis, eps, phi_max, room) -> CameraEntry:
+    cam = room.camera
+    return CameraEntry(
+        name=name,
+        position=tuple(float(x) for x in pos),
+        axis=tuple(float(x) for x in axis),
+        eccentricity=float(eps),
+        perspective_fov_deg=float(cam.perspective_fov_deg),
+        image_size=int(cam.image_size),
+        phi_max_deg=math.degrees(phi_max),
+        **({"mirror_rim_radius": cam.mirror_rim_radius} if cam.mirror_rim_radius else {}),
+    )
+
+
+def design_search(
+    room,
+    criterion: str = "E",
+    prune: bool = True,
+    symmetric: bool = False,
+    measurement_step=None,
+    placement_step=None,
+) -> Rig:
+    """Sec. VI search (optimize.general) -> rig, with the search statistics."""
+    from optimize.general import candidates, sample_room, search_pairs
+
+    t0 = time.perf_counter()
+    M, C = sample_room(room, measurement_step, placement_step)
+    cand = candidates(room, M, C)
+    x0 = None
+    if symmetric:
+        lo, hi = room.measurement.bounds(getattr(room, "base_dir", None))
+        x0 = 0.5 * (lo[0] + hi[0])
+    res = search_pairs(cand, M, criterion, prune=prune, symmetric_about=x0)
+    i, j = sorted((res.i, res.j), key=lambda n: cand.position[n][0])
+    cams = [
+        _entry(
+            name,
+            cand.position[n],
+            cand.axis[n],
+            cand.eps[n],
+            float(phi_from_tau(cand.eps[n], math.radians(room.camera.perspective_fov_deg) / 2)),
+            room,
+        )
+        for name, n in (("left", i), ("right", j))
+    ]
+    stats = dict(res.stats)
+    stats["seconds_total"] = time.perf_counter() - t0
+    stats["placement_samples"] = len(C)
+    rig = Rig(
+        method="search",
+        criterion={
+            "name": "E_w" if criterion == "E" else criterion,
+            "value": res.value,
+            "unit": CRITERION_UNITS[criterion],
+            "over": f"{len(M)} measurement samples",
+        },
+        cameras=cams,
+        search=stats,
+        seconds=stats["seconds_total"],
+    )
+    return rig
+
+
+def design(room, method: str = "bisection", criterion: str = "E", **search_kw) -> Rig:
     """Optimize a rig for ``room`` with ``method`` and return it in the rig file's form."""
-    if method not in REGULAR_METHODS:
-        raise InputError(f"unknown method {method!r}; choose one of {', '.join(REGULAR_METHODS)}")
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    if method == "search":
+        rig = design_search(room, criterion, **search_kw)
+        rig.coverage_3d = coverage_3d(rig, room)
+        return rig
+    if criterion != "E":
+        raise InputError("the regular methods optimize E; --criterion needs --method search")
     res = design_regular(room, method)
     cams = []
     for name, pos, axis, omni in res.cameras:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.camera import OmniCamera, resolution
+from scenes.camera import OmniCamera, axis_rotation, resolution
 
 # cos(phi) may exceed cos(phi_max) by rounding on points exactly on the cone.
 _CONE_TOL = 1e-12
@@ -63,6 +63,11 @@ class CameraArrays:
             f=np.array([c.f for c in cameras]),
             phi_max=np.array([c.phi_max for c in cameras]),
         )
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """(..., 3, 3) cam2world rotations (the frame rule of :mod:`scenes.camera`)."""
+        return axis_rotation(self.axis)
 
     def take(self, index) -> CameraArrays:
         """Select cameras along the leading axis."""

@@ -215,6 +215,33 @@ def resolution(eps, f, phi):
     return (e2 - 1.0) ** 2 * (e2 + 2.0 * eps * cphi + 1.0) / den**3 * f * f
 
 
+def mei_project_jacobian(P_cam, xi, gamma):
+    """d(u, v)/d(P_cam) of the projection ``u = gamma x / (z + xi |P|) + c``, (..., 2, 3).
+
+    ``xi`` and ``gamma`` broadcast against ``P_cam[..., 0]`` (one camera or many).
+    """
+    P = np.asarray(P_cam, dtype=float)
+    xi = np.asarray(xi, dtype=float)[..., None]
+    r = np.linalg.norm(P, axis=-1, keepdims=True)
+    w = P[..., 2:3] + xi * r
+    dw = xi * P / r
+    dw[..., 2] += 1.0
+    J = np.empty((*P.shape[:-1], 2, 3))
+    for k in range(2):
+        J[..., k, :] = -P[..., k : k + 1] * dw / w**2
+        J[..., k, k] += 1.0 / w[..., 0]
+    return np.asarray(gamma, dtype=float)[..., None, None] * J
+
+
+def mei_ray_jacobian(d_cam, xi, gamma):
+    """d(unit ray)/d(u, v) at unit rays ``d_cam``, (..., 3, 2): the tangent-plane inverse of
+    :func:`mei_project_jacobian` (its null space is the ray itself, so the pseudo-inverse
+    ``J^T (J J^T)^-1`` maps pixel changes to ray changes orthogonal to the ray)."""
+    J = mei_project_jacobian(d_cam, xi, gamma)
+    JJt = J @ np.swapaxes(J, -1, -2)
+    return np.swapaxes(J, -1, -2) @ np.linalg.inv(JJt)
+
+
 def xi_from_eccentricity(eps):
     """Mei's mirror parameter ``xi = 2 eps / (1 + eps^2)``, in (0, 1) for eps > 1."""
     eps = np.asarray(eps, dtype=float)
@@ -458,16 +485,11 @@ class OmniCamera:
 
     def project_jacobian(self, P_cam):
         """d(u, v)/d(P_cam) of :meth:`project`, shape (n, 2, 3), pixels per metre."""
-        P = np.asarray(P_cam, dtype=float)
-        r = np.linalg.norm(P, axis=-1, keepdims=True)
-        w = P[..., 2:3] + self.xi * r
-        dw = self.xi * P / r
-        dw[..., 2] += 1.0
-        J = np.empty((*P.shape[:-1], 2, 3))
-        for k in range(2):
-            J[..., k, :] = -P[..., k : k + 1] * dw / w**2
-            J[..., k, k] += 1.0 / w[..., 0]
-        return self.gamma * J
+        return mei_project_jacobian(P_cam, self.xi, self.gamma)
+
+    def ray_jacobian(self, rays):
+        """d(unit ray)/d(u, v) at unit rays (camera frame), shape (n, 3, 2), radians per px."""
+        return mei_ray_jacobian(rays, self.xi, self.gamma)
 
     def unproject(self, uv):
         """Unit viewing rays of image points (eq. 2 and 3).

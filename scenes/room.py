@@ -85,15 +85,108 @@ class Box(_Strict):
 
 
 class Region(_Strict):
-    """A region of the room; a box for now (other shapes extend this section)."""
+    """A region of the room: a box, a union of boxes, a point file or a closed mesh volume.
+
+    Shapes may be combined (their samples are pooled). Files are relative to the room file.
+    ``step`` is the spacing of samples in metres; without it a default gives about
+    ``default_count`` samples (see :meth:`samples`).
+    """
 
     box: Box | None = None
+    boxes: list[Box] | None = None
+    points: str | None = Field(default=None, description="CSV/whitespace file of x y z rows")
+    mesh: str | None = Field(default=None, description="closed mesh (STL/OBJ/PLY) volume")
     step: float | None = Field(default=None, gt=0, description="sample spacing, metres")
 
     @model_validator(mode="after")
     def _not_empty(self):
-        if self.box is None:
-            raise ValueError("region is empty: give a box = { min = [...], max = [...] }")
+        if self.box is None and not self.boxes and self.points is None and self.mesh is None:
+            raise ValueError(
+                "region is empty: give a box = { min = [...], max = [...] }"
+                " (or boxes, points, mesh)"
+            )
+        return self
+
+    def all_boxes(self) -> list[Box]:
+        return ([self.box] if self.box is not None else []) + list(self.boxes or [])
+
+    def default_step(self, count: int) -> float:
+        """Spacing that gives about ``count`` grid samples over the region's boxes/bounds."""
+        lo, hi = self.bounds(None)
+        ext = np.asarray(hi) - np.asarray(lo)
+        ext = ext[ext > 1e-12]
+        if len(ext) == 0:
+            return 1.0
+        return float((np.prod(ext) / count) ** (1.0 / len(ext)))
+
+    def bounds(self, base_dir) -> tuple[np.ndarray, np.ndarray]:
+        boxes = self.all_boxes()
+        if boxes:
+            lo = np.min([b.lo for b in boxes], axis=0)
+            hi = np.max([b.hi for b in boxes], axis=0)
+            return lo, hi
+        P = self.samples(0.0, base_dir)
+        return P.min(axis=0), P.max(axis=0)
+
+    def samples(self, step: float | None, base_dir=None, default_count: int = 100) -> np.ndarray:
+        """Sample points of the region, (n, 3) metres (duplicates removed).
+
+        Boxes: a grid every ``step`` (ends included). Point file: its points as given. Mesh: the
+        grid points of its bounding box every ``step`` that lie inside it (trimesh).
+        """
+        if step is None or step <= 0:
+            step = self.step or self.default_step(default_count)
+        parts = [b.grid(step) for b in self.all_boxes()]
+        base = Path(base_dir) if base_dir is not None else Path(".")
+        if self.points is not None:
+            path = base / self.points
+            try:
+                P = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
+            except (OSError, ValueError) as err:
+                raise InputError(f"{path}: cannot read points ({err})") from None
+            if P.shape[1] != 3 or not np.all(np.isfinite(P)):
+                raise InputError(f"{path}: points must be finite x y z rows")
+            parts.append(P)
+        if self.mesh is not None:
+            parts.append(_mesh_samples(base / self.mesh, step))
+        P = np.unique(np.round(np.vstack(parts), 9), axis=0)
+        if len(P) == 0:
+            raise InputError("region has no samples (mesh too small for the step?)")
+        return P
+
+
+def load_mesh(path):
+    """A trimesh mesh from a file, or :class:`InputError`."""
+    import trimesh
+
+    try:
+        mesh = trimesh.load(str(path), force="mesh")
+    except Exception as err:
+        raise InputError(f"{path}: cannot read mesh ({err})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise InputError(f"{path}: no triangles")
+    return mesh
+
+
+def _mesh_samples(path, step) -> np.ndarray:
+    mesh = load_mesh(path)
+    if not mesh.is_watertight:
+        raise InputError(f"{path}: a mesh region must be a closed (watertight) volume")
+    lo, hi = mesh.bounds
+    g = Box(min=tuple(lo), max=tuple(hi)).grid(step)
+    return g[mesh.contains(g)]
+
+
+class Obstacle(_Strict):
+    """Something that blocks the view: a box or a mesh (file relative to the room file)."""
+
+    box: Box | None = None
+    mesh: str | None = None
+
+    @model_validator(mode="after")
+    def _one(self):
+        if (self.box is None) == (self.mesh is None):
+            raise ValueError("an obstacle is a box or a mesh")
         return self
 
 
@@ -115,6 +208,9 @@ class Room(_Strict):
     camera: CameraSpec
     measurement: Region
     placement: Region
+    obstacle: list[Obstacle] = Field(default_factory=list)
+    #: folder the room file was read from (relative file names in regions resolve there)
+    base_dir: str | None = None
 
 
 def _one_line(err: ValidationError, source: str) -> str:
@@ -151,6 +247,7 @@ def load_room(path) -> Room:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{path}: not valid TOML ({err})") from None
+    data.setdefault("base_dir", str(path.parent))
     return parse_room(data, str(path))
 
 

@@ -1,0 +1,330 @@
+r"""The general case of Sec. VI (Fig. 13): search all camera pairs over sampled regions.
+
+1. Measurement locations ``M`` and placement locations ``C`` are sampled from the room's
+   regions (boxes, unions of boxes, point files, mesh volumes; ``step`` in metres).
+2. Placements that cannot see every measurement location past the obstacles are dropped
+   (Sec. VI.A), and so are placements inside the measurement hull.
+3. Each placement gets its axis and half view from the smallest cone containing ``M``
+   (Sec. VI.B, exact, :mod:`optimize.cones`), and its mirror by Theorem 1 ("designed"), or,
+   when the room fixes ``eccentricity`` (hardware mode), the fixed mirror if the cone fits
+   in its view (``half <= phi_max(eps, tau_max)``), else the placement is infeasible.
+4. Every unordered pair of feasible placements is a candidate; the criterion is the worst
+   point error over ``M`` (E of Theorem 2, or a covariance measure), the pair with the
+   smallest one wins. Pairs need not be symmetric and cameras may differ in height and eps.
+
+Speed-ups, all exact (a pair is dropped only on a proven lower bound):
+
+* for E, per placement ``G_max(c) = max_m |cM| / sqrt(R)``; since ``E >= max(G1, G2)`` at
+  every point, a pair whose ``max(G_max)`` is not below the best so far cannot win, and only
+  placements with ``G_max < best`` take part at all;
+* longest baseline first: pairs are visited by decreasing baseline, so a good incumbent comes
+  early;
+* farthest point first + early stopping: each batch of pairs is evaluated on the points most
+  likely to be worst first, and pairs whose partial maximum already reaches the incumbent
+  are dropped before the remaining points are evaluated (any partial maximum is a lower
+  bound of the full one).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from optimize.cones import hull_vertices, smallest_cones
+from optimize.covariance import CRITERIA as COV_CRITERIA
+from optimize.covariance import ray_jacobians_world
+from optimize.error_model import CameraArrays
+from scenes.camera import eccentricity_for_view, phi_from_tau, resolution
+from scenes.errors import InputError
+from scenes.triangulation import midpoint_jacobian
+
+CRITERIA = ("E", *COV_CRITERIA)
+#: default sample counts when a region has no ``step``
+DEFAULT_MEASUREMENT_COUNT = 100
+DEFAULT_PLACEMENT_COUNT = 1000
+
+
+@dataclass
+class Candidates:
+    """Feasible placements with their cameras (all arrays over placements)."""
+
+    position: np.ndarray  # (k, 3)
+    axis: np.ndarray  # (k, 3)
+    half: np.ndarray  # (k,) cone half-angle
+    eps: np.ndarray  # (k,)
+    phi_max: np.ndarray  # (k,) the mirror's half view (>= half)
+    f: float
+    dropped: dict = field(default_factory=dict)
+
+    def arrays(self, idx=slice(None)) -> CameraArrays:
+        return CameraArrays(
+            self.position[idx],
+            self.axis[idx],
+            self.eps[idx],
+            np.full(len(self.eps[idx]), self.f),
+            self.phi_max[idx],
+        )
+
+
+def sample_room(room, measurement_step=None, placement_step=None):
+    """Measurement and placement samples of a room, (n_m, 3) and (n_c, 3), metres."""
+    base = getattr(room, "base_dir", None)
+    M = room.measurement.samples(
+        measurement_step or room.measurement.step, base, DEFAULT_MEASUREMENT_COUNT
+    )
+    C = room.placement.samples(placement_step or room.placement.step, base, DEFAULT_PLACEMENT_COUNT)
+    return M, C
+
+
+def _segments_blocked(C, M, room) -> np.ndarray:
+    """(k,) True where some segment placement -> measurement point crosses an obstacle."""
+    blocked = np.zeros(len(C), dtype=bool)
+    if not room.obstacle:
+        return blocked
+    from scenes.room import load_mesh
+
+    base = getattr(room, "base_dir", None) or "."
+    for ob in room.obstacle:
+        if ob.box is not None:
+            lo, hi = ob.box.lo, ob.box.hi
+            for start in range(0, len(C), 256):
+                c = C[start : start + 256, None, :]
+                d = M[None, :, :] - c
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t0 = (lo - c) / d
+                    t1 = (hi - c) / d
+                tmin = np.nanmax(np.minimum(t0, t1), axis=-1)
+                tmax = np.nanmin(np.maximum(t0, t1), axis=-1)
+                hit = (tmax >= np.maximum(tmin, 1e-9)) & (tmin < 1 - 1e-9)
+                blocked[start : start + 256] |= hit.any(axis=1)
+        else:
+            from pathlib import Path
+
+            mesh = load_mesh(Path(base) / ob.mesh)
+            for k in np.nonzero(~blocked)[0]:
+                d = M - C[k]
+                L = np.linalg.norm(d, axis=1)
+                locs, ray_idx, _ = mesh.ray.intersects_location(
+                    np.repeat(C[k][None], len(M), 0), d / L[:, None], multiple_hits=False
+                )
+                if len(ray_idx):
+                    dist = np.linalg.norm(locs - C[k], axis=1)
+                    if np.any(dist < L[ray_idx] - 1e-9):
+                        blocked[k] = True
+    return blocked
+
+
+def candidates(room, M, C) -> Candidates:
+    """Feasible placements: visible past obstacles, a cone under 180 deg, a possible mirror."""
+    cam = room.camera
+    tau = math.radians(cam.perspective_fov_deg) / 2.0
+    f = (cam.image_size / 2.0) / math.tan(tau)
+    dropped = {}
+    blocked = _segments_blocked(C, M, room)
+    dropped["occluded"] = int(blocked.sum())
+    C = C[~blocked]
+    H = hull_vertices(M)
+    axis, half = smallest_cones(C, H)
+    if cam.eccentricity is None:
+        eps = eccentricity_for_view(half, tau, check=False)
+        phi_max = half
+        feasible = np.isfinite(eps)
+        dropped["no_mirror"] = int((~feasible).sum())
+    else:
+        phim = float(phi_from_tau(cam.eccentricity, tau))
+        eps = np.full(len(C), float(cam.eccentricity))
+        phi_max = np.full(len(C), phim)
+        feasible = np.isfinite(half) & (half <= phim)
+        dropped["cone_exceeds_view"] = int((~feasible).sum())
+    return Candidates(
+        C[feasible], axis[feasible], half[feasible], eps[feasible], phi_max[feasible], f, dropped
+    )
+
+
+# ------------------------------------------------------------------ per-criterion evaluation
+class _EvalE:
+    """E of Theorem 2 from per-placement precomputations: directions D and G = r / sqrt(R)."""
+
+    def __init__(self, cand: Candidates, M):
+        v = M[None, :, :] - cand.position[:, None, :]
+        r = np.linalg.norm(v, axis=2)
+        self.D = v / r[..., None]
+        cphi = np.einsum("kmj,kj->km", self.D, cand.axis)
+        phi = np.arccos(np.clip(cphi, -1, 1))
+        R = resolution(cand.eps[:, None], cand.f, phi)
+        inside = cphi >= np.cos(cand.phi_max)[:, None] - 1e-9
+        self.G = np.where(inside & (R > 0), r / np.sqrt(np.where(R > 0, R, 1.0)), np.inf)
+        self.gmax = self.G.max(axis=1)
+        self.Dx, self.Dy, self.Dz = (np.ascontiguousarray(self.D[..., a]) for a in range(3))
+
+    def __call__(self, i, j, cols):
+        a, b = (i[:, None], cols[None, :]), (j[:, None], cols[None, :])
+        G1, G2 = self.G[a], self.G[b]
+        c = self.Dx[a] * self.Dx[b] + self.Dy[a] * self.Dy[b] + self.Dz[a] * self.Dz[b]
+        s2 = 1.0 - c * c
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            E = np.sqrt((G1 * G1 + 2 * G1 * G2 * np.abs(c) + G2 * G2) / s2)
+        return np.where(s2 > 1e-24, E, np.inf)
+
+    def order(self):
+        return np.argsort(-np.nanmean(np.where(np.isfinite(self.G), self.G, np.nan), axis=0))
+
+
+class _EvalCov:
+    """A covariance measure from per-placement ray Jacobians B = A A^T (world)."""
+
+    def __init__(self, cand: Candidates, M, criterion):
+        self.criterion = criterion
+        A, D, ok = ray_jacobians_world(M, cand.arrays())
+        self.D = D
+        self.B = A @ np.swapaxes(A, -1, -2)
+        self.ok = ok
+        self.pos = cand.position
+        self.gmax = np.zeros(len(cand.position))  # no cheap bound for these measures
+
+    def __call__(self, i, j, cols):
+        d1, d2 = self.D[i][:, cols], self.D[j][:, cols]
+        O1 = np.broadcast_to(self.pos[i][:, None, :], d1.shape)
+        O2 = np.broadcast_to(self.pos[j][:, None, :], d2.shape)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            J1, J2 = midpoint_jacobian(O1, d1, O2, d2)
+            S = J1 @ self.B[i][:, cols] @ np.swapaxes(J1, -1, -2)
+            S += J2 @ self.B[j][:, cols] @ np.swapaxes(J2, -1, -2)
+        ok = self.ok[i][:, cols] & self.ok[j][:, cols]
+        ok &= np.linalg.norm(np.cross(d1, d2), axis=-1) > 1e-12
+        ok &= np.isfinite(S).all(axis=(-1, -2))
+        S = np.where(ok[..., None, None], S, np.eye(3))
+        if self.criterion == "det":
+            v = np.linalg.det(S)
+        elif self.criterion == "trace":
+            v = np.trace(S, axis1=-2, axis2=-1)
+        elif self.criterion == "maxeig":
+            v = np.linalg.eigvalsh(S)[..., -1]
+        else:
+            v = np.diagonal(S, axis1=-2, axis2=-1).max(axis=-1)
+        return np.where(ok, v, np.inf)
+
+    def order(self):
+        # farthest from the placements first: the worst-measured points are far ones
+        dist = np.linalg.norm(self.D.sum(axis=0), axis=-1)  # long sums: similar directions
+        return np.argsort(dist, kind="stable")
+
+
+# ------------------------------------------------------------------ the search
+@dataclass
+class SearchResult:
+    i: int
+    j: int
+    value: float
+    candidates: Candidates
+    stats: dict
+
+
+def _symmetric_pairs(P, x0):
+    """Pairs mirrored in the plane x = x0 (same y and z), left member first."""
+    key = {tuple(np.round([2 * x0 - p[0], p[1], p[2]], 6)): n for n, p in enumerate(P)}
+    ii, jj = [], []
+    for n, p in enumerate(P):
+        m = key.get(tuple(np.round(p, 6)))
+        if m is not None and p[0] < 2 * x0 - p[0]:
+            ii.append(n)
+            jj.append(m)
+    return np.array(ii, int), np.array(jj, int)
+
+
+def _by_baseline(P, I, J):
+    order = np.argsort(-np.linalg.norm(P[I] - P[J], axis=1), kind="stable")
+    return I[order], J[order]
+
+
+def search_pairs(
+    cand: Candidates,
+    M,
+    criterion: str = "E",
+    prune: bool = True,
+    symmetric_about: float | None = None,
+    batch: int = 4096,
+) -> SearchResult:
+    """Exact minimum of the criterion's worst value over ``M`` among all candidate pairs.
+
+    ``prune=False`` evaluates every pair on every point (the baseline of the benchmark);
+    ``symmetric_about=x0`` restricts the pairs to mirror images in the plane x = x0.
+    """
+    t0 = time.perf_counter()
+    k = len(cand.position)
+    if k < 2:
+        raise InputError(f"fewer than two feasible placements ({k}); dropped: {cand.dropped}")
+    if criterion not in CRITERIA:
+        raise InputError(f"unknown criterion {criterion!r} (one of {', '.join(CRITERIA)})")
+    ev = _EvalE(cand, M) if criterion == "E" else _EvalCov(cand, M, criterion)
+    pts = ev.order() if prune else np.arange(len(M))
+    chunks = [pts[:1], pts[1:8], pts[8:40], pts[40:]] if prune else [pts]
+    chunks = [c for c in chunks if len(c)]
+    P = cand.position
+    gmax = ev.gmax
+    st = {"pairs": 0, "pruned_by_bound": 0, "pruned_early": 0, "point_evaluations": 0}
+    best = [np.inf, -1, -1]
+
+    def run(I, J):
+        for start in range(0, len(I), batch):
+            i, j = I[start : start + batch], J[start : start + batch]
+            if prune and np.isfinite(best[0]):
+                keep = np.maximum(gmax[i], gmax[j]) < best[0]
+                st["pruned_by_bound"] += int((~keep).sum())
+                i, j = i[keep], j[keep]
+            partial = np.zeros(len(i))
+            for ci, cols in enumerate(chunks):
+                if len(i) == 0:
+                    break
+                partial = np.maximum(partial, ev(i, j, cols).max(axis=1))
+                st["point_evaluations"] += len(i) * len(cols)
+                if prune and ci < len(chunks) - 1 and np.isfinite(best[0]):
+                    keep = partial < best[0]
+                    st["pruned_early"] += int((~keep).sum())
+                    i, j, partial = i[keep], j[keep], partial[keep]
+            if len(partial):
+                m = int(np.argmin(partial))
+                if partial[m] < best[0]:
+                    best[:] = [float(partial[m]), int(i[m]), int(j[m])]
+
+    if symmetric_about is not None:
+        I, J = _by_baseline(P, *_symmetric_pairs(P, symmetric_about))
+        st["pairs"] = len(I)
+        run(I, J)
+    elif not prune or k <= 2000:
+        I, J = _by_baseline(P, *np.triu_indices(k, 1))
+        st["pairs"] = len(I)
+        run(I, J)
+    else:
+        # an incumbent from the longest baselines among a spread-out subset ...
+        sub = np.unique(np.linspace(0, k - 1, 600).round().astype(int))
+        I, J = np.triu_indices(len(sub), 1)
+        run(*_by_baseline(P, sub[I], sub[J]))
+        # ... then every pair, rows in order of G_max; rows and columns whose own bound
+        # reaches the incumbent are cut off wholesale (G_max sorted ascending)
+        order = np.argsort(gmax, kind="stable")
+        st["pairs"] = k * (k - 1) // 2
+        cut = int(np.searchsorted(gmax[order], best[0]))
+        st["pruned_by_bound"] += (k * (k - 1) - cut * (cut - 1)) // 2
+        rows = max(1, (64 * batch) // max(cut, 1))
+        for r0 in range(0, cut, rows):
+            cut = int(np.searchsorted(gmax[order], best[0]))  # shrinks as best improves
+            if r0 >= cut:
+                break
+            r1 = min(r0 + rows, cut)
+            pr, qc = np.nonzero(np.arange(cut)[None, :] > np.arange(r0, r1)[:, None])
+            run(order[pr + r0], order[qc])
+    if not np.isfinite(best[0]):
+        raise InputError("no camera pair sees every measurement location from two sides")
+    stats = {
+        "criterion": criterion,
+        "measurement_samples": len(M),
+        "placements_feasible": int(k),
+        "placements_dropped": cand.dropped,
+        **st,
+        "seconds": time.perf_counter() - t0,
+    }
+    return SearchResult(best[1], best[2], best[0], cand, stats)
