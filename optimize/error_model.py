@@ -24,11 +24,12 @@ Theorem 2, eqs. (20)-(21); eq. (25) for ``E_w``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.camera import OmniCamera, axis_rotation, resolution
+from scenes.camera import OmniCamera, axis_rotation, resolution_cos
 
 # cos(phi) may exceed cos(phi_max) by rounding on points exactly on the cone.
 _CONE_TOL = 1e-12
@@ -80,25 +81,29 @@ class CameraArrays:
         )
 
 
-def _ray_terms(P, cam: CameraArrays):
-    """Unit rays from one camera to the points, their lengths and ``1/sqrt(R)`` (inf outside)."""
+def _ray_terms(px, py, pz, cam: CameraArrays):
+    """Unit rays (components) from one camera to the points, G = |OP| / sqrt(R), in-view flag.
+
+    Component arrays instead of (n, 3) stacks: this is the hot path of every optimizer.
+    """
     pos = np.asarray(cam.position, dtype=float)
-    axis = np.asarray(cam.axis, dtype=float)
-    # (..., 1, 3) against (n, 3): candidates x points
-    v = P - pos[..., None, :]
-    r = np.linalg.norm(v, axis=-1)
+    ax = np.asarray(cam.axis, dtype=float)
+    vx = px - pos[..., 0, None]
+    vy = py - pos[..., 1, None]
+    vz = pz - pos[..., 2, None]
+    r = np.sqrt(vx * vx + vy * vy + vz * vz)
     with np.errstate(divide="ignore", invalid="ignore"):
-        d = v / r[..., None]
-    cphi = np.einsum("...nk,...k->...n", d, axis)
+        inv_r = 1.0 / r
+        dx, dy, dz = vx * inv_r, vy * inv_r, vz * inv_r
+        cphi = dx * ax[..., 0, None] + dy * ax[..., 1, None] + dz * ax[..., 2, None]
     eps = np.asarray(cam.eps, dtype=float)[..., None]
     f = np.asarray(cam.f, dtype=float)[..., None]
     cmax = np.cos(np.asarray(cam.phi_max, dtype=float))[..., None]
-    phi = np.arccos(np.clip(cphi, -1.0, 1.0))
-    R = resolution(eps, f, phi)
-    ok = (r > 0) & (cphi >= cmax - _CONE_TOL) & (R > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        inv_sqrt_R = np.where(ok, 1.0 / np.sqrt(np.where(ok, R, 1.0)), np.inf)
-    return d, r, inv_sqrt_R, ok
+        R = resolution_cos(eps, f, cphi)
+        ok = (r > 0) & (cphi >= cmax - _CONE_TOL) & (R > 0)
+        G = np.where(ok, r / np.sqrt(np.where(ok, R, 1.0)), np.inf)
+    return (dx, dy, dz), G, ok
 
 
 def point_errors(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.0):
@@ -117,17 +122,17 @@ def point_errors(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.
     E : (..., n) float, metres (per sqrt(dA) pixel); ``+inf`` at degenerate points
     """
     P = np.asarray(P_world, dtype=float)
-    d1, r1, k1, ok1 = _ray_terms(P, cam1)
-    d2, r2, k2, ok2 = _ray_terms(P, cam2)
-    cos_b = np.einsum("...k,...k->...", d1, d2)
-    sin_b = np.linalg.norm(np.cross(d1, d2), axis=-1)
-    ok = ok1 & ok2 & (sin_b > 0)
+    px, py, pz = (np.ascontiguousarray(P[:, k]) for k in range(3))
+    (ax, ay, az), G1, ok1 = _ray_terms(px, py, pz, cam1)
+    (bx, by, bz), G2, ok2 = _ray_terms(px, py, pz, cam2)
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        G1 = np.where(ok, r1 * k1, 0.0)
-        G2 = np.where(ok, r2 * k2, 0.0)
-        num = np.sqrt(G1 * G1 + 2.0 * G1 * G2 * np.abs(cos_b) + G2 * G2)
-        E = np.where(ok, num * np.sqrt(dA) / np.where(ok, sin_b, 1.0), np.inf)
-    return E
+        cos_b = ax * bx + ay * by + az * bz
+        cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        sin_b = np.sqrt(cx * cx + cy * cy + cz * cz)
+        ok = ok1 & ok2 & (sin_b > 0)
+        num = G1 * G1 + 2.0 * G1 * G2 * np.abs(cos_b) + G2 * G2
+        E = np.sqrt(num) * (math.sqrt(dA) / sin_b)
+    return np.where(ok, E, np.inf)
 
 
 def worst_error(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.0):

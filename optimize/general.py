@@ -37,7 +37,7 @@ from optimize.cones import hull_vertices, smallest_cones
 from optimize.covariance import CRITERIA as COV_CRITERIA
 from optimize.covariance import ray_jacobians_world
 from optimize.error_model import CameraArrays
-from scenes.camera import eccentricity_for_view, phi_from_tau, resolution
+from scenes.camera import eccentricity_for_view, phi_from_tau, resolution_cos
 from scenes.errors import InputError
 from scenes.triangulation import midpoint_jacobian
 
@@ -151,12 +151,14 @@ class _EvalE:
     def __init__(self, cand: Candidates, M):
         v = M[None, :, :] - cand.position[:, None, :]
         r = np.linalg.norm(v, axis=2)
-        self.D = v / r[..., None]
-        cphi = np.einsum("kmj,kj->km", self.D, cand.axis)
-        phi = np.arccos(np.clip(cphi, -1, 1))
-        R = resolution(cand.eps[:, None], cand.f, phi)
-        inside = cphi >= np.cos(cand.phi_max)[:, None] - 1e-9
-        self.G = np.where(inside & (R > 0), r / np.sqrt(np.where(R > 0, R, 1.0)), np.inf)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            self.D = np.where(r[..., None] > 0, v / r[..., None], 0.0)
+            cphi = np.einsum("kmj,kj->km", self.D, cand.axis)
+            R = resolution_cos(cand.eps[:, None], cand.f, cphi)
+            inside = (r > 0) & (cphi >= np.cos(cand.phi_max)[:, None] - 1e-9) & (R > 0)
+            self.G = np.where(inside, r / np.sqrt(np.where(R > 0, R, 1.0)), np.inf)
+            # law of sines: sin(beta) <= baseline / |O_i M|, so E >= G |O_i M| / baseline
+            self.H = np.where(inside, self.G * r, np.inf).max(axis=1)
         self.gmax = self.G.max(axis=1)
         self.Dx, self.Dy, self.Dz = (np.ascontiguousarray(self.D[..., a]) for a in range(3))
 
@@ -167,7 +169,22 @@ class _EvalE:
         s2 = 1.0 - c * c
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             E = np.sqrt((G1 * G1 + 2 * G1 * G2 * np.abs(c) + G2 * G2) / s2)
-        return np.where(s2 > 1e-24, E, np.inf)
+        # inf G (outside a view) times a zero cosine is NaN: every such pair is out
+        return np.where((s2 > 1e-24) & (G1 < np.inf) & (G2 < np.inf), E, np.inf)
+
+    def block(self, a, b, m):
+        """E at point ``m`` for all (a x b) pairs by broadcasting, (len(a), len(b))."""
+        G1, G2 = self.G[a, m][:, None], self.G[b, m][None, :]
+        c = (
+            self.Dx[a, m][:, None] * self.Dx[b, m][None, :]
+            + self.Dy[a, m][:, None] * self.Dy[b, m][None, :]
+            + self.Dz[a, m][:, None] * self.Dz[b, m][None, :]
+        )
+        s2 = 1.0 - c * c
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            E = np.sqrt((G1 * G1 + 2 * G1 * G2 * np.abs(c) + G2 * G2) / s2)
+        # inf G (outside a view) times a zero cosine is NaN: every such pair is out
+        return np.where((s2 > 1e-24) & (G1 < np.inf) & (G2 < np.inf), E, np.inf)
 
     def order(self):
         return np.argsort(-np.nanmean(np.where(np.isfinite(self.G), self.G, np.nan), axis=0))
@@ -184,6 +201,7 @@ class _EvalCov:
         self.ok = ok
         self.pos = cand.position
         self.gmax = np.zeros(len(cand.position))  # no cheap bound for these measures
+        self.H = np.zeros(len(cand.position))
 
     def __call__(self, i, j, cols):
         d1, d2 = self.D[i][:, cols], self.D[j][:, cols]
@@ -240,6 +258,61 @@ def _by_baseline(P, I, J):
     return I[order], J[order]
 
 
+def _block_pass(ev, P, chunks, best, st, run, rows: int = 128):
+    """All pairs of many placements, a block of rows against all later columns at a time.
+
+    Placements are sorted by x. Per block: a band of columns too close to every row is cut
+    by the baseline bound ``E_w >= max(H_i, H_j) / |O_i O_j|`` without being looked at; the
+    rest get that bound and the ``G_max`` bound by broadcasting; only survivors are
+    evaluated (worst points first, with early stopping).
+    """
+    order = np.argsort(P[:, 0], kind="stable")
+    Ps = P[order]
+    x = Ps[:, 0]
+    gm, H = ev.gmax[order], ev.H[order]
+    k = len(order)
+    yz = float(np.sum((Ps[:, 1:].max(axis=0) - Ps[:, 1:].min(axis=0)) ** 2))
+    for r0 in range(0, k - 1, rows):
+        r1 = min(r0 + rows, k - 1)
+        ri = np.arange(r0, r1)
+        n_all = int((k - 1 - ri).sum())
+        bst = best[0]
+        rho = H[r0:r1].min() / bst if np.isfinite(bst) else 0.0
+        gap = math.sqrt(max(rho * rho - yz, 0.0))
+        c0 = max(r0 + 1, int(np.searchsorted(x, x[r0] + gap, side="left")))
+        if c0 >= k:
+            st["pruned_by_bound"] += n_all
+            continue
+        cols = np.arange(c0, k)
+        # pairs (row, col) with col > row; those in the skipped band count as pruned
+        keep = cols[None, :] > ri[:, None]
+        n_tri = int(keep.sum())
+        if np.isfinite(bst):
+            B = np.linalg.norm(Ps[ri][:, None, :] - Ps[cols][None, :, :], axis=-1)
+            keep &= np.maximum(H[ri][:, None], H[cols][None, :]) < bst * B
+            keep &= np.maximum(gm[ri][:, None], gm[cols][None, :]) < bst
+        st["pruned_by_bound"] += n_all - int(keep.sum())
+        del n_tri
+        a, b = order[ri], order[cols]
+        partial = None
+        if isinstance(ev, _EvalE) and np.isfinite(bst):
+            # E at the first worst-first points by broadcasting (no index arrays)
+            partial = np.zeros(keep.shape)
+            for m in chunks[0].tolist() + chunks[1][:2].tolist():
+                E = ev.block(a, b, m)
+                st["point_evaluations"] += E.size
+                partial = np.maximum(partial, E)
+                before = int(keep.sum())
+                keep &= partial < bst
+                st["pruned_early"] += before - int(keep.sum())
+        pr, pc = np.nonzero(keep)
+        if len(pr):
+            if partial is None:
+                run(a[pr], b[pc])
+            else:
+                run(a[pr], b[pc], partial[pr, pc], skip_first=3)
+
+
 def search_pairs(
     cand: Candidates,
     M,
@@ -247,6 +320,7 @@ def search_pairs(
     prune: bool = True,
     symmetric_about: float | None = None,
     batch: int = 4096,
+    block_threshold: int = 2000,
 ) -> SearchResult:
     """Exact minimum of the criterion's worst value over ``M`` among all candidate pairs.
 
@@ -268,17 +342,23 @@ def search_pairs(
     st = {"pairs": 0, "pruned_by_bound": 0, "pruned_early": 0, "point_evaluations": 0}
     best = [np.inf, -1, -1]
 
-    def run(I, J):
+    def run(I, J, partial0=None, skip_first=0):
+        """Evaluate pairs (I, J); ``partial0``: E already known on the first ``skip_first``
+        worst-first points."""
         for start in range(0, len(I), batch):
             i, j = I[start : start + batch], J[start : start + batch]
+            partial = np.zeros(len(i)) if partial0 is None else partial0[start : start + batch]
             if prune and np.isfinite(best[0]):
                 keep = np.maximum(gmax[i], gmax[j]) < best[0]
                 st["pruned_by_bound"] += int((~keep).sum())
-                i, j = i[keep], j[keep]
-            partial = np.zeros(len(i))
+                i, j, partial = i[keep], j[keep], partial[keep]
             for ci, cols in enumerate(chunks):
+                if skip_first:
+                    cols = cols[~np.isin(cols, pts[:skip_first])]
                 if len(i) == 0:
                     break
+                if len(cols) == 0:
+                    continue
                 partial = np.maximum(partial, ev(i, j, cols).max(axis=1))
                 st["point_evaluations"] += len(i) * len(cols)
                 if prune and ci < len(chunks) - 1 and np.isfinite(best[0]):
@@ -294,7 +374,7 @@ def search_pairs(
         I, J = _by_baseline(P, *_symmetric_pairs(P, symmetric_about))
         st["pairs"] = len(I)
         run(I, J)
-    elif not prune or k <= 2000:
+    elif not prune or k <= block_threshold:
         I, J = _by_baseline(P, *np.triu_indices(k, 1))
         st["pairs"] = len(I)
         run(I, J)
@@ -303,20 +383,23 @@ def search_pairs(
         sub = np.unique(np.linspace(0, k - 1, 600).round().astype(int))
         I, J = np.triu_indices(len(sub), 1)
         run(*_by_baseline(P, sub[I], sub[J]))
-        # ... then every pair, rows in order of G_max; rows and columns whose own bound
-        # reaches the incumbent are cut off wholesale (G_max sorted ascending)
-        order = np.argsort(gmax, kind="stable")
-        st["pairs"] = k * (k - 1) // 2
-        cut = int(np.searchsorted(gmax[order], best[0]))
-        st["pruned_by_bound"] += (k * (k - 1) - cut * (cut - 1)) // 2
-        rows = max(1, (64 * batch) // max(cut, 1))
-        for r0 in range(0, cut, rows):
-            cut = int(np.searchsorted(gmax[order], best[0]))  # shrinks as best improves
-            if r0 >= cut:
+        # ... refined around it: all pairs between the neighbourhoods of its two cameras
+        for radius in (0.5, 0.1):
+            if best[1] < 0:
                 break
-            r1 = min(r0 + rows, cut)
-            pr, qc = np.nonzero(np.arange(cut)[None, :] > np.arange(r0, r1)[:, None])
-            run(order[pr + r0], order[qc])
+            ni = np.nonzero(np.linalg.norm(P - P[best[1]], axis=1) <= radius)[0]
+            nj = np.nonzero(np.linalg.norm(P - P[best[2]], axis=1) <= radius)[0]
+            ni, nj = ni[:: max(1, len(ni) // 400)], nj[:: max(1, len(nj) // 400)]
+            I, J = np.meshgrid(ni, nj, indexing="ij")
+            run(I.ravel(), J.ravel())
+        st["incumbent"] = best[0]
+        if best[1] >= 0:
+            # worst points of the incumbent first: near-optimal pairs share them
+            e_inc = ev(np.array([best[1]]), np.array([best[2]]), np.arange(len(M)))[0]
+            pts[:] = np.argsort(-e_inc, kind="stable")
+            chunks[:] = [c for c in (pts[:1], pts[1:8], pts[8:40], pts[40:]) if len(c)]
+        st["pairs"] = k * (k - 1) // 2
+        _block_pass(ev, P, chunks, best, st, run)
     if not np.isfinite(best[0]):
         raise InputError("no camera pair sees every measurement location from two sides")
     stats = {

@@ -207,9 +207,13 @@ def resolution(eps, f, phi):
     eq. (10), after Baker and Nayar. Checked against a finite-difference Jacobian of
     :meth:`OmniCamera.project` in the tests.
     """
+    return resolution_cos(eps, f, np.cos(np.asarray(phi, dtype=float)))
+
+
+def resolution_cos(eps, f, cphi):
+    """:func:`resolution` from ``cos(phi)`` (what vectorized callers have at hand)."""
     eps = np.asarray(eps, dtype=float)
     f = np.asarray(f, dtype=float)
-    cphi = np.cos(np.asarray(phi, dtype=float))
     e2 = eps * eps
     den = 2.0 * eps + (e2 + 1.0) * cphi
     return (e2 - 1.0) ** 2 * (e2 + 2.0 * eps * cphi + 1.0) / den**3 * f * f

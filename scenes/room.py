@@ -110,23 +110,39 @@ class Region(_Strict):
     def all_boxes(self) -> list[Box]:
         return ([self.box] if self.box is not None else []) + list(self.boxes or [])
 
-    def default_step(self, count: int) -> float:
-        """Spacing that gives about ``count`` grid samples over the region's boxes/bounds."""
-        lo, hi = self.bounds(None)
+    def default_step(self, count: int, base_dir=None) -> float:
+        """Spacing that gives about ``count`` grid samples over the region's bounds."""
+        lo, hi = self.bounds(base_dir)
         ext = np.asarray(hi) - np.asarray(lo)
         ext = ext[ext > 1e-12]
         if len(ext) == 0:
             return 1.0
         return float((np.prod(ext) / count) ** (1.0 / len(ext)))
 
-    def bounds(self, base_dir) -> tuple[np.ndarray, np.ndarray]:
-        boxes = self.all_boxes()
-        if boxes:
-            lo = np.min([b.lo for b in boxes], axis=0)
-            hi = np.max([b.hi for b in boxes], axis=0)
-            return lo, hi
-        P = self.samples(0.0, base_dir)
-        return P.min(axis=0), P.max(axis=0)
+    def bounds(self, base_dir=None) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounds of all the region's shapes, metres."""
+        base = Path(base_dir) if base_dir is not None else Path(".")
+        lo = [b.lo for b in self.all_boxes()]
+        hi = [b.hi for b in self.all_boxes()]
+        if self.points is not None:
+            P = self._points(base)
+            lo.append(P.min(axis=0))
+            hi.append(P.max(axis=0))
+        if self.mesh is not None:
+            b = load_mesh(base / self.mesh).bounds
+            lo.append(b[0])
+            hi.append(b[1])
+        return np.min(lo, axis=0), np.max(hi, axis=0)
+
+    def _points(self, base: Path) -> np.ndarray:
+        path = base / self.points
+        try:
+            P = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
+        except (OSError, ValueError) as err:
+            raise InputError(f"{path}: cannot read points ({err})") from None
+        if P.shape[1] != 3 or not np.all(np.isfinite(P)):
+            raise InputError(f"{path}: points must be finite x y z rows")
+        return P
 
     def samples(self, step: float | None, base_dir=None, default_count: int = 100) -> np.ndarray:
         """Sample points of the region, (n, 3) metres (duplicates removed).
@@ -135,18 +151,11 @@ class Region(_Strict):
         grid points of its bounding box every ``step`` that lie inside it (trimesh).
         """
         if step is None or step <= 0:
-            step = self.step or self.default_step(default_count)
+            step = self.step or self.default_step(default_count, base_dir)
         parts = [b.grid(step) for b in self.all_boxes()]
         base = Path(base_dir) if base_dir is not None else Path(".")
         if self.points is not None:
-            path = base / self.points
-            try:
-                P = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
-            except (OSError, ValueError) as err:
-                raise InputError(f"{path}: cannot read points ({err})") from None
-            if P.shape[1] != 3 or not np.all(np.isfinite(P)):
-                raise InputError(f"{path}: points must be finite x y z rows")
-            parts.append(P)
+            parts.append(self._points(base))
         if self.mesh is not None:
             parts.append(_mesh_samples(base / self.mesh, step))
         P = np.unique(np.round(np.vstack(parts), 9), axis=0)
