@@ -20,6 +20,8 @@ system:
 demo: setup
 	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method bisection --out out/demo/rig-bisection.json
 	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method analytic --out out/demo/rig-analytic.json
+	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method search --out out/demo/rig-search.json
+	$(VENV)/bin/omnistereo render out/demo/rig-search.json --out out/demo/render --room scenes/examples/paper-room.toml
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -31,6 +33,9 @@ test: setup lint
 bench: setup
 	$(PY) benchmarks/bench_error_model.py
 	$(PY) benchmarks/bench_render.py --scalar
+	$(PY) benchmarks/bench_search.py --grid-1cm
+	$(VENV)/bin/omnistereo simulate --table2 --out out/table2
+	$(VENV)/bin/omnistereo simulate --table1 --out out/table1
 	$(PY) benchmarks/fig12.py --out out/fig12
 
 fig12: setup

@@ -1,4 +1,8 @@
-"""E(P) of Theorem 2 on 100,000 points: vectorized numpy against a per-point Python loop.
+"""E(P) of Theorem 2 on 100,000 points against TR by finite differences and a Python loop.
+
+Baselines: the TR covariance measure with the paper's finite differences (forward, 1e-10 px,
+through project -> unproject -> mid-point, vectorized numpy), TR with the analytic Jacobian,
+and E itself written as a per-point Python loop.
 
 Prints times and their ratio, measured in this one run (machines here are shared and noisy:
 compare ratios, not seconds).
@@ -13,6 +17,7 @@ import time
 
 import numpy as np
 
+from optimize.covariance import covariance, covariance_fd, measures
 from optimize.error_model import CameraArrays, point_errors
 from scenes.camera import OmniCamera, cam2world_from_axis
 
@@ -74,8 +79,17 @@ def main():
     t_vec, E = best_of(lambda: point_errors(P, c1, c2))
     t_loop, E_loop = best_of(lambda: naive_E(P, c1, c2), repeat=1)
     assert np.allclose(E, E_loop, rtol=1e-9), "naive loop disagrees with the model"
-    print(f"E on {len(P)} points: numpy {1e3 * t_vec:.2f} ms, Python loop {1e3 * t_loop:.1f} ms")
-    print(f"ratio loop / numpy: {t_loop / t_vec:.1f}x  (paper: E 8.56 ms for its 100,000 points)")
+    cams, T, _, _ = table2_rig()
+    t_fd, _ = best_of(lambda: covariance_fd(P, cams, T), repeat=2)
+    t_an, _ = best_of(lambda: measures(*covariance(P, c1, c2))["trace"], repeat=2)
+    n = len(P)
+    print(f"E on {n} points (numpy):                   {1e3 * t_vec:8.2f} ms")
+    print(f"TR, finite differences h=1e-10 (numpy):    {1e3 * t_fd:8.2f} ms  "
+          f"ratio {t_fd / t_vec:6.1f}x   (paper: 273.97 / 8.56 = 32.0x)")
+    print(f"TR, analytic Jacobian (numpy):             {1e3 * t_an:8.2f} ms  "
+          f"ratio {t_an / t_vec:6.1f}x")
+    print(f"E as a per-point Python loop:              {1e3 * t_loop:8.1f} ms  "
+          f"ratio {t_loop / t_vec:6.1f}x")
 
 
 if __name__ == "__main__":
