@@ -84,12 +84,18 @@ def main():
     t_an, _ = best_of(lambda: measures(*covariance(P, c1, c2))["trace"], repeat=2)
     n = len(P)
     print(f"E on {n} points (numpy):                   {1e3 * t_vec:8.2f} ms")
-    print(f"TR, finite differences h=1e-10 (numpy):    {1e3 * t_fd:8.2f} ms  "
-          f"ratio {t_fd / t_vec:6.1f}x   (paper: 273.97 / 8.56 = 32.0x)")
-    print(f"TR, analytic Jacobian (numpy):             {1e3 * t_an:8.2f} ms  "
-          f"ratio {t_an / t_vec:6.1f}x")
-    print(f"E as a per-point Python loop:              {1e3 * t_loop:8.1f} ms  "
-          f"ratio {t_loop / t_vec:6.1f}x")
+    print(
+        f"TR, finite differences h=1e-10 (numpy):    {1e3 * t_fd:8.2f} ms  "
+        f"ratio {t_fd / t_vec:6.1f}x   (paper: 273.97 / 8.56 = 32.0x)"
+    )
+    print(
+        f"TR, analytic Jacobian (numpy):             {1e3 * t_an:8.2f} ms  "
+        f"ratio {t_an / t_vec:6.1f}x"
+    )
+    print(
+        f"E as a per-point Python loop:              {1e3 * t_loop:8.1f} ms  "
+        f"ratio {t_loop / t_vec:6.1f}x"
+    )
 
 
 if __name__ == "__main__":

@@ -35,9 +35,11 @@ def show(label, t, res, nm, nc):
     P = res.candidates.position
     a, b = sorted((P[res.i], P[res.j]), key=lambda p: p[0])
     st = res.stats
-    print(f"{label:<28} {t:8.3f} s  E_w {res.value:.5f} m/px  "
-          f"cams ({a[0]:+.3f},{a[1]:+.3f},{a[2]:+.3f}) ({b[0]:+.3f},{b[1]:+.3f},{b[2]:+.3f})  "
-          f"{nm} x {nc} samples, {st['pairs']} pairs, {st['point_evaluations']} point evals")
+    print(
+        f"{label:<28} {t:8.3f} s  E_w {res.value:.5f} m/px  "
+        f"cams ({a[0]:+.3f},{a[1]:+.3f},{a[2]:+.3f}) ({b[0]:+.3f},{b[1]:+.3f},{b[2]:+.3f})  "
+        f"{nm} x {nc} samples, {st['pairs']} pairs, {st['point_evaluations']} point evals"
+    )
 
 
 def main():
