@@ -22,11 +22,11 @@ import math
 from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from scenes.camera import DEFAULT_RIM_RADIUS, OmniCamera, cam2world_from_axis
 from scenes.errors import InputError
-from scenes.room import Vec3, _one_line
+from scenes.room import Vec3, validate
 
 #: how far apart two cameras must be, metres, to form a baseline
 MIN_BASELINE = 1e-6
@@ -120,10 +120,7 @@ class Rig(BaseModel):
 
 
 def parse_rig(data: dict, source: str = "rig") -> Rig:
-    try:
-        return Rig.model_validate(data)
-    except ValidationError as err:
-        raise InputError(_one_line(err, source)) from None
+    return validate(Rig, data, source)
 
 
 def load_rig(path) -> Rig:

@@ -237,25 +237,34 @@ def _one_line(err: ValidationError, source: str) -> str:
     return f"{source}: {where} {msg}{more}".replace("  ", " ")
 
 
-def parse_room(data: dict, source: str = "room") -> Room:
-    """Validate a room spec already parsed from TOML."""
+def validate(model, data: dict, source: str):
+    """``model.model_validate(data)`` with pydantic's errors as one-line InputErrors."""
     try:
-        return Room.model_validate(data)
+        return model.model_validate(data)
     except ValidationError as err:
         raise InputError(_one_line(err, source)) from None
+
+
+def read_toml(path) -> dict:
+    """Parse a TOML file, or a one-line InputError naming it."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+    except tomllib.TOMLDecodeError as err:
+        raise InputError(f"{path}: not valid TOML ({err})") from None
+
+
+def parse_room(data: dict, source: str = "room") -> Room:
+    """Validate a room spec already parsed from TOML."""
+    return validate(Room, data, source)
 
 
 def load_room(path) -> Room:
     """Read and validate a room TOML file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: not valid TOML ({err})") from None
+    data = read_toml(path)
     data.setdefault("base_dir", str(path.parent))
     return parse_room(data, str(path))
 

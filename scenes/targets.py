@@ -26,15 +26,13 @@ Targets file (TOML), one table per board::
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from scenes.errors import InputError
-from scenes.room import Vec3, _one_line
+from scenes.room import Vec3, read_toml, validate
 
 #: width of the white margin around the pattern, in squares
 BORDER_SQUARES = 1.0
@@ -137,10 +135,7 @@ class _TargetsFile(BaseModel):
 
 
 def parse_targets(data: dict, source: str = "targets") -> list[Checkerboard]:
-    try:
-        spec = _TargetsFile.model_validate(data)
-    except ValidationError as err:
-        raise InputError(_one_line(err, source)) from None
+    spec = validate(_TargetsFile, data, source)
     names = [b.name for b in spec.board]
     if len(set(names)) != len(names):
         raise InputError(f"{source}: board names must be unique")
@@ -148,14 +143,7 @@ def parse_targets(data: dict, source: str = "targets") -> list[Checkerboard]:
 
 
 def load_targets(path) -> list[Checkerboard]:
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: not valid TOML ({err})") from None
-    return parse_targets(data, str(path))
+    return parse_targets(read_toml(path), str(path))
 
 
 def ray_hits_boards(origins, targets_pts, boards: list[Checkerboard], skip=None, margin=1e-6):
