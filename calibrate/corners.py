@@ -1,0 +1,320 @@
+"""Checkerboard corners in omni-images, through virtual perspective views of the camera model.
+
+The mirror bends a board's straight edges into curves that OpenCV's detectors do not expect.
+So the omni-image is resampled, around the board's direction, into a *virtual pinhole view*
+from the effective viewpoint (``cv2.remap`` through :meth:`OmniCamera.project`): there the
+board is a plain perspective image of a plane. ``findChessboardCorners`` finds the grid,
+``cornerSubPix`` refines it in the view, and each corner maps back through the model
+(view pixel -> ray -> ``project``) to omni-image pixels. Optionally a last ``cornerSubPix``
+runs on the omni-image itself (``refine_omni``).
+
+Identities: corner ``(row, col)`` in the board's own frame (:mod:`scenes.targets`). OpenCV
+returns the grid row-major but may start from either end; the end is fixed by the board's
+pattern (the square outside corner (0, 0) is dark; with odd x even corners the opposite end's
+is light) and, when a predicted position is given, checked against it. A board cut by the
+rim or partly hidden is not found and reported absent, never mislabelled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from scenes.camera import OmniCamera
+
+_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+
+
+@dataclass
+class VirtualView:
+    """A pinhole view from the omni viewpoint: pixel (x, y) looks along ``R @ K^-1 [x, y, 1]``."""
+
+    R: np.ndarray  # (3, 3) view -> omni camera frame
+    f: float  # pixels
+    size: int
+    map_u: np.ndarray  # (size, size) float32 omni u of each view pixel
+    map_v: np.ndarray
+
+    def rays(self, xy) -> np.ndarray:
+        """Unit rays (omni camera frame) of view pixels (n, 2)."""
+        c = (self.size - 1) / 2.0
+        xy = np.asarray(xy, dtype=float)
+        d = np.stack([(xy[:, 0] - c) / self.f, (xy[:, 1] - c) / self.f, np.ones(len(xy))], -1)
+        d = d @ self.R.T
+        return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+    def pixels(self, rays_cam) -> np.ndarray:
+        """View pixels of rays (omni camera frame), (n, 2)."""
+        v = np.asarray(rays_cam, dtype=float) @ self.R
+        c = (self.size - 1) / 2.0
+        return np.stack([c + self.f * v[:, 0] / v[:, 2], c + self.f * v[:, 1] / v[:, 2]], -1)
+
+
+def virtual_view(cam: OmniCamera, direction, half_fov: float, px_per_rad: float,
+                 up=(0.0, -1.0, 0.0), max_size: int = 1400) -> VirtualView:
+    """A square pinhole view centred on ``direction`` (omni camera frame), ``half_fov`` rad."""
+    z = np.asarray(direction, dtype=float)
+    z = z / np.linalg.norm(z)
+    u = np.asarray(up, dtype=float)
+    if abs(np.dot(u, z)) > 0.99:
+        u = np.array([1.0, 0.0, 0.0])
+    x = np.cross(-u, z)  # view x to the right of "up"
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z], axis=1)
+    half_fov = min(half_fov, math.radians(75))
+    f = px_per_rad
+    size = int(min(max_size, 2 * math.ceil(f * math.tan(half_fov)) + 1))
+    f = min(f, ((size - 1) / 2.0) / math.tan(half_fov))
+    c = (size - 1) / 2.0
+    yy, xx = np.mgrid[0:size, 0:size].astype(float)
+    d = np.stack([(xx - c) / f, (yy - c) / f, np.ones_like(xx)], -1).reshape(-1, 3) @ R.T
+    uv, ok = cam.project(d)
+    uv[~ok] = -1.0  # outside the mirror's view: sampled as border (black)
+    mu = uv[:, 0].reshape(size, size).astype(np.float32)
+    mv = uv[:, 1].reshape(size, size).astype(np.float32)
+    return VirtualView(R, f, size, mu, mv)
+
+
+def _gray(img) -> np.ndarray:
+    a = np.asarray(img)
+    if a.ndim == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_BGR2GRAY) if a.dtype == np.uint8 else a[..., :3].mean(-1)
+    if a.dtype != np.uint8:
+        a = np.clip(a * 255.0 + 0.5, 0, 255).astype(np.uint8)
+    return a
+
+
+def _orient(corners, rows, cols, gray, predicted=None):
+    """Put OpenCV's grid (row-major, unknown end) into the board's (row, col) order."""
+    g = corners.reshape(rows, cols, 2)
+    options = [g, g[::-1, ::-1]]
+    if predicted is not None:
+        P = np.asarray(predicted, dtype=float).reshape(rows, cols, 2)
+        err = [np.nanmean(np.linalg.norm(o - P, axis=2)) for o in options]
+        return options[int(np.argmin(err))].reshape(-1, 2)
+    # the square just outside corner (0, 0), away from the grid, is dark
+    h, w = gray.shape
+    vals = []
+    for o in options:
+        p = o[0, 0] - 0.5 * (o[0, 1] - o[0, 0]) - 0.5 * (o[1, 0] - o[0, 0])
+        x, y = int(round(p[0])), int(round(p[1]))
+        vals.append(float(gray[min(max(y, 0), h - 1), min(max(x, 0), w - 1)]))
+    return options[int(np.argmin(vals))].reshape(-1, 2)
+
+
+def saddle_refine(gray, pts, half: int = 4, sigma: float = 1.2, iters: int = 3):
+    """Refine X-corners to the saddle point of a quadratic fitted to the smoothed image.
+
+    ``z = a x^2 + b xy + c y^2 + d x + e y + f`` over a ``(2 half + 1)^2`` window around each
+    corner (least squares); the saddle solves ``[[2a, b], [b, 2c]] p = -[d, e]``. On
+    fronto-parallel squares this beats cornerSubPix's gradient-orthogonality estimate.
+    Points whose fit is not a saddle or that move more than ``half`` px keep their input.
+    """
+    img = cv2.GaussianBlur(gray.astype(np.float64), (0, 0), sigma)
+    h, w = img.shape
+    yy, xx = np.mgrid[-half : half + 1, -half : half + 1].astype(float)
+    A = np.stack([xx.ravel() ** 2, (xx * yy).ravel(), yy.ravel() ** 2, xx.ravel(), yy.ravel(),
+                  np.ones(xx.size)], -1)
+    pinv = np.linalg.pinv(A)
+    out = np.asarray(pts, dtype=float).copy()
+    start = out.copy()
+    for _ in range(iters):
+        xs = np.rint(out[:, 0]).astype(int)
+        ys = np.rint(out[:, 1]).astype(int)
+        inside = (xs - half >= 0) & (ys - half >= 0) & (xs + half < w) & (ys + half < h)
+        for k in np.nonzero(inside)[0]:
+            patch = img[ys[k] - half : ys[k] + half + 1, xs[k] - half : xs[k] + half + 1]
+            a, b, c, d, e, _ = pinv @ patch.ravel()
+            H = np.array([[2 * a, b], [b, 2 * c]])
+            det = np.linalg.det(H)
+            if det >= 0:  # not a saddle
+                continue
+            p = np.linalg.solve(H, [-d, -e])
+            if np.abs(p).max() <= half:
+                out[k] = (xs[k] + p[0], ys[k] + p[1])
+    moved = np.linalg.norm(out - start, axis=1) > half
+    out[moved] = start[moved]
+    return out
+
+
+def detect_in_view(gray_view, rows: int, cols: int, saddle: bool = False):
+    """findChessboardCorners + cornerSubPix in a (perspective) view; (rows*cols, 2) or None."""
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
+    found, c = cv2.findChessboardCorners(gray_view, (cols, rows), flags=flags)
+    if not found or c is None or len(c) != rows * cols:
+        return None
+    c = c.reshape(-1, 2)
+    spacing = np.median(np.linalg.norm(np.diff(c.reshape(rows, cols, 2), axis=1), axis=2))
+    win = int(max(2, min(12, round(spacing * 0.5))))
+    c = cv2.cornerSubPix(gray_view, c.reshape(-1, 1, 2).astype(np.float32), (win, win),
+                         (-1, -1), _SUBPIX)
+    c = c.reshape(-1, 2).astype(float)
+    if saddle:
+        c = saddle_refine(gray_view, c, half=int(max(2, round(spacing * 0.3))),
+                          sigma=max(0.8, spacing / 16))
+    return c
+
+
+def find_board(img, cam: OmniCamera, rows: int, cols: int, direction_cam, extent: float,
+               predicted_uv=None, refine_omni: bool = False, oversample: float = 2.0):
+    """Corners of one board in an omni-image.
+
+    Parameters
+    ----------
+    img : (W, W) or (W, W, 3) image (uint8 or float in [0, 1])
+    cam : the omni-camera (model orientation, as rendered)
+    rows, cols : inner corners of the board
+    direction_cam : (3,) direction of the board's centre in the camera frame (approximate)
+    extent : half the angle the board spans, radians (approximate)
+    predicted_uv : optional (rows*cols, 2) rough positions, to check the grid's orientation
+    refine_omni : run a last cornerSubPix on the omni-image
+
+    Returns
+    -------
+    uv : (rows*cols, 2) float pixels in board (row, col) order, or None when not found
+    """
+    gray = _gray(img)
+    d = np.asarray(direction_cam, dtype=float)
+    d = d / np.linalg.norm(d)
+    phi = math.acos(max(-1.0, min(1.0, d[2])))
+    scale = oversample * math.sqrt(float(cam.resolution(phi)))
+    view = virtual_view(cam, d, 1.4 * extent + 0.05, scale)
+    v = cv2.remap(gray, view.map_u, view.map_v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT,
+                  borderValue=0)
+    c = detect_in_view(v, rows, cols)
+    if c is None:
+        return None
+    pred_view = None
+    if predicted_uv is not None:
+        r, ok = cam.unproject(np.asarray(predicted_uv, dtype=float))
+        pred_view = np.where(ok[:, None], view.pixels(np.where(ok[:, None], r, 0.0)), np.nan)
+    c = _orient(c, rows, cols, v, pred_view)
+    uv, ok = cam.project(view.rays(c))
+    if not ok.all():
+        return None
+    if refine_omni:
+        spacing = np.median(np.linalg.norm(np.diff(uv.reshape(rows, cols, 2), axis=1), axis=2))
+        win = int(max(2, min(6, round(spacing * 0.3))))
+        uv = cv2.cornerSubPix(gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win),
+                              (-1, -1), _SUBPIX).reshape(-1, 2).astype(float)
+    return uv
+
+
+@dataclass
+class BoardView:
+    """The omni-image resampled on the board's plane: view pixel (x, y) is the plane point
+    ``center + (x - cx) s right - (y - cy) s up`` (``s`` metres per pixel), so squares are
+    squares whatever the mirror does. Corners found here map back exactly through the same
+    plane point -> ray -> ``project`` map (the pose prior only shapes the sampling)."""
+
+    origin: np.ndarray
+    right: np.ndarray
+    up: np.ndarray
+    s: float
+    w: int
+    h: int
+    map_u: np.ndarray
+    map_v: np.ndarray
+
+    def points(self, xy) -> np.ndarray:
+        xy = np.asarray(xy, dtype=float)
+        cx, cy = (self.w - 1) / 2.0, (self.h - 1) / 2.0
+        return (self.origin + ((xy[:, 0] - cx) * self.s)[:, None] * self.right
+                - ((xy[:, 1] - cy) * self.s)[:, None] * self.up)
+
+
+def board_view(cam: OmniCamera, cam2world, board, px_per_square: float = 24.0) -> BoardView:
+    """Resample an omni-image on a board's (approximate) plane, pattern and border included."""
+    T = np.asarray(cam2world, dtype=float)
+    right, up, _ = board.frame()
+    bw, bh = board.board_half_size
+    s = board.square / px_per_square
+    w, h = 2 * math.ceil(bw / s) + 1, 2 * math.ceil(bh / s) + 1
+    c = np.asarray(board.center, dtype=float)
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    P = (c + ((xx - (w - 1) / 2.0) * s)[..., None] * right
+         - ((yy - (h - 1) / 2.0) * s)[..., None] * up).reshape(-1, 3)
+    uv, ok = cam.project((P - T[:3, 3]) @ T[:3, :3])
+    uv[~ok] = -1.0
+    return BoardView(c, right, up, s, w, h, uv[:, 0].reshape(h, w).astype(np.float32),
+                     uv[:, 1].reshape(h, w).astype(np.float32))
+
+
+def find_board_on_plane(img, cam: OmniCamera, cam2world, board, refine_omni: bool = False,
+                        px_per_square: float = 16.0, saddle: bool = True):
+    """Corners of ``board`` (its pose approximately known) via :func:`board_view`.
+
+    Returns (rows*cols, 2) omni pixels in the board's (row, col) order, or None.
+    """
+    gray = _gray(img)
+    bv = board_view(cam, cam2world, board, px_per_square)
+    v = cv2.remap(gray, bv.map_u, bv.map_v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT,
+                  borderValue=0)
+    c = detect_in_view(v, board.rows, board.cols, saddle)
+    if c is None:
+        return None
+    # on the plane the board's own layout predicts the grid: (row, col) -> view pixel
+    ids = board.corner_ids()
+    pred = np.stack([(bv.w - 1) / 2.0 + (ids[:, 1] - (board.cols - 1) / 2.0) * px_per_square,
+                     (bv.h - 1) / 2.0 + (ids[:, 0] - (board.rows - 1) / 2.0) * px_per_square],
+                    -1)
+    c = _orient(c, board.rows, board.cols, v, pred)
+    T = np.asarray(cam2world, dtype=float)
+    uv, ok = cam.project((bv.points(c) - T[:3, 3]) @ T[:3, :3])
+    if not ok.all():
+        return None
+    if refine_omni:
+        spacing = np.median(np.linalg.norm(np.diff(uv.reshape(board.rows, board.cols, 2),
+                                                   axis=1), axis=2))
+        win = int(max(2, min(6, round(spacing * 0.3))))
+        uv = cv2.cornerSubPix(gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win),
+                              (-1, -1), _SUBPIX).reshape(-1, 2).astype(float)
+    return uv
+
+
+def board_direction(board, cam2world):
+    """Direction (camera frame) and angular half-extent of a board seen from a camera."""
+    T = np.asarray(cam2world, dtype=float)
+    c = np.asarray(board.center, dtype=float) - T[:3, 3]
+    dist = float(np.linalg.norm(c))
+    hw, hh = board.board_half_size
+    return (c @ T[:3, :3]) / dist, math.atan2(math.hypot(hw, hh), dist)
+
+
+def scan_views(cam: OmniCamera, n_ring: int = 8):
+    """Directions covering the omni view, for searching boards with no prior (calibration)."""
+    dirs = [np.array([0.0, 0.0, 1.0])]
+    for phi in np.linspace(0.35, cam.phi_max - 0.2, 3):
+        for k in range(n_ring):
+            a = 2 * math.pi * k / n_ring
+            dirs.append(np.array([math.sin(phi) * math.cos(a), math.sin(phi) * math.sin(a),
+                                  math.cos(phi)]))
+    return dirs
+
+
+def find_board_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.6):
+    """Search the whole omni-image for one board (no prior): try views around the sphere and
+    keep the detection whose grid sits nearest its view's centre."""
+    best = None
+    for d in scan_views(cam):
+        phi = math.acos(d[2])
+        scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
+        gray = _gray(img)
+        view = virtual_view(cam, d, half_fov, scale)
+        v = cv2.remap(gray, view.map_u, view.map_v, cv2.INTER_CUBIC,
+                      borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        c = detect_in_view(v, rows, cols)
+        if c is None:
+            continue
+        off = float(np.linalg.norm(c.mean(axis=0) - (view.size - 1) / 2.0)) / view.size
+        if best is None or off < best[0]:
+            c = _orient(c, rows, cols, v)
+            best = (off, view, c)
+    if best is None:
+        return None
+    uv, ok = cam.project(best[1].rays(best[2]))
+    return uv if ok.all() else None
