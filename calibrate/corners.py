@@ -53,8 +53,14 @@ class VirtualView:
         return np.stack([c + self.f * v[:, 0] / v[:, 2], c + self.f * v[:, 1] / v[:, 2]], -1)
 
 
-def virtual_view(cam: OmniCamera, direction, half_fov: float, px_per_rad: float,
-                 up=(0.0, -1.0, 0.0), max_size: int = 1400) -> VirtualView:
+def virtual_view(
+    cam: OmniCamera,
+    direction,
+    half_fov: float,
+    px_per_rad: float,
+    up=(0.0, -1.0, 0.0),
+    max_size: int = 1400,
+) -> VirtualView:
     """A square pinhole view centred on ``direction`` (omni camera frame), ``half_fov`` rad."""
     z = np.asarray(direction, dtype=float)
     z = z / np.linalg.norm(z)
@@ -101,7 +107,7 @@ def _orient(corners, rows, cols, gray, predicted=None):
     vals = []
     for o in options:
         p = o[0, 0] - 0.5 * (o[0, 1] - o[0, 0]) - 0.5 * (o[1, 0] - o[0, 0])
-        x, y = int(round(p[0])), int(round(p[1]))
+        x, y = round(p[0]), round(p[1])
         vals.append(float(gray[min(max(y, 0), h - 1), min(max(x, 0), w - 1)]))
     return options[int(np.argmin(vals))].reshape(-1, 2)
 
@@ -117,8 +123,17 @@ def saddle_refine(gray, pts, half: int = 4, sigma: float = 1.2, iters: int = 3):
     img = cv2.GaussianBlur(gray.astype(np.float64), (0, 0), sigma)
     h, w = img.shape
     yy, xx = np.mgrid[-half : half + 1, -half : half + 1].astype(float)
-    A = np.stack([xx.ravel() ** 2, (xx * yy).ravel(), yy.ravel() ** 2, xx.ravel(), yy.ravel(),
-                  np.ones(xx.size)], -1)
+    A = np.stack(
+        [
+            xx.ravel() ** 2,
+            (xx * yy).ravel(),
+            yy.ravel() ** 2,
+            xx.ravel(),
+            yy.ravel(),
+            np.ones(xx.size),
+        ],
+        -1,
+    )
     pinv = np.linalg.pinv(A)
     out = np.asarray(pts, dtype=float).copy()
     start = out.copy()
@@ -150,17 +165,28 @@ def detect_in_view(gray_view, rows: int, cols: int, saddle: bool = False):
     c = c.reshape(-1, 2)
     spacing = np.median(np.linalg.norm(np.diff(c.reshape(rows, cols, 2), axis=1), axis=2))
     win = int(max(2, min(12, round(spacing * 0.5))))
-    c = cv2.cornerSubPix(gray_view, c.reshape(-1, 1, 2).astype(np.float32), (win, win),
-                         (-1, -1), _SUBPIX)
+    c = cv2.cornerSubPix(
+        gray_view, c.reshape(-1, 1, 2).astype(np.float32), (win, win), (-1, -1), _SUBPIX
+    )
     c = c.reshape(-1, 2).astype(float)
     if saddle:
-        c = saddle_refine(gray_view, c, half=int(max(2, round(spacing * 0.3))),
-                          sigma=max(0.8, spacing / 16))
+        c = saddle_refine(
+            gray_view, c, half=int(max(2, round(spacing * 0.3))), sigma=max(0.8, spacing / 16)
+        )
     return c
 
 
-def find_board(img, cam: OmniCamera, rows: int, cols: int, direction_cam, extent: float,
-               predicted_uv=None, refine_omni: bool = False, oversample: float = 2.0):
+def find_board(
+    img,
+    cam: OmniCamera,
+    rows: int,
+    cols: int,
+    direction_cam,
+    extent: float,
+    predicted_uv=None,
+    refine_omni: bool = False,
+    oversample: float = 2.0,
+):
     """Corners of one board in an omni-image.
 
     Parameters
@@ -183,8 +209,9 @@ def find_board(img, cam: OmniCamera, rows: int, cols: int, direction_cam, extent
     phi = math.acos(max(-1.0, min(1.0, d[2])))
     scale = oversample * math.sqrt(float(cam.resolution(phi)))
     view = virtual_view(cam, d, 1.4 * extent + 0.05, scale)
-    v = cv2.remap(gray, view.map_u, view.map_v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT,
-                  borderValue=0)
+    v = cv2.remap(
+        gray, view.map_u, view.map_v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+    )
     c = detect_in_view(v, rows, cols)
     if c is None:
         return None
@@ -199,8 +226,13 @@ def find_board(img, cam: OmniCamera, rows: int, cols: int, direction_cam, extent
     if refine_omni:
         spacing = np.median(np.linalg.norm(np.diff(uv.reshape(rows, cols, 2), axis=1), axis=2))
         win = int(max(2, min(6, round(spacing * 0.3))))
-        uv = cv2.cornerSubPix(gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win),
-                              (-1, -1), _SUBPIX).reshape(-1, 2).astype(float)
+        uv = (
+            cv2.cornerSubPix(
+                gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win), (-1, -1), _SUBPIX
+            )
+            .reshape(-1, 2)
+            .astype(float)
+        )
     return uv
 
 
@@ -223,8 +255,11 @@ class BoardView:
     def points(self, xy) -> np.ndarray:
         xy = np.asarray(xy, dtype=float)
         cx, cy = (self.w - 1) / 2.0, (self.h - 1) / 2.0
-        return (self.origin + ((xy[:, 0] - cx) * self.s)[:, None] * self.right
-                - ((xy[:, 1] - cy) * self.s)[:, None] * self.up)
+        return (
+            self.origin
+            + ((xy[:, 0] - cx) * self.s)[:, None] * self.right
+            - ((xy[:, 1] - cy) * self.s)[:, None] * self.up
+        )
 
 
 def board_view(cam: OmniCamera, cam2world, board, px_per_square: float = 24.0) -> BoardView:
@@ -236,43 +271,72 @@ def board_view(cam: OmniCamera, cam2world, board, px_per_square: float = 24.0) -
     w, h = 2 * math.ceil(bw / s) + 1, 2 * math.ceil(bh / s) + 1
     c = np.asarray(board.center, dtype=float)
     yy, xx = np.mgrid[0:h, 0:w].astype(float)
-    P = (c + ((xx - (w - 1) / 2.0) * s)[..., None] * right
-         - ((yy - (h - 1) / 2.0) * s)[..., None] * up).reshape(-1, 3)
+    P = (
+        c
+        + ((xx - (w - 1) / 2.0) * s)[..., None] * right
+        - ((yy - (h - 1) / 2.0) * s)[..., None] * up
+    ).reshape(-1, 3)
     uv, ok = cam.project((P - T[:3, 3]) @ T[:3, :3])
     uv[~ok] = -1.0
-    return BoardView(c, right, up, s, w, h, uv[:, 0].reshape(h, w).astype(np.float32),
-                     uv[:, 1].reshape(h, w).astype(np.float32))
+    return BoardView(
+        c,
+        right,
+        up,
+        s,
+        w,
+        h,
+        uv[:, 0].reshape(h, w).astype(np.float32),
+        uv[:, 1].reshape(h, w).astype(np.float32),
+    )
 
 
-def find_board_on_plane(img, cam: OmniCamera, cam2world, board, refine_omni: bool = False,
-                        px_per_square: float = 16.0, saddle: bool = True):
+def find_board_on_plane(
+    img,
+    cam: OmniCamera,
+    cam2world,
+    board,
+    refine_omni: bool = False,
+    px_per_square: float = 16.0,
+    saddle: bool = True,
+):
     """Corners of ``board`` (its pose approximately known) via :func:`board_view`.
 
     Returns (rows*cols, 2) omni pixels in the board's (row, col) order, or None.
     """
     gray = _gray(img)
     bv = board_view(cam, cam2world, board, px_per_square)
-    v = cv2.remap(gray, bv.map_u, bv.map_v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT,
-                  borderValue=0)
+    v = cv2.remap(
+        gray, bv.map_u, bv.map_v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+    )
     c = detect_in_view(v, board.rows, board.cols, saddle)
     if c is None:
         return None
     # on the plane the board's own layout predicts the grid: (row, col) -> view pixel
     ids = board.corner_ids()
-    pred = np.stack([(bv.w - 1) / 2.0 + (ids[:, 1] - (board.cols - 1) / 2.0) * px_per_square,
-                     (bv.h - 1) / 2.0 + (ids[:, 0] - (board.rows - 1) / 2.0) * px_per_square],
-                    -1)
+    pred = np.stack(
+        [
+            (bv.w - 1) / 2.0 + (ids[:, 1] - (board.cols - 1) / 2.0) * px_per_square,
+            (bv.h - 1) / 2.0 + (ids[:, 0] - (board.rows - 1) / 2.0) * px_per_square,
+        ],
+        -1,
+    )
     c = _orient(c, board.rows, board.cols, v, pred)
     T = np.asarray(cam2world, dtype=float)
     uv, ok = cam.project((bv.points(c) - T[:3, 3]) @ T[:3, :3])
     if not ok.all():
         return None
     if refine_omni:
-        spacing = np.median(np.linalg.norm(np.diff(uv.reshape(board.rows, board.cols, 2),
-                                                   axis=1), axis=2))
+        spacing = np.median(
+            np.linalg.norm(np.diff(uv.reshape(board.rows, board.cols, 2), axis=1), axis=2)
+        )
         win = int(max(2, min(6, round(spacing * 0.3))))
-        uv = cv2.cornerSubPix(gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win),
-                              (-1, -1), _SUBPIX).reshape(-1, 2).astype(float)
+        uv = (
+            cv2.cornerSubPix(
+                gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win), (-1, -1), _SUBPIX
+            )
+            .reshape(-1, 2)
+            .astype(float)
+        )
     return uv
 
 
@@ -291,8 +355,9 @@ def scan_views(cam: OmniCamera, n_ring: int = 8):
     for phi in np.linspace(0.35, cam.phi_max - 0.2, 3):
         for k in range(n_ring):
             a = 2 * math.pi * k / n_ring
-            dirs.append(np.array([math.sin(phi) * math.cos(a), math.sin(phi) * math.sin(a),
-                                  math.cos(phi)]))
+            dirs.append(
+                np.array([math.sin(phi) * math.cos(a), math.sin(phi) * math.sin(a), math.cos(phi)])
+            )
     return dirs
 
 
@@ -305,8 +370,14 @@ def find_board_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: fl
         scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
         gray = _gray(img)
         view = virtual_view(cam, d, half_fov, scale)
-        v = cv2.remap(gray, view.map_u, view.map_v, cv2.INTER_CUBIC,
-                      borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        v = cv2.remap(
+            gray,
+            view.map_u,
+            view.map_v,
+            cv2.INTER_CUBIC,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )
         c = detect_in_view(v, rows, cols)
         if c is None:
             continue

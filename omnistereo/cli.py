@@ -78,6 +78,26 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--seed", type=int, default=0)
     m.add_argument("--out", type=Path, required=True, help="output directory")
     m.set_defaults(func=cmd_simulate)
+
+    v = sub.add_parser("evaluate", help="close the loop: design, render, detect, triangulate")
+    v.add_argument("source", type=Path, help="room TOML (designs first) or rig JSON")
+    v.add_argument("--out", type=Path, required=True, help="output directory")
+    v.add_argument(
+        "--noise-px",
+        type=float,
+        default=0.0,
+        help="uniform noise added to detected corners (+- px; Table III: 5)",
+    )
+    v.add_argument("--boards", type=Path, help="targets TOML (default: planes Y = 0, 1, 2)")
+    v.add_argument("--method", choices=["bisection", "analytic", "search"], default="search")
+    v.add_argument("--spp", type=int, default=16)
+    v.add_argument("--seed", type=int, default=0)
+    v.add_argument(
+        "--compare-criteria",
+        action="store_true",
+        help="Table III: the loop for the rigs of E, DET, TR, MAXEIG, MAXDIAG",
+    )
+    v.set_defaults(func=cmd_evaluate)
     return p
 
 
@@ -223,6 +243,58 @@ def cmd_simulate(args) -> int:
         f"{res['correlation_E_vs_simulated']:.3f}"
     )
     out.print(f"wrote {args.out / 'simulation.json'} and points.csv")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from omnistereo import pipeline
+    from scenes.targets import load_targets
+
+    if args.noise_px < 0 or not math.isfinite(args.noise_px):
+        raise InputError("--noise-px must be >= 0")
+    if args.compare_criteria:
+        if args.source.suffix.lower() != ".toml":
+            raise InputError("--compare-criteria needs a room (.toml)")
+        rows = pipeline.compare_criteria(args.source, args.out, args.noise_px, args.spp, args.seed)
+        t = Table(title="Table III analogue (symmetric pairs)")
+        for col in ("criterion", "cameras (m)", "max 3D error (cm)", "design (s)"):
+            t.add_column(col, justify="right")
+        for crit, r in rows.items():
+            mx = r["max_3d_error_m"]
+            t.add_row(
+                crit,
+                "(" + ", ".join(f"{x:+.2f}" for x in r["positions"][1]) + ")",
+                "-" if mx is None else f"{100 * mx:.3f}",
+                f"{r['design_seconds']:.2f}",
+            )
+        out.print(t)
+        out.print(f"wrote {args.out / 'table3.json'}")
+        return 0
+    boards = load_targets(args.boards) if args.boards else None
+    rep = pipeline.evaluate(
+        args.source, args.out, args.noise_px, boards, args.spp, args.seed, args.method
+    )
+    d, e = rep["detection_px"], rep["error_3d_m"]
+    t = Table(title=f"evaluate {args.source.name}: noise +-{args.noise_px} px")
+    for col in ("board", "detected", "detection mean/max (px)", "3D mean/max (cm)"):
+        t.add_column(col, justify="right")
+    for name, b in rep["boards"].items():
+        dd, ee = b["detection_px"], b.get("error_3d_m", {})
+        t.add_row(
+            name,
+            ", ".join(k for k, v in b["detected"].items() if v) or "none",
+            f"{dd['mean']:.4f} / {dd['max']:.4f}" if dd.get("n") else "-",
+            f"{100 * ee['mean']:.3f} / {100 * ee['max']:.3f}" if ee.get("n") else "-",
+        )
+    out.print(t)
+    if e.get("n"):
+        out.print(
+            f"{e['n']} corners triangulated: 3D error min {100 * e['min']:.3f}, mean "
+            f"{100 * e['mean']:.3f}, max {100 * e['max']:.3f}, std {100 * e['std']:.3f} cm; "
+            f"detection {d.get('mean', float('nan')):.4f} px mean, {d.get('max', 0):.4f} px max;"
+            f" corr(E, error) = {rep['correlation_predicted_measured']}"
+        )
+    out.print(f"report: {args.out / 'report.md'} (and report.json)")
     return 0
 
 

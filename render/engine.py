@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from render.labels import observations
+from render.labels import observations, observations_single
 from render.variants import choose_variant
 from scenes import mitsuba as scn
 from scenes.errors import InputError
@@ -143,8 +143,14 @@ def render_rig(
     aov: bool = False,
     walls: tuple | None = None,
     progress: bool = True,
+    per_board: bool = False,
 ) -> dict:
-    """Render every camera of ``rig`` and write the render output directory; return the labels."""
+    """Render every camera of ``rig`` and write the render output directory; return the labels.
+
+    ``per_board``: also render each board alone (``<camera>__<board>.png``), so that boards
+    that hide each other in the joint scene can each be measured; their labels are in
+    ``observations_alone`` (visibility without the other boards) and ``per_board``.
+    """
     import cv2
 
     if spp < 1:
@@ -192,11 +198,22 @@ def render_rig(
                 "rig": entry.model_dump(mode="json"),
             }
             timings[name] = r.seconds
+            if per_board:
+                labels.setdefault("per_board", {})[name] = {}
+                for b in boards:
+                    rb = render_camera(entry, [b], mode=mode, spp=spp, seed=seed, walls=walls)
+                    fn = f"{name}__{b.name}.png"
+                    cv2.imwrite(str(out / fn), cv2.cvtColor(to_png8(rb.image), cv2.COLOR_RGB2BGR))
+                    labels["per_board"][name][b.name] = fn
             if prog is not None:
                 prog.advance(task)
     finally:
         if prog is not None:
             prog.stop()
+    if per_board:
+        labels["observations_alone"] = {
+            e.name: {b.name: observations_single(e, b) for b in boards} for e in rig.cameras
+        }
     (out / "labels.json").write_text(json.dumps(labels, indent=1, allow_nan=False) + "\n")
     log.info(
         "rendered %d cameras (%s, %s) in %.2f s", len(entries), chosen, mode, sum(timings.values())

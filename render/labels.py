@@ -31,17 +31,25 @@ def corner_visibility(entry: CameraEntry, boards: list[Checkerboard]):
     return out
 
 
+def _json_points(uv, vis) -> list:
+    return [[float(p[0]), float(p[1])] if v else None for p, v in zip(uv, vis, strict=True)]
+
+
 def observations(rig: Rig, boards: list[Checkerboard]) -> dict:
     """``{camera: {board: [[u, v] or None, ...]}}`` in corner order (JSON-ready, no NaN)."""
-    obs = {}
-    for entry in rig.cameras:
-        per = {}
-        for name, (uv, vis) in corner_visibility(entry, boards).items():
-            per[name] = [
-                [float(p[0]), float(p[1])] if v else None for p, v in zip(uv, vis, strict=True)
-            ]
-        obs[entry.name] = per
-    return obs
+    return {
+        entry.name: {
+            name: _json_points(uv, vis)
+            for name, (uv, vis) in corner_visibility(entry, boards).items()
+        }
+        for entry in rig.cameras
+    }
+
+
+def observations_single(entry: CameraEntry, board: Checkerboard) -> list:
+    """One board's corners as seen with no other board in the scene."""
+    uv, vis = corner_visibility(entry, [board])[board.name]
+    return _json_points(uv, vis)
 
 
 def default_boards(rig: Rig, rows: int = 7, cols: int = 10, square_px: float = 12.0):

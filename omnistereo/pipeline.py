@@ -1,0 +1,334 @@
+"""The closed loop (Sec. VII.B.3, Fig. 19, Table III): design -> render -> detect -> triangulate.
+
+``evaluate`` takes a room (designs a rig first) or a rig, places checkerboards on planes
+Y = y0, y0 + 1, y0 + 2 across the measurement region (or the boards given), renders each
+board alone and all together, finds the corners automatically in both omni-images,
+optionally adds uniform noise to them (the paper's +-5 px), triangulates by mid-point and
+compares with the exact corners, beside the error model's prediction E at the same points.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from calibrate.corners import find_board_on_plane
+from calibrate.triangulate import backproject, triangulate_pair
+from optimize.error_model import CameraArrays, point_errors
+from render.engine import render_rig
+from scenes.errors import InputError
+from scenes.rig import Rig
+from scenes.targets import Checkerboard
+
+#: pixels per square wanted in the camera that sees a board worst
+SQUARE_PX = 10.0
+
+
+def _square_for(rig: Rig, center, px: float) -> float:
+    sq = 0.0
+    for entry in rig.cameras:
+        cam = entry.camera()
+        v = np.asarray(center, dtype=float) - np.asarray(entry.position)
+        r = float(np.linalg.norm(v))
+        phi = math.acos(float(np.clip(v @ np.asarray(entry.axis) / r, -1, 1)))
+        sq = max(sq, px * r / math.sqrt(float(cam.resolution(phi))))
+    return round(sq, 3)
+
+
+def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> list[Checkerboard]:
+    """Boards on the planes Y = y0, y0 + 1, y0 + 2 (those inside the measurement box), centred
+    in x, at the cameras' mean height, facing -Y (the cameras), sized for ~10 px squares."""
+    cz = float(np.mean([c.position[2] for c in rig.cameras]))
+    if room is not None:
+        lo, hi = room.measurement.bounds(getattr(room, "base_dir", None))
+    else:
+        P = np.array([c.position for c in rig.cameras])
+        lo = np.array([P[:, 0].min(), P[:, 1].max() + 0.5, cz])
+        hi = np.array([P[:, 0].max(), P[:, 1].max() + 2.5, cz])
+    boards = []
+    for k in range(3):
+        y = lo[1] + k
+        if y > hi[1] + 1e-9:
+            break
+        center = (0.5 * (lo[0] + hi[0]), y, float(np.clip(cz, lo[2], hi[2])))
+        sq = _square_for(rig, center, SQUARE_PX)
+        boards.append(
+            Checkerboard(f"Y{y:g}", rows, cols, sq, center, (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))
+        )
+    return boards
+
+
+def _stats(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"n": 0}
+    return {
+        "n": len(x),
+        "min": float(x.min()),
+        "mean": float(x.mean()),
+        "max": float(x.max()),
+        "std": float(x.std()),
+    }
+
+
+def _obs_array(obs) -> np.ndarray:
+    """Labels' ``[[u, v] or None, ...]`` as (n, 2) with NaN rows."""
+    return np.array([[np.nan, np.nan] if q is None else q for q in obs], dtype=float)
+
+
+def measure(
+    rig: Rig, boards, render_dir, noise_px: float = 0.0, seed: int = 0, method: str = "midpoint"
+) -> dict:
+    """Detect, (perturb,) triangulate and compare, from a render directory made with
+    ``per_board=True``. Uses the rig's first two cameras."""
+    render_dir = Path(render_dir)
+    labels = json.loads((render_dir / "labels.json").read_text())
+    e1, e2 = rig.cameras[:2]
+    rng = np.random.default_rng(seed)
+    arr = CameraArrays.from_cameras(rig.omni_cameras()[:2], rig.cam2worlds()[:2])
+    points, per_board = [], {}
+    det_all = []
+    t_detect = 0.0
+    for b in boards:
+        found = {}
+        det_err = []
+        for e in (e1, e2):
+            img = cv2.imread(
+                str(render_dir / labels["per_board"][e.name][b.name]), cv2.IMREAD_GRAYSCALE
+            )
+            t0 = time.perf_counter()
+            uv = find_board_on_plane(img, e.camera(), e.cam2world(), b)
+            t_detect += time.perf_counter() - t0
+            found[e.name] = uv
+            if uv is not None:
+                truth = _obs_array(labels["observations_alone"][e.name][b.name])
+                det_err.append(np.linalg.norm(uv - truth, axis=1))
+        det_err = np.concatenate(det_err) if det_err else np.array([])
+        det_all.append(det_err)
+        entry = {
+            "detected": {k: v is not None for k, v in found.items()},
+            "detection_px": _stats(det_err),
+        }
+        if found[e1.name] is not None and found[e2.name] is not None:
+            uv1, uv2 = found[e1.name].copy(), found[e2.name].copy()
+            if noise_px > 0:
+                uv1 += rng.uniform(-noise_px, noise_px, uv1.shape)
+                uv2 += rng.uniform(-noise_px, noise_px, uv2.shape)
+            O1, d1, ok1 = backproject(e1, uv1)
+            O2, d2, ok2 = backproject(e2, uv2)
+            P, ok = triangulate_pair(O1, d1, O2, d2, method)
+            ok &= ok1 & ok2
+            truth = b.corners_world()
+            E = point_errors(truth, arr.take(0), arr.take(1))
+            err = np.linalg.norm(P - truth, axis=1)
+            for (r, c), p, t, e_, er, g in zip(b.corner_ids(), P, truth, E, err, ok, strict=True):
+                if not g:
+                    continue
+                points.append(
+                    {
+                        "board": b.name,
+                        "row": int(r),
+                        "col": int(c),
+                        "measured": p.tolist(),
+                        "truth": t.tolist(),
+                        "predicted_E": float(e_) if np.isfinite(e_) else None,
+                        "error_m": float(er),
+                    }
+                )
+            entry["error_3d_m"] = _stats(err[ok])
+        per_board[b.name] = entry
+    det = np.concatenate(det_all) if det_all else np.array([])
+    err = np.array([p["error_m"] for p in points])
+    pred = np.array([np.nan if p["predicted_E"] is None else p["predicted_E"] for p in points])
+    good = np.isfinite(pred) & np.isfinite(err)
+    corr = float(np.corrcoef(pred[good], err[good])[0, 1]) if good.sum() > 2 else None
+    n_det = sum(
+        int(v["detected"][e1.name]) + int(v["detected"][e2.name]) for v in per_board.values()
+    )
+    return {
+        "cameras": [e1.name, e2.name],
+        "noise_px": noise_px,
+        "seed": seed,
+        "triangulation": method,
+        "detection_px": {k: v for k, v in _stats(det).items() if k in ("n", "mean", "max")},
+        "error_3d_m": _stats(err),
+        "predicted_E_m_per_px": _stats(pred),
+        "correlation_predicted_measured": corr,
+        "boards": per_board,
+        "points": points,
+        "detection_ms_per_board_image": 1e3 * t_detect / max(1, n_det),
+    }
+
+
+def compare_criteria(room_path, out_dir, noise_px=0.0, spp=16, seed=0, symmetric=True):
+    """Table III analogue: the whole loop for the rigs chosen by E and the four covariance
+    measures (symmetric pairs by default, to keep the covariance searches short)."""
+    rows = {}
+    for crit in ("E", "det", "trace", "maxeig", "maxdiag"):
+        t0 = time.perf_counter()
+        rep = evaluate(
+            room_path,
+            Path(out_dir) / crit,
+            noise_px,
+            spp=spp,
+            seed=seed,
+            criterion=crit,
+            search_kw={"symmetric": symmetric},
+        )
+        rows[crit] = {
+            "positions": rep["rig"]["positions"],
+            "max_3d_error_m": rep["error_3d_m"].get("max"),
+            "mean_3d_error_m": rep["error_3d_m"].get("mean"),
+            "design_seconds": rep["design_seconds"],
+            "total_seconds": time.perf_counter() - t0,
+        }
+    (Path(out_dir) / "table3.json").write_text(json.dumps({"criteria": rows}, indent=1) + "\n")
+    return rows
+
+
+def evaluate(
+    source,
+    out_dir,
+    noise_px: float = 0.0,
+    boards=None,
+    spp: int = 16,
+    seed: int = 0,
+    method: str = "search",
+    criterion: str = "E",
+    mode: str = "analytic",
+    search_kw=None,
+) -> dict:
+    """The whole loop; writes ``report.json``, ``report.md``, plots and ``render/``."""
+    from optimize.design import design
+    from scenes.rig import load_rig, save_rig
+    from scenes.room import load_room
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    src = Path(source)
+    room = None
+    t0 = time.perf_counter()
+    if src.suffix.lower() == ".toml":
+        room = load_room(src)
+        rig = design(room, method, criterion, **(search_kw or {}))
+    elif src.suffix.lower() == ".json":
+        rig = load_rig(src)
+    else:
+        raise InputError(f"{src}: give a room (.toml) or a rig (.json)")
+    t_design = time.perf_counter() - t0
+    if len(rig.cameras) < 2:
+        raise InputError("evaluate needs a rig with at least two cameras")
+    save_rig(rig, out / "rig.json")
+    boards = boards or evaluation_boards(rig, room)
+    walls = None
+    if room is not None:
+        lo = np.minimum(room.measurement.bounds(room.base_dir)[0], room.placement.bounds()[0])
+        hi = np.maximum(room.measurement.bounds(room.base_dir)[1], room.placement.bounds()[1])
+        walls = (lo - 0.5, hi + 0.5)
+    render_rig(
+        rig,
+        boards,
+        out / "render",
+        mode=mode,
+        spp=spp,
+        seed=seed,
+        walls=walls,
+        per_board=True,
+        progress=False,
+    )
+    rep = measure(rig, boards, out / "render", noise_px, seed)
+    rep["source"] = str(src)
+    rep["render"] = "render"
+    rep["rig"] = {
+        "method": rig.method,
+        "criterion": rig.criterion,
+        "positions": [list(c.position) for c in rig.cameras],
+        "eccentricity": [c.eccentricity for c in rig.cameras],
+    }
+    rep["design_seconds"] = t_design
+    (out / "report.json").write_text(json.dumps(rep, indent=1, allow_nan=False) + "\n")
+    _report_md(rep, boards, out)
+    return rep
+
+
+def _report_md(rep, boards, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pts = rep["points"]
+    names = [b.name for b in boards if any(p["board"] == b.name for p in pts)]
+    if names:
+        fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.6), squeeze=False)
+        for ax, b in zip(axes[0], [b for b in boards if b.name in names], strict=True):
+            grid = np.full((b.rows, b.cols), np.nan)
+            for p in pts:
+                if p["board"] == b.name:
+                    grid[p["row"], p["col"]] = 100 * p["error_m"]
+            im = ax.imshow(grid, cmap="gray_r")
+            ax.set_title(f"board {b.name}: 3D error (cm)")
+            ax.set_xlabel("col")
+            ax.set_ylabel("row")
+            fig.colorbar(im, ax=ax)
+        fig.tight_layout()
+        fig.savefig(out / "error_per_corner.png", dpi=80)
+        plt.close(fig)
+        fig, ax = plt.subplots(figsize=(4.5, 4))
+        e = [p["predicted_E"] for p in pts if p["predicted_E"] is not None]
+        m = [100 * p["error_m"] for p in pts if p["predicted_E"] is not None]
+        ax.scatter(e, m, s=6)
+        ax.set_xlabel("predicted E (m per px)")
+        ax.set_ylabel("measured 3D error (cm)")
+        ax.set_title(f"r = {rep['correlation_predicted_measured']}")
+        fig.tight_layout()
+        fig.savefig(out / "predicted_vs_measured.png", dpi=80)
+        plt.close(fig)
+    d, e3 = rep["detection_px"], rep["error_3d_m"]
+    lines = [
+        "# omnistereo evaluate report",
+        "",
+        f"source: `{rep['source']}`; rig: {rep['rig']['method']}, cameras at "
+        + ", ".join("(" + ", ".join(f"{x:.3f}" for x in p) + ")" for p in rep["rig"]["positions"]),
+        f"noise added to detected corners: uniform +-{rep['noise_px']} px (seed {rep['seed']})",
+        "",
+        "| quantity | value |",
+        "|---|---|",
+        f"| corners detected (both images) | {d.get('n', 0)} |",
+        f"| detection error vs labels, mean / max (px) | {d.get('mean', float('nan')):.4f} / "
+        f"{d.get('max', float('nan')):.4f} |",
+    ]
+    if e3.get("n"):
+        lines += [
+            f"| 3D error min / mean / max / std (cm) | {100 * e3['min']:.3f} / "
+            f"{100 * e3['mean']:.3f} / {100 * e3['max']:.3f} / {100 * e3['std']:.3f} |",
+            f"| correlation of predicted E with measured error | "
+            f"{rep['correlation_predicted_measured']} |",
+        ]
+    lines += [
+        "",
+        "| board | detected | detection mean / max (px) | 3D error mean / max (cm) |",
+        "|---|---|---|---|",
+    ]
+    for name, b in rep["boards"].items():
+        dd, ee = b["detection_px"], b.get("error_3d_m", {})
+        lines.append(
+            f"| {name} | {', '.join(k for k, v in b['detected'].items() if v) or 'none'} | "
+            + (f"{dd['mean']:.4f} / {dd['max']:.4f}" if dd.get("n") else "-")
+            + " | "
+            + (f"{100 * ee['mean']:.3f} / {100 * ee['max']:.3f}" if ee.get("n") else "-")
+            + " |"
+        )
+    lines += [
+        "",
+        "![error per corner](error_per_corner.png)",
+        "![predicted vs measured](predicted_vs_measured.png)",
+        "",
+    ]
+    (out / "report.md").write_text("\n".join(lines))
