@@ -349,10 +349,10 @@ def board_direction(board, cam2world):
     return (c @ T[:3, :3]) / dist, math.atan2(math.hypot(hw, hh), dist)
 
 
-def scan_views(cam: OmniCamera, n_ring: int = 8):
+def scan_views(cam: OmniCamera, n_ring: int = 10):
     """Directions covering the omni view, for searching boards with no prior (calibration)."""
     dirs = [np.array([0.0, 0.0, 1.0])]
-    for phi in np.linspace(0.35, cam.phi_max - 0.2, 3):
+    for phi in np.linspace(0.35, cam.phi_max - 0.15, 4):
         for k in range(n_ring):
             a = 2 * math.pi * k / n_ring
             dirs.append(
@@ -361,14 +361,14 @@ def scan_views(cam: OmniCamera, n_ring: int = 8):
     return dirs
 
 
-def find_board_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.6):
+def find_board_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75):
     """Search the whole omni-image for one board (no prior): try views around the sphere and
     keep the detection whose grid sits nearest its view's centre."""
     best = None
+    gray = _gray(img)
     for d in scan_views(cam):
         phi = math.acos(d[2])
         scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
-        gray = _gray(img)
         view = virtual_view(cam, d, half_fov, scale)
         v = cv2.remap(
             gray,
@@ -385,6 +385,8 @@ def find_board_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: fl
         if best is None or off < best[0]:
             c = _orient(c, rows, cols, v)
             best = (off, view, c)
+            if off < 0.15:  # well inside this view: no other view will do better
+                break
     if best is None:
         return None
     uv, ok = cam.project(best[1].rays(best[2]))

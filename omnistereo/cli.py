@@ -98,6 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="Table III: the loop for the rigs of E, DET, TR, MAXEIG, MAXDIAG",
     )
     v.set_defaults(func=cmd_evaluate)
+
+    c = sub.add_parser("calibrate", help="intrinsics of an omni-camera from checkerboard images")
+    c.add_argument("images", type=Path, nargs="+", help="omni-images of one board (>= 10)")
+    c.add_argument("--board", required=True, help="inner corners ROWSxCOLS, e.g. 7x10")
+    c.add_argument("--square", type=float, required=True, help="square size, metres")
+    c.add_argument("--radial", action="store_true", help="also fit radial terms k1, k2")
+    c.add_argument("--out", type=Path, required=True, help="CALIB.json")
+    c.set_defaults(func=cmd_calibrate)
     return p
 
 
@@ -295,6 +303,41 @@ def cmd_evaluate(args) -> int:
             f" corr(E, error) = {rep['correlation_predicted_measured']}"
         )
     out.print(f"report: {args.out / 'report.md'} (and report.json)")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    import json
+
+    import cv2
+
+    from calibrate.intrinsics import calibrate
+
+    try:
+        rows, cols = (int(x) for x in args.board.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--board must be ROWSxCOLS, got {args.board!r}") from None
+    if rows < 2 or cols < 2 or not (args.square > 0 and math.isfinite(args.square)):
+        raise InputError("--board needs >= 2x2 inner corners and --square > 0")
+    images = []
+    for p in args.images:
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise InputError(f"{p}: cannot read image")
+        images.append(img)
+    cal = calibrate(images, rows, cols, args.square, args.radial, [p.name for p in args.images])
+    d = cal.to_dict()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(d, indent=1, allow_nan=False) + "\n")
+    s = cal.std
+    out.print(
+        f"{len(cal.views)} views used ({len(cal.rejected or [])} rejected): eps = "
+        f"{cal.eccentricity:.5f} +- {s['eccentricity']:.5f}, xi = {cal.xi:.5f} +- {s['xi']:.5f},"
+        f" gamma = {cal.gamma:.3f} +- {s['gamma']:.3f} px, f = {cal.f:.3f} +- {s['f']:.3f} px,"
+        f" centre ({cal.cx:.3f}, {cal.cy:.3f}) +- ({s['cx']:.3f}, {s['cy']:.3f}) px;"
+        f" RMS reprojection {cal.rms_px:.4f} px"
+    )
+    out.print(f"wrote {args.out}")
     return 0
 
 

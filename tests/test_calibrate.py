@@ -179,3 +179,67 @@ def test_evaluate_closes_the_loop_on_the_example_room(tmp_path, variant):
     a, b = (json.loads((tmp_path / f"n{k}" / "report.json").read_text()) for k in (1, 2))
     assert a["error_3d_m"] == b["error_3d_m"]
     assert 0.05 < a["error_3d_m"]["max"] < 0.5  # paper's Table III: 26.3 cm (its lab)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("eps", "fov", "seed"), [(1.8, 50.0, 3), (2.2, 60.0, 7)])
+def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed):
+    """12 rendered views around the camera; goals: eps and f within 0.5 %, centre 0.3 px.
+    Measured: eps 0.02-0.03 %, f 0.03 %, centre 0.02-0.08 px, RMS 0.023 px."""
+    import cv2
+
+    from omnistereo.cli import main
+
+    rig = parse_rig(
+        {
+            "cameras": [
+                dict(
+                    CAM,
+                    name="c",
+                    position=[0, 0, 0],
+                    axis=[0, 0, 1],
+                    eccentricity=eps,
+                    perspective_fov_deg=fov,
+                ),
+                dict(
+                    CAM,
+                    name="d",
+                    position=[1, 0, 0],
+                    axis=[0, 0, 1],
+                    eccentricity=eps,
+                    perspective_fov_deg=fov,
+                ),
+            ]
+        }
+    )
+    e = rig.cameras[0]
+    cam, T = e.camera(), e.cam2world()
+    rng = np.random.default_rng(seed)
+    paths = []
+    for k in range(12):
+        phi = [0.55, cam.phi_max - 0.45][k % 2]
+        az = 2 * np.pi * k / 12 + rng.uniform(-0.1, 0.1)
+        d = T[:3, :3] @ np.array([np.sin(phi) * np.cos(az), np.sin(phi) * np.sin(az), np.cos(phi)])
+        b = Checkerboard(
+            "b",
+            7,
+            10,
+            0.08,
+            tuple(d * rng.uniform(0.9, 1.2)),
+            tuple(-d + rng.normal(0, 0.2, 3)),
+            tuple(rng.normal(0, 1, 3)),
+        )
+        img = to_png8(render_camera(e, [b], mode="analytic", spp=32, seed=k).image)
+        paths.append(tmp_path / f"v{k}.png")
+        cv2.imwrite(str(paths[-1]), img)
+    out = tmp_path / "calib.json"
+    argv = ["calibrate", *map(str, paths), "--board", "7x10", "--square", "0.08", "--out", str(out)]
+    assert main(argv) == 0
+    c = json.loads(out.read_text())
+    assert abs(c["eccentricity"] - eps) / eps < 0.005
+    assert abs(c["f"] - cam.f) / cam.f < 0.005
+    assert np.hypot(*(np.array(c["principal_point"]) - cam.principal_point)) < 0.3
+    assert len(c["views"]) >= 10 and c["rms_px"] < 0.1
+    assert set(c["std"]) >= {"xi", "gamma", "cx", "cy", "eccentricity", "f"}
+    assert set(c["opencv_omnidir"]) == {"K", "xi", "D"}
+    assert c["xi"] == pytest.approx(cam.xi, rel=0.005)
