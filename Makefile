@@ -20,8 +20,7 @@ system:
 demo: setup
 	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method bisection --out out/demo/rig-bisection.json
 	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method analytic --out out/demo/rig-analytic.json
-	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method search --out out/demo/rig-search.json
-	$(VENV)/bin/omnistereo render out/demo/rig-search.json --out out/demo/render --room scenes/examples/paper-room.toml
+	$(VENV)/bin/omnistereo evaluate scenes/examples/paper-room.toml --out out/demo/evaluate
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -33,6 +32,7 @@ test: setup lint
 bench: setup
 	$(PY) benchmarks/bench_error_model.py
 	$(PY) benchmarks/bench_render.py --scalar
+	$(PY) benchmarks/bench_corners.py
 	$(PY) benchmarks/bench_search.py --grid-1cm
 	$(VENV)/bin/omnistereo simulate --table2 --out out/table2
 	$(VENV)/bin/omnistereo simulate --table1 --out out/table1
