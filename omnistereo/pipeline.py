@@ -166,7 +166,7 @@ def measure(
     }
 
 
-def compare_criteria(room_path, out_dir, noise_px=0.0, spp=16, seed=0, symmetric=True):
+def compare_criteria(room_path, out_dir, noise_px=0.0, spp=64, seed=0, symmetric=True):
     """Table III analogue: the whole loop for the rigs chosen by E and the four covariance
     measures (symmetric pairs by default, to keep the covariance searches short)."""
     rows = {}

@@ -163,7 +163,7 @@ def test_evaluate_closes_the_loop_on_the_example_room(tmp_path, variant):
     rep = json.loads((out / "report.json").read_text())
     assert {"detection_px", "error_3d_m", "points", "render"} <= set(rep)
     assert (out / "render" / "labels.json").exists() and (out / "report.md").exists()
-    # measured here: detection 0.06 px mean, 0.35 px max (oblique boards); 3D error 0.14 cm
+    # measured here at 16 spp: detection 0.06 px mean, 0.35 px max (oblique); 3D error 0.14 cm
     # mean, 0.43 cm max without added noise; the Y = 0 board is too grazing to detect
     assert rep["detection_px"]["mean"] < 0.1 and rep["detection_px"]["max"] < 0.6
     assert rep["error_3d_m"]["n"] >= 140
