@@ -197,7 +197,7 @@ def evaluate(
     out_dir,
     noise_px: float = 0.0,
     boards=None,
-    spp: int = 16,
+    spp: int = 64,
     seed: int = 0,
     method: str = "search",
     criterion: str = "E",
