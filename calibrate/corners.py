@@ -156,6 +156,16 @@ def saddle_refine(gray, pts, half: int = 4, sigma: float = 1.2, iters: int = 3):
     return out
 
 
+def _refine_on_omni(gray, uv, rows, cols):
+    """A last cornerSubPix on the omni-image itself (window ~0.3 of the corner spacing)."""
+    spacing = np.median(np.linalg.norm(np.diff(uv.reshape(rows, cols, 2), axis=1), axis=2))
+    win = int(max(2, min(6, round(spacing * 0.3))))
+    c = cv2.cornerSubPix(
+        gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win), (-1, -1), _SUBPIX
+    )
+    return c.reshape(-1, 2).astype(float)
+
+
 def detect_in_view(gray_view, rows: int, cols: int, saddle: bool = False):
     """findChessboardCorners + cornerSubPix in a (perspective) view; (rows*cols, 2) or None."""
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
@@ -223,17 +233,7 @@ def find_board(
     uv, ok = cam.project(view.rays(c))
     if not ok.all():
         return None
-    if refine_omni:
-        spacing = np.median(np.linalg.norm(np.diff(uv.reshape(rows, cols, 2), axis=1), axis=2))
-        win = int(max(2, min(6, round(spacing * 0.3))))
-        uv = (
-            cv2.cornerSubPix(
-                gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win), (-1, -1), _SUBPIX
-            )
-            .reshape(-1, 2)
-            .astype(float)
-        )
-    return uv
+    return _refine_on_omni(gray, uv, rows, cols) if refine_omni else uv
 
 
 @dataclass
@@ -325,19 +325,7 @@ def find_board_on_plane(
     uv, ok = cam.project((bv.points(c) - T[:3, 3]) @ T[:3, :3])
     if not ok.all():
         return None
-    if refine_omni:
-        spacing = np.median(
-            np.linalg.norm(np.diff(uv.reshape(board.rows, board.cols, 2), axis=1), axis=2)
-        )
-        win = int(max(2, min(6, round(spacing * 0.3))))
-        uv = (
-            cv2.cornerSubPix(
-                gray, uv.reshape(-1, 1, 2).astype(np.float32), (win, win), (-1, -1), _SUBPIX
-            )
-            .reshape(-1, 2)
-            .astype(float)
-        )
-    return uv
+    return _refine_on_omni(gray, uv, board.rows, board.cols) if refine_omni else uv
 
 
 def board_direction(board, cam2world):
