@@ -210,8 +210,9 @@ def evaluate(
     from scenes.room import load_room
 
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     src = Path(source)
+    if src.suffix.lower() not in (".toml", ".json"):
+        raise InputError(f"{src}: give a room (.toml) or a rig (.json)")
     room = None
     t0 = time.perf_counter()
     if src.suffix.lower() == ".toml":
@@ -224,6 +225,7 @@ def evaluate(
     t_design = time.perf_counter() - t0
     if len(rig.cameras) < 2:
         raise InputError("evaluate needs a rig with at least two cameras")
+    out.mkdir(parents=True, exist_ok=True)
     save_rig(rig, out / "rig.json")
     boards = boards or evaluation_boards(rig, room)
     walls = None

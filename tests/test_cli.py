@@ -30,6 +30,18 @@ def test_design_prints_the_table_and_writes_the_rig(tmp_path, capsys):
         ["design"],
         ["frobnicate"],
         [],
+        ["design", ROOM, "--method", "bisection", "--criterion", "trace"],
+        ["design", ROOM, "--symmetric"],
+        ["render", "missing-rig.json", "--out", "/tmp/omnistereo-never"],
+        ["render", "missing-rig.json"],
+        ["simulate", "--out", "/tmp/omnistereo-never"],
+        ["simulate", "--table1", "--table2", "--out", "/tmp/omnistereo-never"],
+        ["simulate", "--table2", "--level", "-1", "--out", "/tmp/omnistereo-never"],
+        ["evaluate", "room.txt", "--out", "/tmp/omnistereo-never"],
+        ["evaluate", ROOM, "--noise-px", "-2", "--out", "/tmp/omnistereo-never"],
+        ["calibrate", "a.png", "--board", "7by10", "--square", "0.1", "--out", "/tmp/x.json"],
+        ["calibrate", "missing.png", "--board", "7x10", "--square", "0.1", "--out", "/tmp/x.json"],
+        ["calibrate", "a.png", "--board", "7x10", "--square", "-1", "--out", "/tmp/x.json"],
     ],
 )
 def test_bad_input_is_one_line_exit_2(argv, capsys):
