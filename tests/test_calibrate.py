@@ -13,6 +13,7 @@ from render.labels import corner_visibility
 from render.variants import choose_variant
 from scenes.rig import parse_rig
 from scenes.targets import Checkerboard
+from tests.tolerances import TOL
 
 CAM = {"eccentricity": 2.0, "perspective_fov_deg": 60, "image_size": 600}
 
@@ -54,8 +55,8 @@ def test_corner_detection_accuracy_against_exact_labels(variant, phi, square):
     uv = find_board_on_plane(img, e.camera(), e.cam2world(), b)
     assert uv is not None
     err = np.linalg.norm(uv - truth, axis=1)
-    assert err.mean() <= 0.05 and err.max() <= 0.2
-    assert np.abs((uv - truth).mean(axis=0)).max() < 0.01  # no systematic offset
+    assert err.mean() <= TOL["detect_mean_px"] and err.max() <= TOL["detect_max_px"]
+    assert np.abs((uv - truth).mean(axis=0)).max() < TOL["detect_bias_px"]  # no offset
 
 
 @pytest.mark.slow
@@ -236,9 +237,10 @@ def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed):
     argv = ["calibrate", *map(str, paths), "--board", "7x10", "--square", "0.08", "--out", str(out)]
     assert main(argv) == 0
     c = json.loads(out.read_text())
-    assert abs(c["eccentricity"] - eps) / eps < 0.005
-    assert abs(c["f"] - cam.f) / cam.f < 0.005
-    assert np.hypot(*(np.array(c["principal_point"]) - cam.principal_point)) < 0.3
+    assert abs(c["eccentricity"] - eps) / eps < TOL["calib_eps_rel"]
+    assert abs(c["f"] - cam.f) / cam.f < TOL["calib_f_rel"]
+    centre = np.array(c["principal_point"]) - cam.principal_point
+    assert np.hypot(*centre) < TOL["calib_centre_px"]
     assert len(c["views"]) >= 10 and c["rms_px"] < 0.1
     assert set(c["std"]) >= {"xi", "gamma", "cx", "cy", "eccentricity", "f"}
     assert set(c["opencv_omnidir"]) == {"K", "xi", "D"}

@@ -19,6 +19,7 @@ from scenes.camera import OmniCamera, cam2world_from_axis
 from scenes.errors import InputError
 from scenes.room import parse_room
 from scenes.triangulation import midpoint, midpoint_jacobian, midpoint_many
+from tests.tolerances import TOL
 
 SEGMENT_ROOM = {
     "camera": {"perspective_fov_deg": 60, "image_size": 600},
@@ -63,7 +64,7 @@ def test_smallest_cone_is_exact_and_contains_everything(rng):
     for i in range(15):
         uh = H - apex[i]
         uh /= np.linalg.norm(uh, axis=1, keepdims=True)
-        assert half[i] == pytest.approx(_brute_cap(uh), abs=1e-12)
+        assert half[i] == pytest.approx(_brute_cap(uh), abs=TOL["cone_rad"])
 
 
 def test_cone_of_the_near_edge_is_eq27():
@@ -266,7 +267,7 @@ def test_analytic_covariance_equals_central_finite_differences(rng):
     P, S, ok = P[ok], S[ok], ok[ok]
     S_fd = covariance_fd(P, cams, T, h=1e-5, central=True)
     scale = np.abs(S_fd).max(axis=(1, 2), keepdims=True)
-    np.testing.assert_allclose(S / scale, S_fd / scale, atol=1e-7)
+    np.testing.assert_allclose(S / scale, S_fd / scale, atol=TOL["cov_fd_rel"])
     # the paper's forward differences with h = 1e-10 px lose digits to cancellation
     S_p = covariance_fd(P, cams, T)
     rel = np.abs(np.trace(S_p, axis1=1, axis2=2) / np.trace(S, axis1=1, axis2=2) - 1)

@@ -20,6 +20,7 @@ from render.variants import choose_variant, llvm_status
 from scenes.errors import InputError
 from scenes.rig import parse_rig, save_rig
 from scenes.targets import Checkerboard, load_targets, parse_targets
+from tests.tolerances import TOL
 
 pytestmark = pytest.mark.slow
 
@@ -78,8 +79,8 @@ def test_analytic_aov_positions_lie_on_the_model_rays(variant):
     # every hit projects back into its own pixel (box footprint), unbiased and uniformly spread
     assert ok.all()
     assert np.abs(err).max() <= 0.5 + 1e-3
-    assert np.abs(err.mean(axis=0)).max() < 0.01
-    np.testing.assert_allclose(err.std(axis=0), 1 / math.sqrt(12), atol=0.01)
+    assert np.abs(err.mean(axis=0)).max() < TOL["aov_bias_px"]
+    np.testing.assert_allclose(err.std(axis=0), 1 / math.sqrt(12), atol=TOL["aov_bias_px"])
     # depth is the distance from the effective viewpoint
     np.testing.assert_allclose(r.depth[hit], np.linalg.norm(P - T[:3, 3], axis=1), rtol=1e-4)
 
@@ -93,15 +94,15 @@ def test_corners_appear_where_the_model_projects_them(variant):
     rig = rig_of()
     e = rig.cameras[0]
     for mode in ("analytic", "mesh"):
-        for phi, mean_tol in ((0, 0.01), (45, 0.02)):
+        for phi, mean_tol in ((0, TOL["corner_bias_axis_px"]), (45, TOL["corner_bias_px"])):
             b = board_at(phi)
             uv, vis = corner_visibility(e, [b])["b"]
             assert vis.all()
             img = render_camera(e, [b], mode=mode, spp=64, seed=1).image[..., 0]
             d = subpix(img, uv[vis]) - uv[vis]
             assert np.abs(d.mean(axis=0)).max() < mean_tol, (mode, phi)
-            assert np.sqrt((d**2).sum(axis=1).mean()) < 0.15
-            assert np.abs(d).max() < 0.3
+            assert np.sqrt((d**2).sum(axis=1).mean()) < TOL["corner_rms_px"]
+            assert np.abs(d).max() < TOL["corner_max_px"]
 
 
 def test_mesh_and_analytic_modes_agree(variant):
@@ -128,12 +129,12 @@ def test_mesh_and_analytic_modes_agree(variant):
         a = render_camera(e, [b], mode="analytic", spp=32, seed=1).image[..., 0]
         m = render_camera(e, [b], mode="mesh", spp=32, seed=1).image[..., 0]
         d = subpix(m, uv[vis]) - subpix(a, uv[vis])
-        assert np.abs(d.mean(axis=0)).max() < 0.03
+        assert np.abs(d.mean(axis=0)).max() < TOL["mode_corner_px"]
         assert np.median(np.linalg.norm(d, axis=1)) < 0.1
         # the whole image: least-squares shift of mesh against analytic, m - a = -grad(a) . s
         g = np.stack([np.gradient(a, axis=1).ravel(), np.gradient(a, axis=0).ravel()], 1)
         shift = np.linalg.lstsq(g, -(m - a).ravel(), rcond=None)[0]
-        assert np.abs(shift).max() < 0.01
+        assert np.abs(shift).max() < TOL["mode_shift_px"]
         assert np.abs(m - a).mean() < 0.01  # images agree pixel by pixel, up to edge noise
 
 

@@ -18,4 +18,22 @@ TOL = {
     "paper_eps": 0.002,
     # Claim 1: max over the edge vs max(E(O), E(W2))
     "claim1_rel": 1e-9,
+    # renderer against the model (issue 4)
+    "aov_bias_px": 0.01,  # mean offset of AOV hits from their pixel centres
+    "corner_bias_axis_px": 0.01,  # cornerSubPix at labels, board on axis (pixel convention)
+    "corner_bias_px": 0.02,  # same, off axis
+    "corner_rms_px": 0.15,  # cornerSubPix scatter on rendered boards
+    "corner_max_px": 0.3,
+    "mode_shift_px": 0.01,  # mesh vs analytic, least-squares image shift
+    "mode_corner_px": 0.03,  # mesh vs analytic, mean cornerSubPix difference
+    # corner detection and calibration (issue 5)
+    "detect_mean_px": 0.05,  # the issue's goal, on 600 x 600 renders
+    "detect_max_px": 0.2,
+    "detect_bias_px": 0.01,
+    "calib_eps_rel": 0.005,
+    "calib_f_rel": 0.005,
+    "calib_centre_px": 0.3,
+    # search and covariance (issue 3)
+    "cone_rad": 1e-12,  # smallest cone vs brute force
+    "cov_fd_rel": 1e-7,  # analytic covariance vs central finite differences
 }
