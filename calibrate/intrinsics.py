@@ -26,21 +26,17 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from calibrate.corners import _gray, find_board_anywhere, find_board_on_plane
-from scenes.camera import OmniCamera, eccentricity_from_xi, xi_from_eccentricity
+from scenes.camera import (
+    OmniCamera,
+    eccentricity_from_xi,
+    focal_from_gamma,
+    mei_project,
+    xi_from_eccentricity,
+)
 from scenes.errors import InputError
 from scenes.targets import Checkerboard
 
 MIN_VIEWS = 3
-
-
-def project_mei(Xc, xi, gamma, cx, cy, k1=0.0, k2=0.0):
-    """Mei projection of camera-frame points (n, 3) with optional radial terms -> (n, 2)."""
-    r = np.linalg.norm(Xc, axis=1)
-    w = Xc[:, 2] + xi * r
-    mx, my = Xc[:, 0] / w, Xc[:, 1] / w
-    r2 = mx * mx + my * my
-    g = 1.0 + k1 * r2 + k2 * r2 * r2
-    return np.stack([gamma * mx * g + cx, gamma * my * g + cy], -1)
 
 
 def _board_points(rows, cols, square):
@@ -96,8 +92,7 @@ class Calibration:
 
     @property
     def f(self) -> float:
-        e2 = self.eccentricity**2
-        return self.gamma * (e2 + 1) / (e2 - 1)
+        return float(focal_from_gamma(self.gamma, self.eccentricity))
 
     def to_dict(self) -> dict:
         K = [[self.gamma, 0.0, self.cx], [0.0, self.gamma, self.cy], [0.0, 0.0, 1.0]]
@@ -134,7 +129,7 @@ def _residuals(p, obj, obs, radial):
     for (rv, tv), uv in zip(((q[:3], q[3:]) for q in poses), obs, strict=True):
         R, _ = cv2.Rodrigues(rv)
         X = obj @ R.T + tv
-        res.append((project_mei(X, xi, gamma, cx, cy, *k) - uv).ravel())
+        res.append((mei_project(X, xi, gamma, cx, cy, *k) - uv).ravel())
     return np.concatenate(res)
 
 
@@ -154,12 +149,9 @@ def _adjust(obj, obs, params0, radial):
 
 def _model_camera(xi, gamma, size):
     """Our OmniCamera with the same projection (for resampling), or None if not physical."""
-    eps = float(eccentricity_from_xi(xi))
-    f = gamma * (eps**2 + 1) / (eps**2 - 1)
-    tau = math.atan((size / 2) / f)
     try:
-        return OmniCamera(eps, tau, size)
-    except InputError:
+        return OmniCamera.from_mei(xi, gamma, size)
+    except (InputError, ValueError):
         return None
 
 
@@ -292,7 +284,7 @@ def _uncertainty(sol, radial) -> dict:
 
     def derived(x):
         e = float(eccentricity_from_xi(x[0]))
-        return np.array([e, x[1] * (e * e + 1) / (e * e - 1)])
+        return np.array([e, float(focal_from_gamma(x[1], e))])
 
     h = 1e-7
     base = derived(sol.x[:2])

@@ -10,7 +10,6 @@ compares with the exact corners, beside the error model's prediction E at the sa
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 
@@ -21,23 +20,13 @@ from calibrate.corners import find_board_on_plane
 from calibrate.triangulate import backproject, triangulate_pair
 from optimize.error_model import CameraArrays, point_errors
 from render.engine import render_rig
+from render.labels import square_for
 from scenes.errors import InputError
 from scenes.rig import Rig
 from scenes.targets import Checkerboard
 
 #: pixels per square wanted in the camera that sees a board worst
 SQUARE_PX = 10.0
-
-
-def _square_for(rig: Rig, center, px: float) -> float:
-    sq = 0.0
-    for entry in rig.cameras:
-        cam = entry.camera()
-        v = np.asarray(center, dtype=float) - np.asarray(entry.position)
-        r = float(np.linalg.norm(v))
-        phi = math.acos(float(np.clip(v @ np.asarray(entry.axis) / r, -1, 1)))
-        sq = max(sq, px * r / math.sqrt(float(cam.resolution(phi))))
-    return round(sq, 3)
 
 
 def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> list[Checkerboard]:
@@ -56,7 +45,7 @@ def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> lis
         if y > hi[1] + 1e-9:
             break
         center = (0.5 * (lo[0] + hi[0]), y, float(np.clip(cz, lo[2], hi[2])))
-        sq = _square_for(rig, center, SQUARE_PX)
+        sq = square_for(rig, center, SQUARE_PX)
         boards.append(
             Checkerboard(f"Y{y:g}", rows, cols, sq, center, (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))
         )

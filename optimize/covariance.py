@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from optimize.error_model import CameraArrays
-from scenes.camera import mei_ray_jacobian, xi_from_eccentricity
+from scenes.camera import gamma_from_focal, mei_ray_jacobian, xi_from_eccentricity
 from scenes.triangulation import midpoint, midpoint_jacobian
 
 CRITERIA = ("det", "trace", "maxeig", "maxdiag")
@@ -43,7 +43,7 @@ def ray_jacobians_world(P, cam: CameraArrays):
     d_cam = np.einsum("...ji,...nj->...ni", R, d)  # R^T d
     eps = np.asarray(cam.eps, dtype=float)
     xi = xi_from_eccentricity(eps)[..., None]
-    gamma = (np.asarray(cam.f, dtype=float) * (eps**2 - 1) / (eps**2 + 1))[..., None]
+    gamma = gamma_from_focal(cam.f, eps)[..., None]
     with np.errstate(invalid="ignore", divide="ignore"):
         A = mei_ray_jacobian(d_cam, xi, gamma)
     return np.einsum("...ij,...njk->...nik", R, A), d, ok

@@ -52,6 +52,19 @@ def observations_single(entry: CameraEntry, board: Checkerboard) -> list:
     return _json_points(uv, vis)
 
 
+def square_for(rig: Rig, center, square_px: float) -> float:
+    """Square size (m, rounded to mm) that spans ``square_px`` pixels at ``center`` in the rig's
+    camera that resolves it worst (``sqrt(R)`` pixels per radian, eq. 10)."""
+    sq = 0.0
+    for entry in rig.cameras:
+        cam = entry.camera()
+        v = np.asarray(center, dtype=float) - np.asarray(entry.position)
+        r = float(np.linalg.norm(v))
+        phi = float(np.arccos(np.clip(v @ np.asarray(entry.axis) / r, -1, 1)))
+        sq = max(sq, square_px * r / float(np.sqrt(cam.resolution(phi))))
+    return float(round(sq, 3))
+
+
 def default_boards(rig: Rig, rows: int = 7, cols: int = 10, square_px: float = 12.0):
     """One board both cameras see: ahead of the rig's middle, facing it, world-Z up.
 
@@ -69,14 +82,7 @@ def default_boards(rig: Rig, rows: int = 7, cols: int = 10, square_px: float = 1
     base = np.linalg.norm(P.max(axis=0) - P.min(axis=0))
     dist = max(0.5, base / 4)
     center = mid + dist * axis
-    square = 0.0
-    for entry in rig.cameras:
-        cam = entry.camera()
-        v = center - np.asarray(entry.position)
-        r = np.linalg.norm(v)
-        phi = np.arccos(np.clip(v @ np.asarray(entry.axis) / r, -1, 1))
-        square = max(square, square_px * r / np.sqrt(cam.resolution(phi)))
-    square = float(round(square, 3))
+    square = square_for(rig, center, square_px)
     up = (0.0, 0.0, 1.0) if abs(axis[2]) < 0.9 else (0.0, 1.0, 0.0)
     return [
         Checkerboard(

@@ -219,6 +219,44 @@ def resolution_cos(eps, f, cphi):
     return (e2 - 1.0) ** 2 * (e2 + 2.0 * eps * cphi + 1.0) / den**3 * f * f
 
 
+def gamma_from_focal(f, eps):
+    """Mei's generalized focal length ``gamma = f (eps^2 - 1) / (eps^2 + 1)``, pixels."""
+    e2 = np.asarray(eps, dtype=float) ** 2
+    return np.asarray(f, dtype=float) * (e2 - 1.0) / (e2 + 1.0)
+
+
+def focal_from_gamma(gamma, eps):
+    """Inverse of :func:`gamma_from_focal`: the pinhole focal length, pixels."""
+    e2 = np.asarray(eps, dtype=float) ** 2
+    return np.asarray(gamma, dtype=float) * (e2 + 1.0) / (e2 - 1.0)
+
+
+def mei_project(P_cam, xi, gamma, cx, cy, k1=0.0, k2=0.0):
+    """Mei's unified projection ``u = gamma x / (z + xi |P|) (1 + k1 r^2 + k2 r^4) + cx``.
+
+    With ``k1 = k2 = 0`` this is :meth:`OmniCamera.project` (no view check here).
+
+    Parameters
+    ----------
+    P_cam : (n, 3) float, camera frame
+    xi, gamma, cx, cy, k1, k2 : floats (gamma, cx, cy in pixels)
+
+    Returns
+    -------
+    uv : (n, 2) float, pixels (inf/NaN where ``z + xi |P| <= 0``)
+    """
+    P = np.asarray(P_cam, dtype=float)
+    r = np.linalg.norm(P, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = P[..., 2] + xi * r
+        mx, my = P[..., 0] / w, P[..., 1] / w
+    if k1 or k2:
+        r2 = mx * mx + my * my
+        g = 1.0 + k1 * r2 + k2 * r2 * r2
+        mx, my = mx * g, my * g
+    return np.stack([gamma * mx + cx, gamma * my + cy], -1)
+
+
 def mei_project_jacobian(P_cam, xi, gamma):
     """d(u, v)/d(P_cam) of the projection ``u = gamma x / (z + xi |P|) + c``, (..., 2, 3).
 
@@ -354,6 +392,14 @@ class OmniCamera:
         )
 
     @classmethod
+    def from_mei(cls, xi, gamma, image_size, rim_radius=None):
+        """The camera whose projection is Mei's (xi, gamma) centred in a square image."""
+        eps = float(eccentricity_from_xi(xi))
+        f = float(focal_from_gamma(gamma, eps))
+        tau = math.atan((image_size / 2.0) / f)
+        return cls(eps, tau, image_size, DEFAULT_RIM_RADIUS if rim_radius is None else rim_radius)
+
+    @classmethod
     def designed(cls, phi_max, perspective_fov_deg, image_size, rim_radius=None):
         """Camera whose mirror is designed by Theorem 1 to view up to ``phi_max`` (radians)."""
         _check_fov_deg(perspective_fov_deg)
@@ -388,8 +434,7 @@ class OmniCamera:
     @property
     def gamma(self) -> float:
         """Mei's generalized focal length, pixels."""
-        e2 = self.eccentricity**2
-        return self.f * (e2 - 1.0) / (e2 + 1.0)
+        return float(gamma_from_focal(self.f, self.eccentricity))
 
     # ---- mirror geometry (metres, camera frame)
     @property
@@ -479,11 +524,7 @@ class OmniCamera:
         """
         P = np.asarray(P_cam, dtype=float)
         ok = self.in_view(P)
-        r = np.linalg.norm(P, axis=-1)
-        w = P[..., 2] + self.xi * r
-        cx, cy = self.principal_point
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv = np.stack([self.gamma * P[..., 0] / w + cx, self.gamma * P[..., 1] / w + cy], -1)
+        uv = mei_project(P, self.xi, self.gamma, *self.principal_point)
         uv[~ok] = np.nan
         return uv, ok
 
