@@ -31,7 +31,6 @@ from scenes.camera import (
     eccentricity_from_xi,
     focal_from_gamma,
     mei_project,
-    xi_from_eccentricity,
 )
 from scenes.errors import InputError
 from scenes.targets import Checkerboard
@@ -306,13 +305,3 @@ def _uncertainty(sol, radial) -> dict:
         out["k1"], out["k2"] = math.sqrt(C[4, 4]), math.sqrt(C[5, 5])
     del xi, gamma
     return out
-
-
-def check_against(cal: Calibration, eps: float, f: float, center) -> dict:
-    """Relative errors against a known camera (for tests and reports)."""
-    return {
-        "eccentricity_rel": abs(cal.eccentricity - eps) / eps,
-        "f_rel": abs(cal.f - f) / f,
-        "center_px": float(np.hypot(cal.cx - center[0], cal.cy - center[1])),
-        "xi": float(xi_from_eccentricity(eps)),
-    }

@@ -80,15 +80,6 @@ def measures(S, ok=None) -> dict:
     return {k: np.where(ok, v, np.inf) for k, v in out.items()}
 
 
-def point_measure(P_world, cam1, cam2, criterion: str):
-    """One covariance measure per (pair, point), (..., n); inf where degenerate."""
-    if criterion not in CRITERIA:
-        raise ValueError(f"unknown covariance criterion {criterion!r}")
-    S, ok = covariance(P_world, cam1, cam2)
-    m = measures(S, ok)
-    return m[criterion]
-
-
 def covariance_fd(P_world, cams, cam2worlds, h: float = 1e-10, central: bool = False):
     """Sigma_P by finite differences through project -> perturb -> unproject -> mid-point.
 

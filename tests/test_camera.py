@@ -211,6 +211,19 @@ def test_project_jacobian_matches_finite_differences(rng):
         np.testing.assert_allclose(J[:, :, k], fd, rtol=TOL["jacobian_rel"], atol=1e-4)
 
 
+def test_ray_jacobian_matches_finite_differences_of_unproject(rng):
+    cam = OmniCamera.from_fov(2.0, 60, 600)
+    uv = random_pixels(cam, rng, 200) * 0.98 + 0.01 * 299.5
+    rays, _ = cam.unproject(uv)
+    A = cam.ray_jacobian(rays)
+    h = 1e-5
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = h
+        fd = (cam.unproject(uv + e)[0] - cam.unproject(uv - e)[0]) / (2 * h)
+        np.testing.assert_allclose(A[:, :, k], fd, rtol=TOL["jacobian_rel"], atol=1e-9)
+
+
 # ---------------------------------------------------------------- eq. 10 checked, not trusted
 @pytest.mark.parametrize(("eps", "fov"), [(1.3, 40), (2.0065, 60), (1.6571, 38), (4.0, 90)])
 def test_resolution_eq10_equals_area_ratio_of_project(eps, fov, rng):
