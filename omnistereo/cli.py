@@ -6,6 +6,8 @@ Exit status: 0 success, 2 bad input (one line on stderr, no traceback), 1 intern
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import math
 import sys
 from pathlib import Path
@@ -15,6 +17,10 @@ from rich.console import Console
 from rich.table import Table
 
 from scenes.errors import InputError
+from scenes.outputs import OutputFault, os_error
+
+#: modules that add commands: each has ``add_parsers(subparsers)`` (keeps this file thin)
+PLUGINS = ("omnistereo.dataset_cli", "omnistereo.preview_cli", "omnistereo.camera_cli")
 
 # wide enough for the rig table when piped (rich falls back to 80 columns)
 out = Console(width=None if sys.stdout.isatty() else 120)
@@ -106,6 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--radial", action="store_true", help="also fit radial terms k1, k2")
     c.add_argument("--out", type=Path, required=True, help="CALIB.json")
     c.set_defaults(func=cmd_calibrate)
+    for mod in PLUGINS:
+        if importlib.util.find_spec(mod) is not None:
+            importlib.import_module(mod).add_parsers(sub)
     return p
 
 
@@ -396,14 +405,25 @@ def print_rig(rig, title: str = "") -> None:
         out.print(f"time: {1e3 * extra['seconds']:.2f} ms")
 
 
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split())
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run one command, map errors to exit codes and one-line messages."""
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
     except InputError as err:
-        print(f"omnistereo: error: {err}", file=sys.stderr)
+        print(f"omnistereo: error: {_one_line(err)}", file=sys.stderr)
         return 2
+    except OutputFault as err:
+        print(f"omnistereo: error: {_one_line(err)}", file=sys.stderr)
+        return 1
+    except OSError as err:
+        mapped = os_error(err)
+        print(f"omnistereo: error: {_one_line(mapped)}", file=sys.stderr)
+        return 2 if isinstance(mapped, InputError) else 1
     except KeyboardInterrupt:
         print("omnistereo: interrupted", file=sys.stderr)
         return 1

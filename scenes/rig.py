@@ -26,6 +26,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 
 from scenes.camera import DEFAULT_RIM_RADIUS, OmniCamera, cam2world_from_axis
 from scenes.errors import InputError
+from scenes.outputs import validate_name, write_file_atomic
 from scenes.room import Vec3, validate
 
 #: how far apart two cameras must be, metres, to form a baseline
@@ -43,6 +44,14 @@ class CameraEntry(BaseModel):
     image_size: int = Field(ge=16)
     phi_max_deg: float | None = None
     mirror_rim_radius: float = Field(default=DEFAULT_RIM_RADIUS, gt=0)
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, v):
+        try:
+            return validate_name(v, "camera name")
+        except InputError as err:
+            raise ValueError(str(err)) from None
 
     @field_validator("position", "axis")
     @classmethod
@@ -138,8 +147,4 @@ def load_rig(path) -> Rig:
 
 def save_rig(rig: Rig, path) -> None:
     """Write atomically: a failed write never leaves half a file behind."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(rig.to_json())
-    tmp.replace(path)
+    write_file_atomic(path, rig.to_json())

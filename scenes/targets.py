@@ -32,6 +32,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from scenes.errors import InputError
+from scenes.outputs import validate_name
 from scenes.room import Vec3, read_toml, validate
 
 #: width of the white margin around the pattern, in squares
@@ -49,6 +50,7 @@ class Checkerboard:
     up: tuple = (0.0, 0.0, 1.0)
 
     def __post_init__(self):
+        validate_name(self.name, "board name")
         if self.rows < 2 or self.cols < 2:
             raise InputError(f"board {self.name!r}: needs at least 2 x 2 inner corners")
         if not (self.square > 0 and math.isfinite(self.square)):

@@ -1,0 +1,340 @@
+"""Output safety, once for every stage: atomic files and directories, checked writes, one
+writer per destination, one rule for names that become file names.
+
+The promise every command keeps through these helpers:
+
+* a result (file or directory) is built beside its destination under a temporary name
+  (``.NAME.tmp-PID-TOKEN``), fsynced, and renamed into place only when complete; an earlier
+  result at that path stays whole until then and is replaced whole (``renameat2`` with
+  ``RENAME_EXCHANGE`` where the kernel has it);
+* a second writer to the same destination is refused (:class:`OutputBusy`, exit 2, naming
+  the other process); the lock is ``.NAME.lock`` beside the destination, removed on release;
+* interrupted runs leave only dot-named temporaries, which the next writer of that
+  destination deletes (it holds the lock, so nobody else can be using them);
+* every write is checked: ``cv2.imencode`` returning False, ENOSPC, EIO... become
+  :class:`OutputFault` (the machine's fault, exit 1); a path the user can fix (a file where a
+  directory is wanted, no permission, a read-only file system) becomes :class:`InputError`
+  (exit 2). Either way, one line on stderr and nothing half-written left at the destination.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import errno
+import fcntl
+import json
+import os
+import re
+import secrets
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from scenes.errors import InputError
+
+#: names that become file names (cameras, boards): no separators, no leading dot
+NAME_RE = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")
+
+#: errno values that are the machine's fault rather than the user's path
+_FAULTS = {errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.ENOMEM, errno.EFBIG}
+
+
+class OutputFault(RuntimeError):
+    """A write failed for a reason the user did not cause (disk full, I/O error): exit 1."""
+
+
+class OutputBusy(InputError):
+    """Another process is writing the same destination: exit 2."""
+
+
+def validate_name(name, what: str = "name") -> str:
+    """Return ``name`` if it is a safe file-name stem: 1-64 of ``[A-Za-z0-9_.-]``, not
+    starting with ``.`` or ``-`` (so never ``..``, never a hidden temporary)."""
+    if not isinstance(name, str) or not NAME_RE.fullmatch(name):
+        raise InputError(
+            f"{what} {name!r} must be 1-64 characters of A-Z a-z 0-9 _ . - "
+            "(no path separators; not starting with '.' or '-')"
+        )
+    return name
+
+
+def os_error(err: OSError, path=None) -> Exception:
+    """The exception the CLI reports for ``err``: :class:`OutputFault` or :class:`InputError`."""
+    where = path if path is not None else (err.filename or "output")
+    what = err.strerror or str(err)
+    if err.errno in _FAULTS:
+        return OutputFault(f"{where}: write failed ({what})")
+    return InputError(f"{where}: cannot write ({what})")
+
+
+@contextlib.contextmanager
+def checked(path=None) -> Iterator[None]:
+    """Turn an OSError raised inside into :func:`os_error`'s exception."""
+    try:
+        yield
+    except OSError as err:
+        raise os_error(err, path) from None
+
+
+# --- low-level checked writes (inside an atomic directory, or via atomic_file) ----------------
+
+
+def _fsync_path(path: Path, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | (os.O_DIRECTORY if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` and fsync it; any failure raises (see :func:`checked`)."""
+    path = Path(path)
+    with checked(path):
+        with open(path, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def json_bytes(obj) -> bytes:
+    """The project's JSON style: indent 1, no NaN/inf (a NaN in a result is a bug)."""
+    return (json.dumps(obj, indent=1, allow_nan=False) + "\n").encode()
+
+
+def write_json(path, obj) -> None:
+    write_bytes(path, json_bytes(obj))
+
+
+def encode_png(img: np.ndarray, rgb: bool = True) -> bytes:
+    """PNG bytes of an 8- or 16-bit image ((H, W) or (H, W, 3) RGB); checked."""
+    import cv2
+
+    a = np.ascontiguousarray(img)
+    if a.dtype not in (np.uint8, np.uint16):
+        raise TypeError(f"PNG needs uint8 or uint16, got {a.dtype}")
+    if rgb and a.ndim == 3 and a.shape[2] == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", a)
+    if not ok:
+        raise OutputFault(f"PNG encoding failed for an image of shape {img.shape}")
+    return buf.tobytes()
+
+
+def write_png(path, img: np.ndarray, rgb: bool = True) -> None:
+    write_bytes(path, encode_png(img, rgb))
+
+
+def write_exr(path, arr: np.ndarray) -> None:
+    """Float32 OpenEXR through Mitsuba's Bitmap (NaN written as 0); checked and fsynced."""
+    import mitsuba as mi
+
+    path = Path(path)
+    a = np.nan_to_num(np.asarray(arr, dtype=np.float32), nan=0.0)
+    try:
+        mi.Bitmap(np.ascontiguousarray(a)).write(str(path))
+    except Exception as err:  # Mitsuba raises RuntimeError with the OS reason in the text
+        with contextlib.suppress(OSError):
+            path.unlink()
+        msg = str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
+        if "space" in msg.lower() or "quota" in msg.lower():
+            raise OutputFault(f"{path}: write failed ({msg})") from None
+        raise InputError(f"{path}: cannot write EXR ({msg})") from None
+    with checked(path):
+        if path.stat().st_size == 0:
+            raise OutputFault(f"{path}: write failed (EXR is empty)")
+        _fsync_path(path)
+
+
+# --- one writer per destination ---------------------------------------------------------------
+
+
+def _lock_path(dest: Path) -> Path:
+    return dest.parent / f".{dest.name}.lock"
+
+
+@contextlib.contextmanager
+def output_lock(dest) -> Iterator[None]:
+    """Hold the exclusive lock of ``dest`` (``.NAME.lock`` beside it); refuse if held."""
+    dest = Path(dest)
+    lp = _lock_path(dest)
+    while True:
+        with checked(lp):
+            fd = os.open(lp, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            try:
+                other = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            finally:
+                os.close(fd)
+            raise OutputBusy(
+                f"{dest}: another omnistereo process (pid {other}) is writing it; "
+                "wait for it or choose another --out"
+            ) from None
+        # the holder before us may have unlinked the file we opened: lock the live one
+        try:
+            same = os.fstat(fd).st_ino == os.stat(lp).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lp)
+        os.close(fd)
+
+
+def _temp_name(dest: Path, kind: str) -> Path:
+    return dest.parent / f".{dest.name}.{kind}-{os.getpid()}-{secrets.token_hex(4)}"
+
+
+def remove_stale(dest) -> list[Path]:
+    """Delete the temporaries an interrupted writer of ``dest`` left (call with the lock held)."""
+    dest = Path(dest)
+    gone = []
+    for kind in ("tmp", "old"):
+        for p in dest.parent.glob(f".{glob_escape(dest.name)}.{kind}-*"):
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    p.unlink()
+            gone.append(p)
+    return gone
+
+
+def glob_escape(s: str) -> str:
+    return re.sub(r"([\[\]*?])", r"[\1]", s)
+
+
+def _prepare_parent(dest: Path, want_dir: bool) -> None:
+    if dest.exists() or dest.is_symlink():
+        if want_dir and not dest.is_dir():
+            raise InputError(f"{dest}: exists and is not a directory")
+        if not want_dir and dest.is_dir():
+            raise InputError(f"{dest}: is a directory, a file is wanted")
+    for parent in [dest.parent, *dest.parent.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"{dest}: {parent} is not a directory")
+            break
+    with checked(dest.parent):
+        dest.parent.mkdir(parents=True, exist_ok=True)
+    if not os.access(dest.parent, os.W_OK | os.X_OK):
+        raise InputError(f"{dest}: cannot write in {dest.parent} (permission denied)")
+
+
+def check_output(dest, want_dir: bool = True) -> Path:
+    """Validate an output path before any work (so a bad --out costs nothing)."""
+    dest = Path(dest)
+    _prepare_parent(dest, want_dir)
+    return dest
+
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+_libc = None
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two paths (Linux renameat2); False where not supported."""
+    global _libc
+    try:
+        if _libc is None:
+            _libc = ctypes.CDLL(None, use_errno=True)
+        fn = _libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    r = fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE)
+    if r == 0:
+        return True
+    e = ctypes.get_errno()
+    if e in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP):
+        return False
+    raise OSError(e, os.strerror(e), str(b))
+
+
+def _fsync_tree(root: Path) -> None:
+    for dirpath, _dirs, files in os.walk(root):
+        for f in files:
+            _fsync_path(Path(dirpath) / f)
+        _fsync_path(Path(dirpath), directory=True)
+
+
+def _commit(tmp: Path, dest: Path, is_dir: bool) -> None:
+    if is_dir:
+        _fsync_tree(tmp)
+    if dest.exists() and is_dir:
+        if not _exchange(tmp, dest):
+            old = _temp_name(dest, "old")
+            os.rename(dest, old)
+            os.rename(tmp, dest)
+            tmp = old
+        shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the previous result
+    else:
+        os.replace(tmp, dest)
+    _fsync_path(dest.parent, directory=True)
+
+
+@contextlib.contextmanager
+def atomic_dir(dest, *, lock: bool = True) -> Iterator[Path]:
+    """Yield a fresh temporary directory beside ``dest``; on success it replaces ``dest``
+    whole, on any exception (KeyboardInterrupt included) it is deleted and ``dest`` is as it
+    was. ``lock=False`` when the caller already holds :func:`output_lock` of ``dest``."""
+    dest = Path(dest)
+    _prepare_parent(dest, want_dir=True)
+    with output_lock(dest) if lock else contextlib.nullcontext():
+        remove_stale(dest)
+        tmp = _temp_name(dest, "tmp")
+        with checked(tmp):
+            tmp.mkdir()
+        try:
+            yield tmp
+            with checked(dest):
+                _commit(tmp, dest, is_dir=True)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+
+
+@contextlib.contextmanager
+def atomic_file(dest, *, lock: bool = True) -> Iterator[Path]:
+    """Yield a temporary path beside ``dest`` to write; on success it is fsynced and renamed
+    onto ``dest``; on failure it is removed and ``dest`` is untouched."""
+    dest = Path(dest)
+    _prepare_parent(dest, want_dir=False)
+    with output_lock(dest) if lock else contextlib.nullcontext():
+        remove_stale(dest)
+        tmp = _temp_name(dest, "tmp")
+        try:
+            yield tmp
+            with checked(dest):
+                if not tmp.exists():
+                    raise OutputFault(f"{dest}: nothing was written")
+                _fsync_path(tmp)
+                _commit(tmp, dest, is_dir=False)
+        except BaseException:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            raise
+
+
+def write_file_atomic(dest, data: bytes | str) -> None:
+    """Write one whole file atomically (locked, checked, fsynced)."""
+    if isinstance(data, str):
+        data = data.encode()
+    with atomic_file(dest) as tmp:
+        write_bytes(tmp, data)
+
+
+def write_json_atomic(dest, obj) -> None:
+    write_file_atomic(dest, json_bytes(obj))
