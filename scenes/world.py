@@ -1,0 +1,478 @@
+"""Procedural worlds for renders and datasets: textures, textured room shells, clutter props,
+obstacles — all as numpy arrays and Mitsuba scene dicts, nothing downloaded.
+
+Textures are tileable float32 arrays ``(H, W, 3)`` in ``[0, 1]`` (linear RGB), made from a
+``numpy.random.Generator`` so the same generator state gives the same bytes:
+
+=========== ===========================================================================
+``checker`` ``n x n`` squares of two colours
+``noise``   band-limited (1/f^beta) noise between two colours, tileable through the FFT
+``stripes`` ``n`` stripes of two colours along u
+``bricks``  running-bond bricks with mortar lines and per-brick colour jitter
+``grid``    a 1-tile grid (lines on the tile's border): with ``tile_m = 1`` a 1 m grid
+=========== ===========================================================================
+
+A texture is placed on a rectangle with ``tile_m`` metres per tile (``wrap_mode = repeat``),
+so walls of any size show squares of the same physical size.
+
+Room shell: floor, ceiling and four walls of a box, facing inward, named like
+:func:`scenes.mitsuba.room_shapes` (``wall_x-`` ... ``wall_z+``). ``lighting = "emitter"``
+makes every face a self-lit area emitter whose radiance is its texture (noise-free renders);
+``"path"`` makes them diffuse with the texture as albedo, to be lit by :func:`lights`.
+
+Props (clutter, obstacles): triangle meshes from trimesh primitives or boxes, in world metres,
+each with an ``instance_id`` (1, 2, ...; 0 is "no prop"), turned into ``mi.Mesh`` shapes by
+:func:`prop_shapes`. Every builder takes the 4x4 ``frame`` of :func:`scenes.mitsuba.render_frame`
+(None: world frame) so mesh-mode scenes can be built camera-centred.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scenes.mitsuba import _apply, _rect, _transform
+
+TEXTURE_KINDS = ("checker", "noise", "stripes", "bricks", "grid")
+PROP_KINDS = ("box", "sphere", "cylinder", "capsule", "cone")
+LIGHTINGS = ("emitter", "path")
+#: face names of a room shell, in build order
+FACES = tuple(f"wall_{a}{s}" for a in "xyz" for s in "-+")
+#: texture side in pixels (tiles repeat, so this is per tile)
+TEX_PX = 256
+
+
+# --- textures ------------------------------------------------------------------------------
+
+
+def _colours(rng: np.random.Generator, lo: float = 0.1, hi: float = 0.9) -> np.ndarray:
+    """(2, 3) two random colours that differ in brightness by at least 0.25 (so edges show)."""
+    c = rng.uniform(lo, hi, size=(2, 3))
+    m = c.mean(axis=1)
+    if abs(m[0] - m[1]) < 0.25:
+        shift = 0.25 - abs(m[0] - m[1])
+        k = int(np.argmax(m))
+        c[k] = np.clip(c[k] + shift, 0.0, 1.0)
+        c[1 - k] = np.clip(c[1 - k] - shift, 0.0, 1.0)
+    return c
+
+
+def _blend(t: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """(H, W) weights in [0, 1] -> (H, W, 3) between colours c[0] and c[1]."""
+    t = t[..., None]
+    return ((1.0 - t) * c[0] + t * c[1]).astype(np.float32)
+
+
+def checker(rng: np.random.Generator, size: int = TEX_PX, n: int | None = None) -> np.ndarray:
+    n = int(rng.integers(2, 9)) if n is None else int(n)
+    y, x = np.mgrid[0:size, 0:size]
+    t = ((x * n // size + y * n // size) % 2).astype(float)
+    return _blend(t, _colours(rng))
+
+
+def noise(rng: np.random.Generator, size: int = TEX_PX, beta: float | None = None) -> np.ndarray:
+    beta = float(rng.uniform(1.0, 2.5)) if beta is None else float(beta)
+    w = rng.standard_normal((size, size))
+    f = np.fft.fftfreq(size)
+    r = np.hypot(f[:, None], f[None, :])
+    r[0, 0] = 1.0
+    spec = np.fft.fft2(w) / r**beta
+    spec[0, 0] = 0.0
+    t = np.real(np.fft.ifft2(spec))  # periodic, so the texture tiles
+    t = (t - t.min()) / max(float(np.ptp(t)), 1e-12)
+    return _blend(t, _colours(rng))
+
+
+def stripes(rng: np.random.Generator, size: int = TEX_PX, n: int | None = None) -> np.ndarray:
+    n = int(rng.integers(2, 12)) if n is None else int(n)
+    x = np.arange(size)
+    t = ((x * 2 * n // size) % 2).astype(float)
+    return _blend(np.broadcast_to(t[None, :], (size, size)), _colours(rng))
+
+
+def bricks(rng: np.random.Generator, size: int = TEX_PX, rows: int | None = None) -> np.ndarray:
+    rows = int(rng.choice([4, 6, 8])) if rows is None else int(rows)
+    per_row = 2
+    bh = size // rows
+    bw = size // per_row
+    mortar = max(1, size // 64)
+    y, x = np.mgrid[0:size, 0:size]
+    row = y // bh
+    xs = (x + (row % 2) * (bw // 2)) % size
+    col = xs // bw
+    is_mortar = ((y % bh) < mortar) | ((xs % bw) < mortar)
+    c = _colours(rng, 0.2, 0.8)
+    jitter = rng.uniform(-0.08, 0.08, size=(rows, per_row))
+    img = np.empty((size, size, 3), dtype=np.float32)
+    img[:] = c[1]
+    img += jitter[row % rows, col % per_row][..., None].astype(np.float32)
+    img[is_mortar] = np.float32(np.clip(c[0].mean() * 0.5 + 0.6, 0, 1))
+    return np.clip(img, 0.0, 1.0).astype(np.float32)
+
+
+def grid(
+    size: int = TEX_PX,
+    line_frac: float = 0.03,
+    background=(0.55, 0.55, 0.55),
+    line=(0.1, 0.1, 0.1),
+) -> np.ndarray:
+    """One grid tile: ``line`` colour on the tile's border (half a line on each edge), so
+    repeated tiles draw lines exactly at tile boundaries. Deterministic (no generator)."""
+    w = max(1, round(line_frac * size / 2))
+    y, x = np.mgrid[0:size, 0:size]
+    on = (x < w) | (x >= size - w) | (y < w) | (y >= size - w)
+    img = np.empty((size, size, 3), dtype=np.float32)
+    img[:] = np.asarray(background, dtype=np.float32)
+    img[on] = np.asarray(line, dtype=np.float32)
+    return img
+
+
+def make_texture(kind: str, rng: np.random.Generator | None = None, size: int = TEX_PX):
+    """A texture by name (see :data:`TEXTURE_KINDS`); ``grid`` needs no generator."""
+    if kind == "grid":
+        return grid(size)
+    if rng is None:
+        raise ValueError(f"texture {kind!r} needs a random generator")
+    fn = {"checker": checker, "noise": noise, "stripes": stripes, "bricks": bricks}.get(kind)
+    if fn is None:
+        raise ValueError(f"unknown texture {kind!r} (one of {', '.join(TEXTURE_KINDS)})")
+    return fn(rng, size)
+
+
+def texture_dict(img: np.ndarray, repeat_uv=(1.0, 1.0), scale: float = 1.0) -> dict:
+    """A Mitsuba ``bitmap`` texture of ``img`` (linear float RGB), repeated ``repeat_uv``
+    times over the shape's uv square, multiplied by ``scale``."""
+    import mitsuba as mi
+
+    data = np.ascontiguousarray(np.asarray(img, dtype=np.float32) * np.float32(scale))
+    return {
+        "type": "bitmap",
+        "bitmap": mi.Bitmap(data),
+        "filter_type": "bilinear",
+        "wrap_mode": "repeat",
+        "raw": True,
+        "to_uv": mi.ScalarTransform4f().scale([float(repeat_uv[0]), float(repeat_uv[1]), 1.0]),
+    }
+
+
+# --- room shell and lights ---------------------------------------------------------------
+
+
+def _faces(lo, hi):
+    """Yield (name, center, a1, a2, normal, hw, hh) of the box's six inward faces."""
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    c = 0.5 * (lo + hi)
+    h = 0.5 * (hi - lo)
+    e = np.eye(3)
+    for axis in range(3):
+        for side in (-1, 1):
+            normal = -side * e[axis]
+            a1, a2 = [e[k] for k in range(3) if k != axis]
+            hw, hh = [h[k] for k in range(3) if k != axis]
+            if np.dot(np.cross(a1, a2), normal) < 0:
+                a1 = -a1
+            center = c + side * h[axis] * e[axis]
+            yield f"wall_{'xyz'[axis]}{'-+'[side > 0]}", center, a1, a2, normal, hw, hh
+
+
+def room_shell(
+    lo,
+    hi,
+    textures: dict,
+    *,
+    tile_m: float = 1.0,
+    lighting: str = "emitter",
+    brightness: float = 1.0,
+    frame=None,
+) -> dict:
+    """Six textured faces of the box ``lo``-``hi`` (metres), facing inward.
+
+    Parameters
+    ----------
+    textures : ``{face name: (H, W, 3) float array}`` for each of :data:`FACES` (a missing
+        face gets a mid grey)
+    tile_m : metres per texture tile on every face
+    lighting : ``"emitter"`` (faces emit their texture times ``brightness``) or ``"path"``
+        (faces are diffuse with the texture as albedo)
+    """
+    if lighting not in LIGHTINGS:
+        raise ValueError(f"unknown lighting {lighting!r}")
+    black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
+    grey = np.full((2, 2, 3), 0.5, dtype=np.float32)
+    shapes = {}
+    for name, center, a1, a2, normal, hw, hh in _faces(lo, hi):
+        img = textures.get(name, grey)
+        rep = (2 * hw / tile_m, 2 * hh / tile_m)
+        T = _apply(frame, _rect(center, a1, a2, normal, hw, hh))
+        if lighting == "emitter":
+            d = {
+                "type": "rectangle",
+                "to_world": _transform(T),
+                "bsdf": black,
+                "emitter": {"type": "area", "radiance": texture_dict(img, rep, brightness)},
+            }
+        else:
+            d = {
+                "type": "rectangle",
+                "to_world": _transform(T),
+                "bsdf": {"type": "diffuse", "reflectance": texture_dict(img, rep)},
+            }
+        shapes[name] = d
+    return shapes
+
+
+def lights(lo, hi, rng: np.random.Generator, count: int = 2, power: float = 3.0, frame=None):
+    """Area lights just below the ceiling of the box (facing down) and a dim environment, for
+    ``lighting = "path"``. Light sizes, places and colour temperature come from ``rng``."""
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    ext = hi - lo
+    shapes = {}
+    for k in range(int(count)):
+        half = rng.uniform(0.1, 0.25) * min(ext[0], ext[1])
+        xy = lo[:2] + rng.uniform(0.25, 0.75, 2) * ext[:2]
+        center = np.array([xy[0], xy[1], hi[2] - 1e-3 * max(ext[2], 1.0)])
+        warm = rng.uniform(0.85, 1.0)
+        T = _apply(
+            frame,
+            _rect(
+                center,
+                np.array([1.0, 0, 0]),
+                np.array([0, -1.0, 0]),
+                np.array([0, 0, -1.0]),
+                half,
+                half,
+            ),
+        )
+        shapes[f"light{k}"] = {
+            "type": "rectangle",
+            "to_world": _transform(T),
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
+            "emitter": {
+                "type": "area",
+                "radiance": {"type": "rgb", "value": [power, power * warm, power * warm**2]},
+            },
+        }
+    shapes["environment"] = {"type": "constant", "radiance": {"type": "rgb", "value": 0.05}}
+    return shapes
+
+
+# --- props: clutter and obstacles --------------------------------------------------------
+
+
+@dataclass
+class Prop:
+    """A triangle mesh in world metres with a flat material and an instance id (>= 1)."""
+
+    name: str
+    kind: str
+    vertices: np.ndarray  # (n, 3) float64, world metres
+    faces: np.ndarray  # (m, 3) int
+    colour: tuple
+    instance_id: int
+    material: str = "diffuse"  # diffuse | plastic
+    pose: np.ndarray = field(default_factory=lambda: np.eye(4))  # local -> world
+
+    def trimesh(self):
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+    def to_dict(self) -> dict:
+        lo = self.vertices.min(axis=0)
+        hi = self.vertices.max(axis=0)
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "instance_id": int(self.instance_id),
+            "material": self.material,
+            "colour": [float(c) for c in self.colour],
+            "pose": np.asarray(self.pose, dtype=float).tolist(),
+            "bounds": [lo.tolist(), hi.tolist()],
+        }
+
+
+def _primitive(kind: str, size: float, rng: np.random.Generator):
+    import trimesh
+
+    if kind == "box":
+        return trimesh.creation.box(extents=size * rng.uniform(0.4, 1.0, 3))
+    if kind == "sphere":
+        return trimesh.creation.icosphere(subdivisions=2, radius=size / 2)
+    if kind == "cylinder":
+        return trimesh.creation.cylinder(
+            radius=size * rng.uniform(0.15, 0.5), height=size, sections=24
+        )
+    if kind == "capsule":
+        return trimesh.creation.capsule(
+            height=size * 0.6, radius=size * rng.uniform(0.1, 0.25), count=[12, 12]
+        )
+    if kind == "cone":
+        return trimesh.creation.cone(radius=size * rng.uniform(0.2, 0.5), height=size, sections=24)
+    raise ValueError(f"unknown prop kind {kind!r}")
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """(3, 3) uniform random rotation (Shoemake's quaternion from three uniforms)."""
+    u1, u2, u3 = rng.random(3)
+    q = np.array(
+        [
+            np.sqrt(1 - u1) * np.sin(2 * np.pi * u2),
+            np.sqrt(1 - u1) * np.cos(2 * np.pi * u2),
+            np.sqrt(u1) * np.sin(2 * np.pi * u3),
+            np.sqrt(u1) * np.cos(2 * np.pi * u3),
+        ]
+    )
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def clutter(
+    rng: np.random.Generator,
+    count: int,
+    lo,
+    hi,
+    size_range=(0.2, 0.8),
+    keep_out=(),
+    first_id: int = 1,
+    kinds=PROP_KINDS,
+    tries: int = 20,
+) -> list[Prop]:
+    """``count`` random primitives inside the box ``lo``-``hi`` (random kind, size, pose,
+    colour, material), each at least its own radius away from every ``(centre, radius)`` in
+    ``keep_out`` (cameras, boards). A prop that finds no free place in ``tries`` is dropped."""
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    props = []
+    for k in range(int(count)):
+        kind = str(rng.choice(list(kinds)))
+        size = float(rng.uniform(*size_range))
+        mesh = _primitive(kind, size, rng)
+        R = random_rotation(rng)
+        V0 = np.asarray(mesh.vertices, dtype=float) @ R.T
+        rad = float(np.linalg.norm(V0, axis=1).max())
+        colour = tuple(float(c) for c in rng.uniform(0.1, 0.9, 3))
+        material = str(rng.choice(["diffuse", "plastic"]))
+        placed = None
+        for _ in range(tries):
+            p = rng.uniform(lo + rad, np.maximum(hi - rad, lo + rad))
+            if rng.random() < 0.5:  # half rest on the floor
+                p[2] = lo[2] - V0[:, 2].min()
+            if all(np.linalg.norm(p - np.asarray(c)) > rad + r for c, r in keep_out):
+                placed = p
+                break
+        if placed is None:
+            continue
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = placed
+        props.append(
+            Prop(
+                f"prop{k}",
+                kind,
+                V0 + placed,
+                np.asarray(mesh.faces),
+                colour,
+                first_id + len(props),
+                material,
+                T,
+            )
+        )
+    return props
+
+
+def box_prop(name: str, lo, hi, instance_id: int, colour=(0.6, 0.45, 0.3)) -> Prop:
+    """An axis-aligned box (a room obstacle) as a prop."""
+    import trimesh
+
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    m = trimesh.creation.box(extents=np.maximum(hi - lo, 1e-6))
+    T = np.eye(4)
+    T[:3, 3] = 0.5 * (lo + hi)
+    return Prop(
+        name,
+        "box",
+        np.asarray(m.vertices) + T[:3, 3],
+        np.asarray(m.faces),
+        tuple(colour),
+        instance_id,
+        "diffuse",
+        T,
+    )
+
+
+def mesh_prop(name: str, mesh, instance_id: int, colour=(0.6, 0.45, 0.3)) -> Prop:
+    """A trimesh mesh (world metres, e.g. a room's obstacle mesh) as a prop."""
+    return Prop(
+        name,
+        "mesh",
+        np.asarray(mesh.vertices, dtype=float),
+        np.asarray(mesh.faces),
+        tuple(colour),
+        instance_id,
+    )
+
+
+def _material(prop: Prop, lighting: str, brightness: float) -> dict:
+    rgb = {"type": "rgb", "value": list(prop.colour)}
+    if lighting == "emitter":
+        return {
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
+            "emitter": {
+                "type": "area",
+                "radiance": {"type": "rgb", "value": [c * brightness for c in prop.colour]},
+            },
+        }
+    if prop.material == "plastic":
+        return {"bsdf": {"type": "roughplastic", "diffuse_reflectance": rgb, "alpha": 0.2}}
+    return {"bsdf": {"type": "diffuse", "reflectance": rgb}}
+
+
+def prop_shapes(props: list[Prop], lighting: str = "emitter", brightness: float = 1.0, frame=None):
+    """``{name: mi.Mesh}`` for ``mi.load_dict`` (the Mitsuba variant must be set)."""
+    import mitsuba as mi
+
+    out = {}
+    for p in props:
+        V = np.asarray(p.vertices, dtype=float)
+        if frame is not None:
+            V = V @ np.asarray(frame)[:3, :3].T + np.asarray(frame)[:3, 3]
+        props_ = mi.Properties()
+        for key, val in _material(p, lighting, brightness).items():
+            props_[key] = mi.load_dict(val)
+        m = mi.Mesh(p.name, len(V), len(p.faces), props=props_)
+        params = mi.traverse(m)
+        params["vertex_positions"] = mi.Float(np.ascontiguousarray(V, dtype=np.float32).ravel())
+        params["faces"] = mi.UInt32(np.ascontiguousarray(p.faces, dtype=np.uint32).ravel())
+        params.update()
+        out[p.name] = m
+    return out
+
+
+def hidden_by_props(origin, P_world, props: list[Prop], margin: float = 1e-6) -> np.ndarray:
+    """(n,) bool: whether the segment from ``origin`` to each point passes through a prop
+    (for labels: a corner behind clutter is not observed)."""
+    P = np.asarray(P_world, dtype=float)
+    hidden = np.zeros(len(P), dtype=bool)
+    if not props or len(P) == 0:
+        return hidden
+    O = np.broadcast_to(np.asarray(origin, dtype=float), P.shape)
+    d = P - O
+    dist = np.linalg.norm(d, axis=1)
+    u = d / np.maximum(dist, 1e-300)[:, None]
+    for p in props:
+        locs, ray_idx, _ = p.trimesh().ray.intersects_location(O, u, multiple_hits=False)
+        if len(ray_idx):
+            t = np.einsum("ij,ij->i", locs - O[ray_idx], u[ray_idx])
+            hit = (t > margin * dist[ray_idx]) & (t < dist[ray_idx] * (1 - margin))
+            hidden[ray_idx[hit]] = True
+    return hidden
