@@ -17,6 +17,7 @@ rim or partly hidden is not found and reported absent, never mislabelled.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -61,7 +62,30 @@ def virtual_view(
     up=(0.0, -1.0, 0.0),
     max_size: int = 1400,
 ) -> VirtualView:
-    """A square pinhole view centred on ``direction`` (omni camera frame), ``half_fov`` rad."""
+    """A square pinhole view centred on ``direction`` (omni camera frame), ``half_fov`` rad.
+
+    Memoized (issue 9.5): a calibration searches every image through the same views of the
+    same model, so each distinct (camera, view) is built once; the maps are read-only.
+    """
+    key = (
+        tuple(float(x) for x in np.asarray(direction, dtype=float).ravel()),
+        float(half_fov),
+        float(px_per_rad),
+        tuple(float(x) for x in np.asarray(up, dtype=float).ravel()),
+        int(max_size),
+    )
+    try:
+        return _cached_view(cam, *key)
+    except TypeError:  # an unhashable camera: build it every time
+        return _build_view(cam, *key)
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_view(cam, direction, half_fov, px_per_rad, up, max_size) -> VirtualView:
+    return _build_view(cam, direction, half_fov, px_per_rad, up, max_size)
+
+
+def _build_view(cam, direction, half_fov, px_per_rad, up, max_size) -> VirtualView:
     z = np.asarray(direction, dtype=float)
     z = z / np.linalg.norm(z)
     u = np.asarray(up, dtype=float)
@@ -82,6 +106,8 @@ def virtual_view(
     uv[~ok] = -1.0  # outside the mirror's view: sampled as border (black)
     mu = uv[:, 0].reshape(size, size).astype(np.float32)
     mv = uv[:, 1].reshape(size, size).astype(np.float32)
+    for a in (R, mu, mv):
+        a.flags.writeable = False
     return VirtualView(R, f, size, mu, mv)
 
 
@@ -166,9 +192,15 @@ def _refine_on_omni(gray, uv, rows, cols):
     return c.reshape(-1, 2).astype(float)
 
 
-def detect_in_view(gray_view, rows: int, cols: int, saddle: bool = False):
-    """findChessboardCorners + cornerSubPix in a (perspective) view; (rows*cols, 2) or None."""
+def detect_in_view(gray_view, rows: int, cols: int, saddle: bool = False, fast: bool = False):
+    """findChessboardCorners + cornerSubPix in a (perspective) view; (rows*cols, 2) or None.
+
+    ``fast`` adds OpenCV's quick rejection of views with no board (``CALIB_CB_FAST_CHECK``):
+    a failed search costs a fraction of a full one, so the scan for boards uses it.
+    """
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
+    if fast:
+        flags += cv2.CALIB_CB_FAST_CHECK
     found, c = cv2.findChessboardCorners(gray_view, (cols, rows), flags=flags)
     if not found or c is None or len(c) != rows * cols:
         return None
@@ -349,11 +381,33 @@ def scan_views(cam: OmniCamera, n_ring: int = 10):
     return dirs
 
 
-def find_board_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75):
+def find_board_anywhere(
+    img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75, with_rays: bool = False
+):
     """Search the whole omni-image for one board (no prior): try views around the sphere and
-    keep the detection whose grid sits nearest its view's centre."""
-    best = None
+    keep the detection whose grid sits nearest its view's centre.
+
+    Views are first screened with the fast check; only when no view passes is the full
+    detector run on each (the same answer where the fast check finds the board).
+    ``with_rays`` also returns the corners' unit rays (camera frame) from the view, so a
+    caller needs no inverse projection.
+    """
     gray = _gray(img)
+    for fast in (True, False):
+        best = _scan(gray, cam, rows, cols, half_fov, fast)
+        if best is not None:
+            break
+    if best is None:
+        return None
+    rays = best[1].rays(best[2])
+    uv, ok = cam.project(rays)
+    if not ok.all():
+        return None
+    return (uv, rays) if with_rays else uv
+
+
+def _scan(gray, cam, rows, cols, half_fov, fast):
+    best = None
     for d in scan_views(cam):
         phi = math.acos(d[2])
         scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
@@ -366,7 +420,7 @@ def find_board_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: fl
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=0,
         )
-        c = detect_in_view(v, rows, cols)
+        c = detect_in_view(v, rows, cols, fast=fast)
         if c is None:
             continue
         off = float(np.linalg.norm(c.mean(axis=0) - (view.size - 1) / 2.0)) / view.size
@@ -375,7 +429,4 @@ def find_board_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: fl
             best = (off, view, c)
             if off < 0.15:  # well inside this view: no other view will do better
                 break
-    if best is None:
-        return None
-    uv, ok = cam.project(best[1].rays(best[2]))
-    return uv if ok.all() else None
+    return best
