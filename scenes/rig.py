@@ -20,14 +20,31 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
-from scenes.camera import DEFAULT_RIM_RADIUS, OmniCamera, cam2world_from_axis
+from scenes.camera import (
+    DEFAULT_RIM_RADIUS,
+    MeiCamera,
+    OmniCamera,
+    cam2world_from_axis,
+)
 from scenes.errors import InputError
 from scenes.outputs import validate_name, write_file_atomic
 from scenes.room import Vec3, validate
+
+#: fields of a calibrated (Mei) camera entry and of a designed (hyperbolic) one
+_MEI_KEYS = ("xi", "fx", "fy", "skew", "cx", "cy", "k1", "k2", "p1", "p2", "width", "height")
+_HYP_KEYS = ("eccentricity", "perspective_fov_deg", "image_size")
 
 #: how far apart two cameras must be, metres, to form a baseline
 MIN_BASELINE = 1e-6
@@ -38,12 +55,30 @@ class CameraEntry(BaseModel):
 
     name: str = Field(min_length=1)
     position: Vec3
-    axis: Vec3
-    eccentricity: float = Field(gt=1)
-    perspective_fov_deg: float = Field(gt=0, lt=180)
-    image_size: int = Field(ge=16)
+    axis: Vec3 | None = None  # optional when ``rotation`` is given
+    eccentricity: float | None = Field(default=None, gt=1)
+    perspective_fov_deg: float | None = Field(default=None, gt=0, lt=180)
+    image_size: int | None = Field(default=None, ge=16)
     phi_max_deg: float | None = None
     mirror_rim_radius: float = Field(default=DEFAULT_RIM_RADIUS, gt=0)
+    # a calibrated camera, Mei's unified model (scenes.camera.MeiCamera): "model": "mei"
+    model: Literal["hyperbolic", "mei"] | None = None
+    xi: float | None = Field(default=None, ge=0)
+    fx: float | None = Field(default=None, gt=0)
+    fy: float | None = Field(default=None, gt=0)
+    skew: float | None = None
+    cx: float | None = None
+    cy: float | None = None
+    k1: float | None = None
+    k2: float | None = None
+    p1: float | None = None
+    p2: float | None = None
+    width: int | None = Field(default=None, ge=2)
+    height: int | None = Field(default=None, ge=2)
+    mask: dict | None = None  # {"center": [u, v], "radius": px, "dead_radius": px}
+    # cam2world rotation (rows of the 3x3 matrix; columns x_c, y_c, z_c in world): a calibrated
+    # pose; without it the frame follows the axis rule of scenes.camera.axis_rotation
+    rotation: tuple[Vec3, Vec3, Vec3] | None = None
 
     @field_validator("name")
     @classmethod
@@ -63,6 +98,8 @@ class CameraEntry(BaseModel):
     @field_validator("axis")
     @classmethod
     def _unit(cls, v):
+        if v is None:
+            return v
         n = math.sqrt(sum(x * x for x in v))
         if n == 0:
             raise ValueError("optical axis must be non-zero")
@@ -70,6 +107,8 @@ class CameraEntry(BaseModel):
 
     @model_validator(mode="after")
     def _consistent(self):
+        self._check_model_fields()
+        self._check_rotation()
         cam = self.camera()
         phi = math.degrees(cam.phi_max)
         if self.phi_max_deg is None:
@@ -81,13 +120,86 @@ class CameraEntry(BaseModel):
             )
         return self
 
-    def camera(self) -> OmniCamera:
+    def _check_model_fields(self):
+        if self.model == "mei":
+            missing = [
+                k
+                for k in ("xi", "fx", "fy", "cx", "cy", "width", "height")
+                if getattr(self, k) is None
+            ]
+            extra = [k for k in _HYP_KEYS if getattr(self, k) is not None]
+            if missing:
+                raise ValueError(f"a mei camera needs {', '.join(missing)}")
+        else:
+            missing = [k for k in _HYP_KEYS if getattr(self, k) is None]
+            extra = [k for k in (*_MEI_KEYS, "mask") if getattr(self, k) is not None]
+            if missing:
+                raise ValueError(f'field required: {", ".join(missing)} (or "model": "mei")')
+        if extra:
+            raise ValueError(
+                f"{', '.join(extra)} do not belong to a {self.model or 'hyperbolic'} camera"
+            )
+
+    def _check_rotation(self):
+        if self.rotation is None:
+            if self.axis is None:
+                raise ValueError("field required: axis (or rotation)")
+            return
+        R = np.asarray(self.rotation, dtype=float)
+        if (
+            not np.all(np.isfinite(R))
+            or np.abs(R @ R.T - np.eye(3)).max() > 1e-6
+            or (np.linalg.det(R) < 0)
+        ):
+            raise ValueError("rotation must be a proper rotation matrix (orthonormal, det +1)")
+        z = R[:, 2] / np.linalg.norm(R[:, 2])
+        if self.axis is None:
+            self.axis = tuple(float(x) for x in z)
+        elif np.abs(np.asarray(self.axis) - z).max() > 1e-6:
+            raise ValueError("axis disagrees with the rotation's third column (z_c)")
+
+    @model_serializer(mode="wrap")
+    def _drop_unused(self, handler):
+        data = handler(self)
+        if self.model == "mei":  # a calibrated camera has no designed mirror
+            data.pop("mirror_rim_radius", None)
+        return data
+
+    def camera(self) -> OmniCamera | MeiCamera:
+        """The camera model: :class:`OmniCamera` (designed) or :class:`MeiCamera` (calibrated)."""
+        if self.model == "mei":
+            return MeiCamera.from_dict({k: getattr(self, k) for k in (*_MEI_KEYS, "mask")})
         return OmniCamera.from_fov(
             self.eccentricity, self.perspective_fov_deg, self.image_size, self.mirror_rim_radius
         )
 
     def cam2world(self) -> np.ndarray:
-        return cam2world_from_axis(self.position, self.axis)
+        if self.rotation is None:
+            return cam2world_from_axis(self.position, self.axis)
+        T = np.eye(4)
+        T[:3, :3] = np.asarray(self.rotation, dtype=float)
+        T[:3, 3] = np.asarray(self.position, dtype=float)
+        return T
+
+    @classmethod
+    def from_camera(cls, name, camera, cam2world, **extra) -> CameraEntry:
+        """Entry of a calibrated camera at a pose (full rotation kept)."""
+        T = np.asarray(cam2world, dtype=float)
+        fields = camera.to_dict() if isinstance(camera, MeiCamera) else {}
+        if isinstance(camera, OmniCamera):
+            fields = {
+                "eccentricity": camera.eccentricity,
+                "perspective_fov_deg": camera.perspective_fov_deg,
+                "image_size": camera.image_size,
+                "mirror_rim_radius": camera.rim_radius,
+            }
+        return cls(
+            name=name,
+            position=tuple(float(x) for x in T[:3, 3]),
+            rotation=tuple(tuple(float(x) for x in row) for row in T[:3, :3]),
+            **fields,
+            **extra,
+        )
 
 
 class Rig(BaseModel):
