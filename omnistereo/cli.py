@@ -8,16 +8,17 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import logging
 import math
 import sys
+import warnings
 from pathlib import Path
 
-import numpy as np
 from rich.console import Console
 from rich.table import Table
 
 from scenes.errors import InputError
-from scenes.outputs import OutputFault, os_error
+from scenes.outputs import OutputFault, check_output, os_error
 
 #: modules that add commands: each has ``add_parsers(subparsers)`` (keeps this file thin)
 PLUGINS = ("omnistereo.dataset_cli", "omnistereo.preview_cli", "omnistereo.camera_cli")
@@ -123,6 +124,8 @@ def cmd_design(args) -> int:
     from scenes.rig import save_rig
     from scenes.room import load_room
 
+    if args.out is not None:
+        check_output(args.out, want_dir=False)
     kw = {}
     if args.method == "search":
         kw = {"prune": not args.no_prune, "symmetric": args.symmetric}
@@ -137,23 +140,18 @@ def cmd_design(args) -> int:
 
 
 def cmd_render(args) -> int:
-    import logging
-
     from render.engine import render_rig
     from render.labels import default_boards
     from scenes.rig import load_rig
     from scenes.room import load_room
     from scenes.targets import load_targets
 
-    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    _log_to_stdout(logging.INFO)
+    check_output(args.out)
+    check_seed(args.seed)
     rig = load_rig(args.rig)
     boards = load_targets(args.targets) if args.targets else default_boards(rig)
-    walls = None
-    if args.room is not None:
-        room = load_room(args.room)
-        lo = np.minimum(room.measurement.box.lo, room.placement.box.lo) - 0.5
-        hi = np.maximum(room.measurement.box.hi, room.placement.box.hi) + 0.5
-        walls = (lo, hi)
+    walls = load_room(args.room).walls() if args.room is not None else None
     labels = render_rig(
         rig,
         boards,
@@ -185,8 +183,14 @@ def cmd_simulate(args) -> int:
         raise InputError("give one of: RIG.json --room ROOM.toml, --table1, --table2")
     if args.level <= 0 or not math.isfinite(args.level):
         raise InputError("--level must be a positive number of pixels")
+    if not 1 <= args.reps <= MAX_REPS:
+        raise InputError(f"--reps must be 1..{MAX_REPS}, got {args.reps}")
+    if args.step is not None and not (math.isfinite(args.step) and args.step > 0):
+        raise InputError(f"--step must be a finite number of metres > 0, got {args.step}")
+    check_seed(args.seed)
+    check_output(args.out)
     if args.table2:
-        res = sim.table2(args.out, reps=max(args.reps, 1), seed=args.seed)
+        res = sim.table2(args.out, reps=args.reps, seed=args.seed)
         t = Table(title="Table II: PSNR against the simulated error map (uniform +-1 px)")
         for col in (
             "method",
@@ -269,6 +273,10 @@ def cmd_evaluate(args) -> int:
 
     if args.noise_px < 0 or not math.isfinite(args.noise_px):
         raise InputError("--noise-px must be >= 0")
+    check_seed(args.seed)
+    if args.spp < 1:
+        raise InputError(f"--spp must be >= 1, got {args.spp}")
+    check_output(args.out)
     if args.compare_criteria:
         if args.source.suffix.lower() != ".toml":
             raise InputError("--compare-criteria needs a room (.toml)")
@@ -309,7 +317,7 @@ def cmd_evaluate(args) -> int:
             f"{e['n']} corners triangulated: 3D error min {100 * e['min']:.3f}, mean "
             f"{100 * e['mean']:.3f}, max {100 * e['max']:.3f}, std {100 * e['std']:.3f} cm; "
             f"detection {d.get('mean', float('nan')):.4f} px mean, {d.get('max', 0):.4f} px max;"
-            f" corr(E, error) = {rep['correlation_predicted_measured']}"
+            f" corr(E, error) = {pipeline.fmt(rep['correlation_predicted_measured'])}"
         )
     out.print(f"report: {args.out / 'report.md'} (and report.json)")
     return 0
@@ -322,6 +330,7 @@ def cmd_calibrate(args) -> int:
 
     from calibrate.intrinsics import calibrate
 
+    check_output(args.out, want_dir=False)
     try:
         rows, cols = (int(x) for x in args.board.lower().split("x"))
     except ValueError:
@@ -405,12 +414,47 @@ def print_rig(rig, title: str = "") -> None:
         out.print(f"time: {1e3 * extra['seconds']:.2f} ms")
 
 
+#: bounds of command-line numbers (the render request has its own, in render.engine)
+MAX_REPS = 100_000
+MAX_SEED = 2**32
+
+
+def check_seed(seed: int) -> None:
+    """Seeds are 0 <= seed < 2**32 (what Mitsuba's samplers and numpy both take)."""
+    if not 0 <= seed < MAX_SEED:
+        raise InputError(f"--seed must be 0 <= seed < 2**32, got {seed}")
+
+
+class _StdoutLog(logging.Handler):
+    """Progress logs go to stdout (looked up at each record, so capture works): stderr is
+    kept for the one-line error."""
+
+    def emit(self, record):
+        print(self.format(record), file=sys.stdout)
+
+
+def _log_to_stdout(level) -> None:
+    root = logging.getLogger("omnistereo")
+    if not any(isinstance(h, _StdoutLog) for h in root.handlers):
+        h = _StdoutLog()
+        h.setFormatter(logging.Formatter("%(name)s: %(message)s"))
+        root.addHandler(h)
+        root.propagate = False
+    root.setLevel(level)
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Python warnings as one line each on stderr (no source line, no file name)."""
+    print(f"omnistereo: warning: {_one_line(message)}", file=sys.stderr)
+
+
 def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run one command, map errors to exit codes and one-line messages."""
+    warnings.showwarning = _one_line_warning
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)

@@ -1,8 +1,9 @@
 """The closed loop (Sec. VII.B.3, Fig. 19, Table III): design -> render -> detect -> triangulate.
 
 ``evaluate`` takes a room (designs a rig first) or a rig, places checkerboards on planes
-Y = y0, y0 + 1, y0 + 2 across the measurement region (or the boards given), renders each
-board alone and all together, finds the corners automatically in both omni-images,
+Y = y0, y0 + 1, y0 + 2 across the measurement region (or the boards given), renders them all
+together (and each board alone only when boards hide part of each other from a camera: see
+:func:`occluded_boards`), finds the corners automatically in both omni-images,
 optionally adds uniform noise to them (the paper's +-5 px), triangulates by mid-point and
 compares with the exact corners, beside the error model's prediction E at the same points.
 """
@@ -22,8 +23,20 @@ from optimize.error_model import CameraArrays, point_errors
 from render.engine import render_rig
 from render.labels import square_for
 from scenes.errors import InputError
+from scenes.outputs import (
+    atomic_dir,
+    check_output,
+    output_lock,
+    write_figure,
+    write_json,
+    write_text,
+)
 from scenes.rig import Rig
-from scenes.targets import Checkerboard
+from scenes.targets import Checkerboard, ray_hits_boards
+
+#: samples per side of the grid over a board's full extent (border included) tested for
+#: occlusion by the other boards
+OCCLUSION_GRID = 9
 
 #: pixels per square wanted in the camera that sees a board worst
 SQUARE_PX = 10.0
@@ -52,6 +65,24 @@ def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> lis
     return boards
 
 
+def occluded_boards(rig: Rig, boards) -> list[str]:
+    """Names of the boards part of whose extent (pattern and white border) another board
+    hides from one of the rig's first two cameras. Only these need a render of their own:
+    elsewhere the joint image holds exactly what the board's own render would (the detector
+    reads the board's extent only)."""
+    hidden = []
+    g = np.linspace(-1.0, 1.0, OCCLUSION_GRID)
+    a, b_ = np.meshgrid(g, g, indexing="ij")
+    for k, b in enumerate(boards):
+        right, up, _ = b.frame()
+        hw, hh = b.board_half_size
+        P = np.asarray(b.center, float) + (a.ravel() * hw)[:, None] * right
+        P = P + (b_.ravel() * hh)[:, None] * up
+        if any(ray_hits_boards(e.position, P, boards, skip=k).any() for e in rig.cameras[:2]):
+            hidden.append(b.name)
+    return hidden
+
+
 def _stats(x) -> dict:
     x = np.asarray(x, dtype=float)
     x = x[np.isfinite(x)]
@@ -71,13 +102,51 @@ def _obs_array(obs) -> np.ndarray:
     return np.array([[np.nan, np.nan] if q is None else q for q in obs], dtype=float)
 
 
-def measure(
-    rig: Rig, boards, render_dir, noise_px: float = 0.0, seed: int = 0, method: str = "midpoint"
-) -> dict:
-    """Detect, (perturb,) triangulate and compare, from a render directory made with
-    ``per_board=True``. Uses the rig's first two cameras."""
-    render_dir = Path(render_dir)
+def fmt(x, digits: int = 3) -> str:
+    """A report number to meaningful digits (``-`` for None/NaN)."""
+    if x is None or not np.isfinite(x):
+        return "-"
+    return f"{x:.{digits}f}"
+
+
+def _sources(render_dir: Path, alone_dir: Path | None) -> dict:
+    """``{board: {camera: (image path, exact corners [[u, v] or None, ...])}}``: a board's own
+    render where ``alone_dir/<board>/`` holds one (a render directory of that board alone),
+    else the joint render (a ``per_board`` render directory is read the same way)."""
     labels = json.loads((render_dir / "labels.json").read_text())
+    own = labels.get("per_board", {})
+    truth = labels.get("observations_alone", labels["observations"])
+    out = {}
+    for b in labels["targets"]:
+        name = b["name"]
+        d = alone_dir / name if alone_dir is not None else None
+        if d is not None and (d / "labels.json").exists():
+            lab = json.loads((d / "labels.json").read_text())
+            out[name] = {
+                cam: (d / c["image"], lab["observations"][cam][name])
+                for cam, c in lab["cameras"].items()
+            }
+        else:
+            out[name] = {
+                cam: (render_dir / own.get(cam, {}).get(name, c["image"]), truth[cam][name])
+                for cam, c in labels["cameras"].items()
+            }
+    return out
+
+
+def measure(
+    rig: Rig,
+    boards,
+    render_dir,
+    noise_px: float = 0.0,
+    seed: int = 0,
+    method: str = "midpoint",
+    alone_dir=None,
+) -> dict:
+    """Detect, (perturb,) triangulate and compare, from a render directory (and, for boards
+    that others hide, their own renders under ``alone_dir``). Uses the rig's first two
+    cameras."""
+    src = _sources(Path(render_dir), None if alone_dir is None else Path(alone_dir))
     e1, e2 = rig.cameras[:2]
     rng = np.random.default_rng(seed)
     arr = CameraArrays.from_cameras(rig.omni_cameras()[:2], rig.cam2worlds()[:2])
@@ -88,15 +157,14 @@ def measure(
         found = {}
         det_err = []
         for e in (e1, e2):
-            img = cv2.imread(
-                str(render_dir / labels["per_board"][e.name][b.name]), cv2.IMREAD_GRAYSCALE
-            )
+            path, truth_uv = src[b.name][e.name]
+            img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
             t0 = time.perf_counter()
             uv = find_board_on_plane(img, e.camera(), e.cam2world(), b)
             t_detect += time.perf_counter() - t0
             found[e.name] = uv
             if uv is not None:
-                truth = _obs_array(labels["observations_alone"][e.name][b.name])
+                truth = _obs_array(truth_uv)
                 det_err.append(np.linalg.norm(uv - truth, axis=1))
         det_err = np.concatenate(det_err) if det_err else np.array([])
         det_all.append(det_err)
@@ -157,27 +225,30 @@ def measure(
 
 def compare_criteria(room_path, out_dir, noise_px=0.0, spp=64, seed=0, symmetric=True):
     """Table III analogue: the whole loop for the rigs chosen by E and the four covariance
-    measures (symmetric pairs by default, to keep the covariance searches short)."""
+    measures (symmetric pairs by default, to keep the covariance searches short). The whole
+    ``out_dir`` (one evaluate directory per criterion and ``table3.json``) is one atomic
+    result."""
     rows = {}
-    for crit in ("E", "det", "trace", "maxeig", "maxdiag"):
-        t0 = time.perf_counter()
-        rep = evaluate(
-            room_path,
-            Path(out_dir) / crit,
-            noise_px,
-            spp=spp,
-            seed=seed,
-            criterion=crit,
-            search_kw={"symmetric": symmetric},
-        )
-        rows[crit] = {
-            "positions": rep["rig"]["positions"],
-            "max_3d_error_m": rep["error_3d_m"].get("max"),
-            "mean_3d_error_m": rep["error_3d_m"].get("mean"),
-            "design_seconds": rep["design_seconds"],
-            "total_seconds": time.perf_counter() - t0,
-        }
-    (Path(out_dir) / "table3.json").write_text(json.dumps({"criteria": rows}, indent=1) + "\n")
+    with atomic_dir(check_output(out_dir)) as tmp:
+        for crit in ("E", "det", "trace", "maxeig", "maxdiag"):
+            t0 = time.perf_counter()
+            rep = evaluate(
+                room_path,
+                tmp / crit,
+                noise_px,
+                spp=spp,
+                seed=seed,
+                criterion=crit,
+                search_kw={"symmetric": symmetric},
+            )
+            rows[crit] = {
+                "positions": rep["rig"]["positions"],
+                "max_3d_error_m": rep["error_3d_m"].get("max"),
+                "mean_3d_error_m": rep["error_3d_m"].get("mean"),
+                "design_seconds": rep["design_seconds"],
+                "total_seconds": time.perf_counter() - t0,
+            }
+        write_json(tmp / "table3.json", {"criteria": rows})
     return rows
 
 
@@ -192,16 +263,30 @@ def evaluate(
     criterion: str = "E",
     mode: str = "analytic",
     search_kw=None,
+    per_board: bool | None = None,
 ) -> dict:
-    """The whole loop; writes ``report.json``, ``report.md``, plots and ``render/``."""
-    from optimize.design import design
-    from scenes.rig import load_rig, save_rig
-    from scenes.room import load_room
+    """The whole loop; writes ``report.json``, ``report.md``, ``rig.json``, plots and
+    ``render/`` as one atomic directory (an earlier result at ``out_dir`` stays whole until
+    the new one is complete; a second writer is refused before any work).
 
-    out = Path(out_dir)
+    ``per_board``: render each board alone too (True), never (False), or only when
+    :func:`occluded_boards` finds boards hiding each other (None, the default).
+    """
     src = Path(source)
     if src.suffix.lower() not in (".toml", ".json"):
         raise InputError(f"{src}: give a room (.toml) or a rig (.json)")
+    out = check_output(out_dir)
+    with output_lock(out):
+        return _evaluate(
+            src, out, noise_px, boards, spp, seed, method, criterion, mode, search_kw, per_board
+        )
+
+
+def _evaluate(src, out, noise_px, boards, spp, seed, method, criterion, mode, search_kw, per_board):
+    from optimize.design import design
+    from scenes.rig import load_rig
+    from scenes.room import load_room
+
     room = None
     t0 = time.perf_counter()
     if src.suffix.lower() == ".toml":
@@ -214,26 +299,28 @@ def evaluate(
     t_design = time.perf_counter() - t0
     if len(rig.cameras) < 2:
         raise InputError("evaluate needs a rig with at least two cameras")
-    out.mkdir(parents=True, exist_ok=True)
-    save_rig(rig, out / "rig.json")
     boards = boards or evaluation_boards(rig, room)
-    walls = None
-    if room is not None:
-        lo = np.minimum(room.measurement.bounds(room.base_dir)[0], room.placement.bounds()[0])
-        hi = np.maximum(room.measurement.bounds(room.base_dir)[1], room.placement.bounds()[1])
-        walls = (lo - 0.5, hi + 0.5)
-    render_rig(
-        rig,
-        boards,
-        out / "render",
-        mode=mode,
-        spp=spp,
-        seed=seed,
-        walls=walls,
-        per_board=True,
-        progress=False,
-    )
-    rep = measure(rig, boards, out / "render", noise_px, seed)
+    walls = room.walls() if room is not None else None
+    hidden = occluded_boards(rig, boards)
+    if per_board is None:
+        alone = hidden
+    else:
+        alone = [b.name for b in boards] if per_board else []
+    kw = {"mode": mode, "spp": spp, "seed": seed, "walls": walls, "progress": False}
+    with atomic_dir(out, lock=False) as tmp:
+        write_text(tmp / "rig.json", rig.to_json())
+        render_rig(rig, boards, tmp / "render", **kw)
+        for b in boards:
+            if b.name in alone:
+                render_rig(rig, [b], tmp / "render_alone" / b.name, **kw)
+        rep = _report(rig, boards, tmp, noise_px, seed, src, t_design, hidden, alone)
+    return rep
+
+
+def _report(rig, boards, tmp, noise_px, seed, src, t_design, hidden, alone) -> dict:
+    rep = measure(rig, boards, tmp / "render", noise_px, seed, alone_dir=tmp / "render_alone")
+    rep["occluded_boards"] = hidden
+    rep["boards_rendered_alone"] = alone
     rep["source"] = str(src)
     rep["render"] = "render"
     rep["rig"] = {
@@ -243,8 +330,8 @@ def evaluate(
         "eccentricity": [c.eccentricity for c in rig.cameras],
     }
     rep["design_seconds"] = t_design
-    (out / "report.json").write_text(json.dumps(rep, indent=1, allow_nan=False) + "\n")
-    _report_md(rep, boards, out)
+    write_json(tmp / "report.json", rep)
+    _report_md(rep, boards, tmp)
     return rep
 
 
@@ -269,7 +356,7 @@ def _report_md(rep, boards, out: Path) -> None:
             ax.set_ylabel("row")
             fig.colorbar(im, ax=ax)
         fig.tight_layout()
-        fig.savefig(out / "error_per_corner.png", dpi=80)
+        write_figure(out / "error_per_corner.png", fig, dpi=80)
         plt.close(fig)
         fig, ax = plt.subplots(figsize=(4.5, 4))
         e = [p["predicted_E"] for p in pts if p["predicted_E"] is not None]
@@ -277,9 +364,9 @@ def _report_md(rep, boards, out: Path) -> None:
         ax.scatter(e, m, s=6)
         ax.set_xlabel("predicted E (m per px)")
         ax.set_ylabel("measured 3D error (cm)")
-        ax.set_title(f"r = {rep['correlation_predicted_measured']}")
+        ax.set_title(f"r = {fmt(rep['correlation_predicted_measured'])}")
         fig.tight_layout()
-        fig.savefig(out / "predicted_vs_measured.png", dpi=80)
+        write_figure(out / "predicted_vs_measured.png", fig, dpi=80)
         plt.close(fig)
     d, e3 = rep["detection_px"], rep["error_3d_m"]
     lines = [
@@ -300,7 +387,7 @@ def _report_md(rep, boards, out: Path) -> None:
             f"| 3D error min / mean / max / std (cm) | {100 * e3['min']:.3f} / "
             f"{100 * e3['mean']:.3f} / {100 * e3['max']:.3f} / {100 * e3['std']:.3f} |",
             f"| correlation of predicted E with measured error | "
-            f"{rep['correlation_predicted_measured']} |",
+            f"{fmt(rep['correlation_predicted_measured'])} |",
         ]
     lines += [
         "",
@@ -322,4 +409,4 @@ def _report_md(rep, boards, out: Path) -> None:
         "![predicted vs measured](predicted_vs_measured.png)",
         "",
     ]
-    (out / "report.md").write_text("\n".join(lines))
+    write_text(out / "report.md", "\n".join(lines))

@@ -15,10 +15,9 @@ as the paper defines them (variances: DET in m^6, the others in m^2) and in leng
 
 from __future__ import annotations
 
-import json
+import io
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +25,7 @@ from optimize.covariance import covariance, covariance_fd, measures
 from optimize.error_model import CameraArrays, point_errors
 from scenes.camera import OmniCamera, cam2world_from_axis
 from scenes.errors import InputError
+from scenes.outputs import atomic_dir, write_bytes, write_figure, write_json
 from scenes.triangulation import midpoint
 
 
@@ -120,7 +120,13 @@ def _best_ms(fn, repeat=3):
 
 
 def table2(out_dir, n_side: int = 317, reps: int = 20, seed: int = 0, images: bool = True):
-    """Sec. VII.B.2 / Table II and Fig. 17, written to ``out_dir``; returns the table."""
+    """Sec. VII.B.2 / Table II and Fig. 17, written to ``out_dir`` (atomically, as one
+    directory); returns the table."""
+    with atomic_dir(out_dir) as out:
+        return _table2(out, n_side, reps, seed, images)
+
+
+def _table2(out, n_side, reps, seed, images):
     g = np.linspace(-1.0, 1.0, n_side)
     X, Z = np.meshgrid(g, g, indexing="xy")
     P = np.stack([X.ravel(), np.zeros(X.size), Z.ravel()], -1)
@@ -174,9 +180,7 @@ def table2(out_dir, n_side: int = 317, reps: int = 20, seed: int = 0, images: bo
             "MAXDIAG": 277.24,
         },
     }
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "table2.json").write_text(json.dumps(res, indent=1, allow_nan=False) + "\n")
+    write_json(out / "table2.json", res)
     if images:
         _fig17(out / "fig17.png", n_side, {"simulation": sim, **maps})
     return res
@@ -206,7 +210,7 @@ def _fig17(path, n, maps):
         ax.set_ylabel("Z [m]")
     fig.suptitle("Fig. 17 analogue: 3D error maps on (-1,0,-1)-(1,0,1), darker = smaller")
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    write_figure(path, fig, dpi=80)
     plt.close(fig)
 
 
@@ -216,7 +220,15 @@ def _stats_cm(x) -> dict:
 
 
 def table1(out_dir, room=None, seed: int = 0, step: float = 0.25):
-    """Sec. VII.A.2 / Table I for the paper room, written to ``out_dir``; returns the table."""
+    """Sec. VII.A.2 / Table I for the paper room, written to ``out_dir`` (atomically);
+    returns the table."""
+    with atomic_dir(out_dir) as out:
+        res = _table1(room, seed, step)
+        write_json(out / "table1.json", res)
+    return res
+
+
+def _table1(room, seed, step):
     from optimize.design import design
     from scenes.room import EXAMPLES, load_room
 
@@ -258,16 +270,19 @@ def table1(out_dir, room=None, seed: int = 0, step: float = 0.25):
             "estimated": {k: v / 100 for k, v in est.items()},
             "E_w_m_per_px": float(Ef.max()),
         }
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "table1.json").write_text(json.dumps(res, indent=1, allow_nan=False) + "\n")
     return res
 
 
 def simulate_rig(rig, P_world, out_dir, noise="gauss", level=1.0, reps=10, seed=0) -> dict:
-    """Monte Carlo of any rig's first two cameras at given points; writes simulation.json."""
+    """Monte Carlo of any rig's first two cameras at given points; writes simulation.json and
+    points.csv into ``out_dir`` (atomically, as one directory)."""
     if len(rig.cameras) < 2:
         raise InputError("simulation needs a rig with at least two cameras")
+    with atomic_dir(out_dir) as out:
+        return _simulate_rig(rig, P_world, out, noise, level, reps, seed)
+
+
+def _simulate_rig(rig, P_world, out, noise, level, reps, seed) -> dict:
     cams = rig.omni_cameras()[:2]
     T = rig.cam2worlds()[:2]
     mean, _ = monte_carlo(cams, T, P_world, noise, level, reps, seed)
@@ -292,15 +307,9 @@ def simulate_rig(rig, P_world, out_dir, noise="gauss", level=1.0, reps=10, seed=
         "correlation_E_vs_simulated": float(np.corrcoef(e, m)[0, 1]),
         "psnr_db_E": psnr(E, mean),
     }
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "simulation.json").write_text(json.dumps(res, indent=1, allow_nan=False) + "\n")
+    write_json(out / "simulation.json", res)
     rows = np.column_stack([P_world[seen], m, e])
-    np.savetxt(
-        out / "points.csv",
-        rows,
-        delimiter=",",
-        header="x,y,z,sim_mean_err_m,E_m_per_px",
-        comments="",
-    )
+    buf = io.StringIO()
+    np.savetxt(buf, rows, delimiter=",", header="x,y,z,sim_mean_err_m,E_m_per_px", comments="")
+    write_bytes(out / "points.csv", buf.getvalue().encode())
     return res

@@ -128,6 +128,19 @@ def write_png(path, img: np.ndarray, rgb: bool = True) -> None:
     write_bytes(path, encode_png(img, rgb))
 
 
+def write_figure(path, fig, **savefig_kw) -> None:
+    """A matplotlib figure as PNG (``savefig`` into memory, then a checked, fsynced write)."""
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", **savefig_kw)
+    write_bytes(path, buf.getvalue())
+
+
+def write_text(path, text: str) -> None:
+    write_bytes(path, text.encode())
+
+
 def write_exr(path, arr: np.ndarray) -> None:
     """Float32 OpenEXR through Mitsuba's Bitmap (NaN written as 0); checked and fsynced."""
     import mitsuba as mi
@@ -161,6 +174,8 @@ def output_lock(dest) -> Iterator[None]:
     """Hold the exclusive lock of ``dest`` (``.NAME.lock`` beside it); refuse if held."""
     dest = Path(dest)
     lp = _lock_path(dest)
+    with checked(dest.parent):
+        dest.parent.mkdir(parents=True, exist_ok=True)
     while True:
         with checked(lp):
             fd = os.open(lp, os.O_RDWR | os.O_CREAT, 0o644)
@@ -216,7 +231,8 @@ def glob_escape(s: str) -> str:
     return re.sub(r"([\[\]*?])", r"[\1]", s)
 
 
-def _prepare_parent(dest: Path, want_dir: bool) -> None:
+def _check_dest(dest: Path, want_dir: bool) -> None:
+    """Refuse what no write can fix, without touching the file system."""
     if dest.exists() or dest.is_symlink():
         if want_dir and not dest.is_dir():
             raise InputError(f"{dest}: exists and is not a directory")
@@ -226,7 +242,13 @@ def _prepare_parent(dest: Path, want_dir: bool) -> None:
         if parent.exists():
             if not parent.is_dir():
                 raise InputError(f"{dest}: {parent} is not a directory")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise InputError(f"{dest}: cannot write in {parent} (permission denied)")
             break
+
+
+def _prepare_parent(dest: Path, want_dir: bool) -> None:
+    _check_dest(dest, want_dir)
     with checked(dest.parent):
         dest.parent.mkdir(parents=True, exist_ok=True)
     if not os.access(dest.parent, os.W_OK | os.X_OK):
@@ -234,9 +256,10 @@ def _prepare_parent(dest: Path, want_dir: bool) -> None:
 
 
 def check_output(dest, want_dir: bool = True) -> Path:
-    """Validate an output path before any work (so a bad --out costs nothing)."""
+    """Validate an output path before any work (so a bad --out costs nothing); creates
+    nothing (missing parent folders are made when the result is written)."""
     dest = Path(dest)
-    _prepare_parent(dest, want_dir)
+    _check_dest(dest, want_dir)
     return dest
 
 

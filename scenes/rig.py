@@ -40,7 +40,7 @@ from scenes.camera import (
 )
 from scenes.errors import InputError
 from scenes.outputs import validate_name, write_file_atomic
-from scenes.room import Vec3, validate
+from scenes.room import MAX_IMAGE_SIZE, Int, Num, Vec3, validate
 
 #: fields of a calibrated (Mei) camera entry and of a designed (hyperbolic) one
 _MEI_KEYS = ("xi", "fx", "fy", "skew", "cx", "cy", "k1", "k2", "p1", "p2", "width", "height")
@@ -56,25 +56,25 @@ class CameraEntry(BaseModel):
     name: str = Field(min_length=1)
     position: Vec3
     axis: Vec3 | None = None  # optional when ``rotation`` is given
-    eccentricity: float | None = Field(default=None, gt=1)
-    perspective_fov_deg: float | None = Field(default=None, gt=0, lt=180)
-    image_size: int | None = Field(default=None, ge=16)
-    phi_max_deg: float | None = None
-    mirror_rim_radius: float = Field(default=DEFAULT_RIM_RADIUS, gt=0)
+    eccentricity: Num | None = Field(default=None, gt=1)
+    perspective_fov_deg: Num | None = Field(default=None, gt=0, lt=180)
+    image_size: Int | None = Field(default=None, ge=16, le=MAX_IMAGE_SIZE)
+    phi_max_deg: Num | None = None
+    mirror_rim_radius: Num = Field(default=DEFAULT_RIM_RADIUS, gt=0)
     # a calibrated camera, Mei's unified model (scenes.camera.MeiCamera): "model": "mei"
     model: Literal["hyperbolic", "mei"] | None = None
-    xi: float | None = Field(default=None, ge=0)
-    fx: float | None = Field(default=None, gt=0)
-    fy: float | None = Field(default=None, gt=0)
-    skew: float | None = None
-    cx: float | None = None
-    cy: float | None = None
-    k1: float | None = None
-    k2: float | None = None
-    p1: float | None = None
-    p2: float | None = None
-    width: int | None = Field(default=None, ge=2)
-    height: int | None = Field(default=None, ge=2)
+    xi: Num | None = Field(default=None, ge=0)
+    fx: Num | None = Field(default=None, gt=0)
+    fy: Num | None = Field(default=None, gt=0)
+    skew: Num | None = None
+    cx: Num | None = None
+    cy: Num | None = None
+    k1: Num | None = None
+    k2: Num | None = None
+    p1: Num | None = None
+    p2: Num | None = None
+    width: Int | None = Field(default=None, ge=2)
+    height: Int | None = Field(default=None, ge=2)
     mask: dict | None = None  # {"center": [u, v], "radius": px, "dead_radius": px}
     # cam2world rotation (rows of the 3x3 matrix; columns x_c, y_c, z_c in world): a calibrated
     # pose; without it the frame follows the axis rule of scenes.camera.axis_rotation

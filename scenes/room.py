@@ -24,13 +24,62 @@ from __future__ import annotations
 import math
 import tomllib
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from scenes.errors import InputError
 
-Vec3 = tuple[float, float, float]
+#: numbers in room, rig and targets files: ``"60"`` and ``true`` are refused, not coerced
+Num = Annotated[float, Strict()]
+Int = Annotated[int, Strict()]
+Vec3 = tuple[Num, Num, Num]
+
+#: documented bounds, checked when a file is read (before any work)
+MAX_COORD_M = 1e4  # |coordinate| of any box corner, metres
+MAX_IMAGE_SIZE = 8192  # omni-image side, pixels (the renderer also checks memory)
+MAX_SAMPLES = 2_000_000  # samples of one region (grid points of its boxes / mesh bounds)
+MIN_STEP_M = 1e-4  # sample spacing, metres
+#: bytes of working memory per region sample the search may need (a conservative factor)
+BYTES_PER_SAMPLE = 2048
+
+
+def mem_available() -> int | None:
+    """``MemAvailable`` from /proc/meminfo in bytes, or None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def check_sample_count(n: float, what: str = "region", step: float | None = None) -> None:
+    """Refuse a sample count above :data:`MAX_SAMPLES` or what available memory holds, with
+    the estimate in the message."""
+    avail = mem_available()
+    limit = MAX_SAMPLES
+    if avail is not None:
+        limit = min(limit, avail // (2 * BYTES_PER_SAMPLE))
+    if n > limit:
+        at = f" at step {step:g} m" if step is not None else ""
+        mem = f"; ~{n * BYTES_PER_SAMPLE / 1e9:.3g} GB of working memory" if n < 1e30 else ""
+        free = f", {avail / 1e9:.1f} GB available" if avail is not None else ""
+        raise InputError(
+            f"{what}: about {n:.3g} samples{at} (limit {limit:,}{mem}{free}); "
+            "use a larger step or a smaller region"
+        )
 
 
 class _Strict(BaseModel):
@@ -40,6 +89,8 @@ class _Strict(BaseModel):
 def _finite(v: Vec3) -> Vec3:
     if not all(math.isfinite(x) for x in v):
         raise ValueError("coordinates must be finite numbers")
+    if any(abs(x) > MAX_COORD_M for x in v):
+        raise ValueError(f"coordinates must lie within +-{MAX_COORD_M:g} m")
     return v
 
 
@@ -74,11 +125,20 @@ class Box(_Strict):
         idx = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)], dtype=bool)
         return np.where(idx, hi, lo)
 
+    def grid_counts(self, step: float) -> list[int]:
+        """Samples along x, y, z of :meth:`grid` (checked against :data:`MAX_SAMPLES`)."""
+        if not (math.isfinite(step) and step > 0):
+            raise InputError(f"sample step must be a finite number > 0, got {step!r}")
+        ext = self.hi - self.lo
+        n = [max(1, round(e / step) + 1) for e in ext]
+        check_sample_count(float(np.prod([float(k) for k in n])), "box", step)
+        return n
+
     def grid(self, step: float) -> np.ndarray:
         """Samples every ``step`` metres (ends included), (n, 3) metres."""
         axes = [
-            np.linspace(a, b, max(1, round((b - a) / step) + 1))
-            for a, b in zip(self.lo, self.hi, strict=True)
+            np.linspace(a, b, k)
+            for a, b, k in zip(self.lo, self.hi, self.grid_counts(step), strict=True)
         ]
         g = np.meshgrid(*axes, indexing="ij")
         return np.stack([x.ravel() for x in g], -1)
@@ -96,7 +156,14 @@ class Region(_Strict):
     boxes: list[Box] | None = None
     points: str | None = Field(default=None, description="CSV/whitespace file of x y z rows")
     mesh: str | None = Field(default=None, description="closed mesh (STL/OBJ/PLY) volume")
-    step: float | None = Field(default=None, gt=0, description="sample spacing, metres")
+    step: Num | None = Field(default=None, ge=MIN_STEP_M, description="sample spacing, metres")
+
+    @field_validator("step")
+    @classmethod
+    def _finite_step(cls, v):
+        if v is not None and not math.isfinite(v):
+            raise ValueError("must be a finite number of metres")
+        return v
 
     @model_validator(mode="after")
     def _not_empty(self):
@@ -142,6 +209,9 @@ class Region(_Strict):
             raise InputError(f"{path}: cannot read points ({err})") from None
         if P.shape[1] != 3 or not np.all(np.isfinite(P)):
             raise InputError(f"{path}: points must be finite x y z rows")
+        if np.abs(P).max() > MAX_COORD_M:
+            raise InputError(f"{path}: points must lie within +-{MAX_COORD_M:g} m")
+        check_sample_count(len(P), str(path))
         return P
 
     def samples(self, step: float | None, base_dir=None, default_count: int = 100) -> np.ndarray:
@@ -150,8 +220,10 @@ class Region(_Strict):
         Boxes: a grid every ``step`` (ends included). Point file: its points as given. Mesh: the
         grid points of its bounding box every ``step`` that lie inside it (trimesh).
         """
-        if step is None or step <= 0:
+        if step is None:
             step = self.step or self.default_step(default_count, base_dir)
+        elif not (math.isfinite(step) and step >= MIN_STEP_M):
+            raise InputError(f"sample step must be finite and >= {MIN_STEP_M:g} m (got {step})")
         parts = [b.grid(step) for b in self.all_boxes()]
         base = Path(base_dir) if base_dir is not None else Path(".")
         if self.points is not None:
@@ -182,7 +254,8 @@ def _mesh_samples(path, step) -> np.ndarray:
     if not mesh.is_watertight:
         raise InputError(f"{path}: a mesh region must be a closed (watertight) volume")
     lo, hi = mesh.bounds
-    g = Box(min=tuple(lo), max=tuple(hi)).grid(step)
+    box = validate(Box, {"min": tuple(map(float, lo)), "max": tuple(map(float, hi))}, str(path))
+    g = box.grid(step)
     return g[mesh.contains(g)]
 
 
@@ -200,10 +273,10 @@ class Obstacle(_Strict):
 
 
 class CameraSpec(_Strict):
-    perspective_fov_deg: float = Field(gt=0, lt=180)
-    image_size: int = Field(ge=16)
-    eccentricity: float | None = Field(default=None, gt=1)
-    mirror_rim_radius: float | None = Field(default=None, gt=0)
+    perspective_fov_deg: Num = Field(gt=0, lt=180)
+    image_size: Int = Field(ge=16, le=MAX_IMAGE_SIZE)
+    eccentricity: Num | None = Field(default=None, gt=1)
+    mirror_rim_radius: Num | None = Field(default=None, gt=0)
 
     @field_validator("eccentricity", "perspective_fov_deg", "mirror_rim_radius")
     @classmethod
@@ -211,6 +284,18 @@ class CameraSpec(_Strict):
         if v is not None and not math.isfinite(v):
             raise ValueError("must be a finite number")
         return v
+
+    @model_validator(mode="after")
+    def _fixed_mirror_fits(self):
+        # a fixed (hardware) mirror must be a camera at all: refuse it here, not after a search
+        if self.eccentricity is not None:
+            from scenes.camera import OmniCamera
+
+            try:
+                OmniCamera.from_fov(self.eccentricity, self.perspective_fov_deg, self.image_size)
+            except InputError as err:
+                raise ValueError(str(err)) from None
+        return self
 
 
 class Room(_Strict):
@@ -220,6 +305,13 @@ class Room(_Strict):
     obstacle: list[Obstacle] = Field(default_factory=list)
     #: folder the room file was read from (relative file names in regions resolve there)
     base_dir: str | None = None
+
+    def walls(self, margin: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+        """Box of the room's walls: the bounds of measurement and placement (every region
+        shape, files relative to the room file) grown by ``margin`` metres."""
+        m_lo, m_hi = self.measurement.bounds(self.base_dir)
+        p_lo, p_hi = self.placement.bounds(self.base_dir)
+        return np.minimum(m_lo, p_lo) - margin, np.maximum(m_hi, p_hi) + margin
 
 
 def _one_line(err: ValidationError, source: str) -> str:

@@ -33,10 +33,13 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from scenes.errors import InputError
 from scenes.outputs import validate_name
-from scenes.room import Vec3, read_toml, validate
+from scenes.room import Int, Num, Vec3, read_toml, validate
 
 #: width of the white margin around the pattern, in squares
 BORDER_SQUARES = 1.0
+#: bounds of a targets file: inner corners per side, square size (metres)
+MAX_CORNERS = 200
+MAX_SQUARE_M = 10.0
 
 
 @dataclass(frozen=True)
@@ -116,9 +119,9 @@ class _BoardSpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field(min_length=1)
-    rows: int = Field(ge=2)
-    cols: int = Field(ge=2)
-    square: float = Field(gt=0)
+    rows: Int = Field(ge=2, le=MAX_CORNERS)
+    cols: Int = Field(ge=2, le=MAX_CORNERS)
+    square: Num = Field(gt=0, le=MAX_SQUARE_M)
     center: Vec3
     normal: Vec3
     up: Vec3 = (0.0, 0.0, 1.0)
