@@ -9,6 +9,10 @@ TOL = {
     "jacobian_rel": 1e-6,  # analytic vs central-difference Jacobians
     "opencv_px": 1e-6,  # cv2.omnidir.projectPoints vs project
     "mirror_m": 1e-12,  # mirror points on the hyperboloid, reflection law (metres, unit vectors)
+    # general camera and exports (issue 12)
+    "eucm_fit_px": 1e-6,  # EUCM fitted to a camera it represents exactly: max residual, px
+    "eucm_fit_rel": 1e-6,  # ... and its parameters vs the closed form
+    "eucm_residual_rel": 0.25,  # stated fit residual vs re-measured on other pixels
     # error model
     "first_order_rel": 1e-6,  # Theorem 2 vs propagation through eq. 12's Jacobian
     "linearization_rel": 2e-3,  # Theorem 2 vs real triangulation of rays turned by 1e-5 rad

@@ -1,0 +1,388 @@
+r"""Camera files for other tools: OpenCV omnidir, Kalibr camchain, EUCM, camodocal MEI.
+
+Every writer takes cameras of the one model (:mod:`scenes.camera`: the designed
+:class:`~scenes.camera.OmniCamera` or a calibrated :class:`~scenes.camera.MeiCamera`) and
+returns text; files are written by :func:`write_export` through
+:func:`scenes.outputs.write_file_atomic`.
+
+Formats
+-------
+``opencv``
+    OpenCV ``FileStorage`` YAML (written by ``cv2.FileStorage`` itself, so OpenCV reads it
+    back): ``camera_matrix`` K, ``xi`` (1x1), ``distortion_coefficients`` D (1x4: k1 k2 p1
+    p2), ``image_width``, ``image_height`` and the world->camera ``rvec``, ``tvec`` -- what
+    ``cv2.omnidir.projectPoints`` takes. One camera: those keys; N cameras: the keys suffixed
+    ``_1`` ... ``_N`` (as OpenCV's omni stereo sample), and for two cameras also ``rvec``,
+    ``tvec`` of camera 1 -> camera 2 (``P_2 = R P_1 + t``, ``cv2.omnidir.stereoCalibrate``'s
+    convention).
+``kalibr``
+    Kalibr camchain: per camera ``camera_model: omni``, ``intrinsics: [xi, fu, fv, pu, pv]``,
+    ``distortion_model: radtan``, ``distortion_coeffs: [k1, k2, r1, r2]``, ``resolution``;
+    ``cam1`` ... carry ``T_cn_cnm1`` (4x4, camera n-1 -> camera n). Kalibr's omni model has no
+    skew: a skewed camera is refused.
+``eucm``
+    The enhanced unified camera model (Khomutenko et al. 2016):
+    :math:`u = f_x x / (\alpha d + (1-\alpha) z) + c_x`, :math:`d = \sqrt{\beta(x^2+y^2)+z^2}`.
+    Mei without distortion or skew is EUCM exactly with :math:`\alpha = \xi/(1+\xi)`,
+    :math:`f = \gamma/(1+\xi)`, :math:`\beta = 1`. With distortion or skew there is no exact
+    conversion: refused, or with ``fit=True`` fitted by least squares over the camera's valid
+    pixels and written with the fit's residual (``fit_rms_px``, ``fit_max_px``).
+``camodocal``
+    camodocal's ``MEI`` YAML (``model_type: MEI``, ``mirror_parameters/xi``,
+    ``distortion_parameters/k1 k2 p1 p2``, ``projection_parameters/gamma1 gamma2 u0 v0``),
+    one camera per file; no skew.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from scenes.camera import MeiCamera, OmniCamera
+from scenes.errors import InputError
+from scenes.outputs import write_file_atomic
+
+FORMATS = ("opencv", "kalibr", "eucm", "camodocal")
+
+#: relative skew (|skew| / fx) below which a camera counts as unskewed
+_SKEW_TOL = 1e-12
+
+
+# --------------------------------------------------------------------------- inputs
+def as_mei(camera) -> MeiCamera:
+    """Either camera kind as Mei's parameters (the designed one is the special case)."""
+    if isinstance(camera, (OmniCamera, MeiCamera)):
+        return camera.as_mei()
+    raise TypeError(f"not a camera of scenes.camera: {type(camera).__name__}")
+
+
+def camera_list(cameras) -> list[tuple[str, MeiCamera, np.ndarray]]:
+    """Normalize the writers' input to ``[(name, MeiCamera, cam2world (4, 4)), ...]``.
+
+    Accepts a :class:`scenes.rig.Rig`, one camera, or a list of ``(name, camera, cam2world)``.
+    """
+    if hasattr(cameras, "cameras") and hasattr(cameras, "cam2worlds"):  # a Rig
+        return [(e.name, as_mei(e.camera()), e.cam2world()) for e in cameras.cameras]
+    if isinstance(cameras, (OmniCamera, MeiCamera)):
+        return [("cam0", as_mei(cameras), np.eye(4))]
+    out = [(str(n), as_mei(c), np.asarray(T, dtype=float)) for n, c, T in cameras]
+    if not out:
+        raise InputError("no camera to export")
+    return out
+
+
+def calibration_camera(data: dict, source: str = "calibration") -> MeiCamera:
+    """The camera of a ``CALIB.json`` (from ``omnistereo calibrate``).
+
+    Reads ``opencv_omnidir`` {K, xi, D, image_size} (today's key), the size from ``size``
+    ([W, H]), ``opencv_omnidir.image_size`` or ``image_size`` (a square side), and ``mask``.
+    """
+    o = data.get("opencv_omnidir")
+    if not isinstance(o, dict) or not {"K", "xi"} <= set(o):
+        raise InputError(f"{source}: no opencv_omnidir {{K, xi, D}} in the calibration")
+    size = data.get("size") or o.get("image_size") or data.get("image_size")
+    if isinstance(size, (int, float)):
+        size = [size, size]
+    if not (isinstance(size, (list, tuple)) and len(size) == 2):
+        raise InputError(f"{source}: no image size in the calibration")
+    try:
+        K = np.asarray(o["K"], dtype=float).reshape(3, 3)
+        D = [float(x) for x in (o.get("D") or [0.0] * 4)] + [0.0] * 4
+        return MeiCamera(
+            xi=float(o["xi"]),
+            fx=float(K[0, 0]),
+            fy=float(K[1, 1]),
+            skew=float(K[0, 1]),
+            cx=float(K[0, 2]),
+            cy=float(K[1, 2]),
+            k1=D[0],
+            k2=D[1],
+            p1=D[2],
+            p2=D[3],
+            width=int(size[0]),
+            height=int(size[1]),
+            mask=data.get("mask"),
+        )
+    except (TypeError, ValueError) as err:
+        if isinstance(err, InputError):
+            raise InputError(f"{source}: {err}") from None
+        raise InputError(f"{source}: bad camera parameters ({err})") from None
+
+
+def load_cameras(path) -> list[tuple[str, MeiCamera, np.ndarray]]:
+    """Cameras of a rig JSON (``cameras`` key) or of a CALIB.json (one camera, identity pose,
+    named after the file)."""
+    from scenes.rig import parse_rig  # rig imports the camera model; keep this module light
+
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+    except json.JSONDecodeError as err:
+        raise InputError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a rig or calibration JSON object")
+    if "cameras" in data:
+        return camera_list(parse_rig(data, str(path)))
+    name = data.get("name") if isinstance(data.get("name"), str) else path.stem
+    return [(name, calibration_camera(data, str(path)), np.eye(4))]
+
+
+def _w2c(T):
+    T = np.asarray(T, dtype=float)
+    out = np.eye(4)
+    out[:3, :3] = T[:3, :3].T
+    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return out
+
+
+def _no_skew(cam: MeiCamera, fmt: str, name: str):
+    if abs(cam.skew) > _SKEW_TOL * cam.fx:
+        raise InputError(f"{fmt} has no skew parameter: camera {name!r} has skew {cam.skew:g}")
+
+
+# --------------------------------------------------------------------------- OpenCV
+def _fs_text(fs) -> str:
+    """The FileStorage's text with the ``%YAML:1.0`` header OpenCV 2-4 (and camodocal) write;
+    OpenCV 5 writes ``%YAML 1.2`` but reads both."""
+    text = fs.releaseAndGetString()
+    head, sep, rest = text.partition("\n")
+    return ("%YAML:1.0" + sep + rest) if head.startswith("%YAML") else text
+
+
+def _fs_writer():
+    import cv2
+
+    return cv2.FileStorage(
+        "camera.yaml",
+        cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY | cv2.FILE_STORAGE_FORMAT_YAML,
+    )
+
+
+def opencv_yaml(cameras) -> str:
+    """OpenCV FileStorage YAML of one or more cameras (see the module docstring)."""
+    import cv2
+
+    cams = camera_list(cameras)
+    fs = _fs_writer()
+    for i, (name, cam, T) in enumerate(cams, start=1):
+        sfx = "" if len(cams) == 1 else f"_{i}"
+        o = cam.opencv_omnidir(T)
+        fs.write("camera_name" + sfx, name)
+        fs.write("image_width" + sfx, cam.width)
+        fs.write("image_height" + sfx, cam.height)
+        fs.write("camera_matrix" + sfx, np.asarray(o["K"], dtype=np.float64))
+        fs.write("xi" + sfx, np.array([[o["xi"]]], dtype=np.float64))
+        fs.write("distortion_coefficients" + sfx, np.asarray([o["D"]], dtype=np.float64))
+        fs.write("rvec" + sfx, np.asarray(o["rvec"], dtype=np.float64).reshape(3, 1))
+        fs.write("tvec" + sfx, np.asarray(o["tvec"], dtype=np.float64).reshape(3, 1))
+    if len(cams) == 2:
+        T12 = _w2c(cams[1][2]) @ cams[0][2]  # camera 1 -> camera 2
+        rvec, _ = cv2.Rodrigues(T12[:3, :3])
+        fs.write("rvec", rvec.reshape(3, 1))
+        fs.write("tvec", T12[:3, 3].reshape(3, 1))
+    return _fs_text(fs)
+
+
+# --------------------------------------------------------------------------- Kalibr
+def _num(x: float) -> str:
+    return repr(float(x))
+
+
+def _seq(xs) -> str:
+    return "[" + ", ".join(_num(x) for x in xs) + "]"
+
+
+def kalibr_camchain(cameras, rostopic: str = "/{name}/image_raw") -> str:
+    """Kalibr camchain YAML (``camera_model: omni``, ``distortion_model: radtan``)."""
+    cams = camera_list(cameras)
+    lines = []
+    for n, (name, cam, T) in enumerate(cams):
+        _no_skew(cam, "kalibr's omni model", name)
+        lines.append(f"cam{n}:")
+        if n > 0:
+            T_cn_cnm1 = _w2c(T) @ cams[n - 1][2]
+            lines.append("  T_cn_cnm1:")
+            # items indented under the key: valid YAML that cv2.FileStorage parses too
+            lines += [f"    - {_seq(row)}" for row in T_cn_cnm1]
+        lines += [
+            "  camera_model: omni",
+            f"  intrinsics: {_seq([cam.xi, cam.fx, cam.fy, cam.cx, cam.cy])}",
+            "  distortion_model: radtan",
+            f"  distortion_coeffs: {_seq(cam.distortion)}",
+            f"  resolution: [{cam.width}, {cam.height}]",
+            f"  rostopic: {rostopic.format(name=name)}",
+            f"  camera_name: {name}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- EUCM
+def eucm_project(P_cam, fx, fy, cx, cy, alpha, beta):
+    r"""The enhanced unified model's projection (no validity check).
+
+    .. math:: d = \sqrt{\beta(x^2+y^2)+z^2},\quad
+              u = f_x\,\frac{x}{\alpha d + (1-\alpha) z} + c_x,\quad
+              v = f_y\,\frac{y}{\alpha d + (1-\alpha) z} + c_y
+
+    Parameters
+    ----------
+    P_cam : (n, 3) float
+    fx, fy, cx, cy : float, pixels; alpha in [0, 1]; beta > 0
+
+    Returns
+    -------
+    uv : (n, 2) float, pixels
+    """
+    P = np.asarray(P_cam, dtype=float)
+    d = np.sqrt(beta * (P[..., 0] ** 2 + P[..., 1] ** 2) + P[..., 2] ** 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = alpha * d + (1.0 - alpha) * P[..., 2]
+        return np.stack([fx * P[..., 0] / w + cx, fy * P[..., 1] / w + cy], -1)
+
+
+def eucm_exact(cam: MeiCamera) -> dict:
+    """EUCM parameters of an undistorted, unskewed Mei camera (exact)."""
+    s = 1.0 + cam.xi
+    return {
+        "fx": cam.fx / s,
+        "fy": cam.fy / s,
+        "cx": cam.cx,
+        "cy": cam.cy,
+        "alpha": cam.xi / s,
+        "beta": 1.0,
+    }
+
+
+def _fit_pixels(cam: MeiCamera, n: int = 80):
+    """Valid pixels on a grid of about n x n and their rays (the fit's data)."""
+    step = max(1, math.ceil(max(cam.width, cam.height) / n))
+    v, u = np.mgrid[0 : cam.height : step, 0 : cam.width : step].astype(float)
+    uv = np.stack([u.ravel(), v.ravel()], -1)
+    rays, ok = cam.unproject(uv)
+    return uv[ok], rays[ok]
+
+
+def eucm_fit(cam: MeiCamera) -> tuple[dict, float, float]:
+    """Least-squares EUCM (fx, fy, cx, cy, alpha, beta) reproducing ``cam`` over its valid pixels.
+
+    Returns the parameters and the reprojection residual (rms, max) in pixels over those
+    pixels -- the honest size of what the conversion loses.
+    """
+    from scipy.optimize import least_squares
+
+    uv, rays = _fit_pixels(cam)
+    if len(uv) < 10:
+        raise InputError("eucm fit: the camera has too few valid pixels")
+    p0 = eucm_exact(cam)
+    x0 = np.array([p0[k] for k in ("fx", "fy", "cx", "cy", "alpha", "beta")])
+
+    def res(x):
+        return (eucm_project(rays, *x) - uv).ravel()
+
+    sol = least_squares(
+        res, x0, bounds=([1e-9, 1e-9, -np.inf, -np.inf, 0.0, 1e-9], [np.inf] * 4 + [1.0, np.inf])
+    )
+    r = np.linalg.norm(sol.fun.reshape(-1, 2), axis=1)
+    params = dict(zip(("fx", "fy", "cx", "cy", "alpha", "beta"), map(float, sol.x), strict=True))
+    return params, float(np.sqrt(np.mean(r**2))), float(r.max())
+
+
+def eucm_params(camera, fit: bool = False, name: str = "camera") -> dict:
+    """EUCM of one camera: exact when it has no distortion and no skew; otherwise refused
+    (InputError) unless ``fit``, then fitted with ``fit_rms_px``/``fit_max_px`` added."""
+    cam = as_mei(camera)
+    exact = not cam.has_distortion and abs(cam.skew) <= _SKEW_TOL * cam.fx
+    if exact:
+        p, rms, mx = eucm_exact(cam), 0.0, 0.0
+    elif not fit:
+        raise InputError(
+            f"camera {name!r} has distortion or skew: EUCM cannot represent it exactly "
+            "(export with --fit to fit EUCM and report the residual)"
+        )
+    else:
+        p, rms, mx = eucm_fit(cam)
+    out = {**p, "width": cam.width, "height": cam.height, "exact": exact}
+    if not exact:
+        out["fit_rms_px"], out["fit_max_px"] = rms, mx
+    return out
+
+
+def eucm(cameras, fit: bool = False) -> str:
+    """EUCM YAML: a mapping camera name -> {fx, fy, cx, cy, alpha, beta, width, height, exact,
+    [fit_rms_px, fit_max_px]} (OpenCV FileStorage YAML, so OpenCV reads it back)."""
+    fs = _fs_writer()
+    import cv2
+
+    for name, cam, _ in camera_list(cameras):
+        p = eucm_params(cam, fit, name)
+        fs.startWriteStruct(name, cv2.FileNode_MAP)
+        fs.write("model_type", "EUCM")
+        for k, v in p.items():
+            fs.write(k, int(v) if isinstance(v, bool) else v)
+        fs.endWriteStruct()
+    return _fs_text(fs)
+
+
+# --------------------------------------------------------------------------- camodocal
+def camodocal_mei(camera, name: str = "camera") -> str:
+    """camodocal ``MEI`` camera YAML of one camera (written by cv2.FileStorage as camodocal
+    itself writes it)."""
+    import cv2
+
+    cam = as_mei(camera)
+    _no_skew(cam, "camodocal's MEI model", name)
+    fs = _fs_writer()
+    fs.write("model_type", "MEI")
+    fs.write("camera_name", name)
+    fs.write("image_width", cam.width)
+    fs.write("image_height", cam.height)
+    groups = {
+        "mirror_parameters": {"xi": cam.xi},
+        "distortion_parameters": dict(zip(("k1", "k2", "p1", "p2"), cam.distortion, strict=True)),
+        "projection_parameters": {"gamma1": cam.fx, "gamma2": cam.fy, "u0": cam.cx, "v0": cam.cy},
+    }
+    for group, values in groups.items():
+        fs.startWriteStruct(group, cv2.FileNode_MAP)
+        for k, v in values.items():
+            fs.write(k, float(v))
+        fs.endWriteStruct()
+    return _fs_text(fs)
+
+
+# --------------------------------------------------------------------------- the command
+def export_text(cameras, fmt: str, camera: str | None = None, fit: bool = False) -> str:
+    """Text of ``cameras`` in ``fmt`` (one of :data:`FORMATS`); ``camera`` picks one by name
+    (camodocal holds one camera per file: needed when there are several)."""
+    cams = camera_list(cameras)
+    if fmt not in FORMATS:
+        raise InputError(f"unknown export format {fmt!r} (one of {', '.join(FORMATS)})")
+    if camera is not None:
+        cams = [c for c in cams if c[0] == camera]
+        if not cams:
+            raise InputError(f"no camera named {camera!r}")
+    if fmt == "opencv":
+        return opencv_yaml(cams)
+    if fmt == "kalibr":
+        return kalibr_camchain(cams)
+    if fmt == "eucm":
+        return eucm(cams, fit)
+    if len(cams) > 1:
+        raise InputError(
+            "camodocal holds one camera per file: pick one with --camera "
+            f"({', '.join(c[0] for c in cams)})"
+        )
+    return camodocal_mei(cams[0][1], cams[0][0])
+
+
+def write_export(source, fmt: str, out, camera: str | None = None, fit: bool = False) -> str:
+    """``omnistereo export``: read a rig or calibration JSON, write ``out`` atomically.
+
+    Everything is computed before anything is written, so bad input leaves no file."""
+    text = export_text(load_cameras(source), fmt, camera, fit)
+    write_file_atomic(out, text)
+    return text
