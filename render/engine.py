@@ -1,20 +1,27 @@
 """Rendering a rig's omni-images with Mitsuba 3 and writing the render output directory.
 
-Output directory: ``<camera>.png`` (8-bit, linear radiance, model orientation),
-optional ``<camera>.exr`` (float RGB), optional ``<camera>_depth.exr`` and
-``<camera>_position.exr`` (analytic mode: distance from the effective viewpoint, metres, and
-world position of the first hit), and ``labels.json`` (see the README).
+Output directory (written whole through :func:`scenes.outputs.atomic_dir`: a killed or failed
+render leaves the earlier result at ``--out`` as it was, never a half directory):
+``<camera>.png`` (8-bit, linear radiance, model orientation), optional ``<camera>.exr``
+(float RGB), optional AOVs (analytic mode): ``<camera>_depth.exr`` (distance from the
+effective viewpoint, metres), ``<camera>_position.exr`` (world position of the first hit),
+``<camera>_normal.exr`` (world shading normal), ``<camera>_shape_index.png`` (16-bit:
+0 = nothing or a pixel mixing shapes, k = the k-th name of the camera's ``shapes`` list in
+``labels.json``), and ``labels.json`` (see the README), written last.
 Same seed, same bytes: the sampler is seeded and the box filter keeps each sample in its pixel.
+
+Bounds (:func:`check_render_request`, checked before any work): ``1 <= spp <= MAX_SPP``,
+``0 <= seed < 2**32``, ``W * W * spp <= MAX_SAMPLES`` (Mitsuba's one-pass limit, 2^32
+samples: above it Mitsuba splits the image into passes and fails on spp values the pass
+count does not divide, e.g. ``--spp 11931`` at 600 px) and an estimate of the memory a
+camera needs against ``MemAvailable`` in ``/proc/meminfo``.
 """
 
 from __future__ import annotations
 
-import json
 import logging
-import tempfile
 import time
-from dataclasses import dataclass
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -22,20 +29,134 @@ from render.labels import observations, observations_single
 from render.variants import choose_variant
 from scenes import mitsuba as scn
 from scenes.errors import InputError
+from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
 from scenes.rig import CameraEntry, Rig
 from scenes.targets import Checkerboard
 
 log = logging.getLogger("omnistereo.render")
 
 MODES = ("analytic", "mesh")
+INTEGRATORS = ("emitter", "path")
+#: AOV name -> Mitsuba ``aov`` integrator type (analytic mode only)
+AOV_TYPES = {
+    "depth": "depth",
+    "position": "position",
+    "normal": "sh_normal",
+    "shape_index": "shape_index",
+}
+#: most samples per pixel accepted (beyond it corner accuracy no longer improves measurably)
+MAX_SPP = 4096
+#: seeds are Mitsuba's uint32
+MAX_SEED = 2**32 - 1
+#: samples (W * H * spp) Mitsuba takes in one pass
+MAX_SAMPLES = 2**32
+#: memory per pixel while one camera renders, measured with the LLVM variant (peak RSS at
+#: 600/2000/4000 px): analytic ~77 B, mesh ~600 B (the mirror mesh grows with the image)
+BYTES_PER_PIXEL = {"analytic": 96, "mesh": 700}
+#: the process's resident memory before the first pixel (Mitsuba, drjit, numpy), bytes
+BASE_BYTES = 400 * 2**20
+#: fraction of ``MemAvailable`` a render may plan to use
+MEMORY_FRACTION = 0.8
+#: default path length of ``integrator="path"`` (bounces after the viewpoint / the mirror)
+PATH_MAX_DEPTH = 6
+
+
+def mem_available() -> int | None:
+    """``MemAvailable`` from ``/proc/meminfo`` in bytes, or None where it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _int(value, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise InputError(f"{what} must be an integer, got {value!r}")
+    return int(value)
+
+
+def check_render_request(
+    sizes,
+    spp,
+    seed,
+    mode: str = "analytic",
+    *,
+    aovs=(),
+    integrator: str = "emitter",
+    available: int | None = None,
+) -> dict:
+    """Validate a render request before any work; return its estimates.
+
+    Parameters
+    ----------
+    sizes : image side(s) in pixels, one per camera (an int or an iterable)
+    spp, seed : samples per pixel (1..MAX_SPP) and sampler seed (0..2**32-1)
+    mode, aovs, integrator : as :func:`render_camera`
+    available : bytes of memory to plan against (default: ``MemAvailable``)
+
+    Returns
+    -------
+    dict with ``samples`` (the largest W * W * spp of one camera) and ``bytes`` (the memory
+    estimate of the largest camera).
+
+    Raises
+    ------
+    InputError
+        one line naming the bound and, when too large, the estimate.
+    """
+    spp = _int(spp, "--spp")
+    seed = _int(seed, "--seed")
+    if mode not in MODES:
+        raise InputError(f"unknown mode {mode!r} (analytic or mesh)")
+    if integrator not in INTEGRATORS:
+        raise InputError(f"unknown integrator {integrator!r} (emitter or path)")
+    bad = [a for a in aovs if a not in AOV_TYPES]
+    if bad:
+        raise InputError(f"unknown AOV {bad[0]!r} (one of {', '.join(AOV_TYPES)})")
+    if aovs and mode != "analytic":
+        raise InputError("AOVs need --mode analytic (through a mirror mesh they report the mirror)")
+    if not 1 <= spp <= MAX_SPP:
+        raise InputError(f"--spp must be in 1..{MAX_SPP}, got {spp}")
+    if not 0 <= seed <= MAX_SEED:
+        raise InputError(f"--seed must be in 0..2**32-1 = {MAX_SEED}, got {seed}")
+    sizes = [_int(s, "image_size") for s in np.atleast_1d(np.asarray(sizes, dtype=object))]
+    if not sizes or min(sizes) < 2:
+        raise InputError("image_size must be >= 2 pixels")
+    W = max(sizes)
+    samples = W * W * spp
+    if samples > MAX_SAMPLES:
+        most = MAX_SAMPLES // (W * W)
+        raise InputError(
+            f"--spp {spp} at {W} x {W} px is {samples:.3g} samples per image, more than "
+            f"Mitsuba's 2^32 per pass: use --spp <= {most} at this size"
+        )
+    per_px = BYTES_PER_PIXEL[mode] + 4 * 3 * (1 + len(aovs))
+    need = BASE_BYTES + W * W * per_px
+    avail = mem_available() if available is None else int(available)
+    if avail is not None and need > MEMORY_FRACTION * avail:
+        raise InputError(
+            f"a {W} x {W} px {mode} render needs about {need / 2**30:.1f} GiB, "
+            f"more than {MEMORY_FRACTION:.0%} of the {avail / 2**30:.1f} GiB available: "
+            "use a smaller image_size"
+        )
+    return {"samples": samples, "bytes": need}
 
 
 @dataclass
 class CameraRender:
     image: np.ndarray  # (W, W, 3) float32 radiance, model orientation
-    depth: np.ndarray | None  # (W, W) float32 metres, NaN where nothing was hit
-    position: np.ndarray | None  # (W, W, 3) float32 metres (world)
+    depth: np.ndarray | None  # (W, W) float32 metres from the viewpoint, NaN where no hit
+    position: np.ndarray | None  # (W, W, 3) float32 metres (world), NaN where no hit
     seconds: float
+    normal: np.ndarray | None = None  # (W, W, 3) float32 world shading normal, NaN: no hit
+    #: (W, W) int32 index into ``shape_names``; -1 where nothing was hit or shapes mix
+    shape_index: np.ndarray | None = None
+    shape_names: tuple[str, ...] | None = None  # Mitsuba shape ids by ``shape_index``
+    aovs: tuple[str, ...] = field(default=())
 
 
 def rim_mask(size: int) -> np.ndarray:
@@ -52,6 +173,69 @@ def _split_channels(bitmap) -> dict:
     return out
 
 
+def _resolve_aovs(aov: bool, aovs) -> tuple[str, ...]:
+    want = list(aovs or ())
+    if aov:
+        want += ["depth", "position"]
+    return tuple(a for a in AOV_TYPES if a in want) + tuple(
+        dict.fromkeys(a for a in want if a not in AOV_TYPES)
+    )
+
+
+def scene_depth(mode: str, integrator: str, max_depth: int | None) -> int:
+    """Mitsuba ``max_depth``: the scene's path length plus the mirror bounce in mesh mode."""
+    if max_depth is None:
+        max_depth = 1 if integrator == "emitter" else PATH_MAX_DEPTH
+    max_depth = _int(max_depth, "max_depth")
+    if max_depth < 1:
+        raise InputError(f"max_depth must be >= 1, got {max_depth}")
+    return max_depth + (1 if mode == "mesh" else 0)
+
+
+def camera_scene_dict(
+    entry: CameraEntry,
+    boards: list[Checkerboard],
+    *,
+    mode: str = "analytic",
+    spp: int = 16,
+    seed: int = 0,
+    aovs: tuple[str, ...] = (),
+    walls: tuple | None = None,
+    ring_px: float = 1.0,
+    extra_shapes: dict | None = None,
+    integrator: str = "emitter",
+    max_depth: int | None = None,
+) -> dict:
+    """The Mitsuba scene dictionary :func:`render_camera` renders (variant already set)."""
+    cam = entry.camera()
+    T = entry.cam2world()
+    # mesh mode: camera-centred frame scaled to the mirror (see scenes.mitsuba, render frame);
+    # analytic mode: world frame, so AOV positions are world positions
+    frame = scn.camera_frame(T, 1.0 / cam.rim_radius) if mode == "mesh" else None
+    shapes = {}
+    for b in boards:
+        shapes.update(scn.board_shapes(b, frame=frame))
+    if walls is not None:
+        shapes.update(scn.room_shapes(*walls, frame=frame))
+    for name, shape in (extra_shapes or {}).items():
+        if name in shapes:
+            raise InputError(f"extra shape {name!r} collides with a board or wall shape")
+        shapes[name] = scn.shape_in_frame(shape, frame)
+    if mode == "mesh":
+        shapes["mirror"] = scn.mirror_mesh_shape(cam, T, frame, ring_px)
+        sensor = scn.pinhole_sensor(cam, T, spp, seed, frame)
+    else:
+        from render.omni_sensor import register
+
+        register()
+        sensor = scn.analytic_sensor(cam, T, spp, seed)
+    depth = scene_depth(mode, integrator, max_depth)
+    # the depth AOV always comes along: it tells hits from misses for the others
+    want = ("depth", *(a for a in aovs if a != "depth")) if aovs else ()
+    aov_spec = tuple((a, AOV_TYPES[a]) for a in want)
+    return scn.scene_dict(sensor, shapes, depth, aov_spec)
+
+
 def render_camera(
     entry: CameraEntry,
     boards: list[Checkerboard],
@@ -62,72 +246,110 @@ def render_camera(
     aov: bool = False,
     walls: tuple | None = None,
     ring_px: float = 1.0,
+    extra_shapes: dict | None = None,
+    integrator: str = "emitter",
+    max_depth: int | None = None,
+    aovs: tuple[str, ...] = (),
 ) -> CameraRender:
-    """Render one camera of a rig (the Mitsuba variant must be set already)."""
+    """Render one camera of a rig (the Mitsuba variant must be set already).
+
+    Parameters
+    ----------
+    entry, boards : the camera and the checkerboards (self-lit in the emitter setup)
+    mode : ``"analytic"`` (rays from the effective viewpoint through the model) or ``"mesh"``
+        (pinhole + mirror mesh)
+    spp, seed : samples per pixel and sampler seed (see :func:`check_render_request`)
+    aov : shorthand for ``aovs=("depth", "position")``
+    walls : ``(lo, hi)`` corners of a room box, or None
+    extra_shapes : Mitsuba shape dicts (name -> dict) in world coordinates; mesh mode moves
+        them into its render frame (``to_world`` premultiplied)
+    integrator : ``"emitter"`` (direct view of self-lit boards/walls, noise-free: the default)
+        or ``"path"`` (a path tracer for lit diffuse scenes)
+    max_depth : path length after the viewpoint (mesh mode adds the mirror bounce); default
+        1 for ``emitter``, ``PATH_MAX_DEPTH`` for ``path``
+    aovs : any of ``"depth"``, ``"position"``, ``"normal"``, ``"shape_index"`` (analytic mode);
+        each pixel's AOV is the box-filtered mean of its samples, so at an object's outline
+        it mixes the two sides (``shape_index`` reports -1 there)
+    """
     import mitsuba as mi
 
-    if mode not in MODES:
-        raise InputError(f"unknown mode {mode!r} (analytic or mesh)")
-    if aov and mode != "analytic":
-        raise InputError("AOVs need --mode analytic (through a mirror mesh they report the mirror)")
+    aovs = _resolve_aovs(aov, aovs)
     cam = entry.camera()
-    T = entry.cam2world()
-    # mesh mode: camera-centred frame scaled to the mirror (see scenes.mitsuba, render frame);
-    # analytic mode: world frame, so AOV positions are world positions
-    frame = scn.render_frame(T[:3, 3], 1.0 / cam.rim_radius) if mode == "mesh" else None
-    shapes = {}
-    for b in boards:
-        shapes.update(scn.board_shapes(b, frame=frame))
-    if walls is not None:
-        shapes.update(scn.room_shapes(*walls, frame=frame))
+    check_render_request(
+        cam.image_size, spp, seed, mode, aovs=aovs, integrator=integrator, available=2**62
+    )
+    d = camera_scene_dict(
+        entry,
+        boards,
+        mode=mode,
+        spp=spp,
+        seed=seed,
+        aovs=aovs,
+        walls=walls,
+        ring_px=ring_px,
+        extra_shapes=extra_shapes,
+        integrator=integrator,
+        max_depth=max_depth,
+    )
     t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="omnistereo-") as tmp:
-        if mode == "mesh":
-            ply = scn.write_mirror_ply(cam, Path(tmp) / "mirror.ply", ring_px)
-            shapes["mirror"] = scn.mirror_shape(T, ply, frame)
-            sensor = scn.pinhole_sensor(cam, T, spp, seed, frame)
-            depth = 2  # pinhole -> mirror -> board (emitter)
-        else:
-            from render.omni_sensor import register
-
-            register()
-            sensor = scn.analytic_sensor(cam, T, spp, seed)
-            depth = 1  # viewpoint -> board (emitter)
-        scene = mi.load_dict(scn.scene_dict(sensor, shapes, depth, aov))
-        mi.render(scene, spp=spp, seed=seed)
-        layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
+    scene = mi.load_dict(d)
+    mi.render(scene, spp=spp, seed=seed)
+    layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
+    names = _shape_ids(scene) if "shape_index" in aovs else None
     seconds = time.perf_counter() - t0
+    return _unpack(layers, cam.image_size, mode, aovs, names, seconds)
+
+
+def _shape_ids(scene) -> tuple[str, ...]:
+    """Shape names by Mitsuba's ``shape_index`` AOV value - 1 (the value is the shape's
+    registry id in JIT variants, not its place in ``scene.shapes()``)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    by_id = {}
+    for shape in scene.shapes():
+        rid = int(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape))[0])
+        by_id[rid] = shape.id()
+    n = max(by_id, default=0)
+    return tuple(by_id.get(k, "") for k in range(1, n + 1))
+
+
+def _unpack(layers, size, mode, aovs, names, seconds) -> CameraRender:
     rgb = layers.get("<root>", layers.get("root"))
     if rgb is None:  # named by the aov integrator
-        rgb = next(v for k, v in layers.items() if v.ndim == 3 and v.shape[2] == 3 and k != "pp")
+        rgb = layers["integrator"]
     img = np.ascontiguousarray(rgb[..., :3], dtype=np.float32)
-    dep = pos = None
-    if aov:
-        dep = layers["dd"][..., 0] if layers["dd"].ndim == 3 else layers["dd"]
-        pos = layers["pp"]
-        hit = dep > 0
-        dep = np.where(hit, dep, np.nan).astype(np.float32)
-        pos = np.where(hit[..., None], pos, np.nan).astype(np.float32)
+    inside = rim_mask(size)
     if mode == "mesh":
         img = np.ascontiguousarray(img[:, ::-1])  # pinhole image -> model orientation
-    inside = rim_mask(cam.image_size)
     img[~inside] = 0.0
-    if dep is not None:
-        dep[~inside] = np.nan
-        pos[~inside] = np.nan
-    return CameraRender(img, dep, pos, seconds)
+    r = CameraRender(img, None, None, seconds, aovs=aovs)
+    if not aovs:
+        return r
+    dd = layers["dd"]
+    dd = dd[..., 0] if dd.ndim == 3 else dd
+    hit = (dd > 0) & inside
+    if "depth" in aovs:
+        r.depth = np.where(hit, dd, np.nan).astype(np.float32)
+    if "position" in aovs:
+        r.position = np.where(hit[..., None], layers["pp"], np.nan).astype(np.float32)
+    if "normal" in aovs:
+        r.normal = np.where(hit[..., None], layers["nn"], np.nan).astype(np.float32)
+    if "shape_index" in aovs:
+        si = layers["si"]
+        si = (si[..., 0] if si.ndim == 3 else si).astype(np.float64)
+        k = np.rint(si)
+        # Mitsuba's shape_index is the shape's registry id (>= 1; 0: no hit); a pixel whose
+        # samples hit different shapes averages them to a non-integer
+        pure = hit & (np.abs(si - k) < 1e-4 * np.maximum(k, 1.0)) & (k >= 1)
+        r.shape_index = np.where(pure, k - 1, -1).astype(np.int32)
+        r.shape_names = names
+    return r
 
 
 def to_png8(img: np.ndarray) -> np.ndarray:
     """Linear radiance in [0, 1] -> 8-bit (no gamma: edges stay where the radiance puts them)."""
     return np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
-
-
-def _write_exr(path: Path, arr: np.ndarray) -> None:
-    import mitsuba as mi
-
-    a = np.nan_to_num(np.asarray(arr, dtype=np.float32), nan=0.0)  # no NaN reaches a file
-    mi.Bitmap(a).write(str(path))
 
 
 def render_rig(
@@ -144,33 +366,52 @@ def render_rig(
     walls: tuple | None = None,
     progress: bool = True,
     per_board: bool = False,
+    aovs: tuple[str, ...] = (),
+    extra_shapes: dict | None = None,
+    integrator: str = "emitter",
+    max_depth: int | None = None,
 ) -> dict:
     """Render every camera of ``rig`` and write the render output directory; return the labels.
+
+    The directory is built beside ``out_dir`` and renamed into place when complete
+    (:func:`scenes.outputs.atomic_dir`): an earlier result stays whole until then, a second
+    writer is refused. The request is validated first (:func:`check_render_request`).
 
     ``per_board``: also render each board alone (``<camera>__<board>.png``), so that boards
     that hide each other in the joint scene can each be measured; their labels are in
     ``observations_alone`` (visibility without the other boards) and ``per_board``.
     """
-    import cv2
-
-    if spp < 1:
-        raise InputError("--spp must be >= 1")
+    aovs = _resolve_aovs(aov, aovs)
+    check_render_request(
+        [e.image_size for e in rig.cameras], spp, seed, mode, aovs=aovs, integrator=integrator
+    )
+    if max_depth is not None:
+        scene_depth(mode, integrator, max_depth)
+    out = check_output(out_dir, want_dir=True)
     chosen = choose_variant(variant, mode)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    kw = dict(
+        mode=mode,
+        spp=spp,
+        seed=seed,
+        walls=walls,
+        extra_shapes=extra_shapes,
+        integrator=integrator,
+        max_depth=max_depth,
+    )
     labels = {
         "cameras": {},
         "targets": [],
         "observations": observations(rig, boards),
         "render": {"variant": chosen, "spp": int(spp), "seed": int(seed), "mode": mode},
     }
+    if integrator != "emitter":
+        labels["render"]["integrator"] = integrator
     for b in boards:
         d = b.to_dict()
         d["corners_world"] = b.corners_world().tolist()
         labels["targets"].append(d)
     timings = {}
     entries = list(rig.cameras)
-    iterator = entries
     prog = None
     if progress and len(entries) > 1:
         from rich.progress import Progress
@@ -179,42 +420,51 @@ def render_rig(
         prog.start()
         task = prog.add_task("rendering", total=len(entries))
     try:
-        for entry in iterator:
-            r = render_camera(entry, boards, mode=mode, spp=spp, seed=seed, aov=aov, walls=walls)
-            name = entry.name
-            png = out / f"{name}.png"
-            cv2.imwrite(str(png), cv2.cvtColor(to_png8(r.image), cv2.COLOR_RGB2BGR))
-            if exr:
-                _write_exr(out / f"{name}.exr", r.image)
-            if aov:
-                _write_exr(out / f"{name}_depth.exr", r.depth)
-                _write_exr(out / f"{name}_position.exr", r.position)
-            cam = entry.camera()
-            labels["cameras"][name] = {
-                "image": png.name,
-                "width": cam.image_size,
-                "height": cam.image_size,
-                "opencv_omnidir": cam.opencv_omnidir(entry.cam2world()),
-                "rig": entry.model_dump(mode="json"),
-            }
-            timings[name] = r.seconds
+        with atomic_dir(out) as tmp:
+            for entry in entries:
+                r = render_camera(entry, boards, aovs=aovs, **kw)
+                name = entry.name
+                files = {"image": f"{name}.png"}
+                write_png(tmp / files["image"], to_png8(r.image))
+                if exr:
+                    files["exr"] = f"{name}.exr"
+                    write_exr(tmp / files["exr"], r.image)
+                for a in aovs:
+                    if a == "shape_index":
+                        fn = f"{name}_shape_index.png"
+                        write_png(tmp / fn, (r.shape_index + 1).astype(np.uint16), rgb=False)
+                    else:
+                        fn = f"{name}_{a}.exr"
+                        write_exr(tmp / fn, getattr(r, a))
+                    files[a] = fn
+                cam = entry.camera()
+                labels["cameras"][name] = {
+                    **files,
+                    "width": cam.image_size,
+                    "height": cam.image_size,
+                    "opencv_omnidir": cam.opencv_omnidir(entry.cam2world()),
+                    "rig": entry.model_dump(mode="json"),
+                }
+                if r.shape_names is not None:
+                    labels["cameras"][name]["shapes"] = list(r.shape_names)
+                timings[name] = r.seconds
+                if per_board:
+                    labels.setdefault("per_board", {})[name] = {}
+                    for b in boards:
+                        rb = render_camera(entry, [b], **kw)
+                        fn = f"{name}__{b.name}.png"
+                        write_png(tmp / fn, to_png8(rb.image))
+                        labels["per_board"][name][b.name] = fn
+                if prog is not None:
+                    prog.advance(task)
             if per_board:
-                labels.setdefault("per_board", {})[name] = {}
-                for b in boards:
-                    rb = render_camera(entry, [b], mode=mode, spp=spp, seed=seed, walls=walls)
-                    fn = f"{name}__{b.name}.png"
-                    cv2.imwrite(str(out / fn), cv2.cvtColor(to_png8(rb.image), cv2.COLOR_RGB2BGR))
-                    labels["per_board"][name][b.name] = fn
-            if prog is not None:
-                prog.advance(task)
+                labels["observations_alone"] = {
+                    e.name: {b.name: observations_single(e, b) for b in boards} for e in rig.cameras
+                }
+            write_json(tmp / "labels.json", labels)  # last: it names only files written
     finally:
         if prog is not None:
             prog.stop()
-    if per_board:
-        labels["observations_alone"] = {
-            e.name: {b.name: observations_single(e, b) for b in boards} for e in rig.cameras
-        }
-    (out / "labels.json").write_text(json.dumps(labels, indent=1, allow_nan=False) + "\n")
     log.info(
         "rendered %d cameras (%s, %s) in %.2f s", len(entries), chosen, mode, sum(timings.values())
     )

@@ -1,7 +1,8 @@
 """Mitsuba 3 scene dictionaries for omni-camera rigs (pure functions; ``mi.load_dict`` input).
 
 * The omni-camera as a physical assembly: the hyperboloidal mirror as a triangle mesh built
-  with trimesh, with the mirror's analytic vertex normals, a perfect ``conductor`` whose
+  from numpy buffers straight into ``mi.Mesh`` (cached per camera; no file, no trimesh),
+  with the mirror's analytic vertex normals, a perfect ``conductor`` whose
   normals face the pinhole (Mitsuba's conductor is one-sided), and a ``perspective`` sensor at
   the outer focus with the pinhole's viewing angle.
 * Checkerboards: a patterned rectangle (Mitsuba's ``checkerboard`` texture: each uv unit holds
@@ -18,9 +19,11 @@ Render frame: Mitsuba offsets every spawned ray by ``(1 + max|p|) * RayEpsilon``
 ``1e-4 (1 + |p|)`` metres in single precision). After the mirror that offset displaces the
 reflected ray, which was measured as a radial image scale of 1.5e-4 at 1 m from the world
 origin and 0.25 px at 20 m. Mesh scenes are therefore built in a *render frame*: world
-translated so the camera's viewpoint is the origin and scaled so the mirror's rim radius is 1
-(``render_frame``; every builder takes its 4x4 ``frame``). A similarity leaves the image
-unchanged and makes the offset negligible.
+moved so the camera's viewpoint is the origin and its axes the camera's, and scaled so the
+mirror's rim radius is 1 (``camera_frame``; every builder takes its 4x4 ``frame``;
+``render_frame`` is the same without the rotation). A similarity leaves the image unchanged
+and makes the offset negligible; with the rotation the mirror mesh is the same for every
+pose, so it is built once.
 
 Mitsuba frames: ``look_at`` gives +X left, +Y up. The pinhole's look-at here uses
 ``up = -y_c``, which makes its image the left-right mirror of the model image; the renderer
@@ -30,12 +33,12 @@ flips it back (``render.engine``), so stored images are in the model's orientati
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import trimesh
 
-from scenes.camera import OmniCamera
+from scenes.camera import OmniCamera, phi_from_tau
 from scenes.targets import Checkerboard
 
 #: radiance of the dark and light squares and of the border
@@ -49,20 +52,24 @@ WALL = {
     ("z", -1): 0.18,
     ("z", 1): 0.45,
 }
+#: the pixel samplers Mitsuba offers that this renderer accepts
+SAMPLERS = ("independent", "multijitter", "stratified", "ldsampler", "orthogonal")
+#: the default sampler, chosen by ``benchmarks/bench_corners.py`` (see the README)
+DEFAULT_SAMPLER = "independent"
 
 
-def mirror_trimesh(cam: OmniCamera, ring_px: float = 1.0) -> trimesh.Trimesh:
-    """The mirror as a mesh in the camera frame, metres, with analytic vertex normals.
+def mirror_buffers(cam: OmniCamera, ring_px: float = 1.0):
+    """The mirror as triangle buffers in the camera frame, metres, with analytic normals.
 
-    Vertices lie exactly on the hyperboloid at pinhole angles tau uniform in ``[0, tau_max]``;
-    faces wind counter-clockwise seen from the pinhole (+z).
+    Returns ``V (n, 3) float64``, ``F (m, 3) uint32``, ``N (n, 3) float64`` (unit normals
+    facing the pinhole). Vertices lie exactly on the hyperboloid at pinhole angles tau
+    uniform in ``[0, tau_max]``; faces wind counter-clockwise seen from the pinhole (+z), so
+    face and vertex normals agree (Mitsuba's conductor is one-sided).
     """
     n_rings = max(8, math.ceil((cam.image_size / 2) / ring_px))
     n_seg = 4 * n_rings
     tau = np.linspace(0.0, cam.tau_max, n_rings + 1)[1:]
     # the pinhole ray at tau meets the mirror where the scene ray phi(tau) does
-    from scenes.camera import phi_from_tau
-
     phi = phi_from_tau(cam.eccentricity, tau)
     d = np.stack([np.sin(phi), np.zeros_like(phi), np.cos(phi)], -1)
     M = cam.mirror_point(d)
@@ -76,36 +83,116 @@ def mirror_trimesh(cam: OmniCamera, ring_px: float = 1.0) -> trimesh.Trimesh:
         ],
         -1,
     ).reshape(-1, 3)
-    apex = np.array([[0.0, 0.0, cam.c - cam.a]])
-    V = np.vstack([apex, ring_xyz])
-    faces = []
-    # fan around the apex
+    V = np.vstack([[[0.0, 0.0, cam.c - cam.a]], ring_xyz])
     j = np.arange(n_seg)
-    faces.append(np.stack([np.zeros(n_seg, int), 1 + j, 1 + (j + 1) % n_seg], -1))
-    for i in range(n_rings - 1):
-        a = 1 + i * n_seg + j
-        b = 1 + i * n_seg + (j + 1) % n_seg
-        c = a + n_seg
-        d_ = b + n_seg
-        faces.append(np.stack([a, c, d_], -1))
-        faces.append(np.stack([a, d_, b], -1))
-    F = np.vstack(faces)
-    normals = cam.mirror_normals(V)
-    mesh = trimesh.Trimesh(V, F, vertex_normals=normals, process=False)
-    # winding: face normals must face the pinhole like the vertex normals
-    if np.mean(mesh.face_normals[:, 2]) < 0:
-        mesh.faces = mesh.faces[:, ::-1]
-        mesh.vertex_normals = normals
-    return mesh
+    fan = np.stack([np.zeros(n_seg, np.int64), 1 + j, 1 + (j + 1) % n_seg], -1)
+    a = 1 + np.arange(n_rings - 1)[:, None] * n_seg + j[None, :]
+    b = 1 + np.arange(n_rings - 1)[:, None] * n_seg + ((j + 1) % n_seg)[None, :]
+    c, d_ = a + n_seg, b + n_seg
+    quads = np.stack([np.stack([a, c, d_], -1), np.stack([a, d_, b], -1)], 1)
+    F = np.vstack([fan, quads.reshape(-1, 3)])
+    N = cam.mirror_normals(V)
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    if np.mean(fn[:, 2]) < 0:  # winding: face normals must face the pinhole like N
+        F = F[:, ::-1]
+    return V, np.ascontiguousarray(F, dtype=np.uint32), N
+
+
+def mirror_trimesh(cam: OmniCamera, ring_px: float = 1.0):
+    """:func:`mirror_buffers` as a ``trimesh.Trimesh`` (for export; rendering does not need it)."""
+    import trimesh
+
+    V, F, N = mirror_buffers(cam, ring_px)
+    return trimesh.Trimesh(V, F, vertex_normals=N, process=False)
 
 
 def write_mirror_ply(cam: OmniCamera, path, ring_px: float = 1.0) -> Path:
-    """Write the mirror mesh (with vertex normals) as binary PLY for Mitsuba's ``ply`` loader."""
+    """Write the mirror mesh (with vertex normals) as binary PLY (for other tools)."""
+    import trimesh
+
     path = Path(path)
-    mesh = mirror_trimesh(cam, ring_px)
-    data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True)
+    data = trimesh.exchange.ply.export_ply(
+        mirror_trimesh(cam, ring_px), encoding="binary", vertex_normal=True
+    )
     path.write_bytes(data)
     return path
+
+
+def _mi_mesh(name: str, V, F, N, bsdf: dict):
+    import drjit as dr
+    import mitsuba as mi
+
+    props = mi.Properties()
+    props["bsdf"] = mi.load_dict(bsdf)
+    mesh = mi.Mesh(
+        name, len(V), len(F), props=props, has_vertex_normals=True, has_vertex_texcoords=False
+    )
+    params = mi.traverse(mesh)
+    for key, arr, dtype in (
+        ("vertex_positions", V, np.float32),
+        ("faces", F, np.uint32),
+        ("vertex_normals", N, np.float32),
+    ):
+        # the buffer's own array type: mi.Float in JIT variants, a dynamic array in scalar
+        params[key] = type(params[key])(np.ascontiguousarray(arr, dtype=dtype).ravel())
+    params.update()
+    dr.eval(params["vertex_positions"], params["faces"], params["vertex_normals"])
+    return mesh
+
+
+MIRROR_BSDF = {"type": "conductor", "material": "none"}
+
+
+@lru_cache(maxsize=8)
+def _cached_mirror(variant, eps, tau_max, size, rim, a, ring_px, scale):
+    cam = OmniCamera(eps, tau_max, size, rim)
+    V, F, N = mirror_buffers(cam, ring_px)
+    return _mi_mesh("mirror", V * scale, F, N, MIRROR_BSDF)
+
+
+def mirror_mesh(cam: OmniCamera, ring_px: float = 1.0, scale: float = 1.0):
+    """The mirror as an ``mi.Mesh`` in the camera frame times ``scale``, built from numpy
+    buffers (no file) and cached per (variant, eps, tau_max, size, rim, ring_px, scale)."""
+    import mitsuba as mi
+
+    return _cached_mirror(
+        mi.variant(),
+        cam.eccentricity,
+        cam.tau_max,
+        cam.image_size,
+        cam.rim_radius,
+        cam.a,
+        float(ring_px),
+        float(scale),
+    )
+
+
+def mirror_mesh_shape(cam: OmniCamera, cam2world, frame=None, ring_px: float = 1.0):
+    """The mirror for a scene built in ``frame`` (an ``mi.Mesh``).
+
+    In the camera frame (:func:`camera_frame`, ``frame @ cam2world`` a pure scale) the cached
+    mesh is shared; any other frame gets its own transformed copy.
+    """
+    M = _apply(frame, cam2world)
+    s = float(np.cbrt(np.linalg.det(M[:3, :3])))
+    if np.allclose(M, np.diag([s, s, s, 1.0]), rtol=0, atol=1e-12 * max(1.0, s)):
+        return mirror_mesh(cam, ring_px, s)
+    V, F, N = mirror_buffers(cam, ring_px)
+    Nw = N @ M[:3, :3].T
+    Nw /= np.linalg.norm(Nw, axis=1, keepdims=True)
+    return _mi_mesh("mirror", V @ M[:3, :3].T + M[:3, 3], F, Nw, MIRROR_BSDF)
+
+
+def camera_frame(cam2world, scale: float) -> np.ndarray:
+    """4x4 similarity world -> scaled camera frame: ``p' = scale * R^T (p - O)`` (mesh mode's
+    render frame: the viewpoint at the origin, the mirror's rim radius 1 when ``scale`` is
+    1 / rim, and the mirror mesh the same for every pose, so it is built once)."""
+    T = np.asarray(cam2world, dtype=float)
+    R, O = T[:3, :3], T[:3, 3]
+    S = np.eye(4)
+    S[:3, :3] = scale * R.T
+    S[:3, 3] = -scale * (R.T @ O)
+    return S
 
 
 def render_frame(origin, scale: float) -> np.ndarray:
@@ -141,8 +228,12 @@ def film_dict(size: int) -> dict:
     }
 
 
-def sampler_dict(spp: int, seed: int) -> dict:
-    return {"type": "independent", "sample_count": int(spp), "seed": int(seed)}
+def sampler_dict(spp: int, seed: int, sampler: str | None = None) -> dict:
+    """Mitsuba sampler dict (``sampler`` one of ``SAMPLERS``; default ``DEFAULT_SAMPLER``)."""
+    kind = DEFAULT_SAMPLER if sampler is None else sampler
+    if kind not in SAMPLERS:
+        raise ValueError(f"unknown sampler {kind!r} (one of {', '.join(SAMPLERS)})")
+    return {"type": kind, "sample_count": int(spp), "seed": int(seed)}
 
 
 def pinhole_sensor(cam: OmniCamera, cam2world, spp: int, seed: int, frame=None) -> dict:
@@ -175,16 +266,6 @@ def analytic_sensor(cam: OmniCamera, cam2world, spp: int, seed: int) -> dict:
         "to_world": _transform(cam2world),
         "film": film_dict(cam.image_size),
         "sampler": sampler_dict(spp, seed),
-    }
-
-
-def mirror_shape(cam2world, ply_path, frame=None) -> dict:
-    return {
-        "type": "ply",
-        "filename": str(ply_path),
-        "face_normals": False,
-        "to_world": _transform(_apply(frame, cam2world)),
-        "bsdf": {"type": "conductor", "material": "none"},
     }
 
 
@@ -272,9 +353,35 @@ def room_shapes(lo, hi, frame=None) -> dict:
     return shapes
 
 
-def scene_dict(sensor: dict, shapes: dict, max_depth: int, aov: bool = False) -> dict:
-    """Assemble a scene: one sensor, the shapes, a path integrator (optionally with AOVs)."""
+def shape_in_frame(shape, frame):
+    """A world-coordinate Mitsuba shape dict moved into ``frame`` (``to_world`` premultiplied;
+    a shape without one gets ``frame`` as its ``to_world``). ``shape`` may also be a callable
+    ``frame -> dict`` (builders such as :mod:`scenes.world`'s that take a frame)."""
+    if callable(shape):
+        return shape(frame)
+    if frame is None:
+        return shape
+    if not isinstance(shape, dict):
+        raise TypeError(
+            "mesh mode moves extra shapes into its camera-centred frame: give a dict or a "
+            f"callable frame -> dict, not {type(shape).__name__}"
+        )
+    out = dict(shape)
+    T = shape.get("to_world")
+    M = np.eye(4) if T is None else np.array(getattr(T, "matrix", T), dtype=float)
+    out["to_world"] = _transform(np.asarray(frame) @ M)
+    return out
+
+
+def scene_dict(sensor: dict, shapes: dict, max_depth: int, aovs=()) -> dict:
+    """Assemble a scene: one sensor, the shapes, a path integrator (optionally with AOVs).
+
+    ``aovs``: ``(name, mitsuba aov type)`` pairs; layer names are ``dd``, ``pp``, ``nn``,
+    ``si`` for depth, position, normal, shape_index.
+    """
     integrator = {"type": "path", "max_depth": int(max_depth), "hide_emitters": False}
-    if aov:
-        integrator = {"type": "aov", "aovs": "dd:depth,pp:position", "integrator": integrator}
+    if aovs:
+        short = {"depth": "dd", "position": "pp", "normal": "nn", "shape_index": "si"}
+        spec = ",".join(f"{short[n]}:{t}" for n, t in aovs)
+        integrator = {"type": "aov", "aovs": spec, "integrator": integrator}
     return {"type": "scene", "integrator": integrator, "sensor": sensor, **shapes}

@@ -188,7 +188,7 @@ def test_render_cli_outputs_and_determinism(tmp_path, variant):
     assert labels["render"] == {"variant": variant, "spp": 4, "seed": 5, "mode": "analytic"}
     cam = labels["cameras"]["left"]
     assert cam["image"] == "left.png" and cam["width"] == 160
-    assert set(cam["opencv_omnidir"]) == {"K", "xi", "D", "rvec", "tvec"}
+    assert {"K", "xi", "D", "rvec", "tvec"} <= set(cam["opencv_omnidir"])
     t = labels["targets"][0]
     assert len(t["corners_world"]) == t["rows"] * t["cols"]
     assert len(labels["observations"]["left"][t["name"]]) == t["rows"] * t["cols"]
@@ -322,3 +322,171 @@ def test_old_llvm_falls_back_to_scalar_with_a_warning(tmp_path):
 def test_llvm_status_here():
     ok, why = llvm_status()
     assert isinstance(ok, bool) and why
+
+
+# --- output safety and request bounds (issue 8) ----------------------------------------------
+
+
+def test_render_request_bounds():
+    from render.engine import MAX_SAMPLES, MAX_SPP, check_render_request
+
+    ok = check_render_request([600, 600], 16, 0, available=2**40)
+    assert ok["samples"] == 600 * 600 * 16
+    for spp, seed, frag in (
+        (0, 0, "--spp must be in 1.."),
+        (MAX_SPP + 1, 0, "--spp must be in 1.."),
+        (True, 0, "integer"),
+        (16, -1, "--seed must be in 0.."),
+        (16, 2**32, "--seed must be in 0.."),
+        (16.5, 0, "integer"),
+    ):
+        with pytest.raises(InputError, match=frag):
+            check_render_request(600, spp, seed, available=2**40)
+    # Mitsuba's one-pass limit: 600^2 * 11931 > 2^32 (its wavefront error), 11930 fits
+    assert 600 * 600 * 11930 <= MAX_SAMPLES < 600 * 600 * 11931
+    big = 4096  # MAX_SPP at 2048 px is over the sample limit: refused with the largest spp
+    with pytest.raises(InputError, match=rf"--spp <= {MAX_SAMPLES // 2048**2}\b"):
+        check_render_request(2048, big, 0, available=2**40)
+    with pytest.raises(InputError, match=r"needs about [0-9.]+ GiB"):
+        check_render_request(8000, 1, 0, "mesh", available=2**30)
+    with pytest.raises(InputError, match="AOVs need"):
+        check_render_request(64, 1, 0, "mesh", aovs=("depth",))
+    with pytest.raises(InputError, match="unknown AOV"):
+        check_render_request(64, 1, 0, aovs=("albedo",))
+
+
+def _tree(d: Path) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
+
+
+def test_failed_render_leaves_the_earlier_result_whole(tmp_path, variant, monkeypatch):
+    import render.engine as eng
+
+    rig = rig_of(64)
+    out = tmp_path / "out"
+    eng.render_rig(rig, default_boards(rig), out, spp=1, progress=False)
+    before = _tree(out)
+    assert set(before) == {"left.png", "right.png", "labels.json"}
+    calls = []
+    real = eng.render_camera
+
+    def dies_on_second(*a, **kw):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # as a Ctrl-C between the two cameras
+        return real(*a, **kw)
+
+    monkeypatch.setattr(eng, "render_camera", dies_on_second)
+    with pytest.raises(KeyboardInterrupt):
+        eng.render_rig(rig, default_boards(rig), out, spp=2, seed=9, progress=False)
+    assert _tree(out) == before  # same files, same bytes: nothing of the killed run
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporaries, no lock
+    # a bad request is refused before anything is created
+    with pytest.raises(InputError, match="--seed"):
+        eng.render_rig(rig, default_boards(rig), tmp_path / "new", seed=-1, progress=False)
+    assert not (tmp_path / "new").exists()
+
+
+def test_render_cli_refuses_unrenderable_requests(tmp_path):
+    rp, big = tmp_path / "rig.json", tmp_path / "big.json"
+    save_rig(rig_of(600), rp)
+    save_rig(rig_of(2048), big)
+    code = "import sys; from omnistereo.cli import main; sys.exit(main(sys.argv[1:]))"
+    for rig, extra, frag in (
+        (rp, ["--spp", "11931"], "--spp must be in 1..4096"),
+        (rp, ["--spp", "20000"], "--spp must be in 1..4096"),
+        (big, ["--spp", "4096"], "--spp <= 1024 at this size"),
+        (rp, ["--seed", "-1"], "--seed must be"),
+        (rp, ["--seed", str(2**32)], "--seed must be"),
+    ):
+        d = tmp_path / "o"
+        r = subprocess.run(
+            [sys.executable, "-c", code, "render", str(rig), "--out", str(d), *extra],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert r.returncode == 2, (extra, r.stderr)
+        assert frag in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+        assert not d.exists()
+
+
+# --- hooks for datasets and previews: AOVs, extra shapes, the path integrator --------------
+
+
+def test_normal_and_shape_index_aovs(variant):
+    rig = rig_of(200)
+    e = rig.cameras[0]
+    near = board_at(-20, dist=1.0, square=0.04, name="near")
+    far = board_at(25, dist=1.5, square=0.06, name="far")
+    r = render_camera(e, [near, far], spp=4, seed=0, aovs=("normal", "shape_index"))
+    assert r.depth is None and r.position is None  # only what was asked for
+    names = list(r.shape_names)
+    for b in (near, far):
+        uv, vis = corner_visibility(e, [near, far])[b.name]
+        u, v = np.rint(uv[vis]).astype(int).T
+        k = r.shape_index[v, u]
+        assert (k >= 0).mean() > 0.9  # corners are inside the pattern, not on its outline
+        assert {names[i] for i in k[k >= 0]} == {f"{b.name}_pattern"}
+        n = r.normal[v, u][k >= 0]
+        np.testing.assert_allclose(n, np.broadcast_to(b.normal, n.shape), atol=1e-4)
+    assert (r.shape_index == -1)[~np.isfinite(r.normal[..., 0])].all()
+
+
+def test_extra_shapes_appear_in_both_modes_where_the_model_puts_them(variant):
+    rig = rig_of(160)
+    e = rig.cameras[0]
+    cam, T = e.camera(), e.cam2world()
+    P = np.array([0.4, 2.0, 1.3])
+    ball = {
+        "type": "sphere",
+        "center": P.tolist(),
+        "radius": 0.1,
+        "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
+        "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [1.0] * 3}},
+    }
+    (uv,), _ = cam.project(((P - T[:3, 3]) @ T[:3, :3])[None])
+    for mode in ("analytic", "mesh"):
+        img = render_camera(e, [], mode=mode, spp=4, extra_shapes={"ball": ball}).image[..., 0]
+        v, u = np.nonzero(img > 0.5)
+        assert len(u) > 10, mode
+        # the blob's centroid is the sphere centre's projection (a sphere images nearly round)
+        assert np.hypot(u.mean() - uv[0], v.mean() - uv[1]) < 1.0, mode
+    with pytest.raises(InputError, match="collides"):
+        render_camera(e, [board_at(0)], extra_shapes={"b_pattern": ball})
+
+
+def test_path_integrator_lights_diffuse_scenes(variant):
+    rig = rig_of(96)
+    e = rig.cameras[0]
+    b = board_at(0, square=0.08)
+    emit = render_camera(e, [b], spp=4, seed=2).image
+    path = render_camera(e, [b], spp=4, seed=2, integrator="path").image
+    # self-lit boards on black BSDFs: the path tracer sees exactly the emitted radiance
+    np.testing.assert_allclose(path, emit, atol=1e-6)
+    # a white diffuse wall under a uniform sky of radiance 1 reflects radiance = albedo
+    wall = {
+        "type": "rectangle",
+        "to_world": scn_rect((0.0, 3.0, 1.0), (0, -1, 0), 3.0),
+        "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.5] * 3}},
+    }
+    sky = {"type": "constant", "radiance": {"type": "rgb", "value": [1.0] * 3}}
+    img = render_camera(
+        e, [], spp=64, seed=1, integrator="path", extra_shapes={"wall": wall, "sky": sky}
+    ).image[..., 0]
+    centre = img[40:56, 40:56]  # on the axis: the wall
+    assert abs(centre.mean() - 0.5) < 0.05
+    with pytest.raises(InputError, match="integrator"):
+        render_camera(e, [b], integrator="bidir")
+
+
+def scn_rect(center, normal, half):
+    """A Mitsuba transform of a ``2 half`` square centred at ``center`` facing ``normal``."""
+    import mitsuba as mi
+
+    n = np.asarray(normal, float)
+    up = np.array([0.0, 0.0, 1.0])
+    right = np.cross(up, n)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right * half, up * half, n, center
+    return mi.ScalarTransform4f(T.tolist())
