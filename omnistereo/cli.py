@@ -100,6 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--spp", type=int, default=64)
     v.add_argument("--seed", type=int, default=0)
     v.add_argument(
+        "--mode",
+        choices=["analytic", "mesh"],
+        default="analytic",
+        help="render mode (mesh: a mirror mesh, runs without a JIT variant)",
+    )
+    v.add_argument(
         "--compare-criteria",
         action="store_true",
         help="Table III: the loop for the rigs of E, DET, TR, MAXEIG, MAXDIAG",
@@ -280,7 +286,9 @@ def cmd_evaluate(args) -> int:
     if args.compare_criteria:
         if args.source.suffix.lower() != ".toml":
             raise InputError("--compare-criteria needs a room (.toml)")
-        rows = pipeline.compare_criteria(args.source, args.out, args.noise_px, args.spp, args.seed)
+        rows = pipeline.compare_criteria(
+            args.source, args.out, args.noise_px, args.spp, args.seed, mode=args.mode
+        )
         t = Table(title="Table III analogue (symmetric pairs)")
         for col in ("criterion", "cameras (m)", "max 3D error (cm)", "design (s)"):
             t.add_column(col, justify="right")
@@ -297,7 +305,14 @@ def cmd_evaluate(args) -> int:
         return 0
     boards = load_targets(args.boards) if args.boards else None
     rep = pipeline.evaluate(
-        args.source, args.out, args.noise_px, boards, args.spp, args.seed, args.method
+        args.source,
+        args.out,
+        args.noise_px,
+        boards,
+        args.spp,
+        args.seed,
+        args.method,
+        mode=args.mode,
     )
     d, e = rep["detection_px"], rep["error_3d_m"]
     t = Table(title=f"evaluate {args.source.name}: noise +-{args.noise_px} px")

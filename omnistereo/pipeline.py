@@ -36,7 +36,7 @@ from scenes.targets import Checkerboard, ray_hits_boards
 
 #: samples per side of the grid over a board's full extent (border included) tested for
 #: occlusion by the other boards
-OCCLUSION_GRID = 9
+OCCLUSION_GRID = 17
 
 #: pixels per square wanted in the camera that sees a board worst
 SQUARE_PX = 10.0
@@ -78,9 +78,20 @@ def occluded_boards(rig: Rig, boards) -> list[str]:
         hw, hh = b.board_half_size
         P = np.asarray(b.center, float) + (a.ravel() * hw)[:, None] * right
         P = P + (b_.ravel() * hh)[:, None] * up
-        if any(ray_hits_boards(e.position, P, boards, skip=k).any() for e in rig.cameras[:2]):
+        blocked = any(ray_hits_boards(e.position, P, boards, skip=k).any() for e in rig.cameras[:2])
+        if blocked or any(_overlaps(P, o) for j, o in enumerate(boards) if j != k):
             hidden.append(b.name)
     return hidden
+
+
+def _overlaps(P, board, tol: float = 1e-6) -> bool:
+    """Whether points ``P`` (n, 3) of one board lie on ``board`` (coplanar overlap: which one
+    a camera sees there is undecided, so it counts as occlusion)."""
+    right, up, n = board.frame()
+    X = P - np.asarray(board.center, float)
+    hw, hh = board.board_half_size
+    on = (np.abs(X @ n) < tol) & (np.abs(X @ right) <= hw) & (np.abs(X @ up) <= hh)
+    return bool(on.any())
 
 
 def _stats(x) -> dict:
@@ -223,7 +234,9 @@ def measure(
     }
 
 
-def compare_criteria(room_path, out_dir, noise_px=0.0, spp=64, seed=0, symmetric=True):
+def compare_criteria(
+    room_path, out_dir, noise_px=0.0, spp=64, seed=0, symmetric=True, mode="analytic"
+):
     """Table III analogue: the whole loop for the rigs chosen by E and the four covariance
     measures (symmetric pairs by default, to keep the covariance searches short). The whole
     ``out_dir`` (one evaluate directory per criterion and ``table3.json``) is one atomic
@@ -239,6 +252,7 @@ def compare_criteria(room_path, out_dir, noise_px=0.0, spp=64, seed=0, symmetric
                 spp=spp,
                 seed=seed,
                 criterion=crit,
+                mode=mode,
                 search_kw={"symmetric": symmetric},
             )
             rows[crit] = {

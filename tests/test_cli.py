@@ -2,9 +2,11 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from omnistereo.cli import main
+from scenes.errors import InputError
 from scenes.room import EXAMPLES
 
 ROOM = str(EXAMPLES / "paper-room.toml")
@@ -77,3 +79,110 @@ def test_console_script_exit_codes_and_no_traceback(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     assert "2.0194" in r.stdout
+
+
+def _small_rig(size: int = 320):
+    from scenes.rig import parse_rig
+
+    cams = [
+        {
+            "name": name,
+            "position": [x, -0.5, 1.0],
+            "axis": [ax, 1.0, 0.0],
+            "eccentricity": 2.0,
+            "perspective_fov_deg": 60.0,
+            "image_size": size,
+        }
+        for name, x, ax in (("left", -0.6, 0.5), ("right", 0.6, -0.5))
+    ]
+    return parse_rig({"method": "test", "cameras": cams})
+
+
+def _boards(*centres):
+    from scenes.targets import Checkerboard
+
+    return [
+        Checkerboard(n, 5, 6, 0.1, (x, y, 1.0), (0.0, -1.0, 0.0))
+        for n, (x, y) in zip("ABCD", centres, strict=False)
+    ]
+
+
+def _numbers(rep):
+    drop = ("boards_rendered_alone", "detection_ms_per_board_image", "design_seconds")
+    return {k: v for k, v in rep.items() if k not in drop}
+
+
+@pytest.mark.slow
+def test_evaluate_renders_boards_alone_only_when_they_hide_each_other(tmp_path):
+    """Issue 9.5: without occlusion the joint image gives exactly the per-board numbers."""
+    from omnistereo import pipeline
+
+    rig = _small_rig()
+    (tmp_path / "rig.json").write_text(rig.to_json())
+    apart = _boards((-0.6, 0.4), (0.6, 0.6))
+    assert pipeline.occluded_boards(rig, apart) == []
+    kw = {"boards": apart, "spp": 16}
+    per = pipeline.evaluate(tmp_path / "rig.json", tmp_path / "per", per_board=True, **kw)
+    auto = pipeline.evaluate(tmp_path / "rig.json", tmp_path / "auto", **kw)
+    assert sorted(p.name for p in (tmp_path / "per" / "render_alone").iterdir()) == ["A", "B"]
+    assert not (tmp_path / "auto" / "render_alone").exists()
+    assert per["error_3d_m"]["n"] == 60  # both boards measured: the comparison means something
+    assert _numbers(per) == _numbers(auto)
+    # B behind A from a camera: B alone is rendered and measured from its own image
+    behind = _boards((-0.5, 0.5), (0.5, 0.9))
+    assert pipeline.occluded_boards(rig, behind) == ["B"]
+    rep = pipeline.evaluate(tmp_path / "rig.json", tmp_path / "occ", boards=behind, spp=4)
+    assert rep["boards_rendered_alone"] == ["B"]
+    assert (tmp_path / "occ" / "render_alone" / "B" / "labels.json").exists()
+
+
+def test_coplanar_overlapping_boards_count_as_occluded():
+    from omnistereo import pipeline
+
+    rig = _small_rig()
+    assert pipeline.occluded_boards(rig, _boards((-0.45, 0.5), (0.45, 0.5))) == ["A", "B"]
+    assert pipeline.occluded_boards(rig, _boards((-0.75, 0.5), (0.75, 0.5))) == []
+
+
+def test_render_room_with_boxes_and_points_regions(tmp_path, monkeypatch, capsys):
+    """render --room takes every region shape; a points file is read beside the room file."""
+    from scenes.room import load_room
+
+    (tmp_path / "rooms").mkdir()
+    (tmp_path / "rooms" / "place.csv").write_text("-0.6,-0.5,1.0\n0.6,-0.5,1.0\n")
+    room = tmp_path / "rooms" / "r.toml"
+    room.write_text(
+        "[camera]\nperspective_fov_deg = 60\nimage_size = 64\n"
+        "[measurement]\nboxes = [{ min = [-1.0, 0.0, 0.0], max = [0.0, 2.0, 2.0] },"
+        " { min = [0.0, 0.0, 0.0], max = [1.0, 3.0, 2.0] }]\n"
+        '[placement]\npoints = "place.csv"\n'
+    )
+    monkeypatch.chdir(tmp_path)  # not the room's folder
+    lo, hi = load_room(room).walls(margin=0.5)
+    assert np.allclose(lo, [-1.5, -1.0, -0.5]) and np.allclose(hi, [1.5, 3.5, 2.5])
+    (tmp_path / "rig.json").write_text(_small_rig(64).to_json())
+    argv = ["render", "rig.json", "--room", str(room), "--spp", "1", "--out", "o"]
+    assert main(argv) == 0, capsys.readouterr().err
+    assert capsys.readouterr().err == ""  # logs go to stdout
+    assert json.loads((tmp_path / "o" / "labels.json").read_text())["cameras"].keys() == {
+        "left",
+        "right",
+    }
+
+
+def test_warnings_are_one_line_each(monkeypatch, capsys):
+    import warnings
+
+    import optimize.design
+
+    def noisy(*a, **k):
+        warnings.warn("first line\nsecond line", RuntimeWarning, stacklevel=1)
+        raise InputError("the real problem")
+
+    monkeypatch.setattr(optimize.design, "design", noisy)
+    assert main(["design", ROOM]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == [
+        "omnistereo: warning: first line second line",
+        "omnistereo: error: the real problem",
+    ]
