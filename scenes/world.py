@@ -437,8 +437,13 @@ def _material(prop: Prop, lighting: str, brightness: float) -> dict:
     return {"bsdf": {"type": "diffuse", "reflectance": rgb}}
 
 
-def prop_shapes(props: list[Prop], lighting: str = "emitter", brightness: float = 1.0, frame=None):
-    """``{name: mi.Mesh}`` for ``mi.load_dict`` (the Mitsuba variant must be set)."""
+def prop_shapes(
+    props: list[Prop], lighting: str = "emitter", brightness: float = 1.0, frame=None, ply_dir=None
+):
+    """Shapes for ``mi.load_dict`` (the Mitsuba variant must be set): ``{name: mi.Mesh}``
+    built from the vertex buffers, or with ``ply_dir`` ``{name: ply dict}`` (binary PLY files
+    named by their content hash in ``ply_dir``, identity ``to_world``), which a renderer can
+    move into its own frame by premultiplying ``to_world``."""
     import mitsuba as mi
 
     out = {}
@@ -446,8 +451,29 @@ def prop_shapes(props: list[Prop], lighting: str = "emitter", brightness: float 
         V = np.asarray(p.vertices, dtype=float)
         if frame is not None:
             V = V @ np.asarray(frame)[:3, :3].T + np.asarray(frame)[:3, 3]
+        mat = _material(p, lighting, brightness)
+        if ply_dir is not None:
+            import hashlib
+            from pathlib import Path
+
+            import trimesh
+
+            data = trimesh.exchange.ply.export_ply(
+                trimesh.Trimesh(V, p.faces, process=False), encoding="binary"
+            )
+            path = Path(ply_dir) / f"prop-{hashlib.sha256(data).hexdigest()[:20]}.ply"
+            if not path.exists():
+                path.write_bytes(data)
+            out[p.name] = {
+                "type": "ply",
+                "filename": str(path),
+                "face_normals": True,
+                "to_world": mi.ScalarTransform4f(),
+                **mat,
+            }
+            continue
         props_ = mi.Properties()
-        for key, val in _material(p, lighting, brightness).items():
+        for key, val in mat.items():
             props_[key] = mi.load_dict(val)
         m = mi.Mesh(p.name, len(V), len(p.faces), props=props_)
         params = mi.traverse(m)

@@ -1,0 +1,67 @@
+"""``omnistereo dataset SPEC.toml --out DIR [...]`` and ``omnistereo dataset verify DIR``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from scenes.errors import InputError
+
+
+def add_parsers(sub) -> None:
+    d = sub.add_parser(
+        "dataset",
+        help="make (or resume) a seeded dataset of renders with exact labels; 'verify DIR'",
+        description="omnistereo dataset SPEC.toml --out DIR  |  omnistereo dataset verify DIR",
+    )
+    d.add_argument("spec", help="dataset spec (TOML), or the word 'verify'")
+    d.add_argument("dir", nargs="?", type=Path, help="with 'verify': the dataset directory")
+    d.add_argument("--out", type=Path, help="dataset directory (run again to resume)")
+    d.add_argument("--workers", type=int, default=1, help="worker processes / Ray CPUs")
+    d.add_argument("--engine", choices=["local", "ray"], default="local")
+    d.add_argument("--ray-address", help="an existing Ray cluster (with --engine ray)")
+    d.add_argument("--limit", type=int, help="make only the first K samples of the spec")
+    d.add_argument("--no-progress", action="store_true", help="no progress bar")
+    d.set_defaults(func=cmd_dataset)
+
+
+def cmd_dataset(args) -> int:
+    from rich.console import Console
+
+    from omnistereo import dataset as ds
+
+    con = Console(width=None if sys.stdout.isatty() else 120)
+    if args.spec == "verify":
+        if args.dir is None:
+            raise InputError("dataset verify: give the dataset directory (dataset verify DIR)")
+        if args.out is not None or args.limit is not None:
+            raise InputError("dataset verify takes only DIR")
+        bad = ds.verify(args.dir)
+        if bad:
+            for line in bad:
+                print(line)
+            print(f"{args.dir}: {len(bad)} problems", file=sys.stderr)
+            return 1
+        print(f"{args.dir}: complete, every file matches its sha256")
+        return 0
+    if args.dir is not None:
+        raise InputError(f"dataset: unexpected argument {str(args.dir)!r} (use --out DIR)")
+    if args.out is None:
+        raise InputError("dataset: --out DIR is required")
+    spec = Path(args.spec)
+    s = ds.generate(
+        spec,
+        args.out,
+        workers=args.workers,
+        engine=args.engine,
+        ray_address=args.ray_address,
+        limit=args.limit,
+        progress=not args.no_progress and sys.stderr.isatty(),
+    )
+    con.print(
+        f"dataset {s['out']}: {s['target']} samples ({s['made']} made, {s['skipped']} skipped "
+        f"as complete, {s['redone']} redone, {s['temporaries_removed']} temporaries removed); "
+        f"{s['samples_per_s']:.2f} samples/s over {s['seconds']:.1f} s with {s['workers']} "
+        f"{s['engine']} worker(s); manifest {s['manifest']}"
+    )
+    return 0
