@@ -40,4 +40,9 @@ TOL = {
     # search and covariance (issue 3)
     "cone_rad": 1e-12,  # smallest cone vs brute force
     "cov_fd_rel": 1e-7,  # analytic covariance vs central finite differences
+    # design previews (issue 11)
+    "preview_mm_rel": 1e-12,  # spec sheet identities (c^2 = a^2 + b^2, lens focal length)
+    "preview_E_rel": 1e-12,  # E maps vs Theorem 2 at the same points
+    "panorama_px": 1e-3,  # panorama remap tables (float32) vs the camera model's projection
+    "nonblank_frac": 0.02,  # least fraction of non-background pixels in the 3D view's canvas
 }

@@ -1,0 +1,66 @@
+"""``omnistereo preview``: the design preview page (see :mod:`omnistereo.preview`)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+
+def add_preview_options(p) -> None:
+    """Options shared by ``preview`` and ``design --preview``."""
+    p.add_argument(
+        "--sensor-mm",
+        type=float,
+        help="sensor width, mm: the spec sheet then gives the lens focal length",
+    )
+    p.add_argument(
+        "--criteria",
+        action="store_true",
+        help="methods side by side: also the covariance criteria (det, trace, maxeig, maxdiag)",
+    )
+    p.add_argument("--spp", type=int, default=16, help="samples per pixel of the renders")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed of the renders")
+    p.add_argument("--no-render", action="store_true", help="skip the Mitsuba renders")
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("preview", help="one offline HTML page that shows a design in its room")
+    p.add_argument("source", type=Path, help="room TOML (designs first) or rig JSON")
+    p.add_argument("--room", type=Path, help="room TOML for a rig source")
+    p.add_argument("--out", type=Path, required=True, help="output directory (index.html)")
+    p.add_argument("--method", choices=["bisection", "analytic", "search"], default="bisection")
+    add_preview_options(p)
+    p.set_defaults(func=cmd_preview)
+
+
+def report(data: dict, out_dir: Path, seconds: float) -> None:
+    from omnistereo.cli import out
+
+    v = data["e_3d"]
+    both = v["coverage"]["both"]
+    worst = v.get("max_cm_per_px")
+    out.print(
+        f"preview: E over the region {'-' if worst is None else f'{worst:.3g}'} cm/px worst, "
+        f"{100 * both:.1f}% seen by both cameras; {len(data['figures'])} figures, "
+        f"{seconds:.1f} s"
+    )
+    out.print(f"open {Path(out_dir).resolve() / 'index.html'}")
+
+
+def cmd_preview(args) -> int:
+    from omnistereo.preview import preview
+
+    t0 = time.perf_counter()
+    data = preview(
+        args.source,
+        args.out,
+        room_path=args.room,
+        method=args.method,
+        sensor_mm=args.sensor_mm,
+        criteria=args.criteria,
+        spp=args.spp,
+        seed=args.seed,
+        render=not args.no_render,
+    )
+    report(data, args.out, time.perf_counter() - t0)
+    return 0

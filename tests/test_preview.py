@@ -1,0 +1,334 @@
+"""Design previews (issue 11): the page's numbers against the model, its files, bad input, and
+the page itself in a real browser (Debian's Chromium driven headless by Playwright)."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from omnistereo import preview as pv
+from omnistereo.cli import main
+from optimize.design import design, rig_arrays
+from optimize.error_model import point_errors
+from scenes.errors import InputError
+from scenes.rig import save_rig
+from scenes.room import EXAMPLES, Region, parse_room
+from tests.tolerances import TOL
+
+PAPER = EXAMPLES / "paper-room.toml"
+CHROMIUM = Path("/usr/bin/chromium")
+SPEC_KEYS = (
+    "a_mm",
+    "b_mm",
+    "c_mm",
+    "rim_radius_mm",
+    "mirror_depth_mm",
+    "pinhole_to_vertex_mm",
+    "eccentricity",
+    "phi_max_deg",
+)
+
+
+@pytest.fixture(scope="module")
+def paper_rig():
+    from scenes.room import load_room
+
+    room = load_room(PAPER)
+    return room, design(room, "bisection")
+
+
+def _scene(room, rig):
+    return pv.Scene(rig, room, False, "test")
+
+
+# ------------------------------------------------------------------ numbers against the model
+def test_spec_sheet_is_the_mirror(paper_rig):
+    _, rig = paper_rig
+    for e in rig.cameras:
+        s = pv.spec_sheet(e, sensor_mm=6.4)
+        cam = e.camera()
+        a, b, c = s["a_mm"], s["b_mm"], s["c_mm"]
+        tol = TOL["preview_mm_rel"] * c * 10
+        assert abs(c * c - (a * a + b * b)) < tol * c
+        assert s["eccentricity"] == pytest.approx(c / a, rel=TOL["preview_mm_rel"] * 10)
+        # the rim (r = rim radius) lies on the hyperboloid, depth below the vertex
+        r = s["rim_radius_mm"]
+        z_rim = (cam.c - cam.a) * 1e3 - s["mirror_depth_mm"]
+        assert ((z_rim - c) ** 2 / a**2 - r**2 / b**2) == pytest.approx(1.0, abs=1e-9)
+        assert s["mirror_depth_mm"] > 0
+        assert s["pinhole_to_vertex_mm"] == pytest.approx(a + c, rel=1e-12)
+        # lens focal length (mm) over pixel pitch (mm/px) is the model's focal length in px
+        pitch = 6.4 / cam.image_size
+        assert s["lens_focal_mm"] / pitch == pytest.approx(cam.f, rel=1e-12)
+        # the pinhole is at the outer focus, 2c along the axis from the viewpoint
+        O, ax = np.asarray(e.position), np.asarray(e.axis)
+        np.testing.assert_allclose(s["pinhole_m"], O + 2 * cam.c * ax, atol=TOL["mirror_m"])
+        assert s["phi_max_deg"] == pytest.approx(e.phi_max_deg, abs=1e-9)
+
+
+def test_error_field_is_theorem2_without_obstacles(paper_rig, rng):
+    _, rig = paper_rig
+    P = rng.uniform([-5, 0, 0], [5, 2.5, 5], (2000, 3))
+    fld = pv.error_field(rig, P, [])
+    cams = rig_arrays(rig)
+    E = point_errors(P, cams.take(0), cams.take(1))
+    fin = np.isfinite(E)
+    assert fin.mean() > 0.9
+    np.testing.assert_array_equal(np.isfinite(fld.E), fin)
+    np.testing.assert_allclose(fld.E[fin], E[fin], rtol=TOL["preview_E_rel"])
+    assert np.all(fld.coverage[fin] == 2) and np.all(fld.coverage[~fin] != 2)
+
+
+def test_obstacle_hides_points_behind_it(paper_rig):
+    _, rig = paper_rig
+    room = parse_room(
+        {
+            "camera": {"perspective_fov_deg": 60, "image_size": 600},
+            "measurement": {"box": {"min": [-5, 0, 0], "max": [5, 2.5, 5]}},
+            "placement": {"box": {"min": [-5, -0.5, 2.5], "max": [5, 0, 2.5]}},
+            "obstacle": [{"box": {"min": [-3.9, 0.3, 2.3], "max": [-3.5, 0.5, 2.7]}}],
+        }
+    )
+    props = pv.obstacle_props(room)
+    left = np.asarray(rig.cameras[0].position)
+    behind = left + np.array([[0.05, 2.0, 0.0], [-0.05, 2.2, 0.1]])  # straight ahead of left
+    free = np.array([[3.0, 1.5, 2.5], [0.0, 2.0, 1.0]])
+    P = np.vstack([behind, free])
+    fld = pv.error_field(rig, P, props)
+    assert np.all(fld.coverage[:2] == 3) and np.all(np.isinf(fld.E[:2]))
+    ref = pv.error_field(rig, P, [])
+    np.testing.assert_array_equal(fld.E[2:], ref.E[2:])
+    assert np.all(np.isfinite(ref.E[:2]))  # in view of both: only the obstacle hides them
+
+
+def test_region_mask_of_a_union_leaves_the_gap_out():
+    reg = Region(boxes=[{"min": [0, 0, 0], "max": [1, 1, 1]}, {"min": [2, 0, 0], "max": [3, 1, 1]}])
+    P = np.array([[0.5, 0.5, 0.5], [1.5, 0.5, 0.5], [2.5, 0.5, 0.5]])
+    np.testing.assert_array_equal(pv.region_mask(reg, P), [True, False, True])
+
+
+def test_slices_share_one_scale_and_find_the_designed_worst(paper_rig):
+    room, rig = paper_rig
+    scene = _scene(room, rig)
+    slices = pv.e_slices(scene, [])
+    assert [s.key for s in slices] == ["floor", "camera_height", "top", "near_face"]
+    _, vmax = pv.e_scale(slices)
+    assert vmax == max(np.nanmax(s.E_cm) for s in slices)
+    # bisection minimizes the worst E over the near edge at the cameras' height; that edge
+    # lies on the camera-height slice, and its worst point (Claim 1: an end of the edge) too
+    ch = next(s for s in slices if s.key == "camera_height")
+    assert ch.stats["max_cm_per_px"] == pytest.approx(100 * rig.criterion["value"], rel=1e-9), (
+        "the slice's worst E is the bisection's E_w"
+    )
+    w = ch.stats["worst_point_m"]
+    assert abs(abs(w[0]) - 5.0) < 1e-9 and abs(w[1]) < 1e-9
+    near = next(s for s in slices if s.key == "near_face")
+    assert near.fixed == (1, 0.0)
+
+
+def test_panorama_maps_follow_the_model(paper_rig, rng):
+    _, rig = paper_rig
+    e = rig.cameras[0]
+    cam, T = e.camera(), e.cam2world()
+    mu, mv, th, el = pv.panorama_maps(e, width=720)
+    assert mu.shape == (len(el), len(th))
+    j = rng.integers(0, len(el), 400)
+    i = rng.integers(0, len(th), 400)
+    t, h = np.radians(th[i]), np.radians(el[j])
+    d = np.stack([np.cos(h) * np.sin(t), np.cos(h) * np.cos(t), np.sin(h)], 1)  # unit, world
+    uv, ok = cam.project(d @ T[:3, :3])
+    assert ok.mean() > 0.3
+    got = np.stack([mu[j, i], mv[j, i]], 1)
+    np.testing.assert_allclose(got[ok], uv[ok], atol=TOL["panorama_px"])
+    assert np.all(got[~ok] == -1)
+    # conventions: azimuth grows toward +X, the top row is the highest elevation
+    assert np.all(np.diff(el) < 0) and np.all(np.diff(th) > 0)
+
+
+def test_nice_scale_bar_lengths():
+    for ext, want in ((10.0, 2.0), (3.0, 0.5), (26.0, 5.0), (0.8, 0.2)):
+        assert pv._nice_length(ext) == pytest.approx(want)
+
+
+def test_bounds_refused_before_work():
+    for kw in ({"spp": 0}, {"spp": pv.MAX_SPP + 1}, {"seed": -1}, {"seed": 2**32}):
+        with pytest.raises(InputError):
+            pv.check_request(kw.get("spp", 4), kw.get("seed", 0), None)
+    for s in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(InputError):
+            pv.check_request(4, 0, s)
+
+
+# ------------------------------------------------------------------ the command and its files
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    out = tmp_path_factory.mktemp("preview") / "P"
+    rc = main(["preview", str(PAPER), "--out", str(out), "--sensor-mm", "6.4", "--spp", "4"])
+    assert rc == 0
+    return out
+
+
+def test_preview_writes_page_json_and_figures(page):
+    assert (page / "index.html").stat().st_size > 1_000_000  # plotly inline
+    data = json.loads((page / "preview.json").read_text())
+    assert set(data["sections"]) == {sid for sid, _ in pv.SECTIONS}
+    for name, sheet in data["spec_sheet"].items():
+        assert all(isinstance(sheet[k], float) and math.isfinite(sheet[k]) for k in SPEC_KEYS)
+        assert sheet["lens_focal_mm"] > 0, name
+    for fn in data["figures"].values():
+        img = cv2.imread(str(page / fn))
+        assert img is not None and img.std() > 5, fn  # a real picture, not a blank one
+    assert {"floor", "camera_height", "top", "near_face"} <= set(data["e_maps"])
+    cov = data["coverage"]["3d"]
+    assert sum(cov.values()) == pytest.approx(1.0)
+    assert [r["method"] for r in data["methods"]] == ["bisection", "analytic", "search"]
+    html = (page / "index.html").read_text()
+    # self-contained: no script, style or image fetched from elsewhere
+    assert not re.findall(
+        r"<(?:script|img|link|iframe)[^>]+(?:src|href)=[\"']?(?:https?:)?//", html
+    )
+    assert not list(page.parent.glob(".P.*")), "no temporaries or locks left"
+
+
+def test_same_seed_same_bytes(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    for d in (a, b):
+        assert main(["preview", str(PAPER), "--out", str(d), "--no-render"]) == 0
+    names = sorted(p.name for p in a.iterdir())
+    assert names == sorted(p.name for p in b.iterdir())
+    for n in names:
+        assert (a / n).read_bytes() == (b / n).read_bytes(), n
+
+
+def test_rig_source_with_and_without_room(tmp_path, paper_rig):
+    _, rig = paper_rig
+    save_rig(rig, tmp_path / "rig.json")
+    out = tmp_path / "alone"
+    assert main(["preview", str(tmp_path / "rig.json"), "--out", str(out), "--no-render"]) == 0
+    data = json.loads((out / "preview.json").read_text())
+    assert data["room_assumed"] and data["methods"] == []
+    out2 = tmp_path / "with-room"
+    argv = ["preview", str(tmp_path / "rig.json"), "--room", str(PAPER), "--out", str(out2)]
+    assert main([*argv, "--no-render"]) == 0
+    d2 = json.loads((out2 / "preview.json").read_text())
+    assert not d2["room_assumed"] and len(d2["methods"]) == 3
+
+
+@pytest.mark.parametrize(
+    "argv, fragment",
+    [
+        (["--spp", "0"], "--spp"),
+        (["--seed", "-1"], "--seed"),
+        (["--sensor-mm", "0"], "--sensor-mm"),
+        (["--room", str(PAPER)], "--room"),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, argv, fragment):
+    out = tmp_path / "P"
+    assert main(["preview", str(PAPER), "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert fragment in err and "\n" not in err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_bad_sources_and_outputs(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    cases = [
+        [str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o1")],
+        [str(tmp_path / "file"), "--out", str(tmp_path / "o2")],
+        [str(PAPER), "--out", str(tmp_path / "file")],
+    ]
+    for argv in cases:
+        assert main(["preview", *argv]) == 2
+        assert "\n" not in capsys.readouterr().err.strip()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+# ------------------------------------------------------------------ the page in a browser
+def _chromium_or_skip():
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        pytest.skip("playwright is not installed (pip install -e '.[dev]')")
+    if not CHROMIUM.exists():
+        pytest.skip(f"{CHROMIUM} missing: run `make system` (scripts/ensure_chromium.sh)")
+
+
+def _nonblank(png_bytes) -> tuple[float, int]:
+    img = cv2.imdecode(np.frombuffer(png_bytes, np.uint8), cv2.IMREAD_COLOR)
+    bg = np.median(img.reshape(-1, 3), axis=0)
+    diff = np.abs(img.astype(int) - bg).sum(axis=2) > 30
+    return float(diff.mean()), len(np.unique(img.reshape(-1, 3), axis=0))
+
+
+@pytest.mark.slow
+def test_page_in_chromium(page, tmp_path):
+    _chromium_or_skip()
+    from playwright.sync_api import sync_playwright
+
+    problems = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
+        try:
+            tab = browser.new_page(viewport={"width": 1300, "height": 900})
+            tab.on(
+                "console",
+                lambda m: (
+                    problems.append(f"console {m.type}: {m.text}")
+                    if m.type in ("error", "assert")
+                    else None
+                ),
+            )
+            tab.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+            tab.on("requestfailed", lambda r: problems.append(f"request failed: {r.url}"))
+
+            def offline(route):  # the page must work offline: anything but file:// fails
+                if route.request.url.startswith(("file://", "data:", "blob:")):
+                    return route.continue_()
+                problems.append(f"network request: {route.request.url}")
+                return route.abort()
+
+            tab.route("**/*", offline)
+            tab.goto((page / "index.html").as_uri(), wait_until="load", timeout=120_000)
+            tab.wait_for_function(
+                "() => document.querySelector('#view3d-plot .gl-container canvas') !== null",
+                timeout=60_000,
+            )
+            tab.wait_for_timeout(1000)
+            images = tab.evaluate(
+                "() => [...document.images].map(i => [i.getAttribute('src'), i.complete,"
+                " i.naturalWidth])"
+            )
+            assert len(images) >= 9
+            bad = [src for src, done, w in images if not done or w == 0]
+            assert not bad, f"images that did not load: {bad}"
+            for sid, title in pv.SECTIONS:
+                text = tab.inner_text(f"section#{sid}")
+                assert title in text and len(text) > len(title) + 20, f"section {sid} is empty"
+            # the E maps' hover layer and the 3D view are drawn by plotly
+            assert tab.locator("#emaps-plot .main-svg").count() > 0
+            tab.evaluate("() => Plotly.relayout('view3d-plot', {showlegend: false})")
+            tab.wait_for_timeout(500)
+            box = tab.locator("#view3d-plot .gl-container canvas").first.bounding_box()
+            assert box and box["width"] > 200 and box["height"] > 200
+            shot = tab.locator("#view3d-plot").screenshot()
+            frac, colours = _nonblank(shot)
+            assert frac > TOL["nonblank_frac"] and colours > 50, (
+                f"3D view looks blank: {100 * frac:.2f}% drawn, {colours} colours"
+            )
+            tab.evaluate("() => Plotly.relayout('view3d-plot', {showlegend: true})")
+            tab.wait_for_timeout(300)
+            full = tmp_path / "preview-shot.png"
+            tab.screenshot(path=str(full), full_page=True)
+        finally:
+            browser.close()
+    assert not problems, problems
+    shutil.copyfile(full, "/tmp/preview-shot.png")
+    assert cv2.imread(str(full)) is not None
