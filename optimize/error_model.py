@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from optimize import kernels
 from scenes.camera import OmniCamera, axis_rotation, resolution_cos
 
 # cos(phi) may exceed cos(phi_max) by rounding on points exactly on the cone.
@@ -106,8 +107,33 @@ def _ray_terms(px, py, pz, cam: CameraArrays):
     return (dx, dy, dz), G, ok
 
 
+def _pack(cam: CameraArrays, lead) -> np.ndarray:
+    """(K, 9) float rows (position, axis, eps, f, cos phi_max) broadcast to ``lead``."""
+    cols = [
+        np.broadcast_to(np.asarray(cam.position, dtype=float), (*lead, 3)),
+        np.broadcast_to(np.asarray(cam.axis, dtype=float), (*lead, 3)),
+        np.broadcast_to(np.asarray(cam.eps, dtype=float)[..., None], (*lead, 1)),
+        np.broadcast_to(np.asarray(cam.f, dtype=float)[..., None], (*lead, 1)),
+        np.broadcast_to(np.cos(np.asarray(cam.phi_max, dtype=float))[..., None], (*lead, 1)),
+    ]
+    return np.ascontiguousarray(np.concatenate(cols, axis=-1).reshape(-1, 9))
+
+
+def _lead_shape(cam: CameraArrays) -> tuple:
+    return np.broadcast_shapes(
+        np.shape(cam.position)[:-1],
+        np.shape(cam.axis)[:-1],
+        np.shape(cam.eps),
+        np.shape(cam.f),
+        np.shape(cam.phi_max),
+    )
+
+
 def point_errors(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.0):
     """E(P) of Theorem 2 for every (camera pair, point).
+
+    The compiled kernel (:mod:`optimize.kernels`) when it is available, else
+    :func:`point_errors_numpy` (the reference it is tested against).
 
     Parameters
     ----------
@@ -121,6 +147,19 @@ def point_errors(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.
     -------
     E : (..., n) float, metres (per sqrt(dA) pixel); ``+inf`` at degenerate points
     """
+    kernel = kernels.get("point_errors")
+    if kernel is None:
+        return point_errors_numpy(P_world, cam1, cam2, dA)
+    P = np.asarray(P_world, dtype=float)
+    lead = np.broadcast_shapes(_lead_shape(cam1), _lead_shape(cam2))
+    px, py, pz = (np.ascontiguousarray(P[:, k]) for k in range(3))
+    out = np.empty((math.prod(lead), len(P)))
+    kernel(px, py, pz, _pack(cam1, lead), _pack(cam2, lead), math.sqrt(dA), _CONE_TOL, out)
+    return out.reshape(*lead, len(P))
+
+
+def point_errors_numpy(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.0):
+    """:func:`point_errors` in numpy: the reference (and the fallback without numba)."""
     P = np.asarray(P_world, dtype=float)
     px, py, pz = (np.ascontiguousarray(P[:, k]) for k in range(3))
     (ax, ay, az), G1, ok1 = _ray_terms(px, py, pz, cam1)

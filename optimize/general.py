@@ -30,9 +30,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
+from optimize import kernels
 from optimize.cones import hull_vertices, smallest_cones
 from optimize.covariance import CRITERIA as COV_CRITERIA
 from optimize.covariance import ray_jacobians_world
@@ -161,6 +163,14 @@ class _EvalE:
             self.H = np.where(inside, self.G * r, np.inf).max(axis=1)
         self.gmax = self.G.max(axis=1)
         self.Dx, self.Dy, self.Dz = (np.ascontiguousarray(self.D[..., a]) for a in range(3))
+        self.G = np.ascontiguousarray(self.G)
+        self.power = 1  # E_w >= max(H_i, H_j) / baseline
+
+    def reduce(self, kernel, i, j, cols, partial, bound):
+        """The compiled :meth:`__call__` reduced by max with early exit (``_jit.pair_e``)."""
+        return kernel(self.G, self.Dx, self.Dy, self.Dz, i, j, cols, partial, bound)
+
+    kernel = "pair_e"
 
     def __call__(self, i, j, cols):
         a, b = (i[:, None], cols[None, :]), (j[:, None], cols[None, :])
@@ -191,7 +201,21 @@ class _EvalE:
 
 
 class _EvalCov:
-    """A covariance measure from per-placement ray Jacobians B = A A^T (world)."""
+    """A covariance measure from per-placement ray Jacobians B = A A^T (world).
+
+    Bounds (exact, for the pruning): with unit rays meeting at ``P``, the mid-point Jacobian
+    maps a change of ray 1 normal to the epipolar plane to ``r1 / 2`` times itself and one in
+    the plane to ``r1 / sin(beta)`` along ray 2, so
+    ``trace(J1 B1 J1^T) >= lambda_min(B1) r1^2 (1/4 + 1/sin^2 beta)`` (``lambda_min``: the
+    smaller non-zero eigenvalue of ``B1``, the image-to-ray covariance), and likewise for
+    camera 2. With ``sin(beta) <= 1`` and the law of sines ``sin(beta) <= |O1 O2| / r_i``:
+    ``trace_w >= max(gmax_i, gmax_j)`` and ``trace_w >= max(H_i, H_j) / |O1 O2|^2`` per pair
+    (``gmax = 1.25 max_m lambda_min r^2``, ``H = max_m lambda_min r^4``). ``maxeig`` and
+    ``maxdiag`` are at least a third of the trace; ``det`` has no such bound (zeros).
+    """
+
+    kernel = "pair_cov"
+    CODES: ClassVar[dict] = {"det": 0, "trace": 1, "maxeig": 2, "maxdiag": 3}
 
     def __init__(self, cand: Candidates, M, criterion):
         self.criterion = criterion
@@ -200,8 +224,32 @@ class _EvalCov:
         self.B = A @ np.swapaxes(A, -1, -2)
         self.ok = ok
         self.pos = cand.position
-        self.gmax = np.zeros(len(cand.position))  # no cheap bound for these measures
+        self.power = 2
+        self.gmax = np.zeros(len(cand.position))
         self.H = np.zeros(len(cand.position))
+        if criterion != "det":
+            AtA = np.swapaxes(A, -1, -2) @ A  # (k, m, 2, 2): its eigenvalues are B's non-zero
+            p, q, t = AtA[..., 0, 0], AtA[..., 0, 1], AtA[..., 1, 1]
+            with np.errstate(invalid="ignore"):
+                lam = 0.5 * (p + t) - np.hypot(0.5 * (p - t), q)
+                r2 = np.sum((M[None, :, :] - cand.position[:, None, :]) ** 2, axis=-1)
+                h = np.where(ok & np.isfinite(lam), lam * r2, 0.0)
+            # rounding margin: a bound may only prune what provably cannot win
+            scale = (1.0 - 1e-9) * (1.0 if criterion == "trace" else 1.0 / 3.0)
+            self.gmax = scale * 1.25 * h.max(axis=1)
+            self.H = scale * (h * r2).max(axis=1)
+
+    def reduce(self, kernel, i, j, cols, partial, bound):
+        """The compiled :meth:`__call__` reduced by max with early exit (``_jit.pair_cov``)."""
+        if not hasattr(self, "_c"):
+            self._c = (
+                np.ascontiguousarray(self.D),
+                np.ascontiguousarray(self.B),
+                np.ascontiguousarray(self.ok),
+                np.ascontiguousarray(self.pos, dtype=float),
+            )
+        code = self.CODES[self.criterion]
+        return kernel(*self._c, i, j, cols, code, partial, bound)
 
     def __call__(self, i, j, cols):
         d1, d2 = self.D[i][:, cols], self.D[j][:, cols]
@@ -342,6 +390,8 @@ def search_pairs(
     st = {"pairs": 0, "pruned_by_bound": 0, "pruned_early": 0, "point_evaluations": 0}
     best = [np.inf, -1, -1]
 
+    kernel = kernels.get(ev.kernel) if prune else None
+
     def run(I, J, partial0=None, skip_first=0):
         """Evaluate pairs (I, J); ``partial0``: E already known on the first ``skip_first``
         worst-first points."""
@@ -350,8 +400,14 @@ def search_pairs(
             partial = np.zeros(len(i)) if partial0 is None else partial0[start : start + batch]
             if prune and np.isfinite(best[0]):
                 keep = np.maximum(gmax[i], gmax[j]) < best[0]
+                L = np.linalg.norm(P[i] - P[j], axis=1)
+                keep &= np.maximum(ev.H[i], ev.H[j]) < best[0] * L**ev.power
                 st["pruned_by_bound"] += int((~keep).sum())
                 i, j, partial = i[keep], j[keep], partial[keep]
+            if kernel is not None:
+                if len(i):
+                    _run_kernel(i, j, partial, skip_first)
+                continue
             for ci, cols in enumerate(chunks):
                 if skip_first:
                     cols = cols[~np.isin(cols, pts[:skip_first])]
@@ -369,6 +425,29 @@ def search_pairs(
                 m = int(np.argmin(partial))
                 if partial[m] < best[0]:
                     best[:] = [float(partial[m]), int(i[m]), int(j[m])]
+
+    def _run_kernel(i, j, partial, skip_first):
+        """One batch through the compiled kernel: pairs in order, each on the points
+        worst-first until it reaches the incumbent (it cannot win) or ends below it (the
+        new incumbent); the first pair attaining the minimum wins, as in the numpy path."""
+        had = np.isfinite(best[0])
+        i = np.ascontiguousarray(i, dtype=np.int64)
+        j = np.ascontiguousarray(j, dtype=np.int64)
+        partial = np.ascontiguousarray(partial, dtype=float)
+        cols = np.ascontiguousarray(pts[skip_first:], dtype=np.int64)
+        try:
+            count, p, bound, full = ev.reduce(kernel, i, j, cols, partial, best[0])
+        except Exception as exc:  # a kernel that cannot compile here: numpy from now on
+            kernels.failed(exc)
+            raise
+        st["point_evaluations"] += int(count)
+        st["pruned_early"] += len(i) - int(full)
+        if p >= 0:
+            best[:] = [float(bound), int(i[p]), int(j[p])]
+            if not had and not skip_first:
+                # worst points of the first incumbent first: near-optimal pairs share them
+                e_inc = ev(i[p : p + 1], j[p : p + 1], np.arange(len(M)))[0]
+                pts[:] = np.argsort(-e_inc, kind="stable")
 
     if symmetric_about is not None:
         I, J = _by_baseline(P, *_symmetric_pairs(P, symmetric_about))

@@ -145,3 +145,75 @@ def test_error_scales_with_sqrt_dA_and_inverse_focal_length(rng):
     np.testing.assert_allclose(point_errors(P, c1, c2, dA=4.0), 2 * E, rtol=1e-14)
     _cams2, _T2, d1, d2 = two_cameras(size=1200)  # double the pixels: f doubles
     np.testing.assert_allclose(point_errors(P, d1, d2), E / 2, rtol=1e-12)
+
+
+# ------------------------------------------------------------------ compiled kernel (issue 9)
+def _random_rigs(rng, k):
+    pos1 = rng.uniform([-3, -1, 0], [-0.5, 0, 1], (k, 3))
+    pos2 = rng.uniform([0.5, -1, 0], [3, 0, 1], (k, 3))
+    ax = rng.normal(0, 0.4, (2, k, 3)) + np.array([0.0, 1.0, 0.0])
+    ax /= np.linalg.norm(ax, axis=2, keepdims=True)
+    eps = rng.uniform(1.2, 4.0, (2, k))
+    f = rng.uniform(300, 900, (2, k))
+    phim = rng.uniform(0.8, 1.6, (2, k))
+    return (
+        CameraArrays(pos1, ax[0], eps[0], f[0], phim[0]),
+        CameraArrays(pos2, ax[1], eps[1], f[1], phim[1]),
+    )
+
+
+def _points_with_degenerate_cases(rng, c1, c2):
+    P = rng.uniform([-4, -2, -2], [4, 5, 2], (400, 3))
+    k = 0
+    O1, O2 = c1.position[k], c2.position[k]
+    special = [
+        O1,  # at camera 1's centre
+        O2,
+        0.5 * (O1 + O2),  # on the baseline
+        O1 + 2.0 * (O2 - O1),  # on the baseline's line, outside
+        O1 - 3.0 * c1.axis[k],  # behind camera 1
+    ]
+    return np.concatenate([P, special])
+
+
+def test_compiled_kernel_equals_numpy_reference(rng):
+    from optimize import kernels
+    from optimize.error_model import point_errors_numpy
+
+    assert kernels.get("point_errors") is not None, "numba kernel not available"
+    c1, c2 = _random_rigs(rng, 30)
+    P = _points_with_degenerate_cases(rng, c1, c2)
+    E = point_errors(P, c1, c2, dA=2.5)
+    E0 = point_errors_numpy(P, c1, c2, dA=2.5)
+    assert E.shape == E0.shape == (30, len(P))
+    assert not np.isnan(E).any()
+    fin = np.isfinite(E0)
+    assert 0.05 < fin.mean() < 0.95  # both in-view and out-of-view points are exercised
+    np.testing.assert_array_equal(np.isfinite(E), fin)
+    assert np.isinf(E[0, -5:]).all()  # the degenerate points of rig 0
+    np.testing.assert_allclose(E[fin], E0[fin], rtol=TOL["kernel_rel"], atol=0)
+
+
+def test_compiled_kernel_broadcasts_like_numpy(rng):
+    from optimize.error_model import point_errors_numpy
+
+    c1, c2 = _random_rigs(rng, 6)
+    one = c2.take(2)  # () leading shape against (6,)
+    P = rng.uniform([-2, 0.5, -1], [2, 3, 1], (50, 3))
+    scalar_f = CameraArrays(c1.position, c1.axis, c1.eps, 519.6, c1.phi_max)
+    for a, b in ((c1, one), (one, c1), (scalar_f, c2), (one, one)):
+        E, E0 = point_errors(P, a, b), point_errors_numpy(P, a, b)
+        assert E.shape == E0.shape
+        fin = np.isfinite(E0)
+        np.testing.assert_array_equal(np.isfinite(E), fin)
+        np.testing.assert_allclose(E[fin], E0[fin], rtol=TOL["kernel_rel"], atol=0)
+    assert point_errors(np.zeros((0, 3)), c1, c2).shape == (6, 0)
+
+
+def test_numpy_fallback_when_kernels_are_disabled(rng, monkeypatch):
+    from optimize.error_model import point_errors_numpy
+
+    cams, T, c1, c2 = two_cameras()
+    P = points_in_both(rng, cams, T, 40)
+    monkeypatch.setenv("OMNISTEREO_NO_JIT", "1")
+    np.testing.assert_array_equal(point_errors(P, c1, c2), point_errors_numpy(P, c1, c2))

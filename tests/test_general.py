@@ -12,7 +12,7 @@ from optimize.cones import hull_vertices, smallest_cones
 from optimize.covariance import covariance, covariance_fd, measures
 from optimize.design import design
 from optimize.error_model import CameraArrays, point_errors
-from optimize.general import candidates, sample_room, search_pairs
+from optimize.general import CRITERIA, candidates, sample_room, search_pairs
 from optimize.regular import bisection_dx, view_of_edge
 from optimize.simulate import monte_carlo, psnr, table1, table2
 from scenes.camera import OmniCamera, cam2world_from_axis
@@ -330,3 +330,89 @@ def test_table1_optimal_rigs_beat_the_arbitrary_ones(tmp_path):
         assert v["estimated"]["std"] == pytest.approx(v["simulated_m"]["std"], rel=1e-9)
     data = json.loads((tmp_path / "table1.json").read_text())
     assert set(data["rigs"]) == {"S1*", "S2*", "S3*", "S1", "S2", "S3"}
+
+
+# ------------------------------------------------------------------ compiled search (issue 9)
+def _paper_room_coarse():
+    """The paper room's measurement box (its default 180 samples), placements every 0.5 m."""
+    from scenes.room import EXAMPLES, load_room
+
+    r = load_room(EXAMPLES / "paper-room.toml")
+    M, C = sample_room(r, placement_step=0.5)
+    return r, M, candidates(r, M, C)
+
+
+def _small_box_room():
+    r = room(
+        placement__box={"min": [-5, -0.5, 1.0], "max": [5, 0.0, 4.0]},
+        placement__step=1.0,
+        measurement__box={"min": [-5, 0, 0], "max": [5, 2.5, 5]},
+        measurement__step=1.25,
+    )
+    M, C = sample_room(r)
+    return r, M, candidates(r, M, C)
+
+
+@pytest.mark.parametrize("make", [_paper_room_coarse, _small_box_room])
+def test_compiled_search_gives_the_exhaustive_numpy_answer(make, monkeypatch):
+    """The pruned, compiled search picks the same pair as every pair on every point in numpy
+    (the independent slow path), for E and all four covariance measures; the numpy pruned
+    search (the fallback) agrees too."""
+    from optimize import kernels
+
+    assert kernels.get("pair_cov") is not None, "numba kernels not available"
+    _r, M, cand = make()
+    assert len(cand.position) > 30
+    fast = {c: search_pairs(cand, M, c) for c in CRITERIA}
+    monkeypatch.setenv("OMNISTEREO_NO_JIT", "1")
+    for c in CRITERIA:
+        full = search_pairs(cand, M, c, prune=False)
+        slow = search_pairs(cand, M, c)
+        assert (fast[c].i, fast[c].j) == (full.i, full.j) == (slow.i, slow.j), c
+        rel = TOL[{"E": "kernel_rel", "det": "kernel_det_rel"}.get(c, "kernel_cov_rel")]
+        assert fast[c].value == pytest.approx(full.value, rel=rel)
+        assert fast[c].stats["point_evaluations"] < full.stats["point_evaluations"]
+
+
+def test_compiled_pair_kernels_equal_the_numpy_evaluators(rng):
+    """Per pair, the kernels' maximum over the points equals numpy's, inf where numpy's is."""
+    from optimize import kernels
+    from optimize.general import _EvalCov, _EvalE
+
+    _r, M, cand = _small_box_room()
+    k = len(cand.position)
+    I, J = np.triu_indices(k, 1)
+    sel = rng.choice(len(I), 300, replace=False)
+    # and pairs of a placement with itself: parallel rays everywhere, inf
+    i, j = np.r_[I[sel], 0, 5], np.r_[J[sel], 0, 5]
+    cols = rng.permutation(len(M))
+    for crit in CRITERIA:
+        ev = _EvalE(cand, M) if crit == "E" else _EvalCov(cand, M, crit)
+        ref = ev(i, j, np.arange(len(M))).max(axis=1)
+        part = np.zeros(len(i))
+        # a NaN bound neither stops nor is lowered: every pair on every point
+        count, _p, _b, _full = ev.reduce(kernels.get(ev.kernel), i, j, cols, part, np.nan)
+        assert count == len(i) * len(M)
+        fin = np.isfinite(ref)
+        assert fin.any() and (~fin).any(), crit
+        np.testing.assert_array_equal(np.isfinite(part), fin)
+        rtol = TOL[{"E": "kernel_rel", "det": "kernel_det_rel"}.get(crit, "kernel_cov_rel")]
+        np.testing.assert_allclose(part[fin], ref[fin], rtol=rtol, atol=0)
+
+
+def test_covariance_bounds_hold(rng):
+    """trace_w >= max(gmax_i, gmax_j) and >= max(H_i, H_j) / |O_i O_j|^2 (maxeig, maxdiag:
+    the same over 3), on every pair of a room, and they do prune."""
+    from optimize.general import _EvalCov
+
+    _r, M, cand = _paper_room_coarse()
+    I, J = np.triu_indices(len(cand.position), 1)
+    L = np.linalg.norm(cand.position[I] - cand.position[J], axis=1)
+    for crit in ("trace", "maxeig", "maxdiag"):
+        ev = _EvalCov(cand, M, crit)
+        w = ev(I, J, np.arange(len(M))).max(axis=1)
+        fin = np.isfinite(w)
+        lo1 = np.maximum(ev.gmax[I], ev.gmax[J])
+        lo2 = np.maximum(ev.H[I], ev.H[J]) / L**2
+        assert (lo1[fin] <= w[fin]).all() and (lo2[fin] <= w[fin]).all(), crit
+        assert (np.maximum(lo1, lo2) > w[fin].min()).mean() > 0.3, crit  # they bite

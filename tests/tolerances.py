@@ -40,6 +40,14 @@ TOL = {
     # search and covariance (issue 3)
     "cone_rad": 1e-12,  # smallest cone vs brute force
     "cov_fd_rel": 1e-7,  # analytic covariance vs central finite differences
+    # compiled kernels (optimize/_jit.py) against their numpy references (issue 9)
+    "kernel_rel": 1e-12,  # E of Theorem 2
+    # covariance measures: numpy's dot (einsum) and stacked matmul do not sum in source order
+    # (bitwise equal for ~half the points), and near-parallel rays amplify the last bits
+    # through the mid-point Jacobian's 1/(ac - b^2): seen up to 4e-12; det amplifies them
+    # further by its condition number
+    "kernel_cov_rel": 1e-11,
+    "kernel_det_rel": 1e-10,
     # design previews (issue 11)
     "preview_mm_rel": 1e-12,  # spec sheet identities (c^2 = a^2 + b^2, lens focal length)
     "preview_E_rel": 1e-12,  # E maps vs Theorem 2 at the same points

@@ -1,0 +1,217 @@
+"""numba kernels (imported only through :func:`optimize.kernels.get`, never at import time).
+
+Each kernel evaluates one numpy reference's expressions in the same order, per point in
+registers; the references are named in each docstring.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_jit = nb.njit(cache=True, nogil=True, error_model="numpy")
+_INF = math.inf
+
+
+@_jit
+def _ray(px, py, pz, ox, oy, oz, ax, ay, az, eps, f, cmax, tol):
+    """One ray of ``error_model._ray_terms``: (ok, dx, dy, dz, G), branch-free so that the
+    point loop vectorizes (NaN/inf at degenerate points are masked by ``ok``)."""
+    vx = px - ox
+    vy = py - oy
+    vz = pz - oz
+    r = math.sqrt(vx * vx + vy * vy + vz * vz)
+    inv_r = 1.0 / r
+    dx = vx * inv_r
+    dy = vy * inv_r
+    dz = vz * inv_r
+    cphi = dx * ax + dy * ay + dz * az
+    e2 = eps * eps
+    den = 2.0 * eps + (e2 + 1.0) * cphi
+    em = e2 - 1.0
+    R = em * em * (e2 + 2.0 * eps * cphi + 1.0) / (den * den * den) * f * f
+    ok = (r > 0.0) & (cphi >= cmax - tol) & (R > 0.0)
+    return ok, dx, dy, dz, r / math.sqrt(R if ok else 1.0)
+
+
+@_jit
+def _errors_row(px, py, pz, o1x, o1y, o1z, a1x, a1y, a1z, e1, f1, m1, o2x, o2y, o2z, a2x,
+                a2y, a2z, e2, f2, m2, sdA, tol, out):  # fmt: skip
+    # scalar camera arguments: nothing in the loop may alias ``out``, so LLVM vectorizes it
+    for m in range(px.shape[0]):
+        ok1, ax, ay, az, G1 = _ray(
+            px[m], py[m], pz[m], o1x, o1y, o1z, a1x, a1y, a1z, e1, f1, m1, tol
+        )
+        ok2, bx, by, bz, G2 = _ray(
+            px[m], py[m], pz[m], o2x, o2y, o2z, a2x, a2y, a2z, e2, f2, m2, tol
+        )
+        cos_b = ax * bx + ay * by + az * bz
+        cx = ay * bz - az * by
+        cy = az * bx - ax * bz
+        cz = ax * by - ay * bx
+        sin_b = math.sqrt(cx * cx + cy * cy + cz * cz)
+        num = G1 * G1 + 2.0 * G1 * G2 * abs(cos_b) + G2 * G2
+        E = math.sqrt(num) * (sdA / sin_b)
+        out[m] = E if (ok1 & ok2 & (sin_b > 0.0)) else _INF
+
+
+@_jit
+def point_errors(px, py, pz, c1, c2, sdA, tol, out):
+    """E of Theorem 2 (``error_model.point_errors``); c1, c2: (K, 9) packed cameras
+    (position, axis, eps, f, cos(phi_max)); out: (K, n)."""
+    for k in range(out.shape[0]):
+        a = c1[k]
+        b = c2[k]
+        # fmt: off
+        _errors_row(px, py, pz, a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8],
+                    b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8], sdA, tol, out[k])
+        # fmt: on
+
+
+@_jit
+def pair_e(G, Dx, Dy, Dz, i, j, cols, partial, bound):
+    """``general._EvalE`` over pairs (i, j) and points ``cols``, reduced by max.
+
+    ``partial`` (per pair) is raised to the maximum over ``cols``. A pair stops as soon as
+    its maximum reaches the bound (it cannot win); a pair that finishes below the bound
+    becomes the bound (a NaN bound does neither: all pairs on all points). Returns (point
+    evaluations, index of the last pair that lowered the bound or -1, the bound, how many
+    pairs lowered it).
+    """
+    count = 0
+    best = -1
+    full = 0
+    for p in range(i.shape[0]):
+        a = i[p]
+        b = j[p]
+        mx = partial[p]
+        for q in range(cols.shape[0]):
+            if mx >= bound:
+                break
+            m = cols[q]
+            G1 = G[a, m]
+            G2 = G[b, m]
+            c = Dx[a, m] * Dx[b, m] + Dy[a, m] * Dy[b, m] + Dz[a, m] * Dz[b, m]
+            s2 = 1.0 - c * c
+            count += 1
+            if s2 > 1e-24 and G1 < _INF and G2 < _INF:
+                E = math.sqrt((G1 * G1 + 2 * G1 * G2 * abs(c) + G2 * G2) / s2)
+            else:
+                E = _INF
+            if E > mx:
+                mx = E
+        partial[p] = mx
+        if mx < bound:
+            full += 1
+            bound = mx
+            best = p
+    return count, best, bound, full
+
+
+@_jit
+def _midpoint_jacobian(d1, d2, w, J1, J2):
+    """``scenes.triangulation.midpoint_jacobian`` at one point, same expression order."""
+    a = d1[0] * d1[0] + d1[1] * d1[1] + d1[2] * d1[2]
+    b = d1[0] * d2[0] + d1[1] * d2[1] + d1[2] * d2[2]
+    c = d2[0] * d2[0] + d2[1] * d2[1] + d2[2] * d2[2]
+    p = d1[0] * w[0] + d1[1] * w[1] + d1[2] * w[2]
+    q = d2[0] * w[0] + d2[1] * w[1] + d2[2] * w[2]
+    den = a * c - b * b
+    t1 = (b * q - c * p) / den
+    t2 = (a * q - b * p) / den
+    for col in range(3):
+        da1 = 2 * d1[col]
+        db1 = d2[col]
+        dp1 = w[col]
+        db2 = d1[col]
+        dc2 = 2 * d2[col]
+        dq2 = w[col]
+        dden1 = c * da1 - 2 * b * db1
+        dden2 = a * dc2 - 2 * b * db2
+        dt1_1 = (q * db1 - c * dp1 - t1 * dden1) / den
+        dt1_2 = (q * db2 + b * dq2 - p * dc2 - t1 * dden2) / den
+        dt2_1 = (q * da1 - p * db1 - b * dp1 - t2 * dden1) / den
+        dt2_2 = (a * dq2 - p * db2 - t2 * dden2) / den
+        for row in range(3):
+            eye = 1.0 if row == col else 0.0
+            J1[row, col] = 0.5 * (d1[row] * dt1_1 + t1 * eye + d2[row] * dt2_1)
+            J2[row, col] = 0.5 * (d1[row] * dt1_2 + d2[row] * dt2_2 + t2 * eye)
+
+
+@_jit
+def _sandwich_add(J, B, T, S, add):
+    """S (+)= J B J^T, the products in numpy matmul's order ((J B) J^T)."""
+    for r in range(3):
+        for s in range(3):
+            T[r, s] = J[r, 0] * B[0, s] + J[r, 1] * B[1, s] + J[r, 2] * B[2, s]
+    for r in range(3):
+        for s in range(3):
+            v = T[r, 0] * J[s, 0] + T[r, 1] * J[s, 1] + T[r, 2] * J[s, 2]
+            S[r, s] = S[r, s] + v if add else v
+
+
+@_jit
+def pair_cov(D, B, ok, pos, i, j, cols, crit, partial, bound):
+    """``general._EvalCov`` over pairs and points, reduced by max (as :func:`pair_e`).
+
+    ``D`` (k, m, 3) unit rays, ``B`` (k, m, 3, 3) ray covariances A A^T, ``ok`` (k, m)
+    in-view flags, ``pos`` (k, 3); ``crit``: 0 det, 1 trace, 2 maxeig, 3 maxdiag.
+    """
+    count = 0
+    best = -1
+    full = 0
+    J1 = np.empty((3, 3))
+    J2 = np.empty((3, 3))
+    S1 = np.empty((3, 3))
+    S = np.empty((3, 3))
+    T = np.empty((3, 3))
+    w = np.empty(3)
+    for p in range(i.shape[0]):
+        a = i[p]
+        b = j[p]
+        mx = partial[p]
+        for k in range(3):
+            w[k] = pos[a, k] - pos[b, k]
+        for q in range(cols.shape[0]):
+            if mx >= bound:
+                break
+            m = cols[q]
+            count += 1
+            v = _INF
+            if ok[a, m] and ok[b, m]:
+                d1 = D[a, m]
+                d2 = D[b, m]
+                cx = d1[1] * d2[2] - d1[2] * d2[1]
+                cy = d1[2] * d2[0] - d1[0] * d2[2]
+                cz = d1[0] * d2[1] - d1[1] * d2[0]
+                if math.sqrt(cx * cx + cy * cy + cz * cz) > 1e-12:
+                    _midpoint_jacobian(d1, d2, w, J1, J2)
+                    _sandwich_add(J1, B[a, m], T, S1, False)
+                    _sandwich_add(J2, B[b, m], T, S, False)
+                    fin = True
+                    for r in range(3):
+                        for s in range(3):
+                            S[r, s] = S1[r, s] + S[r, s]
+                            fin = fin and math.isfinite(S[r, s])
+                    if fin:
+                        if crit == 1:
+                            v = S[0, 0] + S[1, 1] + S[2, 2]
+                        elif crit == 3:
+                            v = max(S[0, 0], S[1, 1], S[2, 2])
+                        elif crit == 0:
+                            v = np.linalg.det(S)
+                        else:
+                            # maxeig >= maxdiag: a pair that already loses skips the solve
+                            v = max(S[0, 0], S[1, 1], S[2, 2])
+                            if not max(v, mx) >= bound:
+                                v = np.linalg.eigvalsh(S)[-1]
+            if v > mx:
+                mx = v
+        partial[p] = mx
+        if mx < bound:
+            full += 1
+            bound = mx
+            best = p
+    return count, best, bound, full
