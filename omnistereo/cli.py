@@ -58,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d.add_argument("--no-prune", action="store_true", help="search: evaluate every pair fully")
     d.add_argument("--out", type=Path, help="write the rig JSON here")
+    d.add_argument("--preview", type=Path, help="also write the design's preview page (DIR)")
+    d.add_argument("--sensor-mm", type=float, help="with --preview: sensor width for the lens")
     d.set_defaults(func=cmd_design)
 
     r = sub.add_parser("render", help="render a rig's omni-images with exact corner labels")
@@ -132,16 +134,25 @@ def cmd_design(args) -> int:
 
     if args.out is not None:
         check_output(args.out, want_dir=False)
+    if args.preview is not None:
+        from omnistereo.preview_cli import check_design_preview
+
+        check_design_preview(args)
     kw = {}
     if args.method == "search":
         kw = {"prune": not args.no_prune, "symmetric": args.symmetric}
     elif args.symmetric or args.no_prune:
         raise InputError("--symmetric and --no-prune apply to --method search")
-    rig = design(load_room(args.room), args.method, args.criterion, **kw)
+    room = load_room(args.room)
+    rig = design(room, args.method, args.criterion, **kw)
     print_rig(rig, title=f"{args.room.name}: {args.method}")
     if args.out is not None:
         save_rig(rig, args.out)
         out.print(f"rig written to {args.out}")
+    if args.preview is not None:
+        from omnistereo.preview_cli import design_preview
+
+        design_preview(args, rig, room)
     return 0
 
 
@@ -334,7 +345,7 @@ def cmd_evaluate(args) -> int:
             f"detection {d.get('mean', float('nan')):.4f} px mean, {d.get('max', 0):.4f} px max;"
             f" corr(E, error) = {pipeline.fmt(rep['correlation_predicted_measured'])}"
         )
-    out.print(f"report: {args.out / 'report.md'} (and report.json)")
+    out.print(f"report: {args.out / 'report.html'} (and report.md, report.json, preview/)")
     return 0
 
 

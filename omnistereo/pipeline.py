@@ -346,6 +346,9 @@ def _report(rig, boards, tmp, noise_px, seed, src, t_design, hidden, alone) -> d
     rep["design_seconds"] = t_design
     write_json(tmp / "report.json", rep)
     _report_md(rep, boards, tmp)
+    from omnistereo.report_html import write_report_html  # report.html + preview/ beside it
+
+    write_report_html(rep, boards, tmp, rig)
     return rep
 
 

@@ -64,3 +64,24 @@ def cmd_preview(args) -> int:
     )
     report(data, args.out, time.perf_counter() - t0)
     return 0
+
+
+def check_design_preview(args) -> None:
+    """``design --preview DIR``: validate before the design runs."""
+    from omnistereo.preview import check_request
+    from scenes.outputs import check_output
+
+    check_request(16, 0, args.sensor_mm)
+    check_output(args.preview)
+
+
+def design_preview(args, rig, room) -> None:
+    """``design --preview DIR``: the preview of the rig just designed (its room given)."""
+    from omnistereo.preview import Scene, write_preview
+
+    t0 = time.perf_counter()
+    scene = Scene(rig, room, False, str(args.room))
+    data = write_preview(
+        scene, args.preview, {(args.method, args.criterion): rig}, sensor_mm=args.sensor_mm
+    )
+    report(data, args.preview, time.perf_counter() - t0)

@@ -251,6 +251,33 @@ def test_bad_sources_and_outputs(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
+def test_evaluate_report_html_links_the_preview(tmp_path, paper_rig):
+    from omnistereo.report_html import LINKED, write_report_html
+
+    _, rig = paper_rig
+    stats = {"n": 5, "min": 0.00012345678, "mean": 0.0041234567, "max": 0.0161234, "std": 0.01}
+    rep = {
+        "source": str(PAPER),
+        "rig": {"method": "bisection", "criterion": rig.criterion, "positions": [[0, 0, 0]]},
+        "noise_px": 0.0,
+        "seed": 0,
+        "detection_px": {"n": 10, "mean": 0.0421234567, "max": 0.18},
+        "error_3d_m": stats,
+        "predicted_E_m_per_px": stats,
+        "correlation_predicted_measured": 0.164964279634122,
+        "boards": {"Y0": {"detected": {"left": True}, "detection_px": {"n": 0}}},
+    }
+    write_report_html(rep, [], tmp_path, rig)
+    html = (tmp_path / "report.html").read_text()
+    assert "0.165" in html and "0.16496" not in html  # meaningful digits (issue 11.2)
+    assert "0.412" in html and "0.0421" in html  # 0.41234567 cm, 0.0421234567 px
+    page = (tmp_path / "preview" / "index.html").read_text()
+    for sid, _ in LINKED:
+        assert f'href="preview/index.html#{sid}"' in html and f'<section id="{sid}">' in page
+    for src in re.findall(r'<img src="([^"]+)"', html):
+        assert (tmp_path / src).is_file(), src
+
+
 # ------------------------------------------------------------------ the page in a browser
 def _chromium_or_skip():
     try:

@@ -1,0 +1,152 @@
+"""``evaluate``'s ``report.html``: the closed loop's numbers as a page beside ``report.md``.
+
+Written inside evaluate's atomic output directory, like everything else there:
+
+* ``report.html`` — the loop's summary (detection error against the exact labels, 3D error of
+  the triangulated corners, the error model's prediction E at the same corners and its
+  correlation with the measured error), a table per board, the plots and the renders, all
+  numbers to meaningful digits; the same look as the preview page;
+* ``preview/`` — the design preview of the evaluated rig (:mod:`omnistereo.preview`, without
+  renders or the methods comparison: the renders are evaluate's own) whose sections
+  ``report.html`` links: plan and elevation, E maps, coverage, spec sheet, 3D view.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from omnistereo.preview import _CSS, Scene, _e, _img, _table, assumed_room, build_into, fmt
+from scenes.outputs import write_bytes
+
+#: preview sections a report links (id, what the link says)
+LINKED = (
+    ("plan", "plan and elevation of the rig in its room"),
+    ("emaps", "E(P) maps"),
+    ("coverage", "coverage map"),
+    ("spec", "spec sheet (what to order)"),
+    ("view3d", "interactive 3D view"),
+)
+
+
+def _cm(x, digits: int = 3) -> str:
+    return "-" if x is None else fmt(100.0 * x, digits)
+
+
+def _stats_row(label, s: dict, scale: float = 1.0, digits: int = 3) -> list:
+    if not s.get("n"):
+        return [_e(label), "0", "-", "-", "-", "-"]
+    return [_e(label), str(s["n"])] + [
+        fmt(scale * s[k], digits) if k in s else "-" for k in ("min", "mean", "max", "std")
+    ]
+
+
+def _room_of(rep: dict):
+    src = Path(str(rep.get("source", "")))
+    if src.suffix.lower() == ".toml" and src.is_file():
+        from scenes.room import load_room
+
+        return load_room(src)
+    return None
+
+
+def write_report_html(rep: dict, boards, out: Path, rig) -> None:
+    """Write ``out/report.html`` and ``out/preview/`` (``out`` is evaluate's temporary
+    output directory, renamed into place with the rest)."""
+    out = Path(out)
+    room = _room_of(rep)
+    scene = Scene(rig, room if room is not None else assumed_room(rig), room is None, rep["source"])
+    (out / "preview").mkdir()
+    build_into(out / "preview", scene, render=False, methods=False)
+    write_bytes(out / "report.html", page(rep, boards, out).encode())
+
+
+def page(rep: dict, boards, out: Path) -> str:
+    d, e3, pe = rep["detection_px"], rep["error_3d_m"], rep.get("predicted_E_m_per_px", {})
+    crit = rep["rig"].get("criterion") or {}
+    pos = ", ".join("(" + ", ".join(f"{x:.3f}" for x in p) + ")" for p in rep["rig"]["positions"])
+    head = (
+        f"<header><h1>omnistereo evaluate report: {_e(Path(rep['source']).name)}</h1>"
+        f"<p>source <code>{_e(rep['source'])}</code>; rig: <b>{_e(rep['rig']['method'])}</b>"
+        + (
+            f", {_e(crit.get('name'))} = {fmt(crit.get('value'))} {_e(crit.get('unit', ''))}"
+            if crit
+            else ""
+        )
+        + f"; cameras at {_e(pos)} m</p>"
+        f"<p>noise added to detected corners: uniform &plusmn;{fmt(rep['noise_px'])} px (seed "
+        f"{rep['seed']}); triangulation: {_e(rep.get('triangulation', 'midpoint'))}</p></header>"
+    )
+    links = "".join(
+        f'<li><a href="preview/index.html#{sid}">{_e(text)}</a></li>' for sid, text in LINKED
+    )
+    summary = _table(
+        ["quantity", "n", "min", "mean", "max", "std"],
+        [
+            _stats_row("detection error against the exact labels (px)", d, 1.0, 3),
+            _stats_row("3D error of triangulated corners (cm)", e3, 100.0, 3),
+            _stats_row("predicted E at those corners (cm/px)", pe, 100.0, 3),
+        ],
+    )
+    corr = rep.get("correlation_predicted_measured")
+    brows = []
+    for name, b in rep["boards"].items():
+        dd, ee = b["detection_px"], b.get("error_3d_m", {})
+        brows.append(
+            [
+                _e(name),
+                _e(", ".join(k for k, v in b["detected"].items() if v) or "none"),
+                f"{fmt(dd['mean'], 3)} / {fmt(dd['max'], 3)}" if dd.get("n") else "-",
+                f"{_cm(ee.get('mean'))} / {_cm(ee.get('max'))}" if ee.get("n") else "-",
+                "yes" if name in rep.get("occluded_boards", []) else "no",
+            ]
+        )
+    figs = ""
+    for fn, cap in (
+        ("error_per_corner.png", "3D error per corner, per board (cm)."),
+        ("predicted_vs_measured.png", "Predicted E against the measured 3D error per corner."),
+    ):
+        if (out / fn).is_file():
+            figs += _img(fn, fn, _e(cap))
+    renders = ""
+    labels_path = out / rep.get("render", "render") / "labels.json"
+    if labels_path.is_file():
+        labels = json.loads(labels_path.read_text())
+        for cam, c in labels.get("cameras", {}).items():
+            src = f"{rep.get('render', 'render')}/{c['image']}"
+            renders += _img(
+                src, f"{cam} render", f"{_e(cam)}: the rendered omni-image measured.", "omni"
+            )
+    body = (
+        '<section id="summary"><h2>Summary</h2>'
+        + summary
+        + f'<p class="note">Correlation of predicted E with the measured 3D error: '
+        f"<b>{fmt(corr, 3)}</b> over {e3.get('n', 0)} corners.</p></section>"
+        '<section id="boards"><h2>Boards</h2>'
+        + _table(
+            [
+                "board",
+                "detected in",
+                "detection mean / max (px)",
+                "3D error mean / max (cm)",
+                "hidden by another board",
+            ],
+            brows,
+        )
+        + figs
+        + "</section>"
+        + f'<section id="renders"><h2>Renders</h2><div class="cam">{renders}</div></section>'
+        + f'<section id="design"><h2>The design (preview)</h2><ul>{links}</ul>'
+        + "".join(
+            f'<a href="preview/index.html#{sid}">'
+            f'<img src="preview/{fn}" alt="{sid}" style="max-width:560px;margin:4px"></a>'
+            for sid, fn in (("plan", "plan.png"), ("emaps", "emaps.png"))
+        )
+        + '<p class="note">The preview of this rig (no renders there: these are above). Numbers '
+        "in <code>report.json</code>.</p></section>"
+    )
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>omnistereo evaluate: {_e(Path(rep['source']).name)}</title>"
+        f"<style>{_CSS}</style></head><body>{head}{body}</body></html>\n"
+    )
