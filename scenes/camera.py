@@ -59,6 +59,9 @@ DEFAULT_RIM_RADIUS = 0.03
 # Rays exactly on the rim must count as inside despite rounding in the closed forms.
 _VIEW_TOL = 1e-12
 
+#: the calibrated model's domain ends where the radial distortion's slope falls to this
+_FOLD_SLOPE = 0.2
+
 
 # --------------------------------------------------------------------------- formulas
 def eccentricity_for_view(phi_max, tau_max, check=True):
@@ -668,20 +671,55 @@ def mei_distort_jacobian(x, y, k1, k2, p1, p2):
     return a, b, b, d
 
 
-def mei_undistort(xd, yd, k1, k2, p1, p2, iters=12):
-    """Invert :func:`mei_distort` by Newton's method, started at the distorted point.
+def _radial_inverse(rho, k1, k2, r_hi, iters, ops):
+    """Solve ``r (1 + k1 r^2 + k2 r^4) = rho`` on ``[0, r_hi]`` where the map is monotone:
+    Newton's steps kept inside a shrinking bracket, bisection where a step leaves it (a fixed
+    number of vectorized steps). Returns ``r`` (``r_hi`` where ``rho`` is beyond the domain)."""
+    lo = rho * 0.0
+    hi = lo + r_hi
+    r = ops.select(rho < hi, rho, 0.5 * hi)
+    for _ in range(iters):
+        r2 = r * r
+        f = r * (1.0 + (k1 + k2 * r2) * r2) - rho
+        df = 1.0 + (3.0 * k1 + 5.0 * k2 * r2) * r2
+        above = f > 0.0
+        hi = ops.select(above, r, hi)
+        lo = ops.select(above, lo, r)
+        rn = r - f / df
+        r = ops.select((rn >= lo) & (rn <= hi), rn, 0.5 * (lo + hi))
+        if ops is NumpyOps and not np.any(np.abs(f) > 1e-15 * (1.0 + rho)):
+            break  # numpy may stop early; Dr.Jit runs the fixed count
+    return r
+
+
+def mei_undistort(xd, yd, k1, k2, p1, p2, iters=12, r2_max=math.inf, ops=NumpyOps):
+    """Invert :func:`mei_distort`: the radial part by a bracketed 1-D Newton solve on the
+    unfolded domain ``r^2 <= r2_max`` (so the folded branch's second preimage is never
+    reached), then 2-D Newton steps that add the tangential terms.
 
     A fixed number of vectorized steps (no data-dependent control flow), so the renderer runs
     the same code on Dr.Jit arrays. Callers check the residual where it matters.
     """
     x, y = xd, yd
-    for _ in range(iters):
-        ex, ey = mei_distort(x, y, k1, k2, p1, p2)
-        ex, ey = ex - xd, ey - yd
-        a, b, c, d = mei_distort_jacobian(x, y, k1, k2, p1, p2)
-        inv = 1.0 / (a * d - b * c)
-        x = x - (d * ex - b * ey) * inv
-        y = y - (a * ey - c * ex) * inv
+    if k1 or k2:
+        rho = ops.sqrt(xd * xd + yd * yd)
+        # no fold: the slope stays above _FOLD_SLOPE, so r <= rho / _FOLD_SLOPE
+        r_hi = math.sqrt(r2_max) if math.isfinite(r2_max) else None
+        hi = rho / _FOLD_SLOPE + 1e-12 if r_hi is None else rho * 0.0 + r_hi
+        r = _radial_inverse(rho, k1, k2, hi, 2 * iters + 16, ops)
+        has = rho > 0.0
+        scale = ops.select(has, r / ops.select(has, rho, 1.0), 1.0)
+        x, y = xd * scale, yd * scale
+    if p1 or p2 or not (k1 or k2):
+        for _ in range(iters if (p1 or p2) else 0):
+            ex, ey = mei_distort(x, y, k1, k2, p1, p2)
+            ex, ey = ex - xd, ey - yd
+            a, b, c, d = mei_distort_jacobian(x, y, k1, k2, p1, p2)
+            inv = 1.0 / (a * d - b * c)
+            sx, sy = (d * ex - b * ey) * inv, (a * ey - c * ex) * inv
+            x, y = x - sx, y - sy
+            if ops is NumpyOps and not np.any(np.abs(sx) + np.abs(sy) > 1e-15 * (1.0 + np.abs(x))):
+                break  # numpy may stop early (NaN counts as done); Dr.Jit runs the fixed count
     return x, y
 
 
@@ -701,7 +739,9 @@ def mei_lift(x, y, xi, ops=NumpyOps):
     return lam * x, lam * y, lam - xi, ok
 
 
-def mei_rays_from_pixels(u, v, xi, fx, fy, skew, cx, cy, k1, k2, p1, p2, ops=NumpyOps, iters=12):
+def mei_rays_from_pixels(
+    u, v, xi, fx, fy, skew, cx, cy, k1, k2, p1, p2, ops=NumpyOps, iters=12, r2_max=math.inf
+):
     """Unit rays (camera frame) of pixels under Mei's model: K^-1, undistortion, lift.
 
     Written once for numpy and Dr.Jit (``ops``), like :func:`rays_from_offsets`.
@@ -714,7 +754,7 @@ def mei_rays_from_pixels(u, v, xi, fx, fy, skew, cx, cy, k1, k2, p1, p2, ops=Num
     yd = (v - cy) / fy
     xd = (u - cx - skew * yd) / fx
     if k1 or k2 or p1 or p2:
-        x, y = mei_undistort(xd, yd, k1, k2, p1, p2, iters)
+        x, y = mei_undistort(xd, yd, k1, k2, p1, p2, iters, r2_max, ops)
     else:
         x, y = xd, yd
     dx, dy, dz, ok = mei_lift(x, y, xi, ops)
@@ -774,6 +814,21 @@ class ValidMask:
         return {"center": list(self.center), "radius": self.radius, "dead_radius": self.dead_radius}
 
 
+def _positive_roots(a, b, c):
+    """Positive finite real roots of ``a s^2 + b s + c`` (numerically stable, any tiny ``a``)."""
+    if a == 0.0:
+        roots = [-c / b] if b != 0.0 else []
+    else:
+        disc = b * b - 4.0 * a * c
+        if disc < 0.0:
+            return []
+        q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+        roots = [c / q] if q != 0.0 else []
+        with np.errstate(over="ignore"):
+            roots.append(q / a)
+    return [r for r in roots if math.isfinite(r) and r > 0.0]
+
+
 def _pixel_grid(width, height):
     v, u = np.mgrid[0:height, 0:width].astype(float)
     return np.stack([u, v], -1)
@@ -831,16 +886,18 @@ class MeiCamera:
             object.__setattr__(self, name, int(v))
         if isinstance(self.mask, dict):
             object.__setattr__(self, "mask", ValidMask(**self.mask))
-        # the radial map r -> r g(r) folds where 1 + 3 k1 r^2 + 5 k2 r^4 = 0: points beyond
-        # would image twice; they are outside the model's domain
-        s = (
-            np.roots([5.0 * self.k2, 3.0 * self.k1, 1.0])
-            if self.k2
-            else (np.array([-1.0 / (3.0 * self.k1)]) if self.k1 else np.array([]))
-        )
-        s = [float(r.real) for r in np.atleast_1d(s) if abs(r.imag) < 1e-15 and r.real > 0]
+        # the radial map r -> r g(r) folds where its slope 1 + 3 k1 r^2 + 5 k2 r^4 reaches 0:
+        # points beyond image twice. The domain stops where the slope falls to _FOLD_SLOPE, so
+        # that the tangential terms cannot fold it either and Newton's inverse stays unique
+        s = _positive_roots(5.0 * self.k2, 3.0 * self.k1, 1.0 - _FOLD_SLOPE)
         object.__setattr__(self, "_r2_fold", min(s) if s else math.inf)
         object.__setattr__(self, "_zmin", min(self.xi, 1.0 / self.xi) if self.xi > 0 else 0.0)
+
+    @property
+    def r2_max(self) -> float:
+        """Squared radius of undistorted normalized coordinates where the domain ends
+        (``inf`` without radial distortion), slightly inside the fold margin."""
+        return self._r2_fold * (1.0 - 1e-9)
 
     # ---- construction / serialization
     @classmethod
@@ -949,6 +1006,13 @@ class MeiCamera:
             undistortion did not converge (residual > 1e-12) or left the unfolded domain
         """
         uv = np.asarray(uv, dtype=float)
+        inside = self.in_image(uv)
+        rays = np.full((*uv.shape[:-1], 3), np.nan)
+        ok = np.zeros(uv.shape[:-1], bool)
+        rays[inside], ok[inside] = self._unproject_inside(uv[inside])
+        return rays, ok
+
+    def _unproject_inside(self, uv):
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             dx, dy, dz, ok, xd, yd, x, y = mei_rays_from_pixels(
                 uv[..., 0],
@@ -961,12 +1025,13 @@ class MeiCamera:
                 self.cy,
                 *self.distortion,
                 iters=20,
+                r2_max=self.r2_max,
             )
             if self.has_distortion:
                 ex, ey = mei_distort(x, y, *self.distortion)
                 ok &= np.hypot(ex - xd, ey - yd) <= 1e-12 * (1.0 + np.hypot(xd, yd))
                 ok &= x * x + y * y < self._r2_fold
-        ok &= np.isfinite(dx) & np.isfinite(dy) & self.in_image(uv)
+        ok &= np.isfinite(dx) & np.isfinite(dy)
         rays = np.stack([dx, dy, dz], -1)
         rays[~ok] = np.nan
         return rays, ok

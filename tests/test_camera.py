@@ -7,9 +7,12 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from scenes.camera import (
+    MeiCamera,
     OmniCamera,
+    ValidMask,
     axis_rotation,
     cam2world_from_axis,
+    camera_from_dict,
     eccentricity_for_view,
     eccentricity_from_xi,
     phi_from_tau,
@@ -297,3 +300,254 @@ def test_opencv_omnidir_reproduces_project(eps, fov, rng):
         np.array(ex["D"]),
     )
     np.testing.assert_allclose(img.reshape(-1, 2), uv, atol=TOL["opencv_px"])
+
+
+# ---------------------------------------------------------------- the general (Mei) camera
+def mei_st():
+    """Calibrated-style cameras: rectangular, off-centre, skewed, distorted, xi on both sides
+    of 1 (para ~ 1, hyperbolic < 1, > 1 when fitted with distortion)."""
+    return st.builds(
+        lambda xi, f, aspect, skew, dc, k1, k2, p1, p2, wh: MeiCamera(
+            xi=xi,
+            fx=f,
+            fy=f * aspect,
+            skew=skew,
+            cx=(wh[0] - 1) / 2 + dc[0],
+            cy=(wh[1] - 1) / 2 + dc[1],
+            k1=k1,
+            k2=k2,
+            p1=p1,
+            p2=p2,
+            width=wh[0],
+            height=wh[1],
+        ),
+        st.floats(0.3, 1.6),
+        st.floats(150.0, 600.0),
+        st.floats(0.95, 1.05),
+        st.floats(-1.0, 1.0),
+        st.tuples(st.floats(-20, 20), st.floats(-20, 20)),
+        st.floats(-0.3, 0.3),
+        st.floats(-0.08, 0.08),
+        st.floats(-2e-3, 2e-3),
+        st.floats(-2e-3, 2e-3),
+        st.sampled_from([(1024, 768), (1280, 1024), (640, 480)]),
+    )
+
+
+def calibrated(**kw):
+    args = dict(
+        xi=0.95, fx=300.0, fy=303.0, skew=0.4, cx=515.2, cy=380.7, k1=-0.18, k2=0.03,
+        p1=6e-4, p2=-4e-4, width=1024, height=768, mask=ValidMask((512.5, 383.0), 360.0, 55.0),
+    )  # fmt: skip
+    args.update(kw)
+    return MeiCamera(**args)
+
+
+@pytest.mark.parametrize(
+    ("eps", "fov", "size"), [(2.0065, 60, 600), (1.3, 40, 451), (4.0, 100, 64)]
+)
+def test_designed_camera_is_the_special_case_of_mei(eps, fov, size, rng):
+    cam = OmniCamera.from_fov(eps, fov, size)
+    mei = cam.as_mei()
+    d = random_directions(rng, 20000)
+    P = d * rng.uniform(0.1, 30.0, (len(d), 1))
+    uv1, ok1 = cam.project(P)
+    uv2, ok2 = mei.project(P)
+    # flags agree except within rounding of the rim (angle test vs pixel-circle test)
+    phi = np.arccos(d[:, 2])
+    away = np.abs(phi - cam.phi_max) > 1e-9
+    assert (ok1 == ok2)[away].all()
+    both = ok1 & ok2
+    assert np.abs(uv1[both] - uv2[both]).max() < TOL["roundtrip_px"]
+    px = random_pixels(cam, rng, 3000) * 0.999 + 0.0005 * (size - 1)
+    r1, k1 = cam.unproject(px)
+    r2, k2 = mei.unproject(px)
+    assert k1.all() and k2.all()
+    assert np.abs(r1 - r2).max() < TOL["ray"] * 100
+    Pin = P[both]
+    assert np.abs(cam.project_jacobian(Pin) - mei.project_jacobian(Pin)).max() < 1e-9
+    assert np.abs(cam.ray_jacobian(d[both]) - mei.ray_jacobian(d[both])).max() < 1e-12
+    assert (cam.valid_mask() == mei.valid_mask()).mean() > 0.999
+    assert mei.phi_max == pytest.approx(cam.phi_max, abs=1e-9)
+    ex1, ex2 = cam.opencv_omnidir(np.eye(4)), mei.opencv_omnidir(np.eye(4))
+    assert ex1 == ex2
+
+
+@settings(max_examples=40, deadline=None)
+@given(cam=mei_st(), seed=st.integers(0, 2**31))
+def test_mei_pixels_round_trip_through_rays(cam, seed):
+    rng = np.random.default_rng(seed)
+    uv = np.stack(
+        [rng.uniform(-0.5, cam.width - 0.5, 500), rng.uniform(-0.5, cam.height - 0.5, 500)], -1
+    )
+    rays, ok = cam.unproject(uv)
+    assume(ok.sum() > 50)
+    np.testing.assert_allclose(np.linalg.norm(rays[ok], axis=1), 1.0, atol=TOL["ray"] * 10)
+    uv2, ok2 = cam.project(rays[ok] * rng.uniform(0.2, 40.0, (ok.sum(), 1)))
+    assert ok2.all()
+    np.testing.assert_allclose(uv2, uv[ok], atol=TOL["roundtrip_px"], rtol=0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(cam=mei_st(), seed=st.integers(0, 2**31))
+def test_mei_rays_round_trip_through_pixels(cam, seed):
+    rng = np.random.default_rng(seed)
+    d = random_directions(rng, 2000)
+    uv, ok = cam.project(d * 5.0)
+    assume(ok.sum() > 50)
+    rays, ok2 = cam.unproject(uv[ok])
+    assert ok2.all()
+    np.testing.assert_allclose(rays, d[ok], atol=1e-9)
+
+
+def test_mei_matches_opencv_omnidir_with_skew_and_distortion(rng):
+    cam = calibrated(xi=1.2)
+    T = cam2world_from_axis([0.5, -1.0, 2.0], [0.2, 1.0, -0.1])
+    d = random_directions(rng, 5000)
+    P_cam = d[cam.in_view(d)] * rng.uniform(0.3, 20.0, (1, 1))
+    P_world = P_cam @ T[:3, :3].T + T[:3, 3]
+    ex = cam.opencv_omnidir(T)
+    img, _ = cv2.omnidir.projectPoints(
+        np.ascontiguousarray(P_world.reshape(-1, 1, 3)),
+        np.array(ex["rvec"]),
+        np.array(ex["tvec"]),
+        np.array(ex["K"]),
+        ex["xi"],
+        np.array(ex["D"]),
+    )
+    np.testing.assert_allclose(img.reshape(-1, 2), cam.project(P_cam)[0], atol=TOL["opencv_px"])
+    assert ex["image_size"] == [1024, 768]
+
+
+def test_mei_jacobians_match_central_differences(rng):
+    cam = calibrated()
+    d = random_directions(rng, 3000)
+    P = d[cam.in_view(d)][:300] * rng.uniform(0.5, 5.0)
+    J = cam.project_jacobian(P)
+    h = 1e-6
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = h
+        fd = (cam.project(P + e)[0] - cam.project(P - e)[0]) / (2 * h)
+        np.testing.assert_allclose(J[:, :, k], fd, rtol=TOL["jacobian_rel"], atol=1e-4)
+    uv = cam.project(P)[0]
+    rays, _ = cam.unproject(uv)
+    A = cam.ray_jacobian(rays)
+    h = 1e-4
+    inner = np.ones(len(uv), bool)
+    for k in range(2):
+        e = np.zeros(2)
+        e[k] = h
+        rp, okp = cam.unproject(uv + e)
+        rm, okm = cam.unproject(uv - e)
+        inner &= okp & okm
+        fd = (rp - rm) / (2 * h)
+        np.testing.assert_allclose(A[inner, :, k], fd[inner], rtol=TOL["jacobian_rel"], atol=1e-9)
+    assert inner.mean() > 0.9
+
+
+@pytest.mark.parametrize(("eps", "fov"), [(1.3, 40), (2.0065, 60), (4.0, 90)])
+def test_resolution_dir_is_eq10_for_the_designed_camera(eps, fov, rng):
+    cam = OmniCamera.from_fov(eps, fov, 600)
+    d = random_directions(rng, 3000)
+    d = d[cam.in_view(d)]
+    phi = np.arccos(np.clip(d[:, 2], -1, 1))
+    np.testing.assert_allclose(
+        cam.resolution_dir(d), resolution(eps, cam.f, phi), rtol=TOL["resolution_rel"]
+    )
+    np.testing.assert_allclose(
+        cam.as_mei().resolution_dir(d), resolution(eps, cam.f, phi), rtol=TOL["resolution_rel"]
+    )
+
+
+def test_resolution_dir_of_a_calibrated_camera_is_its_area_ratio(rng):
+    cam = calibrated()
+    d = random_directions(rng, 4000)
+    d = d[cam.in_view(d) & (np.abs(d[:, 2]) < 0.999)][:300]
+    t1 = np.cross(d, [0.0, 0.0, 1.0])
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(d, t1)
+    h = 1e-6
+
+    def uv_of(dirs):
+        return cam.project(dirs / np.linalg.norm(dirs, axis=1, keepdims=True))[0]
+
+    du1 = (uv_of(d + h * t1) - uv_of(d - h * t1)) / (2 * h)
+    du2 = (uv_of(d + h * t2) - uv_of(d - h * t2)) / (2 * h)
+    area = np.abs(du1[:, 0] * du2[:, 1] - du1[:, 1] * du2[:, 0])
+    np.testing.assert_allclose(cam.resolution_dir(d), area, rtol=TOL["resolution_rel"])
+
+
+def test_mei_valid_region_mask_image_and_far_side():
+    cam = calibrated(xi=1.1)
+    cx, cy = cam.mask.center
+    r0, R = cam.mask.dead_radius, cam.mask.radius
+    uv = np.array(
+        [
+            [cx + r0 - 1e-3, cy],  # in the camera body's dead disc
+            [cx + r0 + 1e-3, cy],  # just outside it
+            [cx, cy - R + 1e-3],  # just inside the rim
+            [cx, cy - R - 1e-3],  # just beyond
+            [np.nan, cy],
+        ]
+    )
+    _, ok = cam.unproject(uv)
+    assert ok.tolist() == [False, True, True, False, False]
+    m = cam.valid_mask()
+    assert m.shape == (768, 1024)
+    v, u = np.mgrid[0:768, 0:1024]
+    d2 = (u - cx) ** 2 + (v - cy) ** 2
+    np.testing.assert_array_equal(m, (d2 <= R**2) & (d2 >= r0**2))
+    # a mirror circle cut by the frame: the image edge bounds the region
+    cut = calibrated(mask=ValidMask((900.0, 383.0), 300.0))
+    _, ok = cut.unproject(np.array([[1023.4, 383.0], [1023.6, 383.0]]))
+    assert ok.tolist() == [True, False]
+    # xi > 1: the sphere's far side (z/|P| < -1/xi) images onto the same pixels: not seen
+    z = -1.0 / cam.xi
+    P = np.array(
+        [
+            [math.sqrt(1 - (z - 1e-3) ** 2), 0, z - 1e-3],
+            [math.sqrt(1 - (z + 0.05) ** 2), 0, z + 0.05],
+        ]
+    )
+    assert cam._normalized(P)[2].tolist() == [False, True]
+    assert cam.phi_min > 0 and cam.phi_max > math.pi / 2
+
+
+def test_mei_radial_fold_is_outside_the_domain():
+    # slope of r g(r): 1 + 3 k1 r^2; the domain ends where it falls to _FOLD_SLOPE, before the
+    # fold at r^2 = 1/(3*0.5) beyond which points would image twice
+    from scenes.camera import _FOLD_SLOPE
+
+    cam = MeiCamera(xi=0.0, fx=100.0, fy=100.0, cx=50.0, cy=50.0, k1=-0.5, width=101, height=101)
+    r_end = math.sqrt((1 - _FOLD_SLOPE) / 1.5)
+    assert r_end < math.sqrt(1 / 1.5)
+    P = np.array([[r_end * 0.999, 0, 1.0], [r_end * 1.001, 0, 1.0]])
+    assert cam._normalized(P)[2].tolist() == [True, False]
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"fx": -1.0},
+        {"xi": -0.1},
+        {"width": 1},
+        {"k1": float("nan")},
+        {"mask": {"center": [1, 2], "radius": 10.0, "dead_radius": 10.0}},
+        {"mask": {"center": [1, 2], "radius": 0.0}},
+    ],
+)
+def test_mei_rejects_bad_parameters(bad):
+    with pytest.raises(InputError):
+        calibrated(**bad)
+
+
+def test_mei_dict_round_trip():
+    cam = calibrated()
+    d = cam.to_dict()
+    assert d["model"] == "mei"
+    assert MeiCamera.from_dict(d) == cam
+    assert camera_from_dict(d) == cam
+    assert camera_from_dict(
+        {"eccentricity": 2.0, "perspective_fov_deg": 60.0, "image_size": 600}
+    ) == OmniCamera.from_fov(2.0, 60.0, 600)
