@@ -16,11 +16,14 @@ setup: $(STAMP) system
 
 system:
 	@bash scripts/ensure_llvm.sh
+	@bash scripts/ensure_chromium.sh
 
 demo: setup
 	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method bisection --out out/demo/rig-bisection.json
 	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method analytic --out out/demo/rig-analytic.json
 	$(VENV)/bin/omnistereo evaluate scenes/examples/paper-room.toml --out out/demo/evaluate
+	$(VENV)/bin/omnistereo preview scenes/examples/paper-room.toml --sensor-mm 6.4 --out out/demo/preview
+	@echo "preview: open file://$(CURDIR)/out/demo/preview/index.html"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -33,6 +36,7 @@ bench: setup
 	$(PY) benchmarks/bench_error_model.py
 	$(PY) benchmarks/bench_render.py --scalar
 	$(PY) benchmarks/bench_corners.py
+	$(PY) benchmarks/bench_preview.py
 	$(PY) benchmarks/bench_search.py --grid-1cm
 	$(VENV)/bin/omnistereo simulate --table2 --out out/table2
 	$(VENV)/bin/omnistereo simulate --table1 --out out/table1
