@@ -1,11 +1,15 @@
-"""E(P) of Theorem 2 on 100,000 points against TR by finite differences and a Python loop.
+"""E(P) of Theorem 2 on 100,000 points: compiled kernels against numpy and against TR.
 
-Baselines: the TR covariance measure with the paper's finite differences (forward, 1e-10 px,
-through project -> unproject -> mid-point, vectorized numpy), TR with the analytic Jacobian,
-and E itself written as a per-point Python loop.
+Timed in this one run (machines here are shared and noisy: compare ratios, not seconds):
 
-Prints times and their ratio, measured in this one run (machines here are shared and noisy:
-compare ratios, not seconds).
+* E with the numba kernel (the one :mod:`optimize.kernels` uses), warm; and the cost of a
+  fresh process's first call, cold (empty compile cache) and warm (cache on disk);
+* E in numpy (the reference the kernel is tested against);
+* E with Dr.Jit's LLVM backend (the other candidate; camera values opaque so a new camera
+  reuses the kernel), including the numpy -> drjit -> numpy transfers a caller pays;
+* the TR covariance measure with the paper's finite differences (forward, 1e-10 px, through
+  project -> unproject -> mid-point, vectorized numpy), TR with the analytic Jacobian, and E
+  as a per-point Python loop.
 
     python benchmarks/bench_error_model.py
 """
@@ -13,13 +17,20 @@ compare ratios, not seconds).
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from optimize.covariance import covariance, covariance_fd, measures
-from optimize.error_model import CameraArrays, point_errors
+from optimize.error_model import CameraArrays, point_errors, point_errors_numpy
 from scenes.camera import OmniCamera, cam2world_from_axis
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def table2_rig():
@@ -64,6 +75,38 @@ def naive_E(P, c1: CameraArrays, c2: CameraArrays):
     return np.array(out)
 
 
+def drjit_E(P, c1: CameraArrays, c2: CameraArrays, dA: float = 1.0, tol: float = 1e-12):
+    """E with Dr.Jit's LLVM backend (the candidate not chosen), numpy in, numpy out."""
+    import drjit as dr
+    from drjit.llvm import Float64 as F
+
+    px, py, pz = (F(np.ascontiguousarray(P[:, k])) for k in range(3))
+
+    def ray(cam):
+        o = [dr.opaque(F, float(v)) for v in np.ravel(cam.position)]
+        a = [dr.opaque(F, float(v)) for v in np.ravel(cam.axis)]
+        eps, f = dr.opaque(F, float(cam.eps)), dr.opaque(F, float(cam.f))
+        cmax = dr.opaque(F, math.cos(float(cam.phi_max)))
+        vx, vy, vz = px - o[0], py - o[1], pz - o[2]
+        r = dr.sqrt(vx * vx + vy * vy + vz * vz)
+        inv = 1.0 / r
+        dx, dy, dz = vx * inv, vy * inv, vz * inv
+        cphi = dx * a[0] + dy * a[1] + dz * a[2]
+        e2 = eps * eps
+        den = 2.0 * eps + (e2 + 1.0) * cphi
+        R = (e2 - 1.0) * (e2 - 1.0) * (e2 + 2.0 * eps * cphi + 1.0) / (den * den * den) * f * f
+        ok = (r > 0) & (cphi >= cmax - tol) & (R > 0)
+        return ok, dx, dy, dz, r / dr.sqrt(dr.select(ok, R, 1.0))
+
+    ok1, ax, ay, az, G1 = ray(c1)
+    ok2, bx, by, bz, G2 = ray(c2)
+    cb = ax * bx + ay * by + az * bz
+    cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    sb = dr.sqrt(cx * cx + cy * cy + cz * cz)
+    E = dr.sqrt(G1 * G1 + 2.0 * G1 * G2 * dr.abs(cb) + G2 * G2) * (math.sqrt(dA) / sb)
+    return np.asarray(dr.select(ok1 & ok2 & (sb > 0), E, math.inf))
+
+
 def best_of(fn, repeat=5):
     best = math.inf
     for _ in range(repeat):
@@ -73,20 +116,78 @@ def best_of(fn, repeat=5):
     return best, res
 
 
+_FIRST_CALL = """
+import time
+t0 = time.perf_counter()
+import sys
+sys.path.insert(0, {bench!r})
+from bench_error_model import table2_points, table2_rig
+from optimize.error_model import point_errors
+_, _, c1, c2 = table2_rig()
+P = table2_points()
+t1 = time.perf_counter()
+point_errors(P, c1, c2)
+print(time.perf_counter() - t1)
+"""
+
+
+def first_call_seconds(cache_dir: str) -> float:
+    """A fresh process's first point_errors call (numba import, compile or cache load)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    code = _FIRST_CALL.format(bench=str(ROOT / "benchmarks"))
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    return float(out.stdout.split()[-1])
+
+
 def main():
+    from optimize import kernels
+
     _, _, c1, c2 = table2_rig()
     P = table2_points()
-    t_vec, E = best_of(lambda: point_errors(P, c1, c2))
+    n = len(P)
+    jit = kernels.get("point_errors") is not None
+    t_np, E_np = best_of(lambda: point_errors_numpy(P, c1, c2), repeat=5)
+    if jit:
+        point_errors(P, c1, c2)
+        t_vec, E = best_of(lambda: point_errors(P, c1, c2), repeat=20)
+        fin = np.isfinite(E_np)
+        assert (np.isfinite(E) == fin).all()
+        assert np.allclose(E[fin], E_np[fin], rtol=1e-12, atol=0), "kernel disagrees with numpy"
+    else:
+        t_vec, E = t_np, E_np
     t_loop, E_loop = best_of(lambda: naive_E(P, c1, c2), repeat=1)
     assert np.allclose(E, E_loop, rtol=1e-9), "naive loop disagrees with the model"
     cams, T, _, _ = table2_rig()
     t_fd, _ = best_of(lambda: covariance_fd(P, cams, T), repeat=2)
     t_an, _ = best_of(lambda: measures(*covariance(P, c1, c2))["trace"], repeat=2)
-    n = len(P)
-    print(f"E on {n} points (numpy):                   {1e3 * t_vec:8.2f} ms")
+    kind = "numba kernel" if jit else "numpy: no kernel here"
+    print(f"E on {n} points ({kind}):     {1e3 * t_vec:8.2f} ms")
+    print(f"E, numpy (the reference):                  {1e3 * t_np:8.2f} ms  ", end="")
+    print(f"ratio {t_np / t_vec:6.1f}x")
+    try:
+        from render.variants import llvm_status
+
+        ok, why = llvm_status()
+    except Exception as exc:  # drjit missing or broken: the candidate is not timed
+        ok, why = False, str(exc)
+    if ok:
+        t_first, _ = best_of(lambda: drjit_E(P, c1, c2), repeat=1)
+        t_dr, E_dr = best_of(lambda: drjit_E(P, c1, c2), repeat=20)
+        fin = np.isfinite(E_np)
+        assert np.allclose(E_dr[fin], E_np[fin], rtol=1e-12, atol=0)
+        print(
+            f"E, Dr.Jit LLVM, with numpy transfers:     {1e3 * t_dr:8.2f} ms  "
+            f"ratio {t_dr / t_vec:6.1f}x   ({why}, first call {1e3 * t_first:.0f} ms, "
+            f"{dr_threads()} threads; the numba kernel: 1)"
+        )
+    else:
+        print(f"E, Dr.Jit LLVM: not timed ({why})")
     print(
         f"TR, finite differences h=1e-10 (numpy):    {1e3 * t_fd:8.2f} ms  "
-        f"ratio {t_fd / t_vec:6.1f}x   (paper: 273.97 / 8.56 = 32.0x)"
+        f"ratio {t_fd / t_vec:6.1f}x   (paper: 273.97 / 8.56 = 32.0x; numpy E: "
+        f"{t_fd / t_np:.1f}x)"
     )
     print(
         f"TR, analytic Jacobian (numpy):             {1e3 * t_an:8.2f} ms  "
@@ -96,6 +197,20 @@ def main():
         f"E as a per-point Python loop:              {1e3 * t_loop:8.1f} ms  "
         f"ratio {t_loop / t_vec:6.1f}x"
     )
+    if jit:
+        with tempfile.TemporaryDirectory() as cache:
+            cold = first_call_seconds(cache)
+            warm = first_call_seconds(cache)
+        print(
+            f"first call in a fresh process: cold (compiles) {cold:.2f} s, "
+            f"warm (compile cache on disk) {warm:.2f} s; later calls as above"
+        )
+
+
+def dr_threads() -> int:
+    import drjit as dr
+
+    return int(dr.thread_count())
 
 
 if __name__ == "__main__":

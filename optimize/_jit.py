@@ -71,21 +71,40 @@ def point_errors(px, py, pz, c1, c2, sdA, tol, out):
 
 
 @_jit
-def pair_e(G, Dx, Dy, Dz, i, j, cols, partial, bound):
+def _cut(a, b, gmax, H, pos, power, bound):
+    """The per-placement bounds of ``general.search_pairs``: True where the pair (a, b)
+    provably cannot go below ``bound`` (``max(gmax) >= bound`` or
+    ``max(H) >= bound |O_a O_b|^power``)."""
+    if max(gmax[a], gmax[b]) >= bound:
+        return True
+    dx = pos[a, 0] - pos[b, 0]
+    dy = pos[a, 1] - pos[b, 1]
+    dz = pos[a, 2] - pos[b, 2]
+    L = math.sqrt(dx * dx + dy * dy + dz * dz)
+    Lp = L if power == 1 else L * L
+    return max(H[a], H[b]) >= bound * Lp
+
+
+@_jit
+def pair_e(G, Dx, Dy, Dz, gmax, H, pos, power, i, j, cols, partial, bound):
     """``general._EvalE`` over pairs (i, j) and points ``cols``, reduced by max.
 
     ``partial`` (per pair) is raised to the maximum over ``cols``. A pair stops as soon as
     its maximum reaches the bound (it cannot win); a pair that finishes below the bound
-    becomes the bound (a NaN bound does neither: all pairs on all points). Returns (point
-    evaluations, index of the last pair that lowered the bound or -1, the bound, how many
-    pairs lowered it).
+    becomes the bound (a NaN bound does neither: all pairs on all points). Pairs that
+    :func:`_cut` rules out are skipped. Returns (point evaluations, index of the last pair
+    that lowered the bound or -1, the bound, how many pairs lowered it, how many were cut).
     """
     count = 0
     best = -1
     full = 0
+    cut = 0
     for p in range(i.shape[0]):
         a = i[p]
         b = j[p]
+        if _cut(a, b, gmax, H, pos, power, bound):
+            cut += 1
+            continue
         mx = partial[p]
         for q in range(cols.shape[0]):
             if mx >= bound:
@@ -107,7 +126,7 @@ def pair_e(G, Dx, Dy, Dz, i, j, cols, partial, bound):
             full += 1
             bound = mx
             best = p
-    return count, best, bound, full
+    return count, best, bound, full, cut
 
 
 @_jit
@@ -153,7 +172,7 @@ def _sandwich_add(J, B, T, S, add):
 
 
 @_jit
-def pair_cov(D, B, ok, pos, i, j, cols, crit, partial, bound):
+def pair_cov(D, B, ok, gmax, H, pos, power, i, j, cols, crit, partial, bound):
     """``general._EvalCov`` over pairs and points, reduced by max (as :func:`pair_e`).
 
     ``D`` (k, m, 3) unit rays, ``B`` (k, m, 3, 3) ray covariances A A^T, ``ok`` (k, m)
@@ -162,6 +181,7 @@ def pair_cov(D, B, ok, pos, i, j, cols, crit, partial, bound):
     count = 0
     best = -1
     full = 0
+    cut = 0
     J1 = np.empty((3, 3))
     J2 = np.empty((3, 3))
     S1 = np.empty((3, 3))
@@ -171,6 +191,9 @@ def pair_cov(D, B, ok, pos, i, j, cols, crit, partial, bound):
     for p in range(i.shape[0]):
         a = i[p]
         b = j[p]
+        if _cut(a, b, gmax, H, pos, power, bound):
+            cut += 1
+            continue
         mx = partial[p]
         for k in range(3):
             w[k] = pos[a, k] - pos[b, k]
@@ -214,4 +237,4 @@ def pair_cov(D, B, ok, pos, i, j, cols, crit, partial, bound):
             full += 1
             bound = mx
             best = p
-    return count, best, bound, full
+    return count, best, bound, full, cut

@@ -164,11 +164,13 @@ class _EvalE:
         self.gmax = self.G.max(axis=1)
         self.Dx, self.Dy, self.Dz = (np.ascontiguousarray(self.D[..., a]) for a in range(3))
         self.G = np.ascontiguousarray(self.G)
+        self.pos = np.ascontiguousarray(cand.position, dtype=float)
         self.power = 1  # E_w >= max(H_i, H_j) / baseline
 
     def reduce(self, kernel, i, j, cols, partial, bound):
         """The compiled :meth:`__call__` reduced by max with early exit (``_jit.pair_e``)."""
-        return kernel(self.G, self.Dx, self.Dy, self.Dz, i, j, cols, partial, bound)
+        g = (self.G, self.Dx, self.Dy, self.Dz, self.gmax, self.H, self.pos, self.power)
+        return kernel(*g, i, j, cols, partial, bound)
 
     kernel = "pair_e"
 
@@ -246,7 +248,10 @@ class _EvalCov:
                 np.ascontiguousarray(self.D),
                 np.ascontiguousarray(self.B),
                 np.ascontiguousarray(self.ok),
+                self.gmax,
+                self.H,
                 np.ascontiguousarray(self.pos, dtype=float),
+                self.power,
             )
         code = self.CODES[self.criterion]
         return kernel(*self._c, i, j, cols, code, partial, bound)
@@ -391,10 +396,22 @@ def search_pairs(
     best = [np.inf, -1, -1]
 
     kernel = kernels.get(ev.kernel) if prune else None
+    # the block pass evaluates ``chunks`` itself and then skips ``pts[:3]``: pts stays put
+    reorder = [True]
 
     def run(I, J, partial0=None, skip_first=0):
         """Evaluate pairs (I, J); ``partial0``: E already known on the first ``skip_first``
         worst-first points."""
+        if kernel is not None:
+            # the kernel applies the bounds per pair with the running incumbent; batches
+            # grow, so that the points get reordered by the early incumbents
+            start, size = 0, batch // 8
+            while start < len(I):
+                i, j = I[start : start + size], J[start : start + size]
+                p0 = np.zeros(len(i)) if partial0 is None else partial0[start : start + size]
+                _run_kernel(i, j, p0, skip_first)
+                start, size = start + size, min(2 * size, 64 * batch)
+            return
         for start in range(0, len(I), batch):
             i, j = I[start : start + batch], J[start : start + batch]
             partial = np.zeros(len(i)) if partial0 is None else partial0[start : start + batch]
@@ -404,10 +421,6 @@ def search_pairs(
                 keep &= np.maximum(ev.H[i], ev.H[j]) < best[0] * L**ev.power
                 st["pruned_by_bound"] += int((~keep).sum())
                 i, j, partial = i[keep], j[keep], partial[keep]
-            if kernel is not None:
-                if len(i):
-                    _run_kernel(i, j, partial, skip_first)
-                continue
             for ci, cols in enumerate(chunks):
                 if skip_first:
                     cols = cols[~np.isin(cols, pts[:skip_first])]
@@ -430,22 +443,23 @@ def search_pairs(
         """One batch through the compiled kernel: pairs in order, each on the points
         worst-first until it reaches the incumbent (it cannot win) or ends below it (the
         new incumbent); the first pair attaining the minimum wins, as in the numpy path."""
-        had = np.isfinite(best[0])
         i = np.ascontiguousarray(i, dtype=np.int64)
         j = np.ascontiguousarray(j, dtype=np.int64)
         partial = np.ascontiguousarray(partial, dtype=float)
         cols = np.ascontiguousarray(pts[skip_first:], dtype=np.int64)
         try:
-            count, p, bound, full = ev.reduce(kernel, i, j, cols, partial, best[0])
+            count, p, bound, full, cut = ev.reduce(kernel, i, j, cols, partial, best[0])
         except Exception as exc:  # a kernel that cannot compile here: numpy from now on
             kernels.failed(exc)
             raise
         st["point_evaluations"] += int(count)
-        st["pruned_early"] += len(i) - int(full)
+        st["pruned_by_bound"] += int(cut)
+        st["pruned_early"] += len(i) - int(full) - int(cut)
         if p >= 0:
             best[:] = [float(bound), int(i[p]), int(j[p])]
-            if not had and not skip_first:
-                # worst points of the first incumbent first: near-optimal pairs share them
+            if reorder[0] and not skip_first:
+                # worst points of the incumbent first: near-optimal pairs share them (the
+                # order changes the work, never the maximum)
                 e_inc = ev(i[p : p + 1], j[p : p + 1], np.arange(len(M)))[0]
                 pts[:] = np.argsort(-e_inc, kind="stable")
 
@@ -478,6 +492,7 @@ def search_pairs(
             pts[:] = np.argsort(-e_inc, kind="stable")
             chunks[:] = [c for c in (pts[:1], pts[1:8], pts[8:40], pts[40:]) if len(c)]
         st["pairs"] = k * (k - 1) // 2
+        reorder[0] = False
         _block_pass(ev, P, chunks, best, st, run)
     if not np.isfinite(best[0]):
         raise InputError("no camera pair sees every measurement location from two sides")

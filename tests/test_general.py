@@ -391,7 +391,7 @@ def test_compiled_pair_kernels_equal_the_numpy_evaluators(rng):
         ref = ev(i, j, np.arange(len(M))).max(axis=1)
         part = np.zeros(len(i))
         # a NaN bound neither stops nor is lowered: every pair on every point
-        count, _p, _b, _full = ev.reduce(kernels.get(ev.kernel), i, j, cols, part, np.nan)
+        count, _p, _b, _full, _cut = ev.reduce(kernels.get(ev.kernel), i, j, cols, part, np.nan)
         assert count == len(i) * len(M)
         fin = np.isfinite(ref)
         assert fin.any() and (~fin).any(), crit
