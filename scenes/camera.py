@@ -671,6 +671,16 @@ def mei_distort_jacobian(x, y, k1, k2, p1, p2):
     return a, b, b, d
 
 
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.floating, np.integer))
+
+
+def _nonzero(x) -> bool:
+    """Whether a distortion term takes part: a number unless it is 0; an array (an opaque
+    Dr.Jit parameter) always -- so the kernel's shape depends only on which terms are used."""
+    return bool(x) if _is_number(x) else True
+
+
 def _radial_inverse(rho, k1, k2, r_hi, iters, ops):
     """Solve ``r (1 + k1 r^2 + k2 r^4) = rho`` on ``[0, r_hi]`` where the map is monotone:
     Newton's steps kept inside a shrinking bracket, bisection where a step leaves it (a fixed
@@ -698,20 +708,24 @@ def mei_undistort(xd, yd, k1, k2, p1, p2, iters=12, r2_max=math.inf, ops=NumpyOp
     reached), then 2-D Newton steps that add the tangential terms.
 
     A fixed number of vectorized steps (no data-dependent control flow), so the renderer runs
-    the same code on Dr.Jit arrays. Callers check the residual where it matters.
+    the same code on Dr.Jit arrays (terms and ``r2_max`` may be opaque Dr.Jit values; a
+    Python 0 skips its part). Callers check the residual where it matters.
     """
     x, y = xd, yd
-    if k1 or k2:
+    radial, tangential = _nonzero(k1) or _nonzero(k2), _nonzero(p1) or _nonzero(p2)
+    if radial:
         rho = ops.sqrt(xd * xd + yd * yd)
-        # no fold: the slope stays above _FOLD_SLOPE, so r <= rho / _FOLD_SLOPE
-        r_hi = math.sqrt(r2_max) if math.isfinite(r2_max) else None
-        hi = rho / _FOLD_SLOPE + 1e-12 if r_hi is None else rho * 0.0 + r_hi
+        if _is_number(r2_max) and not math.isfinite(r2_max):
+            # no fold: the slope stays above _FOLD_SLOPE, so r <= rho / _FOLD_SLOPE
+            hi = rho / _FOLD_SLOPE + 1e-12
+        else:
+            hi = rho * 0.0 + ops.sqrt(r2_max)
         r = _radial_inverse(rho, k1, k2, hi, 2 * iters + 16, ops)
         has = rho > 0.0
         scale = ops.select(has, r / ops.select(has, rho, 1.0), 1.0)
         x, y = xd * scale, yd * scale
-    if p1 or p2 or not (k1 or k2):
-        for _ in range(iters if (p1 or p2) else 0):
+    if tangential:
+        for _ in range(iters):
             ex, ey = mei_distort(x, y, k1, k2, p1, p2)
             ex, ey = ex - xd, ey - yd
             a, b, c, d = mei_distort_jacobian(x, y, k1, k2, p1, p2)
@@ -753,7 +767,7 @@ def mei_rays_from_pixels(
     """
     yd = (v - cy) / fy
     xd = (u - cx - skew * yd) / fx
-    if k1 or k2 or p1 or p2:
+    if any(_nonzero(k) for k in (k1, k2, p1, p2)):
         x, y = mei_undistort(xd, yd, k1, k2, p1, p2, iters, r2_max, ops)
     else:
         x, y = xd, yd
