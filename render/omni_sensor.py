@@ -15,6 +15,10 @@ film            film    square film; its width is the omni-image size
 sampler         sampler pixel sampler
 =============== ======= ====================================================================
 
+eps, tau_max, f, the rotation and the origin enter the kernel as opaque Dr.Jit values
+(parameters, not literals), so a new pose or mirror of the same image size reuses the compiled
+kernel (tested by counting compilations in ``dr.kernel_history()``).
+
 Pixels whose sample falls outside the rim circle get weight 0 (black). Samples follow the
 OpenCV pixel-centre convention: film position ``s`` in [0, 1] is pixel coordinate ``s W - 0.5``.
 Python sensors need a JIT variant (``llvm_ad_rgb`` or ``cuda_ad_rgb``): in ``scalar_rgb``
@@ -45,21 +49,29 @@ def register() -> None:
         sin=dr.sin, cos=dr.cos, atan=dr.atan, atan2=dr.atan2, sqrt=dr.sqrt, select=dr.select
     )
 
+    def opaque(v):
+        # a kernel parameter, not a literal: a new pose or mirror reuses the compiled kernel
+        return dr.opaque(mi.Float, float(v))
+
     class OmniAnalyticSensor(mi.Sensor):
         def __init__(self, props):
             super().__init__(props)
-            self.eps = float(props["eccentricity"])
-            self.tau_max = float(props["tau_max"])
+            eps = float(props["eccentricity"])
+            tau_max = float(props["tau_max"])
             if "to_world" in props:
                 M = [[float(v) for v in row] for row in np.array(props["to_world"].matrix)]
             else:
                 M = np.eye(4).tolist()
-            self.R = [row[:3] for row in M[:3]]
-            self.origin = [M[0][3], M[1][3], M[2][3]]
             size = self.film().size()
-            self.size = int(size[0])
-            self.f = (self.size / 2.0) / math.tan(self.tau_max)
+            self.size = int(size[0])  # a literal: the film size fixes the kernel's width anyway
             self.c0 = (self.size - 1) / 2.0
+            self.params = {"eps": eps, "tau_max": tau_max, "R": [r[:3] for r in M[:3]]}
+            self.params["origin"] = [M[0][3], M[1][3], M[2][3]]
+            self.eps = opaque(eps)
+            self.tau_max = opaque(tau_max)
+            self.f = opaque((self.size / 2.0) / math.tan(tau_max))
+            self.R = [[opaque(v) for v in row[:3]] for row in M[:3]]
+            self.origin = mi.Point3f(opaque(M[0][3]), opaque(M[1][3]), opaque(M[2][3]))
             self.m_needs_sample_3 = False
 
         def _ray(self, time, sample2):
@@ -72,8 +84,7 @@ def register() -> None:
                 R[1][0] * x + R[1][1] * y + R[1][2] * z,
                 R[2][0] * x + R[2][1] * y + R[2][2] * z,
             )
-            o = mi.Point3f(*self.origin)
-            ray = mi.Ray3f(o=o, d=dr.normalize(d), time=time, wavelengths=[])
+            ray = mi.Ray3f(o=self.origin, d=dr.normalize(d), time=time, wavelengths=[])
             w = dr.select(tau <= self.tau_max, 1.0, 0.0)
             return ray, mi.Color3f(w)
 
@@ -85,13 +96,14 @@ def register() -> None:
             return mi.RayDifferential3f(ray), w
 
         def bbox(self):
-            return mi.ScalarBoundingBox3f(mi.ScalarPoint3f(*self.origin))
+            return mi.ScalarBoundingBox3f(mi.ScalarPoint3f(*self.params["origin"]))
 
         def traverse(self, callback):
             pass
 
         def to_string(self):
-            return f"OmniAnalyticSensor[eps={self.eps}, tau_max={self.tau_max}]"
+            p = self.params
+            return f"OmniAnalyticSensor[eps={p['eps']}, tau_max={p['tau_max']}]"
 
     mi.register_sensor("omni_analytic", lambda props: OmniAnalyticSensor(props))
     _registered.add(variant)

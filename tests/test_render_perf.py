@@ -1,0 +1,120 @@
+"""Render performance contracts that are not timings: kernel reuse across poses, the mirror
+mesh built once, trimesh kept off the import path, the sampler's determinism.
+
+(Timings are in ``benchmarks/bench_render.py``; tests assert counts and bytes only.)
+"""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from render.engine import render_camera
+from render.variants import choose_variant
+from scenes.rig import parse_rig
+from scenes.targets import Checkerboard
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def variant():
+    return choose_variant(None, "analytic")
+
+
+def camera(x=0.0, yaw=0.0, eps=2.0, size=120):
+    entry = {
+        "name": "c",
+        "position": [x, 0.0, 1.0],
+        "axis": [float(np.sin(yaw)), float(np.cos(yaw)), 0.0],
+        "eccentricity": eps,
+        "perspective_fov_deg": 60,
+        "image_size": size,
+    }
+    return parse_rig({"cameras": [entry]}).cameras[0]
+
+
+BOARD = [Checkerboard("b", 7, 10, 0.05, (0.0, 1.0, 1.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))]
+
+
+def jit_kernels(fn) -> set[str]:
+    """Hashes of the JIT kernels Dr.Jit launched while ``fn`` ran."""
+    import drjit as dr
+
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    dr.kernel_history_clear()
+    try:
+        fn()
+        hist = dr.kernel_history()
+    finally:
+        dr.set_flag(dr.JitFlag.KernelHistory, False)
+    return {h["hash"] for h in hist if h["type"] == dr.KernelType.JIT}
+
+
+def test_new_poses_and_mirrors_reuse_the_compiled_kernel(variant):
+    """eps, f, rotation and origin are opaque: a new pose or eccentricity launches only
+    kernels already compiled for the first pose (same hashes), so nothing compiles again."""
+    first = jit_kernels(lambda: render_camera(camera(), BOARD, spp=4, seed=1))
+    assert first
+    for cam in (camera(0.3, 0.1), camera(-0.2, -0.15, eps=2.4), camera(0.1, 0.0, eps=1.6)):
+        again = jit_kernels(lambda cam=cam: render_camera(cam, BOARD, spp=4, seed=2))
+        assert again <= first, "a new pose compiled a new kernel"
+
+
+def test_kernel_reuse_leaves_images_unchanged(variant):
+    """Pose A rendered after other poses (reused kernel, new parameter values) gives the same
+    bytes as pose A rendered first in a fresh process."""
+    code = (
+        "import numpy as np, sys\n"
+        "from render.variants import choose_variant\n"
+        "from render.engine import render_camera\n"
+        "from tests.test_render_perf import camera, BOARD\n"
+        "choose_variant(None, 'analytic')\n"
+        "sys.stdout.buffer.write(render_camera(camera(0.3, 0.1), BOARD, spp=4, seed=1)"
+        ".image.tobytes())\n"
+    )
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, check=True).stdout
+    for cam in (camera(), camera(-0.2, -0.15, eps=2.4)):
+        render_camera(cam, BOARD, spp=4, seed=1)
+    reused = render_camera(camera(0.3, 0.1), BOARD, spp=4, seed=1).image
+    assert reused.tobytes() == fresh
+
+
+def test_mirror_mesh_is_built_once_per_camera(variant):
+    from scenes import mitsuba as scn
+
+    scn._cached_mirror.cache_clear()
+    for x, yaw in ((0.0, 0.0), (0.4, 0.2), (-1.0, -0.1)):
+        render_camera(camera(x, yaw), BOARD, mode="mesh", spp=1, seed=0)
+    info = scn._cached_mirror.cache_info()
+    assert (info.misses, info.hits) == (1, 2)  # the camera frame makes every pose the same
+    render_camera(camera(eps=2.5), BOARD, mode="mesh", spp=1, seed=0)
+    assert scn._cached_mirror.cache_info().misses == 2  # a new mirror is a new mesh
+
+
+def test_mesh_buffers_match_the_mirror_surface():
+    """Vertices on the hyperboloid, normals unit and facing the pinhole, faces wound so."""
+    from scenes.mitsuba import mirror_buffers
+
+    cam = camera().camera()
+    V, F, N = mirror_buffers(cam, ring_px=4.0)
+    a, b, c = cam.a, cam.b, cam.c
+    lhs = (V[:, 2] - c) ** 2 / a**2 - (V[:, 0] ** 2 + V[:, 1] ** 2) / b**2
+    np.testing.assert_allclose(lhs, 1.0, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(N, axis=1), 1.0, atol=1e-12)
+    to_pinhole = np.array([0.0, 0.0, 2 * c]) - V
+    assert (np.einsum("ij,ij->i", N, to_pinhole) > 0).all()
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    assert (np.einsum("ij,ij->i", fn, N[F].mean(axis=1)) > 0).all()
+    assert F.max() == len(V) - 1 and F.dtype == np.uint32
+
+
+def test_trimesh_is_not_imported_by_the_cli_or_the_render_path():
+    code = (
+        "import sys\n"
+        "import omnistereo.cli, render.engine, scenes.mitsuba\n"
+        "print('trimesh' in sys.modules)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "False"
