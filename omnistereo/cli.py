@@ -10,6 +10,7 @@ import importlib
 import importlib.util
 import logging
 import math
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -497,6 +498,28 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("omnistereo: interrupted", file=sys.stderr)
         return 1
+    except Exception as err:
+        if _interrupted(err):  # Ctrl-C inside an extension module's import or call
+            print("omnistereo: interrupted", file=sys.stderr)
+            return 1
+        if os.environ.get("OMNISTEREO_TRACEBACK"):
+            raise
+        print(
+            f"omnistereo: internal error: {type(err).__name__}: {_one_line(err)}"
+            " (set OMNISTEREO_TRACEBACK=1 for the traceback)",
+            file=sys.stderr,
+        )
+        return 1
+
+
+def _interrupted(err: BaseException) -> bool:
+    seen = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, KeyboardInterrupt):
+            return True
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return False
 
 
 if __name__ == "__main__":
