@@ -44,9 +44,13 @@ class CameraArrays:
     ----------
     position : (..., 3) float, metres (world)
     axis : (..., 3) float, unit optical axes (world)
-    eps : (...) float, mirror eccentricities
-    f : (...) float, pinhole focal lengths, pixels
+    eps : (...) float, mirror eccentricities (NaN for a calibrated camera)
+    f : (...) float, pinhole focal lengths, pixels (NaN for a calibrated camera)
     phi_max : (...) float, half omni viewing angles, radians
+    models : None, or one camera object per camera (leading shape flattened): the cameras
+        are not all designed hyperbolic ones, and E takes the resolution from each model's
+        ``resolution_dir`` and the view from its ``in_view`` (numpy; see :func:`point_errors`)
+    rotations : None, or (..., 3, 3) cam2world rotations of ``models`` (their full poses)
     """
 
     position: np.ndarray
@@ -54,32 +58,79 @@ class CameraArrays:
     eps: np.ndarray
     f: np.ndarray
     phi_max: np.ndarray
+    models: tuple | None = None
+    rotations: np.ndarray | None = None
 
     @classmethod
-    def from_cameras(cls, cameras: list[OmniCamera], cam2worlds) -> CameraArrays:
+    def from_cameras(cls, cameras: list, cam2worlds) -> CameraArrays:
+        """From camera objects and their (N, 4, 4) poses. Designed cameras
+        (:class:`scenes.camera.OmniCamera`) give the closed-form arrays; any other camera
+        (e.g. a calibrated :class:`scenes.camera.MeiCamera`) makes the set general."""
         T = np.asarray(cam2worlds, dtype=float)
+        hyper = all(isinstance(c, OmniCamera) for c in cameras)
+        nan = math.nan
         return cls(
             position=T[..., :3, 3],
             axis=T[..., :3, 2],
-            eps=np.array([c.eccentricity for c in cameras]),
-            f=np.array([c.f for c in cameras]),
+            eps=np.array([c.eccentricity if isinstance(c, OmniCamera) else nan for c in cameras]),
+            f=np.array([c.f if isinstance(c, OmniCamera) else nan for c in cameras]),
             phi_max=np.array([c.phi_max for c in cameras]),
+            models=None if hyper else tuple(cameras),
+            rotations=None if hyper else T[..., :3, :3],
         )
 
     @property
     def rotation(self) -> np.ndarray:
-        """(..., 3, 3) cam2world rotations (the frame rule of :mod:`scenes.camera`)."""
+        """(..., 3, 3) cam2world rotations (the frame rule of :mod:`scenes.camera`, or the
+        models' own poses)."""
+        if self.rotations is not None:
+            return np.asarray(self.rotations, dtype=float)
         return axis_rotation(self.axis)
 
     def take(self, index) -> CameraArrays:
         """Select cameras along the leading axis."""
+        models = rotations = None
+        if self.models is not None:
+            sel = np.arange(len(self.models))[index]
+            models = tuple(self.models[k] for k in np.atleast_1d(sel))
+            rotations = np.asarray(self.rotations)[index]
         return CameraArrays(
             self.position[index],
             self.axis[index],
             np.asarray(self.eps)[index],
             np.asarray(self.f)[index],
             np.asarray(self.phi_max)[index],
+            models,
+            rotations,
         )
+
+
+def _ray_terms_models(px, py, pz, cam: CameraArrays):
+    """:func:`_ray_terms` for general cameras: resolution from each model's Jacobian
+    (``resolution_dir``, pixel area per steradian along the ray), view from ``in_view``.
+    A loop over cameras (few), vectorized over points."""
+    pos = np.asarray(cam.position, dtype=float)
+    lead = pos.shape[:-1]
+    pos = pos.reshape(-1, 3)
+    rot = np.asarray(cam.rotations, dtype=float).reshape(-1, 3, 3)
+    P = np.stack([px, py, pz], axis=-1)
+    K, n = len(cam.models), len(px)
+    D, G, OK = np.empty((K, n, 3)), np.empty((K, n)), np.empty((K, n), bool)
+    for k, model in enumerate(cam.models):
+        v = P - pos[k]
+        r = np.linalg.norm(v, axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = v / r[:, None]
+        ok = (r > 0) & np.asarray(model.in_view(v @ rot[k]), dtype=bool)
+        # resolution only where the ray is seen (undefined elsewhere)
+        R = np.ones(n)
+        R[ok] = model.resolution_dir(d[ok] @ rot[k])
+        ok &= np.isfinite(R) & (R > 0)
+        D[k], OK[k] = d, ok
+        with np.errstate(divide="ignore", invalid="ignore"):
+            G[k] = np.where(ok, r / np.sqrt(np.where(ok, R, 1.0)), np.inf)
+    D = D.reshape(*lead, n, 3)
+    return (D[..., 0], D[..., 1], D[..., 2]), G.reshape(*lead, n), OK.reshape(*lead, n)
 
 
 def _ray_terms(px, py, pz, cam: CameraArrays):
@@ -87,6 +138,8 @@ def _ray_terms(px, py, pz, cam: CameraArrays):
 
     Component arrays instead of (n, 3) stacks: this is the hot path of every optimizer.
     """
+    if cam.models is not None:
+        return _ray_terms_models(px, py, pz, cam)
     pos = np.asarray(cam.position, dtype=float)
     ax = np.asarray(cam.axis, dtype=float)
     vx = px - pos[..., 0, None]
@@ -133,7 +186,10 @@ def point_errors(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.
     """E(P) of Theorem 2 for every (camera pair, point).
 
     The compiled kernel (:mod:`optimize.kernels`) when it is available, else
-    :func:`point_errors_numpy` (the reference it is tested against).
+    :func:`point_errors_numpy` (the reference it is tested against). Cameras that are not
+    designed hyperbolic ones (``cam.models``, e.g. calibrated Mei cameras) go through numpy
+    with each model's ``resolution_dir`` (the projection Jacobian's pixel area per
+    steradian) in place of eq. (10)'s ``R`` and the model's own view test.
 
     Parameters
     ----------
@@ -148,7 +204,7 @@ def point_errors(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.
     E : (..., n) float, metres (per sqrt(dA) pixel); ``+inf`` at degenerate points
     """
     kernel = kernels.get("point_errors")
-    if kernel is None:
+    if kernel is None or cam1.models is not None or cam2.models is not None:
         return point_errors_numpy(P_world, cam1, cam2, dA)
     P = np.asarray(P_world, dtype=float)
     lead = np.broadcast_shapes(_lead_shape(cam1), _lead_shape(cam2))

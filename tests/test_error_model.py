@@ -217,3 +217,43 @@ def test_numpy_fallback_when_kernels_are_disabled(rng, monkeypatch):
     P = points_in_both(rng, cams, T, 40)
     monkeypatch.setenv("OMNISTEREO_NO_JIT", "1")
     np.testing.assert_array_equal(point_errors(P, c1, c2), point_errors_numpy(P, c1, c2))
+
+
+# ------------------------------------------------------------------ calibrated cameras
+def test_calibrated_cameras_take_resolution_from_their_jacobian(rng):
+    """A designed camera written as a Mei camera (as_mei) gives the same E through the
+    general path (resolution_dir, the model's own view test) as through eq. (10)."""
+    cams, T, c1, c2 = two_cameras()
+    P = points_in_both(rng, cams, T, 300)
+    P = np.concatenate([P, [[0.0, -5.0, 0.0], T[0, :3, 3]]])  # behind both; a camera centre
+    E = point_errors(P, c1, c2)
+    mei = CameraArrays.from_cameras([c.as_mei() for c in cams], T)
+    assert mei.models is not None
+    E_mei = point_errors(P, mei.take(0), mei.take(1))
+    assert not np.isnan(E_mei).any() and np.isinf(E_mei[-2:]).all()
+    np.testing.assert_allclose(E_mei[:-2], E[:-2], rtol=TOL["resolution_dir_rel"])
+    mixed = CameraArrays.from_cameras([cams[0], cams[1].as_mei()], T)
+    np.testing.assert_allclose(
+        point_errors(P[:-2], mixed.take(0), mixed.take(1)), E[:-2], rtol=TOL["resolution_dir_rel"]
+    )
+
+
+def test_calibrated_camera_with_distortion(rng):
+    from dataclasses import replace
+
+    cams, T, c1, c2 = two_cameras()
+    P = points_in_both(rng, cams, T, 300)
+    m0 = [c.as_mei() for c in cams]
+    m1 = [replace(m, k1=-0.08, k2=0.01, p1=1e-3, mask=None, width=700, height=700) for m in m0]
+    a = CameraArrays.from_cameras(m1, T)
+    E1 = point_errors(P, a.take(0), a.take(1))
+    E0 = point_errors(P, c1, c2)
+    seen = np.isfinite(E1)
+    assert not np.isnan(E1).any() and seen.mean() > 0.5
+    assert np.abs(E1[seen] / E0[seen] - 1).max() > 1e-3  # distortion changes the resolution
+    big = [replace(m, fx=2 * m.fx, fy=2 * m.fy, cx=2 * m.cx, cy=2 * m.cy, width=1400,
+                   height=1400) for m in m1]  # fmt: skip
+    b = CameraArrays.from_cameras(big, T)
+    E2 = point_errors(P, b.take(0), b.take(1))
+    np.testing.assert_array_equal(np.isfinite(E2), seen)
+    np.testing.assert_allclose(E2[seen], E1[seen] / 2, rtol=1e-12)  # twice the pixels

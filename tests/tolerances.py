@@ -42,6 +42,8 @@ TOL = {
     "cov_fd_rel": 1e-7,  # analytic covariance vs central finite differences
     # compiled kernels (optimize/_jit.py) against their numpy references (issue 9)
     "kernel_rel": 1e-12,  # E of Theorem 2
+    # E through a calibrated camera's resolution_dir (sqrt det J J^T) vs eq. (10): 9e-16 seen
+    "resolution_dir_rel": 1e-11,
     # covariance measures: numpy's dot (einsum) and stacked matmul do not sum in source order
     # (bitwise equal for ~half the points), and near-parallel rays amplify the last bits
     # through the mid-point Jacobian's 1/(ac - b^2): seen up to 4e-12; det amplifies them
