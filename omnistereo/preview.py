@@ -793,10 +793,11 @@ def fig_methods(scene: Scene, rows, path) -> str:
 
 
 # ------------------------------------------------------------------ what each camera sees
-def corner_boards(scene: Scene, rows: int = 7, cols: int = 10, square_px: float = 10.0):
+def corner_boards(scene: Scene, rows: int = 4, cols: int = 5, square_px: float = 12.0):
     """A board at each corner of the measurement region's bounds (pulled inside by its own
-    size), facing the rig's middle, world-Z up, with ``square_px`` squares (eq. 10's
-    resolution, :func:`render.labels.square_for`) in the camera nearest to it."""
+    size), facing the camera nearest to it, world-Z up, with ``square_px`` squares (eq. 10's
+    resolution, :func:`render.labels.square_for`) in the camera nearest to it, at most a
+    40 % of the region's smallest side wide: markers of the region, not walls."""
     from types import SimpleNamespace
 
     from render.labels import square_for
@@ -805,21 +806,25 @@ def corner_boards(scene: Scene, rows: int = 7, cols: int = 10, square_px: float 
 
     lo, hi = region_bounds(scene.room.measurement, scene.base_dir)
     cams = scene.rig.cameras
-    mid = np.array([c.position for c in cams], dtype=float).mean(axis=0)
     centre = 0.5 * (lo + hi)
+    ext = hi - lo
+    # a board spans at most 40 % of the region's smallest side
+    cap = 0.4 * float(np.min(ext[ext > 1e-9], initial=1.0)) / (cols + 3)
     boards, seen = [], set()
     for k, corner in enumerate(Box(min=tuple(lo), max=tuple(hi)).corners()):
         key = tuple(np.round(corner, 6))
         if key in seen:
             continue
         seen.add(key)
-        # sized for the camera that sees it best: a marker, not a calibration target, so it
-        # does not wall off a camera it stands close to
-        sq = min(square_for(SimpleNamespace(cameras=[e]), corner, square_px) for e in cams)
+        # sized for and facing the camera nearest to it: a marker, not a calibration target,
+        # so it does not wall off a camera it stands close to
+        near = cams[int(np.argmin([np.linalg.norm(corner - np.asarray(e.position)) for e in cams]))]
+        sq = square_for(SimpleNamespace(cameras=[near]), corner, square_px)
+        sq = max(min(sq, cap), 1e-3)
         half = 0.5 * (max(rows, cols) + 3) * sq
         inset = np.minimum(half, 0.5 * (hi - lo))
         c = corner + np.sign(centre - corner) * inset
-        n = mid - c
+        n = np.asarray(near.position, dtype=float) - c
         n[2] = 0.0 if np.linalg.norm(n[:2]) > 1e-9 else n[2]
         if np.linalg.norm(n) < 1e-9:
             continue
