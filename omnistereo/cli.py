@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from scenes.errors import InputError
-from scenes.outputs import OutputFault, check_output, os_error
+from scenes.outputs import OutputFault, check_output, os_error, write_json_atomic
 
 #: modules that add commands: each has ``add_parsers(subparsers)`` (keeps this file thin)
 PLUGINS = ("omnistereo.dataset_cli", "omnistereo.preview_cli", "omnistereo.camera_cli")
@@ -351,8 +351,6 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    import json
-
     import cv2
 
     from calibrate.intrinsics import calibrate
@@ -371,9 +369,7 @@ def cmd_calibrate(args) -> int:
             raise InputError(f"{p}: cannot read image")
         images.append(img)
     cal = calibrate(images, rows, cols, args.square, args.radial, [p.name for p in args.images])
-    d = cal.to_dict()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(d, indent=1, allow_nan=False) + "\n")
+    write_json_atomic(args.out, cal.to_dict())
     s = cal.std
     out.print(
         f"{len(cal.views)} views used ({len(cal.rejected or [])} rejected): eps = "

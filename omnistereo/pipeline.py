@@ -20,7 +20,7 @@ import numpy as np
 from calibrate.corners import find_board_on_plane
 from calibrate.triangulate import backproject, triangulate_pair
 from optimize.error_model import CameraArrays, point_errors
-from render.engine import render_rig
+from render.engine import check_render_request, render_rig
 from render.labels import square_for
 from scenes.errors import InputError
 from scenes.outputs import (
@@ -305,9 +305,11 @@ def _evaluate(src, out, noise_px, boards, spp, seed, method, criterion, mode, se
     t0 = time.perf_counter()
     if src.suffix.lower() == ".toml":
         room = load_room(src)
+        check_render_request([room.camera.image_size], spp, seed, mode)  # before the design
         rig = design(room, method, criterion, **(search_kw or {}))
     elif src.suffix.lower() == ".json":
         rig = load_rig(src)
+        check_render_request([max(e.camera().size) for e in rig.cameras], spp, seed, mode)
     else:
         raise InputError(f"{src}: give a room (.toml) or a rig (.json)")
     t_design = time.perf_counter() - t0
