@@ -1256,7 +1256,8 @@ thead th{background:#eef2f6}
 .note{font-size:13px;color:#444;max-width:1000px}
 .cam{display:flex;flex-wrap:wrap;gap:12px;align-items:flex-start}
 .cam h3{width:100%;margin:8px 0 0}
-.omni img{width:360px}.pano img{max-width:760px}
+figure.omni{max-width:360px}.omni img{width:360px}
+figure.pano{max-width:760px}.pano img{max-width:760px}
 """
 
 
