@@ -443,6 +443,24 @@ CASES = [
         "dir",
     ),
     (
+        "eval-room-spp-huge",  # refused before the design, not after it
+        ["evaluate", "{t}/r.toml", "--spp", "5000", "--out", "{t}/o"],
+        {"r.toml": ROOM_TEXT},
+        2,
+        "--spp",
+        "o",
+        "absent",
+    ),
+    (
+        "eval-room-wavefront",
+        ["evaluate", "{t}/r.toml", "--spp", "4000", "--out", "{t}/o"],
+        {"r.toml": _room("image_size = 600", "image_size = 2000")},
+        2,
+        "2^32",
+        "o",
+        "absent",
+    ),
+    (
         "eval-one-camera",
         ["evaluate", "{t}/rig.json", "--out", "{t}/o"],
         {"rig.json": json.dumps({"cameras": json.loads(RIG)["cameras"][:1]})},
