@@ -1,1 +1,1 @@
-"""calibrate stage (see ARCHITECTURE.md)."""
+"""calibrate stage: corner detection, triangulation, calibration (see docs/architecture.md)."""

@@ -1,1 +1,1 @@
-"""render stage (see ARCHITECTURE.md)."""
+"""render stage: Mitsuba 3 renders of a rig with exact labels (see docs/architecture.md)."""
