@@ -28,6 +28,7 @@ import numpy as np
 from render.labels import observations, observations_single
 from render.variants import choose_variant
 from scenes import mitsuba as scn
+from scenes.camera import MeiCamera
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
 from scenes.rig import CameraEntry, Rig
@@ -211,6 +212,11 @@ def camera_scene_dict(
     T = entry.cam2world()
     # mesh mode: camera-centred frame scaled to the mirror (see scenes.mitsuba, render frame);
     # analytic mode: world frame, so AOV positions are world positions
+    if mode == "mesh" and isinstance(cam, MeiCamera):
+        raise InputError(
+            f"camera {entry.name!r} is a calibrated (Mei) camera: it renders in analytic mode "
+            "only (there is no designed mirror to mesh)"
+        )
     frame = scn.camera_frame(T, 1.0 / cam.rim_radius) if mode == "mesh" else None
     shapes = {}
     for b in boards:
@@ -225,10 +231,11 @@ def camera_scene_dict(
         shapes["mirror"] = scn.mirror_mesh_shape(cam, T, frame, ring_px)
         sensor = scn.pinhole_sensor(cam, T, spp, seed, frame)
     else:
-        from render.omni_sensor import register
+        from render.omni_sensor import mei_sensor_dict, register
 
         register()
-        sensor = scn.analytic_sensor(cam, T, spp, seed)
+        make = mei_sensor_dict if isinstance(cam, MeiCamera) else scn.analytic_sensor
+        sensor = make(cam, T, spp, seed)
     depth = scene_depth(mode, integrator, max_depth)
     # the depth AOV always comes along: it tells hits from misses for the others
     want = ("depth", *(a for a in aovs if a != "depth")) if aovs else ()
@@ -276,7 +283,7 @@ def render_camera(
     aovs = _resolve_aovs(aov, aovs)
     cam = entry.camera()
     check_render_request(
-        cam.image_size, spp, seed, mode, aovs=aovs, integrator=integrator, available=2**62
+        max(cam.size), spp, seed, mode, aovs=aovs, integrator=integrator, available=2**62
     )
     d = camera_scene_dict(
         entry,
@@ -297,7 +304,7 @@ def render_camera(
     layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
     names = _shape_ids(scene) if "shape_index" in aovs else None
     seconds = time.perf_counter() - t0
-    return _unpack(layers, cam.image_size, mode, aovs, names, seconds)
+    return _unpack(layers, cam.valid_mask(), mode, aovs, names, seconds)
 
 
 def _shape_ids(scene) -> tuple[str, ...]:
@@ -314,12 +321,11 @@ def _shape_ids(scene) -> tuple[str, ...]:
     return tuple(by_id.get(k, "") for k in range(1, n + 1))
 
 
-def _unpack(layers, size, mode, aovs, names, seconds) -> CameraRender:
+def _unpack(layers, inside, mode, aovs, names, seconds) -> CameraRender:
     rgb = layers.get("<root>", layers.get("root"))
     if rgb is None:  # named by the aov integrator
         rgb = layers["integrator"]
     img = np.ascontiguousarray(rgb[..., :3], dtype=np.float32)
-    inside = rim_mask(size)
     if mode == "mesh":
         img = np.ascontiguousarray(img[:, ::-1])  # pinhole image -> model orientation
     img[~inside] = 0.0
@@ -383,7 +389,12 @@ def render_rig(
     """
     aovs = _resolve_aovs(aov, aovs)
     check_render_request(
-        [e.image_size for e in rig.cameras], spp, seed, mode, aovs=aovs, integrator=integrator
+        [max(e.camera().size) for e in rig.cameras],
+        spp,
+        seed,
+        mode,
+        aovs=aovs,
+        integrator=integrator,
     )
     if max_depth is not None:
         scene_depth(mode, integrator, max_depth)
@@ -440,8 +451,8 @@ def render_rig(
                 cam = entry.camera()
                 labels["cameras"][name] = {
                     **files,
-                    "width": cam.image_size,
-                    "height": cam.image_size,
+                    "width": cam.width,
+                    "height": cam.height,
                     "opencv_omnidir": cam.opencv_omnidir(entry.cam2world()),
                     "rig": entry.model_dump(mode="json"),
                 }

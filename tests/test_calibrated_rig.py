@@ -2,13 +2,14 @@
 back-projection and triangulation through the one model, and the analytic renderer."""
 
 import json
+import math
 
 import cv2
 import numpy as np
 import pytest
 
 from calibrate.triangulate import backproject, triangulate_pair
-from render.labels import corner_visibility, default_boards
+from render.labels import corner_visibility
 from scenes.camera import (
     MeiCamera,
     NumpyOps,
@@ -19,6 +20,8 @@ from scenes.camera import (
 )
 from scenes.errors import InputError
 from scenes.rig import CameraEntry, Rig, load_rig, parse_rig
+from scenes.targets import Checkerboard
+from tests.tolerances import TOL
 
 
 def calibrated(**kw):
@@ -108,13 +111,18 @@ def test_bad_calibrated_entries_are_one_line_input_errors(change, message):
 
 
 def test_labels_backprojection_and_triangulation_on_a_calibrated_rig(rng):
-    rig, _ = calibrated_rig()
-    boards = default_boards(rig)
+    rig, (T0, T1) = calibrated_rig()
+    # a board ahead of both cameras, off their axes (the camera body hides the centre)
+    mid = (T0[:3, 3] + T1[:3, 3]) / 2 + 1.5 * (T0[:3, 2] + T1[:3, 2]) / 2
+    up = np.array([0.0, 0.0, 1.0])
+    mid = mid + 1.2 * up
+    n = (T0[:3, 3] + T1[:3, 3]) / 2 - mid
+    boards = [Checkerboard("b", 5, 6, 0.08, tuple(mid), tuple(n / np.linalg.norm(n)), (0, 0, 1.0))]
     P = boards[0].corners_world()
     uvs = []
     for entry in rig.cameras:
         uv, vis = corner_visibility(entry, boards)[boards[0].name]
-        assert vis.all(), "the default board must be seen whole by each calibrated camera"
+        assert vis.all(), "the board must be seen whole by each calibrated camera"
         # the label is the calibrated model's projection (distortion, skew, off-centre)
         T = entry.cam2world()
         direct, _ = entry.camera().project((P - T[:3, 3]) @ T[:3, :3])
@@ -151,3 +159,126 @@ def test_mei_rays_formula_runs_on_drjit_arrays_like_numpy(rng):
         a = np.asarray(jit[k])
         np.testing.assert_allclose(a[ok], rays[ok, k], atol=1e-12)
         np.testing.assert_allclose(a[ok], ref[k][ok], atol=1e-12)
+
+
+# ---------------------------------------------------------------- rendering calibrated cameras
+def _variant():
+    from render.variants import choose_variant
+
+    v = choose_variant(None, "analytic")
+    if v not in ("llvm_ad_rgb", "cuda_ad_rgb"):
+        pytest.skip(f"no JIT variant here ({v}): the analytic sensor needs one")
+    import mitsuba as mi
+
+    mi.set_variant(v)
+    return v
+
+
+def _boards_around(entry, dirs, dist=1.2, square_px=14.0, rows=5, cols=6):
+    """Boards facing the camera at given (phi, azimuth) in its frame, squares ~square_px."""
+    T = entry.cam2world()
+    cam = entry.camera()
+    out = []
+    for k, (phi, az) in enumerate(dirs):
+        d = T[:3, :3] @ [math.sin(phi) * math.cos(az), math.sin(phi) * math.sin(az), math.cos(phi)]
+        c = T[:3, 3] + dist * d
+        # square from the camera's own resolution along that ray (sqrt(px^2/sr) px per rad)
+        res = float(cam.resolution_dir((d @ T[:3, :3])[None])[0])
+        sq = round(square_px * dist / math.sqrt(res), 4)
+        up = (0.0, 0.0, 1.0) if abs(d[2]) < 0.9 else (0.0, 1.0, 0.0)
+        out.append(Checkerboard(f"b{k}", rows, cols, sq, tuple(c), tuple(-d), up))
+    return out
+
+
+def _subpix(img, uv, win=5):
+    # start 0.6 px off the label so that a corner that stays put is a real result
+    pts = (uv.astype(np.float32) + np.float32(0.6)).reshape(-1, 1, 2)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-5)
+    return cv2.cornerSubPix(img.astype(np.float32), pts, (win, win), (-1, -1), crit).reshape(-1, 2)
+
+
+def _small_calibrated(**kw):
+    args = dict(
+        xi=1.0, fx=170.0, fy=171.0, skew=0.2, cx=322.0, cy=236.5, k1=-0.12, k2=0.015,
+        p1=4e-4, p2=-3e-4, width=640, height=480, mask=ValidMask((320.0, 240.0), 232.0, 30.0),
+    )  # fmt: skip
+    args.update(kw)
+    return MeiCamera(**args)
+
+
+@pytest.mark.slow
+def test_designed_camera_renders_the_same_through_the_calibrated_sensor():
+    from render.engine import render_camera
+
+    _variant()
+    designed = OmniCamera.from_fov(2.0, 60.0, 240)
+    T = cam2world_from_axis([0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
+    e_des = CameraEntry.from_camera("d", designed, T)
+    e_mei = CameraEntry.from_camera("m", designed.as_mei(), T)
+    boards = _boards_around(e_des, [(0.8, 0.4), (1.2, 2.6)], square_px=10)
+    a = render_camera(e_des, boards, spp=4, seed=1).image
+    b = render_camera(e_mei, boards, spp=4, seed=1).image
+    differ = np.abs(a - b).max(axis=-1) > 1e-3
+    # identical up to float32 rounding of the two closed forms at a few edge samples
+    assert differ.mean() < TOL["sensor_same_frac"]
+
+
+@pytest.mark.slow
+def test_calibrated_render_is_the_model_image_corners_on_labels():
+    from render.engine import render_camera
+
+    _variant()
+    cam = _small_calibrated()
+    T = cam2world_from_axis([0.0, 0.0, 1.0], [0.1, 1.0, 0.0])
+    entry = CameraEntry.from_camera("cal", cam, T)
+    boards = _boards_around(entry, [(1.1, 0.3), (1.3, 1.9), (1.55, 3.4), (1.2, 4.9)])
+    r = render_camera(entry, boards, spp=16, seed=0)
+    assert r.image.shape == (480, 640, 3)
+    # black outside the mirror circle and inside the camera body's disc
+    valid = cam.valid_mask()
+    assert np.all(r.image[~valid] == 0.0)
+    v, u = np.mgrid[0:480, 0:640]
+    body = (u - 320.0) ** 2 + (v - 240.0) ** 2 < 30.0**2
+    assert np.all(r.image[body] == 0.0) and r.image[valid].max() > 0.5
+    g = r.image.mean(axis=-1)
+    errs = []
+    for b in boards:
+        uv, vis = corner_visibility(entry, boards)[b.name]
+        assert vis.all()
+        e = _subpix(g, uv[vis]) - uv[vis]
+        # per board: cornerSubPix's own bias on curved, distorted squares (measured <= 0.042)
+        assert np.all(np.abs(e.mean(axis=0)) < TOL["corner_bias_calibrated_px"])
+        errs.append(e)
+    dist = np.linalg.norm(np.concatenate(errs), axis=1)
+    assert np.sqrt(np.mean(dist**2)) < TOL["corner_rms_px"]  # measured 0.074
+    assert dist.max() < TOL["corner_max_px"]  # measured 0.14
+
+
+@pytest.mark.slow
+def test_render_command_on_a_calibrated_rig(tmp_path, capsys):
+    from omnistereo.cli import main
+
+    _variant()
+    T0 = cam2world_from_axis([-0.4, 0.0, 1.0], [0.1, 1.0, 0.0])
+    T1 = cam2world_from_axis([0.4, 0.0, 1.0], [-0.1, 1.0, 0.0])
+    rig = Rig(
+        cameras=[
+            CameraEntry.from_camera("left", _small_calibrated(), T0),
+            CameraEntry.from_camera("right", _small_calibrated(xi=0.9, cx=318.0), T1),
+        ]
+    )
+    path = tmp_path / "rig.json"
+    path.write_text(rig.to_json())
+    out = tmp_path / "r"
+    assert main(["render", str(path), "--out", str(out), "--spp", "4"]) == 0
+    labels = json.loads((out / "labels.json").read_text())
+    left = labels["cameras"]["left"]
+    assert (left["width"], left["height"]) == (640, 480)
+    assert left["opencv_omnidir"]["D"] == [-0.12, 0.015, 4e-4, -3e-4]
+    img = cv2.imread(str(out / "left.png"))
+    assert img.shape == (480, 640, 3)
+    assert any(p is not None for p in labels["observations"]["left"]["board0"])
+    bad = tmp_path / "m"
+    assert main(["render", str(path), "--out", str(bad), "--mode", "mesh"]) == 2
+    assert "analytic mode only" in capsys.readouterr().err
+    assert not bad.exists()

@@ -13,6 +13,8 @@ TOL = {
     "eucm_fit_px": 1e-6,  # EUCM fitted to a camera it represents exactly: max residual, px
     "eucm_fit_rel": 1e-6,  # ... and its parameters vs the closed form
     "eucm_residual_rel": 0.25,  # stated fit residual vs re-measured on other pixels
+    "sensor_same_frac": 1e-3,  # pixels differing between omni_analytic and omni_mei (as_mei)
+    "corner_bias_calibrated_px": 0.06,  # cornerSubPix bias per board, distorted calibrated render
     # error model
     "first_order_rel": 1e-6,  # Theorem 2 vs propagation through eq. 12's Jacobian
     "linearization_rel": 2e-3,  # Theorem 2 vs real triangulation of rays turned by 1e-5 rad
