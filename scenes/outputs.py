@@ -243,7 +243,7 @@ def _check_dest(dest: Path, want_dir: bool) -> None:
             if not parent.is_dir():
                 raise InputError(f"{dest}: {parent} is not a directory")
             if not os.access(parent, os.W_OK | os.X_OK):
-                raise InputError(f"{dest}: cannot write in {parent} (permission denied)")
+                raise InputError(f"{dest}: cannot write in {parent} (no permission or read-only)")
             break
 
 
@@ -252,7 +252,7 @@ def _prepare_parent(dest: Path, want_dir: bool) -> None:
     with checked(dest.parent):
         dest.parent.mkdir(parents=True, exist_ok=True)
     if not os.access(dest.parent, os.W_OK | os.X_OK):
-        raise InputError(f"{dest}: cannot write in {dest.parent} (permission denied)")
+        raise InputError(f"{dest}: cannot write in {dest.parent} (no permission or read-only)")
 
 
 def check_output(dest, want_dir: bool = True) -> Path:

@@ -212,3 +212,35 @@ def test_full_disk_is_one_line_exit_1_and_the_earlier_result_stays(small_disk, t
     assert "No space left" in r.stderr or "write failed" in r.stderr, r.stderr
     assert _tree(out) == before  # the earlier result is whole
     assert sorted(p.name for p in small_disk.iterdir()) == ["filler", "o"]  # nothing half-written
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["design", ROOM, "--method", "analytic", "--out", "{d}/rig.json"],
+        ["render", "{t}/rig.json", "--spp", "1", "--out", "{d}/o"],
+        ["simulate", "{t}/rig.json", "--room", ROOM, "--step", "0.5", "--out", "{d}/o"],
+        ["evaluate", "{t}/rig.json", "--spp", "1", "--out", "{d}/o"],
+    ],
+    ids=["design", "render", "simulate", "evaluate"],
+)
+def test_read_only_out_is_exit_2_before_any_work(tmp_path, capsys, argv):
+    """A read-only file system under --out (a tmpfs mounted ro; needs root)."""
+    from omnistereo.cli import main
+
+    if os.geteuid() != 0:
+        pytest.skip("mounting a read-only tmpfs needs root")
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "none", str(ro)])
+    if r.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        (tmp_path / "rig.json").write_text(_rig_json(64))
+        args = [str(a).replace("{d}", str(ro)).replace("{t}", str(tmp_path)) for a in argv]
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "cannot write" in err, err
+        assert list(ro.iterdir()) == []
+    finally:
+        subprocess.run(["umount", "-l", str(ro)], check=False)

@@ -461,6 +461,15 @@ CASES = [
         "absent",
     ),
     (
+        "eval-mesh-mode-spp-0",  # evaluate has --mode (the no-JIT advice names it)
+        ["evaluate", "{t}/rig.json", "--mode", "mesh", "--spp", "0", "--out", "{t}/o"],
+        {"rig.json": RIG},
+        2,
+        "--spp",
+        "o",
+        "absent",
+    ),
+    (
         "eval-one-camera",
         ["evaluate", "{t}/rig.json", "--out", "{t}/o"],
         {"rig.json": json.dumps({"cameras": json.loads(RIG)["cameras"][:1]})},
