@@ -31,7 +31,6 @@ import numpy as np
 
 from optimize.design import DEFAULT_MEASUREMENT_STEP, rig_arrays
 from optimize.error_model import point_errors
-from scenes.camera import axis_rotation
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, check_output, json_bytes, write_bytes, write_png
 from scenes.rig import Rig
@@ -124,13 +123,19 @@ def obstacle_props(room) -> list:
     return props
 
 
+def optical_axis(entry) -> np.ndarray:
+    """A rig camera's optical axis in world (its pose's z column: also for calibrated
+    cameras given by a rotation), (3,) unit."""
+    return entry.cam2world()[:3, 2]
+
+
 def assumed_room(rig: Rig):
     """A room for a rig given alone: a box ahead of the rig (along its mean optical axis) as
     the measurement region, the cameras' bounding box as the placement region."""
     from scenes.room import parse_room
 
     P = np.array([c.position for c in rig.cameras], dtype=float)
-    A = np.array([c.axis for c in rig.cameras], dtype=float)
+    A = np.array([optical_axis(c) for c in rig.cameras])
     axis = A.mean(axis=0)
     if np.linalg.norm(axis) < 1e-9:
         axis = A[0]
@@ -280,7 +285,7 @@ def _slice(scene: Scene, props, key, title, axes, fixed, lo, hi) -> Slice:
 
 def near_face(scene: Scene, lo, hi) -> tuple[int, float]:
     """The measurement region's vertical face nearest the cameras: (world axis, value)."""
-    A = np.array([c.axis for c in scene.rig.cameras]).mean(axis=0)
+    A = np.array([optical_axis(c) for c in scene.rig.cameras]).mean(axis=0)
     P = np.array([c.position for c in scene.rig.cameras]).mean(axis=0)
     k = int(np.argmax(np.abs(A[:2])))
     if abs(A[k]) < 1e-9:  # cameras look straight up or down: the face nearest their middle
@@ -365,13 +370,35 @@ def spec_sheet(entry, sensor_mm: float | None = None) -> dict:
     ``z = 2c``, so pinhole-to-vertex = ``c + a``. Lens focal length for a sensor ``S`` mm wide
     across the image: the rim fills the image's inscribed circle, ``f = (S/2) / tan tau_max``.
     """
+    from scenes.camera import OmniCamera
+
     cam = entry.camera()
     T = entry.cam2world()
     R, O = T[:3, :3], T[:3, 3]
+    a = T[:3, 2]
+    mount = {
+        "viewpoint_m": [float(x) for x in O],
+        "axis": [float(x) for x in a],
+        "axis_azimuth_deg": math.degrees(math.atan2(a[0], a[1])),
+        "axis_elevation_deg": math.degrees(math.asin(float(np.clip(a[2], -1, 1)))),
+    }
+    if not isinstance(cam, OmniCamera):  # a calibrated camera: no designed mirror to order
+        return {
+            "name": entry.name,
+            "model": "mei",
+            **dict.fromkeys(SPEC_KEYS_MIRROR),
+            "phi_max_deg": math.degrees(cam.phi_max),
+            "omni_view_deg": 2.0 * math.degrees(cam.phi_max),
+            "sensor_mm": sensor_mm,
+            "lens_focal_mm": None,
+            "mirror_vertex_m": None,
+            "pinhole_m": None,
+            **mount,
+        }
     vertex_z = cam.c - cam.a
-    a = np.asarray(entry.axis, dtype=float)
-    sheet = {
+    return {
         "name": entry.name,
+        "model": "hyperbolic",
         "a_mm": 1e3 * cam.a,
         "b_mm": 1e3 * cam.b,
         "c_mm": 1e3 * cam.c,
@@ -386,14 +413,25 @@ def spec_sheet(entry, sensor_mm: float | None = None) -> dict:
         "focal_px": cam.f,
         "sensor_mm": sensor_mm,
         "lens_focal_mm": None if sensor_mm is None else (sensor_mm / 2.0) / math.tan(cam.tau_max),
-        "viewpoint_m": [float(x) for x in O],
         "mirror_vertex_m": [float(x) for x in O + R @ np.array([0.0, 0.0, vertex_z])],
         "pinhole_m": [float(x) for x in O + R @ cam.pinhole],
-        "axis": [float(x) for x in a],
-        "axis_azimuth_deg": math.degrees(math.atan2(a[0], a[1])),
-        "axis_elevation_deg": math.degrees(math.asin(float(np.clip(a[2], -1, 1)))),
+        **mount,
     }
-    return sheet
+
+
+#: spec-sheet entries that only a designed (hyperboloidal) mirror has
+SPEC_KEYS_MIRROR = (
+    "a_mm",
+    "b_mm",
+    "c_mm",
+    "rim_radius_mm",
+    "mirror_depth_mm",
+    "pinhole_to_vertex_mm",
+    "eccentricity",
+    "pinhole_fov_deg",
+    "image_size_px",
+    "focal_px",
+)
 
 
 # ------------------------------------------------------------------ methods
@@ -418,7 +456,7 @@ def compare_methods(room, criteria: bool = False, have: dict | None = None) -> l
         row.update(
             {
                 "positions_m": [[float(x) for x in c.position] for c in rig.cameras],
-                "axes": [[float(x) for x in c.axis] for c in rig.cameras],
+                "axes": [[float(x) for x in optical_axis(c)] for c in rig.cameras],
                 "eccentricity": [c.eccentricity for c in rig.cameras],
                 "criterion_value": rig.criterion.get("value") if rig.criterion else None,
                 "criterion_name": rig.criterion.get("name") if rig.criterion else None,
@@ -492,7 +530,7 @@ def _hull2(pts2):
 
 def cone_points(entry, length: float, n: int = 96) -> np.ndarray:
     """(n, 3) ends of the generatrices of a camera's view cone (phi_max), world metres."""
-    R = axis_rotation(np.asarray(entry.axis, dtype=float))
+    R = entry.cam2world()[:3, :3]
     pm = entry.camera().phi_max
     psi = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
     d = np.stack([np.sin(pm) * np.cos(psi), np.sin(pm) * np.sin(psi), np.full(n, np.cos(pm))], 1)
@@ -602,7 +640,7 @@ def fig_projection(scene: Scene, props, axes, title, worst=None, path=None) -> s
                 label=f"{e.name}: view cone, phi_max {math.degrees(e.camera().phi_max):.1f} deg",
             )
         )
-        a = np.asarray(e.axis)[list(axes)]
+        a = optical_axis(e)[list(axes)]
         ax.annotate(
             "",
             O[list(axes)] + 0.12 * reach * a,
@@ -877,7 +915,7 @@ def panorama_maps(entry, width: int = PANORAMA_WIDTH, el_max_deg: float = PANORA
     """
     cam = entry.camera()
     T = entry.cam2world()
-    R, a = T[:3, :3], np.asarray(entry.axis, dtype=float)
+    R, a = T[:3, :3], T[:3, 2]
     t0 = math.atan2(a[0], a[1])
     theta = t0 + np.linspace(-np.pi, np.pi, width, endpoint=False)
     hmax = math.tan(math.radians(el_max_deg))
@@ -1078,7 +1116,7 @@ def figure_3d(scene: Scene, props, worst=None):
     P = np.array([c.position for c in scene.rig.cameras])
     for k, e in enumerate(scene.rig.cameras):
         col = CAMERA_COLOURS[k % len(CAMERA_COLOURS)]
-        O, a = np.asarray(e.position), np.asarray(e.axis)
+        O, a = np.asarray(e.position), optical_axis(e)
         traces.append(_cone_trace(e, reach, col))
         tip = O + 0.4 * reach * a
         traces.append(
@@ -1230,6 +1268,8 @@ def fmt(x, digits: int = 4) -> str:
 
 
 def fmt_vec(v, decimals: int = 3) -> str:
+    if v is None:
+        return "-"
     return "(" + ", ".join(f"{float(x):.{decimals}f}" for x in v) + ")"
 
 
@@ -1428,7 +1468,8 @@ def page_html(data: dict, fragments: dict) -> str:
     else:
         sec["views"] = '<p class="note">Renders were skipped (<code>--no-render</code>).</p>'
     names = list(sheets)
-    rows = [[_e(lab)] + [fmt(sheets[n][k], d) for n in names] for lab, k, d in SPEC_ROWS]
+    rows = [["camera model"] + [_e(sheets[n]["model"]) for n in names]]
+    rows += [[_e(lab)] + [fmt(sheets[n][k], d) for n in names] for lab, k, d in SPEC_ROWS]
     sensor = next(iter(sheets.values()))["sensor_mm"] if sheets else None
     rows.append(
         [

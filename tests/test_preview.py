@@ -359,3 +359,31 @@ def test_page_in_chromium(page, tmp_path):
     assert not problems, problems
     shutil.copyfile(full, "/tmp/preview-shot.png")
     assert cv2.imread(str(full)) is not None
+
+
+def test_calibrated_camera_preview_numbers(paper_rig, rng):
+    """A rig camera given as Mei's model (the designed camera's own export) has no mirror to
+    order, and gives the same E where both cameras see a point."""
+    from scenes.rig import parse_rig
+
+    _, rig = paper_rig
+    d = json.loads(rig.to_json())
+    e = rig.cameras[1]
+    m = e.camera().as_mei().to_dict()
+    keep = ("xi", "fx", "fy", "skew", "cx", "cy", "k1", "k2", "p1", "p2", "width", "height")
+    d["cameras"][1] = {
+        "name": e.name,
+        "position": list(e.position),
+        "axis": list(e.axis),
+        "model": "mei",
+        **{k: m[k] for k in keep},
+    }
+    mei = parse_rig(d)
+    sheet = pv.spec_sheet(mei.cameras[1])
+    assert sheet["model"] == "mei" and all(sheet[k] is None for k in pv.SPEC_KEYS_MIRROR)
+    assert sheet["phi_max_deg"] == pytest.approx(e.phi_max_deg, abs=1e-6)
+    P = rng.uniform([-5, 0, 0], [5, 2.5, 5], (500, 3))
+    a, b = pv.error_field(rig, P, []), pv.error_field(mei, P, [])
+    both = np.isfinite(a.E) & np.isfinite(b.E)
+    assert both.mean() > 0.9
+    np.testing.assert_allclose(b.E[both], a.E[both], rtol=TOL["preview_mei_rel"])

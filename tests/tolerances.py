@@ -57,4 +57,5 @@ TOL = {
     "preview_E_rel": 1e-12,  # E maps vs Theorem 2 at the same points
     "panorama_px": 1e-3,  # panorama remap tables (float32) vs the camera model's projection
     "nonblank_frac": 0.02,  # least fraction of non-background pixels in the 3D view's canvas
+    "preview_mei_rel": 1e-12,  # E of a designed camera vs its Mei export (general path)
 }
