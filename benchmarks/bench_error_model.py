@@ -3,7 +3,9 @@
 Timed in this one run (machines here are shared and noisy: compare ratios, not seconds):
 
 * E with the numba kernel (the one :mod:`optimize.kernels` uses), warm; and the cost of a
-  fresh process's first call, cold (empty compile cache) and warm (cache on disk);
+  fresh process's first call, cold (empty compile cache) and warm (cache on disk) -- what
+  ``kernels.LOAD_SECONDS`` stands for (below it, a process that has not loaded the kernels
+  uses numpy);
 * E in numpy (the reference the kernel is tested against);
 * E with Dr.Jit's LLVM backend (the other candidate; camera values opaque so a new camera
   reuses the kernel), including the numpy -> drjit -> numpy transfers a caller pays;
@@ -133,7 +135,7 @@ print(time.perf_counter() - t1)
 
 def first_call_seconds(cache_dir: str) -> float:
     """A fresh process's first point_errors call (numba import, compile or cache load)."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, OMNISTEREO_JIT="1")
     code = _FIRST_CALL.format(bench=str(ROOT / "benchmarks"))
     out = subprocess.run(
         [sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True, text=True, check=True

@@ -203,11 +203,14 @@ def point_errors(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: float = 1.
     -------
     E : (..., n) float, metres (per sqrt(dA) pixel); ``+inf`` at degenerate points
     """
-    kernel = kernels.get("point_errors")
-    if kernel is None or cam1.models is not None or cam2.models is not None:
+    if cam1.models is not None or cam2.models is not None:
         return point_errors_numpy(P_world, cam1, cam2, dA)
     P = np.asarray(P_world, dtype=float)
     lead = np.broadcast_shapes(_lead_shape(cam1), _lead_shape(cam2))
+    work = math.prod(lead) * len(P) * kernels.NUMPY_E_SECONDS
+    kernel = kernels.get("point_errors", numpy_seconds=work)
+    if kernel is None:
+        return point_errors_numpy(P_world, cam1, cam2, dA)
     px, py, pz = (np.ascontiguousarray(P[:, k]) for k in range(3))
     out = np.empty((math.prod(lead), len(P)))
     kernel(px, py, pz, _pack(cam1, lead), _pack(cam2, lead), math.sqrt(dA), _CONE_TOL, out)

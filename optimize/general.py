@@ -395,7 +395,10 @@ def search_pairs(
     st = {"pairs": 0, "pruned_by_bound": 0, "pruned_early": 0, "point_evaluations": 0}
     best = [np.inf, -1, -1]
 
-    kernel = kernels.get(ev.kernel) if prune else None
+    # E's pruned numpy search is quick (~0.7 us a pair): the kernels are loaded for it only
+    # when that beats their load time; the covariance measures always gain
+    est = 7e-7 * k * (k - 1) / 2 if criterion == "E" else None
+    kernel = kernels.get(ev.kernel, numpy_seconds=est) if prune else None
     # the block pass evaluates ``chunks`` itself and then skips ``pts[:3]``: pts stays put
     reorder = [True]
 

@@ -257,3 +257,24 @@ def test_calibrated_camera_with_distortion(rng):
     E2 = point_errors(P, b.take(0), b.take(1))
     np.testing.assert_array_equal(np.isfinite(E2), seen)
     np.testing.assert_allclose(E2[seen], E1[seen] / 2, rtol=1e-12)  # twice the pixels
+
+
+def test_small_work_does_not_load_the_kernels():
+    """A fresh process that computes E for one rig on a few points stays in numpy (loading
+    numba costs more than it saves)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np\n"
+        "from optimize.error_model import CameraArrays, point_errors\n"
+        "c = CameraArrays(np.array([-1.0, 0, 0]), np.array([0, 1.0, 0]), 2.0, 500.0, 1.4)\n"
+        "d = CameraArrays(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), 2.0, 500.0, 1.4)\n"
+        "point_errors(np.random.default_rng(0).uniform(-1, 3, (1000, 3)), c, d)\n"
+        "print('numba' in sys.modules)\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if not k.startswith("OMNISTEREO")}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    )
+    assert out.stdout.split()[-1] == "False"
