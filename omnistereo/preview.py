@@ -148,8 +148,12 @@ def assumed_room(rig: Rig):
     lo[2] = max(lo[2], 0.0) if P[:, 2].min() >= 0 else lo[2]
     hi[2] = max(hi[2], lo[2] + 0.5)
     c0 = rig.cameras[0]
+    # a calibrated (Mei) camera has no designed pinhole: the room's camera section is only a
+    # placeholder then (its largest image side; the usual 60 deg)
+    fov = c0.perspective_fov_deg if c0.perspective_fov_deg is not None else 60.0
+    size = c0.image_size if c0.image_size is not None else max(c0.camera().size)
     data = {
-        "camera": {"perspective_fov_deg": c0.perspective_fov_deg, "image_size": c0.image_size},
+        "camera": {"perspective_fov_deg": fov, "image_size": size},
         "measurement": {"box": {"min": lo.tolist(), "max": hi.tolist()}},
         "placement": {"box": {"min": P.min(axis=0).tolist(), "max": P.max(axis=0).tolist()}},
     }

@@ -282,3 +282,34 @@ def test_render_command_on_a_calibrated_rig(tmp_path, capsys):
     assert main(["render", str(path), "--out", str(bad), "--mode", "mesh"]) == 2
     assert "analytic mode only" in capsys.readouterr().err
     assert not bad.exists()
+
+
+@pytest.mark.slow
+def test_evaluate_runs_end_to_end_on_a_calibrated_rig(tmp_path):
+    from omnistereo.cli import main
+
+    _variant()
+    big = dict(
+        fx=300.0, fy=301.0, cx=512.0, cy=383.0, width=1024, height=768,
+        mask=ValidMask((511.5, 383.5), 380.0, 40.0),
+    )  # fmt: skip
+    T0 = cam2world_from_axis([-1.5, -0.5, 1.5], [0.2, 1.0, 0.0])
+    T1 = cam2world_from_axis([1.5, -0.5, 1.5], [-0.2, 1.0, 0.0])
+    rig = Rig(
+        cameras=[
+            CameraEntry.from_camera("left", _small_calibrated(**big), T0),
+            CameraEntry.from_camera("right", _small_calibrated(xi=0.9, **big), T1),
+        ]
+    )
+    path = tmp_path / "rig.json"
+    path.write_text(rig.to_json())
+    out = tmp_path / "ev"
+    assert main(["evaluate", str(path), "--out", str(out), "--spp", "4"]) == 0
+    rep = json.loads((out / "report.json").read_text())
+    # detected in the distorted rectangular renders, triangulated through the calibrated model
+    assert rep["error_3d_m"]["n"] > 0
+    assert rep["detection_px"]["mean"] < TOL["corner_rms_px"]  # measured 0.062 px at 4 spp
+    assert rep["error_3d_m"]["mean"] < TOL["evaluate_calibrated_m"]  # measured 0.8 mm
+    # the error model predicted E for the calibrated cameras too (resolution from Jacobians)
+    assert rep["predicted_E_m_per_px"]["n"] == rep["error_3d_m"]["n"]
+    assert np.isfinite(rep["predicted_E_m_per_px"]["mean"])

@@ -15,6 +15,7 @@ TOL = {
     "eucm_residual_rel": 0.25,  # stated fit residual vs re-measured on other pixels
     "sensor_same_frac": 1e-3,  # pixels differing between omni_analytic and omni_mei (as_mei)
     "corner_bias_calibrated_px": 0.06,  # cornerSubPix bias per board, distorted calibrated render
+    "evaluate_calibrated_m": 0.005,  # evaluate on a calibrated rig: mean 3D error, metres
     # error model
     "first_order_rel": 1e-6,  # Theorem 2 vs propagation through eq. 12's Jacobian
     "linearization_rel": 2e-3,  # Theorem 2 vs real triangulation of rays turned by 1e-5 rad
