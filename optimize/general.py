@@ -398,21 +398,24 @@ def search_pairs(
     # E's pruned numpy search is quick (~0.7 us a pair): the kernels are loaded for it only
     # when that beats their load time; the covariance measures always gain
     est = 7e-7 * k * (k - 1) / 2 if criterion == "E" else None
-    kernel = kernels.get(ev.kernel, numpy_seconds=est) if prune else None
+    kern = [kernels.get(ev.kernel, numpy_seconds=est) if prune else None]
     # the block pass evaluates ``chunks`` itself and then skips ``pts[:3]``: pts stays put
     reorder = [True]
 
     def run(I, J, partial0=None, skip_first=0):
         """Evaluate pairs (I, J); ``partial0``: E already known on the first ``skip_first``
         worst-first points."""
-        if kernel is not None:
+        if kern[0] is not None:
             # the kernel applies the bounds per pair with the running incumbent; batches
             # grow, so that the points get reordered by the early incumbents
             start, size = 0, batch // 8
             while start < len(I):
                 i, j = I[start : start + size], J[start : start + size]
                 p0 = np.zeros(len(i)) if partial0 is None else partial0[start : start + size]
-                _run_kernel(i, j, p0, skip_first)
+                if not _run_kernel(i, j, p0, skip_first):  # it failed: numpy from here on
+                    rest = None if partial0 is None else partial0[start:]
+                    run(I[start:], J[start:], rest, skip_first)
+                    return
                 start, size = start + size, min(2 * size, 64 * batch)
             return
         for start in range(0, len(I), batch):
@@ -445,16 +448,18 @@ def search_pairs(
     def _run_kernel(i, j, partial, skip_first):
         """One batch through the compiled kernel: pairs in order, each on the points
         worst-first until it reaches the incumbent (it cannot win) or ends below it (the
-        new incumbent); the first pair attaining the minimum wins, as in the numpy path."""
+        new incumbent); the first pair attaining the minimum wins, as in the numpy path.
+        False if the kernel failed (nothing was changed then)."""
         i = np.ascontiguousarray(i, dtype=np.int64)
         j = np.ascontiguousarray(j, dtype=np.int64)
-        partial = np.ascontiguousarray(partial, dtype=float)
+        partial = np.array(partial, dtype=float)  # a copy: the kernel writes into it
         cols = np.ascontiguousarray(pts[skip_first:], dtype=np.int64)
         try:
-            count, p, bound, full, cut = ev.reduce(kernel, i, j, cols, partial, best[0])
+            count, p, bound, full, cut = ev.reduce(kern[0], i, j, cols, partial, best[0])
         except Exception as exc:  # a kernel that cannot compile here: numpy from now on
             kernels.failed(exc)
-            raise
+            kern[0] = None
+            return False
         st["point_evaluations"] += int(count)
         st["pruned_by_bound"] += int(cut)
         st["pruned_early"] += len(i) - int(full) - int(cut)
@@ -465,6 +470,7 @@ def search_pairs(
                 # order changes the work, never the maximum)
                 e_inc = ev(i[p : p + 1], j[p : p + 1], np.arange(len(M)))[0]
                 pts[:] = np.argsort(-e_inc, kind="stable")
+        return True
 
     if symmetric_about is not None:
         I, J = _by_baseline(P, *_symmetric_pairs(P, symmetric_about))

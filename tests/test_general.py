@@ -416,3 +416,20 @@ def test_covariance_bounds_hold(rng):
         lo2 = np.maximum(ev.H[I], ev.H[J]) / L**2
         assert (lo1[fin] <= w[fin]).all() and (lo2[fin] <= w[fin]).all(), crit
         assert (np.maximum(lo1, lo2) > w[fin].min()).mean() > 0.3, crit  # they bite
+
+
+def test_a_failing_kernel_falls_back_to_numpy(monkeypatch):
+    from optimize import kernels
+
+    _r, M, cand = _small_box_room()
+    ref = search_pairs(cand, M, "trace")
+
+    def boom(*args):
+        raise RuntimeError("no LLVM here")
+
+    monkeypatch.setattr(kernels, "_FAILED", False)  # restored after the test
+    monkeypatch.setattr(kernels, "get", lambda name, numpy_seconds=None: boom)
+    with pytest.warns(UserWarning, match="using numpy"):
+        res = search_pairs(cand, M, "trace")
+    assert (res.i, res.j) == (ref.i, ref.j) and res.value == pytest.approx(ref.value, rel=1e-11)
+    assert kernels._FAILED
