@@ -1,5 +1,6 @@
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -29,7 +30,11 @@ def write(tmp_path, text):
 
 
 def test_example_rooms_load():
-    for p in EXAMPLES.glob("*.toml"):
+    from scenes.room import read_toml
+
+    rooms = [p for p in EXAMPLES.glob("*.toml") if "dataset" not in read_toml(p)]
+    assert {p.name for p in rooms} >= {"paper-room.toml", "paper-lab.toml"}
+    for p in rooms:  # the dataset specs beside them are read by omnistereo dataset
         load_room(p)
 
 
@@ -140,3 +145,46 @@ def test_rig_file_errors(tmp_path):
     p.write_text("[]")
     with pytest.raises(InputError, match="JSON object"):
         load_rig(p)
+
+
+def test_sample_counts_are_bounded_by_memory_with_the_estimate(monkeypatch, paper_room):
+    import scenes.room as room_mod
+
+    box = paper_room.measurement.box
+    n = int(np.prod([float(k) for k in box.grid_counts(0.5)]))
+    assert len(box.grid(0.5)) == n
+    monkeypatch.setattr(room_mod, "mem_available", lambda: 4 * room_mod.BYTES_PER_SAMPLE * 100)
+    with pytest.raises(
+        InputError, match=re.escape(f"about {n:.3g} samples at step 0.5 m (limit 200;")
+    ):
+        box.grid(0.5)  # 21 x 6 x 11 = 1386 samples > 200 allowed by the memory
+    monkeypatch.setattr(room_mod, "mem_available", lambda: None)  # unreadable: the fixed cap
+    assert len(box.grid(0.5)) == n
+
+
+@pytest.mark.parametrize(
+    "key,value,match",
+    [
+        ("perspective_fov_deg", '"60"', "valid number"),
+        ("perspective_fov_deg", "true", "valid number"),
+        ("image_size", "600.0", "valid integer"),
+        ("image_size", "9000", "less than or equal to 8192"),
+        ("eccentricity", "1.15", "1/cos"),
+    ],
+)
+def test_camera_numbers_are_strict_and_a_fixed_mirror_is_checked_at_load(
+    tmp_path, key, value, match
+):
+    from scenes.room import load_room
+
+    text = (EXAMPLES / "paper-room.toml").read_text()
+    if key == "eccentricity":
+        text = text.replace("image_size = 600", f"image_size = 600\n{key} = {value}")
+    else:
+        text = "\n".join(
+            f"{key} = {value}" if line.startswith(f"{key} =") else line
+            for line in text.splitlines()
+        )
+    (tmp_path / "r.toml").write_text(text)
+    with pytest.raises(InputError, match=match):
+        load_room(tmp_path / "r.toml")
