@@ -1024,6 +1024,7 @@ def _mesh3d(V, F, colour, name, opacity, legend=True):
         opacity=opacity,
         name=name,
         showlegend=legend,
+        legendgroup=name,
         hoverinfo="name",
         flatshading=True,
     )
@@ -1050,8 +1051,8 @@ def _region_traces(region, base_dir, colour, name, opacity) -> list:
                 y=P[:, 1],
                 z=P[:, 2],
                 mode="markers",
-                name=name,
-                marker={"size": 2, "color": colour},
+                name=name + " (points)",
+                marker={"size": 3, "color": colour},
             )
         )
     if region.mesh is not None:
@@ -1068,7 +1069,7 @@ def _cone_trace(entry, length, colour):
     n = len(ends)
     F = np.stack([np.zeros(n, int), 1 + np.arange(n), 1 + (np.arange(n) + 1) % n], 1)
     phi = math.degrees(entry.camera().phi_max)
-    return _mesh3d(V, F, colour, f"{entry.name} view cone (phi_max {phi:.1f} deg)", 0.12)
+    return _mesh3d(V, F, colour, f"{entry.name} view cone (phi_max {phi:.1f} deg)", 0.08)
 
 
 def figure_3d(scene: Scene, props, worst=None):
