@@ -177,7 +177,7 @@ def register() -> None:
             u = sample2.x * self.width - 0.5
             v = sample2.y * self.height - 0.5
             c, k = self.v, self.k
-            x, y, z, ok, *_ = mei_rays_from_pixels(
+            x, y, z, ok, _, _, mx, my = mei_rays_from_pixels(
                 u, v, c["xi"], c["fx"], c["fy"], c["skew"], c["cx"], c["cy"],
                 k["k1"], k["k2"], k["p1"], k["p2"], ops=ops, iters=MEI_ITERS,
                 r2_max=self.r2_max,
@@ -185,6 +185,8 @@ def register() -> None:
             mu, mv, mr, mr0 = self.mask
             d2 = (u - mu) * (u - mu) + (v - mv) * (v - mv)
             ok = ok & (d2 <= mr * mr) & (d2 >= mr0 * mr0)
+            # the undistortion stops at the domain's edge where a pixel has no preimage
+            ok = ok & (mx * mx + my * my < self.r2_max * (1.0 - 1e-6))
             R = self.R
             d = mi.Vector3f(
                 R[0][0] * x + R[0][1] * y + R[0][2] * z,
