@@ -313,3 +313,40 @@ def test_evaluate_runs_end_to_end_on_a_calibrated_rig(tmp_path):
     # the error model predicted E for the calibrated cameras too (resolution from Jacobians)
     assert rep["predicted_E_m_per_px"]["n"] == rep["error_3d_m"]["n"]
     assert np.isfinite(rep["predicted_E_m_per_px"]["mean"])
+
+
+@pytest.mark.slow
+def test_new_calibrated_cameras_and_poses_reuse_the_compiled_kernel():
+    """omni_mei's parameters are opaque: another calibrated camera (same distortion terms in
+    use) at another pose launches only kernels compiled for the first."""
+    import drjit as dr
+
+    from render.engine import render_camera
+
+    _variant()
+
+    boards = [Checkerboard("b", 5, 6, 0.1, (0.8, 1.0, 1.6), (-0.6, -0.7, -0.4), (0, 0, 1.0))]
+
+    def run(cam, x):
+        e = CameraEntry.from_camera("c", cam, cam2world_from_axis([x, 0.0, 1.0], [x, 1.0, 0.0]))
+        dr.set_flag(dr.JitFlag.KernelHistory, True)
+        dr.kernel_history_clear()
+        try:
+            render_camera(e, boards, spp=2, seed=0)
+            hist = dr.kernel_history()
+        finally:
+            dr.set_flag(dr.JitFlag.KernelHistory, False)
+        return {h["hash"] for h in hist if h["type"] == dr.KernelType.JIT}
+
+    small = dict(width=160, height=120, cx=80.0, cy=60.0, fx=45.0, fy=45.0)
+    first = run(_small_calibrated(**small, mask=ValidMask((80.0, 60.0), 58.0, 8.0)), 0.0)
+    assert first
+    other = _small_calibrated(
+        **{**small, "fx": 47.0, "cx": 81.0},
+        xi=0.85,
+        k1=-0.1,
+        p2=1e-4,
+        mask=ValidMask((79.0, 61.0), 57.0, 6.0),
+    )
+    again = run(other, 0.3)
+    assert again <= first, (len(first), len(again))
