@@ -67,7 +67,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("rig", type=Path, help="rig JSON (from design --out)")
     r.add_argument("--out", type=Path, required=True, help="output directory")
     r.add_argument("--targets", type=Path, help="boards (TOML); default: one board both see")
-    r.add_argument("--spp", type=int, default=16, help="samples per pixel")
+    r.add_argument(
+        "--spp",
+        type=int,
+        default=8,
+        help="samples per pixel (1..4096; default 8: multijitter's corner noise there equals "
+        "independent sampling's at 64, see benchmarks/bench_corners.py)",
+    )
+    r.add_argument(
+        "--sampler",
+        choices=["independent", "multijitter", "stratified", "ldsampler", "orthogonal"],
+        help="pixel sampler (default multijitter; some round --spp up, labels say to what)",
+    )
     r.add_argument("--seed", type=int, default=0)
     r.add_argument("--mode", choices=["analytic", "mesh"], default="analytic")
     r.add_argument("--variant", choices=["cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb"])
@@ -181,6 +192,7 @@ def cmd_render(args) -> int:
         exr=args.exr,
         aov=args.aov,
         walls=walls,
+        sampler=args.sampler,
     )
     seen = {
         cam: sum(p is not None for pts in per.values() for p in pts)

@@ -32,6 +32,7 @@ from scenes.camera import MeiCamera
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
 from scenes.rig import CameraEntry, Rig
+from scenes.room import mem_available  # one MemAvailable reader (scenes/room.py)
 from scenes.targets import Checkerboard
 
 log = logging.getLogger("omnistereo.render")
@@ -45,6 +46,9 @@ AOV_TYPES = {
     "normal": "sh_normal",
     "shape_index": "shape_index",
 }
+#: the render command's samples per pixel: with the multijitter sampler cornerSubPix's
+#: sampling noise at 8 spp equals the independent sampler's at 64 (benchmarks/bench_corners.py)
+DEFAULT_SPP = 8
 #: most samples per pixel accepted (beyond it corner accuracy no longer improves measurably)
 MAX_SPP = 4096
 #: seeds are Mitsuba's uint32
@@ -62,18 +66,6 @@ MEMORY_FRACTION = 0.8
 PATH_MAX_DEPTH = 6
 
 
-def mem_available() -> int | None:
-    """``MemAvailable`` from ``/proc/meminfo`` in bytes, or None where it cannot be read."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
-
-
 def _int(value, what: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise InputError(f"{what} must be an integer, got {value!r}")
@@ -88,6 +80,7 @@ def check_render_request(
     *,
     aovs=(),
     integrator: str = "emitter",
+    sampler: str | None = None,
     available: int | None = None,
 ) -> dict:
     """Validate a render request before any work; return its estimates.
@@ -96,13 +89,14 @@ def check_render_request(
     ----------
     sizes : image side(s) in pixels, one per camera (an int or an iterable)
     spp, seed : samples per pixel (1..MAX_SPP) and sampler seed (0..2**32-1)
-    mode, aovs, integrator : as :func:`render_camera`
+    mode, aovs, integrator, sampler : as :func:`render_camera`
     available : bytes of memory to plan against (default: ``MemAvailable``)
 
     Returns
     -------
-    dict with ``samples`` (the largest W * W * spp of one camera) and ``bytes`` (the memory
-    estimate of the largest camera).
+    dict with ``spp`` (what the sampler takes: Mitsuba rounds some counts up, see
+    :func:`scenes.mitsuba.effective_spp`), ``samples`` (the largest W * W * spp of one
+    camera) and ``bytes`` (the memory estimate of the largest camera).
 
     Raises
     ------
@@ -113,6 +107,8 @@ def check_render_request(
     seed = _int(seed, "--seed")
     if mode not in MODES:
         raise InputError(f"unknown mode {mode!r} (analytic or mesh)")
+    if sampler is not None and sampler not in scn.SAMPLERS:
+        raise InputError(f"unknown sampler {sampler!r} (one of {', '.join(scn.SAMPLERS)})")
     if integrator not in INTEGRATORS:
         raise InputError(f"unknown integrator {integrator!r} (emitter or path)")
     bad = [a for a in aovs if a not in AOV_TYPES]
@@ -128,9 +124,12 @@ def check_render_request(
     if not sizes or min(sizes) < 2:
         raise InputError("image_size must be >= 2 pixels")
     W = max(sizes)
-    samples = W * W * spp
+    eff = scn.effective_spp(spp, sampler)
+    samples = W * W * eff
     if samples > MAX_SAMPLES:
         most = MAX_SAMPLES // (W * W)
+        while most > 1 and scn.effective_spp(most, sampler) * W * W > MAX_SAMPLES:
+            most -= 1
         raise InputError(
             f"--spp {spp} at {W} x {W} px is {samples:.3g} samples per image, more than "
             f"Mitsuba's 2^32 per pass: use --spp <= {most} at this size"
@@ -144,7 +143,7 @@ def check_render_request(
             f"more than {MEMORY_FRACTION:.0%} of the {avail / 2**30:.1f} GiB available: "
             "use a smaller image_size"
         )
-    return {"samples": samples, "bytes": need}
+    return {"spp": eff, "samples": samples, "bytes": need}
 
 
 @dataclass
@@ -158,6 +157,7 @@ class CameraRender:
     shape_index: np.ndarray | None = None
     shape_names: tuple[str, ...] | None = None  # Mitsuba shape ids by ``shape_index``
     aovs: tuple[str, ...] = field(default=())
+    spp: int = 0  # samples per pixel taken (the sampler may round the request up)
 
 
 def rim_mask(size: int) -> np.ndarray:
@@ -206,6 +206,7 @@ def camera_scene_dict(
     extra_shapes: dict | None = None,
     integrator: str = "emitter",
     max_depth: int | None = None,
+    sampler: str | None = None,
 ) -> dict:
     """The Mitsuba scene dictionary :func:`render_camera` renders (variant already set)."""
     cam = entry.camera()
@@ -229,13 +230,13 @@ def camera_scene_dict(
         shapes[name] = scn.shape_in_frame(shape, frame)
     if mode == "mesh":
         shapes["mirror"] = scn.mirror_mesh_shape(cam, T, frame, ring_px)
-        sensor = scn.pinhole_sensor(cam, T, spp, seed, frame)
+        sensor = scn.pinhole_sensor(cam, T, spp, seed, frame, sampler)
     else:
         from render.omni_sensor import mei_sensor_dict, register
 
         register()
         make = mei_sensor_dict if isinstance(cam, MeiCamera) else scn.analytic_sensor
-        sensor = make(cam, T, spp, seed)
+        sensor = make(cam, T, spp, seed, sampler)
     depth = scene_depth(mode, integrator, max_depth)
     # the depth AOV always comes along: it tells hits from misses for the others
     want = ("depth", *(a for a in aovs if a != "depth")) if aovs else ()
@@ -257,6 +258,7 @@ def render_camera(
     integrator: str = "emitter",
     max_depth: int | None = None,
     aovs: tuple[str, ...] = (),
+    sampler: str | None = None,
 ) -> CameraRender:
     """Render one camera of a rig (the Mitsuba variant must be set already).
 
@@ -277,13 +279,22 @@ def render_camera(
     aovs : any of ``"depth"``, ``"position"``, ``"normal"``, ``"shape_index"`` (analytic mode);
         each pixel's AOV is the box-filtered mean of its samples, so at an object's outline
         it mixes the two sides (``shape_index`` reports -1 there)
+    sampler : one of ``scenes.mitsuba.SAMPLERS`` (default ``DEFAULT_SAMPLER``); ``spp`` is
+        rounded up where the sampler needs (``CameraRender.spp`` says what was taken)
     """
     import mitsuba as mi
 
     aovs = _resolve_aovs(aov, aovs)
     cam = entry.camera()
-    check_render_request(
-        max(cam.size), spp, seed, mode, aovs=aovs, integrator=integrator, available=2**62
+    req = check_render_request(
+        max(cam.size),
+        spp,
+        seed,
+        mode,
+        aovs=aovs,
+        integrator=integrator,
+        sampler=sampler,
+        available=2**62,
     )
     d = camera_scene_dict(
         entry,
@@ -297,14 +308,17 @@ def render_camera(
         extra_shapes=extra_shapes,
         integrator=integrator,
         max_depth=max_depth,
+        sampler=sampler,
     )
     t0 = time.perf_counter()
     scene = mi.load_dict(d)
-    mi.render(scene, spp=spp, seed=seed)
+    mi.render(scene, spp=req["spp"], seed=seed)
     layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
     names = _shape_ids(scene) if "shape_index" in aovs else None
     seconds = time.perf_counter() - t0
-    return _unpack(layers, cam.valid_mask(), mode, aovs, names, seconds)
+    r = _unpack(layers, cam.valid_mask(), mode, aovs, names, seconds)
+    r.spp = req["spp"]
+    return r
 
 
 def _shape_ids(scene) -> tuple[str, ...]:
@@ -364,7 +378,7 @@ def render_rig(
     out_dir,
     *,
     mode: str = "analytic",
-    spp: int = 16,
+    spp: int = DEFAULT_SPP,
     seed: int = 0,
     variant: str | None = None,
     exr: bool = False,
@@ -376,6 +390,7 @@ def render_rig(
     extra_shapes: dict | None = None,
     integrator: str = "emitter",
     max_depth: int | None = None,
+    sampler: str | None = None,
 ) -> dict:
     """Render every camera of ``rig`` and write the render output directory; return the labels.
 
@@ -388,14 +403,18 @@ def render_rig(
     ``observations_alone`` (visibility without the other boards) and ``per_board``.
     """
     aovs = _resolve_aovs(aov, aovs)
-    check_render_request(
+    req = check_render_request(
         [max(e.camera().size) for e in rig.cameras],
         spp,
         seed,
         mode,
         aovs=aovs,
         integrator=integrator,
+        sampler=sampler,
     )
+    kind = sampler or scn.DEFAULT_SAMPLER
+    if req["spp"] != spp:
+        log.info("spp %d rounded up to %d: the %s sampler's grid", spp, req["spp"], kind)
     if max_depth is not None:
         scene_depth(mode, integrator, max_depth)
     out = check_output(out_dir, want_dir=True)
@@ -408,13 +427,22 @@ def render_rig(
         extra_shapes=extra_shapes,
         integrator=integrator,
         max_depth=max_depth,
+        sampler=sampler,
     )
     labels = {
         "cameras": {},
         "targets": [],
         "observations": observations(rig, boards),
-        "render": {"variant": chosen, "spp": int(spp), "seed": int(seed), "mode": mode},
+        "render": {
+            "variant": chosen,
+            "spp": int(req["spp"]),
+            "seed": int(seed),
+            "mode": mode,
+            "sampler": kind,
+        },
     }
+    if req["spp"] != spp:
+        labels["render"]["spp_requested"] = int(spp)
     if integrator != "emitter":
         labels["render"]["integrator"] = integrator
     for b in boards:

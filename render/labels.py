@@ -52,9 +52,21 @@ def observations_single(entry: CameraEntry, board: Checkerboard) -> list:
     return _json_points(uv, vis)
 
 
-def square_for(rig: Rig, center, square_px: float) -> float:
-    """Square size (m, rounded to mm) that spans ``square_px`` pixels at ``center`` in the rig's
-    camera that resolves it worst (``sqrt(R)`` pixels per radian, eq. 10)."""
+def corner_spacing(entry: CameraEntry, board: Checkerboard) -> float:
+    """Image spacing (px) of ``board``'s corners in ``entry``: the smaller of the median
+    distances between neighbours along rows and along columns, over the corners it sees
+    (NaN when no neighbouring pair is seen). A board seen obliquely is foreshortened in one
+    direction only: this is the direction that limits detection."""
+    uv, _ = corner_visibility(entry, [board])[board.name]
+    g = uv.reshape(board.rows, board.cols, 2)
+    across = np.linalg.norm(np.diff(g, axis=1), axis=2)  # neighbours in a row
+    down = np.linalg.norm(np.diff(g, axis=0), axis=2)  # neighbours in a column
+    med = [np.median(d[np.isfinite(d)]) for d in (across, down) if np.isfinite(d).any()]
+    return float(min(med)) if med else float("nan")
+
+
+def _square_from_resolution(rig: Rig, center, square_px: float) -> float:
+    """First guess: ``square_px`` pixels at ``center`` from eq. 10 (``sqrt(R)`` px/radian)."""
     sq = 0.0
     for entry in rig.cameras:
         cam = entry.camera()
@@ -62,15 +74,53 @@ def square_for(rig: Rig, center, square_px: float) -> float:
         r = float(np.linalg.norm(v))
         phi = float(np.arccos(np.clip(v @ np.asarray(entry.axis) / r, -1, 1)))
         sq = max(sq, square_px * r / float(np.sqrt(cam.resolution(phi))))
-    return float(round(sq, 3))
+    return sq
+
+
+def square_for(
+    rig: Rig,
+    center,
+    square_px: float,
+    *,
+    normal=None,
+    up=(0.0, 0.0, 1.0),
+    rows: int = 7,
+    cols: int = 10,
+    iterations: int = 4,
+) -> float:
+    """Square size (m, rounded to mm) whose corner spacing in the board's tighter direction
+    (rows or columns, :func:`corner_spacing`) is ``square_px`` pixels in the rig's camera
+    that sees the board worst.
+
+    Measured from the labels themselves (:func:`corner_spacing` of a ``rows x cols`` board at
+    ``center`` facing ``normal``; default: facing the cameras' mean position), starting from
+    the resolution of eq. 10 and rescaling a few times (the spacing is nearly proportional
+    to the square at a fixed centre). Cameras that see none of the board are ignored; if no
+    camera sees it, the eq. 10 guess is returned.
+    """
+    center = np.asarray(center, dtype=float)
+    if normal is None:
+        mid = np.mean([c.position for c in rig.cameras], axis=0)
+        normal = mid - center
+    normal = tuple(float(x) for x in normal)
+    if abs(np.dot(np.asarray(up, float), normal)) > 0.9 * np.linalg.norm(normal):
+        up = (0.0, 1.0, 0.0)
+    sq = _square_from_resolution(rig, center, square_px)
+    for _ in range(iterations):
+        b = Checkerboard("size", rows, cols, sq, tuple(center), normal, tuple(up))
+        worst = np.nanmin([corner_spacing(e, b) for e in rig.cameras] + [np.inf])
+        if not np.isfinite(worst) or worst <= 0:
+            break
+        sq *= float(np.clip(square_px / worst, 1 / 3, 3))
+    return float(max(round(sq, 3), 0.001))
 
 
 def default_boards(rig: Rig, rows: int = 7, cols: int = 10, square_px: float = 12.0):
     """One board both cameras see: ahead of the rig's middle, facing it, world-Z up.
 
     Distance along the mean optical axis: a quarter of the baseline (at least 0.5 m). Square
-    size: ``square_px`` pixels in the camera that resolves the board's centre worst (from the
-    resolution R of eq. 10: ``sqrt(R)`` pixels per radian).
+    size: :func:`square_for`: the smallest corner spacing, in either direction, is
+    ``square_px`` pixels in the camera that sees the board worst.
     """
     P = np.array([c.position for c in rig.cameras], dtype=float)
     A = np.array([c.axis for c in rig.cameras], dtype=float)
@@ -82,16 +132,7 @@ def default_boards(rig: Rig, rows: int = 7, cols: int = 10, square_px: float = 1
     base = np.linalg.norm(P.max(axis=0) - P.min(axis=0))
     dist = max(0.5, base / 4)
     center = mid + dist * axis
-    square = square_for(rig, center, square_px)
+    normal = tuple(float(-x) for x in axis)
     up = (0.0, 0.0, 1.0) if abs(axis[2]) < 0.9 else (0.0, 1.0, 0.0)
-    return [
-        Checkerboard(
-            "board0",
-            rows,
-            cols,
-            square,
-            tuple(float(x) for x in center),
-            tuple(float(-x) for x in axis),
-            up,
-        )
-    ]
+    square = square_for(rig, center, square_px, normal=normal, up=up, rows=rows, cols=cols)
+    return [Checkerboard("board0", rows, cols, square, tuple(float(x) for x in center), normal, up)]

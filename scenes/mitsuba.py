@@ -54,8 +54,42 @@ WALL = {
 }
 #: the pixel samplers Mitsuba offers that this renderer accepts
 SAMPLERS = ("independent", "multijitter", "stratified", "ldsampler", "orthogonal")
-#: the default sampler, chosen by ``benchmarks/bench_corners.py`` (see the README)
-DEFAULT_SAMPLER = "independent"
+#: the default sampler, chosen by ``benchmarks/bench_corners.py``: cornerSubPix at the labels
+#: on 600 px renders scatters as much at 16 spp as ``independent`` at 256 (see the README)
+DEFAULT_SAMPLER = "multijitter"
+
+
+def _is_prime(n: int) -> bool:
+    return n >= 2 and all(n % k for k in range(2, math.isqrt(n) + 1))
+
+
+def effective_spp(spp: int, sampler: str | None = None) -> int:
+    """The sample count Mitsuba's ``sampler`` really takes for ``spp`` (it rounds up).
+
+    ``independent``: any; ``multijitter``: an r0 x r1 grid, r1 = floor(sqrt(spp)),
+    r0 = ceil(spp / r1); ``stratified``: a square; ``ldsampler``: a power of 4 (>= 4);
+    ``orthogonal``: the square of a prime. (Mitsuba 3.9's rules; a test checks them.)
+    """
+    kind = DEFAULT_SAMPLER if sampler is None else sampler
+    n = int(spp)
+    if kind == "independent":
+        return n
+    if kind == "multijitter":
+        r1 = max(1, math.isqrt(n))
+        return r1 * -(-n // r1)
+    if kind == "stratified":
+        return math.ceil(math.sqrt(n) - 1e-12) ** 2 if n > 1 else 1
+    if kind == "ldsampler":
+        m = 4
+        while m < n:
+            m *= 4
+        return m
+    if kind == "orthogonal":
+        p = 2
+        while p * p < n or not _is_prime(p):
+            p += 1
+        return p * p
+    raise ValueError(f"unknown sampler {kind!r} (one of {', '.join(SAMPLERS)})")
 
 
 def mirror_buffers(cam: OmniCamera, ring_px: float = 1.0):
@@ -231,12 +265,12 @@ def film_dict(size: int) -> dict:
 def sampler_dict(spp: int, seed: int, sampler: str | None = None) -> dict:
     """Mitsuba sampler dict (``sampler`` one of ``SAMPLERS``; default ``DEFAULT_SAMPLER``)."""
     kind = DEFAULT_SAMPLER if sampler is None else sampler
-    if kind not in SAMPLERS:
-        raise ValueError(f"unknown sampler {kind!r} (one of {', '.join(SAMPLERS)})")
-    return {"type": kind, "sample_count": int(spp), "seed": int(seed)}
+    return {"type": kind, "sample_count": effective_spp(spp, kind), "seed": int(seed)}
 
 
-def pinhole_sensor(cam: OmniCamera, cam2world, spp: int, seed: int, frame=None) -> dict:
+def pinhole_sensor(
+    cam: OmniCamera, cam2world, spp: int, seed: int, frame=None, sampler: str | None = None
+) -> dict:
     """The physical pinhole at the outer focus, looking at the mirror (mesh mode)."""
     import mitsuba as mi
 
@@ -253,11 +287,13 @@ def pinhole_sensor(cam: OmniCamera, cam2world, spp: int, seed: int, frame=None) 
             origin=origin.tolist(), target=O.tolist(), up=(-R[:, 1]).tolist()
         ),
         "film": film_dict(cam.image_size),
-        "sampler": sampler_dict(spp, seed),
+        "sampler": sampler_dict(spp, seed, sampler),
     }
 
 
-def analytic_sensor(cam: OmniCamera, cam2world, spp: int, seed: int) -> dict:
+def analytic_sensor(
+    cam: OmniCamera, cam2world, spp: int, seed: int, sampler: str | None = None
+) -> dict:
     """The analytic omni sensor (``render.omni_sensor``): rays from the effective viewpoint."""
     return {
         "type": "omni_analytic",
@@ -265,7 +301,7 @@ def analytic_sensor(cam: OmniCamera, cam2world, spp: int, seed: int) -> dict:
         "tau_max": cam.tau_max,
         "to_world": _transform(cam2world),
         "film": film_dict(cam.image_size),
-        "sampler": sampler_dict(spp, seed),
+        "sampler": sampler_dict(spp, seed, sampler),
     }
 
 

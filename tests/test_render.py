@@ -185,7 +185,13 @@ def test_render_cli_outputs_and_determinism(tmp_path, variant):
     assert (outs[0] / "left.png").read_bytes() != (outs[2] / "left.png").read_bytes()
     labels = json.loads((outs[0] / "labels.json").read_text())
     assert set(labels) == {"cameras", "targets", "observations", "render"}
-    assert labels["render"] == {"variant": variant, "spp": 4, "seed": 5, "mode": "analytic"}
+    assert labels["render"] == {
+        "variant": variant,
+        "spp": 4,
+        "seed": 5,
+        "mode": "analytic",
+        "sampler": "multijitter",
+    }
     cam = labels["cameras"]["left"]
     assert cam["image"] == "left.png" and cam["width"] == 160
     assert {"K", "xi", "D", "rvec", "tvec"} <= set(cam["opencv_omnidir"])
@@ -490,3 +496,53 @@ def scn_rect(center, normal, half):
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right * half, up * half, n, center
     return mi.ScalarTransform4f(T.tolist())
+
+
+def test_sampler_sample_counts_are_mitsubas(variant):
+    """effective_spp reproduces how each Mitsuba sampler rounds its sample count up."""
+    import mitsuba as mi
+
+    from scenes.mitsuba import SAMPLERS, effective_spp
+
+    for kind in SAMPLERS:
+        for n in (1, 2, 3, 5, 7, 10, 16, 17, 32, 50, 64, 100, 128, 257):
+            s = mi.load_dict({"type": kind, "sample_count": n})
+            assert effective_spp(n, kind) == s.sample_count(), (kind, n)
+
+
+def test_rounded_spp_is_recorded_and_deterministic(tmp_path, variant):
+    from render.engine import render_rig
+
+    rig = rig_of(48)
+    a = render_rig(rig, default_boards(rig), tmp_path / "a", spp=5, seed=3, progress=False)
+    assert a["render"]["spp"] == 6 and a["render"]["spp_requested"] == 5
+    render_rig(rig, default_boards(rig), tmp_path / "b", spp=5, seed=3, progress=False)
+    assert _tree(tmp_path / "a") == _tree(tmp_path / "b")
+    for kind in ("independent", "ldsampler"):
+        r = render_camera(rig.cameras[0], default_boards(rig), spp=5, seed=1, sampler=kind)
+        assert r.spp == (5 if kind == "independent" else 16)
+
+
+def test_default_board_squares_are_square_px_in_the_worst_camera():
+    """Issue 11.5: sized from the labels' corner spacing in the board's tighter direction
+    (before: 4-8 px across, 10-14 px down on the paper room's bisection rig)."""
+    from optimize.design import design
+    from render.labels import corner_spacing
+    from scenes.room import EXAMPLES, load_room
+
+    rig = design(load_room(EXAMPLES / "paper-room.toml"), "bisection")
+    (b,) = default_boards(rig, square_px=12.0)
+    spacing = [corner_spacing(e, b) for e in rig.cameras]
+    assert abs(min(spacing) - 12.0) < 0.5  # the mm rounding of the square moves it a little
+    for e in rig.cameras:
+        assert corner_visibility(e, [b])[b.name][1].all()
+    (small,) = default_boards(rig, square_px=6.0)
+    assert abs(min(corner_spacing(e, small) for e in rig.cameras) - 6.0) < 0.5
+
+
+def test_cli_default_spp_is_the_engines():
+    from omnistereo.cli import build_parser
+    from render.engine import DEFAULT_SPP
+
+    args = build_parser().parse_args(["render", "rig.json", "--out", "o"])
+    assert args.spp == DEFAULT_SPP and args.sampler is None

@@ -40,8 +40,13 @@ BOARD = [Checkerboard("b", 7, 10, 0.05, (0.0, 1.0, 1.0), (0.0, -1.0, 0.0), (0.0,
 
 def jit_kernels(fn) -> set[str]:
     """Hashes of the JIT kernels Dr.Jit launched while ``fn`` ran."""
+    import gc
+
     import drjit as dr
 
+    gc.collect()  # pending work of earlier tests' objects must not land in this history
+    dr.eval()
+    dr.sync_thread()
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history_clear()
     try:
@@ -56,10 +61,11 @@ def test_new_poses_and_mirrors_reuse_the_compiled_kernel(variant):
     """eps, f, rotation and origin are opaque: a new pose or eccentricity launches only
     kernels already compiled for the first pose (same hashes), so nothing compiles again."""
     first = jit_kernels(lambda: render_camera(camera(), BOARD, spp=4, seed=1))
+    first |= jit_kernels(lambda: render_camera(camera(), BOARD, spp=4, seed=2))
     assert first
     for cam in (camera(0.3, 0.1), camera(-0.2, -0.15, eps=2.4), camera(0.1, 0.0, eps=1.6)):
         again = jit_kernels(lambda cam=cam: render_camera(cam, BOARD, spp=4, seed=2))
-        assert again <= first, "a new pose compiled a new kernel"
+        assert again <= first, (again - first, [len(h) for h in (first, again)])
 
 
 def test_kernel_reuse_leaves_images_unchanged(variant):
