@@ -77,9 +77,16 @@ def camera_list(cameras) -> list[tuple[str, MeiCamera, np.ndarray]]:
 def calibration_camera(data: dict, source: str = "calibration") -> MeiCamera:
     """The camera of a ``CALIB.json`` (from ``omnistereo calibrate``).
 
-    Reads ``opencv_omnidir`` {K, xi, D, image_size} (today's key), the size from ``size``
-    ([W, H]), ``opencv_omnidir.image_size`` or ``image_size`` (a square side), and ``mask``.
+    Reads ``camera`` (:meth:`MeiCamera.to_dict`) when present, else ``opencv_omnidir``
+    {K, xi, D, image_size} with the size from ``size`` ([W, H]), ``opencv_omnidir.image_size``
+    or ``image_size`` (a square side), and ``mask``.
     """
+    cam = data.get("camera")
+    if isinstance(cam, dict) and cam.get("model") == "mei":  # the camera as MeiCamera.to_dict
+        try:
+            return MeiCamera.from_dict(cam)
+        except InputError as err:
+            raise InputError(f"{source}: {err}") from None
     o = data.get("opencv_omnidir")
     if not isinstance(o, dict) or not {"K", "xi"} <= set(o):
         raise InputError(f"{source}: no opencv_omnidir {{K, xi, D}} in the calibration")

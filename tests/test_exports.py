@@ -305,3 +305,8 @@ def test_calibration_json_is_an_export_source(tmp_path):
     assert _read(out.read_text()).getNode("camera_name").string() == "CALIB"
     with pytest.raises(InputError, match="opencv_omnidir"):
         calibration_camera({"xi": 1.0})
+    # the calibrate command's full camera entry wins over the OpenCV summary
+    assert (
+        calibration_camera({"camera": cam.to_dict(), "opencv_omnidir": old["opencv_omnidir"]})
+        == cam
+    )
