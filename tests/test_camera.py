@@ -458,6 +458,11 @@ def test_resolution_dir_is_eq10_for_the_designed_camera(eps, fov, rng):
     np.testing.assert_allclose(
         cam.as_mei().resolution_dir(d), resolution(eps, cam.f, phi), rtol=TOL["resolution_rel"]
     )
+    # the calibrated camera's resolution(phi) (an azimuthal mean) is eq. 10 when symmetric
+    phis = np.linspace(0.05, cam.phi_max, 7)
+    np.testing.assert_allclose(
+        cam.as_mei().resolution(phis), cam.resolution(phis), rtol=TOL["resolution_rel"]
+    )
 
 
 def test_resolution_dir_of_a_calibrated_camera_is_its_area_ratio(rng):
