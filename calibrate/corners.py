@@ -27,6 +27,11 @@ import numpy as np
 from scenes.camera import OmniCamera
 
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+#: grey level of view pixels outside the camera's view (beyond the rim, the camera body):
+#: white, so that a board next to the rim keeps the quiet zone OpenCV's detector needs
+OUTSIDE = 255
+#: largest side of a scan view (the search for a board with no prior), pixels
+SCAN_MAX_SIZE = 640
 
 
 @dataclass
@@ -103,7 +108,7 @@ def _build_view(cam, direction, half_fov, px_per_rad, up, max_size) -> VirtualVi
     yy, xx = np.mgrid[0:size, 0:size].astype(float)
     d = np.stack([(xx - c) / f, (yy - c) / f, np.ones_like(xx)], -1).reshape(-1, 3) @ R.T
     uv, ok = cam.project(d)
-    uv[~ok] = -1.0  # outside the mirror's view: sampled as border (black)
+    uv[~ok] = -1.0  # outside the mirror's view: sampled as border (OUTSIDE)
     mu = uv[:, 0].reshape(size, size).astype(np.float32)
     mv = uv[:, 1].reshape(size, size).astype(np.float32)
     for a in (R, mu, mv):
@@ -252,7 +257,12 @@ def find_board(
     scale = oversample * math.sqrt(float(cam.resolution(phi)))
     view = virtual_view(cam, d, 1.4 * extent + 0.05, scale)
     v = cv2.remap(
-        gray, view.map_u, view.map_v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+        gray,
+        view.map_u,
+        view.map_v,
+        cv2.INTER_CUBIC,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=OUTSIDE,
     )
     c = detect_in_view(v, rows, cols)
     if c is None:
@@ -338,7 +348,12 @@ def find_board_on_plane(
     gray = _gray(img)
     bv = board_view(cam, cam2world, board, px_per_square)
     v = cv2.remap(
-        gray, bv.map_u, bv.map_v, cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+        gray,
+        bv.map_u,
+        bv.map_v,
+        cv2.INTER_CUBIC,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=OUTSIDE,
     )
     c = detect_in_view(v, board.rows, board.cols, saddle)
     if c is None:
@@ -382,18 +397,25 @@ def scan_views(cam: OmniCamera, n_ring: int = 10):
 
 
 def find_board_anywhere(
-    img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75, with_rays: bool = False
+    img,
+    cam: OmniCamera,
+    rows: int,
+    cols: int,
+    half_fov: float = 0.75,
+    with_rays: bool = False,
+    thorough: bool = True,
 ):
     """Search the whole omni-image for one board (no prior): try views around the sphere and
     keep the detection whose grid sits nearest its view's centre.
 
-    Views are first screened with the fast check; only when no view passes is the full
-    detector run on each (the same answer where the fast check finds the board).
+    Views are first screened with the fast check; only when no view passes (and
+    ``thorough``) is the full detector run on each (the same answer where the fast check
+    finds the board).
     ``with_rays`` also returns the corners' unit rays (camera frame) from the view, so a
     caller needs no inverse projection.
     """
     gray = _gray(img)
-    for fast in (True, False):
+    for fast in (True, False) if thorough else (True,):
         best = _scan(gray, cam, rows, cols, half_fov, fast)
         if best is not None:
             break
@@ -411,14 +433,14 @@ def _scan(gray, cam, rows, cols, half_fov, fast):
     for d in scan_views(cam):
         phi = math.acos(d[2])
         scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
-        view = virtual_view(cam, d, half_fov, scale)
+        view = virtual_view(cam, d, half_fov, scale, max_size=SCAN_MAX_SIZE)
         v = cv2.remap(
             gray,
             view.map_u,
             view.map_v,
             cv2.INTER_CUBIC,
             borderMode=cv2.BORDER_CONSTANT,
-            borderValue=0,
+            borderValue=OUTSIDE,
         )
         c = detect_in_view(v, rows, cols, fast=fast)
         if c is None:

@@ -1,45 +1,75 @@
-r"""Intrinsic calibration of an omni-camera from checkerboard views (Mei's unified model).
+r"""Intrinsic calibration of a catadioptric camera from checkerboard views (Mei's model).
 
-Parameters: ``xi`` (mirror, ``xi = 2 eps / (1 + eps^2)``), ``gamma`` (generalized focal length,
-``gamma = f (eps^2 - 1) / (eps^2 + 1)``), principal point ``(cx, cy)``, optional radial terms
-``k1, k2`` on the normalized sphere-projection coordinates, and each view's board pose.
-Without radial terms this is exactly :mod:`scenes.camera`'s projection.
+The fitted camera is :class:`scenes.camera.MeiCamera` (the one model): ``xi`` free (para
+``xi ~ 1``, hyperbolic ``xi < 1``; with distortion the fit may give ``xi > 1``, as OpenCV's),
+focal lengths, principal point and, by model,
 
-1. Corners: with no pose known, each image is searched through virtual perspective views
-   (:func:`calibrate.corners.find_board_anywhere`) under a generic initial model.
-2. Poses: each board's pose from its rays under the current model (PnP on the rays turned
-   into a virtual pinhole frame), then all parameters by non-linear least squares
-   (``scipy.optimize.least_squares``) on the reprojection error.
-3. Corners again, on each board's plane resampled with the estimated pose and model
-   (:func:`calibrate.corners.find_board_on_plane`, saddle-point refinement), and a final
-   adjustment. Uncertainties: ``sigma^2 (J^T J)^-1`` at the optimum, propagated to ``eps`` and
-   ``f`` by the delta method.
+============  =================================================================
+``ideal``     ``xi, gamma, cx, cy`` (``fx = fy``, no distortion: the designed camera)
+``mei``       ``xi, fx, fy, cx, cy, k1, k2``
+``mei-radtan`` ``xi, fx, fy, cx, cy, k1, k2, p1, p2`` (OpenCV omnidir's, skew fixed 0)
+============  =================================================================
+
+Images may have any size. The pipeline:
+
+1. The mirror rim in the images (:func:`calibrate.rim.find_rim`) gives the initial centre
+   and a parabolic start (``xi = 1``, the rim at 100 deg from the axis); the board is
+   searched in virtual perspective views of that model
+   (:func:`calibrate.corners.find_board_anywhere`), which straightens curved boards.
+2. ``gamma`` by a 1-D search over the detected boards' pose fits, then all parameters and
+   every board's pose by non-linear least squares on the reprojection error (sparse
+   finite-difference Jacobian, ``scipy.optimize.least_squares``).
+3. Iterate with the current model: boards not yet found are searched again in its views,
+   every board is re-detected on its own plane resampled through the model and its pose
+   (:func:`calibrate.corners.find_board_on_plane`: near-rim and strongly curved boards become
+   plain grids), and the fit is repeated. Views that do not fit (rms above
+   ``max(0.1 px, 4 x median)``) are dropped one at a time and listed.
+4. Uncertainty: the covariance ``sigma^2 (J^T J)^+`` at the optimum (``sigma^2`` the residual
+   variance), propagated to ``eps`` and ``f`` by the delta method. A centre known to worse
+   than :data:`CENTRE_WARN_PX` is reported as poorly determined.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.sparse import lil_matrix
 
 from calibrate.corners import _gray, find_board_anywhere, find_board_on_plane
+from calibrate.rim import Rim, find_rim
 from scenes.camera import (
-    OmniCamera,
+    MeiCamera,
+    ValidMask,
     eccentricity_from_xi,
     focal_from_gamma,
+    mei_distort,
     mei_project,
 )
 from scenes.errors import InputError
 from scenes.targets import Checkerboard
 
 MIN_VIEWS = 3
+MODELS = ("ideal", "mei", "mei-radtan")
+#: parameters fitted by each model, in the order of the parameter vector
+PARAMS = {
+    "ideal": ("xi", "gamma", "cx", "cy"),
+    "mei": ("xi", "fx", "fy", "cx", "cy", "k1", "k2"),
+    "mei-radtan": ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2"),
+}
+#: a principal point known worse than this (1 sigma, px) is flagged in the result
+CENTRE_WARN_PX = 0.2
+#: detection-and-fit rounds after the first fit
+ROUNDS = 3
+#: the parabolic start: the rim is imaged at this angle from the axis
+START_RIM_DEG = 100.0
 
 
-def _board_points(rows, cols, square):
-    """Board-frame corner coordinates (z = 0), row-major, (rows*cols, 3)."""
+def board_points(rows, cols, square):
+    """Board-frame corner coordinates (z = 0, x right, y down), row-major, (rows*cols, 3)."""
     r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
     return np.stack(
         [
@@ -53,16 +83,19 @@ def _board_points(rows, cols, square):
 
 def _init_pose(rays, obj):
     """Board pose (rvec, tvec: board -> camera) from unit rays of its corners."""
-    m = rays.mean(axis=0)
+    m = np.nanmean(rays, axis=0)
     m /= np.linalg.norm(m)
     x = np.cross([0.0, 1.0, 0.0], m) if abs(m[1]) < 0.9 else np.cross([1.0, 0, 0], m)
     x /= np.linalg.norm(x)
     y = np.cross(m, x)
     V = np.stack([x, y, m], 0)  # camera -> virtual frame looking along m
     q = rays @ V.T
-    img = (q[:, :2] / q[:, 2:3]).astype(np.float64)
+    keep = np.isfinite(q).all(axis=1) & (q[:, 2] > 1e-6)
+    if keep.sum() < 4:
+        raise InputError("could not initialise a board pose")
+    img = (q[keep, :2] / q[keep, 2:3]).astype(np.float64)
     ok, rvec, tvec = cv2.solvePnP(
-        obj.astype(np.float64), img, np.eye(3), None, flags=cv2.SOLVEPNP_ITERATIVE
+        obj[keep].astype(np.float64), img, np.eye(3), None, flags=cv2.SOLVEPNP_ITERATIVE
     )
     if not ok:
         raise InputError("could not initialise a board pose")
@@ -72,186 +105,456 @@ def _init_pose(rays, obj):
     return cv2.Rodrigues(R)[0].ravel(), t
 
 
-@dataclass
-class Calibration:
-    xi: float
-    gamma: float
-    cx: float
-    cy: float
-    k: tuple
-    rms_px: float
-    std: dict
-    views: list
-    size: int
-    rejected: list = None
-
-    @property
-    def eccentricity(self) -> float:
-        return float(eccentricity_from_xi(self.xi))
-
-    @property
-    def f(self) -> float:
-        return float(focal_from_gamma(self.gamma, self.eccentricity))
-
-    def to_dict(self) -> dict:
-        K = [[self.gamma, 0.0, self.cx], [0.0, self.gamma, self.cy], [0.0, 0.0, 1.0]]
-        return {
-            "eccentricity": self.eccentricity,
-            "xi": self.xi,
-            "gamma": self.gamma,
-            "f": self.f,
-            "principal_point": [self.cx, self.cy],
-            "radial": list(self.k),
-            "rms_px": self.rms_px,
-            "std": self.std,
-            "image_size": self.size,
-            "views": self.views,
-            "views_rejected": self.rejected or [],
-            "opencv_omnidir": {
-                "K": K,
-                "xi": self.xi,
-                "D": [float(self.k[0]), float(self.k[1]), 0.0, 0.0],
-            },
-        }
+# --------------------------------------------------------------------------- parameters
+def intrinsics_of(p, model) -> dict:
+    """Named intrinsics (xi, fx, fy, cx, cy, k1, k2, p1, p2) of a parameter vector."""
+    d = dict(zip(PARAMS[model], (float(x) for x in p[: len(PARAMS[model])]), strict=True))
+    if model == "ideal":
+        d["fx"] = d["fy"] = d.pop("gamma")
+    for k in ("k1", "k2", "p1", "p2"):
+        d.setdefault(k, 0.0)
+    return d
 
 
-def _unpack(p, n_views, radial):
-    k = (p[4], p[5]) if radial else (0.0, 0.0)
-    off = 6 if radial else 4
-    poses = p[off:].reshape(n_views, 6)
-    return p[0], p[1], p[2], p[3], k, poses
+def params_of(intr: dict, model) -> np.ndarray:
+    d = dict(intr)
+    if model == "ideal":
+        d["gamma"] = 0.5 * (d["fx"] + d["fy"])
+    return np.array([d.get(k, 0.0) for k in PARAMS[model]], dtype=float)
 
 
-def _residuals(p, obj, obs, radial):
-    xi, gamma, cx, cy, k, poses = _unpack(p, len(obs), radial)
+def project_points(P_cam, intr: dict):
+    """Mei's projection with radial-tangential distortion, no view checks (for the fit):
+    :func:`scenes.camera.mei_project` to the normalized plane, then
+    :func:`scenes.camera.mei_distort` and ``K`` (skew 0), as :meth:`MeiCamera.project`."""
+    m = mei_project(P_cam, intr["xi"], 1.0, 0.0, 0.0)
+    xd, yd = mei_distort(m[:, 0], m[:, 1], intr["k1"], intr["k2"], intr["p1"], intr["p2"])
+    return np.stack([intr["fx"] * xd + intr["cx"], intr["fy"] * yd + intr["cy"]], -1)
+
+
+def _residuals(p, obj, obs, model):
+    n_i = len(PARAMS[model])
+    intr = intrinsics_of(p, model)
+    poses = p[n_i:].reshape(len(obs), 6)
     res = []
-    for (rv, tv), uv in zip(((q[:3], q[3:]) for q in poses), obs, strict=True):
-        R, _ = cv2.Rodrigues(rv)
-        X = obj @ R.T + tv
-        res.append((mei_project(X, xi, gamma, cx, cy, *k) - uv).ravel())
+    for q, uv in zip(poses, obs, strict=True):
+        R, _ = cv2.Rodrigues(q[:3])
+        r = project_points(obj @ R.T + q[3:], intr) - uv
+        r[np.isnan(uv)] = 0.0  # a corner left out (outlier, cut by the rim)
+        res.append(np.where(np.isfinite(r), r, 1e3).ravel())  # behind the mirror: large
     return np.concatenate(res)
 
 
-def _adjust(obj, obs, params0, radial):
-    sol = least_squares(
+def _sparsity(n_views, n_pts, n_i):
+    S = lil_matrix((2 * n_pts * n_views, n_i + 6 * n_views), dtype=np.int8)
+    S[:, :n_i] = 1
+    for k in range(n_views):
+        S[2 * n_pts * k : 2 * n_pts * (k + 1), n_i + 6 * k : n_i + 6 * (k + 1)] = 1
+    return S
+
+
+def _adjust(obj, obs, p0, model, max_nfev=100):
+    return least_squares(
         _residuals,
-        params0,
-        args=(obj, obs, radial),
+        p0,
+        args=(obj, obs, model),
+        jac_sparsity=_sparsity(len(obs), len(obj), len(PARAMS[model])),
         method="trf",
         x_scale="jac",
         xtol=1e-12,
         ftol=1e-12,
-        max_nfev=200,
+        max_nfev=max_nfev,
     )
-    return sol
 
 
-def _model_camera(xi, gamma, size):
-    """Our OmniCamera with the same projection (for resampling), or None if not physical."""
-    try:
-        return OmniCamera.from_mei(xi, gamma, size)
-    except (InputError, ValueError):
-        return None
+def _camera(intr, size, rim: Rim | None, margin=0.0) -> MeiCamera:
+    mask = None
+    if rim is not None:
+        mask = ValidMask(
+            rim.center,
+            max(1.0, rim.radius - margin),
+            rim.dead_radius + margin if rim.dead_radius > 0 else 0.0,
+        )
+    return MeiCamera(**intr, width=size[0], height=size[1], mask=mask)
+
+
+def _poses(intr, size, obs, obj):
+    """Initial poses of each view's board under intrinsics ``intr`` (None where impossible)."""
+    cam = _camera(intr, size, None)
+    out = []
+    for uv in obs:
+        rays, _ok = cam.unproject(uv)
+        try:
+            out.append(np.concatenate(_init_pose(rays, obj)))
+        except (InputError, cv2.error, ValueError):
+            out.append(None)
+    return out
+
+
+def _view_rms(intr, size, obs, obj):
+    """Per-view reprojection rms after a pose-only fit under fixed intrinsics."""
+    res = []
+    for uv, q in zip(obs, _poses(intr, size, obs, obj), strict=True):
+        if q is None:
+            res.append(np.inf)
+            continue
+        R, _ = cv2.Rodrigues(q[:3])
+        e = project_points(obj @ R.T + q[3:], intr) - uv
+        res.append(float(np.sqrt(np.nanmean(np.sum(e**2, axis=1)))))
+    return np.array(res)
+
+
+# --------------------------------------------------------------------------- the result
+@dataclass
+class Calibration:
+    camera: MeiCamera
+    model: str
+    rms_px: float
+    std: dict
+    views: list  # [{"image", "rms_px", "corners"}]
+    rejected: list = field(default_factory=list)  # [{"image", "rms_px" or None, "reason"}]
+    rim: Rim | None = None
+    warnings: list = field(default_factory=list)
+    poses: list = field(default_factory=list)  # (rvec, tvec) board -> camera per used view
+
+    @property
+    def xi(self) -> float:
+        return self.camera.xi
+
+    @property
+    def gamma(self) -> float:
+        return 0.5 * (self.camera.fx + self.camera.fy)
+
+    @property
+    def cx(self) -> float:
+        return self.camera.cx
+
+    @property
+    def cy(self) -> float:
+        return self.camera.cy
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return self.camera.size
+
+    @property
+    def eccentricity(self) -> float | None:
+        """The hyperbolic mirror's eccentricity (None for ``xi >= 1``: no hyperbola)."""
+        return float(eccentricity_from_xi(self.xi)) if 0 < self.xi < 1 else None
+
+    @property
+    def f(self) -> float | None:
+        e = self.eccentricity
+        return float(focal_from_gamma(self.gamma, e)) if e is not None else None
+
+    def to_dict(self) -> dict:
+        c = self.camera
+        W, H = c.size
+        K = c.K.tolist()
+        return {
+            "model": self.model,
+            "camera": c.to_dict(),
+            "eccentricity": self.eccentricity,
+            "xi": c.xi,
+            "gamma": self.gamma,
+            "f": self.f,
+            "principal_point": [c.cx, c.cy],
+            "radial": [c.k1, c.k2],
+            "distortion": {"k1": c.k1, "k2": c.k2, "p1": c.p1, "p2": c.p2},
+            "rms_px": self.rms_px,
+            "std": self.std,
+            "image_size": W if W == H else [W, H],
+            "size": [W, H],
+            "mask": None if c.mask is None else c.mask.to_dict(),
+            "views": self.views,
+            "views_rejected": self.rejected,
+            "warnings": self.warnings,
+            "opencv_omnidir": {
+                "K": K,
+                "xi": c.xi,
+                "D": [c.k1, c.k2, c.p1, c.p2],
+                "image_size": [W, H],
+            },
+        }
+
+
+# --------------------------------------------------------------------------- calibration
+def choose_model(model: str, size, rim: Rim) -> str:
+    """``auto``: our own ideal renders (square, the rim the inscribed circle, centred) get
+    ``ideal``; anything else is a real camera and gets ``mei-radtan``."""
+    if model != "auto":
+        if model not in MODELS:
+            raise InputError(f"--model must be one of auto, {', '.join(MODELS)}; got {model!r}")
+        return model
+    W, H = size
+    c = ((W - 1) / 2.0, (H - 1) / 2.0)
+    ideal = (
+        W == H
+        and abs(rim.radius - W / 2.0) < 0.01 * W
+        and math.hypot(rim.center[0] - c[0], rim.center[1] - c[1]) < 0.01 * W
+    ) or (W == H and not rim.found)
+    return "ideal" if ideal else "mei-radtan"
 
 
 def calibrate(
-    images, rows: int, cols: int, square: float, radial: bool = False, names=None
+    images,
+    rows: int,
+    cols: int,
+    square: float,
+    model: str = "auto",
+    names=None,
+    center=None,
+    radius=None,
+    radial: bool = False,
 ) -> Calibration:
-    """Calibrate one omni-camera from images of a rows x cols (inner corners) board."""
+    """Calibrate one catadioptric camera from images of a rows x cols (inner corners) board.
+
+    Parameters
+    ----------
+    images : list of (H, W) or (H, W, 3) images, one size (any aspect ratio)
+    rows, cols, square : the board's inner corners and square size (metres)
+    model : ``auto``, ``ideal``, ``mei`` or ``mei-radtan`` (see the module docstring)
+    names : the images' names as the user gave them (paths), for the per-view report
+    center, radius : optional mirror-circle centre (x, y) and radius, pixels (else found)
+    radial : old spelling of ``model="mei"``
+    """
     if len(images) < MIN_VIEWS:
         raise InputError(f"need at least {MIN_VIEWS} images (10 or more recommended)")
-    names = names or [f"view{k}" for k in range(len(images))]
+    names = list(names) if names is not None else [f"view{k}" for k in range(len(images))]
     gray = [_gray(im) for im in images]
-    sizes = {g.shape for g in gray}
-    if len(sizes) != 1 or gray[0].shape[0] != gray[0].shape[1]:
-        raise InputError("all images must be square and of one size")
-    W = gray[0].shape[0]
-    # a generic start: eps 2 (xi 0.8) behind a 60 deg pinhole
-    guess = OmniCamera.from_fov(2.0, 60.0, W)
-    obj = _board_points(rows, cols, square)
-    dets, used = [], []
-    for g, name in zip(gray, names, strict=True):
-        uv = find_board_anywhere(g, guess, rows, cols)
+    if len({g.shape for g in gray}) != 1:
+        raise InputError("all images must be of one size")
+    H, W = gray[0].shape
+    size = (W, H)
+    rim = find_rim(gray, center, radius)
+    model = "mei" if radial and model == "auto" else choose_model(model, size, rim)
+    obj = board_points(rows, cols, square)
+
+    # 1. a parabolic start from the rim, boards searched in its virtual views
+    a = math.radians(START_RIM_DEG)
+    g0 = rim.radius * (math.cos(a) + 1.0) / math.sin(a)
+    intr = {"xi": 1.0, "fx": g0, "fy": g0, "cx": rim.center[0], "cy": rim.center[1]}
+    intr.update(k1=0.0, k2=0.0, p1=0.0, p2=0.0)
+    dets: dict[int, np.ndarray] = {}
+    cam0 = _camera(intr, size, rim, margin=2.0)
+    for i, g in enumerate(gray):
+        uv = find_board_anywhere(g, cam0, rows, cols)
         if uv is not None:
-            dets.append(uv)
-            used.append(name)
+            dets[i] = uv
     if len(dets) < MIN_VIEWS:
-        raise InputError(f"the board was found in only {len(dets)} of {len(images)} images")
-    xi0, g0, c0 = guess.xi, guess.gamma, (W - 1) / 2.0
-
-    def poses_for(xi, gamma, cx, cy, obs):
-        cam = _model_camera(xi, gamma, W) or guess
-        out = []
-        for uv in obs:
-            d = uv - [cx, cy]
-            rays, _ = cam.unproject(np.stack([d[:, 0], d[:, 1]], -1) + cam.principal_point)
-            out.append(np.concatenate(_init_pose(rays, obj)))
-        return np.concatenate(out)
-
-    p = np.concatenate(
-        [[xi0, g0, c0, c0], [0.0, 0.0] if radial else [], poses_for(xi0, g0, c0, c0, dets)]
-    )
-    sol = _adjust(obj, dets, p, radial)
-    rejected = []
-    sol, dets, used, _ = _reject(sol, obj, dets, used, dets, radial, rejected)
-    # then corners on each board's plane under the estimated model and pose, twice
-    first = dets
-    for _ in range(2):
-        xi, gamma, cx, cy, k, poses = _unpack(sol.x, len(dets), radial)
-        cam = _model_camera(xi, gamma, W)
-        if cam is None or abs(cx - c0) > 5 or abs(cy - c0) > 5:
+        raise InputError(
+            f"the board was found in only {len(dets)} of {len(images)} images "
+            "(check --board, or give --center X,Y --radius R of the mirror circle)"
+        )
+    # 2. gamma by a 1-D search on the pose fits, then everything
+    ids = sorted(dets)
+    obs = [dets[i] for i in ids]
+    best = None
+    for s in np.geomspace(0.6, 1.6, 41):
+        trial = dict(intr, fx=g0 * s, fy=g0 * s)
+        score = float(np.median(_view_rms(trial, size, obs, obj)))
+        if best is None or score < best[0]:
+            best = (score, trial)
+    intr = best[1]
+    sol, ids = _fit(intr, size, obs, ids, obj, model)
+    # 3. iterate: search the missing boards with the current model, re-detect every board on
+    # its own plane, refit
+    rejected: list = []
+    for _ in range(ROUNDS):
+        intr = intrinsics_of(sol.x, model)
+        poses = sol.x[len(PARAMS[model]) :].reshape(-1, 6)
+        try:
+            cam = _camera(intr, size, rim, margin=1.0)
+        except InputError:
             break
-        refined = []
-        for g, q, uv in zip([gray[names.index(n)] for n in used], poses, first, strict=True):
+        for i, g in enumerate(gray):
+            if i not in dets:
+                uv = find_board_anywhere(g, cam, rows, cols, thorough=False)
+                if uv is not None:
+                    dets[i] = uv
+        pose_of = dict(zip(ids, poses, strict=True))
+        for i in list(dets):
+            q = pose_of.get(i)
+            if q is None:
+                continue
             R, _ = cv2.Rodrigues(q[:3])
-            # board in our camera frame, the image shifted onto the model's centre
             b = _board_in_cam(R, q[3:], rows, cols, square)
-            img = _shift(g, c0 - cx, c0 - cy)
-            uv2 = find_board_on_plane(img, cam, np.eye(4), b)
-            refined.append(uv if uv2 is None else uv2 - [c0 - cx, c0 - cy])
-        dets = refined
-        sol = _adjust(obj, dets, sol.x, radial)
-    sol, dets, used, first = _reject(sol, obj, dets, used, first, radial, rejected)
-    xi, gamma, cx, cy, k, poses = _unpack(sol.x, len(dets), radial)
-    res = sol.fun.reshape(-1, 2)
-    rms = float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
-    std = _uncertainty(sol, radial)
-    per_view = np.sqrt(np.mean(np.sum(res.reshape(len(dets), -1, 2) ** 2, axis=2), axis=1))
-    views = [{"image": n, "rms_px": float(r)} for n, r in zip(used, per_view, strict=True)]
-    return Calibration(
-        float(xi),
-        float(gamma),
-        float(cx),
-        float(cy),
-        (float(k[0]), float(k[1])),
-        rms,
-        std,
-        views,
-        W,
-        rejected
-        + [
-            {"image": n, "rms_px": None}
-            for n in names
-            if n not in used and all(r["image"] != n for r in rejected)
-        ],
-    )
+            uv = find_board_on_plane(gray[i], cam, np.eye(4), b)
+            if uv is not None:
+                dets[i] = uv
+        ids_all = sorted(dets)
+        p = _start_vector(sol, ids, ids_all, intr, size, dets, obj, model)
+        sol = _adjust(obj, [dets[i] for i in ids_all], p, model)
+        ids = ids_all
+        if _drop_outliers(sol, ids, dets):
+            sol = _adjust(obj, [dets[i] for i in ids], sol.x, model)
+    sol, ids = _reject(sol, obj, dets, ids, model, rejected, names)
+    return _result(sol, ids, dets, obj, model, size, rim, rejected, names)
 
 
-def _reject(sol, obj, dets, used, first, radial, rejected):
+def _fit(intr, size, obs, ids, obj, model):
+    """Poses under ``intr``, then the joint fit; views whose pose cannot start are dropped."""
+    poses = _poses(intr, size, obs, obj)
+    keep = [k for k, q in enumerate(poses) if q is not None]
+    if len(keep) < MIN_VIEWS:
+        raise InputError("could not initialise the board poses")
+    p = np.concatenate([params_of(intr, model), *[poses[k] for k in keep]])
+    sol = _adjust(obj, [obs[k] for k in keep], p, model)
+    return sol, [ids[k] for k in keep]
+
+
+def _start_vector(sol, ids, ids_all, intr, size, dets, obj, model):
+    """The previous fit's parameters, with initial poses for views found since."""
+    n_i = len(PARAMS[model])
+    old = dict(zip(ids, sol.x[n_i:].reshape(-1, 6), strict=True))
+    new = [i for i in ids_all if i not in old]
+    if new:
+        for i, q in zip(new, _poses(intr, size, [dets[i] for i in new], obj), strict=True):
+            if q is not None:
+                old[i] = q
+    missing = [i for i in ids_all if i not in old]
+    for i in missing:
+        ids_all.remove(i)
+    return np.concatenate([sol.x[:n_i], *[old[i] for i in ids_all]])
+
+
+def _per_view(sol, obs):
+    """rms reprojection error of each view over its corners in use, pixels."""
+    r = np.sum(sol.fun.reshape(len(obs), -1, 2) ** 2, axis=2)
+    n = np.array([max(1, int(np.isfinite(o[:, 0]).sum())) for o in obs])
+    return np.sqrt(r.sum(axis=1) / n)
+
+
+#: a corner is left out when its residual exceeds max(OUTLIER_PX, OUTLIER_K x the rms)
+OUTLIER_PX = 0.5
+OUTLIER_K = 6.0
+
+
+def _drop_outliers(sol, ids, dets):
+    """Leave out single corners that do not fit (a corner against the rim, a smudge): NaN in
+    ``dets``. Returns how many were dropped."""
+    r = np.linalg.norm(sol.fun.reshape(len(ids), -1, 2), axis=2)
+    used = np.stack([np.isfinite(dets[i][:, 0]) for i in ids])
+    rms = math.sqrt(float(np.sum(r[used] ** 2)) / max(1, int(used.sum())))
+    bad = used & (r > max(OUTLIER_PX, OUTLIER_K * rms))
+    for k, i in enumerate(ids):
+        if bad[k].any():
+            dets[i] = dets[i].copy()
+            dets[i][bad[k]] = np.nan
+    return int(bad.sum())
+
+
+def _reject(sol, obj, dets, ids, model, rejected, names):
     """Drop views that do not fit (a misdetection, a board half cut by the rim), one at a
     time, refitting after each: rms above max(0.1 px, 4 x the median view's)."""
-    off = 6 if radial else 4
-    while len(dets) > MIN_VIEWS:
-        per = np.sqrt(np.mean(np.sum(sol.fun.reshape(len(dets), -1, 2) ** 2, axis=2), axis=1))
+    n_i = len(PARAMS[model])
+    while len(ids) > MIN_VIEWS:
+        per = _per_view(sol, [dets[i] for i in ids])
         worst = int(np.argmax(per))
         if per[worst] <= max(0.1, 4.0 * float(np.median(per))):
             break
-        rejected.append({"image": used[worst], "rms_px": float(per[worst])})
-        keep = [i for i in range(len(dets)) if i != worst]
-        x = np.concatenate([sol.x[:off], sol.x[off:].reshape(-1, 6)[keep].ravel()])
-        dets, used, first = ([v[i] for i in keep] for v in (dets, used, first))
-        sol = _adjust(obj, dets, x, radial)
-    return sol, dets, used, first
+        rejected.append(
+            {
+                "image": names[ids[worst]],
+                "rms_px": float(per[worst]),
+                "reason": f"does not fit: {per[worst]:.3f} px vs median {np.median(per):.3f} px",
+            }
+        )
+        keep = [k for k in range(len(ids)) if k != worst]
+        x = np.concatenate([sol.x[:n_i], sol.x[n_i:].reshape(-1, 6)[keep].ravel()])
+        ids = [ids[k] for k in keep]
+        sol = _adjust(obj, [dets[i] for i in ids], x, model)
+    return sol, ids
+
+
+def _result(sol, ids, dets, obj, model, size, rim, rejected, names):
+    n_i = len(PARAMS[model])
+    intr = intrinsics_of(sol.x, model)
+    cam = _camera(intr, size, rim)
+    per = _per_view(sol, [dets[i] for i in ids])
+    n_used = sum(int(np.isfinite(dets[i][:, 0]).sum()) for i in ids)
+    rms = float(np.sqrt(np.sum(sol.fun**2) / max(1, n_used)))
+    views = [
+        {
+            "image": names[i],
+            "rms_px": float(r),
+            "corners": [None if np.isnan(c[0]) else [float(c[0]), float(c[1])] for c in dets[i]],
+        }
+        for i, r in zip(ids, per, strict=True)
+    ]
+    used = {names[i] for i in ids}
+    gone = {r["image"] for r in rejected}
+    rejected = rejected + [
+        {"image": n, "rms_px": None, "reason": "board not found"}
+        for n in names
+        if n not in used and n not in gone
+    ]
+    std, corr = _uncertainty(sol, model, 2 * n_used)
+    warnings = []
+    s_c = max(std["cx"], std["cy"])
+    if s_c > CENTRE_WARN_PX:
+        warnings.append(
+            f"principal point poorly determined: +-({std['cx']:.2f}, {std['cy']:.2f}) px "
+            "(1 sigma); add views spread all around the mirror, near its rim and its centre"
+        )
+    if model != "ideal" and abs(corr.get("xi_k1", 0.0)) > 0.99:
+        warnings.append(
+            f"xi and k1 are nearly interchangeable here (correlation {corr['xi_k1']:.3f}): "
+            "their individual values are uncertain, the projection is not"
+        )
+    poses = [(q[:3].tolist(), q[3:].tolist()) for q in sol.x[n_i:].reshape(-1, 6)]
+    return Calibration(cam, model, rms, std, views, rejected, rim, warnings, poses)
+
+
+def _uncertainty(sol, model, m):
+    """1-sigma of the intrinsics (and eps, f) from ``sigma^2 (J^T J)^+`` at the optimum;
+    ``m`` residuals in use (corners left out contribute none)."""
+    J = sol.jac.toarray() if hasattr(sol.jac, "toarray") else np.asarray(sol.jac)
+    n = J.shape[1]
+    s2 = float(np.sum(sol.fun**2) / max(1, m - n))
+    C = s2 * np.linalg.pinv(J.T @ J)
+    names = PARAMS[model]
+    n_i = len(names)
+    sd = np.sqrt(np.maximum(np.diag(C)[:n_i], 0.0))
+    std = {k: float(v) for k, v in zip(names, sd, strict=True)}
+    if model == "ideal":
+        std["fx"] = std["fy"] = std["gamma"]
+    else:
+        std["gamma"] = float(0.5 * math.sqrt(max(C[1, 1] + C[2, 2] + 2 * C[1, 2], 0.0)))
+    corr = {}
+    if "k1" in names:
+        i, j = names.index("xi"), names.index("k1")
+        corr["xi_k1"] = float(C[i, j] / max(1e-300, math.sqrt(C[i, i] * C[j, j])))
+    # eps and f exist for a hyperbola (0 < xi < 1) only
+    xi = float(sol.x[0])
+    gi = [names.index("gamma")] if model == "ideal" else [1, 2]
+    gamma = float(np.mean(sol.x[gi]))
+    if 0 < xi < 1:
+
+        def derived(x, g):
+            e = float(eccentricity_from_xi(x))
+            return np.array([e, float(focal_from_gamma(g, e))])
+
+        h = 1e-7
+        base = derived(xi, gamma)
+        G = np.stack(
+            [
+                (derived(xi + h, gamma) - base) / h,
+                (derived(xi, gamma + h * gamma) - base) / (h * gamma),
+            ],
+            1,
+        )
+        # covariance of (xi, gamma): gamma = mean of the focal entries
+        A = np.zeros((2, n))
+        A[0, 0] = 1.0
+        A[1, gi] = 1.0 / len(gi)
+        Cd = G @ (A @ C @ A.T) @ G.T
+        std["eccentricity"] = float(math.sqrt(max(Cd[0, 0], 0.0)))
+        std["f"] = float(math.sqrt(max(Cd[1, 1], 0.0)))
+    else:
+        std["eccentricity"] = None
+        std["f"] = None
+    return std, corr
 
 
 def _board_in_cam(R, t, rows, cols, square) -> Checkerboard:
@@ -261,47 +564,3 @@ def _board_in_cam(R, t, rows, cols, square) -> Checkerboard:
     up = -R[:, 1]
     normal = np.cross(right, up)  # -z of the board frame: toward the camera that sees it
     return Checkerboard("calib", rows, cols, square, tuple(center), tuple(normal), tuple(up))
-
-
-def _shift(img, dx, dy):
-    """Translate an image by (dx, dy) px (sub-pixel), so its centre sits on the model's."""
-    if abs(dx) < 1e-9 and abs(dy) < 1e-9:
-        return img
-    M = np.float32([[1, 0, dx], [0, 1, dy]])
-    return cv2.warpAffine(img, M, (img.shape[1], img.shape[0]), flags=cv2.INTER_CUBIC)
-
-
-def _uncertainty(sol, radial) -> dict:
-    J = sol.jac
-    m, n = J.shape
-    s2 = float(np.sum(sol.fun**2) / max(1, m - n))
-    try:
-        C = s2 * np.linalg.inv(J.T @ J)
-    except np.linalg.LinAlgError:
-        C = np.full((n, n), np.nan)
-    xi, gamma = sol.x[0], sol.x[1]
-
-    def derived(x):
-        e = float(eccentricity_from_xi(x[0]))
-        return np.array([e, float(focal_from_gamma(x[1], e))])
-
-    h = 1e-7
-    base = derived(sol.x[:2])
-    G = np.zeros((2, 2))
-    for k in range(2):
-        d = np.zeros(2)
-        d[k] = h * max(1.0, abs(sol.x[k]))
-        G[:, k] = (derived(sol.x[:2] + d) - base) / d[k]
-    Cd = G @ C[:2, :2] @ G.T
-    out = {
-        "xi": math.sqrt(C[0, 0]),
-        "gamma": math.sqrt(C[1, 1]),
-        "cx": math.sqrt(C[2, 2]),
-        "cy": math.sqrt(C[3, 3]),
-        "eccentricity": math.sqrt(Cd[0, 0]),
-        "f": math.sqrt(Cd[1, 1]),
-    }
-    if radial:
-        out["k1"], out["k2"] = math.sqrt(C[4, 4]), math.sqrt(C[5, 5])
-    del xi, gamma
-    return out
