@@ -207,6 +207,18 @@ def test_same_seed_same_bytes(tmp_path):
         assert (a / n).read_bytes() == (b / n).read_bytes(), n
 
 
+def test_design_preview_shortcut(tmp_path, capsys):
+    out = tmp_path / "P"
+    argv = ["design", str(PAPER), "--method", "analytic", "--preview", str(out)]
+    assert main([*argv, "--sensor-mm", "-1"]) == 2
+    assert "--sensor-mm" in capsys.readouterr().err and not out.exists()
+    assert main(argv) == 0
+    data = json.loads((out / "preview.json").read_text())
+    assert data["rig"]["method"] == "analytic" and data["views"]["cameras"]
+    rig_positions = [c["position"] for c in data["rig"]["cameras"]]
+    assert data["methods"][1]["positions_m"] == rig_positions  # the analytic row is this rig
+
+
 def test_rig_source_with_and_without_room(tmp_path, paper_rig):
     _, rig = paper_rig
     save_rig(rig, tmp_path / "rig.json")
@@ -339,8 +351,14 @@ def test_page_in_chromium(page, tmp_path):
             for sid, title in pv.SECTIONS:
                 text = tab.inner_text(f"section#{sid}")
                 assert title in text and len(text) > len(title) + 20, f"section {sid} is empty"
-            # the E maps' hover layer and the 3D view are drawn by plotly
-            assert tab.locator("#emaps-plot .main-svg").count() > 0
+            # the E maps give their values on hover (the camera-height slice's middle)
+            drag = tab.locator("#emaps-plot .nsewdrag").nth(1)
+            drag.scroll_into_view_if_needed()
+            b = drag.bounding_box()
+            tab.mouse.move(b["x"] + b["width"] / 2, b["y"] + b["height"] * 0.6)
+            tab.wait_for_selector("#emaps-plot .hovertext", timeout=10_000)
+            hover = tab.locator("#emaps-plot .hoverlayer").text_content()
+            assert "cm/px" in hover and re.search(r"E \d+\.\d{3} cm/px", hover), hover
             tab.evaluate("() => Plotly.relayout('view3d-plot', {showlegend: false})")
             tab.wait_for_timeout(500)
             box = tab.locator("#view3d-plot .gl-container canvas").first.bounding_box()
