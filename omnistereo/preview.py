@@ -837,8 +837,8 @@ def fig_methods(scene: Scene, rows, path) -> str:
 # ------------------------------------------------------------------ what each camera sees
 def corner_boards(scene: Scene, rows: int = 4, cols: int = 5, square_px: float = 12.0):
     """A board at each corner of the measurement region's bounds (pulled inside by its own
-    size), facing the camera nearest to it, world-Z up, with ``square_px`` squares (eq. 10's
-    resolution, :func:`render.labels.square_for`) in the camera nearest to it, at most a
+    size), facing the camera nearest to it, world-Z up, with corners ``square_px`` apart in
+    that camera (:func:`render.labels.square_for`, the tighter direction), at most
     40 % of the region's smallest side wide: markers of the region, not walls."""
     from types import SimpleNamespace
 
@@ -861,7 +861,11 @@ def corner_boards(scene: Scene, rows: int = 4, cols: int = 5, square_px: float =
         # sized for and facing the camera nearest to it: a marker, not a calibration target,
         # so it does not wall off a camera it stands close to
         near = cams[int(np.argmin([np.linalg.norm(corner - np.asarray(e.position)) for e in cams]))]
-        sq = square_for(SimpleNamespace(cameras=[near]), corner, square_px)
+        facing = np.asarray(near.position, dtype=float) - corner
+        facing[2] = 0.0 if np.linalg.norm(facing[:2]) > 1e-9 else facing[2]
+        sq = square_for(
+            SimpleNamespace(cameras=[near]), corner, square_px, normal=facing, rows=rows, cols=cols
+        )
         sq = max(min(sq, cap), 1e-3)
         half = 0.5 * (max(rows, cols) + 3) * sq
         inset = np.minimum(half, 0.5 * (hi - lo))
