@@ -238,3 +238,92 @@ def pair_cov(D, B, ok, gmax, H, pos, power, i, j, cols, crit, partial, bound):
             bound = mx
             best = p
     return count, best, bound, full, cut
+
+
+@_jit
+def _e_at(G1, G2, c):
+    """E of one pair at one point from G1, G2 and the cosine (``general._EvalE``)."""
+    s2 = 1.0 - c * c
+    if s2 > 1e-24 and G1 < _INF and G2 < _INF:
+        return math.sqrt((G1 * G1 + 2 * G1 * G2 * abs(c) + G2 * G2) / s2)
+    return _INF
+
+
+@_jit
+def block_e(G, Dx, Dy, Dz, gmax, H, pos, order, yz, cols, bound):
+    """``general._block_pass`` for E: every pair (order[r], order[c]), c > r, row-major, of
+    placements sorted by x, each cut by the bounds of :func:`_cut` with the running bound or
+    evaluated on ``cols`` with early exit (as :func:`pair_e`). For a row, columns nearer in
+    x than ``sqrt((H_a / bound)^2 - yz)`` (``yz``: the squared y-z extent of all placements)
+    are cut without being looked at: there ``|O_a O_b| <= H_a / bound``. The first points'
+    values are copied into x-sorted rows first, so that the inner loop reads memory in order.
+
+    Returns (point evaluations, pairs cut, best a, best b, the bound); best -1 if the bound
+    was not lowered.
+    """
+    k = order.shape[0]
+    npre = min(3, cols.shape[0])
+    x = np.empty(k)
+    ps = np.empty((k, 3))
+    gm = np.empty(k)
+    hs = np.empty(k)
+    Gs = np.empty((npre, k))
+    Xs = np.empty((npre, k))
+    Ys = np.empty((npre, k))
+    Zs = np.empty((npre, k))
+    for r in range(k):
+        a = order[r]
+        x[r] = pos[a, 0]
+        for t in range(3):
+            ps[r, t] = pos[a, t]
+        gm[r] = gmax[a]
+        hs[r] = H[a]
+        for q in range(npre):
+            m = cols[q]
+            Gs[q, r] = G[a, m]
+            Xs[q, r] = Dx[a, m]
+            Ys[q, r] = Dy[a, m]
+            Zs[q, r] = Dz[a, m]
+    count = 0
+    cut = 0
+    best_a = -1
+    best_b = -1
+    for r in range(k - 1):
+        c0 = r + 1
+        g2 = (hs[r] / bound) ** 2 - yz
+        if g2 > 0.0:
+            c1 = np.searchsorted(x, x[r] + math.sqrt(g2))
+            if c1 > c0:
+                cut += c1 - c0
+                c0 = c1
+        for c in range(c0, k):
+            if _cut(r, c, gm, hs, ps, 1, bound):
+                cut += 1
+                continue
+            mx = 0.0
+            for q in range(npre):
+                if mx >= bound:
+                    break
+                cc = Xs[q, r] * Xs[q, c] + Ys[q, r] * Ys[q, c] + Zs[q, r] * Zs[q, c]
+                E = _e_at(Gs[q, r], Gs[q, c], cc)
+                count += 1
+                if E > mx:
+                    mx = E
+            if mx >= bound:
+                continue
+            a = order[r]
+            b = order[c]
+            for q in range(npre, cols.shape[0]):
+                if mx >= bound:
+                    break
+                m = cols[q]
+                cc = Dx[a, m] * Dx[b, m] + Dy[a, m] * Dy[b, m] + Dz[a, m] * Dz[b, m]
+                E = _e_at(G[a, m], G[b, m], cc)
+                count += 1
+                if E > mx:
+                    mx = E
+            if mx < bound:
+                bound = mx
+                best_a = a
+                best_b = b
+    return count, cut, best_a, best_b, bound

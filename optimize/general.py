@@ -366,6 +366,26 @@ def _block_pass(ev, P, chunks, best, st, run, rows: int = 128):
                 run(a[pr], b[pc], partial[pr, pc], skip_first=3)
 
 
+def _block_pass_kernel(kernel, ev, P, pts, best, st) -> bool:
+    """:func:`_block_pass` for E in one compiled call (``_jit.block_e``): the same pairs in
+    the same order, cut by the same bounds (with the running incumbent), so the same winner.
+    False if the kernel failed (nothing changed)."""
+    order = np.argsort(P[:, 0], kind="stable")
+    yz = float(np.sum((P[:, 1:].max(axis=0) - P[:, 1:].min(axis=0)) ** 2))
+    args = (ev.G, ev.Dx, ev.Dy, ev.Dz, ev.gmax, ev.H, ev.pos, order.astype(np.int64), yz)
+    try:
+        count, cut, a, b, bound = kernel(*args, np.ascontiguousarray(pts, np.int64), best[0])
+    except Exception as exc:
+        kernels.failed(exc)
+        return False
+    st["point_evaluations"] += int(count)
+    st["pruned_by_bound"] += int(cut)
+    st["pruned_early"] += len(P) * (len(P) - 1) // 2 - int(cut) - (1 if a >= 0 else 0)
+    if a >= 0:
+        best[:] = [float(bound), int(a), int(b)]
+    return True
+
+
 def search_pairs(
     cand: Candidates,
     M,
@@ -502,7 +522,9 @@ def search_pairs(
             chunks[:] = [c for c in (pts[:1], pts[1:8], pts[8:40], pts[40:]) if len(c)]
         st["pairs"] = k * (k - 1) // 2
         reorder[0] = False
-        _block_pass(ev, P, chunks, best, st, run)
+        block = kernels.get("block_e") if kern[0] is not None and criterion == "E" else None
+        if block is None or not _block_pass_kernel(block, ev, P, pts, best, st):
+            _block_pass(ev, P, chunks, best, st, run)
     if not np.isfinite(best[0]):
         raise InputError("no camera pair sees every measurement location from two sides")
     stats = {

@@ -364,11 +364,17 @@ def test_compiled_search_gives_the_exhaustive_numpy_answer(make, monkeypatch):
     _r, M, cand = make()
     assert len(cand.position) > 30
     fast = {c: search_pairs(cand, M, c) for c in CRITERIA}
+    block = search_pairs(cand, M, "E", block_threshold=10)  # the many-placement kernel
     monkeypatch.setenv("OMNISTEREO_NO_JIT", "1")
+    block_np = search_pairs(cand, M, "E", block_threshold=10)
     for c in CRITERIA:
         full = search_pairs(cand, M, c, prune=False)
         slow = search_pairs(cand, M, c)
         assert (fast[c].i, fast[c].j) == (full.i, full.j) == (slow.i, slow.j), c
+        if c == "E":
+            assert block.value == block_np.value == full.value
+            assert (block.i, block.j) == (block_np.i, block_np.j)
+            assert {block.i, block.j} == {full.i, full.j}
         rel = TOL[{"E": "kernel_rel", "det": "kernel_det_rel"}.get(c, "kernel_cov_rel")]
         assert fast[c].value == pytest.approx(full.value, rel=rel)
         assert fast[c].stats["point_evaluations"] < full.stats["point_evaluations"]
