@@ -6,7 +6,8 @@
 * the trace covariance criterion at ``design --method search --criterion trace``'s own
   sampling (180 x 1136): compiled kernel with the trace bounds against the numpy search;
 * ``--grid-1cm``: the placement strip every 1 cm (51,051 samples, 1.28e9 pairs), pruned
-  (exhaustive in the sense that every pair is either evaluated or cut by a proven bound).
+  (exhaustive in the sense that every pair is either evaluated or cut by a proven bound),
+  compiled against numpy.
 
 Every variant must pick the same pair. Times are the best of a few runs; compare ratios.
 
@@ -85,7 +86,12 @@ def main():
     print(f"trace search: compiled {tcn[0] / tc[0]:.1f}x faster than numpy, same pair")
     if args.grid_1cm:
         tg = run(room, m_step, 0.01, True, repeat=1)
-        show("1 cm placement grid, pruned", *tg)
+        show("E, 1 cm grid, pruned, compiled" if jit else "E, 1 cm grid, pruned", *tg)
+        if jit:
+            tgn = run(room, m_step, 0.01, True, repeat=1, jit=False)
+            show("E, 1 cm grid, pruned, numpy", *tgn)
+            assert same(tg, tgn) and tg[1].value == tgn[1].value
+            print(f"1 cm grid: compiled {tgn[0] / tg[0]:.1f}x faster than numpy, same pair")
 
 
 if __name__ == "__main__":
