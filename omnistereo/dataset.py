@@ -121,7 +121,7 @@ def _init_worker(spec_json: str, h: str, threads: int) -> None:
 
     from render.dataset import _spec_from_json, ensure_variant
 
-    dr.set_thread_count(max(1, threads))
+    dr.set_thread_count(max(2, threads))  # 1 deadlocks Mitsuba's EXR writer (measured)
     spec = _spec_from_json(spec_json)
     ensure_variant(spec.dataset.mode)
     _worker.update(spec=spec, hash=h)
@@ -305,6 +305,11 @@ def generate(
                 made += 1
                 advance()
         seconds = time.perf_counter() - t_start
+        if redo and made:  # redone samples were appended after later ones: sort, whole
+            recs = man.read_bytes().splitlines(keepends=True)
+            recs.sort(key=lambda line: json.loads(line)["index"])
+            with atomic_file(man, lock=False) as tmp:
+                write_bytes(tmp, b"".join(recs))
     return {
         "out": str(out),
         "manifest": str(man),

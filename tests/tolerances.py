@@ -40,9 +40,18 @@ TOL = {
     "calib_eps_rel": 0.005,
     "calib_f_rel": 0.005,
     "calib_centre_px": 0.3,
+    # real-style catadioptric calibration (issue 12.2-4, calibrate/synth.py images, 640 x 480)
+    "synth_corner_px": 0.1,  # cornerSubPix on the synthetic 8-bit blurred noisy image vs truth
+    "rim_px": 1.0,  # mirror circle found in the images vs the truth mask
+    "calib_real_rms_px": 0.1,  # reprojection rms of a real-style set (measured 0.02-0.03)
+    "calib_real_model_px": 0.3,  # fitted vs true projection over the mirror, mean (meas. ~0.1)
+    "rig_t_m": 0.003,  # calibrate-rig relative translation vs truth (baseline 0.3 m)
+    "rig_rot_rad": 0.003,  # relative rotation vs truth
     # search and covariance (issue 3)
     "cone_rad": 1e-12,  # smallest cone vs brute force
     "cov_fd_rel": 1e-7,  # analytic covariance vs central finite differences
+    # datasets (issue 10)
+    "dataset_depth_rel": 0.02,  # depth AOV at a labelled corner's pixel vs its distance
     # compiled kernels (optimize/_jit.py) against their numpy references (issue 9)
     "kernel_rel": 1e-12,  # E of Theorem 2
     # E through a calibrated camera's resolution_dir (sqrt det J J^T) vs eq. (10): 9e-16 seen
