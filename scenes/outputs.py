@@ -231,6 +231,43 @@ def glob_escape(s: str) -> str:
     return re.sub(r"([\[\]*?])", r"[\1]", s)
 
 
+#: files by which an existing directory is recognised as an earlier omnistereo result (render,
+#: evaluate, simulate, preview, dataset, dataset sample): only such a directory (or an empty
+#: one) is replaced whole; any other is refused, so ``--out ~/Pictures`` never deletes photos
+RESULT_FILES = frozenset(
+    {
+        "labels.json",
+        "report.json",
+        "simulation.json",
+        "table1.json",
+        "table2.json",
+        "table3.json",
+        "preview.json",
+        "dataset.json",
+        "meta.json",
+    }
+)
+
+
+def _replaceable(dest: Path) -> None:
+    """Refuse to replace a directory that is not an earlier result, or that holds the working
+    directory (``--out .``, ``--out ..``, ``--out ~`` from inside it)."""
+    real = dest.resolve()
+    here = Path.cwd().resolve()
+    if real == Path(real.anchor) or real == Path.home().resolve() or here.is_relative_to(real):
+        raise InputError(
+            f"{dest}: is the working directory, one above it, the home folder or the root; "
+            "give a new or empty folder for --out"
+        )
+    with checked(dest):
+        names = [e.name for e in os.scandir(dest) if not e.name.startswith(".")]
+    if names and not RESULT_FILES.intersection(names):
+        raise InputError(
+            f"{dest}: exists, is not empty and is not an omnistereo result "
+            f"({len(names)} entries, e.g. {sorted(names)[0]!r}); give a new or empty folder"
+        )
+
+
 def _check_dest(dest: Path, want_dir: bool) -> None:
     """Refuse what no write can fix, without touching the file system."""
     if dest.exists() or dest.is_symlink():
@@ -238,6 +275,8 @@ def _check_dest(dest: Path, want_dir: bool) -> None:
             raise InputError(f"{dest}: exists and is not a directory")
         if not want_dir and dest.is_dir():
             raise InputError(f"{dest}: is a directory, a file is wanted")
+        if want_dir:
+            _replaceable(dest)
     for parent in [dest.parent, *dest.parent.parents]:
         if parent.exists():
             if not parent.is_dir():

@@ -64,7 +64,8 @@ def _targets(**board) -> str:
 RIG = _rig()
 
 # (id, argv ({t} = tmp_path), files {name: text}, exit code, message fragment, out, out kind)
-# out kind: "absent" (must not exist afterwards) or "file"/"dir" (made before, must be unchanged)
+# out kind: "absent" (must not exist afterwards) or "file"/"dir"/"foreign" (made before: an
+# earlier file, an earlier result, a folder of the user's; must be unchanged)
 CASES = [
     # --- numbers in files: strings and bools are not numbers; bounds; non-finite values
     (
@@ -224,6 +225,33 @@ CASES = [
         "is a directory",
         "o",
         "dir",
+    ),
+    (
+        "render-out-holds-its-input",  # never replaced: not an earlier result
+        ["render", "{t}/rig.json", "--out", "{t}"],
+        {"rig.json": RIG},
+        2,
+        "is not an omnistereo result",
+        "rig.json",
+        "file",
+    ),
+    (
+        "evaluate-out-holds-photos",
+        ["evaluate", "{t}/rig.json", "--out", "{t}/photos"],
+        {"rig.json": RIG},
+        2,
+        "is not an omnistereo result",
+        "photos",
+        "foreign",
+    ),
+    (
+        "simulate-out-holds-photos",
+        ["simulate", "--table2", "--out", "{t}/photos"],
+        {},
+        2,
+        "is not an omnistereo result",
+        "photos",
+        "foreign",
     ),
     # --- names that would become paths
     (
@@ -487,7 +515,11 @@ def _make(tmp_path: Path, files: dict, out: str, kind: str) -> bytes | dict | No
     p = tmp_path / out
     if kind == "dir":
         p.mkdir(exist_ok=True)
+        (p / "labels.json").write_text("{}")  # looks like an earlier result: may be replaced
         (p / "earlier.txt").write_text("an earlier result")
+    elif kind == "foreign":  # a folder of the user's: no omnistereo result file in it
+        p.mkdir()
+        (p / "holiday.jpg").write_bytes(b"precious")
     elif kind == "file" and not p.exists():
         p.write_text("an earlier file")
     return _snapshot(p)

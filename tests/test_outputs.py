@@ -40,22 +40,22 @@ def _siblings(d):
 def test_atomic_dir_replaces_whole_and_failure_keeps_the_old(tmp_path):
     dest = tmp_path / "out"
     with atomic_dir(dest) as tmp:
-        (tmp / "a.txt").write_text("one")
+        (tmp / "labels.json").write_text("one")
         (tmp / "b.txt").write_text("one")
         assert not dest.exists()  # nothing at the destination before the commit
-    assert _tree(dest) == {"a.txt": b"one", "b.txt": b"one"}
+    assert _tree(dest) == {"labels.json": b"one", "b.txt": b"one"}
     with pytest.raises(RuntimeError), atomic_dir(dest) as tmp:
-        (tmp / "a.txt").write_text("two")
+        (tmp / "labels.json").write_text("two")
         raise RuntimeError("boom")
-    assert _tree(dest) == {"a.txt": b"one", "b.txt": b"one"}
+    assert _tree(dest) == {"labels.json": b"one", "b.txt": b"one"}
     with pytest.raises(KeyboardInterrupt), atomic_dir(dest) as tmp:
-        (tmp / "a.txt").write_text("two")
+        (tmp / "labels.json").write_text("two")
         raise KeyboardInterrupt
-    assert _tree(dest) == {"a.txt": b"one", "b.txt": b"one"}
+    assert _tree(dest) == {"labels.json": b"one", "b.txt": b"one"}
     assert _siblings(dest) == []  # no temporaries, no lock left
     with atomic_dir(dest) as tmp:
-        (tmp / "c.txt").write_text("three")
-    assert _tree(dest) == {"c.txt": b"three"}  # never a mix of two runs
+        (tmp / "report.json").write_text("three")
+    assert _tree(dest) == {"report.json": b"three"}  # never a mix of two runs
 
 
 def test_atomic_file_and_json(tmp_path):
@@ -83,7 +83,7 @@ def test_stale_temporaries_are_removed_by_the_next_writer(tmp_path):
     keep = tmp_path / ".other.tmp-1-aaaa"
     keep.write_text("not ours")
     with atomic_dir(dest) as tmp:
-        (tmp / "f").write_text("1")
+        (tmp / "labels.json").write_text("1")
     assert not any(p.exists() for p in stale) and keep.exists()
     assert remove_stale(dest) == []
 
@@ -124,8 +124,8 @@ def test_second_writer_is_refused_naming_the_other_process(tmp_path):
         p.wait()
     # the holder died: the lock goes with it (flock), the next writer proceeds
     with atomic_dir(dest) as tmp:
-        (tmp / "f").write_text("1")
-    assert _tree(dest) == {"f": b"1"}
+        (tmp / "labels.json").write_text("1")
+    assert _tree(dest) == {"labels.json": b"1"}
 
 
 def test_lock_released_and_reacquired_in_one_process(tmp_path):
@@ -191,3 +191,23 @@ def test_checked_png_json_and_figure_writes(tmp_path, rng):
     write_figure(tmp_path / "f.png", fig, dpi=40)
     plt.close(fig)
     assert cv2.imread(str(tmp_path / "f.png")) is not None
+
+
+def test_a_folder_that_is_not_an_earlier_result_is_never_replaced(tmp_path, monkeypatch):
+    photos = tmp_path / "Pictures"
+    photos.mkdir()
+    (photos / "holiday.jpg").write_bytes(b"precious")
+    for call in (lambda: check_output(photos), lambda: atomic_dir(photos).__enter__()):
+        with pytest.raises(InputError, match="is not an omnistereo result"):
+            call()
+    assert _tree(photos) == {"holiday.jpg": b"precious"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Pictures"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    (empty / ".hidden").write_text("dot files do not count")
+    assert check_output(empty) == empty
+    monkeypatch.chdir(photos)
+    for dest in (".", "..", str(tmp_path)):  # the working directory or one above it
+        with pytest.raises(InputError, match="working directory"):
+            check_output(dest)
+    assert _tree(photos) == {"holiday.jpg": b"precious"}
