@@ -13,7 +13,7 @@
 
 Ratios are printed against numbers measured in this run on this machine.
 
-    python benchmarks/bench_render.py [--size 600] [--spp 16] [--frames 5] [--cold 2]
+    python benchmarks/bench_render.py [--size 600] [--spp N] [--frames 5] [--cold 2] [--scalar]
 """
 
 from __future__ import annotations
@@ -75,12 +75,35 @@ def cold_runs(mode: str, size: int, spp: int, runs: int) -> float:
     return best
 
 
+def mirror_setup(cam) -> tuple[float, float, float]:
+    """Seconds to get the mirror into Mitsuba: trimesh + PLY file + ``ply`` loader (how it
+    was done before), numpy buffers straight into ``mi.Mesh``, and a cache hit."""
+    import mitsuba as mi
+
+    from scenes import mitsuba as scn
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        ply = scn.write_mirror_ply(cam, Path(tmp) / "m.ply")
+        mi.load_dict({"type": "ply", "filename": str(ply), "face_normals": False})
+        old = time.perf_counter() - t0
+    scn._cached_mirror.cache_clear()
+    t0 = time.perf_counter()
+    scn.mirror_mesh(cam, 1.0, 1.0 / cam.rim_radius)
+    new = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    scn.mirror_mesh(cam, 1.0, 1.0 / cam.rim_radius)
+    hit = time.perf_counter() - t0
+    return old, new, hit
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=600)
     ap.add_argument("--spp", type=int, default=None, help="default: the render command's")
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--cold", type=int, default=2, help="whole-process runs per mode")
+    ap.add_argument("--scalar", action="store_true", help="also time mesh mode in scalar_rgb")
     args = ap.parse_args()
 
     import mitsuba as mi
@@ -125,6 +148,18 @@ def main():
         rerender = (time.perf_counter() - t0) / args.frames
         res[mode] = (cold, first, warm, new_pose, rerender)
         print(f"{mode:<9} {cold:9.2f} {first:10.2f} {warm:9.3f} {new_pose:13.3f} {rerender:14.3f}")
+    old, new, hit = mirror_setup(entry.camera())
+    print(
+        f"mirror mesh setup: trimesh + PLY {old:.3f} s, numpy -> mi.Mesh {new:.3f} s "
+        f"({old / new:.0f}x faster), cached {1e3 * hit:.2f} ms"
+    )
+    if args.scalar:
+        mi.set_variant("scalar_rgb")
+        t0 = time.perf_counter()
+        render_camera(entry, boards, mode="mesh", spp=spp, seed=0)
+        sc = time.perf_counter() - t0
+        print(f"scalar_rgb mesh: {sc:.2f} s per image ({sc / res['mesh'][2]:.1f}x {variant})")
+        mi.set_variant(variant)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory: {peak:.0f} MiB")
     a, m = res["analytic"], res["mesh"]

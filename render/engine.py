@@ -62,6 +62,11 @@ BYTES_PER_PIXEL = {"analytic": 96, "mesh": 700}
 BASE_BYTES = 400 * 2**20
 #: fraction of ``MemAvailable`` a render may plan to use
 MEMORY_FRACTION = 0.8
+#: mesh mode's tessellation: one mirror ring per 2 px of image radius (180k triangles at
+#: 600 px). Measured against the analytic sensor at 600 px, 32 spp: mean cornerSubPix shift
+#: 0.0018 / 0.0013 px (phi = 0 / 45 deg) at 2 px, 0.0018 / 0.0023 at 1 px, while the scene
+#: loads 4x faster (BVH) and renders ~20 % faster
+MESH_RING_PX = 2.0
 #: default path length of ``integrator="path"`` (bounces after the viewpoint / the mirror)
 PATH_MAX_DEPTH = 6
 
@@ -202,7 +207,7 @@ def camera_scene_dict(
     seed: int = 0,
     aovs: tuple[str, ...] = (),
     walls: tuple | None = None,
-    ring_px: float = 1.0,
+    ring_px: float = MESH_RING_PX,
     extra_shapes: dict | None = None,
     integrator: str = "emitter",
     max_depth: int | None = None,
@@ -253,7 +258,7 @@ def render_camera(
     seed: int = 0,
     aov: bool = False,
     walls: tuple | None = None,
-    ring_px: float = 1.0,
+    ring_px: float = MESH_RING_PX,
     extra_shapes: dict | None = None,
     integrator: str = "emitter",
     max_depth: int | None = None,

@@ -126,8 +126,10 @@ def mirror_buffers(cam: OmniCamera, ring_px: float = 1.0):
     quads = np.stack([np.stack([a, c, d_], -1), np.stack([a, d_, b], -1)], 1)
     F = np.vstack([fan, quads.reshape(-1, 3)])
     N = cam.mirror_normals(V)
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    if np.mean(fn[:, 2]) < 0:  # winding: face normals must face the pinhole like N
+    # winding: face normals must face the pinhole like N (every ring is wound like the fan;
+    # a test checks all faces)
+    fan_n = np.cross(V[fan[:, 1]] - V[fan[:, 0]], V[fan[:, 2]] - V[fan[:, 0]])
+    if np.mean(fan_n[:, 2]) < 0:
         F = F[:, ::-1]
     return V, np.ascontiguousarray(F, dtype=np.uint32), N
 
