@@ -199,9 +199,13 @@ def error_field(rig: Rig, P, props) -> ErrorField:
     return ErrorField(E, cov)
 
 
-def region_mask(region, P, base_dir=None) -> np.ndarray:
+def region_mask(region, P, base_dir=None, plane=None) -> np.ndarray:
     """(n,) True where points lie in the region's boxes or mesh volume; a region given only
-    as a point set counts its whole bounding box (the points are drawn on top)."""
+    as a point set counts its whole bounding box (the points are drawn on top).
+
+    ``plane = (axis, value)``: every point lies on that plane, and a mesh volume is tested by
+    its cross-section there (:func:`inside_section`: exact and much faster than
+    ``trimesh.contains``, which casts rays through the whole mesh)."""
     P = np.asarray(P, dtype=float)
     boxes = region.all_boxes()
     if not boxes and region.mesh is None:
@@ -213,8 +217,38 @@ def region_mask(region, P, base_dir=None) -> np.ndarray:
         from scenes.room import load_mesh
 
         mesh = load_mesh(Path(base_dir or ".") / region.mesh)
-        m |= mesh.contains(P)
+        m |= mesh.contains(P) if plane is None else inside_section(mesh, *plane, P)
     return m
+
+
+def inside_section(mesh, axis: int, value: float, P) -> np.ndarray:
+    """(n,) True where points of the plane ``P[:, axis] = value`` lie inside the closed mesh:
+    the even-odd rule against the segments of the mesh's cross-section (a ray along the
+    plane's first in-plane axis crosses the outline an odd number of times). A plane on a
+    face of the mesh (e.g. a box's floor) is nudged inside by 1e-9 of the mesh's size."""
+    import trimesh
+
+    P = np.asarray(P, dtype=float)
+    lo, hi = mesh.bounds
+    c = 0.5 * (lo[axis] + hi[axis])
+    nudge = 1e-9 * max(float(np.ptp(mesh.bounds, axis=0).max()), 1.0)
+    v = value + (nudge if value < c else -nudge if value > c else 0.0)
+    normal = np.eye(3)[axis]
+    seg = trimesh.intersections.mesh_plane(mesh, normal, normal * v)
+    inside = np.zeros(len(P), dtype=bool)
+    if len(seg) == 0:
+        return inside
+    iu, iv = (k for k in range(3) if k != axis)
+    au, av = seg[:, 0, iu], seg[:, 0, iv]
+    bu, bv = seg[:, 1, iu], seg[:, 1, iv]
+    rows = max(1, 4_000_000 // len(seg))
+    for s in range(0, len(P), rows):
+        x, y = P[s : s + rows, iu, None], P[s : s + rows, iv, None]
+        straddle = (av > y) != (bv > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ux = au + (y - av) / (bv - av) * (bu - au)
+        inside[s : s + rows] = (straddle & (ux > x)).sum(axis=1) % 2 == 1
+    return inside
 
 
 def coverage_fractions(cov: np.ndarray) -> dict:
@@ -276,7 +310,7 @@ def _slice(scene: Scene, props, key, title, axes, fixed, lo, hi) -> Slice:
     P[:, axes[0]] = U.ravel()
     P[:, axes[1]] = V.ravel()
     P[:, fixed[0]] = fixed[1]
-    inside = region_mask(scene.room.measurement, P, scene.base_dir)
+    inside = region_mask(scene.room.measurement, P, scene.base_dir, plane=fixed)
     fld = error_field(scene.rig, P, props)
     E_cm = np.where(inside & np.isfinite(fld.E), 100.0 * fld.E, np.nan).reshape(U.shape)
     cov = np.where(inside, fld.coverage, -1).reshape(U.shape)

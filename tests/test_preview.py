@@ -114,6 +114,21 @@ def test_region_mask_of_a_union_leaves_the_gap_out():
     np.testing.assert_array_equal(pv.region_mask(reg, P), [True, False, True])
 
 
+def test_mesh_cross_section_agrees_with_contains(rng):
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    box = trimesh.creation.box(extents=[2.0, 1.0, 1.0])
+    for mesh, axis, value in ((sphere, 2, 0.3), (sphere, 1, -0.55), (box, 0, 0.2)):
+        P = rng.uniform(-1.2, 1.2, (3000, 3))
+        P[:, axis] = value
+        np.testing.assert_array_equal(pv.inside_section(mesh, axis, value, P), mesh.contains(P))
+    # a plane on the box's floor face counts the face's inside as inside
+    P = rng.uniform(-0.9, 0.9, (500, 3)) * [1, 0.5, 0]
+    P[:, 2] = -0.5
+    assert pv.inside_section(box, 2, -0.5, P).all()
+
+
 def test_slices_share_one_scale_and_find_the_designed_worst(paper_rig):
     room, rig = paper_rig
     scene = _scene(room, rig)
