@@ -533,8 +533,26 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM cleans up like Ctrl-C: temporaries removed, exit 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run one command, map errors to exit codes and one-line messages."""
+    import signal
+
+    try:
+        prev = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread: leave signals alone
+        prev = None
+    try:
+        return _main(argv)
+    finally:
+        if prev is not None:
+            signal.signal(signal.SIGTERM, prev)
+
+
+def _main(argv):
     warnings.showwarning = _one_line_warning
     try:
         args = build_parser().parse_args(argv)

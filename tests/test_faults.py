@@ -80,7 +80,7 @@ def _kill_run(argv, after: float, sig: int) -> int:
     except subprocess.TimeoutExpired:
         p.send_signal(sig)
     _, err = p.communicate(timeout=120)
-    if sig == signal.SIGINT and p.returncode not in (0, -signal.SIGINT):
+    if sig in (signal.SIGINT, signal.SIGTERM) and p.returncode not in (0, -sig):
         assert err.count("\n") == 1, err  # "omnistereo: interrupted", one line
     return p.returncode
 
@@ -96,7 +96,9 @@ def render_refs(tmp_path_factory):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
+@pytest.mark.parametrize(
+    "sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL], ids=["SIGINT", "SIGTERM", "SIGKILL"]
+)
 def test_killed_render_leaves_the_earlier_or_the_new_result_whole(render_refs, tmp_path, sig):
     old, new = _tree(render_refs / "s0"), _tree(render_refs / "s1")
     assert old != new and "labels.json" in old
@@ -115,6 +117,8 @@ def test_killed_render_leaves_the_earlier_or_the_new_result_whole(render_refs, t
         _no_visible_temporaries(tmp_path, {"o"})
     print(f"render killed by {signal.Signals(sig).name} at {RENDER_KILL_AFTER} s: {outcomes}")
     assert outcomes[0] == "old"  # killed while starting: the test did interrupt a run
+    if sig != signal.SIGKILL:  # a signal Python sees: the run cleaned up after itself
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
     # the next complete run removes what the killed ones left
     _cli("render", render_refs / "rig.json", "--spp", "32", "--seed", "1", "--out", out)
     assert _tree(out) == new
