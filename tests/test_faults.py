@@ -198,23 +198,25 @@ def _fill(disk: Path, leave: int) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("command", ["render", "simulate"])
+@pytest.mark.parametrize("command", ["render", "simulate", "design"])
 def test_full_disk_is_one_line_exit_1_and_the_earlier_result_stays(small_disk, tmp_path, command):
     (tmp_path / "rig.json").write_text(_rig_json(64))
     out = small_disk / "o"
     if command == "render":
         argv = ["render", tmp_path / "rig.json", "--spp", "4", "--out", out]
-    else:
+    elif command == "simulate":
         argv = ["simulate", tmp_path / "rig.json", "--room", ROOM, "--step", "0.5", "--out", out]
+    else:  # one file, not a directory
+        argv = ["design", ROOM, "--method", "analytic", "--out", out]
     _cli(*argv)  # the earlier result, on a disk with room to spare
-    before = _tree(out)
+    before = _tree(out) if out.is_dir() else out.read_bytes()
     assert before
     _fill(small_disk, leave=2048)
     r = _cli(*argv, check=False)
     assert r.returncode == 1, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
     assert "No space left" in r.stderr or "write failed" in r.stderr, r.stderr
-    assert _tree(out) == before  # the earlier result is whole
+    assert (_tree(out) if out.is_dir() else out.read_bytes()) == before  # the earlier result
     assert sorted(p.name for p in small_disk.iterdir()) == ["filler", "o"]  # nothing half-written
 
 
