@@ -297,6 +297,22 @@ class Slice:
 
 
 def _slice(scene: Scene, props, key, title, axes, fixed, lo, hi) -> Slice:
+    """E and coverage on the plane ``fixed = (axis, value)`` over the region's bounds;
+    ``title`` is formatted with the plane's value. A plane that misses the region (the
+    bounding planes of a curved mesh touch it in a point) moves inside, 2 to 20 % of the
+    region's extent, until it cuts it."""
+    k, value = fixed
+    mid = 0.5 * (lo[k] + hi[k])
+    for frac in (0.0, 0.02, 0.05, 0.1, 0.2):
+        plane = (k, float(value + frac * (hi[k] - lo[k]) * np.sign(mid - value)))
+        s = _slice_at(scene, props, key, title.format(plane[1]), axes, plane, lo, hi)
+        if s.stats["points"] > 0:
+            break
+    s.stats["moved_inside_m"] = abs(plane[1] - value)
+    return s
+
+
+def _slice_at(scene: Scene, props, key, title, axes, fixed, lo, hi) -> Slice:
     ext = max(hi[axes[0]] - lo[axes[0]], hi[axes[1]] - lo[axes[1]], 1e-9)
     step = ext / (SLICE_SAMPLES - 1)
 
@@ -344,7 +360,7 @@ def e_slices(scene: Scene, props) -> list[Slice]:
             scene,
             props,
             "floor",
-            f"floor of the region, Z = {lo[2]:.2f} m",
+            "floor of the region, Z = {:.2f} m",
             (0, 1),
             (2, float(lo[2])),
             lo,
@@ -354,7 +370,7 @@ def e_slices(scene: Scene, props) -> list[Slice]:
             scene,
             props,
             "camera_height",
-            f"camera height, Z = {cz:.2f} m",
+            "camera height, Z = {:.2f} m",
             (0, 1),
             (2, cz),
             lo,
@@ -364,7 +380,7 @@ def e_slices(scene: Scene, props) -> list[Slice]:
             scene,
             props,
             "top",
-            f"top of the region, Z = {hi[2]:.2f} m",
+            "top of the region, Z = {:.2f} m",
             (0, 1),
             (2, float(hi[2])),
             lo,
@@ -378,7 +394,7 @@ def e_slices(scene: Scene, props) -> list[Slice]:
             scene,
             props,
             "near_face",
-            f"near face, {'XY'[k]} = {val:.2f} m",
+            f"near face, {'XY'[k]} = " + "{:.2f} m",
             (other, 2),
             (k, val),
             lo,
