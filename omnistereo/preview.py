@@ -1525,7 +1525,9 @@ def page_html(data: dict, fragments: dict) -> str:
             )
         sec["views"] = "".join(cams)
     else:
-        sec["views"] = '<p class="note">Renders were skipped (<code>--no-render</code>).</p>'
+        sec["views"] = data.get("notes", {}).get(
+            "views", '<p class="note">Renders were skipped (<code>--no-render</code>).</p>'
+        )
     names = list(sheets)
     rows = [["camera model"] + [_e(sheets[n]["model"]) for n in names]]
     rows += [[_e(lab)] + [fmt(sheets[n][k], d) for n in names] for lab, k, d in SPEC_ROWS]
@@ -1607,9 +1609,10 @@ def page_html(data: dict, fragments: dict) -> str:
             + _img(figs["methods"], "methods compared", "Where each method mounts the cameras.")
         )
     else:
-        sec["methods"] = (
+        sec["methods"] = data.get("notes", {}).get(
+            "methods",
             '<p class="note">Methods are compared when the preview is given a room '
-            "(<code>omnistereo preview ROOM.toml</code> or <code>--room</code>).</p>"
+            "(<code>omnistereo preview ROOM.toml</code> or <code>--room</code>).</p>",
         )
     body = "".join(
         f'<section id="{sid}"><h2>{_e(title)}</h2>{sec[sid]}</section>' for sid, title in SECTIONS
@@ -1647,9 +1650,11 @@ def build_into(
     render: bool = True,
     methods: bool = True,
     designed: dict | None = None,
+    notes: dict | None = None,
 ) -> dict:
     """Write the preview's files into the existing directory ``out`` (not atomic: callers
-    hand in a temporary directory of :func:`scenes.outputs.atomic_dir`); return its numbers."""
+    hand in a temporary directory of :func:`scenes.outputs.atomic_dir`); return its numbers.
+    ``notes``: HTML that replaces a skipped section's default note (``views``, ``methods``)."""
     out = Path(out)
     props = scene.props
     slices = e_slices(scene, props)
@@ -1687,6 +1692,7 @@ def build_into(
         "views": views,
         "figures": figs,
         "sections": [sid for sid, _ in SECTIONS],
+        "notes": dict(notes or {}),
     }
     if views:  # timings are not part of the reproducible result
         for v in views["cameras"].values():

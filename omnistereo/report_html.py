@@ -57,7 +57,13 @@ def write_report_html(rep: dict, boards, out: Path, rig) -> None:
     room = _room_of(rep)
     scene = Scene(rig, room if room is not None else assumed_room(rig), room is None, rep["source"])
     (out / "preview").mkdir()
-    build_into(out / "preview", scene, render=False, methods=False)
+    notes = {
+        "views": '<p class="note">The renders measured are in the <a href="../report.html#renders">'
+        "evaluate report</a>.</p>",
+        "methods": '<p class="note">evaluate designs with one method; '
+        "<code>omnistereo preview ROOM.toml</code> compares them.</p>",
+    }
+    build_into(out / "preview", scene, render=False, methods=False, notes=notes)
     write_bytes(out / "report.html", page(rep, boards, out).encode())
 
 

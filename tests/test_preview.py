@@ -301,6 +301,7 @@ def test_evaluate_report_html_links_the_preview(tmp_path, paper_rig):
     page = (tmp_path / "preview" / "index.html").read_text()
     for sid, _ in LINKED:
         assert f'href="preview/index.html#{sid}"' in html and f'<section id="{sid}">' in page
+    assert 'href="../report.html#renders"' in page and '<section id="renders">' in html
     for src in re.findall(r'<img src="([^"]+)"', html):
         assert (tmp_path / src).is_file(), src
 
