@@ -327,3 +327,25 @@ def block_e(G, Dx, Dy, Dz, gmax, H, pos, order, yz, cols, bound):
                 best_a = a
                 best_b = b
     return count, cut, best_a, best_b, bound
+
+
+@_jit
+def triu_baselines(P):
+    """All pairs a < b of placements ``P`` (k, 3), row-major as ``np.triu_indices(k, 1)``,
+    with their baselines computed as ``np.linalg.norm(P[a] - P[b])`` does (same bits)."""
+    k = P.shape[0]
+    n = k * (k - 1) // 2
+    I = np.empty(n, np.int64)
+    J = np.empty(n, np.int64)
+    L = np.empty(n)
+    p = 0
+    for a in range(k):
+        for b in range(a + 1, k):
+            dx = P[a, 0] - P[b, 0]
+            dy = P[a, 1] - P[b, 1]
+            dz = P[a, 2] - P[b, 2]
+            I[p] = a
+            J[p] = b
+            L[p] = math.sqrt(dx * dx + dy * dy + dz * dz)
+            p += 1
+    return I, J, L

@@ -497,7 +497,13 @@ def search_pairs(
         st["pairs"] = len(I)
         run(I, J)
     elif not prune or k <= block_threshold:
-        I, J = _by_baseline(P, *np.triu_indices(k, 1))
+        tri = kernels.get("triu_baselines") if kern[0] is not None else None
+        if tri is not None:  # the pairs and their lengths without fancy indexing
+            I, J, L = tri(np.ascontiguousarray(P, dtype=float))
+            order = np.argsort(-L, kind="stable")
+            I, J = I[order], J[order]
+        else:
+            I, J = _by_baseline(P, *np.triu_indices(k, 1))
         st["pairs"] = len(I)
         run(I, J)
     else:

@@ -439,3 +439,22 @@ def test_a_failing_kernel_falls_back_to_numpy(monkeypatch):
         res = search_pairs(cand, M, "trace")
     assert (res.i, res.j) == (ref.i, ref.j) and res.value == pytest.approx(ref.value, rel=1e-11)
     assert kernels._FAILED
+
+
+def test_compiled_pair_order_is_numpys(rng):
+    """The kernel's pairs and baselines are numpy's to the bit (ties keep their order)."""
+    from optimize import kernels
+    from optimize.general import _by_baseline
+
+    tri = kernels.get("triu_baselines")
+    _r, _M, cand = _paper_room_coarse()
+    for P in (cand.position, rng.uniform(-3, 3, (300, 3)).round(1)):  # rounded: many ties
+        I, J, L = tri(np.ascontiguousarray(P))
+        I0, J0 = np.triu_indices(len(P), 1)
+        np.testing.assert_array_equal(I, I0)
+        np.testing.assert_array_equal(J, J0)
+        np.testing.assert_array_equal(L, np.linalg.norm(P[I0] - P[J0], axis=1))
+        o = np.argsort(-L, kind="stable")
+        Ib, Jb = _by_baseline(P, I0, J0)
+        np.testing.assert_array_equal(I[o], Ib)
+        np.testing.assert_array_equal(J[o], Jb)
