@@ -110,6 +110,23 @@ def test_clutter_keeps_out_and_occludes():
     assert world.hidden_by_props(o, np.array([behind, front]), [p]).tolist() == [True, False]
 
 
+def test_exr_writer_round_trips_through_mitsuba(tmp_path, rng):
+    import mitsuba as mi
+
+    from render.dataset import exr_bytes
+
+    if mi.variant() is None:
+        mi.set_variant("scalar_rgb")
+    for shape in [(37, 53), (20, 31, 3)]:
+        a = rng.random(shape).astype(np.float32)
+        a.flat[3] = np.nan
+        p = tmp_path / "a.exr"
+        p.write_bytes(exr_bytes(a))
+        assert exr_bytes(a) == p.read_bytes()
+        back = np.array(mi.Bitmap(str(p)), dtype=np.float32).reshape(shape)
+        assert np.array_equal(back, np.nan_to_num(a, nan=0.0))
+
+
 # --- spec validation ---------------------------------------------------------------------
 
 BAD_SPECS = [
