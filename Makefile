@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -e '.[dev,ray]'
 	touch $(STAMP)
 
 setup: $(STAMP) system
@@ -24,6 +24,8 @@ demo: setup
 	$(VENV)/bin/omnistereo evaluate scenes/examples/paper-room.toml --out out/demo/evaluate
 	$(VENV)/bin/omnistereo preview scenes/examples/paper-room.toml --sensor-mm 6.4 --out out/demo/preview
 	@echo "preview: open file://$(CURDIR)/out/demo/preview/index.html"
+	$(VENV)/bin/omnistereo dataset scenes/examples/dataset-calibration.toml --out out/demo/dataset --limit 4
+	$(VENV)/bin/omnistereo dataset verify out/demo/dataset
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -37,6 +39,7 @@ bench: setup
 	$(PY) benchmarks/bench_render.py --scalar
 	$(PY) benchmarks/bench_corners.py
 	$(PY) benchmarks/bench_preview.py
+	$(PY) benchmarks/bench_dataset.py
 	$(PY) benchmarks/bench_search.py --grid-1cm
 	$(VENV)/bin/omnistereo simulate --table2 --out out/table2
 	$(VENV)/bin/omnistereo simulate --table1 --out out/table1
