@@ -311,6 +311,21 @@ def _by_baseline(P, I, J):
     return I[order], J[order]
 
 
+def _all_pairs_by_baseline(P, compiled: bool):
+    """:func:`_by_baseline` of all pairs; with ``compiled``, pairs and baselines come from a
+    kernel (numpy's bits and order, tested) instead of fancy indexing."""
+    tri = kernels.get("triu_baselines") if compiled else None
+    if tri is not None:
+        try:
+            I, J, L = tri(np.ascontiguousarray(P, dtype=float))
+        except Exception as exc:
+            kernels.failed(exc)
+        else:
+            order = np.argsort(-L, kind="stable")
+            return I[order], J[order]
+    return _by_baseline(P, *np.triu_indices(len(P), 1))
+
+
 def _block_pass(ev, P, chunks, best, st, run, rows: int = 128):
     """All pairs of many placements, a block of rows against all later columns at a time.
 
@@ -497,13 +512,7 @@ def search_pairs(
         st["pairs"] = len(I)
         run(I, J)
     elif not prune or k <= block_threshold:
-        tri = kernels.get("triu_baselines") if kern[0] is not None else None
-        if tri is not None:  # the pairs and their lengths without fancy indexing
-            I, J, L = tri(np.ascontiguousarray(P, dtype=float))
-            order = np.argsort(-L, kind="stable")
-            I, J = I[order], J[order]
-        else:
-            I, J = _by_baseline(P, *np.triu_indices(k, 1))
+        I, J = _all_pairs_by_baseline(P, kern[0] is not None)
         st["pairs"] = len(I)
         run(I, J)
     else:
