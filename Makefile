@@ -38,6 +38,7 @@ bench: setup
 	$(PY) benchmarks/bench_error_model.py
 	$(PY) benchmarks/bench_render.py --scalar
 	$(PY) benchmarks/bench_corners.py
+	$(PY) benchmarks/bench_vs_povray.py
 	$(PY) benchmarks/bench_preview.py
 	$(PY) benchmarks/bench_dataset.py
 	$(PY) benchmarks/bench_search.py --grid-1cm

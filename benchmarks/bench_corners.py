@@ -157,7 +157,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samplers-only", action="store_true")
     ap.add_argument("--detectors-only", action="store_true")
-    ap.add_argument("--spp", default="4,8,16,64,256", help="comma-separated spp values")
+    ap.add_argument("--spp", default="4,8,16,64", help="comma-separated spp values")
     args = ap.parse_args()
     choose_variant(None, "analytic")
     if not args.detectors_only:

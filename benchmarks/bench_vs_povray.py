@@ -114,7 +114,7 @@ def run_povray(scene: str, size: int, aa: int, tmp: Path, name: str):
         "+FN8",
         "File_Gamma=1.0",
         "Display_Gamma=1.0",
-        "-GA",
+        "-V",
     ]
     args += ["+A0.0", "+AM1", f"+R{aa}", "+J0.5"] if aa > 1 else ["-A"]
     t0 = time.perf_counter()
