@@ -167,7 +167,7 @@ def _adjust(obj, obs, p0, model, max_nfev=100):
     )
 
 
-def _camera(intr, size, rim: Rim | None, margin=0.0) -> MeiCamera:
+def fitted_camera(intr, size, rim: Rim | None, margin=0.0) -> MeiCamera:
     mask = None
     if rim is not None:
         mask = ValidMask(
@@ -180,7 +180,7 @@ def _camera(intr, size, rim: Rim | None, margin=0.0) -> MeiCamera:
 
 def _poses(intr, size, obs, obj):
     """Initial poses of each view's board under intrinsics ``intr`` (None where impossible)."""
-    cam = _camera(intr, size, None)
+    cam = fitted_camera(intr, size, None)
     out = []
     for uv in obs:
         rays, _ok = cam.unproject(uv)
@@ -336,7 +336,7 @@ def calibrate(
     intr = {"xi": 1.0, "fx": g0, "fy": g0, "cx": rim.center[0], "cy": rim.center[1]}
     intr.update(k1=0.0, k2=0.0, p1=0.0, p2=0.0)
     dets: dict[int, np.ndarray] = {}
-    cam0 = _camera(intr, size, rim, margin=2.0)
+    cam0 = fitted_camera(intr, size, rim, margin=2.0)
     for i, g in enumerate(gray):
         uv = find_board_anywhere(g, cam0, rows, cols)
         if uv is not None:
@@ -364,7 +364,7 @@ def calibrate(
         intr = intrinsics_of(sol.x, model)
         poses = sol.x[len(PARAMS[model]) :].reshape(-1, 6)
         try:
-            cam = _camera(intr, size, rim, margin=1.0)
+            cam = fitted_camera(intr, size, rim, margin=1.0)
         except InputError:
             break
         for i, g in enumerate(gray):
@@ -470,7 +470,7 @@ def _reject(sol, obj, dets, ids, model, rejected, names):
 def _result(sol, ids, dets, obj, model, size, rim, rejected, names):
     n_i = len(PARAMS[model])
     intr = intrinsics_of(sol.x, model)
-    cam = _camera(intr, size, rim)
+    cam = fitted_camera(intr, size, rim)
     per = _per_view(sol, [dets[i] for i in ids])
     n_used = sum(int(np.isfinite(dets[i][:, 0]).sum()) for i in ids)
     rms = float(np.sqrt(np.sum(sol.fun**2) / max(1, n_used)))

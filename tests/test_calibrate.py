@@ -243,5 +243,7 @@ def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed):
     assert np.hypot(*centre) < TOL["calib_centre_px"]
     assert len(c["views"]) >= 10 and c["rms_px"] < 0.1
     assert set(c["std"]) >= {"xi", "gamma", "cx", "cy", "eccentricity", "f"}
-    assert set(c["opencv_omnidir"]) == {"K", "xi", "D"}
+    assert set(c["opencv_omnidir"]) == {"K", "xi", "D", "image_size"}
+    assert c["model"] == "ideal"  # a square render whose rim is the inscribed circle
+    assert c["views"][0]["image"] == str(paths[0]) and len(c["views"][0]["corners"]) == 70
     assert c["xi"] == pytest.approx(cam.xi, rel=0.005)

@@ -1,0 +1,308 @@
+"""Calibrating real-style catadioptric cameras (issue 12.2-4, 9.5): rim, calibrate on
+rectangular distorted images, the peer comparison with OpenCV, calibrate-rig.
+
+Images come from :mod:`calibrate.synth` (exact inverse mapping through the truth camera), so
+the truth is known; corner truth goes through ``cv2.omnidir.projectPoints``.
+"""
+
+import json
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from calibrate.synth import corners_truth, render_views, ring_poses
+from scenes.camera import MeiCamera, ValidMask
+from tests.tolerances import TOL
+
+ROWS, COLS, SQ = 7, 10, 0.06
+
+
+def para_camera():
+    """640 x 480, mirror circle off-centre, distortion, camera body in the middle."""
+    return MeiCamera(
+        xi=1.0,
+        fx=168.8,
+        fy=169.7,
+        cx=323.9,
+        cy=244.8,
+        k1=-0.04,
+        k2=0.008,
+        p1=2e-4,
+        p2=-3e-4,
+        width=640,
+        height=480,
+        mask=ValidMask((324.7, 244.0), 225.0, 39.0),
+    )
+
+
+def hyper_camera():
+    return MeiCamera(
+        xi=0.82,
+        fx=150.0,
+        fy=150.6,
+        cx=315.8,
+        cy=238.1,
+        k1=-0.06,
+        k2=0.01,
+        p1=-1e-4,
+        p2=2e-4,
+        width=640,
+        height=480,
+        mask=ValidMask((316.2, 238.4), 219.0, 34.0),
+    )
+
+
+def poses_for(cam, n, seed):
+    return ring_poses(n, math.radians(55), cam.phi_max - math.radians(20), 0.9, seed=seed)
+
+
+@pytest.fixture(scope="module")
+def para_set():
+    cam = para_camera()
+    poses = poses_for(cam, 10, 4)
+    return cam, poses, render_views(cam, poses, ROWS, COLS, SQ, ss=2, seed=4)
+
+
+def test_synthetic_images_put_corners_where_the_model_says(para_set):
+    """The renderer's own check: corners from OpenCV's projection equal MeiCamera.project, and
+    cornerSubPix started 0.7 px off converges to them on the 8-bit, blurred, noisy image."""
+    from calibrate.intrinsics import board_points
+
+    cam, poses, images = para_set
+    tc = corners_truth(cam, poses, ROWS, COLS, SQ)
+    obj = board_points(ROWS, COLS, SQ)
+    R, t = poses[0]
+    uv, ok = cam.project(obj @ np.asarray(R).T + t)
+    assert ok.all()
+    np.testing.assert_allclose(uv, tc[0], atol=TOL["opencv_px"])
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    start = (tc[0] + [0.5, -0.5]).reshape(-1, 1, 2).astype(np.float32)
+    c = cv2.cornerSubPix(images[0], start, (3, 3), (-1, -1), crit).reshape(-1, 2)
+    assert np.linalg.norm(c - tc[0], axis=1).mean() < TOL["synth_corner_px"]
+
+
+def test_rim_and_dead_disc_found(para_set):
+    from calibrate.rim import find_rim
+
+    cam, _, images = para_set
+    rim = find_rim(images)
+    assert rim.found
+    assert math.dist(rim.center, cam.mask.center) < TOL["rim_px"]
+    assert abs(rim.radius - cam.mask.radius) < TOL["rim_px"]
+    assert abs(rim.dead_radius - cam.mask.dead_radius) < 3 * TOL["rim_px"]
+    # given values are taken as given
+    r2 = find_rim(images, center=(320.0, 240.0), radius=200.0)
+    assert r2.center == (320.0, 240.0) and r2.radius == 200.0
+
+
+def test_rim_absent_falls_back_to_the_inscribed_circle():
+    from calibrate.rim import find_rim
+
+    img = np.zeros((100, 100), np.uint8)
+    img[40:60, 30:70] = 200  # a board on black, no mirror disc
+    rim = find_rim([img])
+    assert not rim.found and rim.radius == 50.0 and rim.center == (49.5, 49.5)
+
+
+def test_virtual_view_memo_is_the_same_view():
+    """Issue 9.5: the cache hands back what a fresh build gives (and read-only maps)."""
+    import calibrate.corners as C
+
+    cam = para_camera()
+    a = C.virtual_view(cam, (0.3, 0.2, 0.5), 0.7, 120.0)
+    b = C.virtual_view(cam, np.array([0.3, 0.2, 0.5]), 0.7, 120.0)
+    assert a is b
+    fresh = C._build_view(cam, (0.3, 0.2, 0.5), 0.7, 120.0, (0.0, -1.0, 0.0), 1400)
+    np.testing.assert_array_equal(a.map_u, fresh.map_u)
+    np.testing.assert_array_equal(a.map_v, fresh.map_v)
+    assert not a.map_u.flags.writeable
+    c = C.virtual_view(cam, (0.3, 0.2, 0.5), 0.7, 121.0)
+    assert c is not a
+
+
+def test_bad_out_costs_nothing(tmp_path, capsys):
+    from omnistereo.cli import main
+
+    f = tmp_path / "file"
+    f.write_text("x")
+    argv = ["calibrate", "never-read.png", "--board", "7x10", "--square", "0.06"]
+    assert main([*argv, "--out", str(f / "calib.json")]) == 2
+    err = capsys.readouterr().err
+    assert "never-read.png" not in err  # refused on --out before any image is read
+    assert main([*argv, "--center", "1,x", "--out", str(tmp_path / "c.json")]) == 2
+    assert main([*argv, "--model", "fisheye", "--out", str(tmp_path / "c.json")]) == 2
+    assert not (tmp_path / "c.json").exists()
+
+
+@pytest.mark.slow
+def test_calibrate_real_style_set_cli(tmp_path, para_set):
+    """Rectangular 640 x 480, off-centre, distorted, camera body: every view used, the
+    projection recovered over the whole mirror, the centre within its stated uncertainty.
+    Measured: 10/10 views, RMS 0.02-0.03 px, model error 0.1 px mean."""
+    from benchmarks.bench_calibrate_peer import projection_error
+    from omnistereo.cli import main
+
+    cam, _, images = para_set
+    paths = []
+    for k, im in enumerate(images):
+        p = tmp_path / "imgs" / f"cam_{k}.png"
+        p.parent.mkdir(exist_ok=True)
+        cv2.imwrite(str(p), im)
+        paths.append(str(p))
+    out = tmp_path / "calib.json"
+    argv = ["calibrate", *paths, "--board", "7x10", "--square", str(SQ), "--out", str(out)]
+    assert main(argv) == 0
+    c = json.loads(out.read_text())
+    assert c["model"] == "mei-radtan" and c["size"] == [640, 480]
+    assert len(c["views"]) == len(images) and not c["views_rejected"]
+    assert [v["image"] for v in c["views"]] == paths  # as given, not basenames
+    assert all(len(v["corners"]) == ROWS * COLS and v["rms_px"] < 0.1 for v in c["views"])
+    assert c["rms_px"] < TOL["calib_real_rms_px"]
+    assert set(c["opencv_omnidir"]) == {"K", "xi", "D", "image_size"}
+    assert set(c["distortion"]) == {"k1", "k2", "p1", "p2"}
+    assert math.dist(c["mask"]["center"], cam.mask.center) < TOL["rim_px"]
+    fit = MeiCamera.from_dict(c["camera"])
+    p = {k: getattr(fit, k) for k in ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")}
+    mean, mx = projection_error(cam, p)
+    assert mean < TOL["calib_real_model_px"] and mx < 3 * TOL["calib_real_model_px"]
+    for k in ("cx", "cy"):
+        assert abs(p[k] - getattr(cam, k)) < 4 * c["std"][k] + 0.05
+    # the exports read it (C1's scenes/exports)
+    K = np.array(c["opencv_omnidir"]["K"])
+    q, _ = cv2.omnidir.projectPoints(
+        np.array([[[0.3, 0.1, 0.2]]]),
+        np.zeros(3),
+        np.zeros(3),
+        K,
+        c["xi"],
+        np.array([c["opencv_omnidir"]["D"]]),
+    )
+    np.testing.assert_allclose(
+        q.reshape(2), fit.project(np.array([[0.3, 0.1, 0.2]]))[0][0], atol=TOL["opencv_px"]
+    )
+
+
+@pytest.mark.slow
+def test_centre_poorly_determined_is_said(tmp_path):
+    """Boards on one side of the mirror only: the fit still closes, and says the centre is
+    uncertain (an honest, larger sigma) instead of reporting a precise-looking number."""
+    from calibrate.intrinsics import CENTRE_WARN_PX, calibrate
+
+    cam = hyper_camera()
+    rng = np.random.default_rng(11)
+    from calibrate.synth import look_at_pose
+
+    poses = []
+    for k in range(5):
+        phi, az = math.radians(60 + 6 * (k % 2)), rng.uniform(-0.25, 0.25)
+        d = np.array([math.sin(phi) * math.cos(az), math.sin(phi) * math.sin(az), math.cos(phi)])
+        poses.append(look_at_pose(d, 1.2, np.radians(rng.uniform(-10, 10, 2)), 0.0))
+    images = render_views(cam, poses, ROWS, COLS, SQ, ss=2, seed=2)
+    cal = calibrate(images, ROWS, COLS, SQ, model="mei-radtan")
+    assert max(cal.std["cx"], cal.std["cy"]) > CENTRE_WARN_PX
+    assert any("principal point poorly determined" in w for w in cal.warnings)
+
+
+@pytest.mark.slow
+def test_peer_opencv_on_the_same_images():
+    """The issue's goal, on the small hyperbolic set: every view used, RMS no worse than
+    OpenCV's, the projection closer to the truth. (Full-size numbers: README.)"""
+    from benchmarks.bench_calibrate_peer import compare
+
+    cam = hyper_camera()
+    poses = poses_for(cam, 8, 5)
+    images = render_views(cam, poses, ROWS, COLS, SQ, ss=2, seed=5)
+    r = compare(cam, images, poses)
+    ours, ocv = r["omnistereo"], r["opencv"]
+    assert ours["views_used"] == len(images)
+    assert ours["views_used"] >= ocv["views_used"]
+    if ocv["views_used"]:
+        assert ours["rms"] <= ocv["rms"]
+        assert ours["proj_mean_px"] < ocv["proj_mean_px"]
+
+
+@pytest.mark.slow
+def test_calibrate_rig_against_truth_and_opencv_stereo(tmp_path, monkeypatch):
+    """Two cameras (para + hyperbolic), 8 synchronized boards: the relative pose recovered,
+    and no worse than cv2.omnidir.stereoCalibrate on the same corner pairs. Then the CLI
+    around the same result writes a loadable rig (world = camera 1) and --world-board.
+    Measured: translation 0.3-0.6 mm of 0.3 m, rotation ~1e-4 rad, both tools."""
+    import calibrate.stereo as S
+    from calibrate.intrinsics import board_points
+    from omnistereo.cli import main
+    from scenes.rig import load_rig
+
+    c1, c2 = para_camera(), hyper_camera()
+    T12 = np.eye(4)  # camera 1 -> camera 2
+    T12[:3, :3] = cv2.Rodrigues(np.array([0.02, -0.03, 0.05]))[0]
+    T12[:3, 3] = [-0.3, 0.02, 0.01]
+    p1 = ring_poses(8, math.radians(60), math.radians(75), 1.0, seed=8)
+    p2 = [(T12[:3, :3] @ R, T12[:3, :3] @ t + T12[:3, 3]) for R, t in p1]
+    im1 = render_views(c1, p1, ROWS, COLS, SQ, ss=2, seed=1)
+    im2 = render_views(c2, p2, ROWS, COLS, SQ, ss=2, seed=2)
+    rc = S.calibrate_rig([im1, im2], ["left", "right"], ROWS, COLS, SQ, model="mei-radtan")
+    T_fit = rc.relative[1]
+    ours_t = np.linalg.norm(T_fit[:3, 3] - T12[:3, 3])
+    ours_R = np.linalg.norm(cv2.Rodrigues(T_fit[:3, :3] @ T12[:3, :3].T)[0])
+    assert ours_t < TOL["rig_t_m"] and ours_R < TOL["rig_rot_rad"]
+    np.testing.assert_allclose(rc.cam2world[0], np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(rc.cam2world[1], np.linalg.inv(T_fit), atol=1e-12)
+    # OpenCV's stereo calibration on the same corner pairs
+    obj = board_points(ROWS, COLS, SQ).reshape(-1, 1, 3)
+    v1 = {v["image"]: v for v in rc.calibrations[0].views}
+    v2 = {v["image"]: v for v in rc.calibrations[1].views}
+    objs, q1, q2 = [], [], []
+    for k in rc.shared_views:
+        a, b = v1[f"left/view{k}"]["corners"], v2[f"right/view{k}"]["corners"]
+        if any(x is None for x in a + b):
+            continue
+        objs.append(obj.astype(np.float64))
+        q1.append(np.array(a, dtype=np.float64).reshape(-1, 1, 2))
+        q2.append(np.array(b, dtype=np.float64).reshape(-1, 1, 2))
+    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 300, 1e-10)
+    res = cv2.omnidir.stereoCalibrate(
+        objs, q1, q2, (640, 480), (640, 480), None, None, None, None, None, None,
+        cv2.omnidir.CALIB_FIX_SKEW, crit,
+    )  # fmt: skip
+    rvec, tvec = res[-5], res[-4]
+    t_cv = np.linalg.norm(np.asarray(tvec).ravel() - T12[:3, 3])
+    R_cv = np.linalg.norm(
+        cv2.Rodrigues(cv2.Rodrigues(np.asarray(rvec, dtype=float))[0] @ T12[:3, :3].T)[0]
+    )
+    print(
+        f"rig: omnistereo t {ours_t * 1e3:.2f} mm, R {ours_R:.2e} rad; "
+        f"cv2.omnidir.stereoCalibrate t {t_cv * 1e3:.2f} mm, R {R_cv:.2e} rad"
+    )
+    assert ours_t <= 1.5 * t_cv + 2e-4 and ours_R <= 1.5 * R_cv + 2e-4
+    # the command around the same computation: images read, names validated, rig written
+    dirs = []
+    for name, ims in (("left", im1), ("right", im2)):
+        d = tmp_path / name
+        d.mkdir()
+        for k, im in enumerate(ims):
+            cv2.imwrite(str(d / f"{k:02d}.png"), im)
+        dirs.append(sorted(str(p) for p in d.iterdir()))
+    seen = {}
+
+    def same(sets, names, rows, cols, square, model, world_board, paths):
+        seen.update(n=[len(x) for x in sets], names=names, wb=world_board, paths=paths)
+        return rc
+
+    monkeypatch.setattr(S, "calibrate_rig", same)
+    argv = ["calibrate-rig", "--camera", "left", *dirs[0], "--camera", "right", *dirs[1]]
+    argv += ["--board", "7x10", "--square", str(SQ)]
+    out = tmp_path / "rig.json"
+    assert main([*argv, "--out", str(out)]) == 0
+    assert seen["n"] == [8, 8] and seen["names"] == ["left", "right"] and seen["wb"] is None
+    assert seen["paths"] == dirs
+    rig = load_rig(out)
+    e1, e2 = rig.cameras
+    assert e1.model == "mei" and e2.model == "mei"
+    np.testing.assert_allclose(e1.cam2world(), np.eye(4), atol=1e-9)
+    np.testing.assert_allclose(e2.cam2world(), rc.cam2world[1], atol=1e-9)
+    assert e2.camera().xi == rc.calibrations[1].camera.xi
+    dup = [*argv, "--camera", "left", dirs[0][0], "--out", str(tmp_path / "r2.json")]
+    assert main(dup) == 2  # two cameras named left
+    assert not (tmp_path / "r2.json").exists()
