@@ -56,8 +56,9 @@ MAX_SEED = 2**32 - 1
 #: samples (W * H * spp) Mitsuba takes in one pass
 MAX_SAMPLES = 2**32
 #: memory per pixel while one camera renders, measured with the LLVM variant (peak RSS at
-#: 600/2000/4000 px): analytic ~77 B, mesh ~600 B (the mirror mesh grows with the image)
-BYTES_PER_PIXEL = {"analytic": 96, "mesh": 700}
+#: 600/2000/4000 px): analytic ~77 B, mesh ~140 B at MESH_RING_PX = 2 (~600 B at 1 px: the
+#: mirror mesh grows with the image)
+BYTES_PER_PIXEL = {"analytic": 96, "mesh": 200}
 #: the process's resident memory before the first pixel (Mitsuba, drjit, numpy), bytes
 BASE_BYTES = 400 * 2**20
 #: fraction of ``MemAvailable`` a render may plan to use
