@@ -96,7 +96,7 @@ class DatasetSection(_S):
     def _ok(self):
         if not ({"png8", "png16", "exr"} & set(self.outputs)):
             raise ValueError("outputs needs an image: png8, png16 or exr")
-        aov = set(self.outputs) - {"png8", "png16", "exr"}
+        aov = set(self.outputs) - {"png8", "png16", "exr", "instance"}  # instance: own pass
         if aov and self.mode != "analytic":
             raise ValueError(f"outputs {sorted(aov)} need mode = 'analytic'")
         if len(set(self.outputs)) != len(self.outputs):
@@ -771,9 +771,12 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int) -> np.nd
         integrator="emitter",
     )
     m1, m2, hit = (r.image[..., c].astype(np.float64) for c in range(3))
+    # moments over the samples that left the viewpoint (the rim cuts some of a pixel's)
+    w = np.maximum(hit, 1e-12)
+    m1, m2 = m1 / w, m2 / w
     k = np.rint(m1)
     var = m2 - m1 * m1
-    pure = (hit > 1 - 1e-4) & (np.abs(var) <= 1e-3 * np.maximum(m2, 1.0)) & (np.abs(m1 - k) < 1e-3)
+    pure = (np.abs(var) <= 1e-3 * np.maximum(m2, 1.0)) & (np.abs(m1 - k) < 1e-3)
     out = np.where(pure, k, MIXED_ID)
     out[hit < 1e-6] = 0
     return np.clip(out, 0, MIXED_ID).astype(np.uint16)
