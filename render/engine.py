@@ -247,7 +247,18 @@ def camera_scene_dict(
     # the depth AOV always comes along: it tells hits from misses for the others
     want = ("depth", *(a for a in aovs if a != "depth")) if aovs else ()
     aov_spec = tuple((a, AOV_TYPES[a]) for a in want)
-    return scn.scene_dict(sensor, shapes, depth, aov_spec)
+    import mitsuba as mi
+
+    kind = "path"
+    if integrator == "emitter" and not mi.variant().startswith("scalar"):
+        # self-lit scenes: the specular chain to an emitter, the same bytes as ``path`` in
+        # 0.67x (analytic) / 0.83x (mesh) of its time (render.emission); a Python integrator
+        # in scalar_rgb would run once per sample, so that variant keeps ``path``
+        from render.emission import register as register_emission
+
+        register_emission()
+        kind = "emission_chain"
+    return scn.scene_dict(sensor, shapes, depth, aov_spec, kind)
 
 
 def render_camera(
@@ -278,8 +289,9 @@ def render_camera(
     walls : ``(lo, hi)`` corners of a room box, or None
     extra_shapes : Mitsuba shape dicts (name -> dict) in world coordinates; mesh mode moves
         them into its render frame (``to_world`` premultiplied)
-    integrator : ``"emitter"`` (direct view of self-lit boards/walls, noise-free: the default)
-        or ``"path"`` (a path tracer for lit diffuse scenes)
+    integrator : ``"emitter"`` (self-lit boards/walls seen directly or through the mirror,
+        noise-free: the default; ``render.emission``'s specular chain, no light sampling) or
+        ``"path"`` (Mitsuba's path tracer with light sampling, for lit diffuse scenes)
     max_depth : path length after the viewpoint (mesh mode adds the mirror bounce); default
         1 for ``emitter``, ``PATH_MAX_DEPTH`` for ``path``
     aovs : any of ``"depth"``, ``"position"``, ``"normal"``, ``"shape_index"`` (analytic mode);

@@ -411,13 +411,16 @@ def shape_in_frame(shape, frame):
     return out
 
 
-def scene_dict(sensor: dict, shapes: dict, max_depth: int, aovs=()) -> dict:
-    """Assemble a scene: one sensor, the shapes, a path integrator (optionally with AOVs).
+def scene_dict(
+    sensor: dict, shapes: dict, max_depth: int, aovs=(), integrator_type: str = "path"
+) -> dict:
+    """Assemble a scene: one sensor, the shapes, an integrator (optionally with AOVs).
 
-    ``aovs``: ``(name, mitsuba aov type)`` pairs; layer names are ``dd``, ``pp``, ``nn``,
-    ``si`` for depth, position, normal, shape_index.
+    ``integrator_type``: ``"path"`` or ``"emission_chain"`` (``render.emission``, registered
+    by the renderer). ``aovs``: ``(name, mitsuba aov type)`` pairs; layer names are ``dd``,
+    ``pp``, ``nn``, ``si`` for depth, position, normal, shape_index.
     """
-    integrator = {"type": "path", "max_depth": int(max_depth), "hide_emitters": False}
+    integrator = {"type": integrator_type, "max_depth": int(max_depth), "hide_emitters": False}
     if aovs:
         short = {"depth": "dd", "position": "pp", "normal": "nn", "shape_index": "si"}
         spec = ",".join(f"{short[n]}:{t}" for n, t in aovs)

@@ -124,3 +124,20 @@ def test_trimesh_is_not_imported_by_the_cli_or_the_render_path():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "False"
+
+
+def test_emission_chain_gives_the_path_integrators_bytes(variant):
+    """The self-lit integrator is a shortcut, not an approximation: same bytes as ``path``."""
+    import mitsuba as mi
+
+    from render.engine import camera_scene_dict
+
+    walls = ((-3.0, -2.0, 0.0), (3.0, 4.0, 3.0))
+    for mode, entry in (("analytic", camera(0.2, 0.1)), ("mesh", camera(-0.3, -0.1))):
+        d = camera_scene_dict(entry, BOARD, mode=mode, spp=4, seed=5, walls=walls)
+        assert d["integrator"]["type"] == "emission_chain"
+        p = dict(d, integrator=dict(d["integrator"], type="path"))
+        a = np.array(mi.render(mi.load_dict(d), spp=4, seed=5))
+        b = np.array(mi.render(mi.load_dict(p), spp=4, seed=5))
+        assert a.tobytes() == b.tobytes(), mode
+        assert a.max() > 0.5  # the board is in view
