@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     v.add_argument("--boards", type=Path, help="targets TOML (default: planes Y = 0, 1, 2)")
     v.add_argument("--method", choices=["bisection", "analytic", "search"], default="search")
-    v.add_argument("--spp", type=int, default=64)
+    v.add_argument("--spp", type=int, default=16)
     v.add_argument("--seed", type=int, default=0)
     v.add_argument(
         "--mode",

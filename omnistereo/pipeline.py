@@ -40,11 +40,25 @@ OCCLUSION_GRID = 17
 
 #: pixels per square wanted in the camera that sees a board worst
 SQUARE_PX = 10.0
+#: smallest angle between a default evaluation board's plane and the cameras' rays to it
+MIN_GRAZING_DEG = 15.0
+
+
+def grazing_deg(rig: Rig, center, normal) -> float:
+    """Smallest angle (degrees) between a board's plane and the rays from the rig's first two
+    cameras to its centre: 90 = seen face-on, 0 = edge-on."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    d = np.asarray(center, float) - np.array([c.position for c in rig.cameras[:2]], float)
+    s = np.abs(d @ n) / np.linalg.norm(d, axis=1)
+    return float(np.degrees(np.arcsin(np.clip(s, 0.0, 1.0))).min())
 
 
 def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> list[Checkerboard]:
     """Boards on the planes Y = y0, y0 + 1, y0 + 2 (those inside the measurement box), centred
-    in x, at the cameras' mean height, facing -Y (the cameras), sized for ~10 px squares."""
+    in x, at the cameras' mean height, facing -Y (the cameras), sized for ~10 px squares;
+    a plane the cameras see at less than :data:`MIN_GRAZING_DEG` is skipped (no detector
+    finds such a board reliably: on the paper room's Y = 0 plane, seen at 7 deg, detection
+    errors reached 1-3 px)."""
     cz = float(np.mean([c.position[2] for c in rig.cameras]))
     if room is not None:
         lo, hi = room.measurement.bounds(getattr(room, "base_dir", None))
@@ -58,7 +72,12 @@ def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> lis
         if y > hi[1] + 1e-9:
             break
         center = (0.5 * (lo[0] + hi[0]), y, float(np.clip(cz, lo[2], hi[2])))
-        sq = square_for(rig, center, SQUARE_PX)
+        if grazing_deg(rig, center, (0.0, -1.0, 0.0)) < MIN_GRAZING_DEG:
+            continue
+        # eq. 10 sizing (no refinement from the labels): a board seen at a grazing angle keeps
+        # a physical size and is reported absent, rather than grown to metres until its
+        # foreshortened squares reach SQUARE_PX (which would hide the boards behind it)
+        sq = square_for(rig, center, SQUARE_PX, normal=(0.0, -1.0, 0.0), iterations=0)
         boards.append(
             Checkerboard(f"Y{y:g}", rows, cols, sq, center, (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))
         )
@@ -235,7 +254,7 @@ def measure(
 
 
 def compare_criteria(
-    room_path, out_dir, noise_px=0.0, spp=64, seed=0, symmetric=True, mode="analytic"
+    room_path, out_dir, noise_px=0.0, spp=16, seed=0, symmetric=True, mode="analytic"
 ):
     """Table III analogue: the whole loop for the rigs chosen by E and the four covariance
     measures (symmetric pairs by default, to keep the covariance searches short). The whole
@@ -271,7 +290,7 @@ def evaluate(
     out_dir,
     noise_px: float = 0.0,
     boards=None,
-    spp: int = 64,
+    spp: int = 16,
     seed: int = 0,
     method: str = "search",
     criterion: str = "E",
@@ -316,6 +335,11 @@ def _evaluate(src, out, noise_px, boards, spp, seed, method, criterion, mode, se
     if len(rig.cameras) < 2:
         raise InputError("evaluate needs a rig with at least two cameras")
     boards = boards or evaluation_boards(rig, room)
+    if not boards:
+        raise InputError(
+            f"no board plane Y = y0, y0 + 1, y0 + 2 is seen at >= {MIN_GRAZING_DEG:g} deg by "
+            "both cameras: give boards with --boards"
+        )
     walls = room.walls() if room is not None else None
     hidden = occluded_boards(rig, boards)
     if per_board is None:

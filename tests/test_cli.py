@@ -186,3 +186,15 @@ def test_warnings_are_one_line_each(monkeypatch, capsys):
         "omnistereo: warning: first line second line",
         "omnistereo: error: the real problem",
     ]
+
+
+def test_evaluation_boards_skip_planes_the_cameras_see_edge_on(paper_room):
+    from omnistereo.pipeline import MIN_GRAZING_DEG, evaluation_boards, grazing_deg
+    from optimize.design import design
+
+    rig = design(paper_room, "bisection")
+    boards = evaluation_boards(rig, paper_room)
+    assert [b.name for b in boards] == ["Y1", "Y2"]
+    assert grazing_deg(rig, (0.0, 0.0, 2.5), (0.0, -1.0, 0.0)) < MIN_GRAZING_DEG
+    assert min(grazing_deg(rig, b.center, b.normal) for b in boards) >= MIN_GRAZING_DEG
+    assert grazing_deg(rig, (0.0, 5.0, 2.5), (1.0, 0.0, 0.0)) < 45  # rays nearly in the plane
