@@ -656,9 +656,14 @@ def ensure_variant(mode: str) -> str:
 
 
 def _tmpdir() -> Path:
+    """This process's scratch directory (prop PLYs in mesh mode), removed at exit."""
     d = _state.get("tmp")
     if d is None or not Path(d).is_dir():
+        import atexit
+        import shutil
+
         d = tempfile.mkdtemp(prefix="omnistereo-ds-")
+        atexit.register(shutil.rmtree, d, True)
         _state["tmp"] = d
     return Path(d)
 
@@ -813,6 +818,13 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         keep,
         first_id=len(boards) + 1,
     )
+    r_light = np.random.default_rng(s_light)
+    # count, power, and the state every camera's light generator starts from
+    lights = (
+        _i(r_light, spec.lighting.lights),
+        _u(r_light, spec.lighting.power),
+        s_light.spawn(1)[0].generate_state(4),
+    )
     n_cam = len(rig.cameras)
     render_seeds = [int(s) for s in s_render.generate_state(n_cam)]
     return {
@@ -827,7 +839,7 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         "wall_brightness": bright,
         "boards": boards,
         "props": props,
-        "light_seed": s_light,
+        "lights": lights,
         "render_seeds": render_seeds,
         "sensor_seeds": s_sensor.spawn(n_cam),
         "sensor": sensor_params(np.random.default_rng(s_sensor), spec.sensor),
@@ -851,10 +863,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
     outs = set(spec.dataset.outputs)
     lighting = spec.lighting.mode
     aovs = tuple(AOV_OUTPUTS[o] for o in OUTPUTS if o in AOV_OUTPUTS and o in outs)
-    if lighting == "path":
-        r_light = np.random.default_rng(sc["light_seed"])
-        n_l = _i(r_light, spec.lighting.lights)
-        light_power = _u(r_light, spec.lighting.power)
+    n_l, light_power, light_state = sc["lights"]
     files: dict[str, bytes] = {}
     cams_labels = {}
     for k, e in enumerate(rig.cameras):
@@ -868,9 +877,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         )
         if lighting == "path":
             shapes.update(
-                world.lights(
-                    lo, hi, np.random.default_rng(sc["light_seed"].spawn(1)[0]), n_l, light_power
-                )
+                # the same lights for every camera: a fresh generator from one fixed state
+                world.lights(lo, hi, np.random.default_rng(light_state), n_l, light_power)
             )
             shapes.update(_lit_boards(boards))
         if props:

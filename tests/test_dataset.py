@@ -305,6 +305,36 @@ def test_labels_agree_with_rendered_aovs(reference):
     assert checked > 50, "too few visible corners to test anything"
 
 
+def test_path_lighting_same_lights_for_every_camera(tmp_path, monkeypatch):
+    """Every camera of a sample sees the same lights (one scene per sample, not per camera)."""
+    spec = parse_spec(
+        __import__("tomllib").loads(
+            TINY.format(samples=1).replace("spp = 4", "spp = 1")
+            + '[lighting]\nmode = "path"\nlights = [2, 3]\n'
+        ),
+        "spec",
+    )
+    seen = []
+    orig = world.lights
+
+    def spy(lo, hi, rng, *a, **k):
+        shapes = orig(lo, hi, rng, *a, **k)
+        seen.append(
+            sorted(
+                (n, np.array(d["to_world"].matrix).tobytes())
+                for n, d in shapes.items()
+                if "to_world" in d
+            )
+        )
+        return shapes
+
+    monkeypatch.setattr(world, "lights", spy)
+    files = make_sample(spec, 0)
+    assert len(seen) == 2 and seen[0] == seen[1] and len(seen[0]) >= 2
+    L = json.loads(files["labels.json"])
+    assert L["lighting"]["mode"] == "path" and L["lighting"]["lights"] == len(seen[0])
+
+
 def test_camera_files_read_back(reference):
     import cv2
 
