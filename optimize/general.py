@@ -458,8 +458,9 @@ def search_pairs(
             partial = np.zeros(len(i)) if partial0 is None else partial0[start : start + batch]
             if prune and np.isfinite(best[0]):
                 keep = np.maximum(gmax[i], gmax[j]) < best[0]
-                L = np.linalg.norm(P[i] - P[j], axis=1)
-                keep &= np.maximum(ev.H[i], ev.H[j]) < best[0] * L**ev.power
+                if partial0 is None:  # (the block pass has applied the baseline bound)
+                    L = np.linalg.norm(P[i] - P[j], axis=1)
+                    keep &= np.maximum(ev.H[i], ev.H[j]) < best[0] * L**ev.power
                 st["pruned_by_bound"] += int((~keep).sum())
                 i, j, partial = i[keep], j[keep], partial[keep]
             for ci, cols in enumerate(chunks):
