@@ -1,17 +1,19 @@
-"""omnistereo against POV-Ray's exact quadric mirror: time and corner accuracy, same rig.
+"""omnistereo against POV-Ray's exact quadric mirror: time and corner accuracy, same scene.
 
 POV-Ray (Debian's ``povray``) ray-traces the hyperboloid as an exact ``quadric`` (clipped
 to the rim) seen by the pinhole at the outer focus: an independent renderer of the same
-physical camera. The scene is the paper room's rig (two cameras, 600 x 600) and its default
-board, self-lit (POV-Ray ``emission``; no lights), linear output (gamma 1). For each
-renderer and sample count:
+physical camera. Scene ``two-boards`` (default): one 600 x 600 camera and two boards facing
+it at phi = -30 / +30 deg (bench_corners' low-floor scene, 140 corners); ``paper``: the paper
+room's rig (two cameras) and its default board. Boards are self-lit (POV-Ray ``emission``;
+no lights), output linear (gamma 1). For each renderer and sample count:
 
-* **process**: wall time of the whole job that writes both cameras' images: two ``povray``
-  processes (parse + trace + PNG), or one ``omnistereo render`` process (both cameras,
-  labels);
-* **per frame**: POV-Ray's own trace time per image; ours, a warm ``render_camera`` call;
+* **process** (best of ``REPEAT``): wall time of the whole job that writes every camera's
+  image: one ``povray`` process per camera (parse + trace + PNG), or one
+  ``omnistereo render`` process (all cameras, labels);
+* **per frame**: POV-Ray's own trace time per image (best of ``REPEAT``); ours, the median
+  warm ``render_camera`` call;
 * **corner error**: cornerSubPix seeded 0.6 px off each label, mean |detected - label| over
-  both cameras' corners (px) - the same measurement as ``bench_corners.py``.
+  every camera's corners (px) - the same measurement as ``bench_corners.py``.
 
 POV-Ray samples with its non-adaptive supersampling (``+AM1 +A0.0 +R n``: n x n jittered
 sub-samples, i.e. n^2 spp). Runs only when ``povray`` is on PATH; installs nothing.
@@ -36,6 +38,8 @@ import cv2
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+#: each process is timed this many times, the best kept (the machine is shared)
+REPEAT = 2
 sys.path.insert(0, str(ROOT))
 
 from benchmarks.bench_corners import subpix  # noqa: E402
@@ -117,13 +121,15 @@ def run_povray(scene: str, size: int, aa: int, tmp: Path, name: str):
         "-V",
     ]
     args += ["+A0.0", "+AM1", f"+R{aa}", "+J0.5"] if aa > 1 else ["-A"]
-    t0 = time.perf_counter()
-    r = subprocess.run(args, capture_output=True, text=True, cwd=tmp)
-    wall = time.perf_counter() - t0
-    if r.returncode != 0:
-        raise RuntimeError(r.stderr[-2000:])
-    m = re.search(r"Trace Time:.*?\(([\d.]+) seconds\)", r.stderr + r.stdout)
-    trace = float(m.group(1)) if m else wall
+    wall = trace = np.inf
+    for _ in range(REPEAT):
+        t0 = time.perf_counter()
+        r = subprocess.run(args, capture_output=True, text=True, cwd=tmp)
+        w = time.perf_counter() - t0
+        if r.returncode != 0:
+            raise RuntimeError(r.stderr[-2000:])
+        m = re.search(r"Trace Time:.*?\(([\d.]+) seconds\)", r.stderr + r.stdout)
+        wall, trace = min(wall, w), min(trace, float(m.group(1)) if m else w)
     img = cv2.imread(str(png), cv2.IMREAD_GRAYSCALE)
     return img, wall, trace
 
@@ -214,14 +220,16 @@ def main():
             for spp in spps:
                 out = tmp / f"o-{mode}-{spp}"
                 argv = ["render", str(rp), "--out", str(out), "--spp", str(spp), "--mode", mode]
-                t0 = time.perf_counter()
-                subprocess.run(
-                    [sys.executable, "-c", code, *argv, "--targets", str(tp)],
-                    check=True,
-                    capture_output=True,
-                    env=dict(os.environ, PYTHONPATH=str(ROOT)),
-                )
-                wall = time.perf_counter() - t0
+                wall = np.inf
+                for _ in range(REPEAT):
+                    t0 = time.perf_counter()
+                    subprocess.run(
+                        [sys.executable, "-c", code, *argv, "--targets", str(tp)],
+                        check=True,
+                        capture_output=True,
+                        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                    )
+                    wall = min(wall, time.perf_counter() - t0)
                 err = [
                     corner_error(
                         cv2.imread(str(out / f"{e.name}.png"), cv2.IMREAD_GRAYSCALE),
