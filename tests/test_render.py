@@ -452,12 +452,22 @@ def test_extra_shapes_appear_in_both_modes_where_the_model_puts_them(variant):
         "emitter": {"type": "area", "radiance": {"type": "rgb", "value": [1.0] * 3}},
     }
     (uv,), _ = cam.project(((P - T[:3, 3]) @ T[:3, :3])[None])
+
+    def ball_in(frame):  # a builder that takes the render frame, like scenes.world's
+        from scenes.mitsuba import _apply, _transform
+
+        M = np.eye(4) * 0.1
+        M[3, 3], M[:3, 3] = 1.0, P
+        out = {k: v for k, v in ball.items() if k not in ("center", "radius")}
+        return dict(out, to_world=_transform(_apply(frame, M)))
+
     for mode in ("analytic", "mesh"):
-        img = render_camera(e, [], mode=mode, spp=4, extra_shapes={"ball": ball}).image[..., 0]
-        v, u = np.nonzero(img > 0.5)
-        assert len(u) > 10, mode
-        # the blob's centroid is the sphere centre's projection (a sphere images nearly round)
-        assert np.hypot(u.mean() - uv[0], v.mean() - uv[1]) < 1.0, mode
+        for shape in (ball, ball_in):
+            img = render_camera(e, [], mode=mode, spp=4, extra_shapes={"ball": shape}).image
+            v, u = np.nonzero(img[..., 0] > 0.5)
+            assert len(u) > 10, mode
+            # the blob's centroid is the sphere centre's projection (it images nearly round)
+            assert np.hypot(u.mean() - uv[0], v.mean() - uv[1]) < 1.0, mode
     with pytest.raises(InputError, match="collides"):
         render_camera(e, [board_at(0)], extra_shapes={"b_pattern": ball})
 
