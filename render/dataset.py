@@ -39,7 +39,7 @@ import os
 import platform
 import struct
 import tempfile
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Literal
 
@@ -718,6 +718,12 @@ def exr_bytes(arr: np.ndarray) -> bytes:
     return header + offsets.tobytes() + rows.tobytes()
 
 
+def _lights_in_frame(lo, hi, state, count, power, frame):
+    """The sample's lights as one mesh in the renderer's frame (a ``frame -> shape`` callable
+    for :func:`render.engine.render_camera`'s ``extra_shapes``)."""
+    return world.lights(lo, hi, np.random.default_rng(state), count, power, frame)["lights"]
+
+
 def _lit_boards(boards, frame=None) -> dict:
     """Boards as diffuse (lit) shapes for path lighting: the render's board geometry and
     checkerboard texture, as reflectance instead of emitted radiance."""
@@ -876,10 +882,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             brightness=sc["wall_brightness"],
         )
         if lighting == "path":
-            shapes.update(
-                # the same lights for every camera: a fresh generator from one fixed state
-                world.lights(lo, hi, np.random.default_rng(light_state), n_l, light_power)
-            )
+            if n_l > 0:  # the same lights for every camera: a generator from one fixed state
+                shapes["lights"] = partial(_lights_in_frame, lo, hi, light_state, n_l, light_power)
             shapes.update(_lit_boards(boards))
         if props:
             if mode == "mesh":

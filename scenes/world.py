@@ -223,40 +223,45 @@ def room_shell(
     return shapes
 
 
-def lights(lo, hi, rng: np.random.Generator, count: int = 2, power: float = 3.0, frame=None):
-    """Area lights just below the ceiling of the box (facing down) and a dim environment, for
-    ``lighting = "path"``. Light sizes, places and colour temperature come from ``rng``."""
+def light_prop(lo, hi, rng: np.random.Generator, count: int = 2, power: float = 3.0) -> Prop:
+    """``count`` square area lights just below the ceiling of the box, facing down, as ONE
+    emitting mesh (sizes and places from ``rng``, one colour temperature).
+
+    One emitter, not one per light: with several emitters Mitsuba's JIT path tracer gave
+    different noise from run to run for the same seed (the emitters' registry ids, reused
+    from freed objects, changed between runs; measured), which would break same seed -> same
+    bytes. No environment either: the room is closed, it would add nothing.
+    """
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
     ext = hi - lo
-    shapes = {}
+    warm = rng.uniform(0.85, 1.0)
+    V, F = [], []
     for k in range(int(count)):
         half = rng.uniform(0.1, 0.25) * min(ext[0], ext[1])
         xy = lo[:2] + rng.uniform(0.25, 0.75, 2) * ext[:2]
-        center = np.array([xy[0], xy[1], hi[2] - 1e-3 * max(ext[2], 1.0)])
-        warm = rng.uniform(0.85, 1.0)
-        T = _apply(
-            frame,
-            _rect(
-                center,
-                np.array([1.0, 0, 0]),
-                np.array([0, -1.0, 0]),
-                np.array([0, 0, -1.0]),
-                half,
-                half,
-            ),
-        )
-        shapes[f"light{k}"] = {
-            "type": "rectangle",
-            "to_world": _transform(T),
-            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
-            "emitter": {
-                "type": "area",
-                "radiance": {"type": "rgb", "value": [power, power * warm, power * warm**2]},
-            },
-        }
-    shapes["environment"] = {"type": "constant", "radiance": {"type": "rgb", "value": 0.05}}
-    return shapes
+        z = hi[2] - 1e-3 * max(ext[2], 1.0)
+        sq = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
+        V += [(xy[0] + sx * half, xy[1] + sy * half, z) for sx, sy in sq]
+        b = 4 * k
+        F += [(b, b + 2, b + 1), (b, b + 3, b + 2)]  # wound so the normal is -z (down)
+    colour = (power, power * warm, power * warm**2)
+    return Prop(
+        "lights",
+        "light",
+        np.array(V, dtype=float).reshape(-1, 3),
+        np.array(F, dtype=int).reshape(-1, 3),
+        colour,
+        0,
+    )
+
+
+def lights(lo, hi, rng: np.random.Generator, count: int = 2, power: float = 3.0, frame=None):
+    """``{"lights": mi.Mesh}``: :func:`light_prop` as an area emitter, for ``lighting = "path"``
+    (nothing when ``count`` is 0)."""
+    if int(count) < 1:
+        return {}
+    return prop_shapes([light_prop(lo, hi, rng, count, power)], "emitter", 1.0, frame)
 
 
 # --- props: clutter and obstacles --------------------------------------------------------

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -202,7 +203,7 @@ def test_bad_cli_use(tmp_path, capsys, reference):
 
 def test_sample_is_a_pure_function_of_spec_seed_index(reference):
     spec_path, out, _ = reference
-    spec = parse_spec(__import__("tomllib").loads(spec_path.read_text()), "spec", spec_path.parent)
+    spec = parse_spec(tomllib.loads(spec_path.read_text()), "spec", spec_path.parent)
     a = make_sample(spec, 2)
     make_sample(spec, 0)  # another sample in between: no state carries over
     b = make_sample(spec, 2)
@@ -213,7 +214,7 @@ def test_sample_is_a_pure_function_of_spec_seed_index(reference):
     assert c["cam0.png"] != a["cam0.png"]
     # the seed changes every sample
     spec2 = parse_spec(
-        __import__("tomllib").loads(spec_path.read_text().replace("seed = 11", "seed = 12")),
+        tomllib.loads(spec_path.read_text().replace("seed = 11", "seed = 12")),
         "spec",
     )
     assert spec_hash(spec2) != spec_hash(spec)
@@ -308,31 +309,25 @@ def test_labels_agree_with_rendered_aovs(reference):
 def test_path_lighting_same_lights_for_every_camera(tmp_path, monkeypatch):
     """Every camera of a sample sees the same lights (one scene per sample, not per camera)."""
     spec = parse_spec(
-        __import__("tomllib").loads(
+        tomllib.loads(
             TINY.format(samples=1).replace("spp = 4", "spp = 1")
             + '[lighting]\nmode = "path"\nlights = [2, 3]\n'
         ),
         "spec",
     )
     seen = []
-    orig = world.lights
+    orig = world.light_prop
 
-    def spy(lo, hi, rng, *a, **k):
-        shapes = orig(lo, hi, rng, *a, **k)
-        seen.append(
-            sorted(
-                (n, np.array(d["to_world"].matrix).tobytes())
-                for n, d in shapes.items()
-                if "to_world" in d
-            )
-        )
-        return shapes
+    def spy(*a, **k):
+        p = orig(*a, **k)
+        seen.append(p.vertices.tobytes())
+        return p
 
-    monkeypatch.setattr(world, "lights", spy)
+    monkeypatch.setattr(world, "light_prop", spy)
     files = make_sample(spec, 0)
-    assert len(seen) == 2 and seen[0] == seen[1] and len(seen[0]) >= 2
+    assert len(seen) == 2 and seen[0] == seen[1]
     L = json.loads(files["labels.json"])
-    assert L["lighting"]["mode"] == "path" and L["lighting"]["lights"] == len(seen[0])
+    assert L["lighting"]["mode"] == "path" and len(seen[0]) == 4 * 3 * 8 * L["lighting"]["lights"]
 
 
 def test_camera_files_read_back(reference):
@@ -361,13 +356,25 @@ def test_two_workers_byte_identical(reference, tmp_path):
     assert _trees_equal(out, ref) == []
 
 
+def _crash_once_task(spec_json, h, index):
+    """A Ray task whose worker dies (os._exit) the first time it renders sample 1."""
+    marker = Path(os.environ["OMNISTEREO_TEST_CRASH_DIR"]) / "crashed"
+    if index == 1 and not marker.exists():
+        marker.write_text(str(os.getpid()))
+        os._exit(1)
+    return ds._ray_task(spec_json, h, index)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="Ray extra not installed")
-def test_ray_engine_byte_identical(reference, tmp_path):
+def test_ray_engine_byte_identical_and_retries_a_dead_worker(reference, tmp_path, monkeypatch):
     spec, ref, _ = reference
     out = tmp_path / "R"
+    monkeypatch.setenv("OMNISTEREO_TEST_CRASH_DIR", str(tmp_path))
+    monkeypatch.setattr(ds, "_ray_task", _crash_once_task)
     s = ds.generate(spec, out, workers=2, engine="ray", limit=3, progress=False)
     assert s["made"] == 3
+    assert (tmp_path / "crashed").exists(), "the worker never died: retries were not tested"
     for i in range(3):
         n = f"samples/{i:07d}"
         assert _trees_equal(out / n, ref / n) == []
