@@ -430,10 +430,10 @@ def search_pairs(
     st = {"pairs": 0, "pruned_by_bound": 0, "pruned_early": 0, "point_evaluations": 0}
     best = [np.inf, -1, -1]
 
-    # what the pruned numpy search would take (measured on the paper room: ~0.7 us a pair for
-    # E, ~20 us for the covariance measures): the kernels are loaded only when that is more
-    # than loading them costs
-    est = (7e-7 if criterion == "E" else 2e-5) * k * (k - 1) / 2
+    # what the pruned numpy search would take (measured: ~0.7 us a pair for E; ~1 us a pair
+    # and point for a covariance measure on a small room, less where the bounds bite): the
+    # kernels are loaded only when that is more than loading them costs
+    est = (7e-7 if criterion == "E" else 1e-6 * len(M)) * k * (k - 1) / 2
     kern = [kernels.get(ev.kernel, numpy_seconds=est) if prune else None]
     # the block pass evaluates ``chunks`` itself and then skips ``pts[:3]``: pts stays put
     reorder = [True]
