@@ -81,9 +81,9 @@ def _kill_run(argv, after: float, sig: int) -> int:
         p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     if sig in (signal.SIGINT, signal.SIGTERM) and p.returncode not in (0, -sig):
-        # ends with our one line; a native library interrupted inside a Python callback
-        # (the sensor plugin during Mitsuba's trace) may print a line of its own before it
-        # (seen once in ~50 runs), never a Python traceback
+        # ends with our one line and has no Python traceback; once (SIGTERM, not reproduced in
+        # ~40 further kills) stderr held more than one line: presumably a native library
+        # interrupted inside a Python callback (the sensor plugin) printing a line of its own
         assert err.endswith("omnistereo: interrupted\n") and "Traceback" not in err, err
     return p.returncode
 
