@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
+from scipy.spatial.transform import Rotation
 
 from calibrate.corners import _gray, find_board_anywhere, find_board_on_plane
 from calibrate.rim import Rim, find_rim
@@ -132,34 +132,59 @@ def project_points(P_cam, intr: dict):
     return np.stack([intr["fx"] * xd + intr["cx"], intr["fy"] * yd + intr["cy"]], -1)
 
 
+def board_points_in_cameras(poses, obj) -> np.ndarray:
+    """Board corners in the camera frame for every view: (n_views * n, 3), view-major.
+    ``poses`` (n_views, 6): rotation vector then translation (board -> camera)."""
+    poses = np.asarray(poses, dtype=float).reshape(-1, 6)
+    R = Rotation.from_rotvec(poses[:, :3]).as_matrix()
+    return (np.einsum("vij,nj->vni", R, obj) + poses[:, None, 3:]).reshape(-1, 3)
+
+
 def _residuals(p, obj, obs, model):
+    """Reprojection residuals of all views at once, (2 * n_views * n,). ``obs`` is the
+    stacked (n_views * n, 2) corners, NaN where a corner is left out (outlier, rim)."""
     n_i = len(PARAMS[model])
     intr = intrinsics_of(p, model)
-    poses = p[n_i:].reshape(len(obs), 6)
-    res = []
-    for q, uv in zip(poses, obs, strict=True):
-        R, _ = cv2.Rodrigues(q[:3])
-        r = project_points(obj @ R.T + q[3:], intr) - uv
-        r[np.isnan(uv)] = 0.0  # a corner left out (outlier, cut by the rim)
-        res.append(np.where(np.isfinite(r), r, 1e3).ravel())  # behind the mirror: large
-    return np.concatenate(res)
+    r = project_points(board_points_in_cameras(p[n_i:], obj), intr) - obs
+    r[np.isnan(obs)] = 0.0
+    return np.where(np.isfinite(r), r, 1e3).ravel()  # a point behind the mirror: large
 
 
-def _sparsity(n_views, n_pts, n_i):
-    S = lil_matrix((2 * n_pts * n_views, n_i + 6 * n_views), dtype=np.int8)
-    S[:, :n_i] = 1
-    for k in range(n_views):
-        S[2 * n_pts * k : 2 * n_pts * (k + 1), n_i + 6 * k : n_i + 6 * (k + 1)] = 1
-    return S
+def _jacobian(p, obj, obs, model):
+    """Forward-difference Jacobian (dense), grouped: each intrinsic alone, then each of the
+    six pose components of every view at once (views do not share residuals)."""
+    n_i = len(PARAMS[model])
+    n_v = (len(p) - n_i) // 6
+    f0 = _residuals(p, obj, obs, model)
+    J = np.zeros((len(f0), len(p)))
+    for c in range(n_i):
+        h = _FD_STEP * max(1.0, abs(p[c]))
+        q = p.copy()
+        q[c] += h
+        J[:, c] = (_residuals(q, obj, obs, model) - f0) / h
+    rows = len(f0) // max(1, n_v)
+    for c in range(6):
+        cols = n_i + 6 * np.arange(n_v) + c
+        h = _FD_STEP * np.maximum(1.0, np.abs(p[cols]))
+        q = p.copy()
+        q[cols] += h
+        d = ((_residuals(q, obj, obs, model) - f0).reshape(n_v, rows)) / h[:, None]
+        for v in range(n_v):
+            J[v * rows : (v + 1) * rows, cols[v]] = d[v]
+    return J
 
 
-def _adjust(obj, obs, p0, model, max_nfev=100):
+_FD_STEP = 1.5e-8
+
+
+def _adjust(obj, obs, p0, model, max_nfev=2000):
+    stacked = np.concatenate(obs).astype(float)
     return least_squares(
         _residuals,
         p0,
-        args=(obj, obs, model),
-        jac_sparsity=_sparsity(len(obs), len(obj), len(PARAMS[model])),
-        method="trf",
+        jac=_jacobian,
+        args=(obj, stacked, model),
+        method="lm",  # MINPACK's QR: small dense problems, no BLAS threads to contend for
         x_scale="jac",
         xtol=1e-12,
         ftol=1e-12,
