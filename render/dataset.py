@@ -856,6 +856,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
     """Render sample ``index`` of ``spec`` (a :class:`Spec` or its canonical JSON) and return
     its files, ``meta.json`` included. A pure function of (spec, index)."""
     from render.engine import render_camera, rim_mask
+    from scenes import mitsuba as scn
 
     if isinstance(spec, str):
         spec = _spec_from_json(spec)
@@ -977,9 +978,15 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         "sensor": sc["sensor"],
         "render": {
             "variant": variant,
-            "spp": spec.dataset.spp,
-            "seed": sc["render_seeds"][0],
+            "spp": scn.effective_spp(spec.dataset.spp),  # what the sampler really takes
+            **(
+                {"spp_requested": spec.dataset.spp}
+                if scn.effective_spp(spec.dataset.spp) != spec.dataset.spp
+                else {}
+            ),
+            "seed": sc["render_seeds"][0],  # camera 0's; each camera's is in its entry
             "mode": mode,
+            "sampler": scn.DEFAULT_SAMPLER,
             "integrator": lighting,
         },
         "instance_ids": {

@@ -326,6 +326,8 @@ def test_path_lighting_same_lights_for_every_camera(tmp_path, monkeypatch):
     monkeypatch.setattr(world, "light_prop", spy)
     files = make_sample(spec, 0)
     assert len(seen) == 2 and seen[0] == seen[1]
+    # path-traced noise is a function of the seed too (several emitters broke this, measured)
+    assert all(make_sample(spec, 0) == files for _ in range(2))
     L = json.loads(files["labels.json"])
     assert L["lighting"]["mode"] == "path" and len(seen[0]) == 4 * 3 * 8 * L["lighting"]["lights"]
 
