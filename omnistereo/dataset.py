@@ -121,7 +121,7 @@ def _init_worker(spec_json: str, h: str, threads: int) -> None:
 
     from render.dataset import _spec_from_json, ensure_variant
 
-    dr.set_thread_count(max(2, threads))  # 1 deadlocks Mitsuba's EXR writer (measured)
+    dr.set_thread_count(max(1, threads))
     spec = _spec_from_json(spec_json)
     ensure_variant(spec.dataset.mode)
     _worker.update(spec=spec, hash=h)

@@ -402,7 +402,9 @@ def test_sigkill_three_times_then_resume_is_byte_identical(reference, tmp_path):
     ]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     kills = 0
-    for delay in rng.uniform(2.0, 9.0, size=3):
+    # three random moments: after a random number of finished samples (0: during start-up)
+    # plus a random fraction of a second, so the kills land wherever the work is
+    for target in sorted(rng.choice(6, size=3, replace=False)):
         p = subprocess.Popen(
             cmd,
             cwd=ROOT,
@@ -411,7 +413,13 @@ def test_sigkill_three_times_then_resume_is_byte_identical(reference, tmp_path):
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        time.sleep(float(delay))
+        t_end = time.monotonic() + 120
+        while p.poll() is None and time.monotonic() < t_end:
+            done = len(list((out / "samples").glob("[0-9]" * 7))) if out.exists() else 0
+            if done >= target:
+                break
+            time.sleep(0.02)
+        time.sleep(float(rng.uniform(0.0, 0.5)))
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)  # the CLI and its pool workers
             kills += 1
@@ -420,7 +428,7 @@ def test_sigkill_three_times_then_resume_is_byte_identical(reference, tmp_path):
     assert s["skipped"] + s["made"] == 6
     assert _trees_equal(out, ref) == []
     assert ds.verify(out) == []
-    assert kills >= 1, "every run finished before its kill: nothing was tested"
+    assert kills >= 2, "the runs finished before their kills: too little was tested"
 
 
 def test_loader_indexing(reference):
