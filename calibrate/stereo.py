@@ -24,7 +24,6 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
 
 from calibrate.intrinsics import (
     PARAMS,
@@ -39,6 +38,7 @@ from calibrate.intrinsics import (
 from scenes.errors import InputError
 from scenes.rig import CameraEntry, Rig
 
+_FD_STEP = 1.5e-8
 _NAMES = ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
 
 
@@ -212,14 +212,30 @@ def _refine(cals, rel0, boards0, views, corners, rows, cols, square):
         return np.concatenate(out)
 
     m = 2 * len(obj)
-    S = lil_matrix((m * len(obs), len(p0)), dtype=np.int8)
-    for row, (k, j, _) in enumerate(obs):
-        a = row * m
-        S[a : a + m, i0[j] : i0[j + 1]] = 1
-        S[a : a + m, b0 + 6 * k : b0 + 6 * k + 6] = 1
-        if j > 0:
-            S[a : a + m, r0 + 6 * (j - 1) : r0 + 6 * j] = 1
-    sol = least_squares(residuals, p0, jac_sparsity=S, x_scale="jac", xtol=1e-12, ftol=1e-12)
+    row_board = np.repeat([k for k, _, _ in obs], m)
+
+    def jacobian(p):
+        """Forward differences, grouped: each intrinsic and relative-pose column alone, each
+        of the six board-pose components of every board at once (boards share no rows)."""
+        f0 = residuals(p)
+        J = np.zeros((len(f0), len(p)))
+        for c in range(b0):
+            h = _FD_STEP * max(1.0, abs(p[c]))
+            q = p.copy()
+            q[c] += h
+            J[:, c] = (residuals(q) - f0) / h
+        rows_all = np.arange(len(f0))
+        for c in range(6):
+            cols_b = b0 + 6 * np.arange(n_b) + c
+            h = _FD_STEP * np.maximum(1.0, np.abs(p[cols_b]))
+            q = p.copy()
+            q[cols_b] += h
+            J[rows_all, cols_b[row_board]] = (residuals(q) - f0) / h[row_board]
+        return J
+
+    sol = least_squares(
+        residuals, p0, jac=jacobian, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12
+    )
     intr, rels, bs = unpack(sol.x)
     cams = [fitted_camera(d, c.camera.size, c.rim) for d, c in zip(intr, cals, strict=True)]
     n_used = sum(int(np.isfinite(uv[:, 0]).sum()) for _, _, uv in obs)
