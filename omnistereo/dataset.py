@@ -148,13 +148,34 @@ def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tup
         yield from pool.imap(_pool_task, indices, chunksize=1)
 
 
-def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | None):
+#: seconds to wait for an existing Ray cluster's port before giving up
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def ray_preflight(address: str | None) -> None:
+    """Before anything is written: Ray is installed and ``address`` (``HOST:PORT`` or
+    ``ray://HOST:PORT``; ``auto`` is left to Ray) answers on its port. (``ray.init`` keeps
+    retrying an unreachable address for minutes.)"""
+    import importlib.util
+    import socket
+
+    if importlib.util.find_spec("ray") is None:
+        raise InputError("--engine ray needs Ray: pip install -e '.[ray]' (or use --engine local)")
+    if address is None or address == "auto":
+        return
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise InputError(f"--ray-address must be HOST:PORT (or ray://HOST:PORT), got {address!r}")
     try:
-        import ray
-    except ImportError:
-        raise InputError(
-            "--engine ray needs Ray: pip install -e '.[ray]' (or use --engine local)"
-        ) from None
+        socket.create_connection((host, int(port)), timeout=RAY_CONNECT_TIMEOUT_S).close()
+    except OSError as err:
+        raise InputError(f"cannot reach Ray at {address} ({err.strerror or err})") from None
+
+
+def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | None):
+    import ray
+
     text = json.dumps(spec_dict(spec), sort_keys=True)
     started = False
     if not ray.is_initialized():
@@ -242,6 +263,8 @@ def generate(
     if ray_address is not None and engine != "ray":
         raise InputError("--ray-address needs --engine ray")
     spec = spec if spec is not None else load_spec(spec_path)
+    if engine == "ray":
+        ray_preflight(ray_address)
     h = spec_hash(spec)
     target = spec.dataset.samples if limit is None else min(limit, spec.dataset.samples)
     out = check_output(out, want_dir=True)

@@ -178,6 +178,32 @@ def test_bad_cli_use(tmp_path, capsys, reference):
         (["dataset", str(spec), "--out", str(tmp_path / "x"), "--limit", "0"], "--limit"),
         (["dataset", str(spec), "--out", str(tmp_path / "x"), "--ray-address", "a"], "ray"),
         (["dataset", "verify"], "dataset directory"),
+        (
+            [
+                "dataset",
+                str(spec),
+                "--out",
+                str(tmp_path / "x"),
+                "--engine",
+                "ray",
+                "--ray-address",
+                "127.0.0.1:9",
+            ],
+            "cannot reach Ray" if importlib.util.find_spec("ray") else "needs Ray",
+        ),
+        (
+            [
+                "dataset",
+                str(spec),
+                "--out",
+                str(tmp_path / "x"),
+                "--engine",
+                "ray",
+                "--ray-address",
+                "nohost",
+            ],
+            "HOST:PORT" if importlib.util.find_spec("ray") else "needs Ray",
+        ),
     ]
     for argv, fragment in cases:
         assert main(argv) == 2, argv
@@ -267,6 +293,38 @@ def test_verify_lists_missing_and_corrupt_then_resume_repairs(reference, tmp_pat
     assert s["temporaries_removed"] == 1
     assert _trees_equal(out, ref) == []
     assert ds.verify(out) == []
+
+
+def test_extend_with_a_larger_limit_and_second_writer_refused(reference, tmp_path):
+    from scenes.outputs import OutputBusy, output_lock
+
+    spec, ref, _ = reference
+    out = tmp_path / "L"
+    s = ds.generate(spec, out, limit=2, progress=False)
+    assert s["made"] == 2 and json.loads((out / "dataset.json").read_text())["target"] == 2
+    (out / "samples" / "0000001" / "extra.txt").write_text("x")  # not in meta.json
+    assert any("extra.txt: not in meta.json" in x for x in ds.verify(out))
+    with output_lock(out), pytest.raises(OutputBusy):
+        ds.generate(spec, out, progress=False)
+    s = ds.generate(spec, out, progress=False)  # the whole spec now: 4 new, 1 redone
+    assert (s["made"], s["skipped"], s["redone"]) == (5, 1, 1)
+    assert _trees_equal(out, ref) == []
+
+
+def test_fixed_rig_file_takes_the_dataset_image_size(tmp_path):
+    from optimize.design import design
+    from scenes.rig import save_rig
+    from scenes.room import load_room
+
+    save_rig(design(load_room(EXAMPLES / "paper-room.toml")), tmp_path / "rig.json")
+    text = TINY.format(samples=2).replace("[rig]\ncameras = 2\n", '[rig]\nfile = "rig.json"\n')
+    (tmp_path / "s.toml").write_text(text)
+    from render.dataset import load_spec
+
+    spec = load_spec(tmp_path / "s.toml")
+    assert [c["image_size"] for c in spec.fixed_rig["cameras"]] == [64, 64]
+    files = make_sample(spec, 0)
+    assert json.loads(files["rig.json"])["cameras"][0]["name"] == "left"
 
 
 def test_labels_agree_with_rendered_aovs(reference):
