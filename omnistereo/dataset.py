@@ -179,7 +179,8 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
     text = json.dumps(spec_dict(spec), sort_keys=True)
     started = False
     if not ray.is_initialized():
-        kw = {"address": address} if address else {"num_cpus": max(1, workers)}
+        # "local": a new local Ray of --workers CPUs, never one a "ray start" left running
+        kw = {"address": address} if address else {"address": "local", "num_cpus": max(1, workers)}
         try:
             ray.init(include_dashboard=False, log_to_driver=False, **kw)
         except Exception as err:  # a bad address, no cluster there
