@@ -570,66 +570,11 @@ def quantize(x: np.ndarray, encoding: str, bits: int) -> np.ndarray:
 # --- camera files ------------------------------------------------------------------------
 
 
-def _opencv_yaml(entry) -> bytes:
-    """OpenCV FileStorage YAML of one camera (K, xi, D, image size, rvec, tvec)."""
-    import cv2
-
-    oc = entry.camera().opencv_omnidir(entry.cam2world())
-    fs = cv2.FileStorage(".yaml", cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY)
-    fs.write("camera_name", entry.name)
-    fs.write("image_width", int(oc["image_size"][0]))
-    fs.write("image_height", int(oc["image_size"][1]))
-    fs.write("K", np.asarray(oc["K"], dtype=np.float64))
-    fs.write("xi", np.asarray([[oc["xi"]]], dtype=np.float64))
-    fs.write("D", np.asarray([oc["D"]], dtype=np.float64))
-    fs.write("rvec", np.asarray(oc["rvec"], dtype=np.float64).reshape(3, 1))
-    fs.write("tvec", np.asarray(oc["tvec"], dtype=np.float64).reshape(3, 1))
-    return fs.releaseAndGetString().encode()
-
-
-def _fl(x) -> str:
-    return repr(float(x))
-
-
-def _kalibr_camchain(rig: Rig) -> bytes:
-    """Kalibr camchain YAML: ``omni`` model, ``[xi, fu, fv, pu, pv]``, ``radtan`` zeros,
-    ``T_cn_cnm1`` = camera n-1 -> camera n."""
-    lines = []
-    prev = None
-    for k, e in enumerate(rig.cameras):
-        cam = e.camera()
-        oc = cam.opencv_omnidir(e.cam2world())
-        K = oc["K"]
-        lines.append(f"cam{k}:")
-        lines.append("  camera_model: omni")
-        lines.append(
-            "  intrinsics: ["
-            + ", ".join(_fl(v) for v in (oc["xi"], K[0][0], K[1][1], K[0][2], K[1][2]))
-            + "]"
-        )
-        lines.append("  distortion_model: radtan")
-        lines.append("  distortion_coeffs: [0.0, 0.0, 0.0, 0.0]")
-        lines.append(f"  resolution: [{int(oc['image_size'][0])}, {int(oc['image_size'][1])}]")
-        lines.append(f"  rostopic: /{e.name}/image_raw")
-        T = e.cam2world()
-        if prev is not None:
-            T_n_nm1 = np.linalg.inv(T) @ prev
-            lines.append("  T_cn_cnm1:")
-            for row in T_n_nm1:
-                lines.append("  - [" + ", ".join(_fl(v) for v in row) + "]")
-        prev = T
-    return ("\n".join(lines) + "\n").encode()
-
-
 def camera_files(rig: Rig) -> dict[str, bytes]:
-    """Per-camera OpenCV omnidir YAML and the rig's Kalibr camchain (helper C1's
-    :mod:`scenes.exports` writers; minimal private writers where that module is absent)."""
-    try:
-        from scenes.exports import kalibr_camchain, opencv_yaml
-    except ImportError:
-        out = {f"{e.name}_opencv.yaml": _opencv_yaml(e) for e in rig.cameras}
-        out["camchain.yaml"] = _kalibr_camchain(rig)
-        return out
+    """Per-camera OpenCV omnidir FileStorage YAML and the rig's Kalibr camchain, written by
+    :mod:`scenes.exports` (one writer of each format in the project)."""
+    from scenes.exports import kalibr_camchain, opencv_yaml
+
     out = {
         f"{e.name}_opencv.yaml": opencv_yaml([(e.name, e.camera(), e.cam2world())]).encode()
         for e in rig.cameras
