@@ -78,9 +78,10 @@ def truth_cameras(small=False):
     return {"para": para, "hyperbolic": hyper}
 
 
-def make_set(truth: MeiCamera, n=12, seed=4, ss=3):
-    """Board images and their poses: half at 55 deg from the axis, half near the rim."""
-    poses = ring_poses(n, math.radians(55), truth.phi_max - math.radians(20), 0.9, seed=seed)
+def make_set(truth: MeiCamera, n=12, seed=4, ss=3, rim_deg=20.0):
+    """Board images and their poses: half at 55 deg from the axis, half ``rim_deg`` inside
+    the rim (at 18 deg some boards are cut by it)."""
+    poses = ring_poses(n, math.radians(55), truth.phi_max - math.radians(rim_deg), 0.9, seed=seed)
     return render_views(truth, poses, ROWS, COLS, SQUARE, ss=ss, seed=seed), poses
 
 
@@ -141,12 +142,17 @@ def params_from_opencv(K, xi, D) -> dict:
     }
 
 
-def projection_error(truth: MeiCamera, p: dict, step=8):
+def projection_error(truth: MeiCamera, p: dict, step=8, band=None):
     """Mean and max pixel distance between the truth's and a fit's projections of the rays
-    of a grid of the truth's valid pixels (through ``cv2.omnidir.projectPoints``)."""
+    of a grid of the truth's valid pixels (through ``cv2.omnidir.projectPoints``); ``band``
+    (lo, hi) radians keeps the rays whose angle from the axis lies in it (the boards' band:
+    outside it a fit extrapolates)."""
     v, u = np.mgrid[0 : truth.height : step, 0 : truth.width : step].astype(float)
     uv = np.stack([u.ravel(), v.ravel()], -1)
     rays, ok = truth.unproject(uv)
+    if band is not None:
+        phi = np.arccos(np.clip(np.where(ok, rays[:, 2], 1.0), -1.0, 1.0))
+        ok &= (phi >= band[0]) & (phi <= band[1])
     rays, uv = rays[ok], uv[ok]
     K = np.array([[p["fx"], 0.0, p["cx"]], [0.0, p["fy"], p["cy"]], [0.0, 0.0, 1.0]])
     D = np.array([[p["k1"], p["k2"], p["p1"], p["p2"]]])
@@ -182,10 +188,15 @@ def compare(truth: MeiCamera, images, poses):
     t = time.perf_counter()
     ours = omnistereo_calibrate(images)
     ours["seconds"] = time.perf_counter() - t
+    rays, ok = truth.unproject(tc.reshape(-1, 2))
+    phi = np.arccos(np.clip(rays[ok, 2], -1.0, 1.0))
+    band = (float(phi.min()), float(phi.max()))
+    rows["band_deg"] = [math.degrees(b) for b in band]
     for r in (ocv, ours):
         if r.get("params"):
             r["errors"] = {k: r["params"][k] - getattr(truth, k) for k in KEYS}
             r["proj_mean_px"], r["proj_max_px"] = projection_error(truth, r["params"])
+            r["band_mean_px"], r["band_max_px"] = projection_error(truth, r["params"], band=band)
     rows["opencv"], rows["omnistereo"] = ocv, ours
     return rows
 
@@ -225,7 +236,9 @@ def _fmt(r, truth):
     e = r["errors"]
     return (
         f"views {r['views_used']:2d}  rms {r['rms']:.3f} px  model error "
-        f"{r['proj_mean_px']:.3f} / {r['proj_max_px']:.3f} px (mean / max)  "
+        f"{r['band_mean_px']:.3f} / {r['band_max_px']:.3f} px in the boards' band, "
+        f"{r['proj_mean_px']:.3f} / {r['proj_max_px']:.3f} over the mirror (mean / max)\n"
+        "               "
         f"dxi {e['xi']:+.4f}  dfx {e['fx']:+.2f}  dfy {e['fy']:+.2f}  "
         f"dc ({e['cx']:+.2f}, {e['cy']:+.2f}) px  dk1 {e['k1']:+.4f}  {r['seconds']:.1f} s"
         + (
@@ -242,13 +255,16 @@ def main(argv=None):
     ap.add_argument("--small", action="store_true", help="640 x 480 sets (quick)")
     ap.add_argument("--views", type=int, default=12)
     ap.add_argument("--memo", action="store_true", help="also time the calibrate memo")
+    ap.add_argument("--rim-deg", type=float, default=20.0, help="near-rim boards this far in")
     a = ap.parse_args(argv)
     for name, truth in truth_cameras(a.small).items():
-        images, poses = make_set(truth, a.views)
+        images, poses = make_set(truth, a.views, rim_deg=a.rim_deg)
         r = compare(truth, images, poses)
+        lo, hi = r["band_deg"]
         print(
             f"{name} {truth.width}x{truth.height}: {r['views']} views "
-            f"({r['fully_visible']} with every corner inside the mirror)"
+            f"({r['fully_visible']} with every corner inside the mirror), boards at "
+            f"{lo:.0f}-{hi:.0f} deg from the axis"
         )
         print(f"  OpenCV     : {_fmt(r['opencv'], truth)}")
         print(f"  omnistereo : {_fmt(r['omnistereo'], truth)}")

@@ -375,6 +375,69 @@ def find_board_on_plane(
     return _refine_on_omni(gray, uv, board.rows, board.cols) if refine_omni else uv
 
 
+def corners_on_plane(
+    img, cam, cam2world, board, px_per_square: float = 16.0, min_contrast: float = 25.0
+):
+    """The corners of ``board`` that show where its pose puts them: a partial board (cut by
+    the rim, partly hidden) gives the corners it has.
+
+    In the board-plane view (:func:`board_view`) each predicted corner is tested for an
+    X-corner of the board's own polarity -- the square up-left of corner ``(r, c)`` is dark
+    when ``r + c`` is even -- by the quadrant contrast at +-0.3 squares (at least
+    ``min_contrast`` grey levels), then refined to its saddle point (:func:`saddle_refine`).
+
+    Returns
+    -------
+    uv : (rows*cols, 2) omni pixels, NaN rows for corners not seen
+    score : float, the sum of the signed contrasts (a pose one square off, or turned by
+        180 degrees, scores low: the polarity flips)
+    """
+    gray = _gray(img)
+    bv = board_view(cam, cam2world, board, px_per_square)
+    v = cv2.remap(
+        gray,
+        bv.map_u,
+        bv.map_v,
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=OUTSIDE,
+    ).astype(np.float64)
+    ids = board.corner_ids()
+    pred = np.stack(
+        [
+            (bv.w - 1) / 2.0 + (ids[:, 1] - (board.cols - 1) / 2.0) * px_per_square,
+            (bv.h - 1) / 2.0 + (ids[:, 0] - (board.rows - 1) / 2.0) * px_per_square,
+        ],
+        -1,
+    )
+    a = 0.3 * px_per_square
+
+    def at(dx, dy):
+        x = np.clip(np.rint(pred[:, 0] + dx).astype(int), 0, bv.w - 1)
+        y = np.clip(np.rint(pred[:, 1] + dy).astype(int), 0, bv.h - 1)
+        return v[y, x]
+
+    s = 0.5 * (at(a, -a) + at(-a, a) - at(-a, -a) - at(a, a))
+    signed = s * np.where((ids[:, 0] + ids[:, 1]) % 2 == 0, 1.0, -1.0)
+    ok = signed >= min_contrast
+    # a corner whose four squares are not all inside the mirror is left out: the rim's edge
+    # (and the white fill beyond it) would pull its saddle point
+    e = 0.6 * px_per_square
+    for dx, dy in ((e, e), (e, -e), (-e, e), (-e, -e)):
+        x = np.clip(np.rint(pred[:, 0] + dx).astype(int), 0, bv.w - 1)
+        y = np.clip(np.rint(pred[:, 1] + dy).astype(int), 0, bv.h - 1)
+        ok &= bv.map_u[y, x] >= 0
+    uv = np.full((len(ids), 2), np.nan)
+    if ok.any():
+        half = int(max(2, round(0.3 * px_per_square)))
+        c = saddle_refine(v, pred[ok], half=half, sigma=max(0.8, px_per_square / 16))
+        T = np.asarray(cam2world, dtype=float)
+        q, okp = cam.project((bv.points(c) - T[:3, 3]) @ T[:3, :3])
+        idx = np.flatnonzero(ok)
+        uv[idx[okp]] = q[okp]
+    return uv, float(np.sum(signed))
+
+
 def board_direction(board, cam2world):
     """Direction (camera frame) and angular half-extent of a board seen from a camera."""
     T = np.asarray(cam2world, dtype=float)
@@ -426,6 +489,43 @@ def find_board_anywhere(
     if not ok.all():
         return None
     return (uv, rays) if with_rays else uv
+
+
+def find_subgrid_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75):
+    """The largest fully visible rectangle of corners, at least ``rows x cols``, of a board
+    that is not wholly visible (cut by the rim, partly hidden): OpenCV's SB detector with
+    ``CALIB_CB_LARGER`` in virtual views of the model.
+
+    Returns (rays (n, 3), (n_rows, n_cols)) in OpenCV's row-major order, or None.
+    """
+    gray = _gray(img)
+    flags = cv2.CALIB_CB_LARGER + cv2.CALIB_CB_NORMALIZE_IMAGE
+    best = None
+    for d in scan_views(cam):
+        phi = math.acos(d[2])
+        scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
+        view = virtual_view(cam, d, half_fov, scale, max_size=SCAN_MAX_SIZE)
+        v = cv2.remap(
+            gray,
+            view.map_u,
+            view.map_v,
+            cv2.INTER_CUBIC,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=OUTSIDE,
+        )
+        ok, c = cv2.findChessboardCornersSB(v, (cols, rows), flags=flags)
+        if not ok or c is None:
+            continue
+        c = c.reshape(-1, 2).astype(float)
+        step = np.linalg.norm(np.diff(c, axis=0), axis=1)
+        jump = np.flatnonzero(step > 1.8 * np.median(step))
+        per_row = int(jump[0] + 1) if len(jump) else len(c)
+        if len(c) % per_row:
+            continue
+        shape = (len(c) // per_row, per_row)
+        if best is None or len(c) > len(best[0]):
+            best = (view.rays(c), shape)
+    return best
 
 
 def _scan(gray, cam, rows, cols, half_fov, fast):

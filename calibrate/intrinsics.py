@@ -39,7 +39,13 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
-from calibrate.corners import _gray, find_board_anywhere, find_board_on_plane
+from calibrate.corners import (
+    _gray,
+    corners_on_plane,
+    find_board_anywhere,
+    find_board_on_plane,
+    find_subgrid_anywhere,
+)
 from calibrate.rim import Rim, find_rim
 from scenes.camera import (
     MeiCamera,
@@ -395,6 +401,14 @@ def calibrate(
         for i, g in enumerate(gray):
             if i not in dets:
                 uv = find_board_anywhere(g, cam, rows, cols, thorough=False)
+                if uv is None:
+                    uv = find_partial_board(g, cam, rows, cols, square, obj)
+                    # a partial board must fit the current model as well as the others do
+                    per = _per_view(sol, [dets[k] for k in ids])
+                    if uv is not None and _view_rms(intr, size, [uv], obj)[0] > max(
+                        OUTLIER_PX, 4.0 * float(np.median(per))
+                    ):
+                        uv = None
                 if uv is not None:
                     dets[i] = uv
         pose_of = dict(zip(ids, poses, strict=True))
@@ -405,6 +419,10 @@ def calibrate(
             R, _ = cv2.Rodrigues(q[:3])
             b = _board_in_cam(R, q[3:], rows, cols, square)
             uv = find_board_on_plane(gray[i], cam, np.eye(4), b)
+            if uv is None:  # a partial board: the corners it shows
+                uv, _ = corners_on_plane(gray[i], cam, np.eye(4), b)
+                if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * len(uv):
+                    uv = None
             if uv is not None:
                 dets[i] = uv
         ids_all = sorted(dets)
@@ -415,6 +433,49 @@ def calibrate(
             sol = _adjust(obj, [dets[i] for i in ids], sol.x, model)
     sol, ids = _reject(sol, obj, dets, ids, model, rejected, names)
     return _result(sol, ids, dets, obj, model, size, rim, rejected, names)
+
+
+#: a partial board is used when at least this fraction of its corners is seen
+MIN_PARTIAL = 0.5
+
+
+def find_partial_board(gray, cam, rows, cols, square, obj):
+    """A board with corners missing (beyond the rim, hidden): its largest fully visible
+    rectangle of corners (:func:`calibrate.corners.find_subgrid_anywhere`) is placed in the
+    board every possible way (offsets, either end first, either axis), each placement gives
+    a pose, and the pose whose predicted corners show the board's own polarity best wins
+    (:func:`calibrate.corners.corners_on_plane`). Returns (rows*cols, 2) pixels with NaN rows
+    for the corners not seen, or None (fewer than ``MIN_PARTIAL`` of them)."""
+    found = find_subgrid_anywhere(gray, cam, max(2, rows // 2), max(2, cols // 2))
+    if found is None:
+        return None
+    rays, (sr, sc) = found
+    grid = rays.reshape(sr, sc, 3)
+    full = np.arange(rows * cols).reshape(rows, cols)
+    best = None
+    for g in (grid, grid.transpose(1, 0, 2)):
+        gr, gc = g.shape[:2]
+        if gr > rows or gc > cols:
+            continue
+        for order in (g, g[::-1], g[:, ::-1], g[::-1, ::-1]):
+            rr = order.reshape(-1, 3)
+            for orow in range(rows - gr + 1):
+                for ocol in range(cols - gc + 1):
+                    ids = full[orow : orow + gr, ocol : ocol + gc].ravel()
+                    try:
+                        rvec, t = _init_pose(rr, obj[ids])
+                    except (InputError, cv2.error):
+                        continue
+                    R, _ = cv2.Rodrigues(rvec)
+                    if R[:, 2] @ t <= 0:  # a mirrored placement: the board seen from behind
+                        continue
+                    b = _board_in_cam(R, t, rows, cols, square)
+                    uv, score = corners_on_plane(gray, cam, np.eye(4), b)
+                    if best is None or score > best[0]:
+                        best = (score, uv)
+    if best is None or np.isfinite(best[1][:, 0]).sum() < MIN_PARTIAL * rows * cols:
+        return None
+    return best[1]
 
 
 def _fit(intr, size, obs, ids, obj, model):
