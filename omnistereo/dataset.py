@@ -180,7 +180,12 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
     started = False
     if not ray.is_initialized():
         # "local": a new local Ray of --workers CPUs, never one a "ray start" left running
-        kw = {"address": address} if address else {"address": "local", "num_cpus": max(1, workers)}
+        # (on loopback: a local Ray talks to nothing beyond this machine)
+        kw = (
+            {"address": address}
+            if address
+            else {"address": "local", "num_cpus": max(1, workers), "_node_ip_address": "127.0.0.1"}
+        )
         try:
             ray.init(include_dashboard=False, log_to_driver=False, **kw)
         except Exception as err:  # a bad address, no cluster there
