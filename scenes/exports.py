@@ -35,7 +35,6 @@ Formats
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -123,16 +122,10 @@ def load_cameras(path) -> list[tuple[str, MeiCamera, np.ndarray]]:
     """Cameras of a rig JSON (``cameras`` key) or of a CALIB.json (one camera, identity pose,
     named after the file)."""
     from scenes.rig import parse_rig  # rig imports the camera model; keep this module light
+    from scenes.room import read_json_object
 
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON ({err})") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a rig or calibration JSON object")
+    data = read_json_object(path, "a rig or calibration JSON object")
     if "cameras" in data:
         return camera_list(parse_rig(data, str(path)))
     name = data.get("name") if isinstance(data.get("name"), str) else path.stem

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -40,7 +39,7 @@ from scenes.camera import (
 )
 from scenes.errors import InputError
 from scenes.outputs import validate_name, write_file_atomic
-from scenes.room import MAX_IMAGE_SIZE, Int, Num, Vec3, validate
+from scenes.room import MAX_IMAGE_SIZE, Int, Num, Vec3, read_json_object, validate
 
 #: fields of a calibrated (Mei) camera entry and of a designed (hyperbolic) one
 _MEI_KEYS = ("xi", "fx", "fy", "skew", "cx", "cy", "k1", "k2", "p1", "p2", "width", "height")
@@ -245,15 +244,7 @@ def parse_rig(data: dict, source: str = "rig") -> Rig:
 
 
 def load_rig(path) -> Rig:
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON ({err})") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: a rig file holds a JSON object")
+    data = read_json_object(path, "a rig file's JSON object")
     return parse_rig(data, str(path))
 
 

@@ -21,6 +21,7 @@ with a one-line message naming the key.
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -346,6 +347,20 @@ def read_toml(path) -> dict:
         raise InputError(f"{path}: cannot read ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{path}: not valid TOML ({err})") from None
+
+
+def read_json_object(path, what: str = "a JSON object") -> dict:
+    """Parse a JSON file holding one object, or a one-line InputError naming it."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected {what}")
+    return data
 
 
 def parse_room(data: dict, source: str = "room") -> Room:
