@@ -375,6 +375,36 @@ def find_board_on_plane(
     return _refine_on_omni(gray, uv, board.rows, board.cols) if refine_omni else uv
 
 
+def _plane_pred(bv, board, px_per_square):
+    ids = board.corner_ids()
+    return np.stack(
+        [
+            (bv.w - 1) / 2.0 + (ids[:, 1] - (board.cols - 1) / 2.0) * px_per_square,
+            (bv.h - 1) / 2.0 + (ids[:, 0] - (board.rows - 1) / 2.0) * px_per_square,
+        ],
+        -1,
+    )
+
+
+def _squares_inside(bv, pred, px_per_square):
+    """(n,) bool: the four squares around each predicted corner lie inside the camera's view
+    (a corner against the rim is pulled by the rim's edge and the fill beyond it)."""
+    ok = np.ones(len(pred), dtype=bool)
+    e = 0.6 * px_per_square
+    for dx, dy in ((e, e), (e, -e), (-e, e), (-e, -e)):
+        x = np.clip(np.rint(pred[:, 0] + dx).astype(int), 0, bv.w - 1)
+        y = np.clip(np.rint(pred[:, 1] + dy).astype(int), 0, bv.h - 1)
+        ok &= bv.map_u[y, x] >= 0
+    return ok
+
+
+def corner_support(cam, cam2world, board, px_per_square: float = 16.0):
+    """(rows*cols,) bool: corners of ``board`` (at its pose) whose four squares are all
+    inside the camera's view; a detection's other corners are not to be trusted."""
+    bv = board_view(cam, cam2world, board, px_per_square)
+    return _squares_inside(bv, _plane_pred(bv, board, px_per_square), px_per_square)
+
+
 def corners_on_plane(
     img, cam, cam2world, board, px_per_square: float = 16.0, min_contrast: float = 25.0
 ):
@@ -420,13 +450,7 @@ def corners_on_plane(
     s = 0.5 * (at(a, -a) + at(-a, a) - at(-a, -a) - at(a, a))
     signed = s * np.where((ids[:, 0] + ids[:, 1]) % 2 == 0, 1.0, -1.0)
     ok = signed >= min_contrast
-    # a corner whose four squares are not all inside the mirror is left out: the rim's edge
-    # (and the white fill beyond it) would pull its saddle point
-    e = 0.6 * px_per_square
-    for dx, dy in ((e, e), (e, -e), (-e, e), (-e, -e)):
-        x = np.clip(np.rint(pred[:, 0] + dx).astype(int), 0, bv.w - 1)
-        y = np.clip(np.rint(pred[:, 1] + dy).astype(int), 0, bv.h - 1)
-        ok &= bv.map_u[y, x] >= 0
+    ok &= _squares_inside(bv, pred, px_per_square)
     uv = np.full((len(ids), 2), np.nan)
     if ok.any():
         half = int(max(2, round(0.3 * px_per_square)))

@@ -41,6 +41,7 @@ from scipy.spatial.transform import Rotation
 
 from calibrate.corners import (
     _gray,
+    corner_support,
     corners_on_plane,
     find_board_anywhere,
     find_board_on_plane,
@@ -386,7 +387,7 @@ def calibrate(
         score = float(np.median(_view_rms(trial, size, obs, obj)))
         if best is None or score < best[0]:
             best = (score, trial)
-    intr = best[1]
+    intr = start = best[1]
     sol, ids = _fit(intr, size, obs, ids, obj, model)
     # 3. iterate: search the missing boards with the current model, re-detect every board on
     # its own plane, refit
@@ -419,7 +420,9 @@ def calibrate(
             R, _ = cv2.Rodrigues(q[:3])
             b = _board_in_cam(R, q[3:], rows, cols, square)
             uv = find_board_on_plane(gray[i], cam, np.eye(4), b)
-            if uv is None:  # a partial board: the corners it shows
+            if uv is not None:  # corners against the rim: the detector's guesses, left out
+                uv = np.where(corner_support(cam, np.eye(4), b)[:, None], uv, np.nan)
+            else:  # a partial board: the corners it shows
                 uv, _ = corners_on_plane(gray[i], cam, np.eye(4), b)
                 if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * len(uv):
                     uv = None
@@ -432,6 +435,14 @@ def calibrate(
         if _drop_outliers(sol, ids, dets):
             sol = _adjust(obj, [dets[i] for i in ids], sol.x, model)
     sol, ids = _reject(sol, obj, dets, ids, model, rejected, names)
+    # the xi - focal - k1 valley is flat: a fit that wandered along it while other views
+    # were in play can stall there; a fresh start on the final corners, keep the better
+    try:
+        fresh, ids2 = _fit(start, size, [dets[i] for i in ids], ids, obj, model)
+        if ids2 == ids and fresh.cost < sol.cost:
+            sol = fresh
+    except InputError:
+        pass
     return _result(sol, ids, dets, obj, model, size, rim, rejected, names)
 
 

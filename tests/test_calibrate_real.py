@@ -58,11 +58,20 @@ def poses_for(cam, n, seed):
     return ring_poses(n, math.radians(55), cam.phi_max - math.radians(20), 0.9, seed=seed)
 
 
+#: the view of ``para_set`` whose board is partly hidden (a grey box over two corner rows)
+HIDDEN = 2
+
+
 @pytest.fixture(scope="module")
 def para_set():
     cam = para_camera()
     poses = poses_for(cam, 10, 4)
-    return cam, poses, render_views(cam, poses, ROWS, COLS, SQ, ss=3, seed=4)
+    tc = corners_truth(cam, poses, ROWS, COLS, SQ)[HIDDEN].reshape(ROWS, COLS, 2)
+    box = tc[:2, :3].reshape(-1, 2)
+    pad = 0.6 * np.linalg.norm(tc[0, 1] - tc[0, 0])
+    occ = [None] * len(poses)
+    occ[HIDDEN] = [(*(box.min(axis=0) - pad), *(box.max(axis=0) + pad))]
+    return cam, poses, render_views(cam, poses, ROWS, COLS, SQ, ss=3, seed=4, occluders=occ)
 
 
 def test_synthetic_images_put_corners_where_the_model_says(para_set):
@@ -138,9 +147,9 @@ def test_bad_out_costs_nothing(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_calibrate_real_style_set_cli(tmp_path, para_set):
-    """Rectangular 640 x 480, off-centre, distorted, camera body: every view used, the
-    projection recovered over the whole mirror, the centre within its stated uncertainty.
-    Measured: 10/10 views, RMS 0.02-0.03 px, model error 0.1 px mean."""
+    """Rectangular 640 x 480, off-centre, distorted, camera body, one board partly hidden:
+    every view used, the projection recovered over the whole mirror, the centre within its
+    stated uncertainty. Measured: 10/10 views, RMS 0.02-0.03 px, model error 0.1-0.2 px."""
     from benchmarks.bench_calibrate_peer import projection_error
     from omnistereo.cli import main
 
@@ -159,6 +168,11 @@ def test_calibrate_real_style_set_cli(tmp_path, para_set):
     assert len(c["views"]) == len(images) and not c["views_rejected"]
     assert [v["image"] for v in c["views"]] == paths  # as given, not basenames
     assert all(len(v["corners"]) == ROWS * COLS and v["rms_px"] < 0.1 for v in c["views"])
+    # the partly hidden board is used with the corners it shows; the others keep all but
+    # the few whose squares touch the rim
+    hidden = [sum(q is None for q in v["corners"]) for v in c["views"]]
+    assert 0 < hidden[HIDDEN] <= ROWS * COLS // 2
+    assert max(h for k, h in enumerate(hidden) if k != HIDDEN) <= ROWS * COLS // 10
     assert c["rms_px"] < TOL["calib_real_rms_px"]
     assert set(c["opencv_omnidir"]) == {"K", "xi", "D", "image_size"}
     assert set(c["distortion"]) == {"k1", "k2", "p1", "p2"}
@@ -207,9 +221,9 @@ def test_centre_poorly_determined_is_said(tmp_path):
 
 @pytest.mark.slow
 def test_peer_opencv_on_the_same_images():
-    """The issue's goal, on the small hyperbolic set: every view with all its corners inside
-    the mirror used, RMS no worse than OpenCV's, the projection closer to the truth.
-    (Full-size numbers: README.)"""
+    """The issue's goal, on the small hyperbolic set (one board cut by the rim): every view
+    used, RMS no worse than OpenCV's, the projection closer to the truth. (Full-size
+    numbers: README.)"""
     from benchmarks.bench_calibrate_peer import compare
 
     cam = hyper_camera()
@@ -217,8 +231,9 @@ def test_peer_opencv_on_the_same_images():
     images = render_views(cam, poses, ROWS, COLS, SQ, ss=3, seed=5)
     r = compare(cam, images, poses)
     ours, ocv = r["omnistereo"], r["opencv"]
-    # a board with corners beyond the rim is not found yet (README): every other one is used
-    assert ours["views_used"] >= r["fully_visible"] >= len(images) - 2
+    # view 5's board has two corners beyond the rim: used all the same (partial board)
+    assert r["fully_visible"] < len(images)
+    assert ours["views_used"] == len(images)
     assert ours["views_used"] >= ocv["views_used"]
     if ocv["views_used"]:
         assert ours["rms"] <= ocv["rms"]
