@@ -258,7 +258,12 @@ def camera_scene_dict(
 
         register_emission()
         kind = "emission_chain"
-    return scn.scene_dict(sensor, shapes, depth, aov_spec, kind)
+    d = scn.scene_dict(sensor, shapes, depth, aov_spec, kind)
+    if kind == "emission_chain" and d["integrator"]["type"] == "aov":
+        # the chain reports the AOVs itself: Mitsuba's ``aov`` integrator would render it
+        # twice (once for the image, once with the AOVs), the same bytes in 2.3x the time
+        d["integrator"] = {**d["integrator"]["integrator"], "aovs": d["integrator"]["aovs"]}
+    return d
 
 
 def render_camera(

@@ -141,3 +141,39 @@ def test_emission_chain_gives_the_path_integrators_bytes(variant):
         b = np.array(mi.render(mi.load_dict(p), spp=4, seed=5))
         assert a.tobytes() == b.tobytes(), mode
         assert a.max() > 0.5  # the board is in view
+
+
+def test_emission_chain_reports_the_aov_integrators_aovs(variant):
+    """AOVs come from the chain itself (one render, not the ``aov`` integrator's two): at
+    1 spp every layer has the bytes Mitsuba's ``aov`` integrator gives around the same chain
+    (shape ids through each scene's names); averaged over samples the two films (another
+    channel count) may round a pixel's mean differently by an ulp."""
+    import mitsuba as mi
+
+    from render.engine import _shape_ids, _split_channels, camera_scene_dict
+
+    walls = ((-3.0, -2.0, 0.0), (3.0, 4.0, 3.0))
+    aovs = ("depth", "position", "normal", "shape_index")
+    for spp in (1, 4):
+        d = camera_scene_dict(camera(0.2, 0.1), BOARD, spp=spp, seed=5, walls=walls, aovs=aovs)
+        chain = dict(d["integrator"])
+        assert chain["type"] == "emission_chain" and chain["aovs"]
+        spec = chain.pop("aovs")
+        old = dict(d, integrator={"type": "aov", "aovs": spec, "integrator": chain})
+        got = []
+        for s in (d, old):
+            scene = mi.load_dict(s)
+            mi.render(scene, spp=spp, seed=5)
+            layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
+            names = np.array(("", *_shape_ids(scene)))
+            si = layers.pop("si")
+            layers["si"] = names[np.rint(si).astype(int)] if spp == 1 else si > 0
+            got.append(layers)
+        new, ref = got
+        assert (new["dd"] > 0).mean() > 0.5  # walls and board are hit
+        assert spp > 1 or len(set(new["si"].ravel())) >= 2  # walls and board parts
+        for name in ("<root>", "dd", "pp", "nn", "si"):
+            if spp == 1:
+                assert new[name].tobytes() == ref[name].tobytes(), name
+            else:
+                np.testing.assert_allclose(new[name], ref[name], rtol=1e-6, atol=1e-6)
