@@ -68,6 +68,7 @@ class RigCalibration:
     rms_px: float  # joint reprojection rms over the shared views
     shared_views: list  # view indices used by every camera
     relative: list  # T_c1->cj, (4, 4) per camera (identity for the first)
+    boards: dict = None  # view index -> board -> camera 1, (4, 4)
 
     def rig(self, world_board=None) -> Rig:
         entries = [
@@ -158,12 +159,16 @@ def calibrate_rig(
         boards0.append(np.linalg.inv(rel0[j]) @ pose[j][k])  # board -> camera 1
     cams, rel, boards, rms = _refine(cals, rel0, boards0, views, corners, rows, cols, square)
     cals = [replace(c, camera=cam) for c, cam in zip(cals, cams, strict=True)]
-    if world_board is None:
-        world2c1 = np.eye(4)
-    else:
-        world2c1 = boards[views.index(world_board)]  # board -> camera 1
-    cam2world = [np.linalg.inv(R @ world2c1) for R in rel]
-    return RigCalibration(list(names), cals, cam2world, rms, shared, rel)
+    board_of = dict(zip(views, boards, strict=True))
+    cam2world = world_frames(rel, board_of, world_board)
+    return RigCalibration(list(names), cals, cam2world, rms, shared, rel, board_of)
+
+
+def world_frames(rel, board_of, world_board=None):
+    """cam2world of every camera: world = camera 1's frame, or the board frame of view
+    ``world_board`` (``board_of[k]``: board -> camera 1)."""
+    world2c1 = np.eye(4) if world_board is None else board_of[world_board]
+    return [np.linalg.inv(R @ world2c1) for R in rel]
 
 
 def _refine(cals, rel0, boards0, views, corners, rows, cols, square):

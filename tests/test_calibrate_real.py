@@ -266,6 +266,14 @@ def test_calibrate_rig_against_truth_and_opencv_stereo(tmp_path, monkeypatch):
     assert ours_t < TOL["rig_t_m"] and ours_R < TOL["rig_rot_rad"]
     np.testing.assert_allclose(rc.cam2world[0], np.eye(4), atol=1e-12)
     np.testing.assert_allclose(rc.cam2world[1], np.linalg.inv(T_fit), atol=1e-12)
+    # --world-board k: the board of view k is the world; camera 1 sees its corners where
+    # the board pose says, and the two cameras keep their relative pose
+    k = rc.shared_views[0]
+    c2w = S.world_frames(rc.relative, rc.boards, k)
+    np.testing.assert_allclose(np.linalg.inv(c2w[0]), rc.boards[k], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.inv(c2w[1]) @ c2w[0], T_fit, atol=1e-9)
+    t1 = p1[k][1]
+    assert np.linalg.norm(rc.boards[k][:3, 3] - t1) < 5 * TOL["rig_t_m"]
     # OpenCV's stereo calibration on the same corner pairs
     obj = board_points(ROWS, COLS, SQ).reshape(-1, 1, 3)
     v1 = {v["image"]: v for v in rc.calibrations[0].views}
