@@ -142,18 +142,82 @@ def make_texture(kind: str, rng: np.random.Generator | None = None, size: int = 
 
 def texture_dict(img: np.ndarray, repeat_uv=(1.0, 1.0), scale: float = 1.0) -> dict:
     """A Mitsuba ``bitmap`` texture of ``img`` (linear float RGB), repeated ``repeat_uv``
-    times over the shape's uv square, multiplied by ``scale``."""
+    times over the shape's uv square, multiplied by ``scale``.
+
+    In JIT variants the repeat is applied by :data:`TILED` (a kernel parameter): the
+    ``bitmap``'s own ``to_uv`` is a scalar transform that Dr.Jit bakes into the kernel as a
+    literal, so every room of new size recompiled the render kernel (0.13 s per dataset
+    sample, measured); the same bytes either way (tested).
+    """
     import mitsuba as mi
 
     data = np.ascontiguousarray(np.asarray(img, dtype=np.float32) * np.float32(scale))
-    return {
+    ru, rv = float(repeat_uv[0]), float(repeat_uv[1])
+    jit = not mi.variant().startswith("scalar")
+    d = {
         "type": "bitmap",
         "bitmap": mi.Bitmap(data),
         "filter_type": "bilinear",
         "wrap_mode": "repeat",
         "raw": True,
-        "to_uv": mi.ScalarTransform4f().scale([float(repeat_uv[0]), float(repeat_uv[1]), 1.0]),
+        "to_uv": mi.ScalarTransform4f().scale([1.0, 1.0, 1.0] if jit else [ru, rv, 1.0]),
     }
+    if not jit:
+        return d
+    _register_tiled()
+    return {"type": TILED, "repeat_u": ru, "repeat_v": rv, "texture": d}
+
+
+#: the texture plugin that repeats a nested texture ``repeat_u`` x ``repeat_v`` times, the
+#: repeat counts opaque (not literals) so that a new room reuses the compiled kernel
+TILED = "omni_tiled"
+_tiled_variants: set[str] = set()
+
+
+def _register_tiled() -> None:
+    import drjit as dr
+    import mitsuba as mi
+
+    if mi.variant() in _tiled_variants:
+        return
+
+    class Tiled(mi.Texture):
+        def __init__(self, props):
+            super().__init__(props)
+            self.inner = props["texture"]
+            self.ru = float(props["repeat_u"])
+            self.rv = float(props["repeat_v"])
+            self.su = dr.opaque(mi.Float, self.ru)
+            self.sv = dr.opaque(mi.Float, self.rv)
+
+        def _si(self, si):
+            si = mi.SurfaceInteraction3f(si)
+            si.uv = mi.Point2f(si.uv.x * self.su, si.uv.y * self.sv)
+            return si
+
+        def eval(self, si, active=True):
+            return self.inner.eval(self._si(si), active)
+
+        def eval_1(self, si, active=True):
+            return self.inner.eval_1(self._si(si), active)
+
+        def eval_3(self, si, active=True):
+            return self.inner.eval_3(self._si(si), active)
+
+        def mean(self):
+            return self.inner.mean()
+
+        def is_spatially_varying(self):
+            return True
+
+        def traverse(self, callback):
+            pass
+
+        def to_string(self):
+            return f"Tiled[{self.ru} x {self.rv}, {self.inner}]"
+
+    mi.register_texture(TILED, lambda props: Tiled(props))
+    _tiled_variants.add(mi.variant())
 
 
 # --- room shell and lights ---------------------------------------------------------------

@@ -177,3 +177,35 @@ def test_emission_chain_reports_the_aov_integrators_aovs(variant):
                 assert new[name].tobytes() == ref[name].tobytes(), name
             else:
                 np.testing.assert_allclose(new[name], ref[name], rtol=1e-6, atol=1e-6)
+
+
+def test_textured_rooms_of_new_sizes_reuse_the_kernel(variant):
+    """A wall texture's repeat count is a kernel parameter (``scenes.world.TILED``), not a
+    literal: a room of another size launches only kernels already compiled, and its image has
+    the bytes of Mitsuba's ``bitmap`` repeated through its own ``to_uv``."""
+    import mitsuba as mi
+
+    from scenes import world
+
+    tex = {f: world.checker(np.random.default_rng(k)) for k, f in enumerate(world.FACES)}
+
+    def room(hi, tile=0.7):
+        return world.room_shell((-3.0, -2.0, 0.0), hi, tex, tile_m=tile, brightness=0.8)
+
+    def draw(shapes):
+        return render_camera(camera(), BOARD, spp=4, seed=3, extra_shapes=shapes).image
+
+    first = jit_kernels(lambda: draw(room((3.0, 4.0, 3.0))))
+    again = jit_kernels(lambda: draw(room((2.5, 3.2, 2.7), tile=0.45)))
+    assert again <= first, (again - first, [len(h) for h in (first, again)])
+    shapes = room((2.5, 3.2, 2.7), tile=0.45)
+    plain = {}
+    for name, d in shapes.items():
+        t = d["emitter"]["radiance"]
+        assert t["type"] == world.TILED
+        s = mi.ScalarTransform4f().scale([t["repeat_u"], t["repeat_v"], 1.0])
+        radiance = dict(t["texture"], to_uv=s)
+        plain[name] = dict(d, emitter=dict(d["emitter"], radiance=radiance))
+    img = draw(shapes)
+    assert img.max() > 0.1
+    assert img.tobytes() == draw(plain).tobytes()
