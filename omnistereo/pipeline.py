@@ -79,7 +79,10 @@ def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> lis
         # foreshortened squares reach SQUARE_PX (which would hide the boards behind it)
         sq = square_for(rig, center, SQUARE_PX, normal=(0.0, -1.0, 0.0), iterations=0)
         boards.append(
-            Checkerboard(f"Y{y:g}", rows, cols, sq, center, (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))
+            # no '.' in the name: Mitsuba reserves it in object keys (a rig at y = 0.02)
+            Checkerboard(
+                f"Y{y:g}".replace(".", "_"), rows, cols, sq, center, (0.0, -1.0, 0.0), (0, 0, 1.0)
+            )
         )
     return boards
 

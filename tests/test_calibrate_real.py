@@ -328,6 +328,11 @@ def test_calibrate_rig_against_truth_and_opencv_stereo(tmp_path, monkeypatch):
     np.testing.assert_allclose(e1.cam2world(), np.eye(4), atol=1e-9)
     np.testing.assert_allclose(e2.cam2world(), rc.cam2world[1], atol=1e-9)
     assert e2.camera().xi == rc.calibrations[1].camera.xi
+    # calibrate-rig -> evaluate, end to end (boards on the default planes in front)
+    ev = tmp_path / "eval"
+    assert main(["evaluate", str(out), "--out", str(ev), "--spp", "4"]) == 0
+    rep = json.loads((ev / "report.json").read_text())
+    assert rep["error_3d_m"]["n"] >= 100 and rep["error_3d_m"]["mean"] < 0.01
     dup = [*argv, "--camera", "left", dirs[0][0], "--out", str(tmp_path / "r2.json")]
     assert main(dup) == 2  # two cameras named left
     assert not (tmp_path / "r2.json").exists()
