@@ -316,6 +316,12 @@ def _rect(center, right, up, normal, hw, hh) -> np.ndarray:
     return T
 
 
+def scene_key(name: str) -> str:
+    """A Mitsuba object key for a validated name: Mitsuba reserves '.' (object paths), so
+    '-' and '.' are escaped injectively ('-' -> '-m', '.' -> '-d'): 'b.1' -> 'b-d1'."""
+    return name.replace("-", "-m").replace(".", "-d")
+
+
 def board_shapes(board: Checkerboard, offset: float = 1e-3, frame=None) -> dict:
     """Two self-lit rectangles: the pattern, and the white border just behind it.
 
@@ -339,7 +345,7 @@ def board_shapes(board: Checkerboard, offset: float = 1e-3, frame=None) -> dict:
     )
     black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
     return {
-        f"{board.name}_pattern": {
+        f"{scene_key(board.name)}_pattern": {
             "type": "rectangle",
             "to_world": _transform(pattern),
             "bsdf": black,
@@ -353,7 +359,7 @@ def board_shapes(board: Checkerboard, offset: float = 1e-3, frame=None) -> dict:
                 },
             },
         },
-        f"{board.name}_border": {
+        f"{scene_key(board.name)}_border": {
             "type": "rectangle",
             "to_world": _transform(border),
             "bsdf": black,
