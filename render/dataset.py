@@ -287,6 +287,12 @@ def _spec_from_json(text: str) -> Spec:
 
 def versions() -> dict:
     """Versions that can change a sample's bytes (recorded in meta.json and dataset.json)."""
+    return dict(_versions())
+
+
+@lru_cache(maxsize=1)
+def _versions() -> dict:
+    # once per process: importlib.metadata took 5 ms per sample
     from importlib import metadata
 
     out = {"python": platform.python_version()}
@@ -546,10 +552,7 @@ def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarra
     x = np.asarray(img, dtype=np.float64)
     W = x.shape[0]
     if p["vignetting"] > 0:
-        c = (W - 1) / 2.0
-        y, xx = np.mgrid[0:W, 0:W]
-        r2 = ((xx - c) ** 2 + (y - c) ** 2) / (W / 2.0) ** 2
-        x = x * (1.0 - p["vignetting"] * np.clip(r2, 0, 1))[..., None]
+        x = x * (1.0 - p["vignetting"] * _radius2(W))[..., None]
     if p["blur_sigma_px"] > 0:
         x = cv2.GaussianBlur(x, (0, 0), p["blur_sigma_px"], borderType=cv2.BORDER_REPLICATE)
     if p["photons"] is not None:
@@ -559,6 +562,27 @@ def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarra
     x = np.clip(x, 0.0, 1.0)
     x[~inside] = 0.0
     return x
+
+
+@lru_cache(maxsize=4)
+def _radius2(W: int) -> np.ndarray:
+    """(W, W) squared distance from the image centre in units of the rim radius, clipped to
+    [0, 1] (read-only; once per image size)."""
+    c = (W - 1) / 2.0
+    y, xx = np.mgrid[0:W, 0:W]
+    r2 = np.clip(((xx - c) ** 2 + (y - c) ** 2) / (W / 2.0) ** 2, 0, 1)
+    r2.flags.writeable = False
+    return r2
+
+
+@lru_cache(maxsize=4)
+def _rim(W: int) -> np.ndarray:
+    """:func:`render.engine.rim_mask` once per image size (read-only)."""
+    from render.engine import rim_mask
+
+    m = rim_mask(W)
+    m.flags.writeable = False
+    return m
 
 
 def quantize(x: np.ndarray, encoding: str, bits: int) -> np.ndarray:
@@ -800,7 +824,7 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
 def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> dict[str, bytes]:
     """Render sample ``index`` of ``spec`` (a :class:`Spec` or its canonical JSON) and return
     its files, ``meta.json`` included. A pure function of (spec, index)."""
-    from render.engine import render_camera, rim_mask
+    from render.engine import render_camera
     from scenes import mitsuba as scn
 
     if isinstance(spec, str):
@@ -849,7 +873,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             max_depth=spec.lighting.max_depth if lighting == "path" else None,
             aovs=aovs,
         )
-        inside = rim_mask(e.camera().image_size)
+        inside = _rim(e.camera().image_size)
         sig = apply_sensor(
             r.image, sc["sensor"], np.random.default_rng(sc["sensor_seeds"][k]), inside
         )
