@@ -549,17 +549,17 @@ def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarra
     photon (Poisson) and additive Gaussian noise, in that order; outside the rim stays 0."""
     import cv2
 
-    x = np.asarray(img, dtype=np.float64)
+    x = np.array(img, dtype=np.float64)  # a copy: the steps below work in place
     W = x.shape[0]
     if p["vignetting"] > 0:
-        x = x * (1.0 - p["vignetting"] * _radius2(W))[..., None]
+        x *= (1.0 - p["vignetting"] * _radius2(W))[..., None]
     if p["blur_sigma_px"] > 0:
         x = cv2.GaussianBlur(x, (0, 0), p["blur_sigma_px"], borderType=cv2.BORDER_REPLICATE)
     if p["photons"] is not None:
         x = rng.poisson(np.clip(x, 0, None) * p["photons"]) / p["photons"]
     if p["noise_sigma"] > 0:
-        x = x + rng.normal(0.0, p["noise_sigma"], x.shape)
-    x = np.clip(x, 0.0, 1.0)
+        x += rng.normal(0.0, p["noise_sigma"], x.shape)
+    np.clip(x, 0.0, 1.0, out=x)
     x[~inside] = 0.0
     return x
 
@@ -588,7 +588,10 @@ def _rim(W: int) -> np.ndarray:
 def quantize(x: np.ndarray, encoding: str, bits: int) -> np.ndarray:
     y = srgb_encode(x) if encoding == "srgb" else x
     top = (1 << bits) - 1
-    return np.clip(np.rint(y * top), 0, top).astype(np.uint8 if bits == 8 else np.uint16)
+    z = y * top
+    np.rint(z, out=z)
+    np.clip(z, 0, top, out=z)
+    return z.astype(np.uint8 if bits == 8 else np.uint16)
 
 
 # --- camera files ------------------------------------------------------------------------
