@@ -36,8 +36,42 @@ _registered: set[str] = set()
 _AOV_SUFFIXES = {"depth": "T", "position": "XYZ", "sh_normal": "XYZ", "shape_index": "I"}
 
 
+def _parse_aovs(spec: str, who: str) -> tuple[list, list]:
+    """``"dd:depth,pp:position"`` -> (AOV types, film channel names as Mitsuba's ``aov``)."""
+    kinds, names = [], []
+    for item in filter(None, str(spec).split(",")):
+        name, kind = (t.strip() for t in item.split(":"))
+        if kind not in _AOV_SUFFIXES:
+            raise ValueError(f"{who}: unknown AOV type {kind!r}")
+        kinds.append(kind)
+        names += [f"{name}.{c}" for c in _AOV_SUFFIXES[kind]]
+    return kinds, names
+
+
+def _aov_values(kinds, si, valid) -> list:
+    """The AOV channels of a first intersection, as Mitsuba's ``aov`` integrator computes
+    them (0 where nothing is hit)."""
+    import drjit as dr
+    import mitsuba as mi
+
+    out = []
+    for kind in kinds:
+        if kind == "depth":
+            out.append(dr.select(valid, si.t, 0.0))
+        elif kind == "position":
+            out += [dr.select(valid, v, 0.0) for v in (si.p.x, si.p.y, si.p.z)]
+        elif kind == "sh_normal":
+            n = si.sh_frame.n
+            out += [dr.select(valid, v, 0.0) for v in (n.x, n.y, n.z)]
+        else:  # shape_index: the shape's registry id, as Mitsuba's aov reports it
+            sid = mi.Float(dr.reinterpret_array(mi.UInt32, si.shape))
+            out.append(dr.select(valid, sid, 0.0))
+    return out
+
+
 def register() -> None:
-    """Register ``emission_chain`` for the current Mitsuba variant (idempotent)."""
+    """Register ``emission_chain`` and ``aov_once`` for the current Mitsuba variant
+    (idempotent)."""
     import drjit as dr
     import mitsuba as mi
 
@@ -51,13 +85,7 @@ def register() -> None:
             self.max_depth = int(props.get("max_depth", 1))
             if props.get("hide_emitters", False):
                 raise ValueError("emission_chain shows emitters: hide_emitters must be false")
-            self.aovs, self.names = [], []
-            for item in filter(None, str(props.get("aovs", "")).split(",")):
-                name, kind = (t.strip() for t in item.split(":"))
-                if kind not in _AOV_SUFFIXES:
-                    raise ValueError(f"emission_chain: unknown AOV type {kind!r}")
-                self.aovs.append(kind)
-                self.names += [f"{name}.{c}" for c in _AOV_SUFFIXES[kind]]
+            self.aovs, self.names = _parse_aovs(props.get("aovs", ""), "emission_chain")
 
         def sample(self, scene, sampler, ray, medium=None, active=True):
             L = mi.Spectrum(0.0)
@@ -72,7 +100,7 @@ def register() -> None:
                 valid = active & si.is_valid()
                 if depth == 0:
                     first_valid = valid
-                    aovs = self._aovs(si, valid)
+                    aovs = _aov_values(self.aovs, si, valid)
                 emitter = si.emitter(scene, valid)
                 L = L + dr.select(valid, beta * emitter.eval(si, valid), 0.0)
                 if depth + 1 == self.max_depth:
@@ -85,21 +113,6 @@ def register() -> None:
                 ray = mi.Ray3f(si.spawn_ray(si.to_world(bs.wo)))
             return L, first_valid, aovs
 
-        def _aovs(self, si, valid):
-            out = []
-            for kind in self.aovs:
-                if kind == "depth":
-                    out.append(dr.select(valid, si.t, 0.0))
-                elif kind == "position":
-                    out += [dr.select(valid, v, 0.0) for v in (si.p.x, si.p.y, si.p.z)]
-                elif kind == "sh_normal":
-                    n = si.sh_frame.n
-                    out += [dr.select(valid, v, 0.0) for v in (n.x, n.y, n.z)]
-                else:  # shape_index: the shape's registry id, as Mitsuba's aov reports it
-                    sid = mi.Float(dr.reinterpret_array(mi.UInt32, si.shape))
-                    out.append(dr.select(valid, sid, 0.0))
-            return out
-
         def aov_names(self):
             return list(self.names)
 
@@ -107,4 +120,29 @@ def register() -> None:
             return f"EmissionChain[max_depth={self.max_depth}]"
 
     mi.register_integrator("emission_chain", lambda props: EmissionChain(props))
+
+    class AovOnce(mi.SamplingIntegrator):
+        """AOVs around a nested integrator in one render: the first intersection's AOVs,
+        then the nested integrator's sample (Mitsuba's ``aov`` integrator renders the nested
+        one a second time, whole, for the image)."""
+
+        def __init__(self, props):
+            super().__init__(props)
+            self.inner = props["integrator"]
+            self.aovs, self.names = _parse_aovs(props.get("aovs", ""), "aov_once")
+
+        def sample(self, scene, sampler, ray, medium=None, active=True):
+            active = mi.Bool(active)
+            si = scene.ray_intersect(ray, ray_flags=mi.RayFlags.All, coherent=True, active=active)
+            aovs = _aov_values(self.aovs, si, active & si.is_valid())
+            L, valid, inner = self.inner.sample(scene, sampler, ray, medium, active)
+            return L, valid, aovs + list(inner)
+
+        def aov_names(self):
+            return self.names + list(self.inner.aov_names())
+
+        def to_string(self):
+            return f"AovOnce[{self.names}, {self.inner}]"
+
+    mi.register_integrator("aov_once", lambda props: AovOnce(props))
     _registered.add(variant)

@@ -263,6 +263,12 @@ def camera_scene_dict(
         # the chain reports the AOVs itself: Mitsuba's ``aov`` integrator would render it
         # twice (once for the image, once with the AOVs), the same bytes in 2.3x the time
         d["integrator"] = {**d["integrator"]["integrator"], "aovs": d["integrator"]["aovs"]}
+    elif d["integrator"]["type"] == "aov" and not mi.variant().startswith("scalar"):
+        # the same AOVs around ``path`` in one render (render.emission's ``aov_once``)
+        from render.emission import register as register_emission
+
+        register_emission()
+        d["integrator"] = dict(d["integrator"], type="aov_once")
     return d
 
 

@@ -143,23 +143,30 @@ def test_emission_chain_gives_the_path_integrators_bytes(variant):
         assert a.max() > 0.5  # the board is in view
 
 
-def test_emission_chain_reports_the_aov_integrators_aovs(variant):
-    """AOVs come from the chain itself (one render, not the ``aov`` integrator's two): at
-    1 spp every layer has the bytes Mitsuba's ``aov`` integrator gives around the same chain
-    (shape ids through each scene's names); averaged over samples the two films (another
-    channel count) may round a pixel's mean differently by an ulp."""
+@pytest.mark.parametrize("integrator", ["emitter", "path"])
+def test_aovs_in_one_render_are_the_aov_integrators(variant, integrator):
+    """AOVs in one render, not the ``aov`` integrator's two (it renders the nested integrator
+    once for the image, then again with the AOVs): ``emission_chain`` reports them itself,
+    ``path`` goes inside ``aov_once``. At 1 spp every layer has the bytes Mitsuba's ``aov``
+    integrator gives (shape ids through each scene's names); averaged over samples the two
+    films (another channel count) may round a pixel's mean differently by an ulp."""
     import mitsuba as mi
 
     from render.engine import _shape_ids, _split_channels, camera_scene_dict
 
     walls = ((-3.0, -2.0, 0.0), (3.0, 4.0, 3.0))
     aovs = ("depth", "position", "normal", "shape_index")
+    kw = dict(seed=5, walls=walls, aovs=aovs, integrator=integrator)
     for spp in (1, 4):
-        d = camera_scene_dict(camera(0.2, 0.1), BOARD, spp=spp, seed=5, walls=walls, aovs=aovs)
-        chain = dict(d["integrator"])
-        assert chain["type"] == "emission_chain" and chain["aovs"]
-        spec = chain.pop("aovs")
-        old = dict(d, integrator={"type": "aov", "aovs": spec, "integrator": chain})
+        d = camera_scene_dict(camera(0.2, 0.1), BOARD, spp=spp, **kw)
+        one = dict(d["integrator"])
+        if integrator == "emitter":
+            assert one["type"] == "emission_chain" and one["aovs"]
+            spec = one.pop("aovs")
+            old = dict(d, integrator={"type": "aov", "aovs": spec, "integrator": one})
+        else:
+            assert one["type"] == "aov_once"
+            old = dict(d, integrator=dict(one, type="aov"))
         got = []
         for s in (d, old):
             scene = mi.load_dict(s)
