@@ -49,10 +49,14 @@ def jit_kernels(fn) -> set[str]:
     dr.sync_thread()
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history_clear()
+    gc.disable()  # a collection inside fn could free (and so evaluate) foreign variables
     try:
         fn()
+        dr.eval()
+        dr.sync_thread()
         hist = dr.kernel_history()
     finally:
+        gc.enable()
         dr.set_flag(dr.JitFlag.KernelHistory, False)
     return {h["hash"] for h in hist if h["type"] == dr.KernelType.JIT}
 
