@@ -99,31 +99,18 @@ def register() -> None:
         # a kernel parameter, not a literal: a new pose or mirror reuses the compiled kernel
         return dr.opaque(mi.Float, float(v))
 
-    class OmniAnalyticSensor(mi.Sensor):
-        def __init__(self, props):
-            super().__init__(props)
-            eps = float(props["eccentricity"])
-            tau_max = float(props["tau_max"])
-            if "to_world" in props:
-                M = [[float(v) for v in row] for row in np.array(props["to_world"].matrix)]
-            else:
-                M = np.eye(4).tolist()
-            size = self.film().size()
-            self.size = int(size[0])  # a literal: the film size fixes the kernel's width anyway
-            self.c0 = (self.size - 1) / 2.0
-            self.params = {"eps": eps, "tau_max": tau_max, "R": [r[:3] for r in M[:3]]}
+    class _OmniSensor(mi.Sensor):
+        """What both omni sensors share: an opaque cam2world pose, rays turned into world
+        and started at the effective viewpoint, weight 1 where the model sees, else 0."""
+
+        def _set_pose(self, props):
+            M = _matrix(props)
             self.params["origin"] = [M[0][3], M[1][3], M[2][3]]
-            self.eps = opaque(eps)
-            self.tau_max = opaque(tau_max)
-            self.f = opaque((self.size / 2.0) / math.tan(tau_max))
             self.R = [[opaque(v) for v in row[:3]] for row in M[:3]]
             self.origin = mi.Point3f(opaque(M[0][3]), opaque(M[1][3]), opaque(M[2][3]))
             self.m_needs_sample_3 = False
 
-        def _ray(self, time, sample2):
-            du = sample2.x * self.size - 0.5 - self.c0
-            dv = sample2.y * self.size - 0.5 - self.c0
-            x, y, z, tau = rays_from_offsets(du, dv, self.f, self.eps, ops)
+        def _world_ray(self, time, x, y, z, seen):
             R = self.R
             d = mi.Vector3f(
                 R[0][0] * x + R[0][1] * y + R[0][2] * z,
@@ -131,8 +118,7 @@ def register() -> None:
                 R[2][0] * x + R[2][1] * y + R[2][2] * z,
             )
             ray = mi.Ray3f(o=self.origin, d=dr.normalize(d), time=time, wavelengths=[])
-            w = dr.select(tau <= self.tau_max, 1.0, 0.0)
-            return ray, mi.Color3f(w)
+            return ray, mi.Color3f(dr.select(seen, 1.0, 0.0))
 
         def sample_ray(self, time, sample1, sample2, sample3, active=True):
             return self._ray(time, sample2)
@@ -147,31 +133,48 @@ def register() -> None:
         def traverse(self, callback):
             pass
 
+    class OmniAnalyticSensor(_OmniSensor):
+        def __init__(self, props):
+            super().__init__(props)
+            eps = float(props["eccentricity"])
+            tau_max = float(props["tau_max"])
+            size = self.film().size()
+            self.size = int(size[0])  # a literal: the film size fixes the kernel's width anyway
+            self.c0 = (self.size - 1) / 2.0
+            self.params = {"eps": eps, "tau_max": tau_max, "R": [r[:3] for r in _matrix(props)[:3]]}
+            self._set_pose(props)
+            self.eps = opaque(eps)
+            self.tau_max = opaque(tau_max)
+            self.f = opaque((self.size / 2.0) / math.tan(tau_max))
+
+        def _ray(self, time, sample2):
+            du = sample2.x * self.size - 0.5 - self.c0
+            dv = sample2.y * self.size - 0.5 - self.c0
+            x, y, z, tau = rays_from_offsets(du, dv, self.f, self.eps, ops)
+            return self._world_ray(time, x, y, z, tau <= self.tau_max)
+
         def to_string(self):
             p = self.params
             return f"OmniAnalyticSensor[eps={p['eps']}, tau_max={p['tau_max']}]"
 
     mi.register_sensor("omni_analytic", lambda props: OmniAnalyticSensor(props))
 
-    class OmniMeiSensor(mi.Sensor):
+    class OmniMeiSensor(_OmniSensor):
         """A calibrated camera (``scenes.camera.MeiCamera``): rays through Mei's model."""
 
         def __init__(self, props):
             super().__init__(props)
-            M = _matrix(props)
             size = self.film().size()
             self.width, self.height = int(size[0]), int(size[1])
             p = {k: float(props[k]) for k in MEI_KEYS}
-            self.params = {**p, "origin": [M[0][3], M[1][3], M[2][3]]}
+            self.params = dict(p)
+            self._set_pose(props)
             # zero terms stay Python zeros (their part of the solve is skipped): the kernel
             # depends on which terms are used, not on their values
             self.k = {k: (opaque(p[k]) if p[k] else 0.0) for k in ("k1", "k2", "p1", "p2")}
             self.v = {k: opaque(p[k]) for k in ("xi", "fx", "fy", "skew", "cx", "cy")}
             self.mask = [opaque(p[k]) for k in ("mask_u", "mask_v", "mask_r", "mask_r0")]
             self.r2_max = opaque(min(p["r2_max"], R2_CAP))
-            self.R = [[opaque(v) for v in row[:3]] for row in M[:3]]
-            self.origin = mi.Point3f(opaque(M[0][3]), opaque(M[1][3]), opaque(M[2][3]))
-            self.m_needs_sample_3 = False
 
         def _ray(self, time, sample2):
             u = sample2.x * self.width - 0.5
@@ -187,27 +190,7 @@ def register() -> None:
             ok = ok & (d2 <= mr * mr) & (d2 >= mr0 * mr0)
             # the undistortion stops at the domain's edge where a pixel has no preimage
             ok = ok & (mx * mx + my * my < self.r2_max * (1.0 - 1e-6))
-            R = self.R
-            d = mi.Vector3f(
-                R[0][0] * x + R[0][1] * y + R[0][2] * z,
-                R[1][0] * x + R[1][1] * y + R[1][2] * z,
-                R[2][0] * x + R[2][1] * y + R[2][2] * z,
-            )
-            ray = mi.Ray3f(o=self.origin, d=dr.normalize(d), time=time, wavelengths=[])
-            return ray, mi.Color3f(dr.select(ok, 1.0, 0.0))
-
-        def sample_ray(self, time, sample1, sample2, sample3, active=True):
-            return self._ray(time, sample2)
-
-        def sample_ray_differential(self, time, sample1, sample2, sample3, active=True):
-            ray, w = self._ray(time, sample2)
-            return mi.RayDifferential3f(ray), w
-
-        def bbox(self):
-            return mi.ScalarBoundingBox3f(mi.ScalarPoint3f(*self.params["origin"]))
-
-        def traverse(self, callback):
-            pass
+            return self._world_ray(time, x, y, z, ok)
 
         def to_string(self):
             p = self.params
