@@ -21,6 +21,7 @@ from scenes.camera import (
 from scenes.errors import InputError
 from scenes.rig import CameraEntry, Rig, load_rig, parse_rig
 from scenes.targets import Checkerboard
+from tests.jitcount import jit_kernels
 from tests.tolerances import TOL
 
 
@@ -319,8 +320,6 @@ def test_evaluate_runs_end_to_end_on_a_calibrated_rig(tmp_path):
 def test_new_calibrated_cameras_and_poses_reuse_the_compiled_kernel():
     """omni_mei's parameters are opaque: another calibrated camera (same distortion terms in
     use) at another pose launches only kernels compiled for the first."""
-    import drjit as dr
-
     from render.engine import render_camera
 
     _variant()
@@ -329,14 +328,7 @@ def test_new_calibrated_cameras_and_poses_reuse_the_compiled_kernel():
 
     def run(cam, x):
         e = CameraEntry.from_camera("c", cam, cam2world_from_axis([x, 0.0, 1.0], [x, 1.0, 0.0]))
-        dr.set_flag(dr.JitFlag.KernelHistory, True)
-        dr.kernel_history_clear()
-        try:
-            render_camera(e, boards, spp=2, seed=0)
-            hist = dr.kernel_history()
-        finally:
-            dr.set_flag(dr.JitFlag.KernelHistory, False)
-        return {h["hash"] for h in hist if h["type"] == dr.KernelType.JIT}
+        return jit_kernels(lambda: render_camera(e, boards, spp=2, seed=0))
 
     small = dict(width=160, height=120, cx=80.0, cy=60.0, fx=45.0, fy=45.0)
     first = run(_small_calibrated(**small, mask=ValidMask((80.0, 60.0), 58.0, 8.0)), 0.0)

@@ -14,6 +14,7 @@ from render.engine import render_camera
 from render.variants import choose_variant
 from scenes.rig import parse_rig
 from scenes.targets import Checkerboard
+from tests.jitcount import jit_kernels
 
 pytestmark = pytest.mark.slow
 
@@ -36,29 +37,6 @@ def camera(x=0.0, yaw=0.0, eps=2.0, size=120):
 
 
 BOARD = [Checkerboard("b", 7, 10, 0.05, (0.0, 1.0, 1.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))]
-
-
-def jit_kernels(fn) -> set[str]:
-    """Hashes of the JIT kernels Dr.Jit launched while ``fn`` ran."""
-    import gc
-
-    import drjit as dr
-
-    gc.collect()  # pending work of earlier tests' objects must not land in this history
-    dr.eval()
-    dr.sync_thread()
-    dr.set_flag(dr.JitFlag.KernelHistory, True)
-    dr.kernel_history_clear()
-    gc.disable()  # a collection inside fn could free (and so evaluate) foreign variables
-    try:
-        fn()
-        dr.eval()
-        dr.sync_thread()
-        hist = dr.kernel_history()
-    finally:
-        gc.enable()
-        dr.set_flag(dr.JitFlag.KernelHistory, False)
-    return {h["hash"] for h in hist if h["type"] == dr.KernelType.JIT}
 
 
 def test_new_poses_and_mirrors_reuse_the_compiled_kernel(variant):
