@@ -91,13 +91,14 @@ def _fsync_path(path: Path, directory: bool = False) -> None:
 
 
 def write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` and fsync it; any failure raises (see :func:`checked`)."""
+    """Write ``data`` to ``path``; any failure raises (see :func:`checked`).
+
+    Meant for paths inside :func:`atomic_dir` / :func:`atomic_file`: their commit fsyncs every
+    file before the rename, so a second fsync here would only double the cost."""
     path = Path(path)
     with checked(path):
         with open(path, "wb") as f:
             f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
 
 
 def json_bytes(obj) -> bytes:
