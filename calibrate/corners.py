@@ -515,16 +515,9 @@ def find_board_anywhere(
     return (uv, rays) if with_rays else uv
 
 
-def find_subgrid_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75):
-    """The largest fully visible rectangle of corners, at least ``rows x cols``, of a board
-    that is not wholly visible (cut by the rim, partly hidden): OpenCV's SB detector with
-    ``CALIB_CB_LARGER`` in virtual views of the model.
-
-    Returns (rays (n, 3), (n_rows, n_cols)) in OpenCV's row-major order, or None.
-    """
-    gray = _gray(img)
-    flags = cv2.CALIB_CB_LARGER + cv2.CALIB_CB_NORMALIZE_IMAGE
-    best = None
+def _scan_images(gray, cam: OmniCamera, half_fov: float):
+    """The scan's virtual perspective views of ``gray``: (view, resampled image) pairs, each
+    at about 1.5x the omni-image's linear resolution in its direction (memoized views)."""
     for d in scan_views(cam):
         phi = math.acos(d[2])
         scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
@@ -537,6 +530,20 @@ def find_subgrid_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: 
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=OUTSIDE,
         )
+        yield view, v
+
+
+def find_subgrid_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75):
+    """The largest fully visible rectangle of corners, at least ``rows x cols``, of a board
+    that is not wholly visible (cut by the rim, partly hidden): OpenCV's SB detector with
+    ``CALIB_CB_LARGER`` in virtual views of the model.
+
+    Returns (rays (n, 3), (n_rows, n_cols)) in OpenCV's row-major order, or None.
+    """
+    gray = _gray(img)
+    flags = cv2.CALIB_CB_LARGER + cv2.CALIB_CB_NORMALIZE_IMAGE
+    best = None
+    for view, v in _scan_images(gray, cam, half_fov):
         ok, c = cv2.findChessboardCornersSB(v, (cols, rows), flags=flags)
         if not ok or c is None:
             continue
@@ -554,18 +561,7 @@ def find_subgrid_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: 
 
 def _scan(gray, cam, rows, cols, half_fov, fast):
     best = None
-    for d in scan_views(cam):
-        phi = math.acos(d[2])
-        scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
-        view = virtual_view(cam, d, half_fov, scale, max_size=SCAN_MAX_SIZE)
-        v = cv2.remap(
-            gray,
-            view.map_u,
-            view.map_v,
-            cv2.INTER_CUBIC,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=OUTSIDE,
-        )
+    for view, v in _scan_images(gray, cam, half_fov):
         c = detect_in_view(v, rows, cols, fast=fast)
         if c is None:
             continue
