@@ -316,13 +316,13 @@ def test_evaluate_runs_end_to_end_on_a_calibrated_rig(tmp_path):
     assert np.isfinite(rep["predicted_E_m_per_px"]["mean"])
 
 
-@pytest.mark.slow
-def test_new_calibrated_cameras_and_poses_reuse_the_compiled_kernel():
+def _check_calibrated_kernel_reuse():
     """omni_mei's parameters are opaque: another calibrated camera (same distortion terms in
     use) at another pose launches only kernels compiled for the first."""
     from render.engine import render_camera
+    from render.variants import choose_variant
 
-    _variant()
+    choose_variant(None, "analytic")
 
     boards = [Checkerboard("b", 5, 6, 0.1, (0.8, 1.0, 1.6), (-0.6, -0.7, -0.4), (0, 0, 1.0))]
 
@@ -331,7 +331,13 @@ def test_new_calibrated_cameras_and_poses_reuse_the_compiled_kernel():
         return jit_kernels(lambda: render_camera(e, boards, spp=2, seed=0))
 
     small = dict(width=160, height=120, cx=80.0, cy=60.0, fx=45.0, fy=45.0)
+    # warm-up: two cameras and poses (after other tests a first render alone was seen to
+    # launch fewer kernels than a later one: one-time work lands in whichever runs first)
     first = run(_small_calibrated(**small, mask=ValidMask((80.0, 60.0), 58.0, 8.0)), 0.0)
+    first |= run(
+        _small_calibrated(**{**small, "fx": 46.0}, xi=0.9, mask=ValidMask((80, 60), 58, 7.0)),
+        -0.2,
+    )
     assert first
     other = _small_calibrated(
         **{**small, "fx": 47.0, "cx": 81.0},
@@ -340,5 +346,19 @@ def test_new_calibrated_cameras_and_poses_reuse_the_compiled_kernel():
         p2=1e-4,
         mask=ValidMask((79.0, 61.0), 57.0, 6.0),
     )
-    again = run(other, 0.3)
-    assert again <= first, (len(first), len(again))
+    for cam, x in ((other, 0.3), (_small_calibrated(**small, xi=1.1, k2=0.02), 0.5)):
+        again = run(cam, x)
+        assert again <= first, (len(first), len(again))
+
+
+@pytest.mark.slow
+def test_new_calibrated_cameras_and_poses_reuse_the_compiled_kernel():
+    """Run in a fresh process: after the rest of the suite, Dr.Jit state left by earlier
+    tests was seen to add launches to a later render (not a recompile caused by omni_mei)."""
+    import subprocess
+    import sys
+
+    _variant()
+    code = "from tests.test_calibrated_rig import _check_calibrated_kernel_reuse as f; f()"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
