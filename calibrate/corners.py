@@ -116,6 +116,14 @@ def _build_view(cam, direction, half_fov, px_per_rad, up, max_size) -> VirtualVi
     return VirtualView(R, f, size, mu, mv)
 
 
+def resample(gray, view, interp: int = cv2.INTER_CUBIC) -> np.ndarray:
+    """``gray`` seen through a view's ``map_u``/``map_v`` (a virtual or board-plane view);
+    pixels outside the omni-image read as ``OUTSIDE`` (white, the border detectors need)."""
+    return cv2.remap(
+        gray, view.map_u, view.map_v, interp, borderMode=cv2.BORDER_CONSTANT, borderValue=OUTSIDE
+    )
+
+
 def _gray(img) -> np.ndarray:
     a = np.asarray(img)
     if a.ndim == 3:
@@ -256,14 +264,7 @@ def find_board(
     phi = math.acos(max(-1.0, min(1.0, d[2])))
     scale = oversample * math.sqrt(float(cam.resolution(phi)))
     view = virtual_view(cam, d, 1.4 * extent + 0.05, scale)
-    v = cv2.remap(
-        gray,
-        view.map_u,
-        view.map_v,
-        cv2.INTER_CUBIC,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=OUTSIDE,
-    )
+    v = resample(gray, view)
     c = detect_in_view(v, rows, cols)
     if c is None:
         return None
@@ -347,14 +348,7 @@ def find_board_on_plane(
     """
     gray = _gray(img)
     bv = board_view(cam, cam2world, board, px_per_square)
-    v = cv2.remap(
-        gray,
-        bv.map_u,
-        bv.map_v,
-        cv2.INTER_CUBIC,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=OUTSIDE,
-    )
+    v = resample(gray, bv)
     c = detect_in_view(v, board.rows, board.cols, saddle)
     if c is None:
         return None
@@ -424,14 +418,7 @@ def corners_on_plane(
     """
     gray = _gray(img)
     bv = board_view(cam, cam2world, board, px_per_square)
-    v = cv2.remap(
-        gray,
-        bv.map_u,
-        bv.map_v,
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT,
-        borderValue=OUTSIDE,
-    ).astype(np.float64)
+    v = resample(gray, bv, cv2.INTER_LINEAR).astype(np.float64)
     ids = board.corner_ids()
     pred = np.stack(
         [
@@ -522,14 +509,7 @@ def _scan_images(gray, cam: OmniCamera, half_fov: float):
         phi = math.acos(d[2])
         scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
         view = virtual_view(cam, d, half_fov, scale, max_size=SCAN_MAX_SIZE)
-        v = cv2.remap(
-            gray,
-            view.map_u,
-            view.map_v,
-            cv2.INTER_CUBIC,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=OUTSIDE,
-        )
+        v = resample(gray, view)
         yield view, v
 
 
