@@ -1,7 +1,7 @@
 """Corner accuracy against the renderer's exact labels: per pixel sampler and spp, then
 the detectors' time per omni-image.
 
-1. **Samplers** (chooses ``scenes.mitsuba.DEFAULT_SAMPLER``): a 600 x 600 analytic render
+1. **Samplers** (chooses ``render.scene.DEFAULT_SAMPLER``): a 600 x 600 analytic render
    of two boards facing the camera (phi = -30 and +30 deg, 1 m, 5 cm squares, 140 corners),
    for each Mitsuba sampler and spp, three seeds; cornerSubPix seeded 0.6 px off each label.
    ``mean`` = mean |detected - label| (px), ``bias`` = |mean of detected - label|, ``noise``
@@ -28,7 +28,7 @@ from optimize.design import design
 from render.engine import render_camera, to_png8
 from render.labels import corner_visibility, default_boards
 from render.variants import choose_variant
-from scenes.mitsuba import DEFAULT_SAMPLER, SAMPLERS
+from render.scene import DEFAULT_SAMPLER, SAMPLERS
 from scenes.rig import parse_rig
 from scenes.room import EXAMPLES, load_room
 from scenes.targets import Checkerboard

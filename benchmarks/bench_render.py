@@ -80,7 +80,7 @@ def mirror_setup(cam) -> tuple[float, float, float]:
     was done before), numpy buffers straight into ``mi.Mesh``, and a cache hit."""
     import mitsuba as mi
 
-    from scenes import mitsuba as scn
+    from render import scene as scn
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

@@ -177,7 +177,7 @@ def main():
     from render.engine import render_camera, rim_mask
     from render.labels import corner_visibility
     from render.variants import choose_variant
-    from scenes import mitsuba as scn
+    from render import scene as scn
     from scenes.rig import save_rig
 
     variant = choose_variant(None, "analytic")

@@ -80,7 +80,7 @@ class Scene:
     source: str
     shell_lo: np.ndarray = field(init=False)
     shell_hi: np.ndarray = field(init=False)
-    props: list = field(init=False)  # obstacles as scenes.world props
+    props: list = field(init=False)  # obstacles as render.world props
 
     def __post_init__(self):
         lo, hi = region_bounds(self.room.measurement, self.base_dir)
@@ -109,9 +109,9 @@ def region_bounds(region, base_dir=None) -> tuple[np.ndarray, np.ndarray]:
 
 
 def obstacle_props(room) -> list:
-    """The room's obstacles as :mod:`scenes.world` props (drawings, renders, occlusion)."""
+    """The room's obstacles as :mod:`render.world` props (drawings, renders, occlusion)."""
     from scenes.room import load_mesh
-    from scenes.world import box_prop, mesh_prop
+    from render.world import box_prop, mesh_prop
 
     base = Path(getattr(room, "base_dir", None) or ".")
     props = []
@@ -163,8 +163,8 @@ def assumed_room(rig: Rig):
 # ------------------------------------------------------------------ visibility and E
 def visibility(rig: Rig, P, props) -> tuple[np.ndarray, np.ndarray]:
     """Per camera and point: inside the mirror's view, and blocked by an obstacle (a
-    :mod:`scenes.world` prop between the viewpoint and the point); (N, n) bool each."""
-    from scenes.world import hidden_by_props
+    :mod:`render.world` prop between the viewpoint and the point); (N, n) bool each."""
+    from render.world import hidden_by_props
 
     P = np.asarray(P, dtype=float)
     in_view, blocked = [], []
@@ -941,8 +941,8 @@ def corner_boards(scene: Scene, rows: int = 4, cols: int = 5, square_px: float =
 def room_scene_shapes(scene: Scene, props) -> dict:
     """The room shell with a 1 m grid on every face (self-lit, faces of distinct brightness
     so the room's corners read) and the obstacles, as Mitsuba shapes in world metres."""
-    from scenes.mitsuba import WALL
-    from scenes.world import FACES, grid, prop_shapes, room_shell
+    from render.scene import WALL
+    from render.world import FACES, grid, prop_shapes, room_shell
 
     tex = {}
     for name in FACES:

@@ -27,7 +27,7 @@ import numpy as np
 
 from render.labels import observations, observations_single
 from render.variants import choose_variant
-from scenes import mitsuba as scn
+from render import scene as scn
 from scenes.camera import MeiCamera
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
@@ -101,7 +101,7 @@ def check_render_request(
     Returns
     -------
     dict with ``spp`` (what the sampler takes: Mitsuba rounds some counts up, see
-    :func:`scenes.mitsuba.effective_spp`), ``samples`` (the largest W * W * spp of one
+    :func:`render.scene.effective_spp`), ``samples`` (the largest W * W * spp of one
     camera) and ``bytes`` (the memory estimate of the largest camera).
 
     Raises
@@ -217,7 +217,7 @@ def camera_scene_dict(
     """The Mitsuba scene dictionary :func:`render_camera` renders (variant already set)."""
     cam = entry.camera()
     T = entry.cam2world()
-    # mesh mode: camera-centred frame scaled to the mirror (see scenes.mitsuba, render frame);
+    # mesh mode: camera-centred frame scaled to the mirror (see render.scene, render frame);
     # analytic mode: world frame, so AOV positions are world positions
     if mode == "mesh" and isinstance(cam, MeiCamera):
         raise InputError(
@@ -308,7 +308,7 @@ def render_camera(
     aovs : any of ``"depth"``, ``"position"``, ``"normal"``, ``"shape_index"`` (analytic mode);
         each pixel's AOV is the box-filtered mean of its samples, so at an object's outline
         it mixes the two sides (``shape_index`` reports -1 there)
-    sampler : one of ``scenes.mitsuba.SAMPLERS`` (default ``DEFAULT_SAMPLER``); ``spp`` is
+    sampler : one of ``render.scene.SAMPLERS`` (default ``DEFAULT_SAMPLER``); ``spp`` is
         rounded up where the sampler needs (``CameraRender.spp`` says what was taken)
     """
     import mitsuba as mi

@@ -57,7 +57,7 @@ R2_CAP = 1e30
 
 def mei_sensor_dict(cam: MeiCamera, cam2world, spp: int, seed: int, sampler=None) -> dict:
     """Mitsuba dict of the ``omni_mei`` sensor for a calibrated camera at ``cam2world``."""
-    from scenes import mitsuba as scn
+    from render import scene as scn
 
     W, H = cam.width, cam.height
     m = cam.mask or ValidMask(((W - 1) / 2.0, (H - 1) / 2.0), float(W + H))  # no mask: all

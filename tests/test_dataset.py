@@ -22,7 +22,7 @@ import pytest
 from omnistereo import dataset as ds
 from omnistereo.cli import main
 from render.dataset import MIXED_ID, make_sample, parse_spec, spec_hash
-from scenes import world
+from render import world
 from tests.tolerances import TOL
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,7 +4,7 @@ file names, label keys and Mitsuba object keys (Mitsuba reserves '.')."""
 import json
 
 from omnistereo.cli import main
-from scenes.mitsuba import scene_key
+from render.scene import scene_key
 
 RIG = {
     "method": "test",

@@ -109,7 +109,7 @@ def test_mesh_and_analytic_modes_agree(variant):
     """Same board through the mirror mesh and through the analytic sensor.
 
     Measured: image shift by gradient fit 0.002 px, mean cornerSubPix shift 0.001 px on axis
-    and 0.015 px at phi = 45 deg. Before the render frame (see scenes.mitsuba) Mitsuba's ray
+    and 0.015 px at phi = 45 deg. Before the render frame (see render.scene) Mitsuba's ray
     spawn offset made it 0.024 px at 1 m from the world origin and 0.25 px at 20 m: the test
     puts the camera 20 m out to keep that fixed.
     """
@@ -453,8 +453,8 @@ def test_extra_shapes_appear_in_both_modes_where_the_model_puts_them(variant):
     }
     (uv,), _ = cam.project(((P - T[:3, 3]) @ T[:3, :3])[None])
 
-    def ball_in(frame):  # a builder that takes the render frame, like scenes.world's
-        from scenes.mitsuba import _apply, _transform
+    def ball_in(frame):  # a builder that takes the render frame, like render.world's
+        from render.scene import _apply, _transform
 
         M = np.eye(4) * 0.1
         M[3, 3], M[:3, 3] = 1.0, P
@@ -512,7 +512,7 @@ def test_sampler_sample_counts_are_mitsubas(variant):
     """effective_spp reproduces how each Mitsuba sampler rounds its sample count up."""
     import mitsuba as mi
 
-    from scenes.mitsuba import SAMPLERS, effective_spp
+    from render.scene import SAMPLERS, effective_spp
 
     for kind in SAMPLERS:
         for n in (1, 2, 3, 5, 7, 10, 16, 17, 32, 50, 64, 100, 128, 257):

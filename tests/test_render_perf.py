@@ -70,7 +70,7 @@ def test_kernel_reuse_leaves_images_unchanged(variant):
 
 
 def test_mirror_mesh_is_built_once_per_camera(variant):
-    from scenes import mitsuba as scn
+    from render import scene as scn
 
     scn._cached_mirror.cache_clear()
     for x, yaw in ((0.0, 0.0), (0.4, 0.2), (-1.0, -0.1)):
@@ -83,7 +83,7 @@ def test_mirror_mesh_is_built_once_per_camera(variant):
 
 def test_mesh_buffers_match_the_mirror_surface():
     """Vertices on the hyperboloid, normals unit and facing the pinhole, faces wound so."""
-    from scenes.mitsuba import mirror_buffers
+    from render.scene import mirror_buffers
 
     cam = camera().camera()
     V, F, N = mirror_buffers(cam, ring_px=4.0)
@@ -101,7 +101,7 @@ def test_mesh_buffers_match_the_mirror_surface():
 def test_trimesh_is_not_imported_by_the_cli_or_the_render_path():
     code = (
         "import sys\n"
-        "import omnistereo.cli, render.engine, scenes.mitsuba\n"
+        "import omnistereo.cli, render.engine, render.scene\n"
         "print('trimesh' in sys.modules)\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -169,12 +169,12 @@ def test_aovs_in_one_render_are_the_aov_integrators(variant, integrator):
 
 
 def test_textured_rooms_of_new_sizes_reuse_the_kernel(variant):
-    """A wall texture's repeat count is a kernel parameter (``scenes.world.TILED``), not a
+    """A wall texture's repeat count is a kernel parameter (``render.world.TILED``), not a
     literal: a room of another size launches only kernels already compiled, and its image has
     the bytes of Mitsuba's ``bitmap`` repeated through its own ``to_uv``."""
     import mitsuba as mi
 
-    from scenes import world
+    from render import world
 
     tex = {f: world.checker(np.random.default_rng(k)) for k, f in enumerate(world.FACES)}
 

@@ -16,13 +16,13 @@ A texture is placed on a rectangle with ``tile_m`` metres per tile (``wrap_mode 
 so walls of any size show squares of the same physical size.
 
 Room shell: floor, ceiling and four walls of a box, facing inward, named like
-:func:`scenes.mitsuba.room_shapes` (``wall_x-`` ... ``wall_z+``). ``lighting = "emitter"``
+:func:`render.scene.room_shapes` (``wall_x-`` ... ``wall_z+``). ``lighting = "emitter"``
 makes every face a self-lit area emitter whose radiance is its texture (noise-free renders);
 ``"path"`` makes them diffuse with the texture as albedo, to be lit by :func:`lights`.
 
 Props (clutter, obstacles): triangle meshes from trimesh primitives or boxes, in world metres,
 each with an ``instance_id`` (1, 2, ...; 0 is "no prop"), turned into ``mi.Mesh`` shapes by
-:func:`prop_shapes`. Every builder takes the 4x4 ``frame`` of :func:`scenes.mitsuba.render_frame`
+:func:`prop_shapes`. Every builder takes the 4x4 ``frame`` of :func:`render.scene.render_frame`
 (None: world frame) so mesh-mode scenes can be built camera-centred.
 """
 
@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.mitsuba import _apply, _rect, _transform
+from render.scene import _apply, _rect, _transform
 
 TEXTURE_KINDS = ("checker", "noise", "stripes", "bricks", "grid")
 PROP_KINDS = ("box", "sphere", "cylinder", "capsule", "cone")

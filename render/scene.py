@@ -400,7 +400,7 @@ def room_shapes(lo, hi, frame=None) -> dict:
 def shape_in_frame(shape, frame):
     """A world-coordinate Mitsuba shape dict moved into ``frame`` (``to_world`` premultiplied;
     a shape without one gets ``frame`` as its ``to_world``). ``shape`` may also be a callable
-    ``frame -> dict`` (builders such as :mod:`scenes.world`'s that take a frame)."""
+    ``frame -> dict`` (builders such as :mod:`render.world`'s that take a frame)."""
     if callable(shape):
         return shape(frame)
     if frame is None:
