@@ -27,8 +27,8 @@ from calibrate.corners import find_board_anywhere, find_board_on_plane
 from optimize.design import design
 from render.engine import render_camera, to_png8
 from render.labels import corner_visibility, default_boards
-from render.variants import choose_variant
 from render.scene import DEFAULT_SAMPLER, SAMPLERS
+from render.variants import choose_variant
 from scenes.rig import parse_rig
 from scenes.room import EXAMPLES, load_room
 from scenes.targets import Checkerboard

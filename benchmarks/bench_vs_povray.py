@@ -174,10 +174,10 @@ def main():
     if shutil.which("povray") is None:
         print("povray is not on PATH (Debian: apt-get install povray): nothing to compare")
         return
+    from render import scene as scn
     from render.engine import render_camera, rim_mask
     from render.labels import corner_visibility
     from render.variants import choose_variant
-    from render import scene as scn
     from scenes.rig import save_rig
 
     variant = choose_variant(None, "analytic")

@@ -110,8 +110,8 @@ def region_bounds(region, base_dir=None) -> tuple[np.ndarray, np.ndarray]:
 
 def obstacle_props(room) -> list:
     """The room's obstacles as :mod:`render.world` props (drawings, renders, occlusion)."""
-    from scenes.room import load_mesh
     from render.world import box_prop, mesh_prop
+    from scenes.room import load_mesh
 
     base = Path(getattr(room, "base_dir", None) or ".")
     props = []

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from render import scene as scn
 from render.labels import observations, observations_single
 from render.variants import choose_variant
-from render import scene as scn
 from scenes.camera import MeiCamera
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png

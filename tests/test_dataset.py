@@ -21,8 +21,8 @@ import pytest
 
 from omnistereo import dataset as ds
 from omnistereo.cli import main
-from render.dataset import MIXED_ID, make_sample, parse_spec, spec_hash
 from render import world
+from render.dataset import MIXED_ID, make_sample, parse_spec, spec_hash
 from tests.tolerances import TOL
 
 ROOT = Path(__file__).resolve().parents[1]
