@@ -19,6 +19,7 @@ import numpy as np
 
 from calibrate.corners import find_board_on_plane
 from calibrate.triangulate import backproject, triangulate_pair
+from omnistereo.report import BOARD_COLUMNS, board_rows
 from optimize.error_model import CameraArrays, point_errors
 from render.engine import check_render_request, render_rig
 from render.labels import square_for
@@ -435,20 +436,8 @@ def _report_md(rep, boards, out: Path) -> None:
             f"| correlation of predicted E with measured error | "
             f"{fmt(rep['correlation_predicted_measured'])} |",
         ]
-    lines += [
-        "",
-        "| board | detected | detection mean / max (px) | 3D error mean / max (cm) |",
-        "|---|---|---|---|",
-    ]
-    for name, b in rep["boards"].items():
-        dd, ee = b["detection_px"], b.get("error_3d_m", {})
-        lines.append(
-            f"| {name} | {', '.join(k for k, v in b['detected'].items() if v) or 'none'} | "
-            + (f"{dd['mean']:.4f} / {dd['max']:.4f}" if dd.get("n") else "-")
-            + " | "
-            + (f"{100 * ee['mean']:.3f} / {100 * ee['max']:.3f}" if ee.get("n") else "-")
-            + " |"
-        )
+    lines += ["", "| " + " | ".join(BOARD_COLUMNS) + " |", "|---|---|---|---|"]
+    lines += ["| " + " | ".join(row) + " |" for row in board_rows(rep)]
     lines += [
         "",
         "![error per corner](error_per_corner.png)",

@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from omnistereo.preview import _CSS, Scene, _e, _img, _table, assumed_room, build_into, fmt
+from omnistereo.report import BOARD_COLUMNS, board_rows
 from scenes.outputs import write_bytes
 
 #: preview sections a report links (id, what the link says)
@@ -95,18 +96,11 @@ def page(rep: dict, boards, out: Path) -> str:
         ],
     )
     corr = rep.get("correlation_predicted_measured")
-    brows = []
-    for name, b in rep["boards"].items():
-        dd, ee = b["detection_px"], b.get("error_3d_m", {})
-        brows.append(
-            [
-                _e(name),
-                _e(", ".join(k for k, v in b["detected"].items() if v) or "none"),
-                f"{fmt(dd['mean'], 3)} / {fmt(dd['max'], 3)}" if dd.get("n") else "-",
-                f"{_cm(ee.get('mean'))} / {_cm(ee.get('max'))}" if ee.get("n") else "-",
-                "yes" if name in rep.get("occluded_boards", []) else "no",
-            ]
-        )
+    hidden = set(rep.get("occluded_boards", []))
+    brows = [
+        [_e(c) for c in row] + ["yes" if name in hidden else "no"]
+        for name, row in zip(rep["boards"], board_rows(rep, lambda x: fmt(x, 3), _cm), strict=True)
+    ]
     figs = ""
     for fn, cap in (
         ("error_per_corner.png", "3D error per corner, per board (cm)."),
@@ -130,13 +124,7 @@ def page(rep: dict, boards, out: Path) -> str:
         f"<b>{fmt(corr, 3)}</b> over {e3.get('n', 0)} corners.</p></section>"
         '<section id="boards"><h2>Boards</h2>'
         + _table(
-            [
-                "board",
-                "detected in",
-                "detection mean / max (px)",
-                "3D error mean / max (cm)",
-                "hidden by another board",
-            ],
+            [*BOARD_COLUMNS, "hidden by another board"],
             brows,
         )
         + figs

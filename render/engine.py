@@ -27,6 +27,16 @@ import numpy as np
 
 from render import scene as scn
 from render.labels import observations, observations_single
+from render.settings import (  # noqa: F401  (DEFAULT_SPP, MAX_SEED: re-exported)
+    DEFAULT_SPP,
+    MAX_SAMPLES,
+    MAX_SEED,
+    MAX_SPP,
+    MODES,
+    as_int,
+    check_seed,
+    check_spp,
+)
 from render.variants import choose_variant
 from scenes.camera import MeiCamera
 from scenes.errors import InputError
@@ -37,7 +47,6 @@ from scenes.targets import Checkerboard
 
 log = logging.getLogger("omnistereo.render")
 
-MODES = ("analytic", "mesh")
 INTEGRATORS = ("emitter", "path")
 #: AOV name -> Mitsuba ``aov`` integrator type (analytic mode only)
 AOV_TYPES = {
@@ -46,15 +55,6 @@ AOV_TYPES = {
     "normal": "sh_normal",
     "shape_index": "shape_index",
 }
-#: the render command's samples per pixel: with the multijitter sampler cornerSubPix's
-#: sampling noise at 8 spp equals the independent sampler's at 64 (benchmarks/bench_corners.py)
-DEFAULT_SPP = 8
-#: most samples per pixel accepted (beyond it corner accuracy no longer improves measurably)
-MAX_SPP = 4096
-#: seeds are Mitsuba's uint32
-MAX_SEED = 2**32 - 1
-#: samples (W * H * spp) Mitsuba takes in one pass
-MAX_SAMPLES = 2**32
 #: memory per pixel while one camera renders, measured with the LLVM variant (peak RSS at
 #: 600/2000/4000 px): analytic ~77 B, mesh ~140 B at MESH_RING_PX = 2 (~600 B at 1 px: the
 #: mirror mesh grows with the image)
@@ -70,12 +70,6 @@ MEMORY_FRACTION = 0.8
 MESH_RING_PX = 2.0
 #: default path length of ``integrator="path"`` (bounces after the viewpoint / the mirror)
 PATH_MAX_DEPTH = 6
-
-
-def _int(value, what: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise InputError(f"{what} must be an integer, got {value!r}")
-    return int(value)
 
 
 def check_render_request(
@@ -109,8 +103,8 @@ def check_render_request(
     InputError
         one line naming the bound and, when too large, the estimate.
     """
-    spp = _int(spp, "--spp")
-    seed = _int(seed, "--seed")
+    spp = check_spp(spp)
+    seed = check_seed(seed)
     if mode not in MODES:
         raise InputError(f"unknown mode {mode!r} (analytic or mesh)")
     if sampler is not None and sampler not in scn.SAMPLERS:
@@ -122,11 +116,7 @@ def check_render_request(
         raise InputError(f"unknown AOV {bad[0]!r} (one of {', '.join(AOV_TYPES)})")
     if aovs and mode != "analytic":
         raise InputError("AOVs need --mode analytic (through a mirror mesh they report the mirror)")
-    if not 1 <= spp <= MAX_SPP:
-        raise InputError(f"--spp must be in 1..{MAX_SPP}, got {spp}")
-    if not 0 <= seed <= MAX_SEED:
-        raise InputError(f"--seed must be in 0..2**32-1 = {MAX_SEED}, got {seed}")
-    sizes = [_int(s, "image_size") for s in np.atleast_1d(np.asarray(sizes, dtype=object))]
+    sizes = [as_int(s, "image_size") for s in np.atleast_1d(np.asarray(sizes, dtype=object))]
     if not sizes or min(sizes) < 2:
         raise InputError("image_size must be >= 2 pixels")
     W = max(sizes)
@@ -193,7 +183,7 @@ def scene_depth(mode: str, integrator: str, max_depth: int | None) -> int:
     """Mitsuba ``max_depth``: the scene's path length plus the mirror bounce in mesh mode."""
     if max_depth is None:
         max_depth = 1 if integrator == "emitter" else PATH_MAX_DEPTH
-    max_depth = _int(max_depth, "max_depth")
+    max_depth = as_int(max_depth, "max_depth")
     if max_depth < 1:
         raise InputError(f"max_depth must be >= 1, got {max_depth}")
     return max_depth + (1 if mode == "mesh" else 0)

@@ -80,11 +80,14 @@ def _kill_run(argv, after: float, sig: int) -> int:
     except subprocess.TimeoutExpired:
         p.send_signal(sig)
     _, err = p.communicate(timeout=120)
-    if sig in (signal.SIGINT, signal.SIGTERM) and p.returncode not in (0, -sig):
-        # ends with our one line and has no Python traceback; once (SIGTERM, not reproduced in
-        # ~40 further kills) stderr held more than one line: presumably a native library
-        # interrupted inside a Python callback (the sensor plugin) printing a line of its own
-        assert err.endswith("omnistereo: interrupted\n") and "Traceback" not in err, err
+    if sig in (signal.SIGINT, signal.SIGTERM):
+        # a signal Python sees: exit 0 (it came after the work) or 1 with our one line; never
+        # a traceback, an abort (-6: a native thread pool at interpreter exit) or a silent
+        # default-disposition death (-2/-15) during the teardown
+        assert (p.returncode, err) in ((0, ""), (1, "omnistereo: interrupted\n")), (
+            p.returncode,
+            err,
+        )
     return p.returncode
 
 
@@ -253,3 +256,63 @@ def test_read_only_out_is_exit_2_before_any_work(tmp_path, capsys, argv):
         assert list(ro.iterdir()) == []
     finally:
         subprocess.run(["umount", "-l", str(ro)], check=False)
+
+
+# --- signals: honoured from main's first instruction, always one line, never an abort ------
+
+_INTERRUPT_AT_IMPORT = """
+import importlib.abc, os, signal, sys
+target = sys.argv.pop(1)
+class Hook(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target_=None):
+        if name == target:
+            sys.meta_path.remove(self)
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+sys.meta_path.insert(0, Hook())
+from omnistereo.cli import main
+sys.exit(main())
+"""
+
+
+@pytest.mark.parametrize("module", ["scenes.outputs", "omnistereo.commands.render", "numpy"])
+def test_sigint_during_the_imports_is_one_line(tmp_path, module):
+    """A Ctrl-C while the command's modules load (they load inside main's handler)."""
+    r = subprocess.run(
+        [sys.executable, "-c", _INTERRUPT_AT_IMPORT, module, "render", "x.json", "--out", "o"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        timeout=120,
+    )
+    assert (r.returncode, r.stderr) == (1, "omnistereo: interrupted\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def _fake_export(behaviour):
+    def run(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(100):  # the handler runs at the next bytecode
+                pass
+        except KeyboardInterrupt:
+            if behaviour == "swallow":  # a library's `except BaseException` (trimesh imports)
+                return 0
+            # what nanobind makes of a KeyboardInterrupt inside a plugin's constructor
+            raise RuntimeError("[parser.cpp] while loading a plugin: KeyboardInterrupt") from None
+        raise AssertionError("the signal did not interrupt")
+
+    return run
+
+
+@pytest.mark.parametrize("behaviour", ["swallow", "runtime_error"])
+def test_an_interrupt_a_library_hides_is_still_interrupted(monkeypatch, capsys, behaviour):
+    from omnistereo.cli import main
+    from omnistereo.commands import export
+
+    monkeypatch.setattr(export, "run", _fake_export(behaviour))
+    code = main(["export", "rig.json", "--format", "opencv", "--out", "x.yaml"])
+    assert code == 1
+    assert capsys.readouterr().err == "omnistereo: interrupted\n"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored

@@ -1,46 +1,17 @@
-"""Camera commands: ``export`` (camera files for other tools). Thin: parse, validate, call."""
+"""``omnistereo calibrate-rig``: cameras and their poses from synchronized board views
+(:mod:`calibrate.stereo` does the work)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
+from omnistereo.commands import add, parse_board
+from omnistereo.commands.calibrate import MODELS
+from scenes.errors import InputError
 
 
-def add_parsers(sub) -> None:
-    from scenes.exports import FORMATS
-
-    x = sub.add_parser(
-        "export", help="write a rig's or calibration's cameras for OpenCV, Kalibr, EUCM, camodocal"
-    )
-    x.add_argument("source", type=Path, help="rig JSON or CALIB.json")
-    x.add_argument("--format", required=True, choices=FORMATS, dest="fmt")
-    x.add_argument("--out", type=Path, required=True, help="output file")
-    x.add_argument("--camera", help="only this camera (camodocal holds one per file)")
-    x.add_argument(
-        "--fit",
-        action="store_true",
-        help="eucm: fit a distorted/skewed camera and report the residual instead of refusing",
-    )
-    x.set_defaults(func=cmd_export)
-    add_calibrate_rig(sub)
-
-
-def cmd_export(args) -> int:
-    from scenes.exports import write_export
-    from scenes.outputs import check_output
-
-    check_output(args.out, want_dir=False)
-    write_export(args.source, args.fmt, args.out, camera=args.camera, fit=args.fit)
-    print(f"wrote {args.out} ({args.fmt})")
-    return 0
-
-
-# ---- calibrate-rig (helper C2's: calibrate/stereo.py does the work)
-def add_calibrate_rig(sub) -> None:
-    r = sub.add_parser(
-        "calibrate-rig", help="calibrate cameras and their poses from synchronized board views"
-    )
+def add_parser(sub) -> None:
+    r = add(sub, "calibrate-rig")
     r.add_argument(
         "--camera",
         nargs="+",
@@ -51,26 +22,27 @@ def add_calibrate_rig(sub) -> None:
     )
     r.add_argument("--board", required=True, help="inner corners ROWSxCOLS, e.g. 7x10")
     r.add_argument("--square", type=float, required=True, help="square size, metres")
-    r.add_argument("--model", choices=["auto", "ideal", "mei", "mei-radtan"], default="auto")
+    r.add_argument(
+        "--model", choices=("auto", *MODELS), default="auto", help="as calibrate's --model"
+    )
     r.add_argument(
         "--world-board",
         type=int,
         help="view index whose board frame is the world (default: the first camera's frame)",
     )
     r.add_argument("--out", type=Path, required=True, help="rig JSON")
-    r.set_defaults(func=cmd_calibrate_rig)
+    r.set_defaults(func=run)
 
 
-def cmd_calibrate_rig(args) -> int:
+def run(args) -> int:
     import cv2
+    import numpy as np
 
     from calibrate.stereo import calibrate_rig
-    from omnistereo.cli import _parse_board
-    from scenes.errors import InputError
     from scenes.outputs import check_output, validate_name
     from scenes.rig import save_rig
 
-    rows, cols = _parse_board(args.board, args.square)
+    rows, cols = parse_board(args.board, args.square)
     check_output(args.out, want_dir=False)
     names, sets, paths = [], [], []
     for cam in args.camera:

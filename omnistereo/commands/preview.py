@@ -1,13 +1,19 @@
-"""``omnistereo preview``: the design preview page (see :mod:`omnistereo.preview`)."""
+"""``omnistereo preview SOURCE``: the design preview page (see :mod:`omnistereo.preview`);
+also ``design --preview DIR``."""
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
 
+from omnistereo.commands import add
+from omnistereo.console import out
+
 
 def add_preview_options(p) -> None:
     """Options shared by ``preview`` and ``design --preview``."""
+    from render.settings import MAX_SPP
+
     p.add_argument(
         "--sensor-mm",
         type=float,
@@ -18,24 +24,31 @@ def add_preview_options(p) -> None:
         action="store_true",
         help="methods side by side: also the covariance criteria (det, trace, maxeig, maxdiag)",
     )
-    p.add_argument("--spp", type=int, default=16, help="samples per pixel of the renders")
+    p.add_argument(
+        "--spp", type=int, default=16, help=f"samples per pixel of the renders (1..{MAX_SPP})"
+    )
     p.add_argument("--seed", type=int, default=0, help="sampler seed of the renders")
     p.add_argument("--no-render", action="store_true", help="skip the Mitsuba renders")
 
 
-def add_parsers(sub) -> None:
-    p = sub.add_parser("preview", help="one offline HTML page that shows a design in its room")
+def add_parser(sub) -> None:
+    from optimize.design import METHODS
+
+    p = add(sub, "preview")
     p.add_argument("source", type=Path, help="room TOML (designs first) or rig JSON")
     p.add_argument("--room", type=Path, help="room TOML for a rig source")
     p.add_argument("--out", type=Path, required=True, help="output directory (index.html)")
-    p.add_argument("--method", choices=["bisection", "analytic", "search"], default="bisection")
+    p.add_argument(
+        "--method",
+        choices=METHODS,
+        default="bisection",
+        help="design method for a room source (Algorithm 1)",
+    )
     add_preview_options(p)
-    p.set_defaults(func=cmd_preview)
+    p.set_defaults(func=run)
 
 
 def report(data: dict, out_dir: Path, seconds: float) -> None:
-    from omnistereo.cli import out
-
     v = data["e_3d"]
     both = v["coverage"]["both"]
     worst = v.get("max_cm_per_px")
@@ -47,7 +60,7 @@ def report(data: dict, out_dir: Path, seconds: float) -> None:
     out.print(f"open {Path(out_dir).resolve() / 'index.html'}")
 
 
-def cmd_preview(args) -> int:
+def run(args) -> int:
     from omnistereo.preview import preview
 
     t0 = time.perf_counter()

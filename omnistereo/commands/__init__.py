@@ -1,0 +1,93 @@
+"""One module per command (parser + run, as OpenSfM's ``commands/`` do).
+
+Each module has ``add_parser(sub)`` (adds its sub-command, ``set_defaults(func=run)``) and
+``run(args) -> int``. :mod:`omnistereo.cli` keeps ``main``, the exit codes and the signals;
+it imports a command's module only when that command runs (``--help`` of the top level
+lists them all from :data:`COMMANDS` without importing any).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from scenes.errors import InputError
+
+#: command -> (module, one-line help); the dataset module is written by the dataset package's
+#: owner: until it exists the older ``omnistereo.dataset_cli`` provides the command
+COMMANDS = {
+    "design": ("omnistereo.commands.design", "optimize camera poses and mirrors for a room"),
+    "render": (
+        "omnistereo.commands.render",
+        "render a rig's omni-images with exact corner labels",
+    ),
+    "simulate": (
+        "omnistereo.commands.simulate",
+        "Monte Carlo check of the error model (Tables I, II)",
+    ),
+    "evaluate": (
+        "omnistereo.commands.evaluate",
+        "close the loop: design, render, detect, triangulate",
+    ),
+    "calibrate": (
+        "omnistereo.commands.calibrate",
+        "intrinsics of an omni-camera from checkerboard images",
+    ),
+    "calibrate-rig": (
+        "omnistereo.commands.calibrate_rig",
+        "calibrate cameras and their poses from synchronized board views",
+    ),
+    "export": (
+        "omnistereo.commands.export",
+        "write a rig's or calibration's cameras for OpenCV, Kalibr, EUCM, camodocal",
+    ),
+    "dataset": (
+        "omnistereo.commands.dataset",
+        "make (or resume) a seeded dataset of renders with exact labels; 'verify DIR'",
+    ),
+    "preview": (
+        "omnistereo.commands.preview",
+        "one offline HTML page that shows a design in its room",
+    ),
+}
+#: older module names that still provide a command (until the dataset package lands)
+FALLBACK = {"dataset": "omnistereo.dataset_cli"}
+
+#: bounds of command-line numbers that are not render settings (those: render.settings)
+MAX_REPS = 100_000
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """``--help`` shows each option's default (when it has one worth saying)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if "%(default)" in h or "default" in h.lower():
+            return h
+        d = action.default
+        if d is None or d is False or d is argparse.SUPPRESS or action.option_strings == []:
+            return h
+        return f"{h} (default: %(default)s)" if h else "(default: %(default)s)"
+
+
+def add(sub, name: str, **kw) -> argparse.ArgumentParser:
+    """The sub-parser of command ``name`` (its help from :data:`COMMANDS`)."""
+    return sub.add_parser(name, help=COMMANDS[name][1], formatter_class=HelpFormatter, **kw)
+
+
+def parse_board(board: str, square: float):
+    """``ROWSxCOLS`` inner corners and a square size > 0 (metres), validated."""
+    try:
+        rows, cols = (int(x) for x in board.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--board must be ROWSxCOLS, got {board!r}") from None
+    if rows < 2 or cols < 2 or not (square > 0 and math.isfinite(square)):
+        raise InputError("--board needs >= 2x2 inner corners and --square > 0")
+    return rows, cols
+
+
+def check_seed(seed: int) -> None:
+    """A seed in the one range every stage takes (:data:`render.settings.MAX_SEED`)."""
+    from render.settings import check_seed as _check
+
+    _check(seed)

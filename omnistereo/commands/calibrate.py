@@ -1,0 +1,93 @@
+"""``omnistereo calibrate IMAGES``: an omni-camera's intrinsics from checkerboard images."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from omnistereo.commands import add, parse_board
+from omnistereo.console import out
+from scenes.errors import InputError
+
+#: calibration models besides the automatic choice (calibrate.intrinsics.MODELS, stated
+#: here so that building the parser does not import OpenCV; tests/test_cli.py holds them equal)
+MODELS = ("ideal", "mei", "mei-radtan")
+
+
+def add_parser(sub) -> None:
+    c = add(sub, "calibrate")
+    c.add_argument("images", type=Path, nargs="+", help="omni-images of one board (>= 10)")
+    c.add_argument("--board", required=True, help="inner corners ROWSxCOLS, e.g. 7x10")
+    c.add_argument("--square", type=float, required=True, help="square size, metres")
+    c.add_argument("--radial", action="store_true", help="same as --model mei")
+    c.add_argument(
+        "--model",
+        choices=("auto", *MODELS),
+        default="auto",
+        help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2 "
+        "(default auto: ideal for square renders whose rim is the inscribed circle, else "
+        "mei-radtan)",
+    )
+    c.add_argument("--center", help="mirror circle centre X,Y in pixels (default: found)")
+    c.add_argument("--radius", type=float, help="mirror circle radius, pixels (default: found)")
+    c.add_argument("--out", type=Path, required=True, help="CALIB.json")
+    c.set_defaults(func=run)
+
+
+def parse_center(text):
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--center must be X,Y pixels, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"--center must be finite, got {text!r}")
+    return (x, y)
+
+
+def run(args) -> int:
+    import cv2
+
+    from calibrate.intrinsics import calibrate
+    from scenes.outputs import check_output, write_json_atomic
+
+    rows, cols = parse_board(args.board, args.square)
+    center = parse_center(args.center)
+    if args.radius is not None and not (math.isfinite(args.radius) and args.radius > 0):
+        raise InputError(f"--radius must be > 0 pixels, got {args.radius!r}")
+    check_output(args.out, want_dir=False)  # a bad --out costs nothing
+    images = []
+    for p in args.images:
+        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise InputError(f"{p}: cannot read image")
+        images.append(img)
+    cal = calibrate(
+        images,
+        rows,
+        cols,
+        args.square,
+        model=args.model,
+        names=[str(p) for p in args.images],
+        center=center,
+        radius=args.radius,
+        radial=args.radial,
+    )
+    write_json_atomic(args.out, cal.to_dict())
+    s = cal.std
+    c = cal.camera
+    out.print(
+        f"{len(cal.views)} views used ({len(cal.rejected)} not used), model {cal.model}: "
+        f"xi = {c.xi:.5f} +- {s['xi']:.5f}, fx = {c.fx:.3f} +- {s['fx']:.3f} px, "
+        f"fy = {c.fy:.3f} +- {s['fy']:.3f} px, centre ({c.cx:.3f}, {c.cy:.3f}) +- "
+        f"({s['cx']:.3f}, {s['cy']:.3f}) px; RMS reprojection {cal.rms_px:.4f} px"
+    )
+    if cal.eccentricity is not None:
+        out.print(f"eps = {cal.eccentricity:.5f} +- {s['eccentricity']:.5f}, f = {cal.f:.3f} px")
+    for r in cal.rejected:
+        out.print(f"not used: {r['image']}: {r['reason']}")
+    for w in cal.warnings:
+        out.print(f"warning: {w}")
+    out.print(f"wrote {args.out}")
+    return 0

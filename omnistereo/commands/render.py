@@ -1,0 +1,84 @@
+"""``omnistereo render RIG``: every camera's omni-image and exact corner labels."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omnistereo.commands import add
+from omnistereo.console import log_to_stdout, out
+
+
+def add_parser(sub) -> None:
+    from render.scene import DEFAULT_SAMPLER, SAMPLERS
+    from render.settings import DEFAULT_SPP, MAX_SPP, MODES
+    from render.variants import ALL_VARIANTS
+
+    r = add(sub, "render")
+    r.add_argument("rig", type=Path, help="rig JSON (from design --out)")
+    r.add_argument("--out", type=Path, required=True, help="output directory")
+    r.add_argument("--targets", type=Path, help="boards (TOML); default: one board both see")
+    r.add_argument(
+        "--spp",
+        type=int,
+        default=DEFAULT_SPP,
+        help=f"samples per pixel (1..{MAX_SPP}; default {DEFAULT_SPP}: multijitter's corner "
+        "noise there equals independent sampling's at 64, see benchmarks/bench_corners.py)",
+    )
+    r.add_argument(
+        "--sampler",
+        choices=SAMPLERS,
+        help=f"pixel sampler (default {DEFAULT_SAMPLER}; some round --spp up, labels say to what)",
+    )
+    r.add_argument("--seed", type=int, default=0, help="sampler seed (0..2**32-1)")
+    r.add_argument(
+        "--mode",
+        choices=MODES,
+        default="analytic",
+        help="analytic: the camera model as a sensor; mesh: a pinhole and a mirror mesh",
+    )
+    r.add_argument(
+        "--variant", choices=ALL_VARIANTS, help="Mitsuba variant (default: the fastest here)"
+    )
+    r.add_argument("--exr", action="store_true", help="also write float RGB EXR")
+    r.add_argument("--aov", action="store_true", help="also write depth/position EXR")
+    r.add_argument("--room", type=Path, help="room TOML: add its walls around the scene")
+    r.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from render.engine import render_rig
+    from render.labels import default_boards
+    from render.settings import check_seed
+    from scenes.outputs import check_output
+    from scenes.rig import load_rig
+    from scenes.room import load_room
+    from scenes.targets import load_targets
+
+    log_to_stdout()
+    check_output(args.out)
+    check_seed(args.seed)
+    rig = load_rig(args.rig)
+    boards = load_targets(args.targets) if args.targets else default_boards(rig)
+    walls = load_room(args.room).walls() if args.room is not None else None
+    labels = render_rig(
+        rig,
+        boards,
+        args.out,
+        mode=args.mode,
+        spp=args.spp,
+        seed=args.seed,
+        variant=args.variant,
+        exr=args.exr,
+        aov=args.aov,
+        walls=walls,
+        sampler=args.sampler,
+    )
+    seen = {
+        cam: sum(p is not None for pts in per.values() for p in pts)
+        for cam, per in labels["observations"].items()
+    }
+    total = sum(len(b["corners_world"]) for b in labels["targets"])
+    for cam, t in labels["_timings"].items():
+        out.print(f"{cam}: {seen[cam]}/{total} corners in view, {t:.2f} s")
+    out.print(f"variant {labels['render']['variant']}, mode {args.mode}; wrote {args.out}")
+    return 0
