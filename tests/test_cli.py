@@ -198,3 +198,63 @@ def test_evaluation_boards_skip_planes_the_cameras_see_edge_on(paper_room):
     assert grazing_deg(rig, (0.0, 0.0, 2.5), (0.0, -1.0, 0.0)) < MIN_GRAZING_DEG
     assert min(grazing_deg(rig, b.center, b.normal) for b in boards) >= MIN_GRAZING_DEG
     assert grazing_deg(rig, (0.0, 5.0, 2.5), (1.0, 0.0, 0.0)) < 45  # rays nearly in the plane
+
+
+def _help(*argv) -> str:
+    from omnistereo.cli import build_parser
+
+    p = build_parser(argv[0] if argv else None)
+    sub = next(a for a in p._actions if a.dest == "command")  # argparse keeps them here
+    return (sub.choices[argv[0]] if argv else p).format_help()
+
+
+@pytest.mark.parametrize(
+    "command, shown",
+    [
+        ("design", ["(default: bisection)", "(default: E)"]),
+        ("evaluate", ["(default: search)", "(default: 16)", "(default: analytic)"]),
+        ("preview", ["(default: bisection)", "(default: 16)"]),
+        ("render", ["default 8", "(default: analytic)", "default multijitter"]),
+        ("simulate", ["(default: gauss)", "(default: 10)"]),
+        ("calibrate", ["default auto"]),
+    ],
+)
+def test_help_says_each_commands_defaults(command, shown):
+    text = " ".join(_help(command).split())
+    for s in shown:
+        assert s in text, (command, s)
+
+
+def test_choices_are_the_packages_constants():
+    from calibrate.intrinsics import MODELS
+    from omnistereo.cli import build_parser
+    from omnistereo.commands.calibrate import MODELS as CLI_MODELS
+    from optimize.design import METHODS
+    from optimize.general import CRITERIA
+    from render.scene import SAMPLERS
+    from render.settings import MODES
+    from render.variants import ALL_VARIANTS
+
+    assert CLI_MODELS == MODELS
+    p = build_parser()
+    sub = next(a for a in p._actions if a.dest == "command").choices
+
+    def choices(cmd, opt):
+        return tuple(next(a for a in sub[cmd]._actions if opt in a.option_strings).choices)
+
+    assert choices("design", "--method") == METHODS == choices("evaluate", "--method")
+    assert choices("preview", "--method") == METHODS
+    assert choices("design", "--criterion") == CRITERIA
+    assert choices("render", "--sampler") == SAMPLERS
+    assert choices("render", "--mode") == MODES == choices("evaluate", "--mode")
+    assert choices("render", "--variant") == ALL_VARIANTS
+    assert choices("calibrate", "--model") == ("auto", *MODELS)
+
+
+def test_one_command_imports_only_its_own_module():
+    code = (
+        "import sys; from omnistereo.cli import build_parser; build_parser('export');"
+        "print(sorted(m for m in sys.modules if m.startswith('omnistereo.commands.')))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "['omnistereo.commands.export']"
