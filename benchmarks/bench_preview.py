@@ -51,8 +51,8 @@ def stages(spp: int) -> dict:
         scene, designed = pv.load_scene(ROOM)
         T["design (bisection)"] = time.perf_counter() - t
         t = time.perf_counter()
-        slices = pv.e_slices(scene, scene.props)
-        vol = pv.volume_stats(scene, scene.props)
+        slices = pv.e_slices(scene)
+        vol = pv.volume_stats(scene)
         T["E maps + coverage (numbers)"] = time.perf_counter() - t
         t = time.perf_counter()
         pv.fig_projection(scene, scene.props, (0, 1), "plan", None, out / "plan.png")

@@ -16,7 +16,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from omnistereo.preview import _CSS, Scene, _e, _img, _table, assumed_room, build_into, fmt
+from omnistereo.html import CSS, esc, fmt, img, table
+from omnistereo.preview import Scene, assumed_room, build_into
 from omnistereo.report import BOARD_COLUMNS, board_rows
 from scenes.outputs import write_bytes
 
@@ -36,8 +37,8 @@ def _cm(x, digits: int = 3) -> str:
 
 def _stats_row(label, s: dict, scale: float = 1.0, digits: int = 3) -> list:
     if not s.get("n"):
-        return [_e(label), "0", "-", "-", "-", "-"]
-    return [_e(label), str(s["n"])] + [
+        return [esc(label), "0", "-", "-", "-", "-"]
+    return [esc(label), str(s["n"])] + [
         fmt(scale * s[k], digits) if k in s else "-" for k in ("min", "mean", "max", "std")
     ]
 
@@ -73,21 +74,21 @@ def page(rep: dict, boards, out: Path) -> str:
     crit = rep["rig"].get("criterion") or {}
     pos = ", ".join("(" + ", ".join(f"{x:.3f}" for x in p) + ")" for p in rep["rig"]["positions"])
     head = (
-        f"<header><h1>omnistereo evaluate report: {_e(Path(rep['source']).name)}</h1>"
-        f"<p>source <code>{_e(rep['source'])}</code>; rig: <b>{_e(rep['rig']['method'])}</b>"
+        f"<header><h1>omnistereo evaluate report: {esc(Path(rep['source']).name)}</h1>"
+        f"<p>source <code>{esc(rep['source'])}</code>; rig: <b>{esc(rep['rig']['method'])}</b>"
         + (
-            f", {_e(crit.get('name'))} = {fmt(crit.get('value'))} {_e(crit.get('unit', ''))}"
+            f", {esc(crit.get('name'))} = {fmt(crit.get('value'))} {esc(crit.get('unit', ''))}"
             if crit
             else ""
         )
-        + f"; cameras at {_e(pos)} m</p>"
+        + f"; cameras at {esc(pos)} m</p>"
         f"<p>noise added to detected corners: uniform &plusmn;{fmt(rep['noise_px'])} px (seed "
-        f"{rep['seed']}); triangulation: {_e(rep.get('triangulation', 'midpoint'))}</p></header>"
+        f"{rep['seed']}); triangulation: {esc(rep.get('triangulation', 'midpoint'))}</p></header>"
     )
     links = "".join(
-        f'<li><a href="preview/index.html#{sid}">{_e(text)}</a></li>' for sid, text in LINKED
+        f'<li><a href="preview/index.html#{sid}">{esc(text)}</a></li>' for sid, text in LINKED
     )
-    summary = _table(
+    summary = table(
         ["quantity", "n", "min", "mean", "max", "std"],
         [
             _stats_row("detection error against the exact labels (px)", d, 1.0, 3),
@@ -98,7 +99,7 @@ def page(rep: dict, boards, out: Path) -> str:
     corr = rep.get("correlation_predicted_measured")
     hidden = set(rep.get("occluded_boards", []))
     brows = [
-        [_e(c) for c in row] + ["yes" if name in hidden else "no"]
+        [esc(c) for c in row] + ["yes" if name in hidden else "no"]
         for name, row in zip(rep["boards"], board_rows(rep, lambda x: fmt(x, 3), _cm), strict=True)
     ]
     figs = ""
@@ -107,15 +108,15 @@ def page(rep: dict, boards, out: Path) -> str:
         ("predicted_vs_measured.png", "Predicted E against the measured 3D error per corner."),
     ):
         if (out / fn).is_file():
-            figs += _img(fn, fn, _e(cap))
+            figs += img(fn, fn, esc(cap))
     renders = ""
     labels_path = out / rep.get("render", "render") / "labels.json"
     if labels_path.is_file():
         labels = json.loads(labels_path.read_text())
         for cam, c in labels.get("cameras", {}).items():
             src = f"{rep.get('render', 'render')}/{c['image']}"
-            renders += _img(
-                src, f"{cam} render", f"{_e(cam)}: the rendered omni-image measured.", "omni"
+            renders += img(
+                src, f"{cam} render", f"{esc(cam)}: the rendered omni-image measured.", "omni"
             )
     body = (
         '<section id="summary"><h2>Summary</h2>'
@@ -123,7 +124,7 @@ def page(rep: dict, boards, out: Path) -> str:
         + f'<p class="note">Correlation of predicted E with the measured 3D error: '
         f"<b>{fmt(corr, 3)}</b> over {e3.get('n', 0)} corners.</p></section>"
         '<section id="boards"><h2>Boards</h2>'
-        + _table(
+        + table(
             [*BOARD_COLUMNS, "hidden by another board"],
             brows,
         )
@@ -141,6 +142,6 @@ def page(rep: dict, boards, out: Path) -> str:
     )
     return (
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>omnistereo evaluate: {_e(Path(rep['source']).name)}</title>"
-        f"<style>{_CSS}</style></head><body>{head}{body}</body></html>\n"
+        f"<title>omnistereo evaluate: {esc(Path(rep['source']).name)}</title>"
+        f"<style>{CSS}</style></head><body>{head}{body}</body></html>\n"
     )

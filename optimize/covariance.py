@@ -19,7 +19,13 @@ from __future__ import annotations
 import numpy as np
 
 from optimize.error_model import CameraArrays
-from scenes.camera import gamma_from_focal, mei_ray_jacobian, xi_from_eccentricity
+from scenes.camera import (
+    camera_to_world_dirs,
+    gamma_from_focal,
+    mei_ray_jacobian,
+    world_to_camera,
+    xi_from_eccentricity,
+)
 from scenes.triangulation import midpoint, midpoint_jacobian
 
 CRITERIA = ("det", "trace", "maxeig", "maxdiag")
@@ -90,14 +96,14 @@ def covariance_fd(P_world, cams, cam2worlds, h: float = 1e-10, central: bool = F
     T1, T2 = (np.asarray(T, dtype=float) for T in cam2worlds)
     uv = []
     for cam, T in zip(cams, (T1, T2), strict=True):
-        uv.append(cam.project((P - T[:3, 3]) @ T[:3, :3])[0])
+        uv.append(cam.project(world_to_camera(T, P))[0])
     base = np.concatenate(uv, axis=1)  # (n, 4)
 
     def tri(q):
         rays = []
         for k, (cam, T) in enumerate(zip(cams, (T1, T2), strict=True)):
             r, _ = cam.unproject(q[:, 2 * k : 2 * k + 2])
-            rays.append(r @ T[:3, :3].T)
+            rays.append(camera_to_world_dirs(T, r))
         return midpoint(T1[:3, 3], rays[0], T2[:3, 3], rays[1])[0]
 
     P0 = tri(base) if not central else None

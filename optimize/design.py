@@ -5,9 +5,11 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
-
-from optimize.error_model import CameraArrays, point_errors
+from optimize.coverage import (  # noqa: F401  (rig_arrays, DEFAULT_MEASUREMENT_STEP: re-exported)
+    DEFAULT_MEASUREMENT_STEP,
+    coverage_3d,
+    rig_arrays,
+)
 from optimize.regular import design_regular
 from scenes.camera import phi_from_tau
 from scenes.errors import InputError
@@ -22,32 +24,6 @@ CRITERION_UNITS = {
     "maxeig": "m^2/px^2",
     "maxdiag": "m^2/px^2",
 }
-#: default spacing of measurement samples used to report 3D coverage, metres
-DEFAULT_MEASUREMENT_STEP = 0.25
-
-
-def rig_arrays(rig: Rig) -> CameraArrays:
-    """All cameras of a rig as :class:`CameraArrays` with leading shape (N,)."""
-    return CameraArrays.from_cameras(rig.omni_cameras(), rig.cam2worlds())
-
-
-def coverage_3d(rig: Rig, room) -> dict:
-    """How the rig does over the whole measurement box, not just the plane it was designed in.
-
-    Returns the fraction of box samples inside both views, and E_w (metres per pixel) over
-    the samples that are.
-    """
-    step = room.measurement.step or DEFAULT_MEASUREMENT_STEP
-    P = room.measurement.samples(step, getattr(room, "base_dir", None))
-    cams = rig_arrays(rig)
-    E = point_errors(P, cams.take(0), cams.take(1))
-    seen = np.isfinite(E)
-    return {
-        "step_m": step,
-        "samples": len(P),
-        "in_both_views": float(seen.mean()),
-        "E_w_seen": float(E[seen].max()) if seen.any() else None,
-    }
 
 
 def _entry(name, pos, axis, eps, phi_max, room) -> CameraEntry:

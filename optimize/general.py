@@ -83,40 +83,12 @@ def sample_room(room, measurement_step=None, placement_step=None):
 
 def _segments_blocked(C, M, room) -> np.ndarray:
     """(k,) True where some segment placement -> measurement point crosses an obstacle."""
-    blocked = np.zeros(len(C), dtype=bool)
-    if not room.obstacle:
-        return blocked
-    from scenes.room import load_mesh
+    from scenes.occlusion import Occluders
 
-    base = getattr(room, "base_dir", None) or "."
-    for ob in room.obstacle:
-        if ob.box is not None:
-            lo, hi = ob.box.lo, ob.box.hi
-            for start in range(0, len(C), 256):
-                c = C[start : start + 256, None, :]
-                d = M[None, :, :] - c
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    t0 = (lo - c) / d
-                    t1 = (hi - c) / d
-                tmin = np.nanmax(np.minimum(t0, t1), axis=-1)
-                tmax = np.nanmin(np.maximum(t0, t1), axis=-1)
-                hit = (tmax >= np.maximum(tmin, 1e-9)) & (tmin < 1 - 1e-9)
-                blocked[start : start + 256] |= hit.any(axis=1)
-        else:
-            from pathlib import Path
-
-            mesh = load_mesh(Path(base) / ob.mesh)
-            for k in np.nonzero(~blocked)[0]:
-                d = M - C[k]
-                L = np.linalg.norm(d, axis=1)
-                locs, ray_idx, _ = mesh.ray.intersects_location(
-                    np.repeat(C[k][None], len(M), 0), d / L[:, None], multiple_hits=False
-                )
-                if len(ray_idx):
-                    dist = np.linalg.norm(locs - C[k], axis=1)
-                    if np.any(dist < L[ray_idx] - 1e-9):
-                        blocked[k] = True
-    return blocked
+    occ = Occluders.of_room(room)
+    if not occ:
+        return np.zeros(len(C), dtype=bool)
+    return occ.blocked(C, M).any(axis=1)
 
 
 def candidates(room, M, C) -> Candidates:

@@ -23,7 +23,7 @@ import numpy as np
 
 from optimize.covariance import covariance, covariance_fd, measures
 from optimize.error_model import CameraArrays, point_errors
-from scenes.camera import OmniCamera, cam2world_from_axis
+from scenes.camera import OmniCamera, cam2world_from_axis, world_to_camera
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, write_bytes, write_figure, write_json
 from scenes.triangulation import midpoint
@@ -61,7 +61,7 @@ def monte_carlo(
     T = np.asarray(cam2worlds, dtype=float)
     uv, seen = [], np.ones(len(P), bool)
     for cam, Ti in zip(cams, T, strict=True):
-        q, ok = cam.project((P - Ti[:3, 3]) @ Ti[:3, :3])
+        q, ok = cam.project(world_to_camera(Ti, P))
         uv.append(q)
         seen &= ok
     total = np.zeros(len(P))

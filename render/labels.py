@@ -16,11 +16,11 @@ def corner_visibility(entry: CameraEntry, boards: list[Checkerboard]):
     """
     cam = entry.camera()
     T = entry.cam2world()
-    R, O = T[:3, :3], T[:3, 3]
+    O = T[:3, 3]
     out = {}
     for k, b in enumerate(boards):
         Pw = b.corners_world()
-        uv, ok = cam.project((Pw - O) @ R)
+        uv, ok = entry.project(Pw, cam)
         _, _, n = b.frame()
         facing = (O - Pw) @ n > 0
         blocked = ray_hits_boards(O, Pw, boards, skip=k)

@@ -555,19 +555,12 @@ def prop_shapes(
 
 def hidden_by_props(origin, P_world, props: list[Prop], margin: float = 1e-6) -> np.ndarray:
     """(n,) bool: whether the segment from ``origin`` to each point passes through a prop
-    (for labels: a corner behind clutter is not observed)."""
+    (for labels: a corner behind clutter is not observed); :func:`scenes.occlusion.mesh_blocked`
+    per prop."""
+    from scenes.occlusion import mesh_blocked
+
     P = np.asarray(P_world, dtype=float)
     hidden = np.zeros(len(P), dtype=bool)
-    if not props or len(P) == 0:
-        return hidden
-    O = np.broadcast_to(np.asarray(origin, dtype=float), P.shape)
-    d = P - O
-    dist = np.linalg.norm(d, axis=1)
-    u = d / np.maximum(dist, 1e-300)[:, None]
     for p in props:
-        locs, ray_idx, _ = p.trimesh().ray.intersects_location(O, u, multiple_hits=False)
-        if len(ray_idx):
-            t = np.einsum("ij,ij->i", locs - O[ray_idx], u[ray_idx])
-            hit = (t > margin * dist[ray_idx]) & (t < dist[ray_idx] * (1 - margin))
-            hidden[ray_idx[hit]] = True
+        hidden |= mesh_blocked(p.trimesh(), origin, P, margin)
     return hidden

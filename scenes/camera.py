@@ -332,6 +332,18 @@ def cam2world_from_axis(position, axis):
     return T
 
 
+def world_to_camera(cam2world, P_world) -> np.ndarray:
+    """World points (n, 3) in the frame of the camera posed at ``cam2world`` (4x4):
+    ``R^T (P - O)``, the one place this is written (a rig entry's :meth:`to_camera` too)."""
+    T = np.asarray(cam2world, dtype=float)
+    return (np.asarray(P_world, dtype=float) - T[:3, 3]) @ T[:3, :3]
+
+
+def camera_to_world_dirs(cam2world, d_cam) -> np.ndarray:
+    """Directions (n, 3) of a camera's frame in world (``R d``)."""
+    return np.asarray(d_cam, dtype=float) @ np.asarray(cam2world, dtype=float)[:3, :3].T
+
+
 def _check_tau(tau):
     tau = np.asarray(tau, dtype=float)
     if np.any(~np.isfinite(tau)) or np.any(tau <= 0) or np.any(tau >= math.pi / 2):

@@ -36,6 +36,8 @@ from scenes.camera import (
     MeiCamera,
     OmniCamera,
     cam2world_from_axis,
+    camera_to_world_dirs,
+    world_to_camera,
 )
 from scenes.errors import InputError
 from scenes.outputs import validate_name, write_file_atomic
@@ -179,6 +181,28 @@ class CameraEntry(BaseModel):
         T[:3, :3] = np.asarray(self.rotation, dtype=float)
         T[:3, 3] = np.asarray(self.position, dtype=float)
         return T
+
+    # --- the posed camera: world points in, pixels and world rays out (as kornia's
+    # PinholeCamera and mrcal's cameramodel carry their pose); every stage goes through these
+    def to_camera(self, P_world) -> np.ndarray:
+        """World points (n, 3) in this camera's frame (world -> camera: R^T (P - O))."""
+        return world_to_camera(self.cam2world(), P_world)
+
+    def project(self, P_world, camera=None):
+        """(uv (n, 2), ok (n,)) of world points; ``camera``: this entry's model if already
+        built (:meth:`camera` builds it anew)."""
+        return (camera or self.camera()).project(self.to_camera(P_world))
+
+    def in_view(self, P_world, camera=None) -> np.ndarray:
+        """(n,) True where world points are inside this camera's view."""
+        return (camera or self.camera()).in_view(self.to_camera(P_world))
+
+    def rays(self, uv, camera=None):
+        """(origin (3,), unit world directions (n, 3), ok (n,)) of image points: the
+        viewpoint and the viewing rays in world."""
+        T = self.cam2world()
+        d, ok = (camera or self.camera()).unproject(uv)
+        return T[:3, 3], camera_to_world_dirs(T, d), ok
 
     @classmethod
     def from_camera(cls, name, camera, cam2world, **extra) -> CameraEntry:

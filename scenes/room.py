@@ -236,6 +236,55 @@ class Region(_Strict):
             raise InputError("region has no samples (mesh too small for the step?)")
         return P
 
+    def contains(self, P, base_dir=None, plane=None) -> np.ndarray:
+        """(n,) True where points lie in the region's boxes or mesh volume; a region given
+        only as a point set counts its whole bounding box (the points are drawn on top).
+
+        ``plane = (axis, value)``: every point lies on that plane, and a mesh volume is tested
+        by its cross-section there (exact and much faster than ``trimesh.contains``, which
+        casts rays through the whole mesh)."""
+        P = np.asarray(P, dtype=float)
+        boxes = self.all_boxes()
+        if not boxes and self.mesh is None:
+            return np.ones(len(P), dtype=bool)
+        m = np.zeros(len(P), dtype=bool)
+        for b in boxes:
+            m |= np.all((P >= b.lo - 1e-9) & (P <= b.hi + 1e-9), axis=1)
+        if self.mesh is not None:
+            mesh = load_mesh(Path(base_dir or ".") / self.mesh)
+            m |= mesh.contains(P) if plane is None else inside_section(mesh, *plane, P)
+        return m
+
+
+def inside_section(mesh, axis: int, value: float, P) -> np.ndarray:
+    """(n,) True where points of the plane ``P[:, axis] = value`` lie inside the closed mesh:
+    the even-odd rule against the segments of the mesh's cross-section (a ray along the
+    plane's first in-plane axis crosses the outline an odd number of times). A plane on a
+    face of the mesh (e.g. a box's floor) is nudged inside by 1e-9 of the mesh's size."""
+    import trimesh
+
+    P = np.asarray(P, dtype=float)
+    lo, hi = mesh.bounds
+    c = 0.5 * (lo[axis] + hi[axis])
+    nudge = 1e-9 * max(float(np.ptp(mesh.bounds, axis=0).max()), 1.0)
+    v = value + (nudge if value < c else -nudge if value > c else 0.0)
+    normal = np.eye(3)[axis]
+    seg = trimesh.intersections.mesh_plane(mesh, normal, normal * v)
+    inside = np.zeros(len(P), dtype=bool)
+    if len(seg) == 0:
+        return inside
+    iu, iv = (k for k in range(3) if k != axis)
+    au, av = seg[:, 0, iu], seg[:, 0, iv]
+    bu, bv = seg[:, 1, iu], seg[:, 1, iv]
+    rows = max(1, 4_000_000 // len(seg))
+    for s in range(0, len(P), rows):
+        x, y = P[s : s + rows, iu, None], P[s : s + rows, iv, None]
+        straddle = (av > y) != (bv > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ux = au + (y - av) / (bv - av) * (bu - au)
+        inside[s : s + rows] = (straddle & (ux > x)).sum(axis=1) % 2 == 1
+    return inside
+
 
 def load_mesh(path):
     """A trimesh mesh from a file, or :class:`InputError`."""

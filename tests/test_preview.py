@@ -17,9 +17,11 @@ from omnistereo import preview as pv
 from omnistereo.cli import main
 from optimize.design import design, rig_arrays
 from optimize.error_model import point_errors
+from render.world import hidden_by_props
 from scenes.errors import InputError
+from scenes.occlusion import Occluders
 from scenes.rig import save_rig
-from scenes.room import EXAMPLES, Region, parse_room
+from scenes.room import EXAMPLES, Region, inside_section, parse_room
 from tests.tolerances import TOL
 
 PAPER = EXAMPLES / "paper-room.toml"
@@ -96,22 +98,52 @@ def test_obstacle_hides_points_behind_it(paper_rig):
             "obstacle": [{"box": {"min": [-3.9, 0.3, 2.3], "max": [-3.5, 0.5, 2.7]}}],
         }
     )
-    props = pv.obstacle_props(room)
+    occ = Occluders.of_room(room)
     left = np.asarray(rig.cameras[0].position)
     behind = left + np.array([[0.05, 2.0, 0.0], [-0.05, 2.2, 0.1]])  # straight ahead of left
     free = np.array([[3.0, 1.5, 2.5], [0.0, 2.0, 1.0]])
     P = np.vstack([behind, free])
-    fld = pv.error_field(rig, P, props)
+    fld = pv.error_field(rig, P, occ)
     assert np.all(fld.coverage[:2] == 3) and np.all(np.isinf(fld.E[:2]))
     ref = pv.error_field(rig, P, [])
     np.testing.assert_array_equal(fld.E[2:], ref.E[2:])
     assert np.all(np.isfinite(ref.E[:2]))  # in view of both: only the obstacle hides them
+    # the obstacle is a box: the renderer's triangle-mesh test (render.world) agrees
+    props = pv.obstacle_props(room)
+    for e, hidden in zip(
+        rig.cameras, occ.blocked([c.position for c in rig.cameras], P), strict=True
+    ):
+        np.testing.assert_array_equal(hidden, hidden_by_props(e.position, P, props, 1e-9))
+
+
+def test_design_and_preview_report_one_coverage(paper_rig):
+    """The rig's coverage_3d (design) and the preview's 3D numbers come from one function:
+    with an obstacle in the room both count it, and they agree exactly."""
+    from optimize.coverage import coverage_3d
+    from optimize.design import design
+
+    room = parse_room(
+        {
+            "camera": {"perspective_fov_deg": 60, "image_size": 600},
+            "measurement": {"box": {"min": [-5, 0, 0], "max": [5, 2.5, 5]}, "step": 0.5},
+            "placement": {"box": {"min": [-5, -0.5, 2.5], "max": [5, 0, 2.5]}},
+            "obstacle": [{"box": {"min": [-1.0, 0.5, 0.0], "max": [1.0, 1.0, 3.0]}}],
+        }
+    )
+    rig = design(room, "bisection")
+    vol = pv.volume_stats(pv.Scene(rig, room, False, "test"))
+    cov = rig.coverage_3d
+    assert cov == coverage_3d(rig, room)
+    assert cov["samples"] == vol["points"]
+    assert cov["in_both_views"] == pytest.approx(vol["coverage"]["both"], abs=0)
+    assert vol["coverage"]["hidden_by_obstacles"] > 0.01  # the obstacle does hide points
+    assert 100 * cov["E_w_seen"] == pytest.approx(vol["max_cm_per_px"], rel=1e-12)
 
 
 def test_region_mask_of_a_union_leaves_the_gap_out():
     reg = Region(boxes=[{"min": [0, 0, 0], "max": [1, 1, 1]}, {"min": [2, 0, 0], "max": [3, 1, 1]}])
     P = np.array([[0.5, 0.5, 0.5], [1.5, 0.5, 0.5], [2.5, 0.5, 0.5]])
-    np.testing.assert_array_equal(pv.region_mask(reg, P), [True, False, True])
+    np.testing.assert_array_equal(reg.contains(P), [True, False, True])
 
 
 def test_mesh_cross_section_agrees_with_contains(rng):
@@ -122,11 +154,11 @@ def test_mesh_cross_section_agrees_with_contains(rng):
     for mesh, axis, value in ((sphere, 2, 0.3), (sphere, 1, -0.55), (box, 0, 0.2)):
         P = rng.uniform(-1.2, 1.2, (3000, 3))
         P[:, axis] = value
-        np.testing.assert_array_equal(pv.inside_section(mesh, axis, value, P), mesh.contains(P))
+        np.testing.assert_array_equal(inside_section(mesh, axis, value, P), mesh.contains(P))
     # a plane on the box's floor face counts the face's inside as inside
     P = rng.uniform(-0.9, 0.9, (500, 3)) * [1, 0.5, 0]
     P[:, 2] = -0.5
-    assert pv.inside_section(box, 2, -0.5, P).all()
+    assert inside_section(box, 2, -0.5, P).all()
 
 
 def test_slices_share_one_scale_and_find_the_designed_worst(paper_rig):
@@ -169,7 +201,7 @@ def test_panorama_maps_follow_the_model(paper_rig, rng):
 
 def test_nice_scale_bar_lengths():
     for ext, want in ((10.0, 2.0), (3.0, 0.5), (26.0, 5.0), (0.8, 0.2)):
-        assert pv._nice_length(ext) == pytest.approx(want)
+        assert pv.nice_length(ext) == pytest.approx(want)
 
 
 def test_bounds_refused_before_work():

@@ -1,0 +1,202 @@
+"""Design previews: one offline HTML page that shows a rig in its room before anyone drills.
+
+``omnistereo preview ROOM.toml|RIG.json [--room ROOM.toml] --out DIR`` writes ``DIR/`` whole
+(through :func:`scenes.outputs.atomic_dir`):
+
+* ``index.html`` — self-contained (styles and plotly's script inline, figures as PNG files
+  beside it), opens from ``file://``; its sections (ids in :data:`SECTIONS`):
+  plan and elevation to scale, E(P) maps and the coverage map, what each camera sees (Mitsuba
+  omni-image and its cylindrical panorama), the spec sheet, an interactive 3D view, and the
+  design methods side by side;
+* every figure as a PNG (names in ``preview.json["figures"]``);
+* ``preview.json`` — the page's numbers: rig, spec sheet per camera (mm), E-map statistics,
+  coverage fractions, methods, figure paths.
+
+E is Theorem 2 (:func:`optimize.error_model.point_errors`), with ``dA = 1 px^2``: metres of 3D
+error per pixel of detection error, shown in cm/px. With more than two cameras a point's E is
+the best pair's. A camera "sees" a point when it is inside its mirror's view (``phi <=
+phi_max``) and no obstacle crosses the segment from the viewpoint to the point.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from omnistereo.preview.analysis import (  # noqa: F401  (the package's public names)
+    COVARIANCE_CRITERIA,
+    COVERAGE,
+    METHODS,
+    SPEC_KEYS_MIRROR,
+    Scene,
+    Slice,
+    assumed_room,
+    compare_methods,
+    e_slices,
+    near_face,
+    obstacle_props,
+    optical_axis,
+    region_bounds,
+    spec_sheet,
+    volume_stats,
+)
+from omnistereo.preview.figures import (  # noqa: F401
+    CAMERA_COLOURS,
+    cone_points,
+    e_scale,
+    fig_coverage,
+    fig_emaps,
+    fig_methods,
+    fig_projection,
+    nice_length,
+    save_figure,
+)
+from omnistereo.preview.interactive import figure_3d, figure_emaps, plotly_div
+from omnistereo.preview.page import SECTIONS, page_html
+from omnistereo.preview.views import panorama, panorama_maps, render_views  # noqa: F401
+from optimize.coverage import error_field  # noqa: F401
+from render.settings import MAX_SEED, MAX_SPP, check_seed, check_spp  # noqa: F401
+from scenes.errors import InputError
+from scenes.outputs import atomic_dir, check_output, json_bytes, write_bytes
+
+
+# ------------------------------------------------------------------ the whole preview
+def check_request(spp: int, seed: int, sensor_mm) -> None:
+    check_spp(spp)
+    check_seed(seed)
+    if sensor_mm is not None and not (math.isfinite(sensor_mm) and 0 < sensor_mm <= 1000):
+        raise InputError(f"--sensor-mm must be a sensor width in (0, 1000] mm, got {sensor_mm!r}")
+
+
+def build_into(
+    out: Path,
+    scene: Scene,
+    *,
+    sensor_mm: float | None = None,
+    criteria: bool = False,
+    spp: int = 16,
+    seed: int = 0,
+    render: bool = True,
+    methods: bool = True,
+    designed: dict | None = None,
+    notes: dict | None = None,
+) -> dict:
+    """Write the preview's files into the existing directory ``out`` (not atomic: callers
+    hand in a temporary directory of :func:`scenes.outputs.atomic_dir`); return its numbers.
+    ``notes``: HTML that replaces a skipped section's default note (``views``, ``methods``)."""
+    out = Path(out)
+    props = scene.props
+    slices = e_slices(scene)
+    vol = volume_stats(scene)
+    worst = vol.get("worst_point_m")
+    figs = {
+        "plan": fig_projection(scene, props, (0, 1), "plan (top view)", worst, out / "plan.png"),
+        "elevation": fig_projection(
+            scene, props, (0, 2), "elevation (front view)", worst, out / "elevation.png"
+        ),
+        "emaps": fig_emaps(slices, out / "emaps.png"),
+        "coverage": fig_coverage(slices, out / "coverage.png"),
+    }
+    rows = []
+    if methods and not scene.room_assumed:
+        rows = compare_methods(scene.room, criteria, designed)
+        figs["methods"] = fig_methods(scene, rows, out / "methods.png")
+    views = render_views(scene, props, out, spp, seed) if render else None
+    if views:
+        for name, v in views["cameras"].items():
+            figs[f"{name}_omni"] = v["omni"]
+            figs[f"{name}_panorama"] = v["panorama"]
+    rig_d = _without_timings(scene.rig.model_dump(mode="json", exclude_none=True))
+    data = {
+        "title": Path(scene.source).name,
+        "source": scene.source,
+        "room_assumed": scene.room_assumed,
+        "rig": rig_d,
+        "spec_sheet": {e.name: spec_sheet(e, sensor_mm) for e in scene.rig.cameras},
+        "e_maps": {s.key: {"title": s.title, **s.stats} for s in slices},
+        "e_3d": vol,
+        "coverage": {"3d": vol["coverage"], **{s.key: s.stats["coverage"] for s in slices}},
+        "shell_m": [scene.shell_lo.tolist(), scene.shell_hi.tolist()],
+        "methods": rows,
+        "views": views,
+        "figures": figs,
+        "sections": [sid for sid, _ in SECTIONS],
+        "notes": dict(notes or {}),
+    }
+    if views:  # timings are not part of the reproducible result
+        for v in views["cameras"].values():
+            v.pop("render_seconds", None)
+    fragments = {
+        "emaps": plotly_div(figure_emaps(slices), "emaps-plot", include_js=True),
+        "view3d": plotly_div(figure_3d(scene, props, worst), "view3d-plot", include_js=False),
+    }
+    write_bytes(out / "index.html", page_html(data, fragments).encode())
+    write_bytes(out / "preview.json", json_bytes(data))
+    return data
+
+
+def _without_timings(d):
+    """A result without its wall-clock times (same input, same bytes)."""
+    if isinstance(d, dict):
+        return {k: _without_timings(v) for k, v in d.items() if "seconds" not in k}
+    if isinstance(d, list):
+        return [_without_timings(v) for v in d]
+    return d
+
+
+def load_scene(source, room_path=None, method: str = "bisection", criterion: str = "E"):
+    """(Scene, {(method, criterion): rig}) from a room TOML (designed here) or a rig JSON."""
+    from optimize.design import design
+    from scenes.rig import load_rig
+    from scenes.room import load_room
+
+    src = Path(source)
+    suf = src.suffix.lower()
+    if suf not in (".toml", ".json"):
+        raise InputError(f"{src}: give a room (.toml) or a rig (.json)")
+    if suf == ".toml":
+        if room_path is not None:
+            raise InputError("--room is for a rig source; the room is the source here")
+        room = load_room(src)
+        rig = design(room, method, criterion)
+        return Scene(rig, room, False, str(src)), {(method, criterion): rig}
+    rig = load_rig(src)
+    if len(rig.cameras) < 2:
+        raise InputError(f"{src}: a preview needs a rig with at least two cameras")
+    if room_path is not None:
+        return Scene(rig, load_room(room_path), False, str(src)), {}
+    return Scene(rig, assumed_room(rig), True, str(src)), {}
+
+
+def write_preview(scene: Scene, out_dir, designed=None, **kw) -> dict:
+    """The whole preview directory, atomically (see :func:`build_into` for ``kw``)."""
+    with atomic_dir(out_dir) as tmp:
+        return build_into(tmp, scene, designed=designed, **kw)
+
+
+def preview(
+    source,
+    out_dir,
+    *,
+    room_path=None,
+    method: str = "bisection",
+    sensor_mm: float | None = None,
+    criteria: bool = False,
+    spp: int = 16,
+    seed: int = 0,
+    render: bool = True,
+) -> dict:
+    """``omnistereo preview``: validate, design (for a room), and write ``out_dir`` whole."""
+    check_request(spp, seed, sensor_mm)
+    check_output(out_dir)
+    scene, designed = load_scene(source, room_path, method)
+    return write_preview(
+        scene,
+        out_dir,
+        designed,
+        sensor_mm=sensor_mm,
+        criteria=criteria,
+        spp=spp,
+        seed=seed,
+        render=render,
+    )
