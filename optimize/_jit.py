@@ -17,7 +17,7 @@ _INF = math.inf
 
 @_jit
 def _ray(px, py, pz, ox, oy, oz, ax, ay, az, eps, f, cmax, tol):
-    """One ray of ``error_model._ray_terms``: (ok, dx, dy, dz, G), branch-free so that the
+    """One ray of ``error_model.ray_terms``: (ok, dx, dy, dz, G), branch-free so that the
     point loop vectorizes (NaN/inf at degenerate points are masked by ``ok``)."""
     vx = px - ox
     vy = py - oy

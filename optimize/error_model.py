@@ -106,7 +106,7 @@ class CameraArrays:
 
 
 def _ray_terms_models(px, py, pz, cam: CameraArrays):
-    """:func:`_ray_terms` for general cameras: resolution from each model's Jacobian
+    """:func:`ray_terms` for general cameras: resolution from each model's Jacobian
     (``resolution_dir``, pixel area per steradian along the ray), view from ``in_view``.
     A loop over cameras (few), vectorized over points."""
     pos = np.asarray(cam.position, dtype=float)
@@ -133,7 +133,7 @@ def _ray_terms_models(px, py, pz, cam: CameraArrays):
     return (D[..., 0], D[..., 1], D[..., 2]), G.reshape(*lead, n), OK.reshape(*lead, n)
 
 
-def _ray_terms(px, py, pz, cam: CameraArrays):
+def ray_terms(px, py, pz, cam: CameraArrays):
     """Unit rays (components) from one camera to the points, G = |OP| / sqrt(R), in-view flag.
 
     Component arrays instead of (n, 3) stacks: this is the hot path of every optimizer.
@@ -221,8 +221,8 @@ def point_errors_numpy(P_world, cam1: CameraArrays, cam2: CameraArrays, dA: floa
     """:func:`point_errors` in numpy: the reference (and the fallback without numba)."""
     P = np.asarray(P_world, dtype=float)
     px, py, pz = (np.ascontiguousarray(P[:, k]) for k in range(3))
-    (ax, ay, az), G1, ok1 = _ray_terms(px, py, pz, cam1)
-    (bx, by, bz), G2, ok2 = _ray_terms(px, py, pz, cam2)
+    (ax, ay, az), G1, ok1 = ray_terms(px, py, pz, cam1)
+    (bx, by, bz), G2, ok2 = ray_terms(px, py, pz, cam2)
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         cos_b = ax * bx + ay * by + az * bz
         cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx

@@ -38,8 +38,8 @@ from optimize import kernels
 from optimize.cones import hull_vertices, smallest_cones
 from optimize.covariance import CRITERIA as COV_CRITERIA
 from optimize.covariance import ray_jacobians_world
-from optimize.error_model import CameraArrays
-from scenes.camera import eccentricity_for_view, phi_from_tau, resolution_cos
+from optimize.error_model import CameraArrays, ray_terms
+from scenes.camera import eccentricity_for_view, focal_from_tau, phi_from_tau
 from scenes.errors import InputError
 from scenes.triangulation import midpoint_jacobian
 
@@ -95,7 +95,7 @@ def candidates(room, M, C) -> Candidates:
     """Feasible placements: visible past obstacles, a cone under 180 deg, a possible mirror."""
     cam = room.camera
     tau = math.radians(cam.perspective_fov_deg) / 2.0
-    f = (cam.image_size / 2.0) / math.tan(tau)
+    f = focal_from_tau(cam.image_size, tau)
     dropped = {}
     blocked = _segments_blocked(C, M, room)
     dropped["occluded"] = int(blocked.sum())
@@ -119,18 +119,26 @@ def candidates(room, M, C) -> Candidates:
 
 
 # ------------------------------------------------------------------ per-criterion evaluation
+def _pair_e(G1, G2, c):
+    """Theorem 2's E of a camera pair from G = |OP| / sqrt(R) of each ray and the cosine of
+    the angle between the rays (the numpy form of ``_jit.pair_e``'s inner loop)."""
+    s2 = 1.0 - c * c
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        E = np.sqrt((G1 * G1 + 2 * G1 * G2 * np.abs(c) + G2 * G2) / s2)
+    # inf G (outside a view) times a zero cosine is NaN: every such pair is out
+    return np.where((s2 > 1e-24) & (G1 < np.inf) & (G2 < np.inf), E, np.inf)
+
+
 class _EvalE:
     """E of Theorem 2 from per-placement precomputations: directions D and G = r / sqrt(R)."""
 
     def __init__(self, cand: Candidates, M):
-        v = M[None, :, :] - cand.position[:, None, :]
-        r = np.linalg.norm(v, axis=2)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            self.D = np.where(r[..., None] > 0, v / r[..., None], 0.0)
-            cphi = np.einsum("kmj,kj->km", self.D, cand.axis)
-            R = resolution_cos(cand.eps[:, None], cand.f, cphi)
-            inside = (r > 0) & (cphi >= np.cos(cand.phi_max)[:, None] - 1e-9) & (R > 0)
-            self.G = np.where(inside, r / np.sqrt(np.where(R > 0, R, 1.0)), np.inf)
+        # the rays and G of Theorem 2 exactly as point_errors takes them (one cone tolerance)
+        (dx, dy, dz), G, inside = ray_terms(M[:, 0], M[:, 1], M[:, 2], cand.arrays())
+        r = np.linalg.norm(M[None, :, :] - cand.position[:, None, :], axis=2)
+        self.D = np.nan_to_num(np.stack([dx, dy, dz], axis=-1), nan=0.0)  # 0 where r = 0
+        self.G = G
+        with np.errstate(invalid="ignore", over="ignore"):
             # law of sines: sin(beta) <= baseline / |O_i M|, so E >= G |O_i M| / baseline
             self.H = np.where(inside, self.G * r, np.inf).max(axis=1)
         self.gmax = self.G.max(axis=1)
@@ -148,13 +156,8 @@ class _EvalE:
 
     def __call__(self, i, j, cols):
         a, b = (i[:, None], cols[None, :]), (j[:, None], cols[None, :])
-        G1, G2 = self.G[a], self.G[b]
         c = self.Dx[a] * self.Dx[b] + self.Dy[a] * self.Dy[b] + self.Dz[a] * self.Dz[b]
-        s2 = 1.0 - c * c
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            E = np.sqrt((G1 * G1 + 2 * G1 * G2 * np.abs(c) + G2 * G2) / s2)
-        # inf G (outside a view) times a zero cosine is NaN: every such pair is out
-        return np.where((s2 > 1e-24) & (G1 < np.inf) & (G2 < np.inf), E, np.inf)
+        return _pair_e(self.G[a], self.G[b], c)
 
     def block(self, a, b, m):
         """E at point ``m`` for all (a x b) pairs by broadcasting, (len(a), len(b))."""
@@ -164,11 +167,7 @@ class _EvalE:
             + self.Dy[a, m][:, None] * self.Dy[b, m][None, :]
             + self.Dz[a, m][:, None] * self.Dz[b, m][None, :]
         )
-        s2 = 1.0 - c * c
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            E = np.sqrt((G1 * G1 + 2 * G1 * G2 * np.abs(c) + G2 * G2) / s2)
-        # inf G (outside a view) times a zero cosine is NaN: every such pair is out
-        return np.where((s2 > 1e-24) & (G1 < np.inf) & (G2 < np.inf), E, np.inf)
+        return _pair_e(G1, G2, c)
 
     def order(self):
         return np.argsort(-np.nanmean(np.where(np.isfinite(self.G), self.G, np.nan), axis=0))

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optimize.error_model import CameraArrays, point_errors
-from scenes.camera import OmniCamera, eccentricity_for_view
+from scenes.camera import OmniCamera, eccentricity_for_view, focal_from_tau
 from scenes.errors import InputError
 
 #: the cap on D_y of Claim 2 / eq. (41): cot(60 deg), printed as 0.6 in the paper
@@ -253,7 +253,7 @@ def design_regular(room, method: str = "bisection") -> RegularResult:
         )
     frame = regular_frame(room)
     tau = math.radians(cam.perspective_fov_deg) / 2.0
-    f = (cam.image_size / 2.0) / math.tan(tau)
+    f = focal_from_tau(cam.image_size, tau)
     if method == "bisection":
         dx = bisection_dx(frame.Dy, tau, f)
     elif method == "analytic":

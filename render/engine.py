@@ -38,7 +38,7 @@ from render.settings import (  # noqa: F401  (DEFAULT_SPP, MAX_SEED: re-exported
     check_spp,
 )
 from render.variants import choose_variant
-from scenes.camera import MeiCamera
+from scenes.camera import MeiCamera, rim_mask  # noqa: F401  (rim_mask: re-exported)
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
 from scenes.rig import CameraEntry, Rig
@@ -154,13 +154,6 @@ class CameraRender:
     shape_names: tuple[str, ...] | None = None  # Mitsuba shape ids by ``shape_index``
     aovs: tuple[str, ...] = field(default=())
     spp: int = 0  # samples per pixel taken (the sampler may round the request up)
-
-
-def rim_mask(size: int) -> np.ndarray:
-    """(W, W) bool: pixel centres inside the rim circle (the only pixels the model defines)."""
-    c = (size - 1) / 2.0
-    y, x = np.mgrid[0:size, 0:size]
-    return (x - c) ** 2 + (y - c) ** 2 <= (size / 2.0) ** 2
 
 
 def _split_channels(bitmap) -> dict:

@@ -37,12 +37,17 @@ they are called once per sample and take minutes per frame.
 
 from __future__ import annotations
 
-import math
 from types import SimpleNamespace
 
 import numpy as np
 
-from scenes.camera import MeiCamera, ValidMask, mei_rays_from_pixels, rays_from_offsets
+from scenes.camera import (
+    MeiCamera,
+    ValidMask,
+    focal_from_tau,
+    mei_rays_from_pixels,
+    rays_from_offsets,
+)
 
 #: parameters of ``omni_mei`` (see the module docstring)
 MEI_KEYS = (
@@ -145,7 +150,7 @@ def register() -> None:
             self._set_pose(props)
             self.eps = opaque(eps)
             self.tau_max = opaque(tau_max)
-            self.f = opaque((self.size / 2.0) / math.tan(tau_max))
+            self.f = opaque(focal_from_tau(self.size, tau_max))
 
         def _ray(self, time, sample2):
             du = sample2.x * self.size - 0.5 - self.c0

@@ -332,6 +332,20 @@ def cam2world_from_axis(position, axis):
     return T
 
 
+def focal_from_tau(width, tau_max):
+    """The pinhole's focal length when the rim fills the image's inscribed circle:
+    ``f = (W/2) / tan(tau_max)``, in the unit of ``width`` (pixels; mm for a sensor width)."""
+    return (width / 2.0) / math.tan(tau_max)
+
+
+def rim_mask(size: int) -> np.ndarray:
+    """(W, W) bool: pixel centres inside the rim circle, the image's inscribed circle (the
+    only pixels the designed model defines)."""
+    c = (size - 1) / 2.0
+    y, x = np.mgrid[0:size, 0:size]
+    return (x - c) ** 2 + (y - c) ** 2 <= (size / 2.0) ** 2
+
+
 def world_to_camera(cam2world, P_world) -> np.ndarray:
     """World points (n, 3) in the frame of the camera posed at ``cam2world`` (4x4):
     ``R^T (P - O)``, the one place this is written (a rig entry's :meth:`to_camera` too)."""
@@ -428,7 +442,7 @@ class OmniCamera:
     @property
     def f(self) -> float:
         """Pinhole focal length, pixels: the rim fills the inscribed circle."""
-        return (self.image_size / 2.0) / math.tan(self.tau_max)
+        return focal_from_tau(self.image_size, self.tau_max)
 
     @property
     def principal_point(self) -> tuple[float, float]:
@@ -602,9 +616,7 @@ class OmniCamera:
 
     def valid_mask(self) -> np.ndarray:
         """(W, W) bool: pixel centres inside the rim circle (the only pixels the model defines)."""
-        uv = _pixel_grid(self.image_size, self.image_size)
-        c = (self.image_size - 1) / 2.0
-        return (uv[..., 0] - c) ** 2 + (uv[..., 1] - c) ** 2 <= (self.image_size / 2.0) ** 2
+        return rim_mask(self.image_size)
 
     def as_mei(self) -> MeiCamera:
         """The same camera as a :class:`MeiCamera` (``fx = fy = gamma``, no distortion, mask =

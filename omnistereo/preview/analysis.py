@@ -271,7 +271,7 @@ def spec_sheet(entry, sensor_mm: float | None = None) -> dict:
     ``z = 2c``, so pinhole-to-vertex = ``c + a``. Lens focal length for a sensor ``S`` mm wide
     across the image: the rim fills the image's inscribed circle, ``f = (S/2) / tan tau_max``.
     """
-    from scenes.camera import OmniCamera
+    from scenes.camera import OmniCamera, focal_from_tau
 
     cam = entry.camera()
     T = entry.cam2world()
@@ -313,7 +313,7 @@ def spec_sheet(entry, sensor_mm: float | None = None) -> dict:
         "image_size_px": cam.image_size,
         "focal_px": cam.f,
         "sensor_mm": sensor_mm,
-        "lens_focal_mm": None if sensor_mm is None else (sensor_mm / 2.0) / math.tan(cam.tau_max),
+        "lens_focal_mm": None if sensor_mm is None else focal_from_tau(sensor_mm, cam.tau_max),
         "mirror_vertex_m": [float(x) for x in O + R @ np.array([0.0, 0.0, vertex_z])],
         "pinhole_m": [float(x) for x in O + R @ cam.pinhole],
         **mount,
