@@ -23,6 +23,7 @@ from omnistereo.report import BOARD_COLUMNS, board_rows
 from optimize.error_model import CameraArrays, point_errors
 from render.engine import check_render_request, render_rig
 from render.labels import square_for
+from render.settings import RenderSettings
 from scenes.errors import InputError
 from scenes.outputs import (
     atomic_dir,
@@ -325,14 +326,15 @@ def _evaluate(src, out, noise_px, boards, spp, seed, method, criterion, mode, se
     from scenes.room import load_room
 
     room = None
+    settings = RenderSettings(mode=mode, spp=spp, seed=seed)  # validated once, here
     t0 = time.perf_counter()
     if src.suffix.lower() == ".toml":
         room = load_room(src)
-        check_render_request([room.camera.image_size], spp, seed, mode)  # before the design
+        check_render_request([room.camera.image_size], settings)  # before the design
         rig = design(room, method, criterion, **(search_kw or {}))
     elif src.suffix.lower() == ".json":
         rig = load_rig(src)
-        check_render_request([max(e.camera().size) for e in rig.cameras], spp, seed, mode)
+        check_render_request([max(e.camera().size) for e in rig.cameras], settings)
     else:
         raise InputError(f"{src}: give a room (.toml) or a rig (.json)")
     t_design = time.perf_counter() - t0
@@ -350,13 +352,13 @@ def _evaluate(src, out, noise_px, boards, spp, seed, method, criterion, mode, se
         alone = hidden
     else:
         alone = [b.name for b in boards] if per_board else []
-    kw = {"mode": mode, "spp": spp, "seed": seed, "walls": walls, "progress": False}
+    kw = {"walls": walls, "progress": False}
     with atomic_dir(out, lock=False) as tmp:
         write_text(tmp / "rig.json", rig.to_json())
-        render_rig(rig, boards, tmp / "render", **kw)
+        render_rig(rig, boards, tmp / "render", settings, **kw)
         for b in boards:
             if b.name in alone:
-                render_rig(rig, [b], tmp / "render_alone" / b.name, **kw)
+                render_rig(rig, [b], tmp / "render_alone" / b.name, settings, **kw)
         rep = _report(rig, boards, tmp, noise_px, seed, src, t_design, hidden, alone)
     return rep
 

@@ -27,15 +27,18 @@ import numpy as np
 
 from render import scene as scn
 from render.labels import observations, observations_single
-from render.settings import (  # noqa: F401  (DEFAULT_SPP, MAX_SEED: re-exported)
+from render.settings import (  # noqa: F401  (constants re-exported for callers)
+    AOV_TYPES,
     DEFAULT_SPP,
+    INTEGRATORS,
     MAX_SAMPLES,
     MAX_SEED,
     MAX_SPP,
+    MESH_RING_PX,
     MODES,
+    PATH_MAX_DEPTH,
+    RenderSettings,
     as_int,
-    check_seed,
-    check_spp,
 )
 from render.variants import choose_variant
 from scenes.camera import MeiCamera, rim_mask  # noqa: F401  (rim_mask: re-exported)
@@ -47,14 +50,6 @@ from scenes.targets import Checkerboard
 
 log = logging.getLogger("omnistereo.render")
 
-INTEGRATORS = ("emitter", "path")
-#: AOV name -> Mitsuba ``aov`` integrator type (analytic mode only)
-AOV_TYPES = {
-    "depth": "depth",
-    "position": "position",
-    "normal": "sh_normal",
-    "shape_index": "shape_index",
-}
 #: memory per pixel while one camera renders, measured with the LLVM variant (peak RSS at
 #: 600/2000/4000 px): analytic ~77 B, mesh ~140 B at MESH_RING_PX = 2 (~600 B at 1 px: the
 #: mirror mesh grows with the image)
@@ -63,59 +58,36 @@ BYTES_PER_PIXEL = {"analytic": 96, "mesh": 200}
 BASE_BYTES = 400 * 2**20
 #: fraction of ``MemAvailable`` a render may plan to use
 MEMORY_FRACTION = 0.8
-#: mesh mode's tessellation: one mirror ring per 2 px of image radius (180k triangles at
-#: 600 px). Measured against the analytic sensor at 600 px, 32 spp: mean cornerSubPix shift
-#: 0.0018 / 0.0013 px (phi = 0 / 45 deg) at 2 px, 0.0018 / 0.0023 at 1 px, while the scene
-#: loads 4x faster (BVH) and renders ~20 % faster
-MESH_RING_PX = 2.0
-#: default path length of ``integrator="path"`` (bounces after the viewpoint / the mirror)
-PATH_MAX_DEPTH = 6
 
 
-def check_render_request(
-    sizes,
-    spp,
-    seed,
-    mode: str = "analytic",
-    *,
-    aovs=(),
-    integrator: str = "emitter",
-    sampler: str | None = None,
-    available: int | None = None,
-) -> dict:
+def check_render_request(sizes, *args, available: int | None = None, **kw) -> dict:
     """Validate a render request before any work; return its estimates.
 
     Parameters
     ----------
     sizes : image side(s) in pixels, one per camera (an int or an iterable)
-    spp, seed : samples per pixel (1..MAX_SPP) and sampler seed (0..2**32-1)
-    mode, aovs, integrator, sampler : as :func:`render_camera`
+    args, kw : a :class:`render.settings.RenderSettings`, or ``spp, seed, mode`` and its
+        other fields as keywords (validated by it)
     available : bytes of memory to plan against (default: ``MemAvailable``)
 
     Returns
     -------
     dict with ``spp`` (what the sampler takes: Mitsuba rounds some counts up, see
     :func:`render.scene.effective_spp`), ``samples`` (the largest W * W * spp of one
-    camera) and ``bytes`` (the memory estimate of the largest camera).
+    camera), ``bytes`` (the memory estimate of the largest camera) and ``settings``.
 
     Raises
     ------
     InputError
         one line naming the bound and, when too large, the estimate.
     """
-    spp = check_spp(spp)
-    seed = check_seed(seed)
-    if mode not in MODES:
-        raise InputError(f"unknown mode {mode!r} (analytic or mesh)")
-    if sampler is not None and sampler not in scn.SAMPLERS:
-        raise InputError(f"unknown sampler {sampler!r} (one of {', '.join(scn.SAMPLERS)})")
-    if integrator not in INTEGRATORS:
-        raise InputError(f"unknown integrator {integrator!r} (emitter or path)")
-    bad = [a for a in aovs if a not in AOV_TYPES]
-    if bad:
-        raise InputError(f"unknown AOV {bad[0]!r} (one of {', '.join(AOV_TYPES)})")
-    if aovs and mode != "analytic":
-        raise InputError("AOVs need --mode analytic (through a mirror mesh they report the mirror)")
+    if args and isinstance(args[0], RenderSettings):
+        st = RenderSettings.make(args[0], **kw)
+    else:
+        st = RenderSettings.make(
+            None, **dict(zip(("spp", "seed", "mode"), args, strict=False)), **kw
+        )
+    spp, sampler, mode = st.spp, st.sampler, st.mode
     sizes = [as_int(s, "image_size") for s in np.atleast_1d(np.asarray(sizes, dtype=object))]
     if not sizes or min(sizes) < 2:
         raise InputError("image_size must be >= 2 pixels")
@@ -130,7 +102,7 @@ def check_render_request(
             f"--spp {spp} at {W} x {W} px is {samples:.3g} samples per image, more than "
             f"Mitsuba's 2^32 per pass: use --spp <= {most} at this size"
         )
-    per_px = BYTES_PER_PIXEL[mode] + 4 * 3 * (1 + len(aovs))
+    per_px = BYTES_PER_PIXEL[mode] + 4 * 3 * (1 + len(st.aovs))
     need = BASE_BYTES + W * W * per_px
     avail = mem_available() if available is None else int(available)
     if avail is not None and need > MEMORY_FRACTION * avail:
@@ -139,7 +111,7 @@ def check_render_request(
             f"more than {MEMORY_FRACTION:.0%} of the {avail / 2**30:.1f} GiB available: "
             "use a smaller image_size"
         )
-    return {"spp": eff, "samples": samples, "bytes": need}
+    return {"spp": eff, "samples": samples, "bytes": need, "settings": st}
 
 
 @dataclass
@@ -163,41 +135,19 @@ def _split_channels(bitmap) -> dict:
     return out
 
 
-def _resolve_aovs(aov: bool, aovs) -> tuple[str, ...]:
-    want = list(aovs or ())
-    if aov:
-        want += ["depth", "position"]
-    return tuple(a for a in AOV_TYPES if a in want) + tuple(
-        dict.fromkeys(a for a in want if a not in AOV_TYPES)
-    )
-
-
-def scene_depth(mode: str, integrator: str, max_depth: int | None) -> int:
-    """Mitsuba ``max_depth``: the scene's path length plus the mirror bounce in mesh mode."""
-    if max_depth is None:
-        max_depth = 1 if integrator == "emitter" else PATH_MAX_DEPTH
-    max_depth = as_int(max_depth, "max_depth")
-    if max_depth < 1:
-        raise InputError(f"max_depth must be >= 1, got {max_depth}")
-    return max_depth + (1 if mode == "mesh" else 0)
-
-
 def camera_scene_dict(
     entry: CameraEntry,
     boards: list[Checkerboard],
+    settings: RenderSettings | None = None,
     *,
-    mode: str = "analytic",
-    spp: int = 16,
-    seed: int = 0,
-    aovs: tuple[str, ...] = (),
     walls: tuple | None = None,
-    ring_px: float = MESH_RING_PX,
     extra_shapes: dict | None = None,
-    integrator: str = "emitter",
-    max_depth: int | None = None,
-    sampler: str | None = None,
+    **kw,
 ) -> dict:
-    """The Mitsuba scene dictionary :func:`render_camera` renders (variant already set)."""
+    """The Mitsuba scene dictionary :func:`render_camera` renders (variant already set);
+    ``settings`` or its fields as keywords (:meth:`RenderSettings.make`)."""
+    st = RenderSettings.make(settings, **kw)
+    mode, spp, seed, sampler = st.mode, st.spp, st.seed, st.sampler
     cam = entry.camera()
     T = entry.cam2world()
     # mesh mode: camera-centred frame scaled to the mirror (see render.scene, render frame);
@@ -218,7 +168,7 @@ def camera_scene_dict(
             raise InputError(f"extra shape {name!r} collides with a board or wall shape")
         shapes[name] = scn.shape_in_frame(shape, frame)
     if mode == "mesh":
-        shapes["mirror"] = scn.mirror_mesh_shape(cam, T, frame, ring_px)
+        shapes["mirror"] = scn.mirror_mesh_shape(cam, T, frame, st.ring_px)
         sensor = scn.pinhole_sensor(cam, T, spp, seed, frame, sampler)
     else:
         from render.omni_sensor import mei_sensor_dict, register
@@ -226,14 +176,14 @@ def camera_scene_dict(
         register()
         make = mei_sensor_dict if isinstance(cam, MeiCamera) else scn.analytic_sensor
         sensor = make(cam, T, spp, seed, sampler)
-    depth = scene_depth(mode, integrator, max_depth)
+    depth = st.depth
     # the depth AOV always comes along: it tells hits from misses for the others
-    want = ("depth", *(a for a in aovs if a != "depth")) if aovs else ()
+    want = ("depth", *(a for a in st.aovs if a != "depth")) if st.aovs else ()
     aov_spec = tuple((a, AOV_TYPES[a]) for a in want)
     import mitsuba as mi
 
     kind = "path"
-    if integrator == "emitter" and not mi.variant().startswith("scalar"):
+    if st.integrator == "emitter" and not mi.variant().startswith("scalar"):
         # self-lit scenes: the specular chain to an emitter, the same bytes as ``path`` in
         # 0.67x (analytic) / 0.83x (mesh) of its time (render.emission); a Python integrator
         # in scalar_rgb would run once per sample, so that variant keeps ``path``
@@ -258,70 +208,30 @@ def camera_scene_dict(
 def render_camera(
     entry: CameraEntry,
     boards: list[Checkerboard],
+    settings: RenderSettings | None = None,
     *,
-    mode: str = "analytic",
-    spp: int = 16,
-    seed: int = 0,
-    aov: bool = False,
     walls: tuple | None = None,
-    ring_px: float = MESH_RING_PX,
     extra_shapes: dict | None = None,
-    integrator: str = "emitter",
-    max_depth: int | None = None,
-    aovs: tuple[str, ...] = (),
-    sampler: str | None = None,
+    **kw,
 ) -> CameraRender:
     """Render one camera of a rig (the Mitsuba variant must be set already).
 
     Parameters
     ----------
     entry, boards : the camera and the checkerboards (self-lit in the emitter setup)
-    mode : ``"analytic"`` (rays from the effective viewpoint through the model) or ``"mesh"``
-        (pinhole + mirror mesh)
-    spp, seed : samples per pixel and sampler seed (see :func:`check_render_request`)
-    aov : shorthand for ``aovs=("depth", "position")``
+    settings : :class:`render.settings.RenderSettings` (or its fields as keywords; ``aov``:
+        shorthand for ``aovs=("depth", "position")``)
     walls : ``(lo, hi)`` corners of a room box, or None
     extra_shapes : Mitsuba shape dicts (name -> dict) in world coordinates; mesh mode moves
         them into its render frame (``to_world`` premultiplied)
-    integrator : ``"emitter"`` (self-lit boards/walls seen directly or through the mirror,
-        noise-free: the default; ``render.emission``'s specular chain, no light sampling) or
-        ``"path"`` (Mitsuba's path tracer with light sampling, for lit diffuse scenes)
-    max_depth : path length after the viewpoint (mesh mode adds the mirror bounce); default
-        1 for ``emitter``, ``PATH_MAX_DEPTH`` for ``path``
-    aovs : any of ``"depth"``, ``"position"``, ``"normal"``, ``"shape_index"`` (analytic mode);
-        each pixel's AOV is the box-filtered mean of its samples, so at an object's outline
-        it mixes the two sides (``shape_index`` reports -1 there)
-    sampler : one of ``render.scene.SAMPLERS`` (default ``DEFAULT_SAMPLER``); ``spp`` is
-        rounded up where the sampler needs (``CameraRender.spp`` says what was taken)
     """
     import mitsuba as mi
 
-    aovs = _resolve_aovs(aov, aovs)
+    st = RenderSettings.make(settings, **kw)
+    aovs, seed, mode = st.aovs, st.seed, st.mode
     cam = entry.camera()
-    req = check_render_request(
-        max(cam.size),
-        spp,
-        seed,
-        mode,
-        aovs=aovs,
-        integrator=integrator,
-        sampler=sampler,
-        available=2**62,
-    )
-    d = camera_scene_dict(
-        entry,
-        boards,
-        mode=mode,
-        spp=spp,
-        seed=seed,
-        aovs=aovs,
-        walls=walls,
-        ring_px=ring_px,
-        extra_shapes=extra_shapes,
-        integrator=integrator,
-        max_depth=max_depth,
-        sampler=sampler,
-    )
+    req = check_render_request(max(cam.size), st, available=2**62)
+    d = camera_scene_dict(entry, boards, st, walls=walls, extra_shapes=extra_shapes)
     t0 = time.perf_counter()
     scene = mi.load_dict(d)
     mi.render(scene, spp=req["spp"], seed=seed)
@@ -388,21 +298,15 @@ def render_rig(
     rig: Rig,
     boards: list[Checkerboard],
     out_dir,
+    settings: RenderSettings | None = None,
     *,
-    mode: str = "analytic",
-    spp: int = DEFAULT_SPP,
-    seed: int = 0,
     variant: str | None = None,
     exr: bool = False,
-    aov: bool = False,
     walls: tuple | None = None,
     progress: bool = True,
     per_board: bool = False,
-    aovs: tuple[str, ...] = (),
     extra_shapes: dict | None = None,
-    integrator: str = "emitter",
-    max_depth: int | None = None,
-    sampler: str | None = None,
+    **kw,
 ) -> dict:
     """Render every camera of ``rig`` and write the render output directory; return the labels.
 
@@ -414,33 +318,15 @@ def render_rig(
     that hide each other in the joint scene can each be measured; their labels are in
     ``observations_alone`` (visibility without the other boards) and ``per_board``.
     """
-    aovs = _resolve_aovs(aov, aovs)
-    req = check_render_request(
-        [max(e.camera().size) for e in rig.cameras],
-        spp,
-        seed,
-        mode,
-        aovs=aovs,
-        integrator=integrator,
-        sampler=sampler,
-    )
-    kind = sampler or scn.DEFAULT_SAMPLER
+    st = RenderSettings.make(settings, **kw)
+    mode, spp, seed, aovs = st.mode, st.spp, st.seed, st.aovs
+    req = check_render_request([max(e.camera().size) for e in rig.cameras], st)
+    kind = st.sampler_name
     if req["spp"] != spp:
         log.info("spp %d rounded up to %d: the %s sampler's grid", spp, req["spp"], kind)
-    if max_depth is not None:
-        scene_depth(mode, integrator, max_depth)
     out = check_output(out_dir, want_dir=True)
     chosen = choose_variant(variant, mode)
-    kw = dict(
-        mode=mode,
-        spp=spp,
-        seed=seed,
-        walls=walls,
-        extra_shapes=extra_shapes,
-        integrator=integrator,
-        max_depth=max_depth,
-        sampler=sampler,
-    )
+    scene_kw = dict(walls=walls, extra_shapes=extra_shapes)
     labels = {
         "cameras": {},
         "targets": [],
@@ -455,8 +341,8 @@ def render_rig(
     }
     if req["spp"] != spp:
         labels["render"]["spp_requested"] = int(spp)
-    if integrator != "emitter":
-        labels["render"]["integrator"] = integrator
+    if st.integrator != "emitter":
+        labels["render"]["integrator"] = st.integrator
     for b in boards:
         d = b.to_dict()
         d["corners_world"] = b.corners_world().tolist()
@@ -470,10 +356,11 @@ def render_rig(
         prog = Progress(transient=True)
         prog.start()
         task = prog.add_task("rendering", total=len(entries))
+    alone = RenderSettings.make(st, aovs=())  # a board alone: its image only
     try:
         with atomic_dir(out) as tmp:
             for entry in entries:
-                r = render_camera(entry, boards, aovs=aovs, **kw)
+                r = render_camera(entry, boards, st, **scene_kw)
                 name = entry.name
                 files = {"image": f"{name}.png"}
                 write_png(tmp / files["image"], to_png8(r.image))
@@ -502,7 +389,7 @@ def render_rig(
                 if per_board:
                     labels.setdefault("per_board", {})[name] = {}
                     for b in boards:
-                        rb = render_camera(entry, [b], **kw)
+                        rb = render_camera(entry, [b], alone, **scene_kw)
                         fn = f"{name}__{b.name}.png"
                         write_png(tmp / fn, to_png8(rb.image))
                         labels["per_board"][name][b.name] = fn

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from render.settings import DEFAULT_SAMPLER, SAMPLERS
 from scenes.camera import OmniCamera, phi_from_tau
 from scenes.targets import Checkerboard
 
@@ -52,11 +53,6 @@ WALL = {
     ("z", -1): 0.18,
     ("z", 1): 0.45,
 }
-#: the pixel samplers Mitsuba offers that this renderer accepts
-SAMPLERS = ("independent", "multijitter", "stratified", "ldsampler", "orthogonal")
-#: the default sampler, chosen by ``benchmarks/bench_corners.py``: cornerSubPix at the labels
-#: on 600 px renders scatters as much at 16 spp as ``independent`` at 256 (see the README)
-DEFAULT_SAMPLER = "multijitter"
 
 
 def _is_prime(n: int) -> bool:
@@ -368,32 +364,41 @@ def board_shapes(board: Checkerboard, offset: float = 1e-3, frame=None) -> dict:
     }
 
 
-def room_shapes(lo, hi, frame=None) -> dict:
-    """Floor, ceiling and four walls of the box ``lo``-``hi`` (metres), facing inward, dim."""
+def box_faces(lo, hi):
+    """Yield (name, center, a1, a2, normal, hw, hh) of the box's six inward faces, named
+    ``wall_x-`` ... ``wall_z+`` (a1 x a2 = normal: right-handed rectangles)."""
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
     c = 0.5 * (lo + hi)
     h = 0.5 * (hi - lo)
-    shapes = {}
     e = np.eye(3)
     for axis in range(3):
         for side in (-1, 1):
             normal = -side * e[axis]
             a1, a2 = [e[k] for k in range(3) if k != axis]
             hw, hh = [h[k] for k in range(3) if k != axis]
-            center = c + side * h[axis] * e[axis]
-            # right-handed: a1 x a2 must equal the normal
             if np.dot(np.cross(a1, a2), normal) < 0:
                 a1 = -a1
-            shapes[f"wall_{'xyz'[axis]}{'-+'[side > 0]}"] = {
-                "type": "rectangle",
-                "to_world": _transform(_apply(frame, _rect(center, a1, a2, normal, hw, hh))),
-                "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
-                "emitter": {
-                    "type": "area",
-                    "radiance": {"type": "rgb", "value": [WALL["xyz"[axis], side]] * 3},
+            center = c + side * h[axis] * e[axis]
+            yield f"wall_{'xyz'[axis]}{'-+'[side > 0]}", center, a1, a2, normal, hw, hh
+
+
+def room_shapes(lo, hi, frame=None) -> dict:
+    """Floor, ceiling and four walls of the box ``lo``-``hi`` (metres), facing inward, dim."""
+    shapes = {}
+    for name, center, a1, a2, normal, hw, hh in box_faces(lo, hi):
+        shapes[name] = {
+            "type": "rectangle",
+            "to_world": _transform(_apply(frame, _rect(center, a1, a2, normal, hw, hh))),
+            "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}},
+            "emitter": {
+                "type": "area",
+                "radiance": {
+                    "type": "rgb",
+                    "value": [WALL[name[5], 1 if name[6] == "+" else -1]] * 3,
                 },
-            }
+            },
+        }
     return shapes
 
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from render.scene import _apply, _rect, _transform
+from render.scene import _apply, _rect, _transform, box_faces
 
 TEXTURE_KINDS = ("checker", "noise", "stripes", "bricks", "grid")
 PROP_KINDS = ("box", "sphere", "cylinder", "capsule", "cone")
@@ -223,24 +223,6 @@ def _register_tiled() -> None:
 # --- room shell and lights ---------------------------------------------------------------
 
 
-def _faces(lo, hi):
-    """Yield (name, center, a1, a2, normal, hw, hh) of the box's six inward faces."""
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
-    c = 0.5 * (lo + hi)
-    h = 0.5 * (hi - lo)
-    e = np.eye(3)
-    for axis in range(3):
-        for side in (-1, 1):
-            normal = -side * e[axis]
-            a1, a2 = [e[k] for k in range(3) if k != axis]
-            hw, hh = [h[k] for k in range(3) if k != axis]
-            if np.dot(np.cross(a1, a2), normal) < 0:
-                a1 = -a1
-            center = c + side * h[axis] * e[axis]
-            yield f"wall_{'xyz'[axis]}{'-+'[side > 0]}", center, a1, a2, normal, hw, hh
-
-
 def room_shell(
     lo,
     hi,
@@ -266,7 +248,7 @@ def room_shell(
     black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
     grey = np.full((2, 2, 3), 0.5, dtype=np.float32)
     shapes = {}
-    for name, center, a1, a2, normal, hw, hh in _faces(lo, hi):
+    for name, center, a1, a2, normal, hw, hh in box_faces(lo, hi):
         img = textures.get(name, grey)
         rep = (2 * hw / tile_m, 2 * hh / tile_m)
         T = _apply(frame, _rect(center, a1, a2, normal, hw, hh))
