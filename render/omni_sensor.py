@@ -37,12 +37,17 @@ they are called once per sample and take minutes per frame.
 
 from __future__ import annotations
 
-import math
 from types import SimpleNamespace
 
 import numpy as np
 
-from scenes.camera import MeiCamera, ValidMask, mei_rays_from_pixels, rays_from_offsets
+from scenes.camera import (
+    MeiCamera,
+    ValidMask,
+    focal_from_tau,
+    mei_rays_from_pixels,
+    rays_from_offsets,
+)
 
 #: parameters of ``omni_mei`` (see the module docstring)
 MEI_KEYS = (
@@ -57,7 +62,7 @@ R2_CAP = 1e30
 
 def mei_sensor_dict(cam: MeiCamera, cam2world, spp: int, seed: int, sampler=None) -> dict:
     """Mitsuba dict of the ``omni_mei`` sensor for a calibrated camera at ``cam2world``."""
-    from scenes import mitsuba as scn
+    from render import scene as scn
 
     W, H = cam.width, cam.height
     m = cam.mask or ValidMask(((W - 1) / 2.0, (H - 1) / 2.0), float(W + H))  # no mask: all
@@ -145,7 +150,7 @@ def register() -> None:
             self._set_pose(props)
             self.eps = opaque(eps)
             self.tau_max = opaque(tau_max)
-            self.f = opaque((self.size / 2.0) / math.tan(tau_max))
+            self.f = opaque(focal_from_tau(self.size, tau_max))
 
         def _ray(self, time, sample2):
             du = sample2.x * self.size - 0.5 - self.c0

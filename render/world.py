@@ -16,13 +16,13 @@ A texture is placed on a rectangle with ``tile_m`` metres per tile (``wrap_mode 
 so walls of any size show squares of the same physical size.
 
 Room shell: floor, ceiling and four walls of a box, facing inward, named like
-:func:`scenes.mitsuba.room_shapes` (``wall_x-`` ... ``wall_z+``). ``lighting = "emitter"``
+:func:`render.scene.room_shapes` (``wall_x-`` ... ``wall_z+``). ``lighting = "emitter"``
 makes every face a self-lit area emitter whose radiance is its texture (noise-free renders);
 ``"path"`` makes them diffuse with the texture as albedo, to be lit by :func:`lights`.
 
 Props (clutter, obstacles): triangle meshes from trimesh primitives or boxes, in world metres,
 each with an ``instance_id`` (1, 2, ...; 0 is "no prop"), turned into ``mi.Mesh`` shapes by
-:func:`prop_shapes`. Every builder takes the 4x4 ``frame`` of :func:`scenes.mitsuba.render_frame`
+:func:`prop_shapes`. Every builder takes the 4x4 ``frame`` of :func:`render.scene.render_frame`
 (None: world frame) so mesh-mode scenes can be built camera-centred.
 """
 
@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.mitsuba import _apply, _rect, _transform
+from render.scene import _apply, _rect, _transform, box_faces
 
 TEXTURE_KINDS = ("checker", "noise", "stripes", "bricks", "grid")
 PROP_KINDS = ("box", "sphere", "cylinder", "capsule", "cone")
@@ -223,24 +223,6 @@ def _register_tiled() -> None:
 # --- room shell and lights ---------------------------------------------------------------
 
 
-def _faces(lo, hi):
-    """Yield (name, center, a1, a2, normal, hw, hh) of the box's six inward faces."""
-    lo = np.asarray(lo, dtype=float)
-    hi = np.asarray(hi, dtype=float)
-    c = 0.5 * (lo + hi)
-    h = 0.5 * (hi - lo)
-    e = np.eye(3)
-    for axis in range(3):
-        for side in (-1, 1):
-            normal = -side * e[axis]
-            a1, a2 = [e[k] for k in range(3) if k != axis]
-            hw, hh = [h[k] for k in range(3) if k != axis]
-            if np.dot(np.cross(a1, a2), normal) < 0:
-                a1 = -a1
-            center = c + side * h[axis] * e[axis]
-            yield f"wall_{'xyz'[axis]}{'-+'[side > 0]}", center, a1, a2, normal, hw, hh
-
-
 def room_shell(
     lo,
     hi,
@@ -266,7 +248,7 @@ def room_shell(
     black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0, 0.0, 0.0]}}
     grey = np.full((2, 2, 3), 0.5, dtype=np.float32)
     shapes = {}
-    for name, center, a1, a2, normal, hw, hh in _faces(lo, hi):
+    for name, center, a1, a2, normal, hw, hh in box_faces(lo, hi):
         img = textures.get(name, grey)
         rep = (2 * hw / tile_m, 2 * hh / tile_m)
         T = _apply(frame, _rect(center, a1, a2, normal, hw, hh))
@@ -555,19 +537,12 @@ def prop_shapes(
 
 def hidden_by_props(origin, P_world, props: list[Prop], margin: float = 1e-6) -> np.ndarray:
     """(n,) bool: whether the segment from ``origin`` to each point passes through a prop
-    (for labels: a corner behind clutter is not observed)."""
+    (for labels: a corner behind clutter is not observed); :func:`scenes.occlusion.mesh_blocked`
+    per prop."""
+    from scenes.occlusion import mesh_blocked
+
     P = np.asarray(P_world, dtype=float)
     hidden = np.zeros(len(P), dtype=bool)
-    if not props or len(P) == 0:
-        return hidden
-    O = np.broadcast_to(np.asarray(origin, dtype=float), P.shape)
-    d = P - O
-    dist = np.linalg.norm(d, axis=1)
-    u = d / np.maximum(dist, 1e-300)[:, None]
     for p in props:
-        locs, ray_idx, _ = p.trimesh().ray.intersects_location(O, u, multiple_hits=False)
-        if len(ray_idx):
-            t = np.einsum("ij,ij->i", locs - O[ray_idx], u[ray_idx])
-            hit = (t > margin * dist[ray_idx]) & (t < dist[ray_idx] * (1 - margin))
-            hidden[ray_idx[hit]] = True
+        hidden |= mesh_blocked(p.trimesh(), origin, P, margin)
     return hidden
