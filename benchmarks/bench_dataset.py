@@ -79,7 +79,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1, help="dataset seed (another: new rooms)")
     a = ap.parse_args()
     from omnistereo.dataset import generate
-    from render.dataset import ensure_variant, load_spec, make_sample
+    from omnistereo.dataset.sample import ensure_variant, make_sample
+    from omnistereo.dataset.spec import load_spec
 
     with tempfile.TemporaryDirectory() as tmp:
         spec_path = Path(tmp) / "bench.toml"

@@ -21,7 +21,9 @@ import pytest
 
 from omnistereo import dataset as ds
 from omnistereo.cli import main
-from render.dataset import MIXED_ID, make_sample, parse_spec, spec_hash
+from omnistereo.dataset import runner
+from omnistereo.dataset.sample import make_sample
+from omnistereo.dataset.spec import MIXED_ID, parse_spec, spec_hash
 from scenes import world
 from tests.tolerances import TOL
 
@@ -114,7 +116,7 @@ def test_clutter_keeps_out_and_occludes():
 def test_exr_writer_round_trips_through_mitsuba(tmp_path, rng):
     import mitsuba as mi
 
-    from render.dataset import exr_bytes
+    from omnistereo.dataset.sample import exr_bytes
 
     if mi.variant() is None:
         mi.set_variant("scalar_rgb")
@@ -319,7 +321,7 @@ def test_fixed_rig_file_takes_the_dataset_image_size(tmp_path):
     save_rig(design(load_room(EXAMPLES / "paper-room.toml")), tmp_path / "rig.json")
     text = TINY.format(samples=2).replace("[rig]\ncameras = 2\n", '[rig]\nfile = "rig.json"\n')
     (tmp_path / "s.toml").write_text(text)
-    from render.dataset import load_spec
+    from omnistereo.dataset.spec import load_spec
 
     spec = load_spec(tmp_path / "s.toml")
     assert [c["image_size"] for c in spec.fixed_rig["cameras"]] == [64, 64]
@@ -422,7 +424,7 @@ def _crash_once_task(spec_json, h, index):
     if index == 1 and not marker.exists():
         marker.write_text(str(os.getpid()))
         os._exit(1)
-    return ds._ray_task(spec_json, h, index)
+    return runner._ray_task(spec_json, h, index)
 
 
 @pytest.mark.slow
@@ -431,7 +433,7 @@ def test_ray_engine_byte_identical_and_retries_a_dead_worker(reference, tmp_path
     spec, ref, _ = reference
     out = tmp_path / "R"
     monkeypatch.setenv("OMNISTEREO_TEST_CRASH_DIR", str(tmp_path))
-    monkeypatch.setattr(ds, "_ray_task", _crash_once_task)
+    monkeypatch.setattr(runner, "_ray_task", _crash_once_task)
     s = ds.generate(spec, out, workers=2, engine="ray", limit=3, progress=False)
     assert s["made"] == 3
     assert (tmp_path / "crashed").exists(), "the worker never died: retries were not tested"
@@ -502,7 +504,7 @@ def test_loader_indexing(reference):
 
 
 def test_example_specs_validate():
-    from render.dataset import load_spec
+    from omnistereo.dataset.spec import load_spec
 
     for name in ("dataset-stereo.toml", "dataset-calibration.toml"):
         spec = load_spec(EXAMPLES / name)

@@ -7,6 +7,10 @@ from pathlib import Path
 
 from scenes.errors import InputError
 
+#: the dataset engines (omnistereo.dataset.runner.ENGINES, restated here so --help needs no
+#: import of the renderer; a test checks they agree)
+ENGINES = ("local", "ray")
+
 
 def add_parsers(sub) -> None:
     d = sub.add_parser(
@@ -18,7 +22,9 @@ def add_parsers(sub) -> None:
     d.add_argument("dir", nargs="?", type=Path, help="with 'verify': the dataset directory")
     d.add_argument("--out", type=Path, help="dataset directory (run again to resume)")
     d.add_argument("--workers", type=int, default=1, help="worker processes / Ray CPUs")
-    d.add_argument("--engine", choices=["local", "ray"], default="local")
+    d.add_argument(
+        "--engine", choices=ENGINES, default="local", help="local process pool or Ray (local)"
+    )
     d.add_argument("--ray-address", help="an existing Ray cluster (with --engine ray)")
     d.add_argument("--limit", type=int, help="make only the first K samples of the spec")
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -49,19 +55,31 @@ def cmd_dataset(args) -> int:
     if args.out is None:
         raise InputError("dataset: --out DIR is required")
     spec = Path(args.spec)
-    s = ds.generate(
-        spec,
-        args.out,
-        workers=args.workers,
-        engine=args.engine,
-        ray_address=args.ray_address,
-        limit=args.limit,
-        progress=not args.no_progress and sys.stderr.isatty(),
+    try:
+        s = ds.generate(
+            spec,
+            args.out,
+            workers=args.workers,
+            engine=args.engine,
+            ray_address=args.ray_address,
+            limit=args.limit,
+            progress=not args.no_progress and sys.stderr.isatty(),
+        )
+    except ds.WorkerFailed as err:  # a worker that cannot start or keeps dying: one line
+        print(f"omnistereo: error: {' '.join(str(err).split())}", file=sys.stderr)
+        return 1
+    rate = (
+        f"{s['samples_per_s']:.2f} samples/s over {s['seconds']:.1f} s with {s['workers']} "
+        f"{s['engine']} worker(s)"
+        if s["made"]
+        else "nothing to make"
     )
     con.print(
         f"dataset {s['out']}: {s['target']} samples ({s['made']} made, {s['skipped']} skipped "
         f"as complete, {s['redone']} redone, {s['temporaries_removed']} temporaries removed); "
-        f"{s['samples_per_s']:.2f} samples/s over {s['seconds']:.1f} s with {s['workers']} "
-        f"{s['engine']} worker(s); manifest {s['manifest']}"
+        f"{rate}; manifest {s['manifest']}"
     )
     return 0
+
+
+run = cmd_dataset

@@ -1,104 +1,91 @@
-"""Datasets: ``generate`` (spec -> sample directories, resumable, local or Ray), ``verify``
-and the loader :class:`Dataset` (numpy arrays and metadata; no deep-learning dependency).
+"""``generate``: spec -> sample directories, resumable, on a local process pool or Ray.
 
-Layout::
+Crash safety: the whole ``DIR`` is locked once (:func:`scenes.outputs.output_lock`);
+``dataset.json`` (kind ``"dataset"``, the resolved spec, its hash, the target) is written
+first, so every folder this tool starts is recognisably its own; each sample is built in a
+temporary directory beside its final one and renamed into place when complete
+(:func:`scenes.outputs.atomic_dir` with ``lock=False``); the manifest line follows the rename.
+Samples are written in index order (results that finish early wait), so the manifest of a
+resumed run equals an uninterrupted run's.
 
-    DIR/dataset.json          spec (resolved), spec hash, counts, versions
-    DIR/manifest.jsonl        one line per finished sample, appended + fsynced after its rename
-    DIR/samples/0000000/      <camera>.png, AOVs, labels.json, rig.json, camera files, meta.json
+Resume: the writer's temporaries are deleted; complete samples whose files match
+``meta.json``'s hashes are kept, the rest redone; the target never shrinks (``--limit 4`` then
+``--limit 2`` keeps four samples); a folder holding anything that is not the dataset's (a stray
+file or folder) is refused, never cleaned; a folder made from another spec is refused unless it
+holds no finished sample (a spec error at sample 0, a kill before the first sample): then it is
+restarted with the new spec.
 
-Crash safety: the whole ``DIR`` is locked once (:func:`scenes.outputs.output_lock`); each
-sample is built in a temporary directory beside its final one and renamed into place when
-complete (:func:`scenes.outputs.atomic_dir` with ``lock=False``); the manifest line follows the
-rename. Samples are written in index order (results that finish early wait), so the manifest
-of a resumed run equals an uninterrupted run's. Resume: temporaries are deleted, complete
-samples whose files match ``meta.json``'s hashes are skipped, the rest redone; a ``DIR`` made
-from another spec is refused.
-
-Engines: ``local`` (default) is a process pool, one Mitsuba per worker, the variant chosen
-once per worker, the JIT warm across samples (one worker renders in this process); ``ray``
-runs the same :func:`render.dataset.make_sample` as Ray tasks (retried on worker failure) on a
-local Ray or an existing cluster (``ray_address``).
+Engines: ``local`` (default) is a pool of spawned processes, one Mitsuba per worker, the
+variant chosen once per worker, the JIT warm across samples (one worker renders in this
+process). A worker that cannot start fails the run at once (:class:`WorkerFailed`, one line);
+a worker that dies (SIGKILL, the OOM killer) breaks the pool: the pool is restarted and the
+lost samples redone, :data:`POOL_RESTARTS` times, then the run fails in one line. Workers die
+with this process (``PR_SET_PDEATHSIG``) and ignore Ctrl-C (this process stops them).
+``ray`` runs the same :func:`omnistereo.dataset.sample.make_sample` as Ray tasks (retried on
+worker failure) on a local Ray or an existing cluster (``ray_address``). Workers receive the
+spec's wire form (:func:`omnistereo.dataset.spec.spec_wire`), which passes the same validation.
 """
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
-import json
 import os
 import shutil
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
-
-from render.dataset import Spec, load_spec, make_sample, spec_dict, spec_hash, versions
-from scenes.errors import InputError
-from scenes.outputs import (
-    atomic_dir,
-    atomic_file,
-    check_output,
-    checked,
-    json_bytes,
-    output_lock,
-    write_bytes,
+from omnistereo.dataset.sample import ensure_variant, make_sample
+from omnistereo.dataset.spec import (
+    Spec,
+    load_spec,
+    spec_dict,
+    spec_from_wire,
+    spec_hash,
+    spec_wire,
+    versions,
 )
+from omnistereo.dataset.verify import (
+    INFO,
+    KIND,
+    MANIFEST,
+    SAMPLES,
+    check_sample,
+    is_temporary,
+    manifest_line,
+    read_info,
+    sample_name,
+    strays,
+)
+from scenes.errors import InputError
+from scenes.outputs import atomic_dir, atomic_file, check_output, checked, json_bytes, write_bytes
 
 ENGINES = ("local", "ray")
-MANIFEST = "manifest.jsonl"
-INFO = "dataset.json"
 #: Ray task retries when a worker dies
 RAY_RETRIES = 3
+#: local pool restarts after a worker died, before the run fails
+POOL_RESTARTS = 3
 
 
-def sample_name(index: int) -> str:
-    return f"{int(index):07d}"
+class WorkerFailed(RuntimeError):
+    """A worker could not start or kept dying: the run stops (one line, exit 1)."""
 
 
-# --- checking samples ----------------------------------------------------------------
+def import_trimesh() -> None:
+    """Import trimesh with SIGINT/SIGTERM held back: its ``except BaseException`` around its
+    own imports would swallow a Ctrl-C that arrives meanwhile (the signal is delivered when
+    the import is done)."""
+    import signal
 
-
-def check_sample(d: Path, index: int, h: str | None = None) -> list[str]:
-    """Problems of one sample directory (empty list: complete and every hash matches)."""
-    if not d.is_dir():
-        return [f"{d.name}: missing"]
     try:
-        meta = json.loads((d / "meta.json").read_bytes())
-    except (OSError, ValueError) as err:
-        return [f"{d.name}/meta.json: unreadable ({type(err).__name__})"]
-    bad = []
-    if meta.get("index") != index:
-        bad.append(f"{d.name}/meta.json: index {meta.get('index')!r}, expected {index}")
-    if h is not None and meta.get("spec_hash") != h:
-        bad.append(f"{d.name}: made from another spec")
-    want = meta.get("sha256") or {}
-    have = {p.name for p in d.iterdir()} - {"meta.json"}
-    for name in sorted(set(want) - have):
-        bad.append(f"{d.name}/{name}: missing")
-    for name in sorted(have - set(want)):
-        bad.append(f"{d.name}/{name}: not in meta.json")
-    for name in sorted(set(want) & have):
-        try:
-            got = hashlib.sha256((d / name).read_bytes()).hexdigest()
-        except OSError:
-            got = None
-        if got != want[name]:
-            bad.append(f"{d.name}/{name}: sha256 mismatch")
-    return bad
-
-
-def _manifest_line(index: int, meta_bytes: bytes) -> bytes:
-    meta = json.loads(meta_bytes)
-    line = {
-        "index": int(index),
-        "dir": f"samples/{sample_name(index)}",
-        "sample_seed": meta["sample_seed"],
-        "meta_sha256": hashlib.sha256(meta_bytes).hexdigest(),
-        "files": len(meta["sha256"]) + 1,
-    }
-    return (json.dumps(line, sort_keys=True) + "\n").encode()
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    except (AttributeError, ValueError, OSError):
+        old = None
+    try:
+        import trimesh  # noqa: F401
+    finally:
+        if old is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _append(path: Path, data: bytes) -> None:
@@ -115,37 +102,103 @@ def _append(path: Path, data: bytes) -> None:
 _worker: dict = {}
 
 
-def _init_worker(spec_json: str, h: str, threads: int) -> None:
-    """Pool initializer: one Mitsuba per worker, variant chosen once, drjit's threads shared."""
-    import drjit as dr
+def _die_with_parent() -> None:
+    """Linux: this process gets SIGKILL when its parent dies (no orphaned worker writing
+    BrokenPipeError tracebacks into a dead terminal)."""
+    import ctypes
+    import signal
 
-    from render.dataset import _spec_from_json, ensure_variant
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
 
-    dr.set_thread_count(max(1, threads))
-    spec = _spec_from_json(spec_json)
-    ensure_variant(spec.dataset.mode)
-    _worker.update(spec=spec, hash=h)
+
+def _init_worker(wire: str, h: str, threads: int, parent: int) -> None:
+    """Pool initializer: one Mitsuba per worker, variant chosen once, drjit's threads shared.
+    A failure is kept and raised by every task (a failing initializer makes
+    ``multiprocessing`` respawn workers forever)."""
+    import signal
+
+    _die_with_parent()
+    if os.getppid() != parent:  # the parent died before the death signal was armed
+        os._exit(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the pool on Ctrl-C
+    try:
+        import drjit as dr
+
+        dr.set_thread_count(max(1, threads))
+        spec = spec_from_wire(wire)
+        ensure_variant(spec.dataset.mode)
+        import_trimesh()
+        _worker.update(spec=spec, hash=h)
+    except BaseException as err:
+        _worker["error"] = f"{type(err).__name__}: {' '.join(str(err).split())}"
 
 
 def _pool_task(index: int) -> tuple[int, dict]:
+    if "error" in _worker:
+        raise WorkerFailed(f"a dataset worker could not start ({_worker['error']})")
     return index, make_sample(_worker["spec"], index, _worker["hash"])
+
+
+def _stop(pool) -> None:
+    """Stop a pool now: cancel what waits, end the workers (their samples are redone)."""
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(5)
 
 
 def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tuple[int, dict]]:
     if workers <= 1:
-        from render.dataset import ensure_variant
-
         ensure_variant(spec.dataset.mode)
         for i in indices:
             yield i, make_sample(spec, i, h)
         return
     import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
 
-    text = json.dumps(spec_dict(spec), sort_keys=True)
+    wire = spec_wire(spec)
     threads = max(1, (os.cpu_count() or 1) // workers)
     ctx = mp.get_context("spawn")  # a fresh Mitsuba per worker (no forked JIT state)
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(text, h, threads)) as pool:
-        yield from pool.imap(_pool_task, indices, chunksize=1)
+    window = max(2, 2 * workers)
+    pos, deaths = 0, 0
+    while pos < len(indices):
+        pool = ProcessPoolExecutor(
+            workers,
+            mp_context=ctx,
+            initializer=_init_worker,
+            initargs=(wire, h, threads, os.getpid()),
+        )
+        try:
+            futs: dict[int, object] = {}
+            nxt = pos
+            broken = False
+            while pos < len(indices):
+                while nxt < len(indices) and len(futs) < window:
+                    futs[indices[nxt]] = pool.submit(_pool_task, indices[nxt])
+                    nxt += 1
+                i = indices[pos]
+                try:
+                    res = futs.pop(i).result()
+                except BrokenProcessPool:
+                    broken = True
+                    break
+                pos += 1
+                yield res
+            if broken:
+                deaths += 1
+                if deaths > POOL_RESTARTS:
+                    raise WorkerFailed(
+                        f"dataset workers died {deaths} times (killed, or out of memory?) "
+                        f"at sample {sample_name(indices[pos])}: giving up"
+                    )
+        finally:
+            _stop(pool)
 
 
 #: seconds to wait for an existing Ray cluster's port before giving up
@@ -173,10 +226,29 @@ def ray_preflight(address: str | None) -> None:
         raise InputError(f"cannot reach Ray at {address} ({err.strerror or err})") from None
 
 
+def _ray_get(ray, ref, index: int):
+    """``ray.get`` with a task's own exception re-raised as itself (an InputError stays one)
+    and a lost worker as one :class:`WorkerFailed` line."""
+    try:
+        return ray.get(ref)
+    except ray.exceptions.RayTaskError as err:
+        cause = getattr(err, "cause", None)
+        if isinstance(cause, Exception):
+            raise cause from None
+        raise WorkerFailed(
+            f"sample {sample_name(index)} failed in Ray ({type(err).__name__})"
+        ) from None
+    except ray.exceptions.RayError as err:
+        raise WorkerFailed(
+            f"sample {sample_name(index)}: a Ray worker died {RAY_RETRIES + 1} times "
+            f"({type(err).__name__}): giving up"
+        ) from None
+
+
 def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | None):
     import ray
 
-    text = json.dumps(spec_dict(spec), sort_keys=True)
+    wire = spec_wire(spec)
     started = False
     if not ray.is_initialized():
         # "local": a new local Ray of --workers CPUs, never one a "ray start" left running
@@ -196,18 +268,14 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
         window = max(2, 2 * workers)
         pending: dict[int, object] = {}
         it = iter(indices)
-        order = list(indices)
-        nxt = 0
         for i in it:
-            pending[i] = task.remote(text, h, i)
+            pending[i] = task.remote(wire, h, i)
             if len(pending) >= window:
                 break
-        while nxt < len(order):
-            i = order[nxt]
-            files = ray.get(pending.pop(i))
-            nxt += 1
+        for i in indices:
+            files = _ray_get(ray, pending.pop(i), i)
             for j in it:
-                pending[j] = task.remote(text, h, j)
+                pending[j] = task.remote(wire, h, j)
                 break
             yield i, files
     finally:
@@ -215,30 +283,24 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
             ray.shutdown()
 
 
-def _ray_task(spec_json: str, h: str, index: int) -> dict:
+def _ray_task(wire: str, h: str, index: int) -> dict:
     """One sample in a Ray worker (the worker process keeps its Mitsuba variant and JIT)."""
-    from render.dataset import _spec_from_json
-
-    return make_sample(_spec_from_json(spec_json), index, h)
+    return make_sample(spec_from_wire(wire), index, h)
 
 
 # --- generate -----------------------------------------------------------------------------
 
 
-def _read_info(out: Path) -> dict | None:
-    p = out / INFO
-    if not p.exists():
-        return None
-    try:
-        return json.loads(p.read_bytes())
-    except (OSError, ValueError):
-        raise InputError(f"{p}: unreadable; not a dataset directory this tool made") from None
-
-
-def _clean_temporaries(samples: Path) -> int:
+def _clean_temporaries(out: Path) -> int:
+    """Delete the writer's own named temporaries (top level and in ``samples/``)."""
     n = 0
-    for p in samples.glob(".*"):
-        if ".tmp-" in p.name or ".old-" in p.name or p.name.endswith(".lock"):
+    places = [(out, True)]
+    if (out / SAMPLES).is_dir() and not (out / SAMPLES).is_symlink():
+        places.append((out / SAMPLES, False))
+    for where, top in places:
+        for p in where.iterdir():
+            if not is_temporary(p.name, top):
+                continue
             if p.is_dir() and not p.is_symlink():
                 shutil.rmtree(p, ignore_errors=True)
             else:
@@ -246,6 +308,45 @@ def _clean_temporaries(samples: Path) -> int:
                     p.unlink()
             n += 1
     return n
+
+
+def _holds_nothing(out: Path) -> bool:
+    """True when ``out`` holds no finished sample: only an empty manifest, a ``samples/``
+    with at most the writer's temporaries, ``dataset.json`` and temporaries (what a run that
+    failed or was killed before its first sample leaves)."""
+    for p in out.iterdir():
+        if p.name == INFO or is_temporary(p.name, top=True):
+            continue
+        if p.name == MANIFEST and p.is_file() and not p.is_symlink() and p.stat().st_size == 0:
+            continue
+        if p.name == SAMPLES and p.is_dir() and not p.is_symlink():
+            if all(is_temporary(q.name, top=False) for q in p.iterdir()):
+                continue
+        return False
+    return True
+
+
+def _existing(out: Path, h: str) -> dict | None:
+    """The dataset already in ``out`` that this run resumes (None: start afresh); refuse a
+    folder that is not this tool's or holds samples of another spec."""
+    if not out.is_dir():
+        return None
+    info = read_info(out)  # InputError when dataset.json is not ours
+    if info is None:
+        if _holds_nothing(out):
+            return None
+        raise InputError(f"{out}: exists, is not empty and holds no {INFO}: choose another --out")
+    if info.get("spec_hash") != h:
+        if _holds_nothing(out):  # the earlier run made nothing: restart with this spec
+            return None
+        raise InputError(
+            f"{out}: made from a different spec (hash {str(info.get('spec_hash'))[:12]}, this "
+            f"spec {h[:12]}): choose another --out"
+        )
+    bad = strays(out)
+    if bad:
+        raise InputError(f"{out}: {bad[0]}; move it away, then run again (nothing was changed)")
+    return info
 
 
 def generate(
@@ -260,6 +361,8 @@ def generate(
     spec: Spec | None = None,
 ) -> dict:
     """Make (or resume) the dataset of ``spec_path`` in ``out``; return the summary."""
+    from scenes.outputs import output_lock
+
     if engine not in ENGINES:
         raise InputError(f"unknown engine {engine!r} (local or ray)")
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
@@ -271,52 +374,49 @@ def generate(
     spec = spec if spec is not None else load_spec(spec_path)
     if engine == "ray":
         ray_preflight(ray_address)
+    import_trimesh()  # before the first sample: a Ctrl-C during it is not swallowed
     h = spec_hash(spec)
-    target = spec.dataset.samples if limit is None else min(limit, spec.dataset.samples)
+    asked = spec.dataset.samples if limit is None else min(limit, spec.dataset.samples)
     out = check_output(out, want_dir=True)
     t0 = time.perf_counter()
     with output_lock(out):
-        info = _read_info(out) if out.is_dir() else None
-        if info is None and out.is_dir() and any(out.iterdir()):
-            raise InputError(
-                f"{out}: exists, is not empty and holds no {INFO}: choose another --out"
-            )
-        if info is not None and info.get("spec_hash") != h:
-            raise InputError(
-                f"{out}: made from a different spec (hash {str(info.get('spec_hash'))[:12]}, this "
-                f"spec {h[:12]}): choose another --out"
-            )
-        samples = out / "samples"
-        with checked(samples):
-            samples.mkdir(parents=True, exist_ok=True)
+        info = _existing(out, h)
+        cleaned = _clean_temporaries(out) if out.is_dir() else 0
+        # a smaller --limit never shrinks the dataset: the target is the largest asked for
+        target = max(asked, int(info["target"]) if info else 0)
         new_info = {
+            "kind": KIND,
             "spec": spec_dict(spec),
             "spec_hash": h,
             "samples": spec.dataset.samples,
-            "target": max(target, int(info.get("target", 0)) if info else 0),
+            "target": target,
             "versions": versions(),
         }
-        with atomic_file(out / INFO, lock=False) as tmp:
+        with atomic_file(out / INFO, lock=False) as tmp:  # first: the folder is ours from now
             write_bytes(tmp, json_bytes(new_info))
-        cleaned = _clean_temporaries(samples)
+        samples = out / SAMPLES
+        with checked(samples):
+            samples.mkdir(exist_ok=True)
         done, redo, todo = [], [], []
         for i in range(target):
             d = samples / sample_name(i)
-            if d.exists():
-                if not check_sample(d, i, h):
+            if d.exists() or d.is_symlink():
+                if not check_sample(d, i, h, spec.dataset.seed):
                     done.append(i)
                     continue
-                shutil.rmtree(d, ignore_errors=True)
+                if d.is_symlink():
+                    d.unlink()
+                else:
+                    shutil.rmtree(d)
                 redo.append(i)
             todo.append(i)
         # the manifest: rebuilt from the complete samples (a kill may have cut its last line
         # or come between a rename and its line), then appended in index order
         lines = b"".join(
-            _manifest_line(i, (samples / sample_name(i) / "meta.json").read_bytes())
-            for i in sorted(done)
+            manifest_line(i, (samples / sample_name(i) / "meta.json").read_bytes()) for i in done
         )
         man = out / MANIFEST
-        if not man.exists() or man.read_bytes() != lines:
+        if man.is_symlink() or not man.is_file() or man.read_bytes() != lines:
             with atomic_file(man, lock=False) as tmp:
                 write_bytes(tmp, lines)
         if engine == "ray":
@@ -325,16 +425,21 @@ def generate(
             stream = _local(spec, h, todo, workers)
         made = 0
         t_start = time.perf_counter()
-        with _progress(progress, len(todo), len(done)) as advance:
-            for i, files in stream:
-                with atomic_dir(samples / sample_name(i), lock=False) as tmp:
-                    for name, data in files.items():
-                        write_bytes(tmp / name, data)
-                _append(man, _manifest_line(i, files["meta.json"]))
-                made += 1
-                advance()
+        try:
+            with _progress(progress, len(todo), len(done)) as advance:
+                for i, files in stream:
+                    with atomic_dir(samples / sample_name(i), lock=False) as tmp:
+                        for name, data in files.items():
+                            write_bytes(tmp / name, data)
+                    _append(man, manifest_line(i, files["meta.json"]))
+                    made += 1
+                    advance()
+        finally:
+            stream.close()  # stop the workers now (Ctrl-C, a failed sample)
         seconds = time.perf_counter() - t_start
         if redo and made:  # redone samples were appended after later ones: sort, whole
+            import json
+
             recs = man.read_bytes().splitlines(keepends=True)
             recs.sort(key=lambda line: json.loads(line)["index"])
             with atomic_file(man, lock=False) as tmp:
@@ -387,144 +492,3 @@ def _progress(enabled: bool, total: int, skipped: int):
     with Progress(*cols, transient=False) as prog:
         task = prog.add_task("dataset", total=total)
         yield lambda: prog.advance(task)
-
-
-# --- verify -------------------------------------------------------------------------------
-
-
-def verify(out) -> list[str]:
-    """Every problem of a dataset directory (empty list: complete and intact)."""
-    out = Path(out)
-    info = _read_info(out) if out.is_dir() else None
-    if info is None:
-        return [f"{out}: no {INFO} (not a dataset directory)"]
-    h = info.get("spec_hash")
-    target = int(info.get("target", info.get("samples", 0)))
-    samples = out / "samples"
-    bad = []
-    for i in range(target):
-        bad += check_sample(samples / sample_name(i), i, h)
-    man = out / MANIFEST
-    try:
-        text = man.read_bytes().decode()
-    except (OSError, UnicodeDecodeError):
-        return [*bad, f"{MANIFEST}: unreadable"]
-    seen = {}
-    for n, line in enumerate(text.splitlines(), 1):
-        try:
-            rec = json.loads(line)
-            seen[int(rec["index"])] = rec
-        except (ValueError, KeyError, TypeError):
-            bad.append(f"{MANIFEST}: line {n} is not a manifest record")
-    for i in range(target):
-        rec = seen.get(i)
-        if rec is None:
-            bad.append(f"{MANIFEST}: no line for sample {sample_name(i)}")
-            continue
-        m = samples / sample_name(i) / "meta.json"
-        if m.exists() and hashlib.sha256(m.read_bytes()).hexdigest() != rec.get("meta_sha256"):
-            bad.append(f"{MANIFEST}: sample {sample_name(i)} does not match its line")
-    extra = sorted(p.name for p in samples.iterdir()) if samples.is_dir() else []
-    for name in extra:
-        if not (name.isdigit() and len(name) == 7 and int(name) < target):
-            bad.append(f"samples/{name}: not a sample of this dataset")
-    return bad
-
-
-# --- loader -------------------------------------------------------------------------------
-
-
-def _read_image(path: Path) -> np.ndarray:
-    if path.suffix == ".exr":
-        import mitsuba as mi
-
-        if mi.variant() is None:
-            mi.set_variant("scalar_rgb")
-        return np.array(mi.Bitmap(str(path)), dtype=np.float32)
-    import cv2
-
-    a = cv2.imdecode(np.fromfile(str(path), np.uint8), cv2.IMREAD_UNCHANGED)
-    if a is None:
-        raise InputError(f"{path}: not a readable image")
-    if a.ndim == 3 and a.shape[2] == 3:
-        a = cv2.cvtColor(a, cv2.COLOR_BGR2RGB)
-    return a
-
-
-class Dataset:
-    """A dataset directory as a sequence of samples.
-
-    ``Dataset(DIR)[i]`` is a dict: ``index``, ``labels`` (labels.json), ``meta``, ``rig``
-    (rig.json as a dict), ``cameras`` (names), and per camera ``images[cam]`` ((W, W, 3)
-    uint8/uint16 RGB or float32 EXR), ``depth[cam]`` ((W, W) float32 metres, NaN where
-    nothing was hit), ``position[cam]``, ``normal[cam]`` ((W, W, 3) float32),
-    ``instance[cam]`` ((W, W) uint16), each present when the dataset wrote it. ``uv`` holds
-    the observations as arrays: ``uv[cam][board]`` (n, 2) float64 with NaN where unseen.
-    Only complete samples listed in the manifest are indexed (``verify=True`` also checks
-    every hash when opening).
-    """
-
-    def __init__(self, root, verify: bool = False):
-        self.root = Path(root)
-        info = _read_info(self.root) if self.root.is_dir() else None
-        if info is None:
-            raise InputError(f"{self.root}: not a dataset directory (no {INFO})")
-        self.info = info
-        if verify:
-            bad = globals()["verify"](self.root)
-            if bad:
-                raise InputError(f"{self.root}: {len(bad)} problems, first: {bad[0]}")
-        idx = set()
-        man = self.root / MANIFEST
-        if man.exists():
-            for line in man.read_text().splitlines():
-                with contextlib.suppress(ValueError, KeyError, TypeError):
-                    idx.add(int(json.loads(line)["index"]))
-        self.indices = sorted(i for i in idx if (self.root / "samples" / sample_name(i)).is_dir())
-
-    def __len__(self) -> int:
-        return len(self.indices)
-
-    def __iter__(self):
-        for k in range(len(self)):
-            yield self[k]
-
-    def sample_dir(self, k: int) -> Path:
-        return self.root / "samples" / sample_name(self.indices[k])
-
-    def __getitem__(self, k: int) -> dict:
-        if not -len(self) <= k < len(self):
-            raise IndexError(k)
-        d = self.sample_dir(k % len(self))
-        labels = json.loads((d / "labels.json").read_text())
-        meta = json.loads((d / "meta.json").read_text())
-        cams = list(labels["cameras"])
-        out = {
-            "index": meta["index"],
-            "labels": labels,
-            "meta": meta,
-            "rig": json.loads((d / "rig.json").read_text()),
-            "cameras": cams,
-            "images": {},
-        }
-        for cam in cams:
-            out["images"][cam] = _read_image(d / labels["cameras"][cam]["image"])
-            for key in ("depth", "position", "normal"):
-                p = d / f"{cam}_{key}.exr"
-                if p.exists():
-                    a = _read_image(p)
-                    a = a[..., 0] if key == "depth" and a.ndim == 3 else a
-                    if key == "depth":
-                        a = np.where(a > 0, a, np.nan).astype(np.float32)
-                    out.setdefault(key, {})[cam] = a
-            p = d / f"{cam}_instance.png"
-            if p.exists():
-                out.setdefault("instance", {})[cam] = _read_image(p)
-        out["uv"] = {
-            cam: {
-                b: np.array([[np.nan, np.nan] if q is None else q for q in pts], dtype=float)
-                for b, pts in per.items()
-            }
-            for cam, per in labels["observations"].items()
-        }
-        return out

@@ -1,0 +1,187 @@
+"""The loader: a dataset directory as a sequence of samples (numpy arrays and metadata, no
+deep-learning dependency). Every problem it meets is one :class:`DatasetError` naming the
+sample and the file."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+
+from omnistereo.dataset.spec import AOV_OUTPUTS, camera_files
+from omnistereo.dataset.verify import INFO, MANIFEST, SAMPLES, read_info, sample_name
+from scenes.errors import InputError
+
+
+class DatasetError(InputError):
+    """A dataset directory (or one of its samples) that cannot be read as written: the message
+    names the sample and the file. The only error type the loader raises (an
+    :class:`~scenes.errors.InputError`: the CLI reports it in one line, exit 2)."""
+
+
+def _read_image(path: Path) -> np.ndarray:
+    if path.suffix == ".exr":
+        import mitsuba as mi
+
+        if mi.variant() is None:
+            mi.set_variant("scalar_rgb")
+        return np.array(mi.Bitmap(str(path)), dtype=np.float32)
+    import cv2
+
+    a = cv2.imdecode(np.fromfile(str(path), np.uint8), cv2.IMREAD_UNCHANGED)
+    if a is None:
+        raise ValueError("not a readable image")
+    if a.ndim == 3 and a.shape[2] == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_BGR2RGB)
+    return a
+
+
+def _read(d: Path, name: str, how):
+    """``how(path)`` with every failure as a DatasetError naming the sample and the file."""
+    p = d / name
+    try:
+        if p.is_symlink() or not p.is_file():
+            raise FileNotFoundError("missing or not a regular file")
+        return how(p)
+    except DatasetError:
+        raise
+    except Exception as err:  # a reader's own error type (OSError, ValueError, RuntimeError)
+        why = " ".join(str(err).split())[:200] or type(err).__name__
+        raise DatasetError(f"{d.parent.parent}: sample {d.name}, {name}: {why}") from None
+
+
+def _json(p: Path):
+    return json.loads(p.read_bytes().decode())
+
+
+class Dataset:
+    """A dataset directory as a sequence of samples.
+
+    ``Dataset(DIR)[i]`` is a dict: ``index``, ``labels`` (labels.json), ``meta``, ``rig``
+    (rig.json as a dict), ``cameras`` (names), and per camera ``images[cam]`` ((W, W, 3)
+    uint8/uint16 RGB or float32 EXR), ``depth[cam]`` ((W, W) float32 metres, NaN where
+    nothing was hit), ``position[cam]``, ``normal[cam]`` ((W, W, 3) float32),
+    ``instance[cam]`` ((W, W) uint16), each present when the dataset wrote it. ``uv`` holds
+    the observations as arrays: ``uv[cam][board]`` (n, 2) float64 with NaN where unseen.
+    The samples are the manifest's lines (which must be in index order, one per sample);
+    each sample's ``meta.json`` must be the one its line names (a swapped or replaced sample
+    is refused). ``verify=True`` also checks every hash when opening. Every problem raises
+    :class:`DatasetError` with the sample and file named.
+    """
+
+    def __init__(self, root, verify: bool = False):
+        self.root = Path(root)
+        try:
+            info = read_info(self.root) if self.root.is_dir() else None
+        except InputError as err:
+            raise DatasetError(str(err)) from None
+        if info is None:
+            raise DatasetError(f"{self.root}: not a dataset directory (no {INFO})")
+        self.info = info
+        if verify:
+            from omnistereo.dataset.verify import verify as _verify
+
+            bad = _verify(self.root)
+            if bad:
+                raise DatasetError(f"{self.root}: {len(bad)} problems, first: {bad[0]}")
+        self._lines = self._read_manifest()
+        self.indices = [rec["index"] for rec in self._lines]
+
+    def _read_manifest(self) -> list[dict]:
+        man = self.root / MANIFEST
+        if not man.exists():
+            return []
+        try:
+            text = man.read_bytes().decode()
+        except (OSError, UnicodeDecodeError) as err:
+            raise DatasetError(f"{self.root}: {MANIFEST}: unreadable ({err})") from None
+        recs = []
+        for n, line in enumerate(text.splitlines(), 1):
+            try:
+                rec = json.loads(line)
+                i = rec["index"]
+                ok = (
+                    isinstance(i, int)
+                    and not isinstance(i, bool)
+                    and i == len(recs)
+                    and rec.get("dir") == f"{SAMPLES}/{sample_name(i)}"
+                    and isinstance(rec.get("meta_sha256"), str)
+                )
+            except (ValueError, KeyError, TypeError):
+                ok = False
+            if not ok:
+                raise DatasetError(
+                    f"{self.root}: {MANIFEST}: line {n} is not the line of sample "
+                    f"{sample_name(len(recs))} (damaged, reordered or edited)"
+                )
+            recs.append(rec)
+        return recs
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+    def __iter__(self):
+        for k in range(len(self)):
+            yield self[k]
+
+    def sample_dir(self, k: int) -> Path:
+        return self.root / SAMPLES / sample_name(self.indices[k])
+
+    def __getitem__(self, k: int) -> dict:
+        if not -len(self) <= k < len(self):
+            raise IndexError(k)
+        k %= len(self)
+        d = self.sample_dir(k)
+        rec = self._lines[k]
+        meta_bytes = _read(d, "meta.json", lambda p: p.read_bytes())
+        if hashlib.sha256(meta_bytes).hexdigest() != rec["meta_sha256"]:
+            raise DatasetError(
+                f"{self.root}: sample {d.name}, meta.json: not the sample its manifest line "
+                "names (swapped, replaced or edited)"
+            )
+        meta = _read(d, "meta.json", _json)
+        labels = _read(d, "labels.json", _json)
+        try:
+            cams = list(labels["cameras"])
+            images = {c: labels["cameras"][c]["image"] for c in cams}
+            observations = labels["observations"]
+        except (KeyError, TypeError):
+            raise DatasetError(
+                f"{self.root}: sample {d.name}, labels.json: not a sample's labels"
+            ) from None
+        have = set(meta.get("sha256") or {})
+        out = {
+            "index": meta.get("index"),
+            "labels": labels,
+            "meta": meta,
+            "rig": _read(d, "rig.json", _json),
+            "cameras": cams,
+            "images": {},
+        }
+        for cam in cams:
+            out["images"][cam] = _read(d, images[cam], _read_image)
+            fn = camera_files(cam)
+            for key in AOV_OUTPUTS:
+                if fn[key] in have:
+                    a = _read(d, fn[key], _read_image)
+                    a = a[..., 0] if key == "depth" and a.ndim == 3 else a
+                    if key == "depth":
+                        a = np.where(a > 0, a, np.nan).astype(np.float32)
+                    out.setdefault(key, {})[cam] = a
+            if fn["instance"] in have:
+                out.setdefault("instance", {})[cam] = _read(d, fn["instance"], _read_image)
+        try:
+            out["uv"] = {
+                cam: {
+                    b: np.array([[np.nan, np.nan] if q is None else q for q in pts], dtype=float)
+                    for b, pts in per.items()
+                }
+                for cam, per in observations.items()
+            }
+        except (AttributeError, TypeError, ValueError):
+            raise DatasetError(
+                f"{self.root}: sample {d.name}, labels.json: observations are not uv lists"
+            ) from None
+        return out

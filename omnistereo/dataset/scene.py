@@ -1,0 +1,258 @@
+"""Everything random about one sample except the render noise: the room around the rig, a
+random rig, boards placed where the rig sees them, clutter, lights, seeds
+(:func:`scene_of_sample`, a pure function of the resolved spec and the index)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from omnistereo.dataset.sensor import sensor_params
+from omnistereo.dataset.spec import Spec, _i, _tilt, _u, _unit, sample_seed
+from scenes import world
+from scenes.rig import CameraEntry, Rig, parse_rig
+from scenes.targets import Checkerboard
+
+
+def _pair(r) -> tuple[float, float]:
+    """A spec value or ``[lo, hi]`` range as ``(lo, hi)``."""
+    return (float(r[0]), float(r[1])) if isinstance(r, (tuple, list)) else (float(r), float(r))
+
+
+def room_box(rng, spec: Spec) -> tuple[np.ndarray, np.ndarray]:
+    """Room size from the spec's ranges: centred on x = y = 0, floor at z = 0."""
+    s = np.array([_u(rng, r) for r in spec.scene.size])
+    return np.array([-s[0] / 2, -s[1] / 2, 0.0]), np.array([s[0] / 2, s[1] / 2, s[2]])
+
+
+def random_rig(rng, spec: Spec, lo, hi) -> tuple[Rig, dict]:
+    """N cameras on a horizontal line at one height inside the room (a baseline that does not
+    fit is shortened, and said so in the returned notes)."""
+    from scenes.camera import eccentricity_for_view
+
+    r = spec.rig
+    n = _i(rng, r.cameras)
+    margin = 0.3
+    h = float(np.clip(_u(rng, r.height), lo[2] + margin, hi[2] - margin))
+    base = _u(rng, r.baseline)
+    theta = rng.uniform(0, 2 * np.pi)
+    u = np.array([math.cos(theta), math.sin(theta), 0.0])
+    span = np.abs(u[:2]) * base * (n - 1)
+    room = (hi - lo)[:2] - 2 * margin
+    fit = min(1.0, *(room[k] / span[k] for k in range(2) if span[k] > 1e-12))
+    notes = {}
+    if fit < 1.0:
+        notes["baseline_shortened_from"] = base
+        base *= fit
+    half = 0.5 * np.abs(u[:2]) * base * (n - 1)
+    c_lo = lo[:2] + margin + half
+    c_hi = hi[:2] - margin - half
+    c = np.append(rng.uniform(c_lo, np.maximum(c_hi, c_lo)), h)
+    if r.axis == "horizontal":
+        a0 = np.array([-u[1], u[0], 0.0])
+        if np.dot(a0, -c) < 0:  # face the room's middle
+            a0 = -a0
+    else:
+        a0 = np.array([0.0, 0.0, -1.0 if r.axis == "down" else 1.0])
+    cams = []
+    for k in range(n):
+        fov = _u(rng, r.fov_deg)
+        if r.eccentricity is not None:
+            eps = _u(rng, r.eccentricity)
+        else:
+            pm = r.phi_max_deg if r.phi_max_deg is not None else (95.0, 110.0)
+            pm = float(np.clip(_u(rng, pm), fov / 2 + 1.0, 179.0 - fov / 2))
+            eps = float(eccentricity_for_view(math.radians(pm), math.radians(fov / 2)))
+        pos = c + (k - (n - 1) / 2) * base * u
+        axis = _tilt(rng, a0, r.tilt_deg)
+        cams.append(
+            CameraEntry(
+                name=f"cam{k}",
+                position=tuple(float(x) for x in pos),
+                axis=tuple(float(x) for x in axis),
+                eccentricity=eps,
+                perspective_fov_deg=fov,
+                image_size=spec.dataset.image_size,
+                mirror_rim_radius=r.rim_radius,
+            )
+        )
+    return Rig(method="random", cameras=cams), notes
+
+
+def fixed_room_box(rng, spec: Spec, rig: Rig):
+    """A room of the sampled size around a given rig (grown to hold it with a margin)."""
+    P = np.array([c.position for c in rig.cameras])
+    lo, hi = room_box(rng, spec)
+    mid = P.mean(axis=0)
+    shift = np.array([mid[0], mid[1], 0.0])
+    lo, hi = lo + shift, hi + shift
+    lo = np.minimum(lo, P.min(axis=0) - 0.5)
+    hi = np.maximum(hi, P.max(axis=0) + 0.5)
+    lo[2] = min(lo[2], 0.0)
+    return lo, hi
+
+
+def board_corners_extent(b: Checkerboard) -> np.ndarray:
+    """(4, 3) the board's outer corners (border included), world metres."""
+    right, up, _ = b.frame()
+    hw, hh = b.board_half_size
+    c = np.asarray(b.center, dtype=float)
+    return np.array([c + sx * hw * right + sy * hh * up for sx in (-1, 1) for sy in (-1, 1)])
+
+
+def board_pose(b: Checkerboard) -> list:
+    """4x4 board -> world: columns right, up, normal (of the patterned side), centre."""
+    right, up, n = b.frame()
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right, up, n, np.asarray(b.center, dtype=float)
+    return T.tolist()
+
+
+def seen_whole(rig: Rig, boards, props=()) -> dict:
+    """``{board: [cameras that see every corner]}`` (boards and props occlude)."""
+    vis = visibility(rig, boards, props)
+    return {
+        b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
+        for b in boards
+    }
+
+
+def visibility(rig: Rig, boards, props=()) -> dict:
+    """``{camera: {board: (uv (n, 2) NaN where unseen, visible (n,) bool)}}`` — the render
+    labels' visibility, plus occlusion by props."""
+    from render.labels import corner_visibility
+
+    out = {}
+    for e in rig.cameras:
+        cv = corner_visibility(e, list(boards))
+        if props:
+            O = np.asarray(e.position, dtype=float)
+            for b in boards:
+                uv, vis = cv[b.name]
+                hid = world.hidden_by_props(O, b.corners_world(), list(props))
+                vis = vis & ~hid
+                uv = uv.copy()
+                uv[~vis] = np.nan
+                cv[b.name] = (uv, vis)
+        out[e.name] = cv
+    return out
+
+
+def place_boards(rng, spec: Spec, rig: Rig, lo, hi) -> list[Checkerboard]:
+    """Boards at random poses in front of the rig, each kept only when ``min_cameras``
+    cameras see all its corners (after ``tries`` attempts the best pose found is kept; the
+    labels then flag it)."""
+    bs = spec.scene.boards
+    n = _i(rng, bs.count)
+    P = np.array([c.position for c in rig.cameras])
+    A = np.array([c.axis for c in rig.cameras])
+    mid = P.mean(axis=0)
+    axis = A.mean(axis=0)
+    axis = _unit(axis) if np.linalg.norm(axis) > 1e-6 else _unit(A[0])
+    phi = min(c.camera().phi_max for c in rig.cameras)
+    cone = math.degrees(min(max(phi - math.radians(15), math.radians(10)), math.radians(80)))
+    boards: list[Checkerboard] = []
+    for k in range(n):
+        rows, cols = _i(rng, bs.rows), _i(rng, bs.cols)
+        if rows % 2 == cols % 2:  # odd x even: no 180-degree ambiguity
+            cols += 1
+        square = _u(rng, bs.square)
+        best, best_n = None, -1
+        for _ in range(bs.tries):
+            v = _tilt(rng, axis, (0.0, cone))
+            d = _u(rng, bs.distance)
+            center = mid + d * v
+            normal = _tilt(rng, -v, bs.tilt_deg)
+            up = (0.0, 0.0, 1.0) if abs(normal[2]) < 0.95 else (0.0, 1.0, 0.0)
+            b = Checkerboard(
+                f"board{k}",
+                rows,
+                cols,
+                square,
+                tuple(map(float, center)),
+                tuple(map(float, normal)),
+                up,
+            )
+            ext = board_corners_extent(b)
+            if np.any(ext < lo + 0.05) or np.any(ext > hi - 0.05):
+                continue
+            r_b = math.hypot(*b.board_half_size)
+            if any(
+                np.linalg.norm(np.asarray(o.center) - center) < r_b + math.hypot(*o.board_half_size)
+                for o in boards
+            ):
+                continue
+            if np.min(np.linalg.norm(P - center, axis=1)) < r_b + 0.2:
+                continue
+            m = len(seen_whole(rig, [*boards, b])[b.name])
+            if m > best_n:
+                best, best_n = b, m
+            if m >= bs.min_cameras:
+                break
+        if best is not None:
+            boards.append(best)
+    return boards
+
+
+def scene_of_sample(spec: Spec, index: int) -> dict:
+    """Everything random about sample ``index`` except the render noise: rig, room, textures,
+    boards, props, lights (as parameters), sensor parameters and seeds."""
+    ss = np.random.SeedSequence([spec.dataset.seed, index])
+    s_rig, s_room, s_boards, s_props, s_light, s_render, s_sensor = ss.spawn(7)
+    r_room = np.random.default_rng(s_room)
+    notes = {}
+    if spec.fixed_rig is not None:
+        rig = parse_rig(spec.fixed_rig)
+        lo, hi = fixed_room_box(r_room, spec, rig)
+    else:
+        lo, hi = room_box(r_room, spec)
+        rig, notes = random_rig(np.random.default_rng(s_rig), spec, lo, hi)
+    kinds = list(spec.scene.textures)
+    tex_kind = {f: str(r_room.choice(kinds)) for f in world.FACES}
+    tex = {f: world.make_texture(k, r_room) for f, k in tex_kind.items()}
+    tile = _u(r_room, spec.scene.tile_m)
+    bright = _u(r_room, spec.scene.wall_brightness)
+    r_boards = np.random.default_rng(s_boards)
+    boards = place_boards(r_boards, spec, rig, lo, hi)
+    missing = _i(np.random.default_rng(s_boards), spec.scene.boards.count) - len(boards)
+    if missing:  # no pose inside the room: said in the labels, never silently
+        notes["boards_not_placed"] = missing
+    r_props = np.random.default_rng(s_props)
+    keep = [(np.asarray(c.position), 0.3) for c in rig.cameras]
+    keep += [(np.asarray(b.center), math.hypot(*b.board_half_size) + 0.05) for b in boards]
+    props = world.clutter(
+        r_props,
+        _i(r_props, spec.scene.clutter),
+        lo,
+        hi,
+        _pair(spec.scene.clutter_size),
+        keep,
+        first_id=len(boards) + 1,
+    )
+    r_light = np.random.default_rng(s_light)
+    # count, power, and the state every camera's light generator starts from
+    lights = (
+        _i(r_light, spec.lighting.lights),
+        _u(r_light, spec.lighting.power),
+        s_light.spawn(1)[0].generate_state(4),
+    )
+    n_cam = len(rig.cameras)
+    render_seeds = [int(s) for s in s_render.generate_state(n_cam)]
+    return {
+        "seed_entropy": [int(spec.dataset.seed), int(index)],
+        "sample_seed": sample_seed(spec.dataset.seed, index),
+        "rig": rig,
+        "notes": notes,
+        "room": (lo, hi),
+        "textures": tex,
+        "texture_kinds": tex_kind,
+        "tile_m": tile,
+        "wall_brightness": bright,
+        "boards": boards,
+        "props": props,
+        "lights": lights,
+        "render_seeds": render_seeds,
+        "sensor_seeds": s_sensor.spawn(n_cam),
+        "sensor": sensor_params(np.random.default_rng(s_sensor), spec.sensor),
+    }

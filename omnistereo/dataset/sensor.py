@@ -1,0 +1,78 @@
+"""The sensor model: vignetting, blur, photon and additive noise, sRGB or linear encoding,
+quantization (linear radiance in, sensor signal and integer images out)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from omnistereo.dataset.spec import SensorSection, _u
+
+# --- sensor model ----------------------------------------------------------------------
+
+
+def srgb_encode(x: np.ndarray) -> np.ndarray:
+    """Linear [0, 1] -> sRGB-encoded [0, 1] (IEC 61966-2-1)."""
+    x = np.clip(x, 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def sensor_params(rng, s: SensorSection) -> dict:
+    return {
+        "noise_sigma": _u(rng, s.noise_sigma),
+        "photons": None if s.photons is None else _u(rng, s.photons),
+        "blur_sigma_px": _u(rng, s.blur_sigma_px),
+        "vignetting": _u(rng, s.vignetting),
+        "encoding": s.encoding,
+    }
+
+
+def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarray:
+    """Linear radiance (W, W, 3) -> linear sensor signal in [0, 1]: vignetting, Gaussian blur,
+    photon (Poisson) and additive Gaussian noise, in that order; outside the rim stays 0."""
+    import cv2
+
+    x = np.array(img, dtype=np.float64)  # a copy: the steps below work in place
+    W = x.shape[0]
+    if p["vignetting"] > 0:
+        x *= (1.0 - p["vignetting"] * _radius2(W))[..., None]
+    if p["blur_sigma_px"] > 0:
+        x = cv2.GaussianBlur(x, (0, 0), p["blur_sigma_px"], borderType=cv2.BORDER_REPLICATE)
+    if p["photons"] is not None:
+        x = rng.poisson(np.clip(x, 0, None) * p["photons"]) / p["photons"]
+    if p["noise_sigma"] > 0:
+        x += rng.normal(0.0, p["noise_sigma"], x.shape)
+    np.clip(x, 0.0, 1.0, out=x)
+    x[~inside] = 0.0
+    return x
+
+
+@lru_cache(maxsize=4)
+def _radius2(W: int) -> np.ndarray:
+    """(W, W) squared distance from the image centre in units of the rim radius, clipped to
+    [0, 1] (read-only; once per image size)."""
+    c = (W - 1) / 2.0
+    y, xx = np.mgrid[0:W, 0:W]
+    r2 = np.clip(((xx - c) ** 2 + (y - c) ** 2) / (W / 2.0) ** 2, 0, 1)
+    r2.flags.writeable = False
+    return r2
+
+
+@lru_cache(maxsize=4)
+def _rim(W: int) -> np.ndarray:
+    """:func:`render.engine.rim_mask` once per image size (read-only)."""
+    from render.engine import rim_mask
+
+    m = rim_mask(W)
+    m.flags.writeable = False
+    return m
+
+
+def quantize(x: np.ndarray, encoding: str, bits: int) -> np.ndarray:
+    y = srgb_encode(x) if encoding == "srgb" else x
+    top = (1 << bits) - 1
+    z = y * top
+    np.rint(z, out=z)
+    np.clip(z, 0, top, out=z)
+    return z.astype(np.uint8 if bits == 8 else np.uint16)

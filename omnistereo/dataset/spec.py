@@ -1,0 +1,399 @@
+"""The dataset spec: TOML tables validated once (:func:`parse_spec`), the rig of ``rig.file`` /
+``rig.room`` resolved into ``fixed_rig``, the canonical hash, and the wire form workers receive.
+
+Every number is a value or a ``[lo, hi]`` range sampled per sample (integers inclusive); see the
+README's "Datasets" section for what each key does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import platform
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from scenes import world
+from scenes.errors import InputError
+from scenes.rig import parse_rig
+from scenes.room import MAX_IMAGE_SIZE, Int, Num, read_toml, validate
+
+LAYOUT_VERSION = 1
+OUTPUTS = ("png8", "png16", "exr", "depth", "position", "normal", "instance")
+AOV_OUTPUTS = {"depth": "depth", "position": "position", "normal": "normal"}
+MAX_DATASET_SAMPLES = 10_000_000
+MAX_CAMERAS = 16
+MAX_BOARDS = 16
+MAX_CLUTTER = 64
+#: instance id of a pixel whose samples hit different shapes
+MIXED_ID = 65535
+
+Range = Num | tuple[Num, Num]
+IntRange = Int | tuple[Int, Int]
+
+
+def _check_range(v, what, lo=None, hi=None):
+    a, b = (v, v) if not isinstance(v, tuple) else v
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise ValueError(f"{what} must be finite")
+    if a > b:
+        raise ValueError(f"{what}: range [lo, hi] needs lo <= hi, got [{a}, {b}]")
+    if lo is not None and a < lo:
+        raise ValueError(f"{what} must be >= {lo}, got {a}")
+    if hi is not None and b > hi:
+        raise ValueError(f"{what} must be <= {hi}, got {b}")
+
+
+class _S(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class DatasetSection(_S):
+    samples: Int = Field(ge=1, le=MAX_DATASET_SAMPLES)
+    seed: Int = Field(default=0, ge=0, le=2**32 - 1)
+    image_size: Int = Field(default=600, ge=16, le=MAX_IMAGE_SIZE)
+    spp: Int = Field(default=16, ge=1, le=4096)
+    mode: Literal["analytic", "mesh"] = "analytic"
+    outputs: list[Literal[OUTPUTS]] = Field(default_factory=lambda: ["png8"], min_length=1)
+
+    @model_validator(mode="after")
+    def _ok(self):
+        if not ({"png8", "png16", "exr"} & set(self.outputs)):
+            raise ValueError("outputs needs an image: png8, png16 or exr")
+        aov = set(self.outputs) - {"png8", "png16", "exr", "instance"}  # instance: own pass
+        if aov and self.mode != "analytic":
+            raise ValueError(f"outputs {sorted(aov)} need mode = 'analytic'")
+        if len(set(self.outputs)) != len(self.outputs):
+            raise ValueError("outputs lists a format twice")
+        return self
+
+
+class RigSection(_S):
+    file: str | None = None  # a rig JSON, relative to the spec file
+    room: str | None = None  # a room TOML designed once (bisection)
+    cameras: IntRange = 2
+    eccentricity: Range | None = None
+    phi_max_deg: Range | None = None
+    fov_deg: Range = 60.0
+    baseline: Range = (0.3, 1.0)
+    height: Range = (1.0, 2.0)
+    tilt_deg: Range = 0.0
+    axis: Literal["horizontal", "down", "up"] = "horizontal"
+    rim_radius: Num = Field(default=0.03, gt=0, le=1.0)
+
+    @model_validator(mode="after")
+    def _ok(self):
+        if self.file is not None and self.room is not None:
+            raise ValueError("give file or room, not both")
+        random_keys = self.model_fields_set - {"file", "room"}
+        if (self.file or self.room) and random_keys:
+            raise ValueError(f"{sorted(random_keys)[0]} applies to random rigs (no file or room)")
+        _check_range(self.cameras, "cameras", 2, MAX_CAMERAS)
+        if self.eccentricity is not None and self.phi_max_deg is not None:
+            raise ValueError("give eccentricity or phi_max_deg, not both")
+        if self.eccentricity is not None:
+            _check_range(self.eccentricity, "eccentricity", 1.0001, 100.0)
+        _check_range(self.fov_deg, "fov_deg", 1.0, 170.0)
+        fov = self.fov_deg if isinstance(self.fov_deg, tuple) else (self.fov_deg,) * 2
+        if self.phi_max_deg is not None:
+            _check_range(self.phi_max_deg, "phi_max_deg", 0.0, 179.0)
+            pm = (
+                self.phi_max_deg if isinstance(self.phi_max_deg, tuple) else (self.phi_max_deg,) * 2
+            )
+            if pm[0] <= fov[1] / 2 or pm[1] >= 180 - fov[1] / 2:
+                raise ValueError(
+                    "phi_max_deg must lie in (fov_deg/2, 180 - fov_deg/2) for every fov_deg"
+                )
+        _check_range(self.baseline, "baseline", 0.01, 100.0)
+        _check_range(self.height, "height", 0.0, 100.0)
+        _check_range(self.tilt_deg, "tilt_deg", 0.0, 90.0)
+        return self
+
+
+class BoardsSection(_S):
+    count: IntRange = 1
+    rows: IntRange = 6
+    cols: IntRange = 9
+    square: Range = (0.04, 0.08)
+    distance: Range = (1.0, 3.0)
+    tilt_deg: Range = (0.0, 40.0)
+    min_cameras: Int = Field(default=2, ge=1, le=MAX_CAMERAS)
+    tries: Int = Field(default=60, ge=1, le=10_000)
+
+    @model_validator(mode="after")
+    def _ok(self):
+        _check_range(self.count, "boards.count", 0, MAX_BOARDS)
+        _check_range(self.rows, "boards.rows", 2, 40)
+        _check_range(self.cols, "boards.cols", 2, 40)
+        _check_range(self.square, "boards.square", 1e-3, 10.0)
+        _check_range(self.distance, "boards.distance", 0.05, 1000.0)
+        _check_range(self.tilt_deg, "boards.tilt_deg", 0.0, 80.0)
+        return self
+
+
+class SceneSection(_S):
+    size: tuple[Range, Range, Range] = ((4.0, 8.0), (4.0, 8.0), (2.5, 3.5))
+    textures: list[Literal[world.TEXTURE_KINDS]] = Field(
+        default_factory=lambda: ["checker", "noise", "stripes", "bricks"], min_length=1
+    )
+    tile_m: Range = (0.5, 2.0)
+    wall_brightness: Range = (0.3, 0.7)
+    clutter: IntRange = 0
+    clutter_size: Range = (0.2, 0.8)
+    boards: BoardsSection = Field(default_factory=BoardsSection)
+
+    @model_validator(mode="after")
+    def _ok(self):
+        for k, r in zip("xyz", self.size, strict=True):
+            _check_range(r, f"size {k}", 0.5, 1000.0)
+        _check_range(self.tile_m, "tile_m", 0.01, 100.0)
+        _check_range(self.wall_brightness, "wall_brightness", 0.0, 10.0)
+        _check_range(self.clutter, "clutter", 0, MAX_CLUTTER)
+        _check_range(self.clutter_size, "clutter_size", 0.01, 10.0)
+        return self
+
+
+class LightingSection(_S):
+    mode: Literal["emitter", "path"] = "emitter"
+    lights: IntRange = (1, 3)
+    power: Range = (2.0, 5.0)
+    max_depth: Int = Field(default=6, ge=1, le=64)
+
+    @model_validator(mode="after")
+    def _ok(self):
+        _check_range(self.lights, "lights", 0, 16)
+        _check_range(self.power, "power", 0.0, 1e6)
+        return self
+
+
+class SensorSection(_S):
+    noise_sigma: Range = 0.0  # additive Gaussian, fraction of full scale
+    photons: Range | None = None  # full-scale photon count (Poisson noise); None: off
+    blur_sigma_px: Range = 0.0
+    vignetting: Range = 0.0  # relative loss of brightness at the rim
+    encoding: Literal["linear", "srgb"] = "linear"
+
+    @model_validator(mode="after")
+    def _ok(self):
+        _check_range(self.noise_sigma, "noise_sigma", 0.0, 1.0)
+        if self.photons is not None:
+            _check_range(self.photons, "photons", 1.0, 1e9)
+        _check_range(self.blur_sigma_px, "blur_sigma_px", 0.0, 50.0)
+        _check_range(self.vignetting, "vignetting", 0.0, 1.0)
+        return self
+
+
+class Spec(_S):
+    dataset: DatasetSection
+    rig: RigSection = Field(default_factory=RigSection)
+    scene: SceneSection = Field(default_factory=SceneSection)
+    lighting: LightingSection = Field(default_factory=LightingSection)
+    sensor: SensorSection = Field(default_factory=SensorSection)
+    #: filled by :func:`load_spec` for ``rig.file`` / ``rig.room``: the rig every sample uses
+    fixed_rig: dict | None = None
+    layout_version: Int = LAYOUT_VERSION
+
+
+# --- spec reading, hashing -----------------------------------------------------------------
+
+
+#: files every sample holds besides the per-camera ones
+SAMPLE_FILES = ("labels.json", "rig.json", "camchain.yaml", "meta.json")
+
+
+def camera_files(name: str) -> dict[str, str]:
+    """Every file name a sample may hold for camera ``name``, by output (the one place the
+    names are derived: the writer, the loader and the collision check use it)."""
+    return {
+        "png8": f"{name}.png",
+        "png16": f"{name}_16.png",
+        "exr": f"{name}.exr",
+        **{o: f"{name}_{o}.exr" for o in AOV_OUTPUTS},
+        "instance": f"{name}_instance.png",
+        "opencv": f"{name}_opencv.yaml",
+    }
+
+
+def check_camera_names(names, source: str = "spec") -> None:
+    """Refuse camera names whose files would collide (``X`` and ``X_depth`` both write
+    ``X_depth.exr``), checked against every file any output writes, ignoring case (a
+    case-insensitive file system folds ``A.png`` and ``a.png``)."""
+    owner: dict[str, str] = {n.lower(): "the sample" for n in SAMPLE_FILES}
+    for cam in names:
+        for f in camera_files(cam).values():
+            other = owner.setdefault(f.lower(), cam)
+            if other != cam:
+                raise InputError(
+                    f"{source}: camera {cam!r} would write {f}, which {other!r} also writes: "
+                    "rename one of the cameras"
+                )
+
+
+def _check_resolved(spec: Spec, source: str) -> None:
+    """Checks of the resolved spec (the fixed rig known): run by :func:`parse_spec` and again
+    by :func:`spec_from_wire`, so a worker accepts exactly what the command accepted."""
+    bs = spec.scene.boards
+    if spec.fixed_rig is not None:
+        rig = parse_rig(spec.fixed_rig, source)
+        n = len(rig.cameras)
+        if n < 2:
+            raise InputError(f"{source}: the rig has {n} camera; a dataset needs >= 2")
+        check_camera_names([c.name for c in rig.cameras], source)
+        n_max = n
+    else:
+        n_max = spec.rig.cameras[1] if isinstance(spec.rig.cameras, tuple) else spec.rig.cameras
+    if bs.min_cameras > n_max:
+        raise InputError(
+            f"{source}: scene.boards.min_cameras = {bs.min_cameras} but the rig has at most "
+            f"{n_max} cameras"
+        )
+    lights = spec.lighting.lights
+    if spec.lighting.mode == "path" and (lights[0] if isinstance(lights, tuple) else lights) < 1:
+        raise InputError(
+            f"{source}: lighting.mode = 'path' with lights = 0 renders black images: "
+            "lights must be >= 1 (or mode = 'emitter')"
+        )
+
+
+def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
+    """Validate a spec dict; resolve ``rig.file`` / ``rig.room`` into ``fixed_rig``."""
+    if not isinstance(data, dict) or "dataset" not in data:
+        raise InputError(f"{source}: a dataset spec needs a [dataset] table")
+    if "fixed_rig" in data or "layout_version" in data:
+        raise InputError(f"{source}: unknown key (fixed_rig/layout_version are written, not read)")
+    spec = validate(Spec, data, source)
+    base = Path(base_dir) if base_dir is not None else Path(".")
+    size = spec.dataset.image_size
+    rig = None
+    if spec.rig.file is not None:
+        from scenes.rig import load_rig
+
+        rig = load_rig(base / spec.rig.file)
+    elif spec.rig.room is not None:
+        # the rig-from-room design happens here, in the command layer, and is passed down
+        from optimize.design import design
+        from scenes.room import load_room
+
+        rig = design(load_room(base / spec.rig.room), "bisection")
+    if rig is not None:
+        d = rig.model_dump(mode="json", exclude_none=True)
+        for c in d["cameras"]:  # every sample of a dataset has the dataset's image size
+            if "image_size" in c:
+                c["image_size"] = size
+        spec.fixed_rig = {"cameras": d["cameras"], "method": d.get("method")}
+    _check_resolved(spec, source)
+    from render.engine import check_render_request
+
+    check_render_request(size, spec.dataset.spp, spec.dataset.seed, spec.dataset.mode)
+    return spec
+
+
+def load_spec(path) -> Spec:
+    path = Path(path)
+    return parse_spec(read_toml(path), str(path), path.parent)
+
+
+def spec_dict(spec: Spec) -> dict:
+    """The resolved spec with every default filled in (what ``dataset.json`` records and the
+    hash covers; not a form the validators accept back: see :func:`spec_wire`)."""
+    return spec.model_dump(mode="json")
+
+
+def spec_hash(spec: Spec | dict) -> str:
+    """sha256 of the canonical JSON of the resolved spec (the fixed rig included)."""
+    d = spec_dict(spec) if isinstance(spec, Spec) else spec
+    return hashlib.sha256(json.dumps(d, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def spec_wire(spec: Spec) -> str:
+    """The canonical form workers receive: the keys the user set (defaults left out, so the
+    "applies to random rigs" rule sees what it saw in the TOML) plus the resolved rig.
+    :func:`spec_from_wire` gives back a spec of the same :func:`spec_hash` (tested for random,
+    ``room =`` and ``file =`` rigs)."""
+    d = spec.model_dump(mode="json", exclude_unset=True)
+    d["fixed_rig"] = spec.fixed_rig
+    d["layout_version"] = spec.layout_version
+    return json.dumps(d, sort_keys=True, separators=(",", ":"))
+
+
+@lru_cache(maxsize=8)
+def spec_from_wire(text: str) -> Spec:
+    """:func:`spec_wire`'s text back as a :class:`Spec`, through the same validation."""
+    spec = validate(Spec, json.loads(text), "resolved spec")
+    _check_resolved(spec, "resolved spec")
+    return spec
+
+
+def sample_seed(seed: int, index: int) -> int:
+    """The recorded seed of sample ``index`` (``SeedSequence([seed, index])``'s first word)."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
+
+
+def versions() -> dict:
+    """Versions that can change a sample's bytes (recorded in meta.json and dataset.json)."""
+    return dict(_versions())
+
+
+@lru_cache(maxsize=1)
+def _versions() -> dict:
+    # once per process: importlib.metadata took 5 ms per sample
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for dist in (
+        "omnistereo",
+        "mitsuba",
+        "drjit",
+        "numpy",
+        "opencv-contrib-python-headless",
+        "trimesh",
+    ):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    out["layout"] = LAYOUT_VERSION
+    return out
+
+
+# --- sampling helpers ----------------------------------------------------------------------
+
+
+def _u(rng, r) -> float:
+    if isinstance(r, (tuple, list)):
+        return float(rng.uniform(r[0], r[1])) if r[1] > r[0] else float(r[0])
+    return float(r)
+
+
+def _i(rng, r) -> int:
+    if isinstance(r, (tuple, list)):
+        return int(rng.integers(r[0], r[1] + 1))
+    return int(r)
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
+def _perp(a) -> np.ndarray:
+    """A unit vector perpendicular to ``a``."""
+    t = np.array([1.0, 0, 0]) if abs(a[0]) < 0.9 else np.array([0, 1.0, 0])
+    return _unit(np.cross(a, t))
+
+
+def _tilt(rng, a, max_deg_range) -> np.ndarray:
+    """``a`` turned by an angle from ``max_deg_range`` about a random perpendicular axis."""
+    ang = math.radians(_u(rng, max_deg_range))
+    if ang == 0:
+        return _unit(a)
+    p = _perp(a)
+    q = np.cross(a, p)
+    psi = rng.uniform(0, 2 * np.pi)
+    w = math.cos(psi) * p + math.sin(psi) * q
+    return _unit(math.cos(ang) * a + math.sin(ang) * w)
