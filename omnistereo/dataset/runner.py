@@ -72,20 +72,29 @@ class WorkerFailed(RuntimeError):
 
 
 def import_trimesh() -> None:
-    """Import trimesh with SIGINT/SIGTERM held back: its ``except BaseException`` around its
-    own imports would swallow a Ctrl-C that arrives meanwhile (the signal is delivered when
-    the import is done)."""
+    """Import trimesh with SIGINT/SIGTERM noted, not raised, meanwhile: its ``except
+    BaseException`` around its own imports would swallow the KeyboardInterrupt of a Ctrl-C
+    that arrives during the import. A signal noted is re-delivered to the handler that was
+    in place once the import is done."""
     import signal
 
+    got: list[int] = []
+    sigs = (signal.SIGINT, signal.SIGTERM)
     try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    except (AttributeError, ValueError, OSError):
-        old = None
+        old = {s: signal.signal(s, lambda signum, frame: got.append(signum)) for s in sigs}
+    except ValueError:  # not the main thread: signals are not ours to handle
+        old = {}
     try:
         import trimesh  # noqa: F401
     finally:
-        if old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, h in old.items():
+            signal.signal(s, h)
+    for s in dict.fromkeys(got):
+        h = old.get(s)
+        if callable(h):
+            h(s, None)
+        elif h == signal.SIG_DFL:
+            signal.raise_signal(s)
 
 
 def _append(path: Path, data: bytes) -> None:
@@ -437,7 +446,8 @@ def generate(
         finally:
             stream.close()  # stop the workers now (Ctrl-C, a failed sample)
         seconds = time.perf_counter() - t_start
-        if redo and made:  # redone samples were appended after later ones: sort, whole
+        if made and done and min(todo) < max(done):
+            # redone or missing samples were appended after later ones: sort, whole
             import json
 
             recs = man.read_bytes().splitlines(keepends=True)
