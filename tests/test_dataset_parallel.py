@@ -6,6 +6,7 @@ Tiny sizes (64 px, 4 spp, 3 samples)."""
 
 from __future__ import annotations
 
+import contextlib
 import filecmp
 import importlib.util
 import json
@@ -197,3 +198,68 @@ def test_a_sigkilled_pool_worker_is_survived_byte_identical(specs, one_worker, t
     assert p.returncode == 0, err
     assert _trees_equal(out, one_worker["file"]) == []
     assert ds.verify(out) == []
+
+
+def _descendants(pid: int) -> dict[int, str]:
+    """{pid: start time} of every descendant of ``pid`` now."""
+    t = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+                t[int(d.name)] = (int(f[1]), f[19])
+            except (OSError, IndexError, ValueError):
+                pass
+    kids, grew = {pid}, True
+    while grew:
+        grew = False
+        for p, (pp, _) in t.items():
+            if pp in kids and p not in kids:
+                kids.add(p)
+                grew = True
+    return {p: t[p][1] for p in kids - {pid}}
+
+
+def _alive(procs: dict[int, str]) -> list[int]:
+    out = []
+    for p, start in procs.items():
+        try:
+            f = (Path("/proc") / str(p) / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if f[19] == start and f[0] != "Z":
+            out.append(p)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason="Ray extra not installed")
+def test_a_sigkilled_ray_driver_leaves_no_ray_process(specs, tmp_path):
+    p = _cli([specs["file"], "--out", tmp_path / "R", "--workers", "2", "--engine", "ray"])
+    seen: dict[int, str] = {}
+    t_end = time.monotonic() + 90
+    while p.poll() is None and time.monotonic() < t_end:
+        seen.update(_descendants(p.pid))
+        if any(b"RuntimeEnvAgent" in _cmd(q) for q in seen) and len(seen) > 6:
+            break
+        time.sleep(0.2)
+    assert p.poll() is None, "the run ended before the kill: nothing was tested"
+    time.sleep(1.0)
+    seen.update(_descendants(p.pid))
+    p.kill()  # the driver only (its pool of Ray processes is left to the watcher)
+    p.communicate()
+    t_end = time.monotonic() + 15
+    while _alive(seen) and time.monotonic() < t_end:
+        time.sleep(0.2)
+    left = {q: _cmd(q)[:60] for q in _alive(seen)}
+    for q in left:  # do not leave them to the rest of the suite
+        with contextlib.suppress(OSError):
+            os.kill(q, signal.SIGKILL)
+    assert left == {}
+
+
+def _cmd(pid: int) -> bytes:
+    try:
+        return (Path("/proc") / str(pid) / "cmdline").read_bytes()
+    except OSError:
+        return b""

@@ -267,9 +267,13 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
             if address
             else {"address": "local", "num_cpus": max(1, workers), "_node_ip_address": "127.0.0.1"}
         )
+        from omnistereo.dataset import reaper
+
+        watcher = None if address else reaper.start()  # a local Ray: its agents die with us
         try:
             ray.init(include_dashboard=False, log_to_driver=False, **kw)
         except Exception as err:  # a bad address, no cluster there
+            reaper.stop(watcher)
             raise InputError(f"cannot start or reach Ray ({str(err).splitlines()[0]})") from None
         started = True
     try:
@@ -290,6 +294,7 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
     finally:
         if started:
             ray.shutdown()
+            reaper.stop(watcher)
 
 
 def _ray_task(wire: str, h: str, index: int) -> dict:
