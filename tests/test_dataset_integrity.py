@@ -399,3 +399,30 @@ def test_ctrl_c_during_the_trimesh_import_is_honoured():
     # where trimesh imports in under 50 ms the signal comes after the import and both pass
     if got["import trimesh"][0] == "interrupted":
         pytest.skip("trimesh imported before the signal: the swallowing case was not reached")
+
+
+# --- house order -------------------------------------------------------------------------
+
+
+def test_render_holds_no_dataset_code_and_imports_no_optimize():
+    import ast
+
+    for p in sorted((ROOT / "render").glob("*.py")):
+        assert "dataset" not in p.name, p
+        for node in ast.walk(ast.parse(p.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            for n in names:
+                assert not n.startswith(("optimize", "omnistereo")), (p.name, n)
+    for p in sorted((ROOT / "omnistereo" / "dataset").glob("*.py")):
+        assert len(p.read_text().splitlines()) <= 800, p
+
+
+def test_command_engines_are_the_runners():
+    from omnistereo.commands import dataset as cmd
+    from omnistereo.dataset.runner import ENGINES
+
+    assert cmd.ENGINES == ENGINES

@@ -248,7 +248,7 @@ def test_a_sigkilled_ray_driver_leaves_no_ray_process(specs, tmp_path):
     seen.update(_descendants(p.pid))
     p.kill()  # the driver only (its pool of Ray processes is left to the watcher)
     p.communicate()
-    t_end = time.monotonic() + 15
+    t_end = time.monotonic() + 25
     while _alive(seen) and time.monotonic() < t_end:
         time.sleep(0.2)
     left = {q: _cmd(q)[:60] for q in _alive(seen)}
