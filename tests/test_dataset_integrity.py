@@ -426,3 +426,30 @@ def test_command_engines_are_the_runners():
     from omnistereo.dataset.runner import ENGINES
 
     assert cmd.ENGINES == ENGINES
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_in_the_first_sample_is_interrupted_exit_1(tmp_path, sig):
+    import signal
+    import time
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(TINY.replace("clutter = 1", "clutter = 2"))
+    out = tmp_path / "D"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "omnistereo.cli", "dataset", str(spec), "--out", str(out)],
+        cwd=ROOT,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    t_end = time.monotonic() + 60
+    while not (out / "dataset.json").exists() and p.poll() is None and time.monotonic() < t_end:
+        time.sleep(0.01)
+    assert p.poll() is None, "the run ended before the signal"
+    p.send_signal(getattr(signal, sig))  # during sample 0 (dataset.json is written first)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 1 and err.strip().splitlines() == ["omnistereo: interrupted"], err
+    assert not list((out / "samples").glob("[0-9]*"))  # nothing half-made left as a sample
