@@ -453,3 +453,45 @@ def test_a_signal_in_the_first_sample_is_interrupted_exit_1(tmp_path, sig):
     _, err = p.communicate(timeout=60)
     assert p.returncode == 1 and err.strip().splitlines() == ["omnistereo: interrupted"], err
     assert not list((out / "samples").glob("[0-9]*"))  # nothing half-made left as a sample
+
+
+# --- reading without Mitsuba ---------------------------------------------------------------
+
+
+def test_exrs_read_with_numpy_alone_equal_mitsubas_reading(tmp_path):
+    import mitsuba as mi
+
+    from omnistereo.dataset.loader import read_exr
+    from omnistereo.dataset.sample import exr_bytes
+
+    if mi.variant() is None:
+        mi.set_variant("scalar_rgb")
+    rng = np.random.default_rng(20261216)
+    for shape in [(7, 5), (6, 9, 3)]:
+        a = rng.normal(size=shape).astype(np.float32)
+        a[0, 0] = np.nan
+        data = exr_bytes(a)
+        back = read_exr(data)
+        assert np.array_equal(back, np.nan_to_num(a, nan=0.0)), shape
+        p = tmp_path / "a.exr"
+        p.write_bytes(data)
+        assert np.array_equal(np.array(mi.Bitmap(str(p)), dtype=np.float32).reshape(shape), back)
+        with pytest.raises(ValueError):
+            read_exr(data[: len(data) // 2])
+
+
+def test_the_loader_needs_no_mitsuba(ref):
+    _, out = ref
+    code = (
+        "import sys; from omnistereo.dataset import Dataset; s = Dataset(sys.argv[1])[1]; "
+        "assert s['depth']['cam0'].ndim == 2; print('mitsuba' in sys.modules)"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code, str(out)],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False"

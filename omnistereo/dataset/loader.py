@@ -1,6 +1,6 @@
-"""The loader: a dataset directory as a sequence of samples (numpy arrays and metadata, no
-deep-learning dependency). Every problem it meets is one :class:`DatasetError` naming the
-sample and the file."""
+"""The loader: a dataset directory as a sequence of samples (numpy arrays and metadata; numpy
+and OpenCV only: no Mitsuba, no deep-learning dependency). Every problem it meets is one
+:class:`DatasetError` naming the sample and the file."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from omnistereo.dataset.spec import AOV_OUTPUTS, camera_files
+from omnistereo.dataset.spec import AOV_OUTPUTS, MIXED_ID, camera_files
 from omnistereo.dataset.verify import INFO, MANIFEST, SAMPLES, read_info, sample_name
 from scenes.errors import InputError
 
@@ -21,13 +21,64 @@ class DatasetError(InputError):
     :class:`~scenes.errors.InputError`: the CLI reports it in one line, exit 2)."""
 
 
+def read_exr(data: bytes) -> np.ndarray:
+    """An uncompressed scanline OpenEXR (what :func:`omnistereo.dataset.sample.exr_bytes`
+    writes: FLOAT or HALF channels) as float32 ``(H, W)`` (one channel) or ``(H, W, C)`` with
+    ``R``, ``G``, ``B`` first, with numpy alone; ValueError for anything else (a compressed
+    or tiled file, a truncated one)."""
+    import struct
+
+    mv = memoryview(data)
+    if len(data) < 8 or struct.unpack_from("<ii", data, 0) != (20000630, 2):
+        raise ValueError("not a scanline OpenEXR file")
+    pos, attrs = 8, {}
+    while True:
+        end = data.index(b"\0", pos)
+        name = data[pos:end].decode("latin-1")
+        pos = end + 1
+        if not name:
+            break
+        end = data.index(b"\0", pos)
+        (size,) = struct.unpack_from("<i", data, end + 1)
+        attrs[name] = bytes(mv[end + 5 : end + 5 + size])
+        pos = end + 5 + size
+    if attrs.get("compression") != b"\0":
+        raise ValueError("a compressed OpenEXR (only uncompressed files are read with numpy)")
+    chans, q, ch = [], 0, attrs["channels"]
+    while ch[q] != 0:
+        end = ch.index(b"\0", q)
+        (kind,) = struct.unpack_from("<i", ch, end + 1)
+        if kind not in (1, 2):
+            raise ValueError("an OpenEXR channel that is not HALF or FLOAT")
+        chans.append((ch[q:end].decode("latin-1"), "<f2" if kind == 1 else "<f4"))
+        q = end + 17
+    x0, y0, x1, y1 = struct.unpack("<iiii", attrs["dataWindow"])
+    W, H = x1 - x0 + 1, y1 - y0 + 1
+    if W < 1 or H < 1:
+        raise ValueError("an empty OpenEXR data window")
+    offsets = np.frombuffer(data, dtype="<u8", count=H, offset=pos)
+    row = [(n, np.dtype(dt)) for n, dt in chans]
+    line = sum(dt.itemsize * W for _, dt in row)
+    out = np.empty((H, W, len(row)), dtype=np.float32)
+    for y, off in enumerate(offsets.tolist()):
+        if off + 8 + line > len(data):
+            raise ValueError(f"truncated OpenEXR (scanline {y})")
+        yy, size = struct.unpack_from("<ii", data, off)
+        if size != line or not 0 <= yy - y0 < H:
+            raise ValueError(f"an OpenEXR scanline {y} that is not uncompressed")
+        q = off + 8
+        for k, (_, dt) in enumerate(row):
+            out[yy - y0, :, k] = np.frombuffer(data, dtype=dt, count=W, offset=q)
+            q += dt.itemsize * W
+    names = [n for n, _ in row]
+    order = sorted(range(len(names)), key=lambda k: ("RGB".find(names[k]) % 4, names[k]))
+    out = out[..., order]
+    return out[..., 0] if out.shape[2] == 1 else out
+
+
 def _read_image(path: Path) -> np.ndarray:
     if path.suffix == ".exr":
-        import mitsuba as mi
-
-        if mi.variant() is None:
-            mi.set_variant("scalar_rgb")
-        return np.array(mi.Bitmap(str(path)), dtype=np.float32)
+        return read_exr(path.read_bytes())
     import cv2
 
     a = cv2.imdecode(np.fromfile(str(path), np.uint8), cv2.IMREAD_UNCHANGED)
@@ -63,7 +114,9 @@ class Dataset:
     (rig.json as a dict), ``cameras`` (names), and per camera ``images[cam]`` ((W, W, 3)
     uint8/uint16 RGB or float32 EXR), ``depth[cam]`` ((W, W) float32 metres, NaN where
     nothing was hit), ``position[cam]``, ``normal[cam]`` ((W, W, 3) float32),
-    ``instance[cam]`` ((W, W) uint16), each present when the dataset wrote it. ``uv`` holds
+    ``instance[cam]`` ((W, W) uint16) and ``mixed[cam]`` ((W, W) bool: pixels whose samples
+    hit different shapes, where depth, position and normal blend two surfaces), each present
+    when the dataset wrote it. EXRs are read with numpy (:func:`read_exr`), no Mitsuba. ``uv`` holds
     the observations as arrays: ``uv[cam][board]`` (n, 2) float64 with NaN where unseen.
     The samples are the manifest's lines (which must be in index order, one per sample);
     each sample's ``meta.json`` must be the one its line names (a swapped or replaced sample
@@ -171,7 +224,11 @@ class Dataset:
                         a = np.where(a > 0, a, np.nan).astype(np.float32)
                     out.setdefault(key, {})[cam] = a
             if fn["instance"] in have:
-                out.setdefault("instance", {})[cam] = _read(d, fn["instance"], _read_image)
+                inst = _read(d, fn["instance"], _read_image)
+                out.setdefault("instance", {})[cam] = inst
+                # pixels whose samples hit different shapes: their depth/position/normal are
+                # blends of two surfaces ("flying pixels")
+                out.setdefault("mixed", {})[cam] = inst == MIXED_ID
         try:
             out["uv"] = {
                 cam: {
