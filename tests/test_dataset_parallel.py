@@ -263,3 +263,37 @@ def _cmd(pid: int) -> bytes:
         return (Path("/proc") / str(pid) / "cmdline").read_bytes()
     except OSError:
         return b""
+
+
+@pytest.mark.slow
+def test_workers_that_keep_dying_fail_the_run_in_one_line(specs, tmp_path, monkeypatch):
+    import threading
+
+    from omnistereo.dataset import runner
+
+    monkeypatch.setattr(runner, "POOL_RESTARTS", 0)  # read by this process, not the workers
+    stop = threading.Event()
+    killed = []
+
+    def killer():
+        while not stop.is_set() and not killed:
+            w = _pool_workers(os.getpid())
+            if len(w) == 2:
+                time.sleep(0.5)
+                os.kill(w[0], signal.SIGKILL)
+                killed.append(w[0])
+            time.sleep(0.05)
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    out = tmp_path / "F"
+    try:
+        with pytest.raises(runner.WorkerFailed, match="died 1 times") as ei:
+            ds.generate(specs["file"], out, workers=2, progress=False)
+    finally:
+        stop.set()
+        th.join(5)
+    assert killed and "\n" not in str(ei.value)
+    assert _pool_workers(os.getpid()) == []  # the pool is gone, nothing left running
+    s = ds.generate(specs["file"], out, workers=1, progress=False)  # and it resumes
+    assert s["skipped"] + s["made"] == 3 and ds.verify(out) == []
