@@ -178,6 +178,16 @@ def _pool_workers(pid: int) -> list[int]:
 @pytest.mark.slow
 def test_a_sigkilled_pool_worker_is_survived_byte_identical(specs, one_worker, tmp_path):
     out = tmp_path / "K"
+    # first the whole command SIGKILLed after its first sample (kill + resume on a fixed rig)
+    p = _cli([specs["file"], "--out", out, "--workers", "2", "--no-progress"])
+    t_end = time.monotonic() + 120
+    while p.poll() is None and time.monotonic() < t_end:
+        if (out / "samples" / "0000000").is_dir():
+            break
+        time.sleep(0.02)
+    os.killpg(p.pid, signal.SIGKILL)
+    p.communicate()
+    # then the resumed run loses one pool worker (what the OOM killer does)
     p = _cli([specs["file"], "--out", out, "--workers", "2", "--no-progress"])
     killed = None
     t_end = time.monotonic() + 120
