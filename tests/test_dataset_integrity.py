@@ -495,3 +495,32 @@ def test_the_loader_needs_no_mitsuba(ref):
     )
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "False"
+
+
+def test_collate_pads_rigs_of_different_camera_counts(tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        TINY.replace("cameras = 2", "cameras = [2, 3]").replace(
+            'outputs = ["png8", "depth"]', 'outputs = ["png8", "depth", "instance"]'
+        )
+    )
+    out = tmp_path / "D"
+    ds.generate(spec, out, limit=4, progress=False)
+    data = ds.Dataset(out)
+    batch = [data[k] for k in range(len(data))]
+    counts = [len(s["cameras"]) for s in batch]
+    assert len(set(counts)) == 2, f"all samples had {counts[0]} cameras: padding not tested"
+    b = ds.collate(batch)
+    C = max(counts)
+    W = batch[0]["labels"]["cameras"]["cam0"]["width"]
+    assert b["images"].shape == (4, C, W, W, 3) and b["depth"].shape == (4, C, W, W)
+    assert b["camera_mask"].tolist() == [[k < n for k in range(C)] for n in counts]
+    for i, s in enumerate(batch):
+        for k, cam in enumerate(s["cameras"]):
+            assert np.array_equal(b["images"][i, k], s["images"][cam])
+            assert np.array_equal(b["mixed"][i, k], s["instance"][cam] == 65535)
+        for k in range(len(s["cameras"]), C):
+            assert np.isnan(b["depth"][i, k]).all() and not b["images"][i, k].any()
+    assert all(u is s["uv"] for u, s in zip(b["uv"], batch, strict=True))  # ragged: as is
+    with pytest.raises(ds.DatasetError):
+        ds.collate([])

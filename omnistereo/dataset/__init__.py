@@ -14,8 +14,8 @@
 The public imports: ``from omnistereo.dataset import Dataset, DatasetError, generate, verify``.
 """
 
-from omnistereo.dataset.loader import Dataset, DatasetError
+from omnistereo.dataset.loader import Dataset, DatasetError, collate
 from omnistereo.dataset.runner import WorkerFailed, generate
 from omnistereo.dataset.verify import verify
 
-__all__ = ["Dataset", "DatasetError", "WorkerFailed", "generate", "verify"]
+__all__ = ["Dataset", "DatasetError", "WorkerFailed", "collate", "generate", "verify"]

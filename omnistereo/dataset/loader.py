@@ -242,3 +242,40 @@ class Dataset:
                 f"{self.root}: sample {d.name}, labels.json: observations are not uv lists"
             ) from None
         return out
+
+
+#: per-camera arrays :func:`collate` stacks (when every sample of the batch has them)
+_STACKED = ("images", "depth", "position", "normal", "instance", "mixed")
+
+
+def collate(batch: list[dict]) -> dict:
+    """Samples of :class:`Dataset` as one batch, for rigs of different camera counts:
+    ``images`` etc. as numpy arrays ``(B, C, ...)`` with ``C`` the batch's largest camera
+    count, padded with zeros (NaN for depth/position/normal, False for mixed) where a sample has
+    fewer cameras; ``camera_mask`` ``(B, C)`` bool says which are real; ``cameras``, ``index``,
+    ``labels``, ``meta``, ``rig`` and ``uv`` stay per-sample lists (ragged). Use it as a
+    PyTorch ``DataLoader``'s ``collate_fn`` and ``torch.from_numpy`` the arrays; it needs
+    numpy only. Images of different sizes in one batch raise :class:`DatasetError`."""
+    if not batch:
+        raise DatasetError("collate: an empty batch")
+    C = max(len(s["cameras"]) for s in batch)
+    out: dict = {
+        "camera_mask": np.array(
+            [[k < len(s["cameras"]) for k in range(C)] for s in batch], dtype=bool
+        ),
+        **{k: [s[k] for s in batch] for k in ("index", "cameras", "labels", "meta", "rig", "uv")},
+    }
+    for key in _STACKED:
+        if not all(key in s for s in batch):
+            continue
+        first = next(iter(batch[0][key].values()))
+        shapes = {a.shape for s in batch for a in s[key].values()}
+        if len(shapes) != 1:
+            raise DatasetError(f"collate: {key} of different shapes in one batch: {sorted(shapes)}")
+        fill = np.nan if first.dtype.kind == "f" else 0
+        arr = np.full((len(batch), C, *first.shape), fill, dtype=first.dtype)
+        for b, s in enumerate(batch):
+            for k, cam in enumerate(s["cameras"]):
+                arr[b, k] = s[key][cam]
+        out[key] = arr
+    return out
