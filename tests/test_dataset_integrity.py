@@ -524,3 +524,27 @@ def test_collate_pads_rigs_of_different_camera_counts(tmp_path):
     assert all(u is s["uv"] for u, s in zip(b["uv"], batch, strict=True))  # ragged: as is
     with pytest.raises(ds.DatasetError):
         ds.collate([])
+
+
+def test_npy_aovs_equal_the_exrs_and_load_with_numpy(tmp_path):
+    from omnistereo.dataset.loader import read_exr
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        TINY.replace('outputs = ["png8", "depth"]', 'outputs = ["png8", "depth", "normal", "npy"]')
+    )
+    out = tmp_path / "D"
+    ds.generate(spec, out, limit=1, progress=False)
+    d = out / "samples" / "0000000"
+    for cam in ("cam0", "cam1"):
+        for aov in ("depth", "normal"):
+            a = np.load(d / f"{cam}_{aov}.npy", allow_pickle=False)
+            assert a.dtype == np.float32
+            assert np.array_equal(a, read_exr((d / f"{cam}_{aov}.exr").read_bytes()))
+    s = ds.Dataset(out, verify=True)[0]
+    assert np.array_equal(s["normal"]["cam0"], np.load(d / "cam0_normal.npy"))
+    # npy without an AOV to write is refused when the spec is read
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TINY.replace('outputs = ["png8", "depth"]', 'outputs = ["png8", "npy"]'))
+    with pytest.raises(ValueError, match="npy"):
+        load_spec(bad)

@@ -217,12 +217,17 @@ class Dataset:
             out["images"][cam] = _read(d, images[cam], _read_image)
             fn = camera_files(cam)
             for key in AOV_OUTPUTS:
-                if fn[key] in have:
+                npy = fn[f"npy_{key}"]
+                if npy in have:  # the same values as the EXR, faster to read
+                    a = _read(d, npy, lambda p: np.load(p, allow_pickle=False))
+                elif fn[key] in have:
                     a = _read(d, fn[key], _read_image)
-                    a = a[..., 0] if key == "depth" and a.ndim == 3 else a
-                    if key == "depth":
-                        a = np.where(a > 0, a, np.nan).astype(np.float32)
-                    out.setdefault(key, {})[cam] = a
+                else:
+                    continue
+                a = a[..., 0] if key == "depth" and a.ndim == 3 else a
+                if key == "depth":
+                    a = np.where(a > 0, a, np.nan).astype(np.float32)
+                out.setdefault(key, {})[cam] = a
             if fn["instance"] in have:
                 inst = _read(d, fn["instance"], _read_image)
                 out.setdefault("instance", {})[cam] = inst

@@ -19,6 +19,7 @@ Files of a sample (``<cam>`` = camera name):
 ``<cam>_depth.exr``         distance from the effective viewpoint, metres, 0 where no hit
 ``<cam>_position.exr``      world position of the hit, metres
 ``<cam>_normal.exr``        world shading normal
+``<cam>_<aov>.npy``         with ``npy``: each AOV above also as a float32 ``.npy`` (numpy alone)
 ``<cam>_instance.png``      16-bit instance id: 0 walls/nothing, boards and props as in
                             ``labels.json``, 65535 where a pixel's samples hit different shapes
 ``labels.json``             the render contract's labels plus board poses, props, room, lighting,
@@ -152,6 +153,15 @@ def exr_bytes(arr: np.ndarray) -> bytes:
     start = len(header) + 8 * H
     offsets = (start + np.arange(H, dtype=np.int64) * (8 + line)).astype("<u8")
     return header + offsets.tobytes() + rows.tobytes()
+
+
+def npy_bytes(arr: np.ndarray) -> bytes:
+    """A float32 ``.npy`` of an AOV (NaN written as 0, as in the EXR): ``numpy.load`` reads it."""
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.nan_to_num(np.asarray(arr, dtype=np.float32), nan=0.0), allow_pickle=False)
+    return buf.getvalue()
 
 
 def _lights_in_frame(lo, hi, state, count, power, frame):
@@ -297,6 +307,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         for o in AOV_OUTPUTS:
             if o in outs:
                 files[fn[o]] = exr_bytes(getattr(r, o))
+                if "npy" in outs:
+                    files[fn[f"npy_{o}"]] = npy_bytes(getattr(r, o))
         if "instance" in outs:
             inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k])
             files[fn["instance"]] = encode_png(inst, rgb=False)

@@ -24,7 +24,8 @@ from scenes.rig import parse_rig
 from scenes.room import MAX_IMAGE_SIZE, Int, Num, read_toml, validate
 
 LAYOUT_VERSION = 1
-OUTPUTS = ("png8", "png16", "exr", "depth", "position", "normal", "instance")
+#: ``npy`` writes each geometric AOV also as a ``.npy`` (float32, readable with numpy alone)
+OUTPUTS = ("png8", "png16", "exr", "depth", "position", "normal", "instance", "npy")
 AOV_OUTPUTS = {"depth": "depth", "position": "position", "normal": "normal"}
 MAX_DATASET_SAMPLES = 10_000_000
 MAX_CAMERAS = 16
@@ -70,6 +71,8 @@ class DatasetSection(_S):
             raise ValueError(f"outputs {sorted(aov)} need mode = 'analytic'")
         if len(set(self.outputs)) != len(self.outputs):
             raise ValueError("outputs lists a format twice")
+        if "npy" in self.outputs and not set(AOV_OUTPUTS) & set(self.outputs):
+            raise ValueError("outputs 'npy' writes the AOVs as .npy: add depth, position or normal")
         return self
 
 
@@ -214,6 +217,7 @@ def camera_files(name: str) -> dict[str, str]:
         "png16": f"{name}_16.png",
         "exr": f"{name}.exr",
         **{o: f"{name}_{o}.exr" for o in AOV_OUTPUTS},
+        **{f"npy_{o}": f"{name}_{o}.npy" for o in AOV_OUTPUTS},
         "instance": f"{name}_instance.png",
         "opencv": f"{name}_opencv.yaml",
     }
