@@ -397,7 +397,10 @@ def generate(
         info = _existing(out, h)
         cleaned = _clean_temporaries(out) if out.is_dir() else 0
         # a smaller --limit never shrinks the dataset: the target is the largest asked for
-        target = max(asked, int(info["target"]) if info else 0)
+        recorded = info.get("target") if info else 0
+        if isinstance(recorded, bool) or not isinstance(recorded, int):
+            recorded = 0  # an edited target: samples above what is asked then count as strays
+        target = max(asked, min(recorded, spec.dataset.samples))
         new_info = {
             "kind": KIND,
             "spec": spec_dict(spec),
