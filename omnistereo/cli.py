@@ -40,9 +40,8 @@ def build_parser(command: str | None = None):
     and the others by name (so one command imports only its own module)."""
     import argparse
     import importlib
-    import importlib.util
 
-    from omnistereo.commands import COMMANDS, FALLBACK
+    from omnistereo.commands import COMMANDS
     from scenes.errors import InputError
 
     class _Parser(argparse.ArgumentParser):
@@ -61,11 +60,8 @@ def build_parser(command: str | None = None):
         if command is not None and name != command:
             sub.add_parser(name, help=help_)
             continue
-        for mod in (module, FALLBACK.get(name)):
-            if mod is not None and importlib.util.find_spec(mod) is not None:
-                m = importlib.import_module(mod)
-                (getattr(m, "add_parser", None) or m.add_parsers)(sub)
-                break
+        m = importlib.import_module(module)
+        (getattr(m, "add_parser", None) or m.add_parsers)(sub)
     return p
 
 

@@ -13,8 +13,7 @@ import math
 
 from scenes.errors import InputError
 
-#: command -> (module, one-line help); the dataset module is written by the dataset package's
-#: owner: until it exists the older ``omnistereo.dataset_cli`` provides the command
+#: command -> (module, one-line help)
 COMMANDS = {
     "design": ("omnistereo.commands.design", "optimize camera poses and mirrors for a room"),
     "render": (
@@ -50,8 +49,6 @@ COMMANDS = {
         "one offline HTML page that shows a design in its room",
     ),
 }
-#: older module names that still provide a command (until the dataset package lands)
-FALLBACK = {"dataset": "omnistereo.dataset_cli"}
 
 #: bounds of command-line numbers that are not render settings (those: render.settings)
 MAX_REPS = 100_000

@@ -1,0 +1,398 @@
+"""One dataset sample as a pure function: ``make_sample(spec, index) -> {file name: bytes}``.
+
+Sample ``i`` depends only on the resolved spec (which holds the dataset seed) and ``i``: every
+random choice comes from ``numpy.random.SeedSequence([seed, i])``, split into independent
+streams (rig, room, boards, clutter, lights, render seeds, sensor noise), never from worker
+order or time. The files are returned as bytes so a local process pool and Ray tasks run the
+same function; the caller writes them (atomically, see :mod:`omnistereo.dataset`).
+
+The spec (TOML, see the README's "Datasets" section) is validated by :func:`parse_spec`:
+every number is a value or a ``[lo, hi]`` range sampled per sample (integers inclusive).
+
+Files of a sample (``<cam>`` = camera name):
+
+=========================== ======================================================================
+``<cam>.png``               the image (8-bit with ``png8``; ``png16`` writes ``<cam>_16.png``),
+                            after the sensor model (vignetting, blur, photon and additive noise,
+                            sRGB or linear), model orientation
+``<cam>.exr``               float RGB after the sensor model, before quantization (``exr``)
+``<cam>_depth.exr``         distance from the effective viewpoint, metres, 0 where no hit
+``<cam>_position.exr``      world position of the hit, metres
+``<cam>_normal.exr``        world shading normal
+``<cam>_<aov>.npy``         with ``npy``: each AOV above also as a float32 ``.npy`` (numpy alone)
+``<cam>_instance.png``      16-bit instance id: 0 walls/nothing, boards and props as in
+                            ``labels.json``, 65535 where a pixel's samples hit different shapes
+``labels.json``             the render contract's labels plus board poses, props, room, lighting,
+                            sensor parameters, which cameras see each board whole
+``rig.json``                the sample's rig (the rig file format)
+``<cam>_opencv.yaml``       OpenCV omnidir FileStorage (K, xi, D, image size, rvec, tvec)
+``camchain.yaml``           Kalibr camchain (``omni`` model, ``radtan`` zeros, ``T_cn_cnm1``)
+``meta.json``               index, sample seed, spec hash, variant, versions, sha256 of every file
+=========================== ======================================================================
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import struct
+import tempfile
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
+from omnistereo.dataset.sensor import _rim, apply_sensor, quantize
+from omnistereo.dataset.spec import (
+    AOV_OUTPUTS,
+    MIXED_ID,
+    OUTPUTS,
+    Spec,
+    camera_files,
+    check_camera_names,
+    spec_from_wire,
+    spec_hash,
+    versions,
+)
+from render import world
+from scenes.outputs import encode_png, json_bytes
+from scenes.rig import Rig
+
+# --- camera files ------------------------------------------------------------------------
+
+
+def camera_model_files(rig: Rig) -> dict[str, bytes]:
+    """Per-camera OpenCV omnidir FileStorage YAML and the rig's Kalibr camchain, written by
+    :mod:`scenes.exports` (one writer of each format in the project)."""
+    from scenes.exports import kalibr_camchain, opencv_yaml
+
+    out = {
+        camera_files(e.name)["opencv"]: opencv_yaml([(e.name, e.camera(), e.cam2world())]).encode()
+        for e in rig.cameras
+    }
+    out["camchain.yaml"] = kalibr_camchain(rig).encode()
+    return out
+
+
+# --- the sample ------------------------------------------------------------------------
+
+
+_state: dict = {}
+
+
+def ensure_variant(mode: str) -> str:
+    """Choose the Mitsuba variant once per process (the JIT stays warm across samples)."""
+    v = _state.get("variant")
+    if v is None:
+        from render.variants import choose_variant
+
+        v = choose_variant(os.environ.get("OMNISTEREO_VARIANT"), mode)
+        _state["variant"] = v
+    return v
+
+
+def _tmpdir() -> Path:
+    """This process's scratch directory (prop PLYs in mesh mode), removed at exit."""
+    d = _state.get("tmp")
+    if d is None or not Path(d).is_dir():
+        import atexit
+        import shutil
+
+        d = tempfile.mkdtemp(prefix="omnistereo-ds-")
+        atexit.register(shutil.rmtree, d, True)
+        _state["tmp"] = d
+    return Path(d)
+
+
+def _exr_attr(name: str, kind: str, value: bytes) -> bytes:
+    return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value
+
+
+def exr_bytes(arr: np.ndarray) -> bytes:
+    """Uncompressed scanline OpenEXR of a float32 image, ``(H, W)`` (channel ``Y``) or
+    ``(H, W, 3)`` (``R``, ``G``, ``B``); NaN written as 0 (as :func:`scenes.outputs.write_exr`).
+
+    Built with numpy in memory (Mitsuba's writer took ~0.1 s per 600 x 600 image, 7 % of a
+    sample's render): the same array gives the same bytes; Mitsuba's reader returns the
+    array exactly (tested).
+    """
+    a = np.nan_to_num(np.asarray(arr, dtype=np.float32), nan=0.0)
+    if a.ndim == 2:
+        a = a[..., None]
+        names = ["Y"]
+    elif a.ndim == 3 and a.shape[2] == 3:
+        names = ["R", "G", "B"]
+    else:
+        raise ValueError(f"EXR needs (H, W) or (H, W, 3), got {a.shape}")
+    H, W, _ = a.shape
+    order = sorted(range(len(names)), key=lambda k: names[k])  # channels in name order
+    ch = (
+        b"".join(names[k].encode() + b"\0" + struct.pack("<iB3xii", 2, 0, 1, 1) for k in order)
+        + b"\0"
+    )
+    box = struct.pack("<iiii", 0, 0, W - 1, H - 1)
+    header = (
+        struct.pack("<ii", 20000630, 2)
+        + _exr_attr("channels", "chlist", ch)
+        + _exr_attr("compression", "compression", b"\0")
+        + _exr_attr("dataWindow", "box2i", box)
+        + _exr_attr("displayWindow", "box2i", box)
+        + _exr_attr("lineOrder", "lineOrder", b"\0")
+        + _exr_attr("pixelAspectRatio", "float", struct.pack("<f", 1.0))
+        + _exr_attr("screenWindowCenter", "v2f", struct.pack("<ff", 0.0, 0.0))
+        + _exr_attr("screenWindowWidth", "float", struct.pack("<f", 1.0))
+        + b"\0"
+    )
+    line = 4 * W * len(names)
+    rows = np.empty((H, 8 + line), dtype=np.uint8)
+    rows[:, :4] = np.arange(H, dtype="<i4").view(np.uint8).reshape(H, 4)
+    rows[:, 4:8] = np.frombuffer(struct.pack("<i", line), dtype=np.uint8)
+    data = np.ascontiguousarray(a[..., order].transpose(0, 2, 1)).astype("<f4")
+    rows[:, 8:] = data.view(np.uint8).reshape(H, line)
+    start = len(header) + 8 * H
+    offsets = (start + np.arange(H, dtype=np.int64) * (8 + line)).astype("<u8")
+    return header + offsets.tobytes() + rows.tobytes()
+
+
+def npy_bytes(arr: np.ndarray) -> bytes:
+    """A float32 ``.npy`` of an AOV (NaN written as 0, as in the EXR): ``numpy.load`` reads it."""
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.nan_to_num(np.asarray(arr, dtype=np.float32), nan=0.0), allow_pickle=False)
+    return buf.getvalue()
+
+
+def _lights_in_frame(lo, hi, state, count, power, frame):
+    """The sample's lights as one mesh in the renderer's frame (a ``frame -> shape`` callable
+    for :func:`render.engine.render_camera`'s ``extra_shapes``)."""
+    return world.lights(lo, hi, np.random.default_rng(state), count, power, frame)["lights"]
+
+
+def _lit_boards(boards, frame=None) -> dict:
+    """Boards as diffuse (lit) shapes for path lighting: the render's board geometry and
+    checkerboard texture, as reflectance instead of emitted radiance."""
+    from render import scene as scn
+
+    out = {}
+    for b in boards:
+        for name, d in scn.board_shapes(b, frame=frame).items():
+            d = dict(d)
+            em = d.pop("emitter")
+            d["bsdf"] = {"type": "diffuse", "reflectance": em["radiance"]}
+            out[name] = d
+    return out
+
+
+def _id_radiance(i: int) -> list:
+    return [float(i), float(i) * float(i), 1.0]
+
+
+def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int) -> np.ndarray:
+    """(W, W) uint16 instance ids from an emitter-only pass in which every shape emits
+    ``(id, id^2, 1)``: a pixel is pure where the variance ``E[id^2] - E[id]^2`` of its
+    samples is 0; pixels mixing shapes get :data:`MIXED_ID`, the room and nothing 0.
+    (Mitsuba's ``shape_index`` AOV averages registry ids: a mixed pixel can look pure.)"""
+    from dataclasses import replace
+
+    from render import scene as scn
+    from render.engine import render_camera
+
+    black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}}
+    shapes = {}
+    for name, d in world.room_shell(lo, hi, {}, lighting="emitter").items():
+        d = dict(d)
+        d["emitter"] = {"type": "area", "radiance": {"type": "rgb", "value": _id_radiance(0)}}
+        shapes[name] = d
+    for k, b in enumerate(boards):
+        for name, d in scn.board_shapes(b).items():
+            d = dict(d)
+            d["bsdf"] = black
+            d["emitter"] = {
+                "type": "area",
+                "radiance": {"type": "rgb", "value": _id_radiance(k + 1)},
+            }
+            shapes[name] = d
+    ids = [replace(p, colour=tuple(_id_radiance(p.instance_id))) for p in props]
+    mode = spec.dataset.mode
+    ply = _tmpdir() if mode == "mesh" else None
+    shapes.update(world.prop_shapes(ids, "emitter", 1.0, ply_dir=ply))
+    r = render_camera(
+        entry,
+        [],
+        mode=mode,
+        spp=spec.dataset.spp,
+        seed=seed,
+        extra_shapes=shapes,
+        integrator="emitter",
+    )
+    m1, m2, hit = (r.image[..., c].astype(np.float64) for c in range(3))
+    # moments over the samples that left the viewpoint (the rim cuts some of a pixel's)
+    w = np.maximum(hit, 1e-12)
+    m1, m2 = m1 / w, m2 / w
+    k = np.rint(m1)
+    var = m2 - m1 * m1
+    pure = (np.abs(var) <= 1e-3 * np.maximum(m2, 1.0)) & (np.abs(m1 - k) < 1e-3)
+    out = np.where(pure, k, MIXED_ID)
+    out[hit < 1e-6] = 0
+    return np.clip(out, 0, MIXED_ID).astype(np.uint16)
+
+
+def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> dict[str, bytes]:
+    """Render sample ``index`` of ``spec`` (a :class:`Spec` or its canonical JSON) and return
+    its files, ``meta.json`` included. A pure function of (spec, index)."""
+    from render import scene as scn
+    from render.engine import render_camera
+
+    if isinstance(spec, str):
+        spec = spec_from_wire(spec)
+    h = spec_hash_ or spec_hash(spec)
+    mode = spec.dataset.mode
+    variant = ensure_variant(mode)
+    sc = scene_of_sample(spec, index)
+    rig: Rig = sc["rig"]
+    check_camera_names([e.name for e in rig.cameras])
+    boards, props = sc["boards"], sc["props"]
+    lo, hi = sc["room"]
+    outs = set(spec.dataset.outputs)
+    lighting = spec.lighting.mode
+    aovs = tuple(AOV_OUTPUTS[o] for o in OUTPUTS if o in AOV_OUTPUTS and o in outs)
+    n_l, light_power, light_state = sc["lights"]
+    files: dict[str, bytes] = {}
+    cams_labels = {}
+    for k, e in enumerate(rig.cameras):
+        shapes = world.room_shell(
+            lo,
+            hi,
+            sc["textures"],
+            tile_m=sc["tile_m"],
+            lighting=lighting,
+            brightness=sc["wall_brightness"],
+        )
+        if lighting == "path":
+            if n_l > 0:  # the same lights for every camera: a generator from one fixed state
+                shapes["lights"] = partial(_lights_in_frame, lo, hi, light_state, n_l, light_power)
+            shapes.update(_lit_boards(boards))
+        if props:
+            if mode == "mesh":
+                shapes.update(
+                    world.prop_shapes(props, lighting, sc["wall_brightness"], ply_dir=_tmpdir())
+                )
+            else:
+                shapes.update(world.prop_shapes(props, lighting, sc["wall_brightness"]))
+        r = render_camera(
+            e,
+            [] if lighting == "path" else boards,
+            mode=mode,
+            spp=spec.dataset.spp,
+            seed=sc["render_seeds"][k],
+            extra_shapes=shapes,
+            integrator=lighting,
+            max_depth=spec.lighting.max_depth if lighting == "path" else None,
+            aovs=aovs,
+        )
+        inside = _rim(e.camera().image_size)
+        sig = apply_sensor(
+            r.image, sc["sensor"], np.random.default_rng(sc["sensor_seeds"][k]), inside
+        )
+        enc = sc["sensor"]["encoding"]
+        fn = camera_files(e.name)
+        if "png8" in outs:
+            files[fn["png8"]] = encode_png(quantize(sig, enc, 8))
+        if "png16" in outs:
+            files[fn["png16"]] = encode_png(quantize(sig, enc, 16))
+        if "exr" in outs:
+            files[fn["exr"]] = exr_bytes(sig.astype(np.float32))
+        for o in AOV_OUTPUTS:
+            if o in outs:
+                files[fn[o]] = exr_bytes(getattr(r, o))
+                if "npy" in outs:
+                    files[fn[f"npy_{o}"]] = npy_bytes(getattr(r, o))
+        if "instance" in outs:
+            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k])
+            files[fn["instance"]] = encode_png(inst, rgb=False)
+        image = fn["png8"] if "png8" in outs else fn["png16"] if "png16" in outs else fn["exr"]
+        cam = e.camera()
+        cams_labels[e.name] = {
+            "image": image,
+            "width": cam.image_size,
+            "height": cam.image_size,
+            "opencv_omnidir": cam.opencv_omnidir(e.cam2world()),
+            "rig": e.model_dump(mode="json"),
+            "render_seed": sc["render_seeds"][k],
+        }
+    vis = visibility(rig, boards, props)
+    whole = {
+        b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
+        for b in boards
+    }
+    min_c = spec.scene.boards.min_cameras
+    labels = {
+        "cameras": cams_labels,
+        "targets": [
+            {
+                **b.to_dict(),
+                "corners_world": b.corners_world().tolist(),
+                "pose": board_pose(b),
+                "instance_id": k + 1,
+                "seen_whole_by": whole[b.name],
+                "flagged": len(whole[b.name]) < min_c,
+            }
+            for k, b in enumerate(boards)
+        ],
+        "observations": {
+            cam: {
+                bn: [[float(p[0]), float(p[1])] if v else None for p, v in zip(uv, ok, strict=True)]
+                for bn, (uv, ok) in per.items()
+            }
+            for cam, per in vis.items()
+        },
+        "objects": [p.to_dict() for p in props],
+        "room": {
+            "min": [float(x) for x in lo],
+            "max": [float(x) for x in hi],
+            "textures": sc["texture_kinds"],
+            "tile_m": sc["tile_m"],
+            "wall_brightness": sc["wall_brightness"],
+        },
+        "lighting": {
+            "mode": lighting,
+            **({"lights": n_l, "power": light_power} if lighting == "path" else {}),
+        },
+        "sensor": sc["sensor"],
+        "render": {
+            "variant": variant,
+            "spp": scn.effective_spp(spec.dataset.spp),  # what the sampler really takes
+            **(
+                {"spp_requested": spec.dataset.spp}
+                if scn.effective_spp(spec.dataset.spp) != spec.dataset.spp
+                else {}
+            ),
+            "seed": sc["render_seeds"][0],  # camera 0's; each camera's is in its entry
+            "mode": mode,
+            "sampler": scn.DEFAULT_SAMPLER,
+            "integrator": lighting,
+        },
+        "instance_ids": {
+            "0": "room, lights or nothing",
+            str(MIXED_ID): "mixed pixel",
+            **{str(k + 1): b.name for k, b in enumerate(boards)},
+            **{str(p.instance_id): p.name for p in props},
+        },
+        **({"notes": sc["notes"]} if sc["notes"] else {}),
+    }
+    files["labels.json"] = json_bytes(labels)
+    files["rig.json"] = rig.to_json().encode()
+    files.update(camera_model_files(rig))
+    meta = {
+        "index": int(index),
+        "sample_seed": sc["sample_seed"],
+        "seed_entropy": sc["seed_entropy"],
+        "spec_hash": h,
+        "variant": variant,
+        "versions": versions(),
+        "sha256": {n: hashlib.sha256(b).hexdigest() for n, b in sorted(files.items())},
+    }
+    files["meta.json"] = json_bytes(meta)
+    return files
