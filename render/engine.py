@@ -30,9 +30,9 @@ from render.variants import choose_variant
 from scenes import mitsuba as scn
 from scenes.camera import MeiCamera
 from scenes.errors import InputError
+from scenes.inputs import MAX_SEED, MAX_SPP, mem_available  # one bound per quantity
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
 from scenes.rig import CameraEntry, Rig
-from scenes.room import mem_available  # one MemAvailable reader (scenes/room.py)
 from scenes.targets import Checkerboard
 
 log = logging.getLogger("omnistereo.render")
@@ -49,10 +49,6 @@ AOV_TYPES = {
 #: the render command's samples per pixel: with the multijitter sampler cornerSubPix's
 #: sampling noise at 8 spp equals the independent sampler's at 64 (benchmarks/bench_corners.py)
 DEFAULT_SPP = 8
-#: most samples per pixel accepted (beyond it corner accuracy no longer improves measurably)
-MAX_SPP = 4096
-#: seeds are Mitsuba's uint32
-MAX_SEED = 2**32 - 1
 #: samples (W * H * spp) Mitsuba takes in one pass
 MAX_SAMPLES = 2**32
 #: memory per pixel while one camera renders, measured with the LLVM variant (peak RSS at

@@ -35,14 +35,19 @@ Formats
 
 from __future__ import annotations
 
+import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, field_validator
 
 from scenes.camera import MeiCamera, OmniCamera
 from scenes.errors import InputError
-from scenes.outputs import write_file_atomic
+from scenes.inputs import Num, Vec3, read_json_object, validate
+from scenes.outputs import NAME_RE, validate_name, write_file_atomic
+from scenes.rig import Mask, MeiSpec, Side, parse_rig
 
 FORMATS = ("opencv", "kalibr", "eucm", "camodocal")
 
@@ -67,69 +72,86 @@ def camera_list(cameras) -> list[tuple[str, MeiCamera, np.ndarray]]:
         return [(e.name, as_mei(e.camera()), e.cam2world()) for e in cameras.cameras]
     if isinstance(cameras, (OmniCamera, MeiCamera)):
         return [("cam0", as_mei(cameras), np.eye(4))]
-    out = [(str(n), as_mei(c), np.asarray(T, dtype=float)) for n, c, T in cameras]
+    out = [
+        (validate_name(n, "camera name"), as_mei(c), np.asarray(T, dtype=float))
+        for n, c, T in cameras
+    ]
     if not out:
         raise InputError("no camera to export")
     return out
 
 
 def calibration_camera(data: dict, source: str = "calibration") -> MeiCamera:
-    """The camera of a ``CALIB.json`` (from ``omnistereo calibrate``).
+    """The camera of a ``CALIB.json`` (from ``omnistereo calibrate``), strictly read.
 
-    Reads ``camera`` (:meth:`MeiCamera.to_dict`) when present, else ``opencv_omnidir``
-    {K, xi, D, image_size} with the size from ``size`` ([W, H]), ``opencv_omnidir.image_size``
-    or ``image_size`` (a square side), and ``mask``.
+    Reads ``camera`` (:meth:`MeiCamera.to_dict`, schema :class:`scenes.rig.MeiSpec`) when
+    present, else ``opencv_omnidir`` {K, xi, D, image_size} with the size from ``size``
+    ([W, H]), ``opencv_omnidir.image_size`` or ``image_size`` (a side or [W, H]), and ``mask``.
+    Every number goes through the rig reader's bounds; a camera that is not an object, an
+    unknown model, a short D, a string or unknown-keyed mask: one-line :class:`InputError`.
     """
-    cam = data.get("camera")
-    if isinstance(cam, dict) and cam.get("model") == "mei":  # the camera as MeiCamera.to_dict
-        try:
-            return MeiCamera.from_dict(cam)
-        except InputError as err:
-            raise InputError(f"{source}: {err}") from None
-    o = data.get("opencv_omnidir")
-    if not isinstance(o, dict) or not {"K", "xi"} <= set(o):
-        raise InputError(f"{source}: no opencv_omnidir {{K, xi, D}} in the calibration")
-    size = data.get("size") or o.get("image_size") or data.get("image_size")
-    if isinstance(size, (int, float)):
-        size = [size, size]
-    if not (isinstance(size, (list, tuple)) and len(size) == 2):
+    calib = validate(_Calibration, data, source)
+    if calib.camera is not None:
+        return calib.camera.camera()
+    o = calib.opencv_omnidir
+    if o is None:
+        raise InputError(f"{source}: no camera and no opencv_omnidir {{K, xi, D}}")
+    size = calib.size or o.image_size or calib.image_size
+    if size is None:
         raise InputError(f"{source}: no image size in the calibration")
-    try:
-        K = np.asarray(o["K"], dtype=float).reshape(3, 3)
-        D = [float(x) for x in (o.get("D") or [0.0] * 4)] + [0.0] * 4
-        return MeiCamera(
-            xi=float(o["xi"]),
-            fx=float(K[0, 0]),
-            fy=float(K[1, 1]),
-            skew=float(K[0, 1]),
-            cx=float(K[0, 2]),
-            cy=float(K[1, 2]),
-            k1=D[0],
-            k2=D[1],
-            p1=D[2],
-            p2=D[3],
-            width=int(size[0]),
-            height=int(size[1]),
-            mask=data.get("mask"),
-        )
-    except (TypeError, ValueError) as err:
-        if isinstance(err, InputError):
-            raise InputError(f"{source}: {err}") from None
-        raise InputError(f"{source}: bad camera parameters ({err})") from None
+    W, H = (size, size) if isinstance(size, int) else size
+    (fx, skew, cx), (z0, fy, cy), last = o.K
+    if (z0, *last) != (0.0, 0.0, 0.0, 1.0):
+        raise InputError(f"{source}: [opencv_omnidir.K] must be [[fx,s,cx],[0,fy,cy],[0,0,1]]")
+    k = dict(zip(("k1", "k2", "p1", "p2"), o.D, strict=True))
+    mei = {"model": "mei", "xi": o.xi, "fx": fx, "fy": fy, "skew": skew, "cx": cx, "cy": cy}
+    mei.update(k, width=W, height=H)
+    if calib.mask is not None:
+        mei["mask"] = calib.mask.model_dump()
+    return validate(MeiSpec, mei, f"{source}: opencv_omnidir").camera()
+
+
+class _OpencvOmnidir(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    K: tuple[Vec3, Vec3, Vec3]
+    xi: Num
+    D: tuple[Num, Num, Num, Num] = (0.0, 0.0, 0.0, 0.0)
+    image_size: Side | tuple[Side, Side] | None = None
+
+
+class _Calibration(BaseModel):
+    """What export reads of a CALIB.json (statistics such as rms or views are ignored)."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    name: str | None = None
+    camera: MeiSpec | None = None
+    opencv_omnidir: _OpencvOmnidir | None = None
+    size: tuple[Side, Side] | None = None
+    image_size: Side | tuple[Side, Side] | None = None
+    mask: Mask | None = None
+
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, v):
+        try:
+            return None if v is None else validate_name(v, "camera name")
+        except InputError as err:
+            raise ValueError(str(err)) from None
 
 
 def load_cameras(path) -> list[tuple[str, MeiCamera, np.ndarray]]:
     """Cameras of a rig JSON (``cameras`` key) or of a CALIB.json (one camera, identity pose,
-    named after the file)."""
-    from scenes.rig import parse_rig  # rig imports the camera model; keep this module light
-    from scenes.room import read_json_object
-
+    named by its ``name`` (the name rule applies) or else after the file when its stem obeys
+    the rule, else ``cam0``)."""
     path = Path(path)
     data = read_json_object(path, "a rig or calibration JSON object")
     if "cameras" in data:
         return camera_list(parse_rig(data, str(path)))
-    name = data.get("name") if isinstance(data.get("name"), str) else path.stem
-    return [(name, calibration_camera(data, str(path)), np.eye(4))]
+    cam = calibration_camera(data, str(path))
+    name = data.get("name") or (path.stem if NAME_RE.fullmatch(path.stem) else "cam0")
+    return [(name, cam, np.eye(4))]
 
 
 def _w2c(T):
@@ -197,6 +219,12 @@ def _seq(xs) -> str:
     return "[" + ", ".join(_num(x) for x in xs) + "]"
 
 
+def _quoted(text: str) -> str:
+    """A YAML double-quoted scalar (JSON's string syntax is YAML's): ``1e3``, ``true``, ``null``
+    stay strings, and no character can break the document's structure."""
+    return json.dumps(text)
+
+
 def kalibr_camchain(cameras, rostopic: str = "/{name}/image_raw") -> str:
     """Kalibr camchain YAML (``camera_model: omni``, ``distortion_model: radtan``)."""
     cams = camera_list(cameras)
@@ -215,8 +243,8 @@ def kalibr_camchain(cameras, rostopic: str = "/{name}/image_raw") -> str:
             "  distortion_model: radtan",
             f"  distortion_coeffs: {_seq(cam.distortion)}",
             f"  resolution: [{cam.width}, {cam.height}]",
-            f"  rostopic: {rostopic.format(name=name)}",
-            f"  camera_name: {name}",
+            f"  rostopic: {_quoted(rostopic.format(name=name))}",
+            f"  camera_name: {_quoted(name)}",
         ]
     return "\n".join(lines) + "\n"
 
@@ -312,16 +340,34 @@ def eucm_params(camera, fit: bool = False, name: str = "camera") -> dict:
     return out
 
 
+#: what OpenCV's FileStorage accepts as a key (persistence_yml.cpp): a letter or ``_`` first,
+#: then letters, digits, ``_`` and ``-``; the project's names also allow ``.`` and a digit first
+_FS_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
+
+
+def eucm_keys(names) -> list[str]:
+    """The FileStorage keys of the EUCM file's cameras: the names themselves when every one is
+    a valid key, else ``camera_0`` ... ``camera_<N-1>`` for all of them (so the keys never
+    collide with another camera's name); each map also holds its ``camera_name``."""
+    names = list(names)
+    if all(_FS_KEY.fullmatch(n) for n in names):
+        return names
+    return [f"camera_{i}" for i in range(len(names))]
+
+
 def eucm(cameras, fit: bool = False) -> str:
-    """EUCM YAML: a mapping camera name -> {fx, fy, cx, cy, alpha, beta, width, height, exact,
-    [fit_rms_px, fit_max_px]} (OpenCV FileStorage YAML, so OpenCV reads it back)."""
+    """EUCM YAML: a mapping key -> {model_type, camera_name, fx, fy, cx, cy, alpha, beta, width,
+    height, exact, [fit_rms_px, fit_max_px]} (OpenCV FileStorage YAML, so OpenCV reads it back);
+    keys by :func:`eucm_keys`."""
     fs = _fs_writer()
     import cv2
 
-    for name, cam, _ in camera_list(cameras):
+    cams = camera_list(cameras)
+    for key, (name, cam, _) in zip(eucm_keys(c[0] for c in cams), cams, strict=True):
         p = eucm_params(cam, fit, name)
-        fs.startWriteStruct(name, cv2.FileNode_MAP)
+        fs.startWriteStruct(key, cv2.FileNode_MAP)
         fs.write("model_type", "EUCM")
+        fs.write("camera_name", name)
         for k, v in p.items():
             fs.write(k, int(v) if isinstance(v, bool) else v)
         fs.endWriteStruct()

@@ -20,6 +20,7 @@ The promise every command keeps through these helpers:
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import ctypes
 import errno
 import fcntl
@@ -28,6 +29,7 @@ import os
 import re
 import secrets
 import shutil
+import stat
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -166,17 +168,26 @@ def write_exr(path, arr: np.ndarray) -> None:
 # --- one writer per destination ---------------------------------------------------------------
 
 
+def real_path(dest) -> Path:
+    """``dest`` with its folder resolved (symlinks, ``..``): the one name every writer of that
+    destination agrees on, however it was reached. ``dest`` itself is never a symlink (refused
+    by :func:`check_output`)."""
+    dest = Path(dest)
+    return Path(os.path.realpath(dest.parent)) / dest.name
+
+
 def _lock_path(dest: Path) -> Path:
-    return dest.parent / f".{dest.name}.lock"
+    real = real_path(dest)
+    return real.parent / f".{real.name}.lock"
 
 
 @contextlib.contextmanager
 def output_lock(dest) -> Iterator[None]:
     """Hold the exclusive lock of ``dest`` (``.NAME.lock`` beside it); refuse if held."""
     dest = Path(dest)
-    lp = _lock_path(dest)
     with checked(dest.parent):
         dest.parent.mkdir(parents=True, exist_ok=True)
+    lp = _lock_path(dest)
     while True:
         with checked(lp):
             fd = os.open(lp, os.O_RDWR | os.O_CREAT, 0o644)
@@ -193,7 +204,8 @@ def output_lock(dest) -> Iterator[None]:
             ) from None
         # the holder before us may have unlinked the file we opened: lock the live one
         try:
-            same = os.fstat(fd).st_ino == os.stat(lp).st_ino
+            a, b = os.fstat(fd), os.stat(lp)
+            same = (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
         except FileNotFoundError:
             same = False
         if same:
@@ -232,22 +244,77 @@ def glob_escape(s: str) -> str:
     return re.sub(r"([\[\]*?])", r"[\1]", s)
 
 
-#: files by which an existing directory is recognised as an earlier omnistereo result (render,
-#: evaluate, simulate, preview, dataset, dataset sample): only such a directory (or an empty
-#: one) is replaced whole; any other is refused, so ``--out ~/Pictures`` never deletes photos
-RESULT_FILES = frozenset(
-    {
-        "labels.json",
-        "report.json",
-        "simulation.json",
-        "table1.json",
-        "table2.json",
-        "table3.json",
-        "preview.json",
-        "dataset.json",
-        "meta.json",
-    }
+#: the commands whose results are directories, by the kind recorded in the result
+KINDS = {
+    "render": "omnistereo render",
+    "evaluate": "omnistereo evaluate",
+    "simulate": "omnistereo simulate",
+    "preview": "omnistereo preview",
+    "dataset": "omnistereo dataset",
+    "sample": "omnistereo dataset (one sample)",
+}
+#: the marker every :func:`atomic_dir` result given a ``kind`` holds: ``{"kind": KIND}``
+MARKER = ".omnistereo-result"
+#: how an unmarked (earlier) result is recognised: the first of its files in this list
+SIGNATURES = (
+    ("dataset.json", "dataset"),
+    ("manifest.jsonl", "dataset"),
+    ("meta.json", "sample"),
+    ("report.json", "evaluate"),
+    ("table3.json", "evaluate"),
+    ("preview.json", "preview"),
+    ("simulation.json", "simulate"),
+    ("table1.json", "simulate"),
+    ("table2.json", "simulate"),
+    ("labels.json", "render"),
 )
+#: files by which an existing directory is recognised as an earlier omnistereo result: only
+#: such a directory (or an empty one) is replaced whole; any other is refused, so
+#: ``--out ~/Pictures`` never deletes photos
+RESULT_FILES = frozenset(name for name, _ in SIGNATURES)
+
+
+def result_kind(dest) -> str | None:
+    """The kind of the result at ``dest`` (a key of :data:`KINDS`): what its :data:`MARKER`
+    says, else what its files show (:data:`SIGNATURES`; a folder holding ``dataset.json`` or
+    ``manifest.jsonl`` is always a dataset), else None (not a result, or empty)."""
+    dest = Path(dest)
+    try:
+        names = {e.name for e in os.scandir(dest)}
+    except OSError:
+        return None
+    for name, kind in SIGNATURES[:2]:
+        if name in names:
+            return kind
+    if MARKER in names:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            with open(dest / MARKER, "rb") as f:
+                kind = json.loads(f.read(4096)).get("kind")
+            if kind in KINDS:
+                return kind
+    return next((kind for name, kind in SIGNATURES if name in names), None)
+
+
+def check_kind(dest, kind: str | None) -> None:
+    """Refuse to replace a result that another command made: a dataset is replaced by the
+    dataset command only (``kind="dataset"``: its own resume or ``--overwrite``), whatever
+    ``kind`` says; a result of a known kind only by a writer of that kind. ``kind=None`` (a
+    writer that does not say) may replace any result but a dataset."""
+    if kind is not None and kind not in KINDS:
+        raise ValueError(f"unknown result kind {kind!r}")
+    found = result_kind(dest)
+    if found is None or found == kind:
+        return
+    if found == "dataset":
+        raise InputError(
+            f"{dest}: is a dataset (made by omnistereo dataset); only the dataset command "
+            "resumes or overwrites it: give another --out"
+        )
+    if kind is not None:
+        raise InputError(
+            f"{dest}: holds a {found} result (made by {KINDS[found]}); only that command "
+            "replaces it: give another --out"
+        )
 
 
 def _replaceable(dest: Path) -> None:
@@ -269,15 +336,42 @@ def _replaceable(dest: Path) -> None:
         )
 
 
-def _check_dest(dest: Path, want_dir: bool) -> None:
+def _node(dest: Path) -> str | None:
+    """What ``dest`` is when it is no file or folder a result may replace, else None."""
+    try:
+        mode = os.lstat(dest).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError as err:
+        raise InputError(f"{dest}: cannot check ({err.strerror})") from None
+    for test, what in (
+        (stat.S_ISLNK, "a symbolic link (give the real path)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return what
+    return None
+
+
+def _check_dest(dest: Path, want_dir: bool, kind: str | None = None, inputs=()) -> None:
     """Refuse what no write can fix, without touching the file system."""
-    if dest.exists() or dest.is_symlink():
+    node = _node(dest)
+    if node is not None:
+        raise InputError(f"{dest}: is {node}; an output must be a new path, a file or a folder")
+    for src in inputs:
+        if src is not None and _same(dest, Path(src)):
+            raise InputError(f"{dest}: is also an input of this command; give another --out")
+    if dest.exists():
         if want_dir and not dest.is_dir():
             raise InputError(f"{dest}: exists and is not a directory")
         if not want_dir and dest.is_dir():
             raise InputError(f"{dest}: is a directory, a file is wanted")
         if want_dir:
             _replaceable(dest)
+            check_kind(dest, kind)
     for parent in [dest.parent, *dest.parent.parents]:
         if parent.exists():
             if not parent.is_dir():
@@ -287,19 +381,31 @@ def _check_dest(dest: Path, want_dir: bool) -> None:
             break
 
 
-def _prepare_parent(dest: Path, want_dir: bool) -> None:
-    _check_dest(dest, want_dir)
+def _same(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (hard links, symlinks, ``..`` included)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _prepare_parent(dest: Path, want_dir: bool, kind: str | None = None) -> None:
+    _check_dest(dest, want_dir, kind)
     with checked(dest.parent):
         dest.parent.mkdir(parents=True, exist_ok=True)
     if not os.access(dest.parent, os.W_OK | os.X_OK):
         raise InputError(f"{dest}: cannot write in {dest.parent} (no permission or read-only)")
 
 
-def check_output(dest, want_dir: bool = True) -> Path:
+def check_output(dest, want_dir: bool = True, *, kind: str | None = None, inputs=()) -> Path:
     """Validate an output path before any work (so a bad --out costs nothing); creates
-    nothing (missing parent folders are made when the result is written)."""
+    nothing (missing parent folders are made when the result is written).
+
+    Refused (:class:`InputError`): a symlink, device, FIFO or socket at ``dest``; ``dest``
+    naming one of ``inputs`` (the command's own source files); a folder that is not an earlier
+    result, or a result :func:`check_kind` keeps from a writer of ``kind``."""
     dest = Path(dest)
-    _check_dest(dest, want_dir)
+    _check_dest(dest, want_dir, kind, inputs)
     return dest
 
 
@@ -334,8 +440,7 @@ def _fsync_tree(root: Path) -> None:
 
 
 def _commit(tmp: Path, dest: Path, is_dir: bool) -> None:
-    if is_dir:
-        _fsync_tree(tmp)
+    """Rename the complete (fsynced) ``tmp`` onto ``dest``."""
     if dest.exists() and is_dir:
         if not _exchange(tmp, dest):
             old = _temp_name(dest, "old")
@@ -348,25 +453,118 @@ def _commit(tmp: Path, dest: Path, is_dir: bool) -> None:
     _fsync_path(dest.parent, directory=True)
 
 
+#: the results completed inside :func:`all_or_nothing`, waiting for its end to be committed
+_PENDING: contextvars.ContextVar[list | None] = contextvars.ContextVar(
+    "omnistereo_pending", default=None
+)
+
+
+class _Staged:
+    """One result being built: its temporary, its lock, its kind; committed or discarded."""
+
+    def __init__(self, dest: Path, is_dir: bool, lock: bool, kind: str | None):
+        self.dest, self.is_dir, self.kind = dest, is_dir, kind
+        self.locks = contextlib.ExitStack()
+        if lock:
+            self.locks.enter_context(output_lock(dest))
+        try:
+            remove_stale(dest)
+            self.tmp = _temp_name(dest, "tmp")
+            if is_dir:
+                with checked(self.tmp):
+                    self.tmp.mkdir()
+        except BaseException:
+            self.locks.close()
+            raise
+
+    def discard(self) -> None:
+        if self.is_dir:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                self.tmp.unlink()
+        self.locks.close()
+
+    def finish(self) -> None:
+        """The body is done: record the kind, fsync; commit now or at the end of the
+        enclosing :func:`all_or_nothing`."""
+        try:
+            with checked(self.dest):
+                if self.is_dir:
+                    if self.kind is not None:
+                        write_bytes(self.tmp / MARKER, json_bytes({"kind": self.kind}))
+                    _fsync_tree(self.tmp)
+                else:
+                    if not self.tmp.exists():
+                        raise OutputFault(f"{self.dest}: nothing was written")
+                    _fsync_path(self.tmp)
+        except BaseException:
+            self.discard()
+            raise
+        pending = _PENDING.get()
+        if pending is None:
+            self.commit()
+        else:
+            pending.append(self)
+
+    def commit(self) -> None:
+        try:
+            with checked(self.dest):
+                if self.is_dir and self.dest.exists():
+                    check_kind(self.dest, self.kind)  # again, under the lock
+                _commit(self.tmp, self.dest, self.is_dir)
+        except BaseException:
+            self.discard()
+            raise
+        self.locks.close()
+
+
 @contextlib.contextmanager
-def atomic_dir(dest, *, lock: bool = True) -> Iterator[Path]:
+def all_or_nothing() -> Iterator[None]:
+    """Results completed inside (:func:`atomic_file`, :func:`atomic_dir`) are renamed into
+    place only when the block ends without an exception, one after the other; on an exception
+    none is (their temporaries removed, earlier results untouched). Their locks are held
+    until then. Used where one command writes two results (``design --out R --preview P``).
+    Nested blocks join the outermost."""
+    if _PENDING.get() is not None:
+        yield
+        return
+    pending: list[_Staged] = []
+    token = _PENDING.set(pending)
+    try:
+        yield
+    except BaseException:
+        for st in pending:
+            st.discard()
+        raise
+    finally:
+        _PENDING.reset(token)
+    for k, st in enumerate(pending):
+        try:
+            st.commit()  # renames only: all the writing (and fsync) is done
+        except BaseException:
+            for rest in pending[k + 1 :]:
+                rest.discard()
+            raise
+
+
+@contextlib.contextmanager
+def atomic_dir(dest, *, lock: bool = True, kind: str | None = None) -> Iterator[Path]:
     """Yield a fresh temporary directory beside ``dest``; on success it replaces ``dest``
     whole, on any exception (KeyboardInterrupt included) it is deleted and ``dest`` is as it
-    was. ``lock=False`` when the caller already holds :func:`output_lock` of ``dest``."""
+    was. ``lock=False`` when the caller already holds :func:`output_lock` of ``dest``.
+
+    ``kind`` (a key of :data:`KINDS`) is recorded in the result (:data:`MARKER`) and checked
+    against the result it would replace (:func:`check_kind`), before and at the commit."""
     dest = Path(dest)
-    _prepare_parent(dest, want_dir=True)
-    with output_lock(dest) if lock else contextlib.nullcontext():
-        remove_stale(dest)
-        tmp = _temp_name(dest, "tmp")
-        with checked(tmp):
-            tmp.mkdir()
-        try:
-            yield tmp
-            with checked(dest):
-                _commit(tmp, dest, is_dir=True)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+    _prepare_parent(dest, want_dir=True, kind=kind)
+    st = _Staged(dest, True, lock, kind)
+    try:
+        yield st.tmp
+    except BaseException:
+        st.discard()
+        raise
+    st.finish()
 
 
 @contextlib.contextmanager
@@ -375,20 +573,13 @@ def atomic_file(dest, *, lock: bool = True) -> Iterator[Path]:
     onto ``dest``; on failure it is removed and ``dest`` is untouched."""
     dest = Path(dest)
     _prepare_parent(dest, want_dir=False)
-    with output_lock(dest) if lock else contextlib.nullcontext():
-        remove_stale(dest)
-        tmp = _temp_name(dest, "tmp")
-        try:
-            yield tmp
-            with checked(dest):
-                if not tmp.exists():
-                    raise OutputFault(f"{dest}: nothing was written")
-                _fsync_path(tmp)
-                _commit(tmp, dest, is_dir=False)
-        except BaseException:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-            raise
+    st = _Staged(dest, False, lock, None)
+    try:
+        yield st.tmp
+    except BaseException:
+        st.discard()
+        raise
+    st.finish()
 
 
 def write_file_atomic(dest, data: bytes | str) -> None:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import (
@@ -38,8 +38,20 @@ from scenes.camera import (
     cam2world_from_axis,
 )
 from scenes.errors import InputError
+from scenes.inputs import (
+    MAX_COORD_M,
+    MAX_DISTORTION,
+    MAX_FOCAL_PX,
+    MAX_IMAGE_SIZE,
+    MAX_XI,
+    Int,
+    Num,
+    Vec3,
+    finite_within,
+    read_json_object,
+    validate,
+)
 from scenes.outputs import validate_name, write_file_atomic
-from scenes.room import MAX_IMAGE_SIZE, Int, Num, Vec3, read_json_object, validate
 
 #: fields of a calibrated (Mei) camera entry and of a designed (hyperbolic) one
 _MEI_KEYS = ("xi", "fx", "fy", "skew", "cx", "cy", "k1", "k2", "p1", "p2", "width", "height")
@@ -47,6 +59,51 @@ _HYP_KEYS = ("eccentricity", "perspective_fov_deg", "image_size")
 
 #: how far apart two cameras must be, metres, to form a baseline
 MIN_BASELINE = 1e-6
+
+
+#: a calibrated camera's numbers, one bound each (scenes/inputs.py); NaN and inf fail the bounds
+Xi = Annotated[Num, Field(ge=0, le=MAX_XI)]
+Focal = Annotated[Num, Field(gt=0, le=MAX_FOCAL_PX)]
+Pixels = Annotated[Num, Field(ge=-MAX_FOCAL_PX, le=MAX_FOCAL_PX)]
+Distortion = Annotated[Num, Field(ge=-MAX_DISTORTION, le=MAX_DISTORTION)]
+Side = Annotated[Int, Field(ge=2, le=MAX_IMAGE_SIZE)]
+
+
+class Mask(BaseModel):
+    """A calibrated camera's valid pixels (:class:`scenes.camera.ValidMask`), strictly read:
+    numbers only, no other keys."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    center: tuple[Pixels, Pixels]
+    radius: Annotated[Num, Field(gt=0, le=MAX_FOCAL_PX)]
+    dead_radius: Annotated[Num, Field(ge=0, le=MAX_FOCAL_PX)] = 0.0
+
+
+class MeiSpec(BaseModel):
+    """A calibrated camera (Mei's unified model, :meth:`scenes.camera.MeiCamera.to_dict`),
+    strictly read: the one schema of the ``camera`` of a CALIB.json (rig entries declare the
+    same fields with the same types)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    model: Literal["mei"]
+    xi: Xi
+    fx: Focal
+    fy: Focal
+    skew: Pixels = 0.0
+    cx: Pixels
+    cy: Pixels
+    k1: Distortion = 0.0
+    k2: Distortion = 0.0
+    p1: Distortion = 0.0
+    p2: Distortion = 0.0
+    width: Side
+    height: Side
+    mask: Mask | None = None
+
+    def camera(self) -> MeiCamera:
+        return MeiCamera.from_dict(self.model_dump())
 
 
 class CameraEntry(BaseModel):
@@ -59,22 +116,22 @@ class CameraEntry(BaseModel):
     perspective_fov_deg: Num | None = Field(default=None, gt=0, lt=180)
     image_size: Int | None = Field(default=None, ge=16, le=MAX_IMAGE_SIZE)
     phi_max_deg: Num | None = None
-    mirror_rim_radius: Num = Field(default=DEFAULT_RIM_RADIUS, gt=0)
+    mirror_rim_radius: Num = Field(default=DEFAULT_RIM_RADIUS, gt=0, le=MAX_COORD_M)
     # a calibrated camera, Mei's unified model (scenes.camera.MeiCamera): "model": "mei"
     model: Literal["hyperbolic", "mei"] | None = None
-    xi: Num | None = Field(default=None, ge=0)
-    fx: Num | None = Field(default=None, gt=0)
-    fy: Num | None = Field(default=None, gt=0)
-    skew: Num | None = None
-    cx: Num | None = None
-    cy: Num | None = None
-    k1: Num | None = None
-    k2: Num | None = None
-    p1: Num | None = None
-    p2: Num | None = None
-    width: Int | None = Field(default=None, ge=2)
-    height: Int | None = Field(default=None, ge=2)
-    mask: dict | None = None  # {"center": [u, v], "radius": px, "dead_radius": px}
+    xi: Xi | None = None
+    fx: Focal | None = None
+    fy: Focal | None = None
+    skew: Pixels | None = None
+    cx: Pixels | None = None
+    cy: Pixels | None = None
+    k1: Distortion | None = None
+    k2: Distortion | None = None
+    p1: Distortion | None = None
+    p2: Distortion | None = None
+    width: Side | None = None
+    height: Side | None = None
+    mask: Mask | None = None  # {"center": [u, v], "radius": px, "dead_radius": px}
     # cam2world rotation (rows of the 3x3 matrix; columns x_c, y_c, z_c in world): a calibrated
     # pose; without it the frame follows the axis rule of scenes.camera.axis_rotation
     rotation: tuple[Vec3, Vec3, Vec3] | None = None
@@ -90,8 +147,20 @@ class CameraEntry(BaseModel):
     @field_validator("position", "axis")
     @classmethod
     def _finite(cls, v):
-        if not all(math.isfinite(x) for x in v):
+        if v is not None and not all(math.isfinite(x) for x in v):
             raise ValueError("must be finite numbers")
+        return v
+
+    @field_validator("position")
+    @classmethod
+    def _in_reach(cls, v):
+        return finite_within(v, MAX_COORD_M, "position (metres)")
+
+    @field_validator("eccentricity", "perspective_fov_deg", "phi_max_deg", "mirror_rim_radius")
+    @classmethod
+    def _finite_number(cls, v):
+        if v is not None and not math.isfinite(v):
+            raise ValueError("must be a finite number")
         return v
 
     @field_validator("axis")
@@ -167,7 +236,10 @@ class CameraEntry(BaseModel):
     def camera(self) -> OmniCamera | MeiCamera:
         """The camera model: :class:`OmniCamera` (designed) or :class:`MeiCamera` (calibrated)."""
         if self.model == "mei":
-            return MeiCamera.from_dict({k: getattr(self, k) for k in (*_MEI_KEYS, "mask")})
+            d = {k: getattr(self, k) for k in _MEI_KEYS}
+            if self.mask is not None:
+                d["mask"] = self.mask.model_dump()
+            return MeiCamera.from_dict(d)
         return OmniCamera.from_fov(
             self.eccentricity, self.perspective_fov_deg, self.image_size, self.mirror_rim_radius
         )

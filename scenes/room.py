@@ -21,49 +21,30 @@ with a one-line message naming the key.
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from pathlib import Path
-from typing import Annotated
 
 import numpy as np
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    Strict,
-    ValidationError,
-    field_validator,
-    model_validator,
-)
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from scenes.errors import InputError
+from scenes.inputs import (  # mem_available: looked up in this module (tests patch it)
+    MAX_COORD_M,
+    MAX_IMAGE_SIZE,
+    Int,
+    Num,
+    Vec3,
+    mem_available,
+    read_toml,
+    validate,
+)
 
-#: numbers in room, rig and targets files: ``"60"`` and ``true`` are refused, not coerced
-Num = Annotated[float, Strict()]
-Int = Annotated[int, Strict()]
-Vec3 = tuple[Num, Num, Num]
-
-#: documented bounds, checked when a file is read (before any work)
-MAX_COORD_M = 1e4  # |coordinate| of any box corner, metres
-MAX_IMAGE_SIZE = 8192  # omni-image side, pixels (the renderer also checks memory)
+#: documented bounds of regions, checked when a file is read (before any work); the bounds
+#: shared by every file (coordinates, image sides, spp, seeds) live in scenes/inputs.py
 MAX_SAMPLES = 2_000_000  # samples of one region (grid points of its boxes / mesh bounds)
 MIN_STEP_M = 1e-4  # sample spacing, metres
 #: bytes of working memory per region sample the search may need (a conservative factor)
 BYTES_PER_SAMPLE = 2048
-
-
-def mem_available() -> int | None:
-    """``MemAvailable`` from /proc/meminfo in bytes, or None where it cannot be read."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
 
 
 def check_sample_count(n: float, what: str = "region", step: float | None = None) -> None:
@@ -313,54 +294,6 @@ class Room(_Strict):
         m_lo, m_hi = self.measurement.bounds(self.base_dir)
         p_lo, p_hi = self.placement.bounds(self.base_dir)
         return np.minimum(m_lo, p_lo) - margin, np.maximum(m_hi, p_hi) + margin
-
-
-def _one_line(err: ValidationError, source: str) -> str:
-    # a misspelt key also makes its intended key "missing": name the misspelling first
-    errors = sorted(err.errors(), key=lambda e: e["type"] != "extra_forbidden")
-    e = errors[0]
-    loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-after"))
-    msg = e["msg"].removeprefix("Value error, ")
-    if e["type"] == "extra_forbidden":
-        msg = "unknown key"
-    elif e["type"] == "missing":
-        msg = "missing"
-    where = f"[{loc}]" if loc else ""
-    more = f" (+{len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
-    return f"{source}: {where} {msg}{more}".replace("  ", " ")
-
-
-def validate(model, data: dict, source: str):
-    """``model.model_validate(data)`` with pydantic's errors as one-line InputErrors."""
-    try:
-        return model.model_validate(data)
-    except ValidationError as err:
-        raise InputError(_one_line(err, source)) from None
-
-
-def read_toml(path) -> dict:
-    """Parse a TOML file, or a one-line InputError naming it."""
-    path = Path(path)
-    try:
-        return tomllib.loads(path.read_text())
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: not valid TOML ({err})") from None
-
-
-def read_json_object(path, what: str = "a JSON object") -> dict:
-    """Parse a JSON file holding one object, or a one-line InputError naming it."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise InputError(f"{path}: not valid JSON ({err})") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected {what}")
-    return data
 
 
 def parse_room(data: dict, source: str = "room") -> Room:

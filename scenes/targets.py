@@ -32,8 +32,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from scenes.errors import InputError
+from scenes.inputs import Int, Num, Vec3, read_toml, validate
 from scenes.outputs import validate_name
-from scenes.room import Int, Num, Vec3, read_toml, validate
 
 #: width of the white margin around the pattern, in squares
 BORDER_SQUARES = 1.0
