@@ -19,7 +19,13 @@ from rich.console import Console
 from rich.table import Table
 
 from scenes.errors import InputError
-from scenes.outputs import OutputFault, check_output, os_error, write_json_atomic
+from scenes.outputs import (
+    OutputFault,
+    all_or_nothing,
+    check_output,
+    os_error,
+    write_json_atomic,
+)
 
 #: modules that add commands: each has ``add_parsers(subparsers)`` (keeps this file thin)
 PLUGINS = ("omnistereo.dataset_cli", "omnistereo.preview_cli", "omnistereo.camera_cli")
@@ -167,13 +173,15 @@ def cmd_design(args) -> int:
     room = load_room(args.room)
     rig = design(room, args.method, args.criterion, **kw)
     print_rig(rig, title=f"{args.room.name}: {args.method}")
-    if args.out is not None:
-        save_rig(rig, args.out)
-        out.print(f"rig written to {args.out}")
-    if args.preview is not None:
-        from omnistereo.preview_cli import design_preview
+    with all_or_nothing():  # the rig and its preview: both written or neither
+        if args.out is not None:
+            save_rig(rig, args.out)
+        if args.preview is not None:
+            from omnistereo.preview_cli import design_preview
 
-        design_preview(args, rig, room)
+            design_preview(args, rig, room)
+    if args.out is not None:
+        out.print(f"rig written to {args.out}")
     return 0
 
 

@@ -273,7 +273,7 @@ def generate(
         ray_preflight(ray_address)
     h = spec_hash(spec)
     target = spec.dataset.samples if limit is None else min(limit, spec.dataset.samples)
-    out = check_output(out, want_dir=True)
+    out = check_output(out, want_dir=True, kind="dataset")
     t0 = time.perf_counter()
     with output_lock(out):
         info = _read_info(out) if out.is_dir() else None

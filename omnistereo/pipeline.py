@@ -264,7 +264,7 @@ def compare_criteria(
     ``out_dir`` (one evaluate directory per criterion and ``table3.json``) is one atomic
     result."""
     rows = {}
-    with atomic_dir(check_output(out_dir)) as tmp:
+    with atomic_dir(check_output(out_dir, kind="evaluate"), kind="evaluate") as tmp:
         for crit in ("E", "det", "trace", "maxeig", "maxdiag"):
             t0 = time.perf_counter()
             rep = evaluate(
@@ -311,7 +311,7 @@ def evaluate(
     src = Path(source)
     if src.suffix.lower() not in (".toml", ".json"):
         raise InputError(f"{src}: give a room (.toml) or a rig (.json)")
-    out = check_output(out_dir)
+    out = check_output(out_dir, kind="evaluate")
     with output_lock(out):
         return _evaluate(
             src, out, noise_px, boards, spp, seed, method, criterion, mode, search_kw, per_board
@@ -350,7 +350,7 @@ def _evaluate(src, out, noise_px, boards, spp, seed, method, criterion, mode, se
     else:
         alone = [b.name for b in boards] if per_board else []
     kw = {"mode": mode, "spp": spp, "seed": seed, "walls": walls, "progress": False}
-    with atomic_dir(out, lock=False) as tmp:
+    with atomic_dir(out, lock=False, kind="evaluate") as tmp:
         write_text(tmp / "rig.json", rig.to_json())
         render_rig(rig, boards, tmp / "render", **kw)
         for b in boards:

@@ -1741,7 +1741,7 @@ def load_scene(source, room_path=None, method: str = "bisection", criterion: str
 
 def write_preview(scene: Scene, out_dir, designed=None, **kw) -> dict:
     """The whole preview directory, atomically (see :func:`build_into` for ``kw``)."""
-    with atomic_dir(out_dir) as tmp:
+    with atomic_dir(out_dir, kind="preview") as tmp:
         return build_into(tmp, scene, designed=designed, **kw)
 
 
@@ -1759,7 +1759,7 @@ def preview(
 ) -> dict:
     """``omnistereo preview``: validate, design (for a room), and write ``out_dir`` whole."""
     check_request(spp, seed, sensor_mm)
-    check_output(out_dir)
+    check_output(out_dir, kind="preview")
     scene, designed = load_scene(source, room_path, method)
     return write_preview(
         scene,

@@ -72,7 +72,7 @@ def check_design_preview(args) -> None:
     from scenes.outputs import check_output
 
     check_request(16, 0, args.sensor_mm)
-    check_output(args.preview)
+    check_output(args.preview, kind="preview")
 
 
 def design_preview(args, rig, room) -> None:

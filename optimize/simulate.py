@@ -122,7 +122,7 @@ def _best_ms(fn, repeat=3):
 def table2(out_dir, n_side: int = 317, reps: int = 20, seed: int = 0, images: bool = True):
     """Sec. VII.B.2 / Table II and Fig. 17, written to ``out_dir`` (atomically, as one
     directory); returns the table."""
-    with atomic_dir(out_dir) as out:
+    with atomic_dir(out_dir, kind="simulate") as out:
         return _table2(out, n_side, reps, seed, images)
 
 
@@ -222,7 +222,7 @@ def _stats_cm(x) -> dict:
 def table1(out_dir, room=None, seed: int = 0, step: float = 0.25):
     """Sec. VII.A.2 / Table I for the paper room, written to ``out_dir`` (atomically);
     returns the table."""
-    with atomic_dir(out_dir) as out:
+    with atomic_dir(out_dir, kind="simulate") as out:
         res = _table1(room, seed, step)
         write_json(out / "table1.json", res)
     return res
@@ -278,7 +278,7 @@ def simulate_rig(rig, P_world, out_dir, noise="gauss", level=1.0, reps=10, seed=
     points.csv into ``out_dir`` (atomically, as one directory)."""
     if len(rig.cameras) < 2:
         raise InputError("simulation needs a rig with at least two cameras")
-    with atomic_dir(out_dir) as out:
+    with atomic_dir(out_dir, kind="simulate") as out:
         return _simulate_rig(rig, P_world, out, noise, level, reps, seed)
 
 

@@ -442,7 +442,7 @@ def render_rig(
         log.info("spp %d rounded up to %d: the %s sampler's grid", spp, req["spp"], kind)
     if max_depth is not None:
         scene_depth(mode, integrator, max_depth)
-    out = check_output(out_dir, want_dir=True)
+    out = check_output(out_dir, want_dir=True, kind="render")
     chosen = choose_variant(variant, mode)
     kw = dict(
         mode=mode,
@@ -484,7 +484,7 @@ def render_rig(
         prog.start()
         task = prog.add_task("rendering", total=len(entries))
     try:
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, kind="render") as tmp:
             for entry in entries:
                 r = render_camera(entry, boards, aovs=aovs, **kw)
                 name = entry.name

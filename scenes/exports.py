@@ -46,7 +46,7 @@ from pydantic import BaseModel, ConfigDict, field_validator
 from scenes.camera import MeiCamera, OmniCamera
 from scenes.errors import InputError
 from scenes.inputs import Num, Vec3, read_json_object, validate
-from scenes.outputs import NAME_RE, validate_name, write_file_atomic
+from scenes.outputs import NAME_RE, check_output, validate_name, write_file_atomic
 from scenes.rig import Mask, MeiSpec, Side, parse_rig
 
 FORMATS = ("opencv", "kalibr", "eucm", "camodocal")
@@ -428,7 +428,9 @@ def export_text(cameras, fmt: str, camera: str | None = None, fit: bool = False)
 def write_export(source, fmt: str, out, camera: str | None = None, fit: bool = False) -> str:
     """``omnistereo export``: read a rig or calibration JSON, write ``out`` atomically.
 
-    Everything is computed before anything is written, so bad input leaves no file."""
+    Everything is computed before anything is written, so bad input leaves no file; ``out``
+    naming ``source`` (or a device, FIFO, symlink) is refused."""
+    check_output(out, want_dir=False, inputs=(source,))
     text = export_text(load_cameras(source), fmt, camera, fit)
     write_file_atomic(out, text)
     return text

@@ -8,7 +8,9 @@ The CLI runs in-process (``omnistereo.cli.main``); stderr must be exactly one li
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -16,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from omnistereo.cli import main
+from scenes.outputs import KINDS, MARKER
 from scenes.room import EXAMPLES
 
 ROOM_TEXT = (EXAMPLES / "paper-room.toml").read_text()
@@ -62,6 +65,47 @@ def _targets(**board) -> str:
 
 
 RIG = _rig()
+
+
+def _calib(opencv_only: bool = False, **camera) -> str:
+    """A valid CALIB.json (as ``omnistereo calibrate`` writes it) of a 64 px camera;
+    ``camera`` overrides keys of its ``camera`` (``opencv_only``: only ``opencv_omnidir``,
+    whose keys ``o_<key>`` override)."""
+    cam = {"model": "mei", "xi": 0.9, "fx": 30.0, "fy": 30.0, "skew": 0.0, "cx": 31.5}
+    cam.update(cy=31.5, k1=0.0, k2=0.0, p1=0.0, p2=0.0, width=64, height=64)
+    cam["mask"] = {"center": [31.5, 31.5], "radius": 30.0, "dead_radius": 0.0}
+    o = {"K": [[30.0, 0.0, 31.5], [0.0, 30.0, 31.5], [0.0, 0.0, 1.0]], "xi": 0.9}
+    o.update(D=[0.0, 0.0, 0.0, 0.0], image_size=[64, 64])
+    for k, v in camera.items():
+        (o if k.startswith("o_") else cam)[k.removeprefix("o_")] = v
+    data = {"model": "mei-radtan", "rms_px": 0.1, "size": [64, 64], "opencv_omnidir": o}
+    if not opencv_only:
+        data["camera"] = cam
+    return json.dumps(data)
+
+
+def _mei_rig(**camera) -> str:
+    """The two-camera rig with a calibrated (mei) first camera; ``camera`` overrides its keys."""
+    rig = json.loads(RIG)
+    c = json.loads(_calib())["camera"]
+    c.update(camera)
+    rig["cameras"][0] = {"name": "left", "position": [-1.0, -0.5, 1.0], "axis": [0.5, 1, 0], **c}
+    return json.dumps(rig)
+
+
+#: file contents that are not text: made by :func:`_make`
+FIFO = ("fifo",)
+DIR = ("dir",)
+SPARSE = ("sparse", 17 * 2**20)  # over MAX_TEXT_BYTES without using the disk
+
+
+def _link(target: str) -> tuple:
+    return ("symlink", target)
+
+
+def _export(src: str, fmt: str = "kalibr", out: str = "{t}/o.yaml") -> list[str]:
+    return ["export", src, "--format", fmt, "--out", out]
+
 
 # (id, argv ({t} = tmp_path), files {name: text}, exit code, message fragment, out, out kind)
 # out kind: "absent" (must not exist afterwards) or "file"/"dir"/"foreign" (made before: an
@@ -506,17 +550,490 @@ CASES = [
         "o",
         "dir",
     ),
+    # --- issue 18: a result is replaced only by the command that made it; datasets never
+    (
+        "preview-over-dataset",
+        ["preview", "{t}/r.toml", "--no-render", "--out", "{t}/o"],
+        {"r.toml": ROOM_TEXT},
+        2,
+        "is a dataset",
+        "o",
+        "dataset",
+    ),
+    (
+        "render-over-dataset",
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": RIG},
+        2,
+        "is a dataset",
+        "o",
+        "dataset",
+    ),
+    (
+        "evaluate-over-dataset",
+        ["evaluate", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": RIG},
+        2,
+        "is a dataset",
+        "o",
+        "dataset",
+    ),
+    (
+        "simulate-over-dataset",
+        ["simulate", "--table2", "--out", "{t}/o"],
+        {},
+        2,
+        "is a dataset",
+        "o",
+        "dataset",
+    ),
+    (
+        "render-over-manifest-only",  # a dataset whose dataset.json was never written
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": RIG},
+        2,
+        "is a dataset",
+        "o",
+        "manifest",
+    ),
+    (
+        "render-over-dataset-sample",
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": RIG},
+        2,
+        "holds a sample result",
+        "o",
+        "sample",
+    ),
+    (
+        "render-over-preview",
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": RIG},
+        2,
+        "holds a preview result",
+        "o",
+        "preview",
+    ),
+    (
+        "preview-over-unmarked-render",  # an earlier result without the marker: by its files
+        ["preview", "{t}/rig.json", "--no-render", "--out", "{t}/o"],
+        {"rig.json": RIG},
+        2,
+        "holds a render result",
+        "o",
+        "unmarked",
+    ),
+    (
+        "simulate-over-evaluate",
+        ["simulate", "--table2", "--out", "{t}/o"],
+        {},
+        2,
+        "holds a evaluate result",
+        "o",
+        "evaluate",
+    ),
+    # --- outputs that are not files or folders; outputs that are inputs
+    (
+        "export-out-dev-null",
+        _export("{t}/c.json", out="/dev/null"),
+        {"c.json": _calib()},
+        2,
+        "is a character device",
+        "/dev/null",
+        "node",
+    ),
+    (
+        "export-out-fifo",
+        _export("{t}/c.json", out="{t}/f"),
+        {"c.json": _calib(), "f": FIFO},
+        2,
+        "is a FIFO",
+        "f",
+        "node",
+    ),
+    (
+        "export-out-symlink",  # the link would be replaced by a file, its target left stale
+        _export("{t}/c.json", out="{t}/l.yaml"),
+        {"c.json": _calib(), "t.yaml": "earlier", "l.yaml": _link("t.yaml")},
+        2,
+        "is a symbolic link",
+        "l.yaml",
+        "node",
+    ),
+    (
+        "design-out-symlink",
+        ["design", "{t}/r.toml", "--out", "{t}/l.json"],
+        {"r.toml": ROOM_TEXT, "t.json": "{}", "l.json": _link("t.json")},
+        2,
+        "is a symbolic link",
+        "l.json",
+        "node",
+    ),
+    (
+        "render-out-symlink-to-dir",
+        ["render", "{t}/rig.json", "--out", "{t}/l"],
+        {"rig.json": RIG, "l": _link("o")},
+        2,
+        "is a symbolic link",
+        "o",
+        "dir",
+    ),
+    (
+        "export-out-is-its-input",
+        _export("{t}/c.json", out="{t}/c.json"),
+        {"c.json": _calib()},
+        2,
+        "is also an input",
+        "c.json",
+        "file",
+    ),
+    (
+        "export-out-is-its-input-by-dotdot",
+        _export("{t}/c.json", out="{t}/d/../c.json"),
+        {"c.json": _calib(), "d": DIR},
+        2,
+        "is also an input",
+        "c.json",
+        "file",
+    ),
+    (
+        "export-out-is-its-input-by-alias",
+        _export("{t}/c.json", out="{t}/a/c.json"),
+        {"c.json": _calib(), "a": _link(".")},
+        2,
+        "is also an input",
+        "c.json",
+        "file",
+    ),
+    # --- reads with a bound; text that is not UTF-8
+    (
+        "room-dev-zero",
+        ["design", "/dev/zero", "--out", "{t}/o.json"],
+        {},
+        2,
+        "over the limit of 16,777,216",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-huge",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": SPARSE},
+        2,
+        "over the limit of 16,777,216",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-fifo",  # never opened for a blocking read
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": FIFO},
+        2,
+        "not a regular file",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-latin-1",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": ("# Raum f\u00fcr die Kameras\n" + ROOM_TEXT).encode("latin-1")},
+        2,
+        "not UTF-8 text (byte 0xfc",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-binary",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": bytes(range(256))},
+        2,
+        "not UTF-8 text",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-nul",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": b"\x00\x01\x02[camera]"},
+        2,
+        "not valid TOML",
+        "o.json",
+        "absent",
+    ),
+    (
+        "dataset-spec-dev-zero",
+        ["dataset", "/dev/zero", "--out", "{t}/o", "--no-progress"],
+        {},
+        2,
+        "over the limit",
+        "o",
+        "absent",
+    ),
+    (
+        "calib-dev-zero",
+        _export("/dev/zero"),
+        {},
+        2,
+        "over the limit",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-huge",
+        _export("{t}/c.json"),
+        {"c.json": SPARSE},
+        2,
+        "over the limit",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "rig-latin-1",
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": RIG.replace('"test"', '"t\u00e9st"').encode("latin-1")},
+        2,
+        "not UTF-8",
+        "o",
+        "absent",
+    ),
+    # --- the CALIB and rig schema that export reads
+    (
+        "calib-width-nan",
+        _export("{t}/c.json"),
+        {"c.json": _calib().replace('"width": 64', '"width": NaN')},
+        2,
+        "NaN is not a number JSON allows",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-width-1e309",
+        _export("{t}/c.json"),
+        {"c.json": _calib().replace('"width": 64', '"width": 1e309')},
+        2,
+        "[camera.width] Input should be a valid integer",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-width-float",
+        _export("{t}/c.json"),
+        {"c.json": _calib(width=64.5)},
+        2,
+        "[camera.width]",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-mask-string",
+        _export("{t}/c.json"),
+        {"c.json": _calib(mask="circle")},
+        2,
+        "[camera.mask]",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-mask-unknown-key",
+        _export("{t}/c.json"),
+        {"c.json": _calib(mask={"center": [31.5, 31.5], "radius": 30.0, "rim": 2.0})},
+        2,
+        "[camera.mask.rim] unknown key",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-mask-radius-string",
+        _export("{t}/c.json"),
+        {"c.json": _calib(mask={"center": [31.5, 31.5], "radius": "30"})},
+        2,
+        "[camera.mask.radius]",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-unknown-model",
+        _export("{t}/c.json"),
+        {"c.json": _calib(model="kannala-brandt")},
+        2,
+        "[camera.model] Input should be 'mei'",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-camera-not-object",
+        _export("{t}/c.json"),
+        {"c.json": json.dumps({**json.loads(_calib()), "camera": [0.9, 30.0]})},
+        2,
+        "[camera]",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-short-D",
+        _export("{t}/c.json"),
+        {"c.json": _calib(opencv_only=True, o_D=[0.1, 0.0])},
+        2,
+        "[opencv_omnidir.D.2] missing",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-K-not-3x3",
+        _export("{t}/c.json"),
+        {"c.json": _calib(opencv_only=True, o_K=[[30.0, 0.0, 31.5], [0.0, 30.0, 31.5]])},
+        2,
+        "[opencv_omnidir.K.2] missing",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-opencv-xi-huge",
+        _export("{t}/c.json"),
+        {"c.json": _calib(opencv_only=True, o_xi=1e300)},
+        2,
+        "[xi] Input should be less than or equal to 100",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-xi-huge",
+        _export("{t}/c.json"),
+        {"c.json": _calib(xi=1e300)},
+        2,
+        "[camera.xi] Input should be less than or equal to 100",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-k1-huge",
+        _export("{t}/c.json"),
+        {"c.json": _calib(k1=1e300)},
+        2,
+        "[camera.k1]",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-fx-inf",
+        _export("{t}/c.json"),
+        {"c.json": _calib().replace('"fx": 30.0', '"fx": 1e309')},
+        2,
+        "[camera.fx]",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-name-newline",  # names enter here too: the name rule refuses control characters
+        _export("{t}/c.json"),
+        {"c.json": json.dumps({**json.loads(_calib()), "name": "cam\nrostopic: /x"})},
+        2,
+        "camera name",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "calib-no-camera",
+        _export("{t}/c.json"),
+        {"c.json": json.dumps({"rms_px": 0.1})},
+        2,
+        "no camera",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "rig-position-1e9",
+        _export("{t}/rig.json"),
+        {"rig.json": _rig(position=[1e9, 0.0, 1.0])},
+        2,
+        "within +-10000",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "rig-mei-mask-string",
+        _export("{t}/rig.json"),
+        {"rig.json": _mei_rig(mask="circle")},
+        2,
+        "cameras.0.mask",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "rig-mei-width-nan",
+        _export("{t}/rig.json"),
+        {"rig.json": _mei_rig(width=float("nan"))},
+        2,
+        "not a number JSON allows",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "rig-mei-k1-huge",
+        _export("{t}/rig.json"),
+        {"rig.json": _mei_rig(k1=1e300)},
+        2,
+        "cameras.0.k1",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "rig-camera-not-object",
+        _export("{t}/rig.json"),
+        {"rig.json": json.dumps({"cameras": ["left", "right"]})},
+        2,
+        "cameras.0",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "rig-unknown-model",
+        _export("{t}/rig.json"),
+        {"rig.json": _mei_rig(model="kannala")},
+        2,
+        "cameras.0.model",
+        "o.yaml",
+        "absent",
+    ),
 ]
 
 
-def _make(tmp_path: Path, files: dict, out: str, kind: str) -> bytes | dict | None:
-    for name, text in files.items():
-        (tmp_path / name).write_text(text)
+def _make(tmp_path: Path, files: dict, out: str, kind: str, command: str = "render"):
+    for name, content in files.items():
+        f = tmp_path / name
+        if content == FIFO:
+            os.mkfifo(f)
+        elif content == DIR:
+            f.mkdir()
+        elif isinstance(content, tuple) and content[0] == "symlink":
+            f.symlink_to(content[1])
+        elif isinstance(content, tuple) and content[0] == "sparse":
+            with open(f, "wb") as fh:
+                fh.truncate(content[1])
+        elif isinstance(content, bytes):
+            f.write_bytes(content)
+        else:
+            f.write_text(content)
     p = tmp_path / out
-    if kind == "dir":
+    if kind == "dir":  # an earlier result of the same command: may be replaced
         p.mkdir(exist_ok=True)
-        (p / "labels.json").write_text("{}")  # looks like an earlier result: may be replaced
+        (p / "labels.json").write_text("{}")
+        if command in KINDS:
+            (p / MARKER).write_text(json.dumps({"kind": command}))
         (p / "earlier.txt").write_text("an earlier result")
+    elif kind in ("dataset", "manifest"):  # a dataset (or one whose dataset.json is missing)
+        (p / "samples" / "0000000").mkdir(parents=True)
+        (p / "samples" / "0000000" / "meta.json").write_text('{"index": 0}')
+        (p / "manifest.jsonl").write_text('{"index": 0}\n')
+        if kind == "dataset":
+            (p / "dataset.json").write_text('{"kind": "dataset"}')
+    elif kind in ("sample", "preview", "evaluate", "unmarked"):  # another command's result
+        p.mkdir()
+        (p / "labels.json").write_text("{}")
+        if kind == "sample":
+            (p / "meta.json").write_text('{"index": 0}')
+        elif kind != "unmarked":  # unmarked: written before results carried their kind
+            (p / MARKER).write_text(json.dumps({"kind": kind}))
     elif kind == "foreign":  # a folder of the user's: no omnistereo result file in it
         p.mkdir()
         (p / "holiday.jpg").write_bytes(b"precious")
@@ -526,8 +1043,15 @@ def _make(tmp_path: Path, files: dict, out: str, kind: str) -> bytes | dict | No
 
 
 def _snapshot(p: Path):
+    """What ``p`` is and holds: bytes of a file, {path: bytes} of a folder, the node (and its
+    target's snapshot) of a symlink, FIFO or device; None when absent."""
+    if p.is_symlink():
+        return ("symlink", os.readlink(p), _snapshot(p.resolve()))
     if not p.exists():
         return None
+    st = p.stat()
+    if stat.S_ISFIFO(st.st_mode) or stat.S_ISCHR(st.st_mode):
+        return ("node", st.st_mode, st.st_rdev)
     if p.is_file():
         return p.read_bytes()
     return {str(q.relative_to(p)): q.read_bytes() for q in p.rglob("*") if q.is_file()}
@@ -537,7 +1061,7 @@ def _snapshot(p: Path):
     "argv,files,code,frag,out,kind", [c[1:] for c in CASES], ids=[c[0] for c in CASES]
 )
 def test_hostile_input(tmp_path, capsys, argv, files, code, frag, out, kind):
-    before = _make(tmp_path, files, out, kind)
+    before = _make(tmp_path, files, out, kind, argv[0])
     listing = sorted(p.name for p in tmp_path.iterdir())
     argv = [a.replace("{t}", str(tmp_path)) for a in argv]
     assert main(argv) == code
