@@ -310,3 +310,69 @@ def test_calibration_json_is_an_export_source(tmp_path):
         calibration_camera({"camera": cam.to_dict(), "opencv_omnidir": old["opencv_omnidir"]})
         == cam
     )
+
+
+# ---------------------------------------------------------------- names the project allows
+@pytest.mark.parametrize(
+    "names,keys",
+    [
+        (("left", "right"), ["left", "right"]),  # valid FileStorage keys: the names themselves
+        (("cam.1", "cam-2"), ["camera_0", "camera_1"]),  # '.' is no key character
+        (("1cam", "camera_0"), ["camera_0", "camera_1"]),  # a digit first; keys never collide
+    ],
+)
+def test_eucm_of_every_name_the_rule_allows_reads_back(names, keys):
+    """``cam.1`` and ``1cam`` pass the name rule but are no OpenCV FileStorage keys: the file
+    keys every camera by position then, and each map names its camera."""
+    (_, cam, T0), (_, _, T1) = _rig_cameras()
+    cams = [(names[0], cam, T0), (names[1], cam, T1)]
+    fs = _read(eucm(cams))
+    for key, name in zip(keys, names, strict=True):
+        n = fs.getNode(key)
+        assert n.getNode("camera_name").string() == name
+        assert n.getNode("alpha").real() == pytest.approx(eucm_params(cam)["alpha"], rel=1e-15)
+
+
+@pytest.mark.parametrize("name", ["1e3", "true", "null", "cam.1", "1cam", "a-b_c.d"])
+def test_kalibr_names_stay_strings(name):
+    """Names that YAML would read as a number, a bool or null are quoted."""
+    (_, cam, T0), (_, _, T1) = _rig_cameras()
+    chain = yaml.safe_load(kalibr_camchain([(name, cam, T0), ("x" + name, cam, T1)]))
+    assert chain["cam0"]["camera_name"] == name and chain["cam1"]["camera_name"] == "x" + name
+    assert chain["cam0"]["rostopic"] == f"/{name}/image_raw"
+
+
+@pytest.mark.parametrize("bad", ["cam\nrostopic: /x", "a\tb", "../x", "", ".hidden", "é"])
+def test_export_refuses_names_outside_the_rule(bad):
+    """Names enter the writers from rig files (the rig's rule), CALIB files (``name``) and
+    Python callers (:func:`scenes.exports.camera_list`): each is checked there."""
+    (_, cam, T0), _ = _rig_cameras()
+    for fmt in ("opencv", "kalibr", "eucm"):
+        with pytest.raises(InputError, match="camera name"):
+            export_text([(bad, cam, T0)], fmt)
+    calib = {"name": bad, "camera": cam.as_mei().to_dict()}
+    with pytest.raises(InputError, match="camera name"):
+        calibration_camera(calib)
+
+
+def test_calibration_reader_and_rig_reader_share_one_schema(tmp_path):
+    """A CALIB camera and a rig's mei entry are read by the same field types: what one
+    refuses, the other refuses with the same bound."""
+    from scenes.inputs import MAX_DISTORTION, MAX_XI
+    from scenes.rig import parse_rig
+
+    cam = _calibrated(skew=0.0).to_dict()
+    for key, value, bound in (("xi", MAX_XI * 2, MAX_XI), ("k1", -MAX_DISTORTION * 2, None)):
+        bad = {**cam, key: value}
+        with pytest.raises(InputError, match=rf"\[camera\.{key}\]"):
+            calibration_camera({"camera": bad})
+        entry = {"name": "a", "position": [0.0, 0.0, 1.0], "axis": [0.0, 1.0, 0.0], **bad}
+        other = {**entry, "name": "b", "position": [1.0, 0.0, 1.0], key: cam[key]}
+        with pytest.raises(InputError, match=rf"cameras\.0\.{key}"):
+            parse_rig({"cameras": [entry, other]})
+        if bound is not None:
+            with pytest.raises(InputError, match=f"{bound:g}"):
+                calibration_camera({"camera": bad})
+    # the bounds themselves are accepted
+    ok = calibration_camera({"camera": {**cam, "xi": MAX_XI, "k1": MAX_DISTORTION}})
+    assert (ok.xi, ok.k1) == (MAX_XI, MAX_DISTORTION)

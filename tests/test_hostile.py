@@ -1118,3 +1118,138 @@ def test_console_script_hostile_input_has_no_traceback(tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "o").exists()
     shutil.rmtree(tmp_path / "o", ignore_errors=True)
+
+
+# --- issue 18 end to end: a real dataset is never replaced by another command -------------
+TINY_DATASET = """
+[dataset]
+samples = 1
+seed = 11
+image_size = 64
+spp = 4
+outputs = ["png8"]
+[rig]
+cameras = 2
+[scene]
+clutter = [0, 1]
+[scene.boards]
+rows = [4, 5]
+cols = [5, 6]
+square = [0.12, 0.18]
+distance = [1.3, 1.8]
+"""
+
+
+@pytest.fixture()
+def tiny_dataset(tmp_path):
+    """A one-sample 64 px dataset made by the real command."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(TINY_DATASET)
+    out = tmp_path / "D"
+    assert main(["dataset", str(spec), "--out", str(out), "--no-progress"]) == 0
+    assert (out / "samples" / "0000000" / "meta.json").is_file()
+    return spec, out
+
+
+def test_preview_over_a_dataset_is_refused_and_the_dataset_stays_whole(tiny_dataset, capsys):
+    spec, out = tiny_dataset
+    before = _snapshot(out)
+    capsys.readouterr()
+    room = str(EXAMPLES / "paper-room.toml")
+    for argv in (
+        ["preview", room, "--out", str(out)],
+        ["render", str(out.parent / "rig.json"), "--out", str(out)],
+    ):
+        (out.parent / "rig.json").write_text(RIG)
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "is a dataset" in err, err
+        assert _snapshot(out) == before
+    assert sorted(p.name for p in out.parent.iterdir()) == ["D", "rig.json", "spec.toml"]
+    # the dataset command's own resume still takes it (and finds it complete)
+    assert main(["dataset", str(spec), "--out", str(out), "--no-progress"]) == 0
+    assert _snapshot(out) == before
+
+
+def test_a_second_writer_through_a_symlink_is_refused(tiny_dataset, capsys):
+    """The first writer holds the dataset's lock; a second run reaching the same folder
+    through a symlink to it, or through a symlinked parent, is refused and changes nothing."""
+    spec, out = tiny_dataset
+    before = _snapshot(out)
+    link = out.parent / "link"
+    link.symlink_to(out.name)
+    alias = out.parent / "alias"
+    alias.symlink_to(".")
+    code = (
+        "import time; from scenes.outputs import output_lock\n"
+        f"with output_lock({str(out)!r}):\n"
+        "    print('locked', flush=True); time.sleep(60)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "locked"
+        capsys.readouterr()
+        for target, frag in ((link, "is a symbolic link"), (alias / "D", f"pid {p.pid}")):
+            assert main(["dataset", str(spec), "--out", str(target), "--no-progress"]) == 2
+            err = capsys.readouterr().err
+            assert err.count("\n") == 1 and frag in err, err
+            assert _snapshot(out) == before
+    finally:
+        p.kill()
+        p.wait()
+    assert link.is_symlink() and os.readlink(link) == "D"
+
+
+# --- the strict-input kernel's bounded reads -------------------------------------------------
+def test_reads_are_bounded_utf8_and_never_block(tmp_path):
+    from scenes.errors import InputError
+    from scenes.inputs import read_bytes, read_json_object, read_text
+
+    f = tmp_path / "f"
+    f.write_bytes(b"x" * 100)
+    assert read_bytes(f, limit=100) == b"x" * 100  # the limit itself is allowed
+    with pytest.raises(InputError, match="over the limit of 99"):
+        read_bytes(f, limit=99)
+    with pytest.raises(InputError, match="over the limit of 1,000"):
+        read_bytes("/dev/zero", limit=1000)  # a device: read up to the limit, then refused
+    os.mkfifo(tmp_path / "fifo")  # no writer: a blocking open would hang forever
+    with pytest.raises(InputError, match="not a regular file"):
+        read_bytes(tmp_path / "fifo")
+    with pytest.raises(InputError, match="a directory"):
+        read_bytes(tmp_path)
+    with pytest.raises(InputError, match="cannot read"):
+        read_bytes(tmp_path / "missing")
+    f.write_bytes("caf\u00e9".encode("latin-1"))
+    with pytest.raises(InputError, match="not UTF-8 text \\(byte 0xe9 at offset 3\\)"):
+        read_text(f)
+    f.write_bytes("caf\u00e9".encode())
+    assert read_text(f) == "caf\u00e9"
+    for text, frag in (
+        ('{"a": NaN}', "NaN is not a number JSON allows"),
+        ('{"a": -Infinity}', "-Infinity is not a number JSON allows"),
+        ("[" * 100000 + "]" * 100000, "not valid JSON"),
+        ("[1]", "expected a JSON object"),
+    ):
+        f.write_text(text)
+        with pytest.raises(InputError, match=frag):
+            read_json_object(f)
+
+
+def test_one_bound_per_quantity():
+    """spp and seed bounds mean one thing wherever they are checked."""
+    from render.engine import check_render_request
+    from scenes.errors import InputError
+    from scenes.inputs import MAX_SEED, MAX_SPP, check_seed, check_spp
+
+    assert MAX_SEED == 2**32 - 1  # seeds are 0 <= seed < 2**32
+    assert check_spp(MAX_SPP) == MAX_SPP and check_seed(MAX_SEED) == MAX_SEED
+    for bad in (0, MAX_SPP + 1, True, 1.0):
+        with pytest.raises(InputError, match=str(MAX_SPP)):
+            check_spp(bad)
+    for bad in (-1, MAX_SEED + 1, False):
+        with pytest.raises(InputError, match="2\\*\\*32"):
+            check_seed(bad)
+    check_render_request([16], MAX_SPP, MAX_SEED)  # the engine takes exactly the same range
+    for spp, seed in ((MAX_SPP + 1, 0), (1, MAX_SEED + 1)):
+        with pytest.raises(InputError):
+            check_render_request([16], spp, seed)
