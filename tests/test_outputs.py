@@ -1,6 +1,7 @@
 """scenes/outputs.py: atomic files and directories, one writer per destination, checked writes."""
 
 import errno
+import json
 import os
 import subprocess
 import sys
@@ -11,15 +12,21 @@ import pytest
 
 from scenes.errors import InputError
 from scenes.outputs import (
+    MARKER,
     OutputBusy,
     OutputFault,
+    all_or_nothing,
     atomic_dir,
     atomic_file,
+    check_kind,
     check_output,
     encode_png,
+    json_bytes,
     os_error,
     output_lock,
+    real_path,
     remove_stale,
+    result_kind,
     validate_name,
     write_figure,
     write_json,
@@ -211,3 +218,202 @@ def test_a_folder_that_is_not_an_earlier_result_is_never_replaced(tmp_path, monk
         with pytest.raises(InputError, match="working directory"):
             check_output(dest)
     assert _tree(photos) == {"holiday.jpg": b"precious"}
+
+
+# --- issue 18: result kinds, real-path locks, outputs that are no file, all or nothing ------
+def _result(d, kind_file=None, marker=None):
+    d.mkdir(parents=True)
+    if kind_file:
+        (d / kind_file).write_text("{}")
+    if marker:
+        (d / MARKER).write_text(json.dumps({"kind": marker}))
+    (d / "earlier.txt").write_text("earlier")
+    return _tree(d)
+
+
+# (what is at dest, the writer's kind, refused with) -- None: replaced
+KIND_CASES = [
+    (("dataset.json", None), None, "is a dataset"),
+    (("dataset.json", None), "render", "is a dataset"),
+    (("manifest.jsonl", None), "preview", "is a dataset"),
+    (("dataset.json", "render"), "render", "is a dataset"),  # a marker never unmakes a dataset
+    (("dataset.json", None), "dataset", None),
+    (("meta.json", None), "render", "holds a sample result"),
+    (("labels.json", None), "render", None),  # unmarked, by its files
+    (("labels.json", None), "preview", "holds a render result"),
+    (("labels.json", None), None, None),  # a writer that does not say: any result but datasets
+    (("labels.json", "preview"), "render", "holds a preview result"),  # the marker wins
+    (("labels.json", "preview"), "preview", None),
+    (("report.json", None), "simulate", "holds a evaluate result"),
+    (("table2.json", None), "simulate", None),
+    ((None, None), "render", "not an omnistereo result"),
+]
+
+
+@pytest.mark.parametrize("existing,kind,refused", KIND_CASES)
+def test_a_result_is_replaced_only_by_its_own_kind(tmp_path, existing, kind, refused):
+    dest = tmp_path / "out"
+    before = _result(dest, *existing)
+    if refused:
+        for call in (
+            lambda: check_output(dest, kind=kind),
+            lambda: atomic_dir(dest, kind=kind).__enter__(),
+        ):
+            with pytest.raises(InputError, match=refused):
+                call()
+        assert _tree(dest) == before and _siblings(dest) == []
+        return
+    assert check_output(dest, kind=kind) == dest
+    with atomic_dir(dest, kind=kind) as tmp:
+        (tmp / "new.txt").write_text("new")
+    assert _tree(dest) == {"new.txt": b"new", **({MARKER: _marker(kind)} if kind else {})}
+    assert result_kind(dest) == kind or kind is None
+    assert _siblings(dest) == []
+
+
+def _marker(kind):
+    return json_bytes({"kind": kind})
+
+
+def test_the_kind_is_checked_again_under_the_lock_at_the_commit(tmp_path):
+    """A dataset that appears while a render is being built is not replaced by it."""
+    dest = tmp_path / "out"
+    with pytest.raises(InputError, match="is a dataset"):
+        with atomic_dir(dest, kind="render") as tmp:
+            (tmp / "labels.json").write_text("{}")
+            dest.mkdir()
+            (dest / "dataset.json").write_text("{}")
+    assert _tree(dest) == {"dataset.json": b"{}"} and _siblings(dest) == []
+    with pytest.raises(ValueError, match="unknown result kind"):
+        check_kind(dest, "photos")
+
+
+@pytest.mark.parametrize("want_dir", [True, False])
+def test_outputs_that_are_no_file_or_folder_are_refused(tmp_path, want_dir):
+    import socket
+
+    (tmp_path / "target").mkdir() if want_dir else (tmp_path / "target").write_text("t")
+    (tmp_path / "link").symlink_to("target")
+    (tmp_path / "dangling").symlink_to("nowhere")
+    os.mkfifo(tmp_path / "fifo")
+    s = socket.socket(socket.AF_UNIX)
+    s.bind(str(tmp_path / "sock"))
+    try:
+        for name, frag in (
+            ("link", "symbolic link"),
+            ("dangling", "symbolic link"),
+            ("fifo", "a FIFO"),
+            ("sock", "a socket"),
+            ("/dev/null", "character device"),
+        ):
+            dest = tmp_path / name
+            with pytest.raises(InputError, match=frag):
+                check_output(dest, want_dir)
+            writer = atomic_dir if want_dir else atomic_file
+            with pytest.raises(InputError, match=frag):
+                writer(dest).__enter__()
+    finally:
+        s.close()
+    assert os.readlink(tmp_path / "link") == "target"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "dangling",
+        "fifo",
+        "link",
+        "sock",
+        "target",
+    ]
+
+
+def test_an_output_that_is_an_input_is_refused(tmp_path):
+    src = tmp_path / "calib.json"
+    src.write_text("{}")
+    (tmp_path / "d").mkdir()
+    os.link(src, tmp_path / "hard.json")
+    for dest in (src, tmp_path / "d" / ".." / "calib.json", tmp_path / "hard.json"):
+        with pytest.raises(InputError, match="is also an input"):
+            check_output(dest, want_dir=False, inputs=(src,))
+    assert check_output(tmp_path / "other.json", want_dir=False, inputs=(src,))
+
+
+def test_the_lock_is_taken_on_the_real_path(tmp_path):
+    """Through a symlinked folder or ``..`` the same destination has the same lock."""
+    real = tmp_path / "real"
+    real.mkdir()
+    (tmp_path / "alias").symlink_to("real")
+    (real / "sub").mkdir()
+    dest = real / "out"
+    code = (
+        "import time; from scenes.outputs import output_lock\n"
+        f"with output_lock({str(dest)!r}):\n"
+        "    print('locked', flush=True); time.sleep(30)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "locked"
+        for other in (tmp_path / "alias" / "out", real / "sub" / ".." / "out"):
+            assert real_path(other) == real_path(dest)
+            with pytest.raises(OutputBusy, match=f"pid {p.pid}"):
+                with atomic_dir(other):
+                    pass
+        assert not dest.exists()
+    finally:
+        p.kill()
+        p.wait()
+
+
+def test_all_or_nothing_commits_both_results_or_neither(tmp_path):
+    rig, prev = tmp_path / "rig.json", tmp_path / "P"
+    rig.write_text("earlier rig")
+    # the second result fails (a full disk): the first, already complete, is not committed
+    with pytest.raises(OutputFault), all_or_nothing():
+        write_json_atomic(rig, {"new": 1})
+        assert rig.read_text() == "earlier rig"  # complete, fsynced, not yet in place
+        assert (tmp_path / ".rig.json.lock").exists()  # its lock held until the end
+        with atomic_dir(prev, kind="preview") as tmp:
+            raise os_error(OSError(errno.ENOSPC, "No space left on device"), tmp)
+    assert rig.read_text() == "earlier rig" and not prev.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.json"]
+    # an interrupt after both were complete: neither
+    with pytest.raises(KeyboardInterrupt), all_or_nothing():
+        write_json_atomic(rig, {"new": 2})
+        with atomic_dir(prev, kind="preview") as tmp:
+            (tmp / "preview.json").write_text("{}")
+        raise KeyboardInterrupt
+    assert rig.read_text() == "earlier rig" and not prev.exists()
+    # success: both, and nested blocks join the outer one
+    with all_or_nothing():
+        write_json_atomic(rig, {"new": 3})
+        with all_or_nothing(), atomic_dir(prev, kind="preview") as tmp:
+            (tmp / "preview.json").write_text("{}")
+        assert not prev.exists()
+    assert json.loads(rig.read_text()) == {"new": 3} and (prev / "preview.json").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["P", "rig.json"]
+
+
+def test_design_with_preview_on_a_full_disk_writes_neither(tmp_path, monkeypatch, capsys):
+    """``design --out rig.json --preview P``: the preview fails writing (ENOSPC): exit 1,
+    and rig.json is not written either."""
+    import omnistereo.preview_cli as pc
+    from omnistereo.cli import main
+    from scenes.room import EXAMPLES
+
+    def full_disk(args, rig, room):
+        with atomic_dir(args.preview, kind="preview") as tmp:
+            (tmp / "preview.json").write_text("{}")
+            raise os_error(OSError(errno.ENOSPC, "No space left on device"), tmp / "plan.png")
+
+    monkeypatch.setattr(pc, "design_preview", full_disk)
+    rig, prev = tmp_path / "rig.json", tmp_path / "P"
+    room = str(EXAMPLES / "paper-room.toml")
+    assert main(["design", room, "--out", str(rig), "--preview", str(prev)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+    def fine(args, rig, room):
+        with atomic_dir(args.preview, kind="preview") as tmp:
+            (tmp / "preview.json").write_text("{}")
+
+    monkeypatch.setattr(pc, "design_preview", fine)
+    assert main(["design", room, "--out", str(rig), "--preview", str(prev)]) == 0
+    assert json.loads(rig.read_text())["cameras"] and result_kind(prev) == "preview"
