@@ -19,8 +19,10 @@ Formats
     Kalibr camchain: per camera ``camera_model: omni``, ``intrinsics: [xi, fu, fv, pu, pv]``,
     ``distortion_model: radtan``, ``distortion_coeffs: [k1, k2, r1, r2]``, ``resolution``;
     ``cam1`` ... carry ``T_cn_cnm1`` (4x4, camera n-1 -> camera n). Kalibr's omni model has no
-    skew: a skewed camera is refused.
+    skew: a skewed camera is refused. Names and topics are double-quoted YAML strings.
 ``eucm``
+    One map per camera (``model_type: EUCM``, ``camera_name``), keyed by the camera's name
+    when every name is an OpenCV FileStorage key, else ``camera_0`` ... (:func:`eucm_keys`).
     The enhanced unified camera model (Khomutenko et al. 2016):
     :math:`u = f_x x / (\alpha d + (1-\alpha) z) + c_x`, :math:`d = \sqrt{\beta(x^2+y^2)+z^2}`.
     Mei without distortion or skew is EUCM exactly with :math:`\alpha = \xi/(1+\xi)`,

@@ -8,7 +8,14 @@ The promise every command keeps through these helpers:
   result at that path stays whole until then and is replaced whole (``renameat2`` with
   ``RENAME_EXCHANGE`` where the kernel has it);
 * a second writer to the same destination is refused (:class:`OutputBusy`, exit 2, naming
-  the other process); the lock is ``.NAME.lock`` beside the destination, removed on release;
+  the other process); the lock is ``.NAME.lock`` beside the destination's real path (its
+  folder resolved, so a symlinked folder or ``..`` reaches the same lock), removed on release;
+* a result is replaced only by the command that made it: a directory result records its kind
+  (:data:`MARKER`, or its files for one written before, :data:`SIGNATURES`) and
+  :func:`check_kind` refuses another kind; a dataset is replaced by the dataset command only;
+* an output that is a symlink, device, FIFO or socket, or one of the command's inputs, is
+  refused (a rename would replace the node by a regular file);
+* :func:`all_or_nothing` commits several results together, or none;
 * interrupted runs leave only dot-named temporaries, which the next writer of that
   destination deletes (it holds the lock, so nobody else can be using them);
 * every write is checked: ``cv2.imencode`` returning False, ENOSPC, EIO... become
