@@ -10,8 +10,8 @@ The promise every command keeps through these helpers:
 * a second writer to the same destination is refused (:class:`OutputBusy`, exit 2, naming
   the other process); the lock is ``.NAME.lock`` beside the destination's real path (its
   folder resolved, so a symlinked folder or ``..`` reaches the same lock), removed on release;
-* a result is replaced only by the command that made it: a directory result records its kind
-  (:data:`MARKER`, or its files for one written before, :data:`SIGNATURES`) and
+* a result is replaced only by the command that made it: a directory result's kind is
+  recorded by the file only that command writes in it (:data:`SIGNATURES`) and
   :func:`check_kind` refuses another kind; a dataset is replaced by the dataset command only;
 * an output that is a symlink, device, FIFO or socket, or one of the command's inputs, is
   refused (a rename would replace the node by a regular file);
@@ -260,9 +260,9 @@ KINDS = {
     "dataset": "omnistereo dataset",
     "sample": "omnistereo dataset (one sample)",
 }
-#: the marker every :func:`atomic_dir` result given a ``kind`` holds: ``{"kind": KIND}``
-MARKER = ".omnistereo-result"
-#: how an unmarked (earlier) result is recognised: the first of its files in this list
+#: the kind of a result is recorded by the file only that command writes at its top: the
+#: first of its files in this list (no marker file is added, so every result keeps exactly
+#: the files its contract lists)
 SIGNATURES = (
     ("dataset.json", "dataset"),
     ("manifest.jsonl", "dataset"),
@@ -282,23 +282,13 @@ RESULT_FILES = frozenset(name for name, _ in SIGNATURES)
 
 
 def result_kind(dest) -> str | None:
-    """The kind of the result at ``dest`` (a key of :data:`KINDS`): what its :data:`MARKER`
-    says, else what its files show (:data:`SIGNATURES`; a folder holding ``dataset.json`` or
-    ``manifest.jsonl`` is always a dataset), else None (not a result, or empty)."""
-    dest = Path(dest)
+    """The kind of the result at ``dest`` (a key of :data:`KINDS`) by its files
+    (:data:`SIGNATURES`: a folder holding ``dataset.json`` or ``manifest.jsonl`` is always a
+    dataset), or None (not a result, or empty)."""
     try:
         names = {e.name for e in os.scandir(dest)}
     except OSError:
         return None
-    for name, kind in SIGNATURES[:2]:
-        if name in names:
-            return kind
-    if MARKER in names:
-        with contextlib.suppress(OSError, ValueError, AttributeError):
-            with open(dest / MARKER, "rb") as f:
-                kind = json.loads(f.read(4096)).get("kind")
-            if kind in KINDS:
-                return kind
     return next((kind for name, kind in SIGNATURES if name in names), None)
 
 
@@ -493,13 +483,11 @@ class _Staged:
         self.locks.close()
 
     def finish(self) -> None:
-        """The body is done: record the kind, fsync; commit now or at the end of the
-        enclosing :func:`all_or_nothing`."""
+        """The body is done: fsync; commit now or at the end of the enclosing
+        :func:`all_or_nothing`."""
         try:
             with checked(self.dest):
                 if self.is_dir:
-                    if self.kind is not None:
-                        write_bytes(self.tmp / MARKER, json_bytes({"kind": self.kind}))
                     _fsync_tree(self.tmp)
                 else:
                     if not self.tmp.exists():
@@ -561,8 +549,8 @@ def atomic_dir(dest, *, lock: bool = True, kind: str | None = None) -> Iterator[
     whole, on any exception (KeyboardInterrupt included) it is deleted and ``dest`` is as it
     was. ``lock=False`` when the caller already holds :func:`output_lock` of ``dest``.
 
-    ``kind`` (a key of :data:`KINDS`) is recorded in the result (:data:`MARKER`) and checked
-    against the result it would replace (:func:`check_kind`), before and at the commit."""
+    ``kind`` (a key of :data:`KINDS`: the writer's command) is checked against the result it
+    would replace (:func:`check_kind`), before and again, under the lock, at the commit."""
     dest = Path(dest)
     _prepare_parent(dest, want_dir=True, kind=kind)
     st = _Staged(dest, True, lock, kind)

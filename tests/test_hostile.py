@@ -18,7 +18,6 @@ from pathlib import Path
 import pytest
 
 from omnistereo.cli import main
-from scenes.outputs import KINDS, MARKER
 from scenes.room import EXAMPLES
 
 ROOM_TEXT = (EXAMPLES / "paper-room.toml").read_text()
@@ -615,13 +614,13 @@ CASES = [
         "preview",
     ),
     (
-        "preview-over-unmarked-render",  # an earlier result without the marker: by its files
+        "preview-over-render",
         ["preview", "{t}/rig.json", "--no-render", "--out", "{t}/o"],
         {"rig.json": RIG},
         2,
         "holds a render result",
         "o",
-        "unmarked",
+        "render",
     ),
     (
         "simulate-over-evaluate",
@@ -998,6 +997,11 @@ CASES = [
 ]
 
 
+#: the file a command's own result holds (what records its kind, scenes.outputs.SIGNATURES)
+OWN_FILE = {"render": "labels.json", "evaluate": "report.json", "preview": "preview.json"}
+OWN_FILE["simulate"] = "simulation.json"
+
+
 def _make(tmp_path: Path, files: dict, out: str, kind: str, command: str = "render"):
     for name, content in files.items():
         f = tmp_path / name
@@ -1017,9 +1021,7 @@ def _make(tmp_path: Path, files: dict, out: str, kind: str, command: str = "rend
     p = tmp_path / out
     if kind == "dir":  # an earlier result of the same command: may be replaced
         p.mkdir(exist_ok=True)
-        (p / "labels.json").write_text("{}")
-        if command in KINDS:
-            (p / MARKER).write_text(json.dumps({"kind": command}))
+        (p / OWN_FILE.get(command, "labels.json")).write_text("{}")
         (p / "earlier.txt").write_text("an earlier result")
     elif kind in ("dataset", "manifest"):  # a dataset (or one whose dataset.json is missing)
         (p / "samples" / "0000000").mkdir(parents=True)
@@ -1027,13 +1029,13 @@ def _make(tmp_path: Path, files: dict, out: str, kind: str, command: str = "rend
         (p / "manifest.jsonl").write_text('{"index": 0}\n')
         if kind == "dataset":
             (p / "dataset.json").write_text('{"kind": "dataset"}')
-    elif kind in ("sample", "preview", "evaluate", "unmarked"):  # another command's result
+    elif kind in ("sample", "preview", "evaluate", "render"):  # another command's result
         p.mkdir()
         (p / "labels.json").write_text("{}")
         if kind == "sample":
             (p / "meta.json").write_text('{"index": 0}')
-        elif kind != "unmarked":  # unmarked: written before results carried their kind
-            (p / MARKER).write_text(json.dumps({"kind": kind}))
+        else:
+            (p / OWN_FILE[kind]).write_text("{}")
     elif kind == "foreign":  # a folder of the user's: no omnistereo result file in it
         p.mkdir()
         (p / "holiday.jpg").write_bytes(b"precious")

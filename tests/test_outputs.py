@@ -12,7 +12,6 @@ import pytest
 
 from scenes.errors import InputError
 from scenes.outputs import (
-    MARKER,
     OutputBusy,
     OutputFault,
     all_or_nothing,
@@ -21,7 +20,6 @@ from scenes.outputs import (
     check_kind,
     check_output,
     encode_png,
-    json_bytes,
     os_error,
     output_lock,
     real_path,
@@ -221,39 +219,43 @@ def test_a_folder_that_is_not_an_earlier_result_is_never_replaced(tmp_path, monk
 
 
 # --- issue 18: result kinds, real-path locks, outputs that are no file, all or nothing ------
-def _result(d, kind_file=None, marker=None):
+def _result(d, kind_file=None):
     d.mkdir(parents=True)
     if kind_file:
         (d / kind_file).write_text("{}")
-    if marker:
-        (d / MARKER).write_text(json.dumps({"kind": marker}))
     (d / "earlier.txt").write_text("earlier")
     return _tree(d)
 
 
-# (what is at dest, the writer's kind, refused with) -- None: replaced
+#: the file each writer's own results hold (what records their kind)
+OWN = {"render": "labels.json", "preview": "preview.json", "evaluate": "report.json"}
+OWN.update(simulate="table2.json", dataset="dataset.json")
+
+# (the file that records the kind of what is at dest, the writer's kind, refused with);
+# None: replaced
 KIND_CASES = [
-    (("dataset.json", None), None, "is a dataset"),
-    (("dataset.json", None), "render", "is a dataset"),
-    (("manifest.jsonl", None), "preview", "is a dataset"),
-    (("dataset.json", "render"), "render", "is a dataset"),  # a marker never unmakes a dataset
-    (("dataset.json", None), "dataset", None),
-    (("meta.json", None), "render", "holds a sample result"),
-    (("labels.json", None), "render", None),  # unmarked, by its files
-    (("labels.json", None), "preview", "holds a render result"),
-    (("labels.json", None), None, None),  # a writer that does not say: any result but datasets
-    (("labels.json", "preview"), "render", "holds a preview result"),  # the marker wins
-    (("labels.json", "preview"), "preview", None),
-    (("report.json", None), "simulate", "holds a evaluate result"),
-    (("table2.json", None), "simulate", None),
-    ((None, None), "render", "not an omnistereo result"),
+    ("dataset.json", None, "is a dataset"),
+    ("dataset.json", "render", "is a dataset"),
+    ("manifest.jsonl", "preview", "is a dataset"),  # a dataset whose dataset.json is missing
+    ("dataset.json", "dataset", None),
+    ("meta.json", "render", "holds a sample result"),
+    ("labels.json", "render", None),
+    ("labels.json", "preview", "holds a render result"),
+    ("labels.json", None, None),  # a writer that does not say: any result but datasets
+    ("preview.json", "render", "holds a preview result"),
+    ("preview.json", "preview", None),
+    ("report.json", "simulate", "holds a evaluate result"),
+    ("table3.json", "evaluate", None),
+    ("simulation.json", "simulate", None),
+    ("table1.json", "render", "holds a simulate result"),
+    (None, "render", "not an omnistereo result"),
 ]
 
 
 @pytest.mark.parametrize("existing,kind,refused", KIND_CASES)
 def test_a_result_is_replaced_only_by_its_own_kind(tmp_path, existing, kind, refused):
     dest = tmp_path / "out"
-    before = _result(dest, *existing)
+    before = _result(dest, existing)
     if refused:
         for call in (
             lambda: check_output(dest, kind=kind),
@@ -264,15 +266,12 @@ def test_a_result_is_replaced_only_by_its_own_kind(tmp_path, existing, kind, ref
         assert _tree(dest) == before and _siblings(dest) == []
         return
     assert check_output(dest, kind=kind) == dest
+    new = OWN.get(kind, "labels.json")
     with atomic_dir(dest, kind=kind) as tmp:
-        (tmp / "new.txt").write_text("new")
-    assert _tree(dest) == {"new.txt": b"new", **({MARKER: _marker(kind)} if kind else {})}
-    assert result_kind(dest) == kind or kind is None
+        (tmp / new).write_text("new")
+    assert _tree(dest) == {new: b"new"}  # whole: nothing of the earlier result, no marker
+    assert result_kind(dest) == (kind or "render")
     assert _siblings(dest) == []
-
-
-def _marker(kind):
-    return json_bytes({"kind": kind})
 
 
 def test_the_kind_is_checked_again_under_the_lock_at_the_commit(tmp_path):
