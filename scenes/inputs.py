@@ -25,6 +25,7 @@ Bounds (each quantity has one bound with one meaning; every reader checks agains
 ``MAX_FOCAL_PX``          fx, fy, ``|skew|``, ``|cx|``, ``|cy|``, pixels
 ``MAX_DISTORTION``        ``|k1|, |k2|, |p1|, |p2|``
 ``MAX_TEXT_BYTES``        a spec, rig, targets or calibration file, bytes
+``MAX_DATA_BYTES``        a region's points or mesh file, bytes
 ========================  =================================================================
 """
 
@@ -55,6 +56,7 @@ MAX_XI = 100.0
 MAX_FOCAL_PX = 1e6
 MAX_DISTORTION = 100.0
 MAX_TEXT_BYTES = 16 * 2**20
+MAX_DATA_BYTES = 256 * 2**20
 
 
 def check_spp(spp, what: str = "--spp") -> int:
@@ -102,10 +104,11 @@ def read_bytes(path, limit: int = MAX_TEXT_BYTES, what: str = "file") -> bytes:
     limit. FIFOs, sockets and directories are refused without blocking; a character device
     (``/dev/zero``) is read only up to the limit."""
     path = Path(path)
+    what_ = "" if what == "file" else f" {what}"
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY)
     except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+        raise InputError(f"{path}: cannot read{what_} ({err.strerror})") from None
     try:
         st = os.fstat(fd)
         if not (stat.S_ISREG(st.st_mode) or stat.S_ISCHR(st.st_mode)):
@@ -124,12 +127,27 @@ def read_bytes(path, limit: int = MAX_TEXT_BYTES, what: str = "file") -> bytes:
             chunks.append(b)
             n += len(b)
     except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
+        raise InputError(f"{path}: cannot read{what_} ({err.strerror})") from None
     finally:
         os.close(fd)
     if n > limit:
         raise InputError(f"{path}: {what} is over the limit of {limit:,} bytes")
     return b"".join(chunks)
+
+
+def check_file(path, limit: int = MAX_DATA_BYTES, what: str = "file") -> Path:
+    """``path`` if it is a regular file of at most ``limit`` bytes (for readers that open the
+    file themselves, such as trimesh), else a one-line InputError."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except OSError as err:
+        raise InputError(f"{path}: cannot read {what} ({err.strerror})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{path}: cannot read {what} (not a regular file)")
+    if st.st_size > limit:
+        raise InputError(f"{path}: {what} of {st.st_size:,} bytes is over the limit of {limit:,}")
+    return path
 
 
 def read_text(path, limit: int = MAX_TEXT_BYTES, what: str = "file") -> str:

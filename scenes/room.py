@@ -21,6 +21,7 @@ with a one-line message naming the key.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
@@ -30,11 +31,14 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 from scenes.errors import InputError
 from scenes.inputs import (  # mem_available: looked up in this module (tests patch it)
     MAX_COORD_M,
+    MAX_DATA_BYTES,
     MAX_IMAGE_SIZE,
     Int,
     Num,
     Vec3,
+    check_file,
     mem_available,
+    read_text,
     read_toml,
     validate,
 )
@@ -185,8 +189,11 @@ class Region(_Strict):
 
     def _points(self, base: Path) -> np.ndarray:
         path = base / self.points
+        text = read_text(path, MAX_DATA_BYTES, "points")
         try:
-            P = np.loadtxt(path, delimiter="," if path.suffix == ".csv" else None, ndmin=2)
+            P = np.loadtxt(
+                io.StringIO(text), delimiter="," if path.suffix == ".csv" else None, ndmin=2
+            )
         except (OSError, ValueError) as err:
             raise InputError(f"{path}: cannot read points ({err})") from None
         if P.shape[1] != 3 or not np.all(np.isfinite(P)):
@@ -222,6 +229,7 @@ def load_mesh(path):
     """A trimesh mesh from a file, or :class:`InputError`."""
     import trimesh
 
+    check_file(path, MAX_DATA_BYTES, "mesh")
     try:
         mesh = trimesh.load(str(path), force="mesh")
     except Exception as err:

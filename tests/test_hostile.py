@@ -214,6 +214,61 @@ CASES = [
         "o.json",
         "absent",
     ),
+    (
+        "points-file-fifo",
+        ["design", "{t}/r.toml", "--method", "search", "--out", "{t}/o.json"],
+        {
+            "r.toml": _room(
+                "box = { min = [-5.0, 0.0, 0.0], max = [5.0, 2.5, 5.0] }", 'points = "p.csv"'
+            ),
+            "p.csv": FIFO,
+        },
+        2,
+        "not a regular file",
+        "o.json",
+        "absent",
+    ),
+    (
+        "points-file-huge",
+        ["design", "{t}/r.toml", "--method", "search", "--out", "{t}/o.json"],
+        {
+            "r.toml": _room(
+                "box = { min = [-5.0, 0.0, 0.0], max = [5.0, 2.5, 5.0] }", 'points = "p.csv"'
+            ),
+            "p.csv": ("sparse", 300 * 2**20),
+        },
+        2,
+        "over the limit of 268,435,456",
+        "o.json",
+        "absent",
+    ),
+    (
+        "mesh-file-huge",
+        ["design", "{t}/r.toml", "--method", "search", "--out", "{t}/o.json"],
+        {
+            "r.toml": _room(
+                "box = { min = [-5.0, 0.0, 0.0], max = [5.0, 2.5, 5.0] }", 'mesh = "m.stl"'
+            ),
+            "m.stl": ("sparse", 300 * 2**20),
+        },
+        2,
+        "over the limit of 268,435,456",
+        "o.json",
+        "absent",
+    ),
+    (
+        "mesh-file-dev-zero",
+        ["design", "{t}/r.toml", "--method", "search", "--out", "{t}/o.json"],
+        {
+            "r.toml": _room(
+                "box = { min = [-5.0, 0.0, 0.0], max = [5.0, 2.5, 5.0] }", 'mesh = "/dev/zero"'
+            ),
+        },
+        2,
+        "not a regular file",
+        "o.json",
+        "absent",
+    ),
     # --- --out that no write can fix, in every command
     (
         "design-out-is-dir",
