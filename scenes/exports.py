@@ -432,7 +432,7 @@ def write_export(source, fmt: str, out, camera: str | None = None, fit: bool = F
 
     Everything is computed before anything is written, so bad input leaves no file; ``out``
     naming ``source`` (or a device, FIFO, symlink) is refused."""
-    check_output(out, want_dir=False, inputs=(source,))
+    check_output(out, want_dir=False, kind="export", inputs=(source,))
     text = export_text(load_cameras(source), fmt, camera, fit)
-    write_file_atomic(out, text)
+    write_file_atomic(out, text, kind="export")
     return text

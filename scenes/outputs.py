@@ -259,6 +259,10 @@ KINDS = {
     "preview": "omnistereo preview",
     "dataset": "omnistereo dataset",
     "sample": "omnistereo dataset (one sample)",
+    # files
+    "rig": "omnistereo design or calibrate-rig",
+    "calibration": "omnistereo calibrate",
+    "export": "omnistereo export",
 }
 #: the kind of a result is recorded by the file only that command writes at its top: the
 #: first of its files in this list (no marker file is added, so every result keeps exactly
@@ -285,6 +289,8 @@ def result_kind(dest) -> str | None:
     """The kind of the result at ``dest`` (a key of :data:`KINDS`) by its files
     (:data:`SIGNATURES`: a folder holding ``dataset.json`` or ``manifest.jsonl`` is always a
     dataset), or None (not a result, or empty)."""
+    if os.path.isfile(dest):
+        return _file_kind(Path(dest))
     try:
         names = {e.name for e in os.scandir(dest)}
     except OSError:
@@ -292,11 +298,31 @@ def result_kind(dest) -> str | None:
     return next((kind for name, kind in SIGNATURES if name in names), None)
 
 
+def _file_kind(path: Path) -> str | None:
+    """``rig`` (a JSON object with ``cameras``), ``calibration`` (one with
+    ``opencv_omnidir``), or None: any other file (an export, an earlier file of the user's,
+    something unreadable) is recognised by no command."""
+    from scenes.inputs import read_bytes
+
+    try:
+        data = json.loads(read_bytes(path, what="result"))
+    except (InputError, ValueError, RecursionError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    if "cameras" in data:
+        return "rig"
+    if "opencv_omnidir" in data:
+        return "calibration"
+    return None
+
+
 def check_kind(dest, kind: str | None) -> None:
     """Refuse to replace a result that another command made: a dataset is replaced by the
     dataset command only (``kind="dataset"``: its own resume or ``--overwrite``), whatever
-    ``kind`` says; a result of a known kind only by a writer of that kind. ``kind=None`` (a
-    writer that does not say) may replace any result but a dataset."""
+    ``kind`` says; a result of a known kind (a folder, a rig or calibration JSON) only by a
+    writer of that kind. ``kind=None`` (a writer that does not say) may replace any result but
+    a dataset."""
     if kind is not None and kind not in KINDS:
         raise ValueError(f"unknown result kind {kind!r}")
     found = result_kind(dest)
@@ -368,7 +394,7 @@ def _check_dest(dest: Path, want_dir: bool, kind: str | None = None, inputs=()) 
             raise InputError(f"{dest}: is a directory, a file is wanted")
         if want_dir:
             _replaceable(dest)
-            check_kind(dest, kind)
+        check_kind(dest, kind)
     for parent in [dest.parent, *dest.parent.parents]:
         if parent.exists():
             if not parent.is_dir():
@@ -505,7 +531,7 @@ class _Staged:
     def commit(self) -> None:
         try:
             with checked(self.dest):
-                if self.is_dir and self.dest.exists():
+                if self.dest.exists():
                     check_kind(self.dest, self.kind)  # again, under the lock
                 _commit(self.tmp, self.dest, self.is_dir)
         except BaseException:
@@ -563,12 +589,14 @@ def atomic_dir(dest, *, lock: bool = True, kind: str | None = None) -> Iterator[
 
 
 @contextlib.contextmanager
-def atomic_file(dest, *, lock: bool = True) -> Iterator[Path]:
+def atomic_file(dest, *, lock: bool = True, kind: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``dest`` to write; on success it is fsynced and renamed
-    onto ``dest``; on failure it is removed and ``dest`` is untouched."""
+    onto ``dest``; on failure it is removed and ``dest`` is untouched. ``kind`` (``rig``,
+    ``calibration``, ``export``) is checked against the file it would replace, as
+    :func:`atomic_dir` does."""
     dest = Path(dest)
-    _prepare_parent(dest, want_dir=False)
-    st = _Staged(dest, False, lock, None)
+    _prepare_parent(dest, want_dir=False, kind=kind)
+    st = _Staged(dest, False, lock, kind)
     try:
         yield st.tmp
     except BaseException:
@@ -577,13 +605,13 @@ def atomic_file(dest, *, lock: bool = True) -> Iterator[Path]:
     st.finish()
 
 
-def write_file_atomic(dest, data: bytes | str) -> None:
+def write_file_atomic(dest, data: bytes | str, kind: str | None = None) -> None:
     """Write one whole file atomically (locked, checked, fsynced)."""
     if isinstance(data, str):
         data = data.encode()
-    with atomic_file(dest) as tmp:
+    with atomic_file(dest, kind=kind) as tmp:
         write_bytes(tmp, data)
 
 
-def write_json_atomic(dest, obj) -> None:
-    write_file_atomic(dest, json_bytes(obj))
+def write_json_atomic(dest, obj, kind: str | None = None) -> None:
+    write_file_atomic(dest, json_bytes(obj), kind)

@@ -322,4 +322,4 @@ def load_rig(path) -> Rig:
 
 def save_rig(rig: Rig, path) -> None:
     """Write atomically: a failed write never leaves half a file behind."""
-    write_file_atomic(path, rig.to_json())
+    write_file_atomic(path, rig.to_json(), kind="rig")

@@ -686,6 +686,33 @@ CASES = [
         "o",
         "evaluate",
     ),
+    (
+        "export-over-a-rig",
+        _export("{t}/c.json", out="{t}/rig.json"),
+        {"c.json": _calib(), "rig.json": RIG},
+        2,
+        "holds a rig result",
+        "rig.json",
+        "file",
+    ),
+    (
+        "export-over-a-calibration",
+        _export("{t}/rig.json", out="{t}/c.json"),
+        {"c.json": _calib(), "rig.json": RIG},
+        2,
+        "holds a calibration result",
+        "c.json",
+        "file",
+    ),
+    (
+        "design-over-a-calibration",
+        ["design", "{t}/r.toml", "--out", "{t}/c.json"],
+        {"c.json": _calib(), "r.toml": ROOM_TEXT},
+        2,
+        "holds a calibration result (made by omnistereo calibrate)",
+        "c.json",
+        "file",
+    ),
     # --- outputs that are not files or folders; outputs that are inputs
     (
         "export-out-dev-null",

@@ -416,3 +416,31 @@ def test_design_with_preview_on_a_full_disk_writes_neither(tmp_path, monkeypatch
     monkeypatch.setattr(pc, "design_preview", fine)
     assert main(["design", room, "--out", str(rig), "--preview", str(prev)]) == 0
     assert json.loads(rig.read_text())["cameras"] and result_kind(prev) == "preview"
+
+
+@pytest.mark.parametrize(
+    "content,kind,refused",
+    [
+        ('{"cameras": []}', "rig", None),
+        ('{"cameras": []}', "export", "holds a rig result"),
+        ('{"cameras": []}', "calibration", "holds a rig result"),
+        ('{"opencv_omnidir": {}}', "calibration", None),
+        ('{"opencv_omnidir": {}}', "rig", "holds a calibration result"),
+        ('{"opencv_omnidir": {}}', None, None),  # a writer that does not say
+        ("%YAML:1.0\ncamera_name: c\n", "export", None),  # an earlier export
+        ("%YAML:1.0\ncamera_name: c\n", "rig", None),  # no command's JSON: any may replace it
+        ("[1, 2]", "export", None),
+    ],
+)
+def test_a_file_result_is_replaced_only_by_its_own_kind(tmp_path, content, kind, refused):
+    dest = tmp_path / "f"
+    dest.write_text(content)
+    if refused:
+        with pytest.raises(InputError, match=refused):
+            check_output(dest, want_dir=False, kind=kind)
+        with pytest.raises(InputError, match=refused):
+            write_json_atomic(dest, {"new": 1}, kind=kind)
+        assert dest.read_text() == content and _siblings(dest) == []
+        return
+    write_json_atomic(dest, {"new": 1}, kind=kind)
+    assert json.loads(dest.read_text()) == {"new": 1} and _siblings(dest) == []
