@@ -325,6 +325,8 @@ def check_kind(dest, kind: str | None) -> None:
     a dataset."""
     if kind is not None and kind not in KINDS:
         raise ValueError(f"unknown result kind {kind!r}")
+    if kind is None and not os.path.isdir(dest):
+        return  # a file is never a dataset: nothing to read
     found = result_kind(dest)
     if found is None or found == kind:
         return
