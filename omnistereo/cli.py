@@ -160,7 +160,7 @@ def cmd_design(args) -> int:
     from scenes.room import load_room
 
     if args.out is not None:
-        check_output(args.out, want_dir=False)
+        check_output(args.out, want_dir=False, kind="rig", inputs=(args.room,))
     if args.preview is not None:
         from omnistereo.preview_cli import check_design_preview
 

@@ -760,6 +760,15 @@ CASES = [
         "dir",
     ),
     (
+        "design-out-is-its-room",
+        ["design", "{t}/r.toml", "--out", "{t}/r.toml"],
+        {"r.toml": ROOM_TEXT},
+        2,
+        "is also an input",
+        "r.toml",
+        "file",
+    ),
+    (
         "export-out-is-its-input",
         _export("{t}/c.json", out="{t}/c.json"),
         {"c.json": _calib()},
