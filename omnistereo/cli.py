@@ -19,6 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from scenes.errors import InputError
+from scenes.inputs import check_seed
 from scenes.outputs import (
     OutputFault,
     all_or_nothing,
@@ -503,15 +504,8 @@ def print_rig(rig, title: str = "") -> None:
         out.print(f"time: {1e3 * extra['seconds']:.2f} ms")
 
 
-#: bounds of command-line numbers (the render request has its own, in render.engine)
+#: bounds of command-line numbers (seeds, spp: one bound each, in scenes/inputs.py)
 MAX_REPS = 100_000
-MAX_SEED = 2**32
-
-
-def check_seed(seed: int) -> None:
-    """Seeds are 0 <= seed < 2**32 (what Mitsuba's samplers and numpy both take)."""
-    if not 0 <= seed < MAX_SEED:
-        raise InputError(f"--seed must be 0 <= seed < 2**32, got {seed}")
 
 
 class _StdoutLog(logging.Handler):

@@ -32,6 +32,7 @@ import numpy as np
 from optimize.design import DEFAULT_MEASUREMENT_STEP, rig_arrays
 from optimize.error_model import point_errors
 from scenes.errors import InputError
+from scenes.inputs import MAX_SEED, MAX_SPP  # checked before any work: one bound each
 from scenes.outputs import atomic_dir, check_output, json_bytes, write_bytes, write_png
 from scenes.rig import Rig
 
@@ -64,9 +65,6 @@ PANORAMA_WIDTH = 1440
 PANORAMA_ELEVATION_DEG = 50.0
 #: display gamma of the renders on the page (the renderer's PNGs are linear radiance)
 DISPLAY_GAMMA = 1.0 / 2.2
-#: bounds checked before any work (issue 8)
-MAX_SPP = 1024
-MAX_SEED = 2**32 - 1
 
 
 # ------------------------------------------------------------------ the room the page shows
