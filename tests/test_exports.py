@@ -376,3 +376,27 @@ def test_calibration_reader_and_rig_reader_share_one_schema(tmp_path):
     # the bounds themselves are accepted
     ok = calibration_camera({"camera": {**cam, "xi": MAX_XI, "k1": MAX_DISTORTION}})
     assert (ok.xi, ok.k1) == (MAX_XI, MAX_DISTORTION)
+
+
+def test_export_command_of_names_the_rule_allows(tmp_path):
+    """``export RIG --format eucm|kalibr|opencv`` with cameras named ``cam.1`` and ``1cam``
+    (the issue's cases) writes files OpenCV and YAML read back with the names intact."""
+    (_, cam, T0), (_, _, T1) = _rig_cameras()
+    rig = Rig(
+        cameras=[
+            CameraEntry.from_camera("cam.1", cam, T0),
+            CameraEntry.from_camera("1cam", cam, T1),
+        ]
+    )
+    (tmp_path / "rig.json").write_text(rig.to_json())
+    for fmt in ("eucm", "kalibr", "opencv"):
+        out = tmp_path / f"{fmt}.yaml"
+        assert main(["export", str(tmp_path / "rig.json"), "--format", fmt, "--out", str(out)]) == 0
+        fs = _read(out.read_text())
+        if fmt == "eucm":
+            names = [fs.getNode(f"camera_{i}").getNode("camera_name").string() for i in (0, 1)]
+        elif fmt == "kalibr":
+            names = [c["camera_name"] for c in yaml.safe_load(out.read_text()).values()]
+        else:
+            names = [fs.getNode(f"camera_name_{i}").string() for i in (1, 2)]
+        assert names == ["cam.1", "1cam"], fmt
