@@ -32,7 +32,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from scenes.errors import InputError
-from scenes.inputs import Int, Num, Vec3, read_toml, validate
+from scenes.inputs import MAX_COORD_M, Int, Num, Vec3, finite_within, read_toml, validate
 from scenes.outputs import validate_name
 
 #: width of the white margin around the pattern, in squares
@@ -132,6 +132,11 @@ class _BoardSpec(BaseModel):
         if not all(math.isfinite(x) for x in v):
             raise ValueError("must be finite numbers")
         return v
+
+    @field_validator("center")
+    @classmethod
+    def _in_reach(cls, v):
+        return finite_within(v, MAX_COORD_M, "center (metres)")
 
 
 class _TargetsFile(BaseModel):

@@ -269,6 +269,15 @@ CASES = [
         "o.json",
         "absent",
     ),
+    (
+        "board-center-1e9",
+        ["render", "{t}/rig.json", "--targets", "{t}/t.toml", "--out", "{t}/o"],
+        {"rig.json": RIG, "t.toml": _targets(center="[1e9, 1.0, 1.0]")},
+        2,
+        "within +-10000",
+        "o",
+        "absent",
+    ),
     # --- --out that no write can fix, in every command
     (
         "design-out-is-dir",
