@@ -19,7 +19,8 @@ Formats
     Kalibr camchain: per camera ``camera_model: omni``, ``intrinsics: [xi, fu, fv, pu, pv]``,
     ``distortion_model: radtan``, ``distortion_coeffs: [k1, k2, r1, r2]``, ``resolution``;
     ``cam1`` ... carry ``T_cn_cnm1`` (4x4, camera n-1 -> camera n). Kalibr's omni model has no
-    skew: a skewed camera is refused. Names and topics are double-quoted YAML strings.
+    skew: a skewed camera is refused. A name YAML would read as a number, date, bool or null
+    is double-quoted.
 ``eucm``
     One map per camera (``model_type: EUCM``, ``camera_name``), keyed by the camera's name
     when every name is an OpenCV FileStorage key, else ``camera_0`` ... (:func:`eucm_keys`).
@@ -221,10 +222,19 @@ def _seq(xs) -> str:
     return "[" + ", ".join(_num(x) for x in xs) + "]"
 
 
-def _quoted(text: str) -> str:
-    """A YAML double-quoted scalar (JSON's string syntax is YAML's): ``1e3``, ``true``, ``null``
-    stay strings, and no character can break the document's structure."""
-    return json.dumps(text)
+#: plain YAML scalars a name-rule name could spell that YAML (1.1, as Kalibr's PyYAML reads
+#: it) takes for a bool or null; names starting with a digit could be numbers or dates
+_YAML_WORDS = {"y", "n", "yes", "no", "true", "false", "on", "off", "null"}
+
+
+def _yaml_name(name: str) -> str:
+    """``name`` as a YAML scalar that reads back as that string: plain when it starts with a
+    letter or ``_`` and is no YAML word (the bytes every ordinary name had before), else
+    double-quoted (JSON's string syntax is YAML's): ``1e3``, ``2024-01-01``, ``true``, ``null``
+    stay names. The name rule's characters cannot break the document's structure."""
+    if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.-]*", name) and name.lower() not in _YAML_WORDS:
+        return name
+    return json.dumps(name)
 
 
 def kalibr_camchain(cameras, rostopic: str = "/{name}/image_raw") -> str:
@@ -245,8 +255,8 @@ def kalibr_camchain(cameras, rostopic: str = "/{name}/image_raw") -> str:
             "  distortion_model: radtan",
             f"  distortion_coeffs: {_seq(cam.distortion)}",
             f"  resolution: [{cam.width}, {cam.height}]",
-            f"  rostopic: {_quoted(rostopic.format(name=name))}",
-            f"  camera_name: {_quoted(name)}",
+            f"  rostopic: {rostopic.format(name=name)}",  # '/' first: always a plain string
+            f"  camera_name: {_yaml_name(name)}",
         ]
     return "\n".join(lines) + "\n"
 

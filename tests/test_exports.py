@@ -333,13 +333,18 @@ def test_eucm_of_every_name_the_rule_allows_reads_back(names, keys):
         assert n.getNode("alpha").real() == pytest.approx(eucm_params(cam)["alpha"], rel=1e-15)
 
 
-@pytest.mark.parametrize("name", ["1e3", "true", "null", "cam.1", "1cam", "a-b_c.d"])
+@pytest.mark.parametrize(
+    "name", ["1e3", "true", "On", "null", "2024-01-01", "0x1F", "cam.1", "1cam", "a-b_c.d", "left"]
+)
 def test_kalibr_names_stay_strings(name):
-    """Names that YAML would read as a number, a bool or null are quoted."""
+    """Names that YAML would read as a number, a date, a bool or null are quoted; ordinary
+    names stay plain (the bytes of earlier camchains)."""
     (_, cam, T0), (_, _, T1) = _rig_cameras()
     chain = yaml.safe_load(kalibr_camchain([(name, cam, T0), ("x" + name, cam, T1)]))
     assert chain["cam0"]["camera_name"] == name and chain["cam1"]["camera_name"] == "x" + name
     assert chain["cam0"]["rostopic"] == f"/{name}/image_raw"
+    if name in ("left", "a-b_c.d"):
+        assert f"camera_name: {name}\n" in kalibr_camchain([(name, cam, T0)])
 
 
 @pytest.mark.parametrize("bad", ["cam\nrostopic: /x", "a\tb", "../x", "", ".hidden", "é"])
