@@ -50,8 +50,8 @@ Vec3 = tuple[Num, Num, Num]
 
 MAX_COORD_M = 1e4
 MAX_IMAGE_SIZE = 8192
-MAX_SPP = 4096
-MAX_SEED = 2**32 - 1
+MAX_SPP = 4096  # beyond it corner accuracy no longer improves measurably
+MAX_SEED = 2**32 - 1  # Mitsuba's samplers and numpy both take a uint32
 MAX_XI = 100.0
 MAX_FOCAL_PX = 1e6
 MAX_DISTORTION = 100.0
