@@ -624,6 +624,15 @@ CASES = [
         "dataset",
     ),
     (
+        "design-preview-over-dataset",
+        ["design", "{t}/r.toml", "--preview", "{t}/o"],
+        {"r.toml": ROOM_TEXT},
+        2,
+        "is a dataset",
+        "o",
+        "dataset",
+    ),
+    (
         "render-over-dataset",
         ["render", "{t}/rig.json", "--out", "{t}/o"],
         {"rig.json": RIG},
