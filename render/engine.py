@@ -43,9 +43,9 @@ from render.settings import (  # noqa: F401  (constants re-exported for callers)
 from render.variants import choose_variant
 from scenes.camera import MeiCamera, rim_mask  # noqa: F401  (rim_mask: re-exported)
 from scenes.errors import InputError
+from scenes.inputs import mem_available
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
 from scenes.rig import CameraEntry, Rig
-from scenes.room import mem_available  # one MemAvailable reader (scenes/room.py)
 from scenes.targets import Checkerboard
 
 log = logging.getLogger("omnistereo.render")
@@ -324,7 +324,7 @@ def render_rig(
     kind = st.sampler_name
     if req["spp"] != spp:
         log.info("spp %d rounded up to %d: the %s sampler's grid", spp, req["spp"], kind)
-    out = check_output(out_dir, want_dir=True)
+    out = check_output(out_dir, want_dir=True, kind="render")
     chosen = choose_variant(variant, mode)
     scene_kw = dict(walls=walls, extra_shapes=extra_shapes)
     labels = {
@@ -358,7 +358,7 @@ def render_rig(
         task = prog.add_task("rendering", total=len(entries))
     alone = RenderSettings.make(st, aovs=())  # a board alone: its image only
     try:
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, kind="render") as tmp:
             for entry in entries:
                 r = render_camera(entry, boards, st, **scene_kw)
                 name = entry.name

@@ -7,7 +7,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from scenes import inputs
 from scenes.errors import InputError
+from scenes.inputs import MAX_SEED, MAX_SPP  # noqa: F401  (one bound each; re-exported)
 
 #: the pixel samplers Mitsuba offers that this renderer accepts
 SAMPLERS = ("independent", "multijitter", "stratified", "ldsampler", "orthogonal")
@@ -36,10 +38,6 @@ MODES = ("analytic", "mesh")
 #: the render command's samples per pixel: with the multijitter sampler cornerSubPix's
 #: sampling noise at 8 spp equals the independent sampler's at 64 (benchmarks/bench_corners.py)
 DEFAULT_SPP = 8
-#: most samples per pixel accepted (beyond it corner accuracy no longer improves measurably)
-MAX_SPP = 4096
-#: seeds are Mitsuba's uint32 (numpy's generators take them too): 0..MAX_SEED inclusive
-MAX_SEED = 2**32 - 1
 #: samples (W * H * spp) Mitsuba takes in one pass
 MAX_SAMPLES = 2**32
 
@@ -53,17 +51,13 @@ def as_int(value, what: str) -> int:
 
 
 def check_spp(spp) -> int:
-    spp = as_int(spp, "--spp")
-    if not 1 <= spp <= MAX_SPP:
-        raise InputError(f"--spp must be in 1..{MAX_SPP}, got {spp}")
-    return spp
+    """Any integer type (numpy's too) in the one spp range (:data:`scenes.inputs.MAX_SPP`)."""
+    return inputs.check_spp(as_int(spp, "--spp"))
 
 
 def check_seed(seed) -> int:
-    seed = as_int(seed, "--seed")
-    if not 0 <= seed <= MAX_SEED:
-        raise InputError(f"--seed must be in 0..2**32-1 = {MAX_SEED}, got {seed}")
-    return seed
+    """Any integer type (numpy's too) in the one seed range (:data:`scenes.inputs.MAX_SEED`)."""
+    return inputs.check_seed(as_int(seed, "--seed"))
 
 
 def resolve_aovs(aov: bool, aovs) -> tuple[str, ...]:

@@ -56,7 +56,7 @@ def run(args) -> int:
     center = parse_center(args.center)
     if args.radius is not None and not (math.isfinite(args.radius) and args.radius > 0):
         raise InputError(f"--radius must be > 0 pixels, got {args.radius!r}")
-    check_output(args.out, want_dir=False)  # a bad --out costs nothing
+    check_output(args.out, want_dir=False, kind="calibration")  # a bad --out costs nothing
     images = []
     for p in args.images:
         img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
@@ -74,7 +74,7 @@ def run(args) -> int:
         radius=args.radius,
         radial=args.radial,
     )
-    write_json_atomic(args.out, cal.to_dict())
+    write_json_atomic(args.out, cal.to_dict(), kind="calibration")
     s = cal.std
     c = cal.camera
     out.print(

@@ -43,7 +43,7 @@ def run(args) -> int:
     from scenes.rig import save_rig
 
     rows, cols = parse_board(args.board, args.square)
-    check_output(args.out, want_dir=False)
+    check_output(args.out, want_dir=False, kind="rig")
     names, sets, paths = [], [], []
     for cam in args.camera:
         if len(cam) < 2:

@@ -43,12 +43,12 @@ def run(args) -> int:
     from omnistereo.commands.preview import check_design_preview, design_preview
     from omnistereo.console import print_rig
     from optimize.design import design
-    from scenes.outputs import check_output
+    from scenes.outputs import all_or_nothing, check_output
     from scenes.rig import save_rig
     from scenes.room import load_room
 
     if args.out is not None:
-        check_output(args.out, want_dir=False)
+        check_output(args.out, want_dir=False, kind="rig", inputs=(args.room,))
     if args.preview is not None:
         check_design_preview(args)
     kw = {}
@@ -59,9 +59,11 @@ def run(args) -> int:
     room = load_room(args.room)
     rig = design(room, args.method, args.criterion, **kw)
     print_rig(rig, title=f"{args.room.name}: {args.method}")
+    with all_or_nothing():  # the rig and its preview: both written or neither
+        if args.out is not None:
+            save_rig(rig, args.out)
+        if args.preview is not None:
+            design_preview(args, rig, room)
     if args.out is not None:
-        save_rig(rig, args.out)
         out.print(f"rig written to {args.out}")
-    if args.preview is not None:
-        design_preview(args, rig, room)
     return 0

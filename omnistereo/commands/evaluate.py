@@ -58,7 +58,7 @@ def run(args) -> int:
         raise InputError("--noise-px must be >= 0")
     check_seed(args.seed)
     check_spp(args.spp)
-    check_output(args.out)
+    check_output(args.out, kind="evaluate")
     if args.compare_criteria:
         if args.source.suffix.lower() != ".toml":
             raise InputError("--compare-criteria needs a room (.toml)")

@@ -27,7 +27,7 @@ def run(args) -> int:
     from scenes.exports import write_export
     from scenes.outputs import check_output
 
-    check_output(args.out, want_dir=False)
+    check_output(args.out, want_dir=False, kind="export", inputs=(args.source,))
     write_export(args.source, args.fmt, args.out, camera=args.camera, fit=args.fit)
     print(f"wrote {args.out} ({args.fmt})")
     return 0

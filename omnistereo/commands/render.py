@@ -55,7 +55,7 @@ def run(args) -> int:
     from scenes.targets import load_targets
 
     log_to_stdout()
-    check_output(args.out)
+    check_output(args.out, kind="render")
     check_seed(args.seed)
     rig = load_rig(args.rig)
     boards = load_targets(args.targets) if args.targets else default_boards(rig)

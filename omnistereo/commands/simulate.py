@@ -41,7 +41,7 @@ def run(args) -> int:
     if args.step is not None and not (math.isfinite(args.step) and args.step > 0):
         raise InputError(f"--step must be a finite number of metres > 0, got {args.step}")
     check_seed(args.seed)
-    check_output(args.out)
+    check_output(args.out, kind="simulate")
     if args.table2:
         res = sim.table2(args.out, reps=args.reps, seed=args.seed)
         t = Table(title="Table II: PSNR against the simulated error map (uniform +-1 px)")

@@ -391,7 +391,7 @@ def generate(
     import_trimesh()  # before the first sample: a Ctrl-C during it is not swallowed
     h = spec_hash(spec)
     asked = spec.dataset.samples if limit is None else min(limit, spec.dataset.samples)
-    out = check_output(out, want_dir=True)
+    out = check_output(out, want_dir=True, kind="dataset")
     t0 = time.perf_counter()
     with output_lock(out):
         info = _existing(out, h)

@@ -20,8 +20,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from render import world
 from scenes.errors import InputError
+from scenes.inputs import MAX_IMAGE_SIZE, Int, Num, read_toml, validate
 from scenes.rig import parse_rig
-from scenes.room import MAX_IMAGE_SIZE, Int, Num, read_toml, validate
 
 LAYOUT_VERSION = 1
 #: ``npy`` writes each geometric AOV also as a ``.npy`` (float32, readable with numpy alone)
