@@ -392,8 +392,7 @@ def test_all_or_nothing_commits_both_results_or_neither(tmp_path):
 def test_design_with_preview_on_a_full_disk_writes_neither(tmp_path, monkeypatch, capsys):
     """``design --out rig.json --preview P``: the preview fails writing (ENOSPC): exit 1,
     and rig.json is not written either."""
-    import omnistereo.preview_cli as pc
-
+    import omnistereo.commands.preview as pc
     from omnistereo.cli import main
     from scenes.room import EXAMPLES
 

@@ -6,6 +6,7 @@ Marked slow (they render); sizes are kept small enough for `make test`.
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -339,14 +340,14 @@ def test_render_request_bounds():
     ok = check_render_request([600, 600], 16, 0, available=2**40)
     assert ok["samples"] == 600 * 600 * 16
     for spp, seed, frag in (
-        (0, 0, "--spp must be in 1.."),
-        (MAX_SPP + 1, 0, "--spp must be in 1.."),
+        (0, 0, "--spp must be an integer in [1, "),
+        (MAX_SPP + 1, 0, "--spp must be an integer in [1, "),
         (True, 0, "integer"),
-        (16, -1, "--seed must be in 0.."),
-        (16, 2**32, "--seed must be in 0.."),
+        (16, -1, "--seed must be an integer in [0, 2**32)"),
+        (16, 2**32, "--seed must be an integer in [0, 2**32)"),
         (16.5, 0, "integer"),
     ):
-        with pytest.raises(InputError, match=frag):
+        with pytest.raises(InputError, match=re.escape(frag)):
             check_render_request(600, spp, seed, available=2**40)
     # Mitsuba's one-pass limit: 600^2 * 11931 > 2^32 (its wavefront error), 11930 fits
     assert 600 * 600 * 11930 <= MAX_SAMPLES < 600 * 600 * 11931
@@ -399,8 +400,8 @@ def test_render_cli_refuses_unrenderable_requests(tmp_path):
     save_rig(rig_of(2048), big)
     code = "import sys; from omnistereo.cli import main; sys.exit(main(sys.argv[1:]))"
     for rig, extra, frag in (
-        (rp, ["--spp", "11931"], "--spp must be in 1..4096"),
-        (rp, ["--spp", "20000"], "--spp must be in 1..4096"),
+        (rp, ["--spp", "11931"], "--spp must be an integer in [1, 4096]"),
+        (rp, ["--spp", "20000"], "--spp must be an integer in [1, 4096]"),
         (big, ["--spp", "4096"], "--spp <= 1024 at this size"),
         (rp, ["--seed", "-1"], "--seed must be"),
         (rp, ["--seed", str(2**32)], "--seed must be"),
