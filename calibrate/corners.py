@@ -32,6 +32,8 @@ _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 OUTSIDE = 255
 #: largest side of a scan view (the search for a board with no prior), pixels
 SCAN_MAX_SIZE = 640
+#: largest side of a view sized to the boards' extent (wide views, fewer of them)
+SCAN_WIDE_SIZE = 400
 
 
 @dataclass
@@ -180,16 +182,21 @@ def saddle_refine(gray, pts, half: int = 4, sigma: float = 1.2, iters: int = 3):
         xs = np.rint(out[:, 0]).astype(int)
         ys = np.rint(out[:, 1]).astype(int)
         inside = (xs - half >= 0) & (ys - half >= 0) & (xs + half < w) & (ys + half < h)
-        for k in np.nonzero(inside)[0]:
-            patch = img[ys[k] - half : ys[k] + half + 1, xs[k] - half : xs[k] + half + 1]
-            a, b, c, d, e, _ = pinv @ patch.ravel()
-            H = np.array([[2 * a, b], [b, 2 * c]])
-            det = np.linalg.det(H)
-            if det >= 0:  # not a saddle
-                continue
-            p = np.linalg.solve(H, [-d, -e])
-            if np.abs(p).max() <= half:
-                out[k] = (xs[k] + p[0], ys[k] + p[1])
+        k = np.nonzero(inside)[0]
+        if not len(k):
+            break
+        # every point's window at once: (n, (2 half + 1)^2) patches, six coefficients each
+        yy_i = ys[k, None] + yy.astype(int).ravel()[None, :]
+        xx_i = xs[k, None] + xx.astype(int).ravel()[None, :]
+        a, b, c, d, e, _ = (img[yy_i, xx_i] @ pinv.T).T
+        det = 4 * a * c - b * b  # of [[2a, b], [b, 2c]]
+        saddle = det < 0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            px = (-2 * c * d + b * e) / det
+            py = (b * d - 2 * a * e) / det
+        move = saddle & (np.abs(px) <= half) & (np.abs(py) <= half)
+        out[k[move], 0] = xs[k[move]] + px[move]
+        out[k[move], 1] = ys[k[move]] + py[move]
     moved = np.linalg.norm(out - start, axis=1) > half
     out[moved] = start[moved]
     return out
@@ -229,6 +236,33 @@ def detect_in_view(gray_view, rows: int, cols: int, saddle: bool = False, fast: 
             gray_view, c, half=int(max(2, round(spacing * 0.3))), sigma=max(0.8, spacing / 16)
         )
     return c
+
+
+#: cornerSubPix in the raw image: OpenCV's own pipeline's 5 x 5 half-window, smaller on
+#: small boards (about a third of the corner spacing)
+RAW_SUBPIX_HALF = 5
+_RAW_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
+
+
+def detect_raw(gray, rows: int, cols: int):
+    """The board in the omni-image itself, as OpenCV's own pipeline finds it: the classic
+    detector (adaptive threshold + normalize), the SB detector where it fails, then
+    ``cornerSubPix``. A board seen whole in the raw image needs no model at all.
+
+    Returns (rows*cols, 2) pixels in the board's (row, col) order (:func:`_orient`), or None.
+    """
+    g = _gray(gray)
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
+    if not ok or c is None or len(c) != rows * cols:
+        ok, c = cv2.findChessboardCornersSB(g, (cols, rows), flags=cv2.CALIB_CB_NORMALIZE_IMAGE)
+    if not ok or c is None or len(c) != rows * cols:
+        return None
+    c = c.reshape(-1, 2).astype(np.float32)
+    sp = float(np.min(np.linalg.norm(np.diff(c.reshape(rows, cols, 2), axis=1), axis=2)))
+    w = int(max(2, min(RAW_SUBPIX_HALF, round(0.3 * sp))))
+    c = cv2.cornerSubPix(g, c.reshape(-1, 1, 2), (w, w), (-1, -1), _RAW_SUBPIX)
+    return _orient(c.reshape(-1, 2).astype(float), rows, cols, g)
 
 
 def find_board(
@@ -458,16 +492,37 @@ def board_direction(board, cam2world):
     return (c @ T[:3, :3]) / dist, math.atan2(math.hypot(hw, hh), dist)
 
 
-def scan_views(cam: OmniCamera, n_ring: int = 10):
-    """Directions covering the omni view, for searching boards with no prior (calibration)."""
+def scan_views(cam: OmniCamera, n_ring: int = 10, step: float | None = None):
+    """Directions covering the omni view, for searching boards with no prior (calibration).
+
+    ``step`` (radians): rings of directions about that far apart, each ring with as many as
+    its circumference needs (views sized to a board's angular extent); else 4 rings of
+    ``n_ring``."""
     dirs = [np.array([0.0, 0.0, 1.0])]
-    for phi in np.linspace(0.35, cam.phi_max - 0.15, 4):
-        for k in range(n_ring):
-            a = 2 * math.pi * k / n_ring
+    if step is None:
+        phis = np.linspace(0.35, cam.phi_max - 0.15, 4)
+        counts = [n_ring] * len(phis)
+    else:
+        n = max(1, math.ceil((cam.phi_max - 0.15) / step))
+        phis = np.linspace(cam.phi_max - 0.15, 0.0, n, endpoint=False)[::-1]
+        counts = [max(3, math.ceil(2 * math.pi * math.sin(p) / step)) for p in phis]
+    for phi, m in zip(phis, counts, strict=True):
+        for k in range(m):
+            a = 2 * math.pi * k / m
             dirs.append(
                 np.array([math.sin(phi) * math.cos(a), math.sin(phi) * math.sin(a), math.cos(phi)])
             )
     return dirs
+
+
+def scan_fov(extent: float | None):
+    """(half_fov, step) of the scan views for boards of angular half-extent ``extent`` rad
+    (None: the fixed 43-degree views): each view holds a whole board that lies within
+    ``step / 2`` of its centre."""
+    if extent is None:
+        return 0.75, None
+    half_fov = min(math.radians(75), extent + 0.5)
+    return half_fov, max(0.25, 2.0 * (half_fov - extent))
 
 
 def find_board_anywhere(
@@ -478,9 +533,11 @@ def find_board_anywhere(
     half_fov: float = 0.75,
     with_rays: bool = False,
     thorough: bool = True,
+    extent: float | None = None,
 ):
     """Search the whole omni-image for one board (no prior): try views around the sphere and
-    keep the detection whose grid sits nearest its view's centre.
+    keep the detection whose grid sits nearest its view's centre. ``extent``: the boards'
+    angular half-extent (radians) when known, the views sized to it (:func:`scan_fov`).
 
     Views are first screened with the fast check; only when no view passes (and
     ``thorough``) is the full detector run on each (the same answer where the fast check
@@ -489,8 +546,11 @@ def find_board_anywhere(
     caller needs no inverse projection.
     """
     gray = _gray(img)
+    step = None
+    if extent is not None:
+        half_fov, step = scan_fov(extent)
     for fast in (True, False) if thorough else (True,):
-        best = _scan(gray, cam, rows, cols, half_fov, fast)
+        best = _scan(gray, cam, rows, cols, half_fov, fast, step)
         if best is not None:
             break
     if best is None:
@@ -502,18 +562,21 @@ def find_board_anywhere(
     return (uv, rays) if with_rays else uv
 
 
-def _scan_images(gray, cam: OmniCamera, half_fov: float):
+def _scan_images(gray, cam: OmniCamera, half_fov: float, step: float | None = None):
     """The scan's virtual perspective views of ``gray``: (view, resampled image) pairs, each
     at about 1.5x the omni-image's linear resolution in its direction (memoized views)."""
-    for d in scan_views(cam):
+    for d in scan_views(cam, step=step):
         phi = math.acos(d[2])
         scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
-        view = virtual_view(cam, d, half_fov, scale, max_size=SCAN_MAX_SIZE)
+        size = SCAN_MAX_SIZE if step is None else SCAN_WIDE_SIZE
+        view = virtual_view(cam, d, half_fov, scale, max_size=size)
         v = resample(gray, view)
         yield view, v
 
 
-def find_subgrid_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75):
+def find_subgrid_anywhere(
+    img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75, extent=None
+):
     """The largest fully visible rectangle of corners, at least ``rows x cols``, of a board
     that is not wholly visible (cut by the rim, partly hidden): OpenCV's SB detector with
     ``CALIB_CB_LARGER`` in virtual views of the model.
@@ -523,7 +586,10 @@ def find_subgrid_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: 
     gray = _gray(img)
     flags = cv2.CALIB_CB_LARGER + cv2.CALIB_CB_NORMALIZE_IMAGE
     best = None
-    for view, v in _scan_images(gray, cam, half_fov):
+    step = None
+    if extent is not None:
+        half_fov, step = scan_fov(extent)
+    for view, v in _scan_images(gray, cam, half_fov, step):
         ok, c = cv2.findChessboardCornersSB(v, (cols, rows), flags=flags)
         if not ok or c is None:
             continue
@@ -539,9 +605,9 @@ def find_subgrid_anywhere(img, cam: OmniCamera, rows: int, cols: int, half_fov: 
     return best
 
 
-def _scan(gray, cam, rows, cols, half_fov, fast):
+def _scan(gray, cam, rows, cols, half_fov, fast, step=None):
     best = None
-    for view, v in _scan_images(gray, cam, half_fov):
+    for view, v in _scan_images(gray, cam, half_fov, step):
         c = detect_in_view(v, rows, cols, fast=fast)
         if c is None:
             continue

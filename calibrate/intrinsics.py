@@ -43,6 +43,7 @@ from calibrate.corners import (
     _gray,
     corner_support,
     corners_on_plane,
+    detect_raw,
     find_board_anywhere,
     find_board_on_plane,
     find_subgrid_anywhere,
@@ -193,8 +194,8 @@ def _adjust(obj, obs, p0, model, max_nfev=2000):
         args=(obj, stacked, model),
         method="lm",  # MINPACK's QR: small dense problems, no BLAS threads to contend for
         x_scale="jac",
-        xtol=1e-12,
-        ftol=1e-12,
+        xtol=1e-10,
+        ftol=1e-10,
         max_nfev=max_nfev,
     )
 
@@ -311,21 +312,47 @@ class Calibration:
 
 
 # --------------------------------------------------------------------------- calibration
-def choose_model(model: str, size, rim: Rim) -> str:
-    """``auto``: our own ideal renders (square, the rim the inscribed circle, centred) get
-    ``ideal``; anything else is a real camera and gets ``mei-radtan``."""
-    if model != "auto":
-        if model not in MODELS:
-            raise InputError(f"--model must be one of auto, {', '.join(MODELS)}; got {model!r}")
-        return model
-    W, H = size
-    c = ((W - 1) / 2.0, (H - 1) / 2.0)
-    ideal = (
-        W == H
-        and abs(rim.radius - W / 2.0) < 0.01 * W
-        and math.hypot(rim.center[0] - c[0], rim.center[1] - c[1]) < 0.01 * W
-    ) or (W == H and not rim.found)
-    return "ideal" if ideal else "mei-radtan"
+def choose_model(model: str, size=None, rim: Rim | None = None) -> str:
+    """The model the fit uses: the one asked for; ``auto`` fits ``mei-radtan`` (the most
+    general) and :func:`_simplest_model` then keeps the simplest model the data do not
+    reject."""
+    if model == "auto":
+        return "mei-radtan"
+    if model not in MODELS:
+        raise InputError(f"--model must be one of auto, {', '.join(MODELS)}; got {model!r}")
+    return model
+
+
+#: ``auto`` keeps a simpler model unless its residual exceeds the full model's by more than
+#: chance allows: the likelihood-ratio statistic (SSR_simple - SSR_full) / sigma^2 above the
+#: chi-square quantile at this level (degrees of freedom: the parameters dropped)
+MODEL_TEST_P = 1e-3
+
+
+def _simplest_model(sol, obj, dets, ids, full):
+    """``auto``: ``ideal``, then ``mei``, each refitted on the final corners from the full
+    fit; the first whose residual increase is within its noise (:data:`MODEL_TEST_P`) is
+    kept, else the full model. Returns (model, solution)."""
+    from scipy.stats import chi2
+
+    obs = [dets[i] for i in ids]
+    n_i = len(PARAMS[full])
+    m = 2 * sum(int(np.isfinite(o[:, 0]).sum()) for o in obs)
+    ssr = 2.0 * sol.cost
+    s2 = ssr / max(1, m - len(sol.x))
+    intr = intrinsics_of(sol.x, full)
+    for simple in MODELS[: MODELS.index(full)]:
+        start = dict(intr, k1=0.0, k2=0.0, p1=0.0, p2=0.0)
+        p = np.concatenate([params_of(start, simple), sol.x[n_i:]])
+        alt = _adjust(obj, obs, p, simple)
+        dof = n_i - len(PARAMS[simple])
+        if (2.0 * alt.cost - ssr) / max(s2, 1e-300) <= chi2.ppf(1.0 - MODEL_TEST_P, dof):
+            return simple, alt
+    return full, sol
+
+
+#: at most this many views start the model (a fit needs three; a few more steady it)
+BOOT_VIEWS = 5
 
 
 def calibrate(
@@ -359,51 +386,64 @@ def calibrate(
     H, W = gray[0].shape
     size = (W, H)
     rim = find_rim(gray, center, radius)
-    model = "mei" if radial and model == "auto" else choose_model(model, size, rim)
+    auto = model == "auto" and not radial
+    model = "mei" if radial and model == "auto" else choose_model(model)
     obj = board_points(rows, cols, square)
 
-    # 1. a parabolic start from the rim, boards searched in its virtual views
+    # 1. the boards where the raw image shows them (OpenCV's detectors, no model needed)
+    dets: dict[int, np.ndarray] = {}
+    for i, g in enumerate(gray):
+        uv = detect_raw(g, rows, cols)
+        if uv is not None:
+            dets[i] = uv
+    # a parabolic start from the rim
     a = math.radians(START_RIM_DEG)
     g0 = rim.radius * (math.cos(a) + 1.0) / math.sin(a)
     intr = {"xi": 1.0, "fx": g0, "fy": g0, "cx": rim.center[0], "cy": rim.center[1]}
     intr.update(k1=0.0, k2=0.0, p1=0.0, p2=0.0)
-    dets: dict[int, np.ndarray] = {}
-    cam0 = fitted_camera(intr, size, rim, margin=2.0)
-    for i, g in enumerate(gray):
-        uv = find_board_anywhere(g, cam0, rows, cols)
-        if uv is not None:
-            dets[i] = uv
+    if len(dets) < MIN_VIEWS:  # too few to start from: virtual views of the start model
+        cam0 = fitted_camera(intr, size, rim, margin=2.0)
+        for i, g in enumerate(gray):
+            if i not in dets:
+                uv = find_board_anywhere(g, cam0, rows, cols)
+                if uv is not None:
+                    dets[i] = uv
     if len(dets) < MIN_VIEWS:
         raise InputError(
-            f"the board was found in only {len(dets)} of {len(images)} images "
-            "(check --board, or give --center X,Y --radius R of the mirror circle)"
+            f"the board was found in only {len(dets)} of {len(images)} images (check "
+            f"--board; the mirror circle was taken at centre ({rim.center[0]:.0f}, "
+            f"{rim.center[1]:.0f}) radius {rim.radius:.0f} px"
+            f"{'' if rim.found else ', not measured'}: give --center X,Y --radius R if wrong)"
         )
-    # 2. gamma by a 1-D search on the pose fits, then everything
+    # 2. bootstrap: gamma by a 1-D search on the pose fits of a few views, then everything
     ids = sorted(dets)
-    obs = [dets[i] for i in ids]
+    boot = ids[:: max(1, len(ids) // BOOT_VIEWS)][:BOOT_VIEWS]
     best = None
-    for s in np.geomspace(0.6, 1.6, 41):
+    for s in np.geomspace(0.4, 2.5, 33):
         trial = dict(intr, fx=g0 * s, fy=g0 * s)
-        score = float(np.median(_view_rms(trial, size, obs, obj)))
+        score = float(np.median(_view_rms(trial, size, [dets[i] for i in boot], obj)))
         if best is None or score < best[0]:
             best = (score, trial)
     intr = start = best[1]
-    sol, ids = _fit(intr, size, obs, ids, obj, model)
-    # 3. iterate: search the missing boards with the current model, re-detect every board on
-    # its own plane, refit
+    sol, ids = _fit(intr, size, [dets[i] for i in ids], ids, obj, model)
+    # 3. iterate with the current model: boards the raw image missed searched in virtual
+    # views sized to the boards' extent, every board re-detected on its own plane (kept
+    # where its corners fit better), refit
     rejected: list = []
-    for _ in range(ROUNDS):
+    for rnd in range(ROUNDS):
         intr = intrinsics_of(sol.x, model)
         poses = sol.x[len(PARAMS[model]) :].reshape(-1, 6)
         try:
             cam = fitted_camera(intr, size, rim, margin=1.0)
         except InputError:
             break
+        changed = False
+        extent = _board_extent(poses, rows, cols, square)
         for i, g in enumerate(gray):
-            if i not in dets:
-                uv = find_board_anywhere(g, cam, rows, cols, thorough=False)
+            if i not in dets and rnd == 0:  # once, with the bootstrapped model
+                uv = find_board_anywhere(g, cam, rows, cols, thorough=False, extent=extent)
                 if uv is None:
-                    uv = find_partial_board(g, cam, rows, cols, square, obj)
+                    uv = find_partial_board(g, cam, rows, cols, square, obj, extent)
                     # a partial board must fit the current model as well as the others do
                     per = _per_view(sol, [dets[k] for k in ids])
                     if uv is not None and _view_rms(intr, size, [uv], obj)[0] > max(
@@ -412,6 +452,7 @@ def calibrate(
                         uv = None
                 if uv is not None:
                     dets[i] = uv
+                    changed = True
         pose_of = dict(zip(ids, poses, strict=True))
         for i in list(dets):
             q = pose_of.get(i)
@@ -426,14 +467,17 @@ def calibrate(
                 uv, _ = corners_on_plane(gray[i], cam, np.eye(4), b)
                 if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * len(uv):
                     uv = None
-            if uv is not None:
+            if uv is not None and _better(intr, uv, dets[i], q, obj):
                 dets[i] = uv
+                changed = True
         ids_all = sorted(dets)
         p = _start_vector(sol, ids, ids_all, intr, size, dets, obj, model)
         sol = _adjust(obj, [dets[i] for i in ids_all], p, model)
         ids = ids_all
         if _drop_outliers(sol, ids, dets):
             sol = _adjust(obj, [dets[i] for i in ids], sol.x, model)
+        elif not changed:
+            break
     sol, ids = _reject(sol, obj, dets, ids, model, rejected, names)
     # the xi - focal - k1 valley is flat: a fit that wandered along it while other views
     # were in play can stall there; a fresh start on the final corners, keep the better
@@ -443,21 +487,63 @@ def calibrate(
             sol = fresh
     except InputError:
         pass
+    if auto:
+        model, sol = _simplest_model(sol, obj, dets, ids, model)
     return _result(sol, ids, dets, obj, model, size, rim, rejected, names)
+
+
+def _board_extent(poses, rows, cols, square) -> float:
+    """The largest angular half-extent (radians) of the fitted boards: half the diagonal over
+    the distance, the scan views sized to it."""
+    half = 0.5 * square * math.hypot(cols + 1, rows + 1)
+    d = np.linalg.norm(np.asarray(poses, dtype=float).reshape(-1, 6)[:, 3:], axis=1)
+    return float(np.max(np.arctan2(half, np.maximum(d, 1e-9))))
+
+
+def _pose_rms(intr, uv, obj, q):
+    """rms reprojection (px) of one view's corners (NaN rows left out) after a pose-only fit
+    from pose ``q`` under fixed intrinsics; inf when fewer than 4 corners."""
+    ok = np.isfinite(uv[:, 0])
+    if ok.sum() < 4:
+        return np.inf
+    o, u = obj[ok], uv[ok]
+
+    def res(x):
+        R = Rotation.from_rotvec(x[:3]).as_matrix()
+        r = project_points(o @ R.T + x[3:], intr) - u
+        return np.where(np.isfinite(r), r, 1e3).ravel()
+
+    sol = least_squares(res, np.asarray(q, dtype=float), method="lm", xtol=1e-10, ftol=1e-10)
+    return float(np.sqrt(2.0 * sol.cost / ok.sum()))
+
+
+def _better(intr, new, old, q, obj) -> bool:
+    """Per view, by measurement: the new corners replace the old when they fit the current
+    model (pose refitted) better, counting only corners both have, and keep at least as many
+    corners (or almost as many, clearly better)."""
+    both = np.isfinite(new[:, 0]) & np.isfinite(old[:, 0])
+    if both.sum() < 4:
+        return False
+    a = _pose_rms(intr, np.where(both[:, None], new, np.nan), obj, q)
+    b = _pose_rms(intr, np.where(both[:, None], old, np.nan), obj, q)
+    n_new, n_old = int(np.isfinite(new[:, 0]).sum()), int(np.isfinite(old[:, 0]).sum())
+    return a < b and n_new >= 0.9 * n_old
 
 
 #: a partial board is used when at least this fraction of its corners is seen
 MIN_PARTIAL = 0.5
 
 
-def find_partial_board(gray, cam, rows, cols, square, obj):
+def find_partial_board(gray, cam, rows, cols, square, obj, extent=None):
     """A board with corners missing (beyond the rim, hidden): its largest fully visible
     rectangle of corners (:func:`calibrate.corners.find_subgrid_anywhere`) is placed in the
     board every possible way (offsets, either end first, either axis), each placement gives
     a pose, and the pose whose predicted corners show the board's own polarity best wins
     (:func:`calibrate.corners.corners_on_plane`). Returns (rows*cols, 2) pixels with NaN rows
     for the corners not seen, or None (fewer than ``MIN_PARTIAL`` of them)."""
-    found = find_subgrid_anywhere(gray, cam, max(2, rows // 2), max(2, cols // 2))
+    found = find_subgrid_anywhere(
+        gray, cam, max(2, rows // 2), max(2, cols // 2), extent=extent
+    )
     if found is None:
         return None
     rays, (sr, sc) = found

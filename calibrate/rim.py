@@ -67,37 +67,76 @@ def find_rim(grays, center=None, radius=None) -> Rim:
     Parameters
     ----------
     grays : list of (H, W) uint8 images, all one size
-    center : optional (2,) pixels, radius : optional pixels — taken as given when set
+    center : optional (2,) pixels, radius : optional pixels -- overrides, taken as given
+        (the dead disc is still measured inside the circle they give)
 
-    Raises
-    ------
-    InputError when no bright disc is found (give ``--center`` and ``--radius``)
+    Returns a :class:`Rim`; ``found`` False when no rim could be measured (the frame's
+    inscribed circle, or the overrides, stand in).
     """
     m = np.mean([np.asarray(g, dtype=np.float32) for g in grays], axis=0).astype(np.float32)
     H, W = m.shape
     sm = cv2.GaussianBlur(m, (0, 0), 2.0)
-    found = True
-    if center is None or radius is None:
-        try:
-            c0, r0 = _coarse(sm)
-            c0 = c0 if center is None else center
-            r0 = r0 if radius is None else radius
-            cx, cy, r, support = _refine(sm, c0[0], c0[1], r0)
-        except InputError:
-            support = 0.0
-        if support < MIN_SUPPORT:
-            # no rim to see (a dark scene around the boards, as our own renders): the
-            # designed camera's convention, the frame's inscribed circle
-            found = False
-            cx, cy, r = (W - 1) / 2.0, (H - 1) / 2.0, min(W, H) / 2.0
-        if center is not None:
-            cx, cy = center
-        if radius is not None:
-            r = float(radius)
-    else:
-        cx, cy, r = float(center[0]), float(center[1]), float(radius)
+    cx, cy, r = (W - 1) / 2.0, (H - 1) / 2.0, min(W, H) / 2.0
+    found = center is not None and radius is not None
+    if not found:
+        best = _measure(sm, center, radius)
+        if best is not None:
+            cx, cy, r = best
+            found = True
+    if center is not None:
+        cx, cy = float(center[0]), float(center[1])
+    if radius is not None:
+        r = float(radius)
     dead = _dead_radius(sm, cx, cy, r) if found else 0.0
     return Rim((float(cx), float(cy)), float(r), dead, found)
+
+
+def _measure(sm, center=None, radius=None):
+    """The best-supported circle among the coarse candidates (Hough on the mean image, the
+    largest bright region), each refined on radial edges of either polarity (a dark or a
+    bright housing); None when none reaches :data:`MIN_SUPPORT`."""
+    cands = _hough(sm)
+    try:
+        cands.append(_coarse(sm))
+    except InputError:
+        pass
+    if center is not None or radius is not None:  # one override: the other is measured
+        H, W = sm.shape
+        c0 = center if center is not None else ((W - 1) / 2.0, (H - 1) / 2.0)
+        cands = [(c0, radius if radius is not None else r) for _, r in cands] or [
+            (c0, min(W, H) / 2.0)
+        ]
+    best = None
+    for (x, y), r0 in cands:
+        for sign in (1.0, -1.0):
+            cx, cy, r, support = _refine(sm, x, y, r0, sign=sign)
+            if best is None or support > best[3]:
+                best = (cx, cy, r, support)
+    if best is None or best[3] < MIN_SUPPORT:
+        return None
+    return best[:3]
+
+
+def _hough(sm, n=4):
+    """Up to ``n`` circle candidates ((cx, cy), r) from OpenCV's Hough transform of the mean
+    image (downsampled to about 400 px)."""
+    H, W = sm.shape
+    s = max(1, round(max(H, W) / 400))
+    small = cv2.resize(sm, (W // s, H // s), interpolation=cv2.INTER_AREA)
+    u8 = np.clip(small, 0, 255).astype(np.uint8)
+    c = cv2.HoughCircles(
+        u8,
+        cv2.HOUGH_GRADIENT,
+        1,
+        minDist=5,
+        param1=60,
+        param2=20,
+        minRadius=int(0.25 * min(H, W) / s),
+        maxRadius=int(0.75 * max(H, W) / s),
+    )
+    if c is None:
+        return []
+    return [((float(x) * s, float(y) * s), float(r) * s) for x, y, r in c[0][:n]]
 
 
 def _coarse(sm):
@@ -116,44 +155,70 @@ def _coarse(sm):
     return (cx, cy), r
 
 
-#: the rim counts as found when this fraction of radial lines shows its edge within 1.5 px
-MIN_SUPPORT = 0.6
+#: the rim counts as found when this fraction of the radial lines that cross it inside the
+#: frame shows its edge within 1.5 px (boards seen in the mirror break some lines)
+MIN_SUPPORT = 0.4
 
 
-def _refine(sm, cx, cy, r, iters=2):
-    """Edge points along radial lines near the circle, refitted; returns (cx, cy, r, support)."""
+def _refine(sm, cx, cy, r, iters=3, sign=1.0):
+    """Edge points along radial lines near the circle, refitted; returns (cx, cy, r, support).
+    ``sign`` 1: bright mirror inside a dark housing; -1: a bright housing round the mirror."""
     support = 0.0
     for _ in range(iters):
         radii = np.linspace(0.85 * r, 1.15 * r, 121)
         t, vals, inside = _radial_samples(sm, cx, cy, radii)
-        drop = vals[:, :-2] - vals[:, 2:]  # bright inside -> dark outside
-        ok_line = inside[:, :-2] & inside[:, 2:]
+        # the drop across +-1 % of the radius: sharp rims and soft (a glass tube's) alike
+        w = 4
+        drop = sign * (vals[:, : -2 * w] - vals[:, 2 * w :])
+        ok_line = inside[:, : -2 * w] & inside[:, 2 * w :]
         drop[~ok_line] = -np.inf
+        drop[~inside[:, len(radii) // 2]] = -np.inf  # the circle beyond the frame: no edge
         k = np.argmax(drop, axis=1)
-        good = np.isfinite(drop[np.arange(len(t)), k]) & (drop[np.arange(len(t)), k] > 5.0)
+        best = drop[np.arange(len(t)), k]
+        good = np.isfinite(best) & (best > 5.0)
         if good.sum() < 30:
-            break
-        rr = radii[k + 1]
+            return cx, cy, r, 0.0
+        rr = radii[k + w]
         pts = np.stack([cx + rr * np.cos(t), cy + rr * np.sin(t)], -1)[good]
         ncx, ncy, nr = fit_circle(pts)
         d = np.abs(np.hypot(pts[:, 0] - ncx, pts[:, 1] - ncy) - nr)
         mad = np.median(d) + 1e-6
         keep = d < 3.0 * 1.4826 * mad + 0.5
         cx, cy, r = fit_circle(pts[keep])
+        # support over the lines whose circle point lies inside the frame
+        _, _, on = _radial_samples(sm, cx, cy, np.array([r]))
         d = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r)
-        support = float(np.sum(d < 1.5)) / len(t)
+        support = float(np.sum(d < max(1.5, 0.006 * r))) / max(1, int(on.sum()))
+        if not (np.isfinite(r) and r > 0.1 * min(sm.shape)):
+            return cx, cy, r, 0.0
     return cx, cy, r, support
 
 
 def _dead_radius(sm, cx, cy, r):
+    """The camera body's disc: the radial profile's darkest point inside half the rim, then
+    its steepest rise beyond it, the edge where the profile crosses half-way from that dark
+    level to the level the rise reaches (0 when the centre is not dark: no body seen). The
+    innermost samples are not the dark level: on real cameras they are often the lens's
+    bright reflection."""
     radii = np.linspace(0.0, 0.6 * r, 241)
     _, vals, inside = _radial_samples(sm, cx, cy, radii)
     vals = np.where(inside, vals, np.nan)
-    prof = np.nanmedian(vals, axis=0)
+    with np.errstate(all="ignore"):
+        prof = np.nanmedian(vals, axis=0)
     ring = np.nanmedian(_radial_samples(sm, cx, cy, np.linspace(0.6 * r, 0.9 * r, 30))[1])
-    dark = float(np.nanmedian(prof[:5]))
-    if not np.isfinite(dark) or dark > 0.6 * ring:
+    if not np.all(np.isfinite(prof)) or not np.isfinite(ring):
         return 0.0
-    half = 0.5 * (dark + ring)
-    above = np.nonzero(prof > half)[0]
-    return float(radii[above[0]]) if len(above) else 0.0
+    k0 = int(np.argmin(prof[: len(radii) * 5 // 6]))  # within 0.5 r
+    dark = float(prof[k0])
+    if dark > 0.6 * ring:
+        return 0.0
+    rise = np.diff(prof[k0:])
+    k1 = k0 + int(np.argmax(rise))  # steepest rise
+    top = float(np.max(prof[k1 : k1 + 1 + len(radii) // 12]))  # the level it reaches
+    half = 0.5 * (dark + top)
+    above = k0 + np.nonzero(prof[k0:] > half)[0]
+    if not len(above):
+        return 0.0
+    k = int(above[0])  # interpolate the crossing between samples k - 1 and k
+    a, b = prof[k - 1], prof[k]
+    return float(radii[k - 1] + (half - a) / max(b - a, 1e-9) * (radii[k] - radii[k - 1]))

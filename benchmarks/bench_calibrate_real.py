@@ -1,0 +1,194 @@
+"""Real cameras: OpenCV's omnidir pipeline and omnistereo's ``calibrate``, side by side.
+
+On each set in ``../shared/realdata`` (skipped cleanly when absent), in the same process on
+the same decoded images:
+
+* OpenCV: classic ``findChessboardCorners`` (adaptive threshold + normalize) on the raw
+  images, ``cornerSubPix`` 5 x 5, ``cv2.omnidir.calibrate`` (Mei + radtan, skew fixed);
+* omnistereo: :func:`calibrate.intrinsics.calibrate` (``--model auto``).
+
+Printed per set and tool: boards found / views used, rms, xi, centre, time; then the time
+ratio and the rms of *our exported intrinsics on OpenCV's own corners* (poses refitted)
+against OpenCV's own optimum there. The goals (issue 17): time ratio <= 2, views used >=
+OpenCV's, rms <= OpenCV's, the ratio on OpenCV's corners <= 1.25.
+
+Run: ``.venv/bin/python benchmarks/bench_calibrate_real.py [--root DIR] [--repeat N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from calibrate.intrinsics import _pose_rms, _poses, board_points, calibrate
+
+
+def default_root() -> Path:
+    """``$OMNISTEREO_REALDATA``, else the first ``shared/realdata`` beside the checkout or
+    one level up (a worktree under ``wt/``)."""
+    env = os.environ.get("OMNISTEREO_REALDATA")
+    if env:
+        return Path(env)
+    repo = Path(__file__).resolve().parents[1]
+    for up in (repo.parent, repo.parent.parent):
+        if (up / "shared" / "realdata").is_dir():
+            return up / "shared" / "realdata"
+    return repo.parent / "shared" / "realdata"
+
+
+#: set -> (glob, rows, cols, square m), as the set's README gives them
+SETS = {
+    "mei-para": ("*.png", 6, 8, 0.042),
+    "miniomni": ("*.jpg", 7, 11, 0.030),
+}
+
+
+def load_set(root: Path, name: str):
+    """(paths, grey images, rows, cols, square) of one set, or None when it is absent."""
+    pat, rows, cols, square = SETS[name]
+    paths = sorted((root / name).glob(pat)) if (root / name).is_dir() else []
+    if not paths:
+        return None
+    return paths, [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in paths], rows, cols, square
+
+
+def opencv_pipeline(gray, rows, cols, square):
+    """OpenCV's own: classic detector on the raw images, cornerSubPix 5 x 5,
+    cv2.omnidir.calibrate. Returns a dict (found, used, rms, K, xi, D, corners used)."""
+    obj = board_points(rows, cols, square).reshape(-1, 1, 3)
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.1)
+    objs, imgs = [], []
+    for g in gray:
+        ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
+        if not ok:
+            continue
+        c = cv2.cornerSubPix(g, c, (5, 5), (-1, -1), crit)
+        objs.append(obj.astype(np.float64))
+        imgs.append(c.reshape(-1, 1, 2).astype(np.float64))
+    H, W = gray[0].shape
+    rms, K, xi, D, _rv, _tv, idx = cv2.omnidir.calibrate(
+        objs,
+        imgs,
+        (W, H),
+        None,
+        None,
+        None,
+        cv2.omnidir.CALIB_FIX_SKEW,
+        (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-8),
+    )
+    used = np.asarray(idx).ravel().astype(int)
+    return {
+        "found": len(imgs),
+        "used": len(used),
+        "rms": float(rms),
+        "K": np.asarray(K),
+        "xi": float(np.asarray(xi).ravel()[0]),
+        "D": np.asarray(D).ravel(),
+        "corners": [imgs[k].reshape(-1, 2) for k in used],
+    }
+
+
+def intrinsics_dict(K, xi, D) -> dict:
+    return {
+        "xi": float(xi),
+        "fx": float(K[0, 0]),
+        "fy": float(K[1, 1]),
+        "cx": float(K[0, 2]),
+        "cy": float(K[1, 2]),
+        **dict(zip(("k1", "k2", "p1", "p2"), (float(x) for x in D), strict=True)),
+    }
+
+
+def rms_on_corners(intr, corners, rows, cols, square, size):
+    """rms (px) of intrinsics ``intr`` on given corners, each view's pose refitted."""
+    obj = board_points(rows, cols, square)
+    sq, n = 0.0, 0
+    for uv, q in zip(corners, _poses(intr, size, corners, obj), strict=True):
+        if q is None:
+            return float("inf")
+        r = _pose_rms(intr, uv, obj, q)
+        sq += r * r * len(uv)
+        n += len(uv)
+    return float(np.sqrt(sq / max(1, n)))
+
+
+def compare(gray, rows, cols, square, names=None, repeat=1):
+    """Both pipelines on one set (best of ``repeat`` times each); a dict of the numbers."""
+    t_cv, t_us = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        ocv = opencv_pipeline(gray, rows, cols, square)
+        t1 = time.perf_counter()
+        cal = calibrate(gray, rows, cols, square, names=names)
+        t2 = time.perf_counter()
+        t_cv.append(t1 - t0)
+        t_us.append(t2 - t1)
+    c = cal.camera
+    ours = {k: getattr(c, k) for k in ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")}
+    size = gray[0].shape[::-1]
+    on_cv = rms_on_corners(ours, ocv["corners"], rows, cols, square, size)
+    cv_on_cv = rms_on_corners(
+        intrinsics_dict(ocv["K"], ocv["xi"], ocv["D"]), ocv["corners"], rows, cols, square, size
+    )
+    return {
+        "opencv": dict(ocv, time=min(t_cv)),
+        "omnistereo": {
+            "found": len(cal.views) + sum(r["rms_px"] is not None for r in cal.rejected),
+            "used": len(cal.views),
+            "rms": cal.rms_px,
+            "xi": c.xi,
+            "centre": (c.cx, c.cy),
+            "model": cal.model,
+            "time": min(t_us),
+        },
+        "time_ratio": min(t_us) / min(t_cv),
+        "ours_on_opencv_corners": on_cv,
+        "opencv_on_opencv_corners": cv_on_cv,
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", type=Path, default=default_root(), help="folder of the real sets")
+    ap.add_argument("--repeat", type=int, default=1, help="best of N timings")
+    ap.add_argument("--sets", nargs="*", default=list(SETS), choices=list(SETS))
+    args = ap.parse_args(argv)
+    for name in args.sets:
+        s = load_set(args.root, name)
+        if s is None:
+            print(f"{name}: not in {args.root} (skipped)")
+            continue
+        paths, gray, rows, cols, square = s
+        r = compare(gray, rows, cols, square, [str(p) for p in paths], args.repeat)
+        o, u = r["opencv"], r["omnistereo"]
+        K = o["K"]
+        print(f"{name}: {len(gray)} images {gray[0].shape[1]}x{gray[0].shape[0]}, {rows}x{cols}")
+        print(
+            f"  OpenCV    : found {o['found']:2d} used {o['used']:2d}  rms {o['rms']:.4f} px  "
+            f"xi {o['xi']:.4f}  centre ({K[0, 2]:.1f}, {K[1, 2]:.1f})  {o['time']:.2f} s"
+        )
+        print(
+            f"  omnistereo: found {u['found']:2d} used {u['used']:2d}  rms {u['rms']:.4f} px  "
+            f"xi {u['xi']:.4f}  centre ({u['centre'][0]:.1f}, {u['centre'][1]:.1f})  "
+            f"{u['time']:.2f} s  model {u['model']}"
+        )
+        print(
+            f"  time ratio {r['time_ratio']:.2f}; on OpenCV's corners: ours "
+            f"{r['ours_on_opencv_corners']:.4f} px vs OpenCV's optimum "
+            f"{r['opencv_on_opencv_corners']:.4f} px "
+            f"({r['ours_on_opencv_corners'] / r['opencv_on_opencv_corners']:.3f}x)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
