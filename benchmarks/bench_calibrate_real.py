@@ -123,15 +123,17 @@ def rms_on_corners(intr, corners, rows, cols, square, size):
 
 def compare(gray, rows, cols, square, names=None, repeat=1):
     """Both pipelines on one set (best of ``repeat`` times each); a dict of the numbers."""
-    t_cv, t_us = [], []
+    t_cv, t_us, c_cv, c_us = [], [], [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ocv = opencv_pipeline(gray, rows, cols, square)
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         cal = calibrate(gray, rows, cols, square, names=names)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         t_cv.append(t1 - t0)
         t_us.append(t2 - t1)
+        c_cv.append(c1 - c0)
+        c_us.append(c2 - c1)
     c = cal.camera
     ours = {k: getattr(c, k) for k in ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")}
     size = gray[0].shape[::-1]
@@ -140,7 +142,7 @@ def compare(gray, rows, cols, square, names=None, repeat=1):
         intrinsics_dict(ocv["K"], ocv["xi"], ocv["D"]), ocv["corners"], rows, cols, square, size
     )
     return {
-        "opencv": dict(ocv, time=min(t_cv)),
+        "opencv": dict(ocv, time=min(t_cv), cpu=min(c_cv)),
         "omnistereo": {
             "found": len(cal.views) + sum(r["rms_px"] is not None for r in cal.rejected),
             "used": len(cal.views),
@@ -149,8 +151,10 @@ def compare(gray, rows, cols, square, names=None, repeat=1):
             "centre": (c.cx, c.cy),
             "model": cal.model,
             "time": min(t_us),
+            "cpu": min(c_us),
         },
         "time_ratio": min(t_us) / min(t_cv),
+        "cpu_ratio": min(c_us) / min(c_cv),
         "ours_on_opencv_corners": on_cv,
         "opencv_on_opencv_corners": cv_on_cv,
     }
@@ -174,15 +178,17 @@ def main(argv=None) -> int:
         print(f"{name}: {len(gray)} images {gray[0].shape[1]}x{gray[0].shape[0]}, {rows}x{cols}")
         print(
             f"  OpenCV    : found {o['found']:2d} used {o['used']:2d}  rms {o['rms']:.4f} px  "
-            f"xi {o['xi']:.4f}  centre ({K[0, 2]:.1f}, {K[1, 2]:.1f})  {o['time']:.2f} s"
+            f"xi {o['xi']:.4f}  centre ({K[0, 2]:.1f}, {K[1, 2]:.1f})  {o['time']:.2f} s "
+            f"(cpu {o['cpu']:.2f} s)"
         )
         print(
             f"  omnistereo: found {u['found']:2d} used {u['used']:2d}  rms {u['rms']:.4f} px  "
             f"xi {u['xi']:.4f}  centre ({u['centre'][0]:.1f}, {u['centre'][1]:.1f})  "
-            f"{u['time']:.2f} s  model {u['model']}"
+            f"{u['time']:.2f} s (cpu {u['cpu']:.2f} s)  model {u['model']}"
         )
         print(
-            f"  time ratio {r['time_ratio']:.2f}; on OpenCV's corners: ours "
+            f"  time ratio {r['time_ratio']:.2f} (cpu {r['cpu_ratio']:.2f}, {os.cpu_count()} "
+            f"cores, load {os.getloadavg()[0]:.1f}); on OpenCV's corners: ours "
             f"{r['ours_on_opencv_corners']:.4f} px vs OpenCV's optimum "
             f"{r['opencv_on_opencv_corners']:.4f} px "
             f"({r['ours_on_opencv_corners'] / r['opencv_on_opencv_corners']:.3f}x)"

@@ -492,19 +492,24 @@ def board_direction(board, cam2world):
     return (c @ T[:3, :3]) / dist, math.atan2(math.hypot(hw, hh), dist)
 
 
-def scan_views(cam: OmniCamera, n_ring: int = 10, step: float | None = None):
+def scan_views(cam: OmniCamera, n_ring: int = 10, step: float | None = None, band=None):
     """Directions covering the omni view, for searching boards with no prior (calibration).
 
     ``step`` (radians): rings of directions about that far apart, each ring with as many as
-    its circumference needs (views sized to a board's angular extent); else 4 rings of
-    ``n_ring``."""
-    dirs = [np.array([0.0, 0.0, 1.0])]
+    its circumference needs (views sized to a board's angular extent), over the band of
+    angles from the axis ``band`` = (lo, hi) (where the other boards are) or the whole
+    view; else 4 rings of ``n_ring`` and the axis."""
     if step is None:
+        dirs = [np.array([0.0, 0.0, 1.0])]
         phis = np.linspace(0.35, cam.phi_max - 0.15, 4)
         counts = [n_ring] * len(phis)
     else:
-        n = max(1, math.ceil((cam.phi_max - 0.15) / step))
-        phis = np.linspace(cam.phi_max - 0.15, 0.0, n, endpoint=False)[::-1]
+        lo, hi = band if band is not None else (0.0, cam.phi_max - 0.15)
+        hi = min(hi, cam.phi_max - 0.15)
+        lo = min(max(lo, 0.0), hi)
+        n = max(1, math.ceil((hi - lo) / step))
+        phis = np.linspace(lo, hi, n + 1)[1:] - 0.5 * (hi - lo) / n if hi > lo else [hi]
+        dirs = [np.array([0.0, 0.0, 1.0])] if lo < 0.5 * step else []
         counts = [max(3, math.ceil(2 * math.pi * math.sin(p) / step)) for p in phis]
     for phi, m in zip(phis, counts, strict=True):
         for k in range(m):
@@ -534,6 +539,7 @@ def find_board_anywhere(
     with_rays: bool = False,
     thorough: bool = True,
     extent: float | None = None,
+    band=None,
 ):
     """Search the whole omni-image for one board (no prior): try views around the sphere and
     keep the detection whose grid sits nearest its view's centre. ``extent``: the boards'
@@ -550,7 +556,7 @@ def find_board_anywhere(
     if extent is not None:
         half_fov, step = scan_fov(extent)
     for fast in (True, False) if thorough else (True,):
-        best = _scan(gray, cam, rows, cols, half_fov, fast, step)
+        best = _scan(gray, cam, rows, cols, half_fov, fast, step, band)
         if best is not None:
             break
     if best is None:
@@ -562,10 +568,10 @@ def find_board_anywhere(
     return (uv, rays) if with_rays else uv
 
 
-def _scan_images(gray, cam: OmniCamera, half_fov: float, step: float | None = None):
+def _scan_images(gray, cam: OmniCamera, half_fov: float, step: float | None = None, band=None):
     """The scan's virtual perspective views of ``gray``: (view, resampled image) pairs, each
     at about 1.5x the omni-image's linear resolution in its direction (memoized views)."""
-    for d in scan_views(cam, step=step):
+    for d in scan_views(cam, step=step, band=band):
         phi = math.acos(d[2])
         scale = 1.5 * math.sqrt(float(cam.resolution(phi)))
         size = SCAN_MAX_SIZE if step is None else SCAN_WIDE_SIZE
@@ -575,7 +581,7 @@ def _scan_images(gray, cam: OmniCamera, half_fov: float, step: float | None = No
 
 
 def find_subgrid_anywhere(
-    img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75, extent=None
+    img, cam: OmniCamera, rows: int, cols: int, half_fov: float = 0.75, extent=None, band=None
 ):
     """The largest fully visible rectangle of corners, at least ``rows x cols``, of a board
     that is not wholly visible (cut by the rim, partly hidden): OpenCV's SB detector with
@@ -589,7 +595,7 @@ def find_subgrid_anywhere(
     step = None
     if extent is not None:
         half_fov, step = scan_fov(extent)
-    for view, v in _scan_images(gray, cam, half_fov, step):
+    for view, v in _scan_images(gray, cam, half_fov, step, band):
         ok, c = cv2.findChessboardCornersSB(v, (cols, rows), flags=flags)
         if not ok or c is None:
             continue
@@ -605,9 +611,9 @@ def find_subgrid_anywhere(
     return best
 
 
-def _scan(gray, cam, rows, cols, half_fov, fast, step=None):
+def _scan(gray, cam, rows, cols, half_fov, fast, step=None, band=None):
     best = None
-    for view, v in _scan_images(gray, cam, half_fov, step):
+    for view, v in _scan_images(gray, cam, half_fov, step, band):
         c = detect_in_view(v, rows, cols, fast=fast)
         if c is None:
             continue

@@ -32,6 +32,8 @@ Images may have any size. The pipeline:
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import cv2
@@ -333,7 +335,7 @@ def _simplest_model(sol, obj, dets, ids, full):
     """``auto``: ``ideal``, then ``mei``, each refitted on the final corners from the full
     fit; the first whose residual increase is within its noise (:data:`MODEL_TEST_P`) is
     kept, else the full model. Returns (model, solution)."""
-    from scipy.stats import chi2
+    from scipy.special import chdtri  # chi-square quantile (scipy.stats: 0.5 s to import)
 
     obs = [dets[i] for i in ids]
     n_i = len(PARAMS[full])
@@ -346,7 +348,7 @@ def _simplest_model(sol, obj, dets, ids, full):
         p = np.concatenate([params_of(start, simple), sol.x[n_i:]])
         alt = _adjust(obj, obs, p, simple)
         dof = n_i - len(PARAMS[simple])
-        if (2.0 * alt.cost - ssr) / max(s2, 1e-300) <= chi2.ppf(1.0 - MODEL_TEST_P, dof):
+        if (2.0 * alt.cost - ssr) / max(s2, 1e-300) <= chdtri(dof, MODEL_TEST_P):
             return simple, alt
     return full, sol
 
@@ -391,11 +393,7 @@ def calibrate(
     obj = board_points(rows, cols, square)
 
     # 1. the boards where the raw image shows them (OpenCV's detectors, no model needed)
-    dets: dict[int, np.ndarray] = {}
-    for i, g in enumerate(gray):
-        uv = detect_raw(g, rows, cols)
-        if uv is not None:
-            dets[i] = uv
+    dets = {i: uv for i, uv in enumerate(_each(gray, detect_raw, rows, cols)) if uv is not None}
     # a parabolic start from the rim
     a = math.radians(START_RIM_DEG)
     g0 = rim.radius * (math.cos(a) + 1.0) / math.sin(a)
@@ -438,36 +436,27 @@ def calibrate(
         except InputError:
             break
         changed = False
-        extent = _board_extent(poses, rows, cols, square)
-        for i, g in enumerate(gray):
-            if i not in dets and rnd == 0:  # once, with the bootstrapped model
-                uv = find_board_anywhere(g, cam, rows, cols, thorough=False, extent=extent)
-                if uv is None:
-                    uv = find_partial_board(g, cam, rows, cols, square, obj, extent)
-                    # a partial board must fit the current model as well as the others do
-                    per = _per_view(sol, [dets[k] for k in ids])
-                    if uv is not None and _view_rms(intr, size, [uv], obj)[0] > max(
-                        OUTLIER_PX, 4.0 * float(np.median(per))
-                    ):
-                        uv = None
+        extent, band = _board_extent(poses, rows, cols, square)
+        missing = [i for i in range(len(gray)) if i not in dets] if rnd == 0 else []
+        if missing:  # once, with the bootstrapped model
+            per = _per_view(sol, [dets[k] for k in ids])
+            limit = max(OUTLIER_PX, 4.0 * float(np.median(per)))
+
+            found = _each(
+                [gray[i] for i in missing],
+                _search_missing,
+                (cam, rows, cols, square, obj, extent, band, intr, size, limit),
+            )
+            for i, uv in zip(missing, found, strict=True):
                 if uv is not None:
                     dets[i] = uv
                     changed = True
         pose_of = dict(zip(ids, poses, strict=True))
-        for i in list(dets):
-            q = pose_of.get(i)
-            if q is None:
-                continue
-            R, _ = cv2.Rodrigues(q[:3])
-            b = _board_in_cam(R, q[3:], rows, cols, square)
-            uv = find_board_on_plane(gray[i], cam, np.eye(4), b)
-            if uv is not None:  # corners against the rim: the detector's guesses, left out
-                uv = np.where(corner_support(cam, np.eye(4), b)[:, None], uv, np.nan)
-            else:  # a partial board: the corners it shows
-                uv, _ = corners_on_plane(gray[i], cam, np.eye(4), b)
-                if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * len(uv):
-                    uv = None
-            if uv is not None and _better(intr, uv, dets[i], q, obj):
+        todo = [i for i in sorted(dets) if i in pose_of]
+        items = [(gray[i], dets[i], pose_of[i]) for i in todo]
+        args = (cam, intr, rows, cols, square, obj)
+        for i, uv in zip(todo, _each(items, _plane_corners, args), strict=True):
+            if uv is not None:
                 dets[i] = uv
                 changed = True
         ids_all = sorted(dets)
@@ -492,12 +481,58 @@ def calibrate(
     return _result(sol, ids, dets, obj, model, size, rim, rejected, names)
 
 
-def _board_extent(poses, rows, cols, square) -> float:
-    """The largest angular half-extent (radians) of the fitted boards: half the diagonal over
-    the distance, the scan views sized to it."""
+def _plane_corners(item, args):
+    """One view's corners re-detected on its board's plane (through the current model and
+    the view's fitted pose), or None where the view's present corners fit better."""
+    g, old, q = item
+    cam, intr, rows, cols, square, obj = args
+    R, _ = cv2.Rodrigues(q[:3])
+    b = _board_in_cam(R, q[3:], rows, cols, square)
+    uv = find_board_on_plane(g, cam, np.eye(4), b)
+    if uv is not None:  # corners against the rim: the detector's guesses, left out
+        uv = np.where(corner_support(cam, np.eye(4), b)[:, None], uv, np.nan)
+    else:  # a partial board: the corners it shows
+        uv, _ = corners_on_plane(g, cam, np.eye(4), b)
+        if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * len(uv):
+            return None
+    return uv if _better(intr, uv, old, q, obj) else None
+
+
+def _search_missing(g, args):
+    """A board the raw image missed, in virtual views of the current model sized to the
+    boards' extent (whole, else partial: a partial board must fit the current model as
+    well as the others do, within ``limit`` px)."""
+    cam, rows, cols, square, obj, extent, band, intr, size, limit = args
+    uv = find_board_anywhere(g, cam, rows, cols, thorough=False, extent=extent, band=band)
+    if uv is None:
+        uv = find_partial_board(g, cam, rows, cols, square, obj, extent, band)
+        if uv is not None and _view_rms(intr, size, [uv], obj)[0] > limit:
+            uv = None
+    return uv
+
+
+def _each(items, fn, *args):
+    """``[fn(x, *args) for x in items]`` on a thread per core (OpenCV's detectors release
+    the GIL; each item is independent, so the results do not depend on the threads)."""
+    n = min(len(items), os.cpu_count() or 1)
+    if n <= 1:
+        return [fn(x, *args) for x in items]
+    with ThreadPoolExecutor(n) as ex:
+        return list(ex.map(lambda x: fn(x, *args), items))
+
+
+def _board_extent(poses, rows, cols, square):
+    """(extent, band) of the fitted boards: the largest angular half-extent (half the
+    diagonal over the distance, radians; the scan views are sized to it) and the range of
+    their centres' angles from the axis (where a missing board is looked for)."""
     half = 0.5 * square * math.hypot(cols + 1, rows + 1)
-    d = np.linalg.norm(np.asarray(poses, dtype=float).reshape(-1, 6)[:, 3:], axis=1)
-    return float(np.max(np.arctan2(half, np.maximum(d, 1e-9))))
+    t = np.asarray(poses, dtype=float).reshape(-1, 6)[:, 3:]
+    d = np.linalg.norm(t, axis=1)
+    phi = np.arccos(np.clip(t[:, 2] / np.maximum(d, 1e-12), -1.0, 1.0))
+    return float(np.max(np.arctan2(half, np.maximum(d, 1e-9)))), (
+        float(phi.min()),
+        float(phi.max()),
+    )
 
 
 def _pose_rms(intr, uv, obj, q):
@@ -513,7 +548,7 @@ def _pose_rms(intr, uv, obj, q):
         r = project_points(o @ R.T + x[3:], intr) - u
         return np.where(np.isfinite(r), r, 1e3).ravel()
 
-    sol = least_squares(res, np.asarray(q, dtype=float), method="lm", xtol=1e-10, ftol=1e-10)
+    sol = least_squares(res, np.asarray(q, dtype=float), method="lm", xtol=1e-8, ftol=1e-8)
     return float(np.sqrt(2.0 * sol.cost / ok.sum()))
 
 
@@ -534,7 +569,7 @@ def _better(intr, new, old, q, obj) -> bool:
 MIN_PARTIAL = 0.5
 
 
-def find_partial_board(gray, cam, rows, cols, square, obj, extent=None):
+def find_partial_board(gray, cam, rows, cols, square, obj, extent=None, band=None):
     """A board with corners missing (beyond the rim, hidden): its largest fully visible
     rectangle of corners (:func:`calibrate.corners.find_subgrid_anywhere`) is placed in the
     board every possible way (offsets, either end first, either axis), each placement gives
@@ -542,7 +577,7 @@ def find_partial_board(gray, cam, rows, cols, square, obj, extent=None):
     (:func:`calibrate.corners.corners_on_plane`). Returns (rows*cols, 2) pixels with NaN rows
     for the corners not seen, or None (fewer than ``MIN_PARTIAL`` of them)."""
     found = find_subgrid_anywhere(
-        gray, cam, max(2, rows // 2), max(2, cols // 2), extent=extent
+        gray, cam, max(2, rows // 2), max(2, cols // 2), extent=extent, band=band
     )
     if found is None:
         return None
