@@ -375,13 +375,15 @@ def find_board_on_plane(
     refine_omni: bool = False,
     px_per_square: float = 16.0,
     saddle: bool = True,
+    bv: BoardView | None = None,
 ):
-    """Corners of ``board`` (its pose approximately known) via :func:`board_view`.
+    """Corners of ``board`` (its pose approximately known) via :func:`board_view` (``bv``:
+    that view, already built at ``px_per_square``).
 
     Returns (rows*cols, 2) omni pixels in the board's (row, col) order, or None.
     """
     gray = _gray(img)
-    bv = board_view(cam, cam2world, board, px_per_square)
+    bv = board_view(cam, cam2world, board, px_per_square) if bv is None else bv
     v = resample(gray, bv)
     c = detect_in_view(v, board.rows, board.cols, saddle)
     if c is None:
@@ -426,15 +428,15 @@ def _squares_inside(bv, pred, px_per_square):
     return ok
 
 
-def corner_support(cam, cam2world, board, px_per_square: float = 16.0):
+def corner_support(cam, cam2world, board, px_per_square: float = 16.0, bv=None):
     """(rows*cols,) bool: corners of ``board`` (at its pose) whose four squares are all
     inside the camera's view; a detection's other corners are not to be trusted."""
-    bv = board_view(cam, cam2world, board, px_per_square)
+    bv = board_view(cam, cam2world, board, px_per_square) if bv is None else bv
     return _squares_inside(bv, _plane_pred(bv, board, px_per_square), px_per_square)
 
 
 def corners_on_plane(
-    img, cam, cam2world, board, px_per_square: float = 16.0, min_contrast: float = 25.0
+    img, cam, cam2world, board, px_per_square: float = 16.0, min_contrast: float = 25.0, bv=None
 ):
     """The corners of ``board`` that show where its pose puts them: a partial board (cut by
     the rim, partly hidden) gives the corners it has.
@@ -451,7 +453,7 @@ def corners_on_plane(
         180 degrees, scores low: the polarity flips)
     """
     gray = _gray(img)
-    bv = board_view(cam, cam2world, board, px_per_square)
+    bv = board_view(cam, cam2world, board, px_per_square) if bv is None else bv
     v = resample(gray, bv, cv2.INTER_LINEAR).astype(np.float64)
     ids = board.corner_ids()
     pred = np.stack(

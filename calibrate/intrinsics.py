@@ -43,6 +43,7 @@ from scipy.spatial.transform import Rotation
 
 from calibrate.corners import (
     _gray,
+    board_view,
     corner_support,
     corners_on_plane,
     detect_raw,
@@ -73,7 +74,7 @@ PARAMS = {
 #: a principal point known worse than this (1 sigma, px) is flagged in the result
 CENTRE_WARN_PX = 0.2
 #: detection-and-fit rounds after the first fit
-ROUNDS = 3
+ROUNDS = 2
 #: the parabolic start: the rim is imaged at this angle from the axis
 START_RIM_DEG = 100.0
 
@@ -196,8 +197,8 @@ def _adjust(obj, obs, p0, model, max_nfev=2000):
         args=(obj, stacked, model),
         method="lm",  # MINPACK's QR: small dense problems, no BLAS threads to contend for
         x_scale="jac",
-        xtol=1e-10,
-        ftol=1e-10,
+        xtol=1e-8,
+        ftol=1e-8,
         max_nfev=max_nfev,
     )
 
@@ -488,11 +489,12 @@ def _plane_corners(item, args):
     cam, intr, rows, cols, square, obj = args
     R, _ = cv2.Rodrigues(q[:3])
     b = _board_in_cam(R, q[3:], rows, cols, square)
-    uv = find_board_on_plane(g, cam, np.eye(4), b)
+    bv = board_view(cam, np.eye(4), b, 16.0)  # one plane map for the three uses
+    uv = find_board_on_plane(g, cam, np.eye(4), b, bv=bv)
     if uv is not None:  # corners against the rim: the detector's guesses, left out
-        uv = np.where(corner_support(cam, np.eye(4), b)[:, None], uv, np.nan)
+        uv = np.where(corner_support(cam, np.eye(4), b, bv=bv)[:, None], uv, np.nan)
     else:  # a partial board: the corners it shows
-        uv, _ = corners_on_plane(g, cam, np.eye(4), b)
+        uv, _ = corners_on_plane(g, cam, np.eye(4), b, bv=bv)
         if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * len(uv):
             return None
     return uv if _better(intr, uv, old, q, obj) else None
@@ -548,7 +550,7 @@ def _pose_rms(intr, uv, obj, q):
         r = project_points(o @ R.T + x[3:], intr) - u
         return np.where(np.isfinite(r), r, 1e3).ravel()
 
-    sol = least_squares(res, np.asarray(q, dtype=float), method="lm", xtol=1e-8, ftol=1e-8)
+    sol = least_squares(res, np.asarray(q, dtype=float), method="lm", xtol=1e-6, ftol=1e-6)
     return float(np.sqrt(2.0 * sol.cost / ok.sum()))
 
 
