@@ -51,6 +51,7 @@ from calibrate.corners import (
     find_board_on_plane,
     find_subgrid_anywhere,
 )
+from calibrate.images import MIN_SIDE, check_board
 from calibrate.rim import Rim, find_rim
 from scenes.camera import (
     MeiCamera,
@@ -388,6 +389,8 @@ def calibrate(
         raise InputError("all images must be of one size")
     H, W = gray[0].shape
     size = (W, H)
+    check_board(rows, cols, square)
+    _check_views(gray, names, center, radius)
     rim = find_rim(gray, center, radius)
     auto = model == "auto" and not radial
     model = "mei" if radial and model == "auto" else choose_model(model)
@@ -511,6 +514,26 @@ def _search_missing(g, args):
         if uv is not None and _view_rms(intr, size, [uv], obj)[0] > limit:
             uv = None
     return uv
+
+
+def _check_views(gray, names, center, radius):
+    """Refused before any work: an image smaller than a board can be seen in, the same image
+    twice (one view counted as many), a mirror circle outside the frame."""
+    import hashlib
+
+    H, W = gray[0].shape
+    if min(W, H) < MIN_SIDE:
+        raise InputError(f"images are {W}x{H}: at least {MIN_SIDE} px a side needed")
+    seen = {}
+    for g, n in zip(gray, names, strict=True):
+        h = hashlib.sha256(np.ascontiguousarray(g).tobytes()).digest()
+        if h in seen:
+            raise InputError(f"{n}: the same image as {seen[h]} (each view once)")
+        seen[h] = n
+    if center is not None and not (0 <= center[0] <= W - 1 and 0 <= center[1] <= H - 1):
+        raise InputError(f"--center ({center[0]:g}, {center[1]:g}) is outside the {W}x{H} image")
+    if radius is not None and not (0 < radius <= math.hypot(W, H)):
+        raise InputError(f"--radius {radius:g} px does not fit a {W}x{H} image")
 
 
 def _each(items, fn, *args):

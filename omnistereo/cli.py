@@ -372,21 +372,16 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
-    import cv2
-
+    from calibrate.images import check_board, read_images
     from calibrate.intrinsics import calibrate
 
     rows, cols = _parse_board(args.board, args.square)
+    check_board(rows, cols, args.square)
     center = _parse_center(args.center)
     if args.radius is not None and not (math.isfinite(args.radius) and args.radius > 0):
         raise InputError(f"--radius must be > 0 pixels, got {args.radius!r}")
     check_output(args.out, want_dir=False)  # a bad --out costs nothing
-    images = []
-    for p in args.images:
-        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
-        if img is None:
-            raise InputError(f"{p}: cannot read image")
-        images.append(img)
+    images = read_images(args.images)
     cal = calibrate(
         images,
         rows,
