@@ -336,3 +336,89 @@ def test_calibrate_rig_against_truth_and_opencv_stereo(tmp_path, monkeypatch):
     dup = [*argv, "--camera", "left", dirs[0][0], "--out", str(tmp_path / "r2.json")]
     assert main(dup) == 2  # two cameras named left
     assert not (tmp_path / "r2.json").exists()
+
+
+# --------------------------------------------------------------------------- rim, measured
+def _disc_image(W, H, c, r, inside, outside, dead=0.0, glint=0.0, seed=0):
+    """A mirror disc of radius ``r`` at ``c`` (textured ``inside`` grey +- 30) on a flat
+    ``outside`` housing; a dark camera body of radius ``dead`` with a bright lens glint of
+    radius ``glint`` in its middle."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:H, 0:W]
+    d = np.hypot(xx - c[0], yy - c[1])
+    img = np.full((H, W), float(outside))
+    tex = inside + 30 * np.sign(np.sin(xx / 7.0 + rng.uniform(0, 6)) * np.sin(yy / 9.0))
+    img[d < r] = tex[d < r]
+    img[d < dead] = 15.0
+    img[d < glint] = 240.0
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    return np.clip(img + rng.normal(0, 2, img.shape), 0, 255).astype(np.uint8)
+
+
+def test_dead_disc_edge_not_fooled_by_the_lens_glint():
+    """Issue 17: the body's dark disc with a bright reflection in its middle (real cameras);
+    the dark level is the darkest point, the edge half-way up the steepest rise."""
+    from calibrate.rim import find_rim
+
+    c, r, dead = (331.0, 246.0), 215.0, 48.0
+    imgs = [_disc_image(640, 480, c, r, 140, 20, dead=dead, glint=12.0, seed=s) for s in range(3)]
+    rim = find_rim(imgs)
+    assert rim.found
+    assert math.dist(rim.center, c) < TOL["rim_px"] and abs(rim.radius - r) < TOL["rim_px"]
+    assert abs(rim.dead_radius - dead) < 3 * TOL["rim_px"]
+
+
+def test_rim_on_a_bright_housing_cut_by_the_frame():
+    """MiniOmni-like: the housing brighter than the mirror, the disc cut at top and bottom."""
+    from calibrate.rim import find_rim
+
+    c, r = (371.0, 236.0), 262.0
+    imgs = [_disc_image(752, 480, c, r, 90, 200, seed=s) for s in range(3)]
+    rim = find_rim(imgs)
+    assert rim.found
+    assert math.dist(rim.center, c) < TOL["rim_px"] and abs(rim.radius - r) < TOL["rim_px"]
+    # overrides are honoured, the dead disc still measured inside the circle given
+    r2 = find_rim(imgs, center=(370.0, 235.0), radius=250.0)
+    assert r2.center == (370.0, 235.0) and r2.radius == 250.0
+
+
+# --------------------------------------------------------------------------- real sets
+def _real_set(name):
+    from benchmarks.bench_calibrate_real import default_root, load_set
+
+    root = default_root()
+    s = load_set(root, name)
+    if s is None:
+        pytest.skip(f"real set {name} not in {root} (../shared/realdata is not shipped)")
+    return s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["miniomni", "mei-para"])
+def test_real_set_against_opencv_in_the_same_run(name):
+    """Issue 17's goals on the real sets, OpenCV's pipeline run here on the same images: at
+    least as many views used, rms no worse, and our exported intrinsics fit OpenCV's own
+    corners within 1.25x of OpenCV's own optimum. (Time: benchmarks/bench_calibrate_real.)"""
+    from benchmarks.bench_calibrate_real import compare
+
+    paths, gray, rows, cols, square = _real_set(name)
+    r = compare(gray, rows, cols, square, [str(p) for p in paths])
+    ours, ocv = r["omnistereo"], r["opencv"]
+    assert ours["used"] >= ocv["used"]
+    assert ours["rms"] <= ocv["rms"]
+    assert r["ours_on_opencv_corners"] <= 1.25 * r["opencv_on_opencv_corners"]
+
+
+def test_real_rim_measured_where_opencv_puts_the_centre():
+    """mei-para: the mirror circle and the camera body measured on the real images; the
+    circle's centre where OpenCV's own calibration puts the principal point (a parabolic
+    mirror's axis), the body's disc inside a fifth of it."""
+    from benchmarks.bench_calibrate_real import opencv_pipeline
+    from calibrate.rim import find_rim
+
+    _paths, gray, rows, cols, square = _real_set("mei-para")
+    rim = find_rim(gray)
+    K = opencv_pipeline(gray, rows, cols, square)["K"]
+    assert rim.found
+    assert math.dist(rim.center, (K[0, 2], K[1, 2])) < 2 * TOL["rim_px"]
+    assert 0 < rim.dead_radius < 0.2 * rim.radius
