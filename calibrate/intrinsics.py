@@ -198,8 +198,8 @@ def _adjust(obj, obs, p0, model, max_nfev=2000):
         args=(obj, stacked, model),
         method="lm",  # MINPACK's QR: small dense problems, no BLAS threads to contend for
         x_scale="jac",
-        xtol=1e-8,
-        ftol=1e-8,
+        xtol=1e-12,
+        ftol=1e-12,
         max_nfev=max_nfev,
     )
 
@@ -602,16 +602,17 @@ def _pose_rms(intr, uv, obj, q):
 
 
 def _better(intr, new, old, q, obj) -> bool:
-    """Per view, by measurement: the new corners replace the old when they fit the current
-    model (pose refitted) better, counting only corners both have, and keep at least as many
-    corners (or almost as many, clearly better)."""
+    """Per view, by measurement: the plane corners ``new`` replace the raw ``old`` unless
+    they fit the current model (pose refitted, over the corners both have) clearly worse --
+    by more than the rms's own scatter, a factor ``1 + 1/sqrt(n)`` -- or keep too few
+    corners. (The model was fitted to ``old``: a plain comparison would favour them.)"""
     both = np.isfinite(new[:, 0]) & np.isfinite(old[:, 0])
     if both.sum() < 4:
         return False
     a = _pose_rms(intr, np.where(both[:, None], new, np.nan), obj, q)
     b = _pose_rms(intr, np.where(both[:, None], old, np.nan), obj, q)
     n_new, n_old = int(np.isfinite(new[:, 0]).sum()), int(np.isfinite(old[:, 0]).sum())
-    return a < b and n_new >= 0.9 * n_old
+    return a <= b * (1.0 + 1.0 / math.sqrt(both.sum())) and n_new >= 0.9 * n_old
 
 
 #: a partial board is used when at least this fraction of its corners is seen
