@@ -432,7 +432,6 @@ def calibrate(
     # views sized to the boards' extent, every board re-detected on its own plane (kept
     # where its corners fit better), refit
     rejected: list = []
-    planed: dict[int, np.ndarray] = {}  # each view's board where its last plane view put it
     for rnd in range(ROUNDS):
         intr = intrinsics_of(sol.x, model)
         poses = sol.x[len(PARAMS[model]) :].reshape(-1, 6)
@@ -457,15 +456,7 @@ def calibrate(
                     dets[i] = uv
                     changed = True
         pose_of = dict(zip(ids, poses, strict=True))
-        # a view is re-detected when the model has moved its board since its last plane
-        # detection (by more than REDETECT_PX somewhere): else the same plane, same corners
-        pred = {i: _predicted(intr, pose_of[i], obj) for i in pose_of}
-        todo = [
-            i
-            for i in sorted(dets)
-            if i in pose_of and (i not in planed or _moved(planed[i], pred[i]) > REDETECT_PX)
-        ]
-        planed.update({i: pred[i] for i in todo})
+        todo = [i for i in sorted(dets) if i in pose_of]
         items = [(gray[i], dets[i], pose_of[i]) for i in todo]
         args = (cam, intr, rows, cols, square, obj)
         for i, uv in zip(todo, _each(items, _plane_corners, args), strict=True):
@@ -492,21 +483,6 @@ def calibrate(
     if auto:
         model, sol = _simplest_model(sol, obj, dets, ids, model)
     return _result(sol, ids, dets, obj, model, size, rim, rejected, names)
-
-
-#: a view's board is resampled on its plane again when the model moved it this far (px)
-REDETECT_PX = 0.1
-
-
-def _predicted(intr, q, obj):
-    """A view's corners where the model and its pose put them, (n, 2) pixels."""
-    R = Rotation.from_rotvec(q[:3]).as_matrix()
-    return project_points(obj @ R.T + q[3:], intr)
-
-
-def _moved(a, b) -> float:
-    d = np.linalg.norm(a - b, axis=1)
-    return float(np.nanmax(d)) if np.isfinite(d).any() else np.inf
 
 
 def _plane_corners(item, args):
