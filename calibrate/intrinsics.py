@@ -735,6 +735,12 @@ def _result(sol, ids, dets, obj, model, size, rim, rejected, names):
     ]
     std, corr = _uncertainty(sol, model, 2 * n_used)
     warnings = []
+    if rim is not None and not rim.found:
+        warnings.append(
+            f"mirror rim not measured in the images: the valid mask is the frame's inscribed "
+            f"circle, centre ({rim.center[0]:.1f}, {rim.center[1]:.1f}) radius "
+            f"{rim.radius:.1f} px; give --center X,Y --radius R to set it"
+        )
     s_c = max(std["cx"], std["cy"])
     if s_c > CENTRE_WARN_PX:
         warnings.append(
