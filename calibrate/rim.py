@@ -119,11 +119,12 @@ def _measure(sm, center=None, radius=None):
 
 def _hough(sm, n=4):
     """Up to ``n`` circle candidates ((cx, cy), r) from OpenCV's Hough transform of the mean
-    image (downsampled to about 400 px)."""
+    image (downsampled to about 320 px)."""
     H, W = sm.shape
-    s = max(1, round(max(H, W) / 400))
+    s = max(1, round(max(H, W) / 320))
     small = cv2.resize(sm, (W // s, H // s), interpolation=cv2.INTER_AREA)
-    u8 = np.clip(small, 0, 255).astype(np.uint8)
+    # smoothed at the small scale: few edge pixels, a quick accumulation
+    u8 = np.clip(cv2.GaussianBlur(small, (0, 0), 1.5), 0, 255).astype(np.uint8)
     c = cv2.HoughCircles(
         u8,
         cv2.HOUGH_GRADIENT,
