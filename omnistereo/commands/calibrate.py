@@ -47,22 +47,17 @@ def parse_center(text):
 
 
 def run(args) -> int:
-    import cv2
-
+    from calibrate.images import check_board, read_images
     from calibrate.intrinsics import calibrate
     from scenes.outputs import check_output, write_json_atomic
 
     rows, cols = parse_board(args.board, args.square)
+    check_board(rows, cols, args.square)
     center = parse_center(args.center)
     if args.radius is not None and not (math.isfinite(args.radius) and args.radius > 0):
         raise InputError(f"--radius must be > 0 pixels, got {args.radius!r}")
     check_output(args.out, want_dir=False, kind="calibration")  # a bad --out costs nothing
-    images = []
-    for p in args.images:
-        img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
-        if img is None:
-            raise InputError(f"{p}: cannot read image")
-        images.append(img)
+    images = read_images(args.images)
     cal = calibrate(
         images,
         rows,

@@ -35,27 +35,22 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    import cv2
     import numpy as np
 
+    from calibrate.images import check_board, read_images
     from calibrate.stereo import calibrate_rig
     from scenes.outputs import check_output, validate_name
     from scenes.rig import save_rig
 
     rows, cols = parse_board(args.board, args.square)
+    check_board(rows, cols, args.square)
     check_output(args.out, want_dir=False, kind="rig")
     names, sets, paths = [], [], []
     for cam in args.camera:
         if len(cam) < 2:
             raise InputError("--camera needs a name and at least one image")
         names.append(validate_name(cam[0], "camera name"))
-        imgs = []
-        for p in cam[1:]:
-            img = cv2.imread(p, cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise InputError(f"{p}: cannot read image")
-            imgs.append(img)
-        sets.append(imgs)
+        sets.append(read_images(cam[1:]))
         paths.append(list(cam[1:]))
     if len(set(names)) != len(names):
         raise InputError("--camera names must be distinct")
