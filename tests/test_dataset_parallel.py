@@ -261,7 +261,7 @@ def test_a_sigkilled_ray_driver_leaves_no_ray_process(specs, tmp_path):
     t_end = time.monotonic() + 25
     while _alive(seen) and time.monotonic() < t_end:
         time.sleep(0.2)
-    left = {q: _cmd(q)[:60] for q in _alive(seen)}
+    left = {q: _cmd(q).replace(b"\x00", b" ")[-90:] for q in _alive(seen)}
     for q in left:  # do not leave them to the rest of the suite
         with contextlib.suppress(OSError):
             os.kill(q, signal.SIGKILL)

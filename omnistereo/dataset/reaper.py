@@ -4,8 +4,10 @@ A SIGKILLed driver takes Ray's raylet and GCS with it, but the raylet's ``Dashbo
 and ``RuntimeEnvAgent`` wait forever on the dead GCS. :func:`start` runs a small separate
 process that records this process's descendants (pid and start time, from ``/proc``) every
 half second and, when this process's pipe to it closes (exit, kill), SIGKILLs those still
-alive with the same start time (never a recycled pid). Nothing happens where ``/proc`` is
-missing.
+alive with the same start time (never a recycled pid), with the processes that carry the
+session's marks (its directory, named after this process's pid, or its node id) or descend
+from a recorded one, started after the watcher (Ray's idle workers a dying raylet started).
+Nothing happens where ``/proc`` is missing.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import sys
 from pathlib import Path
 
 _CODE = r"""
-import os, select, signal, sys
+import os, re, select, signal, sys
 from pathlib import Path
 
 def table():
@@ -29,35 +31,53 @@ def table():
                 pass
     return out
 
-root, me, seen = int(sys.argv[1]), os.getpid(), {}
+def cmdline(pid):
+    try:
+        return (Path("/proc") / str(pid) / "cmdline").read_bytes()
+    except OSError:
+        return b""
+
+root, me, seen, marks = int(sys.argv[1]), os.getpid(), {}, set()
+# the session's marks: its directory (named after the driver's pid) and its node id
+MARK = re.compile(rb"session_[0-9_-]+_%d\b|node.id=[0-9a-f]{16,}" % root)
 first = set(table())  # what ran before: never touched
+sys.stdout.write("ready\n")  # the driver starts Ray only after this first scan
+sys.stdout.flush()
 while True:
     t = table()
-    kids = {root}
-    grew = True
+    kids, grew = {root}, True
     while grew:
         grew = False
         for pid, (ppid, _) in t.items():
             if ppid in kids and pid not in kids and pid != me:
                 kids.add(pid)
                 grew = True
-    for pid in kids - {root} - set(seen):
-        try:  # Ray's processes only (never another child of a long-lived host process)
-            cmd = (Path("/proc") / str(pid) / "cmdline").read_bytes()
-        except OSError:
-            continue
-        if pid not in first and (b"ray" in cmd):
+    for pid in kids - {root} - set(seen) - first:
+        cmd = cmdline(pid)
+        if b"ray" in cmd:  # Ray's processes only (never another child of a host process)
             seen[pid] = t[pid][1]
+            marks.update(MARK.findall(cmd))
     r, _, _ = select.select([sys.stdin], [], [], 0.5)
     if r and not os.read(sys.stdin.fileno(), 1):
         break
-t = table()
-for pid, start in seen.items():
-    if pid in t and t[pid][1] == start:
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except OSError:
-            pass
+for _ in range(5):  # a few rounds: processes a dying raylet started late are caught too
+    t = table()
+    grew = True
+    while grew:
+        grew = False
+        for pid, (ppid, start) in t.items():
+            if pid in seen or pid in first or pid == me:
+                continue
+            if ppid in seen or (marks and any(m in cmdline(pid) for m in marks)):
+                seen[pid] = start
+                grew = True
+    for pid, start in seen.items():
+        if pid in t and t[pid][1] == start:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
+    select.select([], [], [], 0.2)
 """
 
 
@@ -67,14 +87,17 @@ def start() -> subprocess.Popen | None:
 
     if not Path("/proc/self/stat").exists():
         return None
-    return subprocess.Popen(
+    p = subprocess.Popen(
         [sys.executable, "-c", _CODE, str(os.getpid())],
         stdin=subprocess.PIPE,
-        stdout=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         start_new_session=True,  # a Ctrl-C to the terminal's group does not stop it
         close_fds=True,
     )
+    p.stdout.readline()  # its first scan is done: whatever starts from now on is watched
+    p.stdout.close()
+    return p
 
 
 def stop(p: subprocess.Popen | None) -> None:
