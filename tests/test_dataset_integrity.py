@@ -548,3 +548,20 @@ def test_npy_aovs_equal_the_exrs_and_load_with_numpy(tmp_path):
     bad.write_text(TINY.replace('outputs = ["png8", "depth"]', 'outputs = ["png8", "npy"]'))
     with pytest.raises(ValueError, match="npy"):
         load_spec(bad)
+
+
+def test_overwrite_replaces_only_a_dataset_of_another_spec(ref, tmp_path):
+    spec, clean = ref
+    other = tmp_path / "other.toml"
+    other.write_text(TINY.replace("seed = 3", "seed = 8"))
+    out = tmp_path / "O"
+    assert _run(other, out, "--limit", 2)[0] == 0
+    rc, _, err = _run(spec, out, "--limit", 4)
+    assert rc == 2 and "--overwrite" in err  # refused without it, left as it was
+    assert _verify(out)[0] == 0
+    (out / "keep.txt").write_text("mine")
+    rc, _, err = _run(spec, out, "--limit", 4, "--overwrite")
+    assert rc == 2 and "stray" in err and (out / "keep.txt").exists()
+    (out / "keep.txt").unlink()
+    assert _run(spec, out, "--limit", 4, "--overwrite")[0] == 0
+    assert _trees_equal(out, clean) == []

@@ -21,12 +21,21 @@ def add_parsers(sub) -> None:
     d.add_argument("spec", help="dataset spec (TOML), or the word 'verify'")
     d.add_argument("dir", nargs="?", type=Path, help="with 'verify': the dataset directory")
     d.add_argument("--out", type=Path, help="dataset directory (run again to resume)")
-    d.add_argument("--workers", type=int, default=1, help="worker processes / Ray CPUs")
+    d.add_argument("--workers", type=int, default=1, help="worker processes / Ray CPUs (1)")
     d.add_argument(
         "--engine", choices=ENGINES, default="local", help="local process pool or Ray (local)"
     )
     d.add_argument("--ray-address", help="an existing Ray cluster (with --engine ray)")
-    d.add_argument("--limit", type=int, help="make only the first K samples of the spec")
+    d.add_argument(
+        "--limit",
+        type=int,
+        help="make only the first K samples of the spec (a smaller K later keeps what is made)",
+    )
+    d.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a dataset of another spec in --out (never anything else)",
+    )
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
     d.set_defaults(func=cmd_dataset)
 
@@ -40,7 +49,7 @@ def cmd_dataset(args) -> int:
     if args.spec == "verify":
         if args.dir is None:
             raise InputError("dataset verify: give the dataset directory (dataset verify DIR)")
-        if args.out is not None or args.limit is not None:
+        if args.out is not None or args.limit is not None or args.overwrite:
             raise InputError("dataset verify takes only DIR")
         bad = ds.verify(args.dir)
         if bad:
@@ -63,6 +72,7 @@ def cmd_dataset(args) -> int:
             engine=args.engine,
             ray_address=args.ray_address,
             limit=args.limit,
+            overwrite=args.overwrite,
             progress=not args.no_progress and sys.stderr.isatty(),
         )
     except ds.WorkerFailed as err:  # a worker that cannot start or keeps dying: one line

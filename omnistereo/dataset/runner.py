@@ -340,9 +340,10 @@ def _holds_nothing(out: Path) -> bool:
     return True
 
 
-def _existing(out: Path, h: str) -> dict | None:
+def _existing(out: Path, h: str, overwrite: bool = False) -> dict | None:
     """The dataset already in ``out`` that this run resumes (None: start afresh); refuse a
-    folder that is not this tool's or holds samples of another spec."""
+    folder that is not this tool's or holds samples of another spec (``overwrite``: a dataset
+    of another spec, and nothing else in the folder, is deleted to start afresh)."""
     if not out.is_dir():
         return None
     info = read_info(out)  # InputError when dataset.json is not ours
@@ -353,9 +354,20 @@ def _existing(out: Path, h: str) -> dict | None:
     if info.get("spec_hash") != h:
         if _holds_nothing(out):  # the earlier run made nothing: restart with this spec
             return None
+        if overwrite:
+            bad = strays(out)
+            if bad:
+                raise InputError(
+                    f"{out}: {bad[0]}; --overwrite deletes only a dataset (nothing was changed)"
+                )
+            if (out / SAMPLES).is_dir():
+                shutil.rmtree(out / SAMPLES)
+            with contextlib.suppress(FileNotFoundError):
+                (out / MANIFEST).unlink()
+            return None
         raise InputError(
             f"{out}: made from a different spec (hash {str(info.get('spec_hash'))[:12]}, this "
-            f"spec {h[:12]}): choose another --out"
+            f"spec {h[:12]}): choose another --out, or --overwrite to replace it"
         )
     bad = strays(out)
     if bad:
@@ -373,8 +385,10 @@ def generate(
     limit: int | None = None,
     progress: bool = True,
     spec: Spec | None = None,
+    overwrite: bool = False,
 ) -> dict:
-    """Make (or resume) the dataset of ``spec_path`` in ``out``; return the summary."""
+    """Make (or resume) the dataset of ``spec_path`` in ``out``; return the summary
+    (``overwrite``: replace a dataset of another spec there instead of refusing)."""
     from scenes.outputs import output_lock
 
     if engine not in ENGINES:
@@ -394,7 +408,7 @@ def generate(
     out = check_output(out, want_dir=True)
     t0 = time.perf_counter()
     with output_lock(out):
-        info = _existing(out, h)
+        info = _existing(out, h, overwrite)
         cleaned = _clean_temporaries(out) if out.is_dir() else 0
         # a smaller --limit never shrinks the dataset: the target is the largest asked for
         recorded = info.get("target") if info else 0
