@@ -97,6 +97,12 @@ def import_trimesh() -> None:
             signal.raise_signal(s)
 
 
+def needs_trimesh(spec: Spec) -> bool:
+    """Whether samples of ``spec`` can hold clutter (the only use of trimesh in a sample)."""
+    c = spec.scene.clutter
+    return (c[1] if isinstance(c, tuple) else c) > 0
+
+
 def _append(path: Path, data: bytes) -> None:
     with checked(path):
         with open(path, "ab") as f:
@@ -137,7 +143,8 @@ def _init_worker(wire: str, h: str, threads: int, parent: int) -> None:
         dr.set_thread_count(max(1, threads))
         spec = spec_from_wire(wire)
         ensure_variant(spec.dataset.mode)
-        import_trimesh()
+        if needs_trimesh(spec):
+            import_trimesh()
         _worker.update(spec=spec, hash=h)
     except BaseException as err:
         _worker["error"] = f"{type(err).__name__}: {' '.join(str(err).split())}"
@@ -402,7 +409,8 @@ def generate(
     spec = spec if spec is not None else load_spec(spec_path)
     if engine == "ray":
         ray_preflight(ray_address)
-    import_trimesh()  # before the first sample: a Ctrl-C during it is not swallowed
+    if needs_trimesh(spec):  # before the first sample: a Ctrl-C during it is not swallowed
+        import_trimesh()
     h = spec_hash(spec)
     asked = spec.dataset.samples if limit is None else min(limit, spec.dataset.samples)
     out = check_output(out, want_dir=True)
