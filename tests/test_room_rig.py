@@ -30,7 +30,7 @@ def write(tmp_path, text):
 
 
 def test_example_rooms_load():
-    from scenes.room import read_toml
+    from scenes.inputs import read_toml
 
     rooms = [p for p in EXAMPLES.glob("*.toml") if "dataset" not in read_toml(p)]
     assert {p.name for p in rooms} >= {"paper-room.toml", "paper-lab.toml"}
