@@ -33,8 +33,11 @@ from pydantic import (
 
 from scenes.camera import (
     DEFAULT_RIM_RADIUS,
+    AssemblyErrors,
+    BuiltCamera,
     MeiCamera,
     OmniCamera,
+    built_camera,
     cam2world_from_axis,
 )
 from scenes.errors import InputError
@@ -47,6 +50,56 @@ _HYP_KEYS = ("eccentricity", "perspective_fov_deg", "image_size")
 
 #: how far apart two cameras must be, metres, to form a baseline
 MIN_BASELINE = 1e-6
+
+#: bounds of the assembly errors a rig entry may carry (beyond them it is not one camera)
+MAX_PART_MM = 20.0  # pinhole offset, mirror decentre
+MAX_MOUNT_MM = 1000.0  # whole-camera mounting offset
+MAX_TILT_DEG = 10.0  # every tilt / rotation component
+MAX_ECC_REL = 0.5  # |eps_built / eps - 1|
+MAX_RIM_REL = 0.5  # |rim_built / rim - 1|
+
+Vec2 = tuple[Num, Num]
+
+
+class Assembly(BaseModel):
+    """How a designed camera was really built (``scenes.camera.AssemblyErrors``): offsets in
+    the nominal camera frame, millimetres; tilts as rotation vectors, degrees."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    pinhole_offset_mm: Vec3 = (0.0, 0.0, 0.0)
+    camera_tilt_deg: Vec2 = (0.0, 0.0)
+    mirror_decentre_mm: Vec2 = (0.0, 0.0)
+    mirror_tilt_deg: Vec2 = (0.0, 0.0)
+    eccentricity: Num | None = Field(default=None, gt=1)
+    rim_radius: Num | None = Field(default=None, gt=0)
+    mount_offset_mm: Vec3 = (0.0, 0.0, 0.0)
+    mount_rotation_deg: Vec3 = (0.0, 0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _bounded(self):
+        limits = {
+            "pinhole_offset_mm": MAX_PART_MM,
+            "camera_tilt_deg": MAX_TILT_DEG,
+            "mirror_decentre_mm": MAX_PART_MM,
+            "mirror_tilt_deg": MAX_TILT_DEG,
+            "mount_offset_mm": MAX_MOUNT_MM,
+            "mount_rotation_deg": MAX_TILT_DEG,
+        }
+        for k, lim in limits.items():
+            v = getattr(self, k)
+            if not all(math.isfinite(x) for x in v):
+                raise ValueError(f"{k} must be finite numbers")
+            if max(abs(x) for x in v) > lim:
+                raise ValueError(f"{k} components must lie within +-{lim:g}")
+        for k in ("eccentricity", "rim_radius"):
+            v = getattr(self, k)
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"{k} must be a finite number")
+        return self
+
+    def errors(self) -> AssemblyErrors:
+        return AssemblyErrors(**self.model_dump())
 
 
 class CameraEntry(BaseModel):
@@ -78,6 +131,8 @@ class CameraEntry(BaseModel):
     # cam2world rotation (rows of the 3x3 matrix; columns x_c, y_c, z_c in world): a calibrated
     # pose; without it the frame follows the axis rule of scenes.camera.axis_rotation
     rotation: tuple[Vec3, Vec3, Vec3] | None = None
+    # how the camera was really built (tolerance analysis); absent or all zero: the ideal camera
+    assembly: Assembly | None = None
 
     @field_validator("name")
     @classmethod
@@ -109,6 +164,7 @@ class CameraEntry(BaseModel):
         self._check_model_fields()
         self._check_rotation()
         cam = self.camera()
+        self._check_assembly(cam)
         phi = math.degrees(cam.phi_max)
         if self.phi_max_deg is None:
             self.phi_max_deg = phi
@@ -139,6 +195,30 @@ class CameraEntry(BaseModel):
                 f"{', '.join(extra)} do not belong to a {self.model or 'hyperbolic'} camera"
             )
 
+    def _check_assembly(self, cam):
+        if self.assembly is None:
+            return
+        if self.model == "mei":
+            raise ValueError("assembly errors belong to a designed (hyperbolic) camera")
+        e = self.assembly.errors()
+        if e.is_zero(cam):
+            self.assembly = None  # the ideal camera: written back without the key
+            return
+        if e.eccentricity is not None and abs(e.eccentricity / cam.eccentricity - 1) > MAX_ECC_REL:
+            raise ValueError(
+                f"assembly eccentricity {e.eccentricity:g} is more than {MAX_ECC_REL:.0%} from "
+                f"the ordered {cam.eccentricity:g}"
+            )
+        if e.rim_radius is not None and abs(e.rim_radius / cam.rim_radius - 1) > MAX_RIM_REL:
+            raise ValueError(
+                f"assembly rim_radius {e.rim_radius:g} m is more than {MAX_RIM_REL:.0%} from "
+                f"the ordered {cam.rim_radius:g} m"
+            )
+        try:
+            BuiltCamera(cam, e)
+        except InputError as err:
+            raise ValueError(str(err)) from None
+
     def _check_rotation(self):
         if self.rotation is None:
             if self.axis is None:
@@ -162,6 +242,8 @@ class CameraEntry(BaseModel):
         data = handler(self)
         if self.model == "mei":  # a calibrated camera has no designed mirror
             data.pop("mirror_rim_radius", None)
+        if self.assembly is not None and "assembly" in data:
+            data["assembly"] = self.assembly.errors().to_dict()  # only what differs from zero
         return data
 
     def camera(self) -> OmniCamera | MeiCamera:
@@ -171,6 +253,17 @@ class CameraEntry(BaseModel):
         return OmniCamera.from_fov(
             self.eccentricity, self.perspective_fov_deg, self.image_size, self.mirror_rim_radius
         )
+
+    def assembly_errors(self) -> AssemblyErrors | None:
+        return None if self.assembly is None else self.assembly.errors()
+
+    def built_camera(self) -> OmniCamera | MeiCamera | BuiltCamera:
+        """The camera as really built: :class:`BuiltCamera` when the entry carries assembly
+        errors, else :meth:`camera` itself (the same object type, so results stay identical)."""
+        cam = self.camera()
+        if self.assembly is None:
+            return cam
+        return built_camera(cam, self.assembly_errors())
 
     def cam2world(self) -> np.ndarray:
         if self.rotation is None:

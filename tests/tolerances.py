@@ -68,4 +68,10 @@ TOL = {
     "panorama_px": 1e-3,  # panorama remap tables (float32) vs the camera model's projection
     "nonblank_frac": 0.02,  # least fraction of non-background pixels in the 3D view's canvas
     "preview_mei_rel": 1e-12,  # E of a designed camera vs its Mei export (general path)
+    # built (misassembled, non-central) cameras (issue 19)
+    "built_ideal_px": 1e-9,  # BuiltCamera without errors vs OmniCamera, pixels
+    "built_roundtrip_px": 1e-9,  # unproject -> a point on the ray -> project, pixels
+    "built_ray": 1e-9,  # the same world ray (origin distance to the ray, metres; direction)
+    "built_jacobian_rel": 1e-5,  # central-difference Jacobian vs a wider-step one
+    "tolerance_linear_rel": 0.02,  # first-order sensitivity at h vs at h/4 (linearity)
 }

@@ -1,0 +1,200 @@
+"""Tolerance analysis (issue 19): assembly errors, the non-central camera, the budget."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from scenes.camera import AssemblyErrors, BuiltCamera, OmniCamera, built_camera
+from scenes.errors import InputError
+from scenes.rig import parse_rig
+from tests.tolerances import TOL
+
+#: the issue's test camera: pinhole 2 mm off the focus across the axis, 1 deg tilt
+MISASSEMBLED = AssemblyErrors(pinhole_offset_mm=(2.0, 0.0, 0.0), camera_tilt_deg=(1.0, 0.0))
+#: every kind of error at once
+EVERYTHING = AssemblyErrors(
+    pinhole_offset_mm=(1.5, -0.7, 0.8),
+    camera_tilt_deg=(0.6, -0.4),
+    mirror_decentre_mm=(0.3, -0.2),
+    mirror_tilt_deg=(0.4, 0.25),
+    eccentricity=2.03,
+    rim_radius=0.0305,
+    mount_offset_mm=(3.0, -2.0, 1.0),
+    mount_rotation_deg=(0.5, -0.3, 0.7),
+)
+
+
+def _camera():
+    return OmniCamera.from_fov(2.0065, 60.0, 600)
+
+
+def _points(rng, n):
+    """Scene points around the camera (metres), in front of and beside the mirror."""
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return d * rng.uniform(0.3, 10.0, (n, 1))
+
+
+def _pixels(rng, n, size=600):
+    return rng.uniform(-0.5, size - 0.5, (n, 2))
+
+
+def test_zero_errors_equal_ideal_camera():
+    cam = _camera()
+    rng = np.random.default_rng(1)
+    b = BuiltCamera(cam, AssemblyErrors())
+    P = _points(rng, 4000)
+    uv0, ok0 = cam.project(P)
+    uv1, ok1 = b.project(P)
+    assert ok0.sum() > 1000
+    assert np.array_equal(ok0, ok1)
+    assert np.abs(uv0[ok0] - uv1[ok1]).max() <= TOL["built_ideal_px"]
+    uv = _pixels(rng, 4000)
+    r0, k0 = cam.unproject(uv)
+    o1, r1, k1 = b.unproject(uv)
+    assert np.array_equal(k0, k1)
+    assert np.abs(r0[k0] - r1[k1]).max() <= TOL["built_ray"]
+    # the origins lie on the mirror along the ray from the single viewpoint O
+    assert np.abs(np.cross(o1[k1], r1[k1])).max() <= TOL["built_ray"]
+    assert built_camera(cam, AssemblyErrors()) is cam
+    assert built_camera(cam, AssemblyErrors(eccentricity=cam.eccentricity)) is cam
+
+
+@pytest.mark.parametrize("errors", [MISASSEMBLED, EVERYTHING], ids=["issue", "all"])
+def test_roundtrip_same_world_ray(errors):
+    b = BuiltCamera(_camera(), errors)
+    assert not b.is_central
+    rng = np.random.default_rng(2)
+    uv = _pixels(rng, 3000)
+    o, r, ok = b.unproject(uv)
+    assert ok.sum() > 1500
+    t = rng.uniform(0.2, 20.0, ok.sum())
+    P = o[ok] + t[:, None] * r[ok]
+    uv2, ok2 = b.project(P)
+    assert ok2.all()
+    assert np.abs(uv2 - uv[ok]).max() <= TOL["built_roundtrip_px"]
+    # project -> unproject: the ray through the reflection point reaches the point again
+    o3, r3, ok3 = b.unproject(uv2)
+    assert ok3.all()
+    v = P - o3
+    assert np.linalg.norm(np.cross(v, r3), axis=1).max() <= TOL["built_ray"] * 10.0
+    assert (np.einsum("ij,ij->i", v, r3) > 0).all()
+
+
+def test_noncentral_viewpoints_spread():
+    """A displaced pinhole breaks the single viewpoint: the rays miss O by ~ the offset."""
+    b = BuiltCamera(_camera(), MISASSEMBLED)
+    o, r, ok = b.unproject(_pixels(np.random.default_rng(3), 2000))
+    miss = np.linalg.norm(np.cross(o[ok], r[ok]), axis=1)  # distance of each ray from O
+    assert 1e-5 < np.median(miss) < 5e-3
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    eps=st.floats(1.3, 4.0),
+    fov=st.floats(30.0, 90.0),
+    px=st.floats(-3.0, 3.0),
+    pz=st.floats(-3.0, 3.0),
+    tilt=st.floats(-2.0, 2.0),
+    mtilt=st.floats(-1.0, 1.0),
+    seed=st.integers(0, 2**31),
+)
+def test_roundtrip_hypothesis(eps, fov, px, pz, tilt, mtilt, seed):
+    cam = OmniCamera.from_fov(max(eps, 1.0 / np.cos(np.radians(fov / 2)) + 0.05), fov, 200)
+    e = AssemblyErrors(
+        pinhole_offset_mm=(px, -0.5 * px, pz),
+        camera_tilt_deg=(tilt, 0.3 * tilt),
+        mirror_tilt_deg=(mtilt, -mtilt),
+        mount_rotation_deg=(0.2, 0.1, tilt),
+    )
+    b = BuiltCamera(cam, e)
+    rng = np.random.default_rng(seed)
+    uv = _pixels(rng, 200, 200)
+    o, r, ok = b.unproject(uv)
+    if not ok.any():
+        return
+    P = o[ok] + rng.uniform(0.5, 10.0, ok.sum())[:, None] * r[ok]
+    uv2, ok2 = b.project(P)
+    assert ok2.all()
+    assert np.abs(uv2 - uv[ok]).max() <= TOL["built_roundtrip_px"]
+
+
+def test_jacobian_consistent():
+    b = BuiltCamera(_camera(), EVERYTHING)
+    rng = np.random.default_rng(4)
+    o, r, ok = b.unproject(_pixels(rng, 400))
+    P = o[ok] + rng.uniform(1.0, 5.0, ok.sum())[:, None] * r[ok]
+    J1 = b.project_jacobian(P)
+    J2 = b.project_jacobian(P, step=1e-5)
+    assert np.all(np.isfinite(J1))
+    scale = np.abs(J1).max(axis=(1, 2), keepdims=True)
+    assert (np.abs(J1 - J2) / scale).max() <= TOL["built_jacobian_rel"]
+    # along its own ray the image does not move: J r = 0 near the far end (P - o ~ r t)
+    along = np.einsum("nij,nj->ni", J1, r[ok])
+    assert np.abs(along).max() / scale.max() < 1e-3
+
+
+# --------------------------------------------------------------------------- rig JSON
+def _rig(assembly=None):
+    cams = [
+        {"name": "left", "position": [0.0, 0.0, 2.5], "axis": [0.0, 1.0, 0.0],
+         "eccentricity": 2.0065, "perspective_fov_deg": 60.0, "image_size": 600},
+        {"name": "right", "position": [1.0, 0.0, 2.5], "axis": [0.0, 1.0, 0.0],
+         "eccentricity": 2.0065, "perspective_fov_deg": 60.0, "image_size": 600},
+    ]  # fmt: skip
+    if assembly is not None:
+        cams[1]["assembly"] = assembly
+    return {"method": "given", "cameras": cams}
+
+
+def test_rig_assembly_roundtrip_and_zero_writes_nothing():
+    plain = parse_rig(_rig()).to_json()
+    assert parse_rig(_rig({"pinhole_offset_mm": [0.0, 0.0, 0.0]})).to_json() == plain
+    assert parse_rig(_rig({"eccentricity": 2.0065})).to_json() == plain
+    rig = parse_rig(_rig({"pinhole_offset_mm": [2.0, 0.0, 0.0], "camera_tilt_deg": [1.0, 0.0]}))
+    data = json.loads(rig.to_json())
+    assert data["cameras"][1]["assembly"] == {
+        "pinhole_offset_mm": [2.0, 0.0, 0.0],
+        "camera_tilt_deg": [1.0, 0.0],
+    }
+    assert "assembly" not in data["cameras"][0]
+    assert parse_rig(data).to_json() == rig.to_json()
+    assert isinstance(rig.cameras[1].built_camera(), BuiltCamera)
+    assert isinstance(rig.cameras[0].built_camera(), OmniCamera)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"pinhole_offset_mm": [50.0, 0.0, 0.0]},
+        {"pinhole_offset_mm": [1.0, 0.0]},
+        {"camera_tilt_deg": [20.0, 0.0]},
+        {"mirror_tilt": [1.0, 0.0]},
+        {"eccentricity": 0.9},
+        {"eccentricity": 9.0},
+        {"rim_radius": -0.01},
+        {"rim_radius": 0.3},
+        {"mount_offset_mm": [0.0, 0.0, 5000.0]},
+        {"mount_rotation_deg": ["1", 0.0, 0.0]},
+    ],
+)
+def test_rig_assembly_rejects(bad):
+    with pytest.raises(InputError) as e:
+        parse_rig(_rig(bad))
+    assert "\n" not in str(e.value) and "assembly" in str(e.value)
+
+
+def test_assembly_on_calibrated_camera_refused():
+    d = _rig()
+    d["cameras"][1] = {
+        "name": "right", "position": [1.0, 0.0, 2.5], "axis": [0.0, 1.0, 0.0], "model": "mei",
+        "xi": 0.8, "fx": 300.0, "fy": 300.0, "cx": 299.5, "cy": 299.5, "width": 600,
+        "height": 600, "assembly": {"pinhole_offset_mm": [1.0, 0.0, 0.0]},
+    }  # fmt: skip
+    with pytest.raises(InputError, match="hyperbolic"):
+        parse_rig(d)
