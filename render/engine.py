@@ -28,7 +28,7 @@ import numpy as np
 from render.labels import observations, observations_single
 from render.variants import choose_variant
 from scenes import mitsuba as scn
-from scenes.camera import MeiCamera
+from scenes.camera import BuiltCamera, MeiCamera
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
 from scenes.rig import CameraEntry, Rig
@@ -234,7 +234,20 @@ def camera_scene_dict(
         if name in shapes:
             raise InputError(f"extra shape {name!r} collides with a board or wall shape")
         shapes[name] = scn.shape_in_frame(shape, frame)
-    if mode == "mesh":
+    built = entry.built_camera()
+    if isinstance(
+        built, BuiltCamera
+    ):  # misassembled: the real pinhole and mirror (render.noncentral_sensor)
+        from render import noncentral_sensor as ncs
+
+        if mode == "mesh":
+            M = T @ built.mirror_pose()
+            shapes["mirror"] = scn.mirror_mesh_shape(built.mirror_camera(), M, frame, ring_px)
+            sensor = scn.pinhole_sensor(cam, T @ built.pinhole_pose(), spp, seed, frame, sampler)
+        else:
+            ncs.register()
+            sensor = ncs.noncentral_sensor_dict(built, T, spp, seed, sampler)
+    elif mode == "mesh":
         shapes["mirror"] = scn.mirror_mesh_shape(cam, T, frame, ring_px)
         sensor = scn.pinhole_sensor(cam, T, spp, seed, frame, sampler)
     else:
@@ -314,7 +327,7 @@ def render_camera(
     import mitsuba as mi
 
     aovs = _resolve_aovs(aov, aovs)
-    cam = entry.camera()
+    cam = entry.built_camera()  # its valid pixels (a misassembled camera's rim moves)
     req = check_render_request(
         max(cam.size),
         spp,

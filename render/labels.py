@@ -14,7 +14,7 @@ def corner_visibility(entry: CameraEntry, boards: list[Checkerboard]):
     A corner is seen when it is inside the omni view (``phi <= phi_max``), its board's
     patterned side faces the camera, and no other board blocks the segment from the viewpoint.
     """
-    cam = entry.camera()
+    cam = entry.built_camera()  # as built: a misassembled camera's real projection
     T = entry.cam2world()
     R, O = T[:3, :3], T[:3, 3]
     out = {}

@@ -1550,6 +1550,33 @@ class BuiltCamera:
             J[..., :, k] = (up - dn) / (2.0 * h[..., None])
         return J
 
+    def mirror_pose(self) -> np.ndarray:
+        """4x4 mirror frame -> nominal camera frame of the built mirror."""
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self._geo["R_mc"], self._geo["t_mc"]
+        return T
+
+    def pinhole_pose(self) -> np.ndarray:
+        """4x4 transform ``T`` with which the nominal camera's pinhole ``(0, 0, 2c)`` and axes
+        land on the built pinhole: ``T (0, 0, 2c) = F`` and ``T``'s rotation is the built
+        pinhole's (nominal camera frame)."""
+        F, R = self.pinhole
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = F - R @ np.array([0.0, 0.0, 2.0 * self._geo["c"]])
+        return T
+
+    def mirror_camera(self) -> OmniCamera:
+        r"""An ideal :class:`OmniCamera` whose mirror is the built one (same ``a, b, c``, rim):
+        the built mirror's stand-in for mesh builders. Its rim is seen at ``phi`` with
+        ``rim (1 + eps cos phi) = a (eps^2 - 1) sin phi``, solved in closed form."""
+        g = self._geo
+        eps, a, rim = g["eps"], g["a"], g["rim"]
+        A, B = rim * eps, a * (eps * eps - 1.0)
+        phi = math.acos(-rim / math.hypot(A, B)) - math.atan2(B, A)
+        tau = float(tau_from_phi(eps, phi))
+        return OmniCamera(eps, tau, self.image_size, rim)
+
     def valid_mask(self) -> np.ndarray:
         """(H, W) bool: pixel centres whose ray meets the mirror within its rim."""
         W = self.image_size

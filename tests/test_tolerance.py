@@ -198,3 +198,79 @@ def test_assembly_on_calibrated_camera_refused():
     }  # fmt: skip
     with pytest.raises(InputError, match="hyperbolic"):
         parse_rig(d)
+
+
+# --------------------------------------------------------------------------- rendering
+def _render_rig(assembly=None, size=400):
+    """Two cameras 20 m out (as tests/test_render.py's mode comparison: Mitsuba's spawn
+    offset is then the same for both modes)."""
+    c = {"eccentricity": 2.0, "perspective_fov_deg": 60.0, "image_size": size}
+    cams = [
+        dict(c, name="left", position=[20.0, 0.0, 1.0], axis=[0.0, 1.0, 0.0]),
+        dict(c, name="right", position=[21.0, 0.0, 1.0], axis=[0.0, 1.0, 0.0]),
+    ]
+    if assembly is not None:
+        cams[0]["assembly"] = assembly
+    return parse_rig({"cameras": cams})
+
+
+@pytest.fixture(scope="module")
+def variant():
+    import mitsuba as mi
+
+    from render.variants import choose_variant
+
+    v = choose_variant(None, "analytic")
+    mi.set_variant(v)
+    return v
+
+
+@pytest.mark.slow
+def test_noncentral_sensor_without_errors_is_the_analytic_sensor(variant):
+    import mitsuba as mi
+
+    from render import noncentral_sensor as ncs
+    from render.engine import camera_scene_dict, render_camera
+    from tests.test_render import board_at
+
+    e = _render_rig(size=200).cameras[0]
+    b = board_at(30, origin=(20, 0, 1), square=0.1)
+    a = render_camera(e, [b], mode="analytic", spp=8, seed=1).image[..., 0]
+    d = camera_scene_dict(e, [b], mode="analytic", spp=8, seed=1)
+    ncs.register()
+    ideal = BuiltCamera(e.camera(), AssemblyErrors())
+    d["sensor"] = ncs.noncentral_sensor_dict(ideal, e.cam2world(), 8, 1)
+    scene = mi.load_dict(d)
+    mi.render(scene, spp=8, seed=1)
+    n = np.array(scene.sensors()[0].film().bitmap(raw=False))[..., 0]
+    assert a.max() > 0.5
+    assert (np.abs(n - a) > 1e-3).mean() <= TOL["sensor_same_frac"]
+
+
+@pytest.mark.slow
+def test_noncentral_sensor_mesh_and_forward_model_agree_on_corners(variant):
+    """The issue's camera (pinhole 2 mm off the focus across the axis, 1 deg tilt), 400 px,
+    32 spp: cornerSubPix in both renders against the forward model's labels. Measured
+    (2026-12-16): mean offset 0.005 / 0.0005 px (phi 0 / 35 deg), non-central vs mesh mean
+    distance 0.015 / 0.020 px; the labels move 12 px from the ideal camera's."""
+    from render.engine import render_camera
+    from render.labels import corner_visibility
+    from tests.test_render import board_at, subpix
+
+    rig = _render_rig({"pinhole_offset_mm": [2.0, 0.0, 0.0], "camera_tilt_deg": [1.0, 0.0]})
+    ideal = _render_rig().cameras[0]
+    e = rig.cameras[0]
+    for phi in (0, 35):
+        b = board_at(phi, origin=(20, 0, 1), square=0.1)
+        uv, vis = corner_visibility(e, [b])["b"]
+        uv0, _ = corner_visibility(ideal, [b])["b"]
+        assert vis.sum() == 70
+        assert np.linalg.norm(uv - uv0, axis=1).mean() > 5.0  # the errors matter here
+        nc = render_camera(e, [b], mode="analytic", spp=32, seed=1).image[..., 0]
+        mesh = render_camera(e, [b], mode="mesh", spp=32, seed=1).image[..., 0]
+        dn = subpix(nc, uv[vis]) - uv[vis]
+        dm = subpix(mesh, uv[vis]) - uv[vis]
+        for d in (dn, dm):
+            assert np.abs(d.mean(axis=0)).max() <= TOL["built_corner_px"], phi
+            assert np.sqrt((d**2).sum(axis=1).mean()) < TOL["corner_rms_px"]
+        assert np.linalg.norm(dn - dm, axis=1).mean() <= TOL["built_corner_px"], phi

@@ -73,5 +73,6 @@ TOL = {
     "built_roundtrip_px": 1e-9,  # unproject -> a point on the ray -> project, pixels
     "built_ray": 1e-9,  # the same world ray (origin distance to the ray, metres; direction)
     "built_jacobian_rel": 1e-5,  # central-difference Jacobian vs a wider-step one
+    "built_corner_px": 0.05,  # misassembled camera: renders vs forward model, mean (issue 19)
     "tolerance_linear_rel": 0.02,  # first-order sensitivity at h vs at h/4 (linearity)
 }
