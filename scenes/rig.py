@@ -242,7 +242,9 @@ class CameraEntry(BaseModel):
         data = handler(self)
         if self.model == "mei":  # a calibrated camera has no designed mirror
             data.pop("mirror_rim_radius", None)
-        if self.assembly is not None and "assembly" in data:
+        if self.assembly is None:  # the ideal camera: no key at all (results stay identical)
+            data.pop("assembly", None)
+        elif "assembly" in data:
             data["assembly"] = self.assembly.errors().to_dict()  # only what differs from zero
         return data
 

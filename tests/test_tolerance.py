@@ -163,6 +163,7 @@ def test_rig_assembly_roundtrip_and_zero_writes_nothing():
         "camera_tilt_deg": [1.0, 0.0],
     }
     assert "assembly" not in data["cameras"][0]
+    assert "assembly" not in rig.cameras[0].model_dump()  # labels.json embeds this dump
     assert parse_rig(data).to_json() == rig.to_json()
     assert isinstance(rig.cameras[1].built_camera(), BuiltCamera)
     assert isinstance(rig.cameras[0].built_camera(), OmniCamera)
