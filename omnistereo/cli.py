@@ -22,7 +22,12 @@ from scenes.errors import InputError
 from scenes.outputs import OutputFault, check_output, os_error, write_json_atomic
 
 #: modules that add commands: each has ``add_parsers(subparsers)`` (keeps this file thin)
-PLUGINS = ("omnistereo.dataset_cli", "omnistereo.preview_cli", "omnistereo.camera_cli")
+PLUGINS = (
+    "omnistereo.dataset_cli",
+    "omnistereo.preview_cli",
+    "omnistereo.camera_cli",
+    "omnistereo.commands.tolerance",
+)
 
 # wide enough for the rig table when piped (rich falls back to 80 columns)
 out = Console(width=None if sys.stdout.isatty() else 120)

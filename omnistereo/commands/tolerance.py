@@ -1,0 +1,218 @@
+"""``omnistereo tolerance RIG|ROOM --out DIR [--spec TOL.toml] [--budget-cm X] [--trials N]
+[--seed S]``: how precisely the rig must be built (:mod:`optimize.tolerance`).
+
+Writes ``DIR/tolerance.json`` (the budget table, the nominal E, the Monte Carlo check),
+``DIR/report.md`` and ``DIR/rig.json`` as one atomic directory; same inputs and seed, same
+bytes (timings go to the console only).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from scenes.errors import InputError
+
+#: default spec: the documented example (scenes/examples/tolerances.toml)
+DEFAULT_SPEC = Path(__file__).resolve().parents[2] / "scenes" / "examples" / "tolerances.toml"
+#: default budget: the 3D error the assembly may add, centimetres
+DEFAULT_BUDGET_CM = 1.0
+#: default Monte Carlo trials (forward model, no rendering)
+DEFAULT_TRIALS = 50
+#: largest budget accepted, centimetres (beyond it the first-order table means nothing)
+MAX_BUDGET_CM = 1000.0
+#: region ahead of a rig given without a room: x over the cameras, y 0.5..2.5 m in front of
+#: the foremost camera, z within +-0.5 m of the cameras' mean height
+RIG_REGION_AHEAD = (0.5, 2.5, 0.5)
+
+
+def add_parsers(sub) -> None:
+    t = sub.add_parser(
+        "tolerance",
+        help="how precisely a rig must be built: first-order budget (+ Monte Carlo check)",
+        description=__doc__.split("\n\n")[0],
+    )
+    t.add_argument("source", type=Path, help="a room (.toml: designed first) or a rig (.json)")
+    t.add_argument("--out", type=Path, required=True, help="output directory")
+    t.add_argument("--spec", type=Path, help=f"tolerances (TOML; default {DEFAULT_SPEC.name})")
+    t.add_argument(
+        "--budget-cm",
+        type=float,
+        default=DEFAULT_BUDGET_CM,
+        help=f"3D error the assembly may add, cm (default {DEFAULT_BUDGET_CM:g})",
+    )
+    t.add_argument(
+        "--trials",
+        type=int,
+        default=DEFAULT_TRIALS,
+        help=f"Monte Carlo rigs drawn from the spec (0: none; default {DEFAULT_TRIALS})",
+    )
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--room", type=Path, help="with a rig: the room whose measurement region to use")
+    t.add_argument("--step", type=float, help="sample spacing of the region, metres")
+    t.set_defaults(func=cmd_tolerance)
+
+
+def cmd_tolerance(args) -> int:
+    from scenes.outputs import check_output
+
+    b = args.budget_cm
+    if not (math.isfinite(b) and 0 < b <= MAX_BUDGET_CM):
+        raise InputError(f"--budget-cm must lie in (0, {MAX_BUDGET_CM:g}], got {b}")
+    if not 0 <= args.seed < 2**32:
+        raise InputError(f"--seed must be 0 <= seed < 2**32, got {args.seed}")
+    from optimize.tolerance import MAX_TRIALS, load_spec
+
+    if not 0 <= args.trials <= MAX_TRIALS:
+        raise InputError(f"--trials must lie in [0, {MAX_TRIALS}], got {args.trials}")
+    if args.step is not None and not (math.isfinite(args.step) and args.step >= 1e-3):
+        raise InputError(f"--step must be a finite number >= 0.001 m, got {args.step}")
+    suffix = args.source.suffix.lower()
+    if suffix not in (".toml", ".json"):
+        raise InputError(f"{args.source}: give a room (.toml) or a rig (.json)")
+    if args.room is not None and suffix == ".toml":
+        raise InputError("--room goes with a rig (.json); a room gives its own region")
+    spec = load_spec(args.spec or DEFAULT_SPEC)
+    out = check_output(args.out)
+    t0 = time.perf_counter()
+    rep = study(args.source, out, spec, b / 100.0, args.trials, args.seed, args.room, args.step)
+    print(summary(rep))
+    print(f"wrote {out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
+
+
+def _region(rig, room, step):
+    from optimize.design import DEFAULT_MEASUREMENT_STEP
+
+    if room is not None:
+        s = step or room.measurement.step or DEFAULT_MEASUREMENT_STEP
+        return room.measurement.samples(s, getattr(room, "base_dir", None)), {
+            "source": "room measurement region",
+            "step_m": s,
+        }
+    from scenes.room import Box
+
+    P = np.array([c.position for c in rig.cameras], dtype=float)
+    near, far, dz = RIG_REGION_AHEAD
+    cz = float(P[:, 2].mean())
+    lo = (float(P[:, 0].min()), float(P[:, 1].max() + near), cz - dz)
+    hi = (float(P[:, 0].max()), float(P[:, 1].max() + far), cz + dz)
+    s = step or DEFAULT_MEASUREMENT_STEP
+    box = Box.model_validate({"min": lo, "max": hi})
+    return box.grid(s), {"source": "box ahead of the rig", "min": lo, "max": hi, "step_m": s}
+
+
+def study(source, out, spec, budget_m, trials, seed, room_path=None, step=None) -> dict:
+    """Load, analyse, write ``out`` atomically; returns the report (what tolerance.json holds)."""
+    from optimize import tolerance as tl
+    from scenes.outputs import atomic_dir, write_json, write_text
+    from scenes.rig import load_rig
+    from scenes.room import load_room
+
+    source = Path(source)
+    room = None
+    if source.suffix.lower() == ".toml":
+        from optimize.design import design
+
+        room = load_room(source)
+        rig = design(room, "bisection")
+    else:
+        rig = load_rig(source)
+        if room_path is not None:
+            room = load_room(room_path)
+    P, region = _region(rig, room, step)
+    rep = {
+        "source": str(source),
+        "region": region,
+        "nominal": tl.nominal_errors(rig, P),
+        "spec": spec.model_dump(),
+        "first_order": tl.first_order(rig, P, spec, budget_m),
+        "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed) if trials > 0 else None,
+    }
+    with atomic_dir(out) as tmp:
+        write_text(tmp / "rig.json", rig.to_json())
+        write_json(tmp / "tolerance.json", rep)
+        write_text(tmp / "report.md", report_md(rep))
+    return rep
+
+
+def _f(x, digits=3) -> str:
+    return "-" if x is None else f"{x:.{digits}g}"
+
+
+def report_md(rep: dict) -> str:
+    fo = rep["first_order"]
+    nom = rep["nominal"]
+    budget_cm = 100 * fo["budget_m"]
+    lines = [
+        "# Tolerance analysis",
+        "",
+        f"Source `{rep['source']}`; {fo['points']} points of the {rep['region']['source']} "
+        f"seen by every camera. Nominal rig: E_w = {_f(nom['E_w'])} m/px, mean E = "
+        f"{_f(nom['E_mean'])} m/px.",
+        "",
+        f"Budget: the assembly may add {budget_cm:g} cm to the worst 3D error (nominal model "
+        "used for triangulation, no calibration).",
+        "",
+        "| camera | tolerance | unit | worst mm/unit | mean mm/unit | spec +- | worst mm at "
+        "spec | largest within budget |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in fo["rows"]:
+        s = r["sensitivity_mm_per_unit"]
+        at = r["error_at_spec_mm"] or {}
+        lines.append(
+            f"| {r['camera']} | {r['parameter']} | {r['unit']} | {_f(s['worst'])} | "
+            f"{_f(s['mean'])} | {_f(r['spec'])} | {_f(at.get('worst'))} | "
+            f"{_f(r['max_within_budget'])} |"
+        )
+    if fo["combined"]:
+        lines += ["", "| all errors of | worst-case sum, mm (worst / mean) | "
+                  "std of uniform errors, mm (worst / mean) |", "|---|---|---|"]  # fmt: skip
+        for name, c in fo["combined"].items():
+            w, s = c["worst_case_sum_mm"], c["std_uniform_mm"]
+            lines.append(
+                f"| {name} | {_f(w['worst'])} / {_f(w['mean'])} | "
+                f"{_f(s['worst'])} / {_f(s['mean'])} |"
+            )
+        verdict = "within" if fo["within_budget"] else "NOT within"
+        lines += ["", f"The spec's worst-case sum is {verdict} the budget."]
+    mc = rep["monte_carlo"]
+    if mc:
+        lines += [
+            "",
+            f"## Monte Carlo ({mc['trials']} rigs, seed {mc['seed']}, {mc['model']})",
+            "",
+            "| | mean | p95 | max |",
+            "|---|---|---|---|",
+        ]
+        for k in ("worst_mm", "predicted_worst_mm", "mean_mm", "predicted_mean_mm"):
+            d = mc[k]
+            lines.append(f"| {k} | {_f(d['mean'])} | {_f(d['p95'])} | {_f(d['max'])} |")
+        rel = mc["worst_vs_prediction_rel"]
+        lines += [
+            "",
+            f"Measured worst error vs first-order prediction: {_f(100 * rel['mean'])} % mean, "
+            f"{_f(100 * rel['max'])} % at most; points lost from view (near the rim): "
+            f"{_f(100 * mc['points_lost_frac']['mean'])} % on average.",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def summary(rep: dict) -> str:
+    fo = rep["first_order"]
+    worst: dict = {}
+    for r in fo["rows"]:
+        m = r["max_within_budget"]
+        if m is not None and (r["parameter"] not in worst or m < worst[r["parameter"]][0]):
+            worst[r["parameter"]] = (m, r["unit"])
+    items = ", ".join(f"{k} +-{_f(v[0], 2)} {v[1]}" for k, v in worst.items())
+    head = (
+        f"nominal E_w {_f(rep['nominal']['E_w'])} m/px over {fo['points']} points; to keep "
+        f"the worst added error under {100 * fo['budget_m']:g} cm (one error at a time): "
+    )
+    return head + items

@@ -1,0 +1,372 @@
+r"""Tolerance analysis: how precisely a rig must be built for the accuracy its design promised.
+
+Each camera of a rig may be misassembled (:class:`scenes.camera.AssemblyErrors`: pinhole off
+the focus, tilted camera, decentred/tilted mirror, another eccentricity, mounting error). The
+built camera images a world point where :class:`scenes.camera.BuiltCamera` (the exact
+reflection) puts it; whoever measures with the **nominal** (designed) model back-projects
+that pixel along the wrong ray, so the triangulated point moves. This module measures that
+3D error over the measurement region.
+
+First-order budget
+------------------
+For every camera ``k`` and every scalar tolerance ``p`` (one component of one error, see
+:data:`PARAMETERS`) the triangulated point's derivative is taken by central differences,
+
+.. math:: \frac{\partial \hat P}{\partial \delta_p} \approx
+          \frac{\hat P(+h_p) - \hat P(-h_p)}{2 h_p}
+
+with every other error zero (``h_p`` in :data:`PARAMETERS`; linear to 1 % between ``h`` and
+``h/4``, tested). Its length ``s_p(P)`` (metres of 3D error per unit of tolerance) gives,
+over the region's points seen by all cameras, the worst and mean sensitivity; the largest
+value of ``p`` that keeps the worst error within a budget ``B`` is ``B / max_P s_p(P)``.
+With a spec (``TOL.toml``: +-half-widths ``t_p``) the errors add up, to first order, to at
+most ``sum_p s_p t_p`` per point (the worst combination) and to a standard deviation of
+``sqrt(sum_p (s_p t_p)^2 / 3)`` for independent uniform errors; both are reported per
+camera and for the whole rig.
+
+Monte Carlo
+-----------
+``trials`` rigs drawn from the spec (every component uniform in ``[-t_p, t_p]``, seeded),
+each camera as built through the forward model (no rendering), triangulated with the
+nominal model: the measured worst and mean 3D error per trial beside the first-order
+prediction of the same draw (``|sum_p dP/d delta_p * delta_p|``). Rendering the drawn rigs
+and detecting their corners is not part of this module.
+
+Triangulation is the least-squares point of all cameras' rays
+(:func:`scenes.triangulation.midpoint_many`; for two cameras the paper's mid-point).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from scenes.camera import AssemblyErrors, BuiltCamera, OmniCamera
+from scenes.errors import InputError
+from scenes.rig import Rig
+from scenes.room import Num, read_toml, validate
+from scenes.triangulation import midpoint_many
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One scalar tolerance: a component of an :class:`AssemblyErrors` field."""
+
+    name: str  # row name in the table
+    field: str  # AssemblyErrors field
+    index: int | None  # component (None: the scalar eccentricity, relative)
+    unit: str  # "mm", "deg" or "rel"
+    spec: str  # key of the tolerance spec that bounds it
+    step: float  # finite-difference half step, in ``unit``
+
+
+#: every scalar tolerance of a camera (the rim radius moves only the image's rim, not a ray)
+PARAMETERS = (
+    Parameter("pinhole_x", "pinhole_offset_mm", 0, "mm", "pinhole_across_mm", 0.01),
+    Parameter("pinhole_y", "pinhole_offset_mm", 1, "mm", "pinhole_across_mm", 0.01),
+    Parameter("pinhole_z", "pinhole_offset_mm", 2, "mm", "pinhole_along_mm", 0.01),
+    Parameter("camera_tilt_x", "camera_tilt_deg", 0, "deg", "camera_tilt_deg", 0.01),
+    Parameter("camera_tilt_y", "camera_tilt_deg", 1, "deg", "camera_tilt_deg", 0.01),
+    Parameter("mirror_decentre_x", "mirror_decentre_mm", 0, "mm", "mirror_decentre_mm", 0.01),
+    Parameter("mirror_decentre_y", "mirror_decentre_mm", 1, "mm", "mirror_decentre_mm", 0.01),
+    Parameter("mirror_tilt_x", "mirror_tilt_deg", 0, "deg", "mirror_tilt_deg", 0.01),
+    Parameter("mirror_tilt_y", "mirror_tilt_deg", 1, "deg", "mirror_tilt_deg", 0.01),
+    Parameter("eccentricity", "eccentricity", None, "rel", "eccentricity_rel", 1e-4),
+    Parameter("mount_x", "mount_offset_mm", 0, "mm", "mount_position_mm", 0.01),
+    Parameter("mount_y", "mount_offset_mm", 1, "mm", "mount_position_mm", 0.01),
+    Parameter("mount_z", "mount_offset_mm", 2, "mm", "mount_position_mm", 0.01),
+    Parameter("mount_tilt_x", "mount_rotation_deg", 0, "deg", "mount_tilt_deg", 0.01),
+    Parameter("mount_tilt_y", "mount_rotation_deg", 1, "deg", "mount_tilt_deg", 0.01),
+    Parameter("mount_roll", "mount_rotation_deg", 2, "deg", "mount_roll_deg", 0.01),
+)
+
+#: most trials of a Monte Carlo study
+MAX_TRIALS = 100_000
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ToleranceSpec(_Strict):
+    """``[tolerances]`` of a TOL.toml: +-half-widths of each error, per camera (uniform)."""
+
+    pinhole_across_mm: Num = Field(default=0.0, ge=0, le=5.0)
+    pinhole_along_mm: Num = Field(default=0.0, ge=0, le=5.0)
+    camera_tilt_deg: Num = Field(default=0.0, ge=0, le=5.0)
+    mirror_decentre_mm: Num = Field(default=0.0, ge=0, le=5.0)
+    mirror_tilt_deg: Num = Field(default=0.0, ge=0, le=5.0)
+    eccentricity_rel: Num = Field(default=0.0, ge=0, le=0.1)
+    rim_radius_mm: Num = Field(default=0.0, ge=0, le=5.0)
+    mount_position_mm: Num = Field(default=0.0, ge=0, le=100.0)
+    mount_tilt_deg: Num = Field(default=0.0, ge=0, le=5.0)
+    mount_roll_deg: Num = Field(default=0.0, ge=0, le=5.0)
+
+    @model_validator(mode="after")
+    def _finite(self):
+        for k, v in self.model_dump().items():
+            if not math.isfinite(v):
+                raise ValueError(f"{k} must be a finite number")
+        return self
+
+
+class ToleranceFile(_Strict):
+    tolerances: ToleranceSpec
+
+
+def parse_spec(data: dict, source: str = "tolerance spec") -> ToleranceSpec:
+    return validate(ToleranceFile, data, source).tolerances
+
+
+def load_spec(path) -> ToleranceSpec:
+    return parse_spec(read_toml(path), str(path))
+
+
+# --------------------------------------------------------------------------- the model
+def _errors(param: Parameter | None, value: float, nominal: OmniCamera) -> AssemblyErrors:
+    """Errors with only ``param`` set to ``value`` (in its unit)."""
+    if param is None:
+        return AssemblyErrors()
+    if param.index is None:
+        return AssemblyErrors(eccentricity=nominal.eccentricity * (1.0 + value))
+    n = AssemblyErrors.VECTORS[param.field]
+    v = [0.0] * n
+    v[param.index] = value
+    return AssemblyErrors(**{param.field: tuple(v)})
+
+
+def _draw_errors(values: dict, nominal: OmniCamera) -> AssemblyErrors:
+    """Errors from ``{parameter name: value}`` (several at once)."""
+    kw: dict = {}
+    for p in PARAMETERS:
+        x = values.get(p.name, 0.0)
+        if p.index is None:
+            if x:
+                kw["eccentricity"] = nominal.eccentricity * (1.0 + x)
+            continue
+        v = list(kw.get(p.field, [0.0] * AssemblyErrors.VECTORS[p.field]))
+        v[p.index] = x
+        kw[p.field] = tuple(v)
+    return AssemblyErrors(**kw)
+
+
+class _Study:
+    """The rig's nominal cameras, the region's points seen by all of them, their pixels."""
+
+    def __init__(self, rig: Rig, P_world):
+        for e in rig.cameras:
+            if e.model == "mei":
+                raise InputError(
+                    f"camera {e.name!r} is a calibrated (Mei) camera: the tolerance analysis "
+                    "needs designed (hyperbolic) cameras"
+                )
+            if e.assembly is not None:
+                raise InputError(
+                    f"camera {e.name!r} already carries assembly errors: the analysis starts "
+                    "from the designed rig"
+                )
+        self.cams = [e.camera() for e in rig.cameras]
+        self.T = [e.cam2world() for e in rig.cameras]
+        P = np.asarray(P_world, dtype=float)
+        seen = np.ones(len(P), bool)
+        uv = []
+        for cam, T in zip(self.cams, self.T, strict=True):
+            u, ok = cam.project(self._to_cam(P, T))
+            seen &= ok
+            uv.append(u)
+        if seen.sum() < 1:
+            raise InputError("no point of the measurement region is seen by every camera")
+        self.P = P[seen]
+        self.uv0 = [u[seen] for u in uv]
+
+    @staticmethod
+    def _to_cam(P, T):
+        return (P - T[:3, 3]) @ T[:3, :3]
+
+    def triangulate(self, built: dict):
+        """Points triangulated with the nominal model from the pixels the built cameras
+        (``{camera index: AssemblyErrors}``) produce; (n, 3), NaN where a built camera does
+        not see a point."""
+        O, D = [], []
+        ok = np.ones(len(self.P), bool)
+        for k, (cam, T) in enumerate(zip(self.cams, self.T, strict=True)):
+            if k in built:
+                uv, seen = BuiltCamera(cam, built[k]).project(self._to_cam(self.P, T))
+                ok &= seen
+            else:
+                uv = self.uv0[k]
+            rays, seen = cam.unproject(uv)
+            ok &= seen
+            O.append(np.broadcast_to(T[:3, 3], self.P.shape))
+            D.append(rays @ T[:3, :3].T)
+        D = [np.where(ok[:, None], d, 1.0) for d in D]
+        P, good = midpoint_many(np.stack(O), np.stack(D))
+        ok &= good
+        return np.where(ok[:, None], P, np.nan)
+
+    def derivative(self, k: int, p: Parameter, scale: float = 1.0):
+        """dP/d(delta_p) of camera ``k``, (n, 3), metres per unit (central differences at
+        ``scale * p.step``)."""
+        h = p.step * scale
+        up = self.triangulate({k: _errors(p, h, self.cams[k])})
+        dn = self.triangulate({k: _errors(p, -h, self.cams[k])})
+        return (up - dn) / (2.0 * h)
+
+
+def _stat(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"worst": None, "mean": None}
+    return {"worst": float(x.max()), "mean": float(x.mean())}
+
+
+def nominal_errors(rig: Rig, P_world) -> dict:
+    """E of Theorem 2 over the points (first two cameras; metres per pixel)."""
+    from optimize.error_model import CameraArrays, point_errors
+
+    cams = CameraArrays.from_cameras(rig.omni_cameras()[:2], rig.cam2worlds()[:2])
+    E = point_errors(np.asarray(P_world, dtype=float), cams.take(0), cams.take(1))
+    seen = np.isfinite(E)
+    return {
+        "E_w": float(E[seen].max()) if seen.any() else None,
+        "E_mean": float(E[seen].mean()) if seen.any() else None,
+        "unit": "m/px",
+        "points": int(seen.sum()),
+    }
+
+
+def first_order(rig: Rig, P_world, spec: ToleranceSpec | None, budget_m: float) -> dict:
+    """The first-order budget table (see the module docstring).
+
+    Parameters
+    ----------
+    rig : a designed rig (no assembly errors, hyperbolic cameras)
+    P_world : (n, 3) float, metres: the measurement region's samples
+    spec : the tolerances (+-half-widths) or None
+    budget_m : float, metres: the largest 3D error the assembly may add
+
+    Returns
+    -------
+    dict with ``points`` (seen by all cameras), ``budget_m``, ``rows`` (one per camera and
+    parameter: sensitivity worst/mean in mm per unit, error at the spec's value, the largest
+    value within the budget) and ``combined`` (per camera and for the rig: the worst-case sum
+    and the standard deviation of uniform errors, mm)
+    """
+    if not (math.isfinite(budget_m) and budget_m > 0):
+        raise InputError(f"the error budget must be a finite number > 0 m, got {budget_m!r}")
+    st = _Study(rig, P_world)
+    sd = spec.model_dump() if spec is not None else {}
+    rows = []
+    lin = np.zeros(len(st.P))  # sum_p s_p t_p over every camera
+    var = np.zeros(len(st.P))
+    combined = {}
+    for k, entry in enumerate(rig.cameras):
+        lin_k = np.zeros(len(st.P))
+        var_k = np.zeros(len(st.P))
+        for p in PARAMETERS:
+            s = np.linalg.norm(st.derivative(k, p), axis=1)  # m per unit
+            worst = float(np.nanmax(s)) if np.isfinite(s).any() else float("nan")
+            t = float(sd.get(p.spec, 0.0))
+            row = {
+                "camera": entry.name,
+                "parameter": p.name,
+                "unit": p.unit,
+                "sensitivity_mm_per_unit": {k2: _mm(v) for k2, v in _stat(s).items()},
+                "spec": t if spec is not None else None,
+                "error_at_spec_mm": {k2: _mm(v) for k2, v in _stat(s * t).items()}
+                if spec is not None
+                else None,
+                "max_within_budget": (budget_m / worst) if worst > 0 else None,
+            }
+            rows.append(row)
+            st_ = np.nan_to_num(s * t, nan=0.0)
+            lin_k += st_
+            var_k += st_**2 / 3.0
+        combined[entry.name] = _combined(lin_k, var_k)
+        lin += lin_k
+        var += var_k
+    combined["rig"] = _combined(lin, var)
+    return {
+        "points": len(st.P),
+        "budget_m": budget_m,
+        "rows": rows,
+        "combined": combined if spec is not None else None,
+        "within_budget": bool(lin.max() <= budget_m) if spec is not None else None,
+    }
+
+
+def _mm(v):
+    return None if v is None else 1e3 * v
+
+
+def _combined(lin, var) -> dict:
+    return {
+        "worst_case_sum_mm": {k: _mm(v) for k, v in _stat(lin).items()},
+        "std_uniform_mm": {k: _mm(v) for k, v in _stat(np.sqrt(var)).items()},
+    }
+
+
+def monte_carlo(rig: Rig, P_world, spec: ToleranceSpec, trials: int, seed: int) -> dict:
+    """``trials`` rigs drawn from ``spec`` (seeded), measured through the forward model and
+    compared with the first-order prediction of each draw (see the module docstring)."""
+    if isinstance(trials, bool) or not isinstance(trials, int) or not 1 <= trials <= MAX_TRIALS:
+        raise InputError(f"--trials must be an integer in [1, {MAX_TRIALS}], got {trials!r}")
+    st = _Study(rig, P_world)
+    sd = spec.model_dump()
+    active = [p for p in PARAMETERS if sd[p.spec] > 0]
+    J = {(k, p.name): st.derivative(k, p) for k in range(len(st.cams)) for p in active}
+    rng = np.random.default_rng(seed)
+    worst, mean, pred_worst, pred_mean, miss = [], [], [], [], []
+    for _ in range(trials):
+        draws = {
+            k: {p.name: float(rng.uniform(-sd[p.spec], sd[p.spec])) for p in active}
+            for k in range(len(st.cams))
+        }
+        built = {k: _draw_errors(v, st.cams[k]) for k, v in draws.items()}
+        Phat = st.triangulate(built)
+        err = np.linalg.norm(Phat - st.P, axis=1)
+        lin = sum(
+            (J[(k, name)] * x for k, v in draws.items() for name, x in v.items()),
+            np.zeros_like(st.P),
+        )
+        perr = np.linalg.norm(lin, axis=1)
+        ok = np.isfinite(err) & np.isfinite(perr)
+        miss.append(float(1.0 - ok.mean()))
+        worst.append(float(err[ok].max()) if ok.any() else math.nan)
+        mean.append(float(err[ok].mean()) if ok.any() else math.nan)
+        pred_worst.append(float(perr[ok].max()) if ok.any() else math.nan)
+        pred_mean.append(float(perr[ok].mean()) if ok.any() else math.nan)
+    w, m, pw, pm = (np.asarray(x) for x in (worst, mean, pred_worst, pred_mean))
+    rel = np.abs(w - pw) / np.maximum(w, 1e-300)
+    return {
+        "trials": trials,
+        "seed": seed,
+        "model": "forward model (BuiltCamera), no rendering",
+        "worst_mm": _dist(1e3 * w),
+        "mean_mm": _dist(1e3 * m),
+        "predicted_worst_mm": _dist(1e3 * pw),
+        "predicted_mean_mm": _dist(1e3 * pm),
+        "worst_vs_prediction_rel": _dist(rel),
+        "points_lost_frac": _dist(np.asarray(miss)),
+        "per_trial": [
+            {"worst_mm": 1e3 * a, "mean_mm": 1e3 * b, "predicted_worst_mm": 1e3 * c}
+            for a, b, c in zip(worst, mean, pred_worst, strict=True)
+        ],
+    }
+
+
+def _dist(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"mean": None, "p50": None, "p95": None, "max": None}
+    return {
+        "mean": float(x.mean()),
+        "p50": float(np.percentile(x, 50)),
+        "p95": float(np.percentile(x, 95)),
+        "max": float(x.max()),
+    }
