@@ -42,7 +42,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from scenes.camera import AssemblyErrors, BuiltCamera, OmniCamera
 from scenes.errors import InputError
@@ -105,12 +105,12 @@ class ToleranceSpec(_Strict):
     mount_tilt_deg: Num = Field(default=0.0, ge=0, le=5.0)
     mount_roll_deg: Num = Field(default=0.0, ge=0, le=5.0)
 
-    @model_validator(mode="after")
-    def _finite(self):
-        for k, v in self.model_dump().items():
-            if not math.isfinite(v):
-                raise ValueError(f"{k} must be a finite number")
-        return self
+    @field_validator("*", mode="before")
+    @classmethod
+    def _finite(cls, v):
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ValueError("must be a finite number")
+        return v
 
 
 class ToleranceFile(_Strict):

@@ -1408,10 +1408,12 @@ class BuiltCamera:
         r"""Mirror points (mirror frame) that reflect the pinhole's rays to ``P_mirror``.
 
         Fermat: the optical path ``L = |M - F| + |M - P|`` is stationary on the surface
-        ``M = (x, y, h(x, y))``; Newton's method on ``grad L = 0`` (analytic gradient and
-        Hessian), vectorized over points, from the single-viewpoint solution (the ray from the
-        inner focus). A step is capped at the rim radius; points still moving after
-        :data:`_REFLECT_ITERS` steps are returned with ``ok`` False.
+        ``M = (x, y, h(x, y))`` -- a minimum, the mirror being convex toward the pinhole.
+        Newton's method on ``grad L = 0`` (analytic gradient and Hessian; a scaled gradient
+        step where the Hessian is not positive definite), each step halved until ``L``
+        decreases, vectorized over points, from the single-viewpoint solution (the ray from
+        the inner focus). Points still moving after :data:`_REFLECT_ITERS` steps are returned
+        with ``ok`` False.
 
         Returns
         -------
@@ -1428,45 +1430,67 @@ class BuiltCamera:
             s = np.where(den > 0, b * b / den, np.nan)
         x, y = d[..., 0] * s, d[..., 1] * s
         scale = g["rim"]
+
+        def path(x, y):
+            M = np.stack([x, y, self._height(x, y)[0]], -1)
+            return np.linalg.norm(M - F, axis=-1) + np.linalg.norm(M - P, axis=-1)
+
         step = np.full(x.shape, np.inf)
         for _ in range(_REFLECT_ITERS):
-            h, hx, hy, hxx, hxy, hyy = self._height(x, y)
-            M = np.stack([x, y, h], -1)
-            vF, vP = M - F, M - P
-            lF = np.linalg.norm(vF, axis=-1, keepdims=True)
-            lP = np.linalg.norm(vP, axis=-1, keepdims=True)
-            uF, uP = vF / lF, vP / lP
-            gv = uF + uP
-            Mx = np.stack([np.ones_like(x), np.zeros_like(x), hx], -1)
-            My = np.stack([np.zeros_like(x), np.ones_like(x), hy], -1)
-
-            def quad(p, q, uF=uF, uP=uP, lF=lF, lP=lP):
-                # p^T [(I - uF uF^T)/lF + (I - uP uP^T)/lP] q
-                pq = np.einsum("...k,...k->...", p, q)
-                return (pq - _dot3(p, uF) * _dot3(q, uF)) / lF[..., 0] + (
-                    pq - _dot3(p, uP) * _dot3(q, uP)
-                ) / lP[..., 0]
-
-            gx, gy = _dot3(gv, Mx), _dot3(gv, My)
-            Hxx = quad(Mx, Mx) + gv[..., 2] * hxx
-            Hxy = quad(Mx, My) + gv[..., 2] * hxy
-            Hyy = quad(My, My) + gv[..., 2] * hyy
-            with np.errstate(divide="ignore", invalid="ignore"):
-                det = Hxx * Hyy - Hxy * Hxy
-                sx = (Hyy * gx - Hxy * gy) / det
-                sy = (Hxx * gy - Hxy * gx) / det
-            norm = np.hypot(sx, sy)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                cap = np.where(norm > scale, scale / norm, 1.0)
-            x, y = x - sx * cap, y - sy * cap
-            step = norm
+            sx, sy = self._newton_step(x, y, P)
+            L0 = path(x, y)
+            t = np.ones_like(x)
             with np.errstate(invalid="ignore"):
-                if not np.any(step > 1e-15 * scale):
+                for _ in range(30):  # halve where the path does not get shorter
+                    worse = path(x - t * sx, y - t * sy) > L0 + 1e-15 * np.abs(L0)
+                    if not worse.any():
+                        break
+                    t = np.where(worse, 0.5 * t, t)
+            x, y = x - t * sx, y - t * sy
+            step = t * np.hypot(sx, sy)
+            with np.errstate(invalid="ignore"):
+                if not np.any(step > 1e-14 * scale):
                     break  # NaN rows (no solution) count as done
         h = self._height(x, y)[0]
         with np.errstate(invalid="ignore"):
-            ok = np.isfinite(h) & (step <= 1e-12 * scale)
+            # converged to a stationary point (not stalled); 1e-9 rim radii is ~1e-7 px
+            ok = np.isfinite(h) & (step <= 1e-9 * scale)
+            sx, sy = self._newton_step(x, y, P)
+            ok &= np.hypot(sx, sy) <= 1e-9 * scale
         return np.stack([x, y, h], -1), ok
+
+    def _newton_step(self, x, y, P):
+        """Newton step of ``grad L = 0`` at ``(x, y)`` (a scaled gradient step where the
+        Hessian is not positive definite), capped at the rim radius."""
+        F = self._geo["F_m"]
+        h, hx, hy, hxx, hxy, hyy = self._height(x, y)
+        M = np.stack([x, y, h], -1)
+        vF, vP = M - F, M - P
+        lF = np.linalg.norm(vF, axis=-1)
+        lP = np.linalg.norm(vP, axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uF, uP = vF / lF[..., None], vP / lP[..., None]
+        gv = uF + uP
+        Mx = np.stack([np.ones_like(x), np.zeros_like(x), hx], -1)
+        My = np.stack([np.zeros_like(x), np.ones_like(x), hy], -1)
+
+        def quad(p, q):
+            # p^T [(I - uF uF^T)/lF + (I - uP uP^T)/lP] q
+            pq = _dot3(p, q)
+            return (pq - _dot3(p, uF) * _dot3(q, uF)) / lF + (pq - _dot3(p, uP) * _dot3(q, uP)) / lP
+
+        gx, gy = _dot3(gv, Mx), _dot3(gv, My)
+        Hxx = quad(Mx, Mx) + gv[..., 2] * hxx
+        Hxy = quad(Mx, My) + gv[..., 2] * hxy
+        Hyy = quad(My, My) + gv[..., 2] * hyy
+        with np.errstate(divide="ignore", invalid="ignore"):
+            det = Hxx * Hyy - Hxy * Hxy
+            pd = (det > 0) & (Hxx > 0)
+            sx = np.where(pd, (Hyy * gx - Hxy * gy) / det, gx / (np.abs(Hxx) + np.abs(Hyy)))
+            sy = np.where(pd, (Hxx * gy - Hxy * gx) / det, gy / (np.abs(Hxx) + np.abs(Hyy)))
+            norm = np.hypot(sx, sy)
+            cap = np.where(norm > self._geo["rim"], self._geo["rim"] / norm, 1.0)
+        return sx * cap, sy * cap
 
     # ---- projection
     def project(self, P_cam):

@@ -246,6 +246,7 @@ RESULT_FILES = frozenset(
         "preview.json",
         "dataset.json",
         "meta.json",
+        "tolerance.json",
     }
 )
 

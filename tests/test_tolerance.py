@@ -275,3 +275,178 @@ def test_noncentral_sensor_mesh_and_forward_model_agree_on_corners(variant):
             assert np.abs(d.mean(axis=0)).max() <= TOL["built_corner_px"], phi
             assert np.sqrt((d**2).sum(axis=1).mean()) < TOL["corner_rms_px"]
         assert np.linalg.norm(dn - dm, axis=1).mean() <= TOL["built_corner_px"], phi
+
+
+# --------------------------------------------------------------------------- the budget
+def _study_rig():
+    return parse_rig(_rig())
+
+
+def _region(step=0.25):
+    from omnistereo.commands.tolerance import _region as region
+
+    return region(_study_rig(), None, step)[0]
+
+
+def test_zero_errors_triangulate_exactly_and_nominal_E():
+    from optimize.error_model import CameraArrays, point_errors
+    from optimize.tolerance import _Study, nominal_errors
+
+    rig, P = _study_rig(), _region()
+    st = _Study(rig, P)
+    assert len(st.P) > 100
+    assert np.abs(st.triangulate({}) - st.P).max() < 1e-9
+    # the built camera with zero errors is the same camera: still exact
+    assert np.abs(st.triangulate({0: AssemblyErrors()}) - st.P).max() < 1e-9
+    cams = CameraArrays.from_cameras(rig.omni_cameras(), rig.cam2worlds())
+    E = point_errors(P, cams.take(0), cams.take(1))
+    assert nominal_errors(rig, P)["E_w"] == float(E[np.isfinite(E)].max())
+
+
+def test_first_order_is_linear_and_predicts_the_error():
+    from optimize.tolerance import PARAMETERS, _errors, _Study
+
+    st = _Study(_study_rig(), _region())
+    for p in PARAMETERS:
+        J = st.derivative(0, p)
+        J4 = st.derivative(0, p, scale=0.25)
+        s = np.linalg.norm(J, axis=1)
+        assert np.nanmax(s) > 0, p.name
+        assert np.nanmax(np.abs(J - J4)) <= TOL["tolerance_linear_rel"] * np.nanmax(s), p.name
+        # a value twice the step: the triangulated point moves by J t (the second-order term
+        # is largest near the axis: 6 % of the worst J t at a 0.1 mm pinhole offset there)
+        t = 2 * p.step
+        err = st.triangulate({0: _errors(p, t, st.cams[0])}) - st.P
+        ok = np.isfinite(err).all(axis=1)
+        pred = J[ok] * t
+        rel = np.linalg.norm(err[ok] - pred, axis=1).max() / np.linalg.norm(pred, axis=1).max()
+        assert rel <= TOL["tolerance_linear_rel"], p.name
+
+
+def test_budget_value_reaches_the_budget():
+    from optimize.tolerance import PARAMETERS, ToleranceSpec, _errors, _Study, first_order
+
+    rig, P = _study_rig(), _region()
+    budget = 0.005
+    fo = first_order(rig, P, ToleranceSpec(), budget)
+    assert fo["combined"] is not None and fo["within_budget"]  # an all-zero spec
+    st = _Study(rig, P)
+    rows = {(r["camera"], r["parameter"]): r for r in fo["rows"]}
+    assert len(rows) == 2 * len(PARAMETERS)
+    for name in ("pinhole_x", "camera_tilt_y", "mount_z", "eccentricity"):
+        p = next(q for q in PARAMETERS if q.name == name)
+        t = rows[("right", name)]["max_within_budget"]
+        err = np.linalg.norm(st.triangulate({1: _errors(p, t, st.cams[1])}) - st.P, axis=1)
+        assert abs(np.nanmax(err) / budget - 1) <= 5 * TOL["tolerance_linear_rel"], name
+
+
+def test_monte_carlo_agrees_with_first_order_for_small_tolerances():
+    from omnistereo.commands.tolerance import DEFAULT_SPEC
+    from optimize.tolerance import load_spec, monte_carlo
+
+    spec = load_spec(DEFAULT_SPEC)
+    a = monte_carlo(_study_rig(), _region(0.5), spec, 8, 3)
+    b = monte_carlo(_study_rig(), _region(0.5), spec, 8, 3)
+    assert a == b
+    assert a["worst_mm"]["mean"] > 0.1
+    assert a["worst_vs_prediction_rel"]["max"] <= 5 * TOL["tolerance_linear_rel"]
+
+
+# --------------------------------------------------------------------------- the command
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_tolerance_command_outputs_and_determinism(tmp_path, capsys):
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "3", "--seed", "7"]
+    assert main([*argv, "--out", str(tmp_path / "a")]) == 0, capsys.readouterr().err
+    assert main([*argv, "--out", str(tmp_path / "b")]) == 0
+    for f in ("tolerance.json", "report.md", "rig.json"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+    rep = json.loads((tmp_path / "a" / "tolerance.json").read_text())
+    assert rep["monte_carlo"]["trials"] == 3 and rep["nominal"]["E_w"] > 0
+    assert "pinhole_x" in (tmp_path / "a" / "report.md").read_text()
+    assert "pinhole_x +-" in capsys.readouterr().out
+
+
+def test_failed_study_leaves_the_earlier_result_whole(tmp_path, monkeypatch):
+    from omnistereo.cli import main
+    from omnistereo.commands import tolerance as cmd
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    out = tmp_path / "out"
+    argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "0", "--out", str(out)]
+    assert main(argv) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def boom(rep):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(cmd, "report_md", boom)
+    assert main([*argv[:-1], str(out), "--budget-cm", "2"]) == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "rig.json"]
+
+
+@pytest.mark.parametrize(
+    "spec, words",
+    [
+        ("[tolerances]\npinhole_across_mm = -0.1\n", "greater than or equal"),
+        ("[tolerances]\npinhole_across_mm = nan\n", "finite"),
+        ("[tolerances]\npinhole_acros_mm = 0.1\n", "unknown key"),
+        ("[tolerances]\nmount_position_mm = 1e6\n", "less than or equal"),
+        ("[tolerances]\ncamera_tilt_deg = '0.1'\n", "number"),
+        ("pinhole_across_mm = 0.1\n", "unknown key"),
+        ("", "tolerances] missing"),
+        ("[tolerances\n", "TOML"),
+    ],
+)
+def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, spec, words):
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    s = _write(tmp_path, "tol.toml", spec)
+    out = tmp_path / "out"
+    assert main(["tolerance", str(rig), "--spec", str(s), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and words.lower() in err.lower(), err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--budget-cm", "-1"],
+        ["--budget-cm", "nan"],
+        ["--budget-cm", "1e9"],
+        ["--trials", "-1"],
+        ["--trials", "1000000000"],
+        ["--seed", "-3"],
+        ["--step", "0"],
+    ],
+)
+def test_bad_arguments_exit_2(tmp_path, capsys, extra):
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    out = tmp_path / "out"
+    assert main(["tolerance", str(rig), "--out", str(out), *extra]) == 2
+    assert "\n" not in capsys.readouterr().err.strip()
+    assert not out.exists()
+
+
+def test_misassembled_or_calibrated_rig_refused(tmp_path, capsys):
+    from omnistereo.cli import main
+
+    rig = _write(
+        tmp_path,
+        "rig.json",
+        parse_rig(_rig({"pinhole_offset_mm": [1.0, 0.0, 0.0]})).to_json(),
+    )
+    assert main(["tolerance", str(rig), "--out", str(tmp_path / "o")]) == 2
+    assert "assembly" in capsys.readouterr().err
