@@ -32,7 +32,9 @@ def write(tmp_path, text):
 def test_example_rooms_load():
     from scenes.room import read_toml
 
-    rooms = [p for p in EXAMPLES.glob("*.toml") if "dataset" not in read_toml(p)]
+    rooms = [
+        p for p in EXAMPLES.glob("*.toml") if not {"dataset", "tolerances"} & set(read_toml(p))
+    ]
     assert {p.name for p in rooms} >= {"paper-room.toml", "paper-lab.toml"}
     for p in rooms:  # the dataset specs beside them are read by omnistereo dataset
         load_room(p)
