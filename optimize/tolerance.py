@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from scenes.camera import AssemblyErrors, BuiltCamera, OmniCamera
+from scenes.camera import AssemblyErrors, BuiltCamera, OmniCamera, rotate
 from scenes.errors import InputError
 from scenes.rig import Rig
 from scenes.room import Num, read_toml, validate
@@ -184,7 +184,7 @@ class _Study:
 
     @staticmethod
     def _to_cam(P, T):
-        return (P - T[:3, 3]) @ T[:3, :3]
+        return rotate(T[:3, :3].T, P - T[:3, 3])
 
     def triangulate(self, built: dict):
         """Points triangulated with the nominal model from the pixels the built cameras
@@ -201,7 +201,7 @@ class _Study:
             rays, seen = cam.unproject(uv)
             ok &= seen
             O.append(np.broadcast_to(T[:3, 3], self.P.shape))
-            D.append(rays @ T[:3, :3].T)
+            D.append(rotate(T[:3, :3], rays))
         D = [np.where(ok[:, None], d, 1.0) for d in D]
         P, good = midpoint_many(np.stack(O), np.stack(D))
         ok &= good

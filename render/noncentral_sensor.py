@@ -86,41 +86,42 @@ def register() -> None:
             self.origin_bbox = [float(x) for x in M[:3, 3]]
             self.W = [[opaque(v) for v in row] for row in M[:3, :4]]
             self.P = [opaque(p[f"p{i}"]) for i in range(12)]
-            self.a2 = opaque(p["mirror_a"] ** 2)
-            self.b2 = opaque(p["mirror_b"] ** 2)
+            # reciprocals: float64 division is the kernel's slowest operation on the CPU
+            self.ia2 = opaque(1.0 / p["mirror_a"] ** 2)
+            self.ib2 = opaque(1.0 / p["mirror_b"] ** 2)
             self.c = opaque(p["mirror_c"])
             self.rim2 = opaque(p["rim"] ** 2 * (1.0 + 1e-9))
-            self.f = opaque(p["focal"])
+            self.inv_f = opaque(1.0 / p["focal"])
             self.m_needs_sample_3 = False
 
         def _ray(self, time, sample2):
             P, W = self.P, self.W
-            qx = (F64(sample2.x) * self.size - 0.5 - self.c0) / self.f
-            qy = (F64(sample2.y) * self.size - 0.5 - self.c0) / self.f
-            # pinhole ray in the mirror frame (q = (qx, qy, -1))
+            qx = (F64(sample2.x) * self.size - (0.5 + self.c0)) * self.inv_f
+            qy = (F64(sample2.y) * self.size - (0.5 + self.c0)) * self.inv_f
+            # pinhole ray in the mirror frame (q = (qx, qy, -1)); its length does not matter
+            # to the intersection (t scales) nor to the reflection (normalized at the end)
             dx = P[0] * qx + P[1] * qy - P[2]
             dy = P[3] * qx + P[4] * qy - P[5]
             dz = P[6] * qx + P[7] * qy - P[8]
-            n = dr.sqrt(dx * dx + dy * dy + dz * dz)
-            dx, dy, dz = dx / n, dy / n, dz / n
             fx, fy, fz = P[9], P[10], P[11] - self.c
-            A = dz * dz / self.a2 - (dx * dx + dy * dy) / self.b2
-            B = 2.0 * (fz * dz / self.a2 - (P[9] * dx + P[10] * dy) / self.b2)
-            C = fz * fz / self.a2 - (fx * fx + fy * fy) / self.b2 - 1.0
+            ia2, ib2 = self.ia2, self.ib2
+            A = dz * dz * ia2 - (dx * dx + dy * dy) * ib2
+            B = 2.0 * (fz * dz * ia2 - (fx * dx + fy * dy) * ib2)
+            C = fz * fz * ia2 - (fx * fx + fy * fy) * ib2 - 1.0
             disc = B * B - 4.0 * A * C
             hit = disc >= 0.0
             q = -0.5 * (B + dr.select(B >= 0.0, 1.0, -1.0) * dr.sqrt(dr.maximum(disc, 0.0)))
             t1, t2 = q / A, C / q
             g1 = hit & (t1 > 0.0) & (fz + t1 * dz < 0.0)
             g2 = hit & (t2 > 0.0) & (fz + t2 * dz < 0.0)
-            t = dr.select(g1 & (~g2 | (t1 < t2)), t1, t2)
             ok = g1 | g2
-            mx, my, mz = P[9] + t * dx, P[10] + t * dy, P[11] + t * dz
+            # a miss traces a finite ray (from the pinhole) with weight 0: NaN rays are slow
+            t = dr.select(ok, dr.select(g1 & (~g2 | (t1 < t2)), t1, t2), 0.0)
+            mx, my, mz = fx + t * dx, fy + t * dy, P[11] + t * dz
             ok = ok & (mx * mx + my * my <= self.rim2)
-            nx, ny, nz = mx / self.b2, my / self.b2, (self.c - mz) / self.a2
-            nn = dr.sqrt(nx * nx + ny * ny + nz * nz)
-            nx, ny, nz = nx / nn, ny / nn, nz / nn
-            k = 2.0 * (dx * nx + dy * ny + dz * nz)
+            nx, ny, nz = mx * ib2, my * ib2, (self.c - mz) * ia2
+            # reflect: r = d - 2 (d.n) n / |n|^2 (n unnormalized)
+            k = 2.0 * (dx * nx + dy * ny + dz * nz) / (nx * nx + ny * ny + nz * nz)
             rx, ry, rz = dx - k * nx, dy - k * ny, dz - k * nz
             o = [W[i][0] * mx + W[i][1] * my + W[i][2] * mz + W[i][3] for i in range(3)]
             r = [W[i][0] * rx + W[i][1] * ry + W[i][2] * rz for i in range(3)]

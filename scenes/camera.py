@@ -1181,6 +1181,12 @@ def camera_from_dict(d: dict):
 
 
 # --------------------------------------------------------------------------- as built
+def rotate(R, v):
+    """``R @ v`` for stacked vectors ``v`` (..., 3) (``v @ R.T`` without BLAS: for (n, 3)
+    arrays numpy's matmul goes through a threaded GEMM, 10-40x slower here under load)."""
+    return np.einsum("ij,...j->...i", R, v)
+
+
 def rotation_from_vector_deg(rv_deg):
     """Rotation matrix of a rotation vector given in degrees (Rodrigues), (3, 3)."""
     r = np.radians(np.asarray(rv_deg, dtype=float))
@@ -1378,8 +1384,9 @@ class BuiltCamera:
     def in_image(self, uv, tol=1e-9):
         uv = np.asarray(uv, dtype=float)
         hi = self.image_size - 0.5 + tol
+        u, v = uv[..., 0], uv[..., 1]
         with np.errstate(invalid="ignore"):
-            return np.all((uv >= -0.5 - tol) & (uv <= hi), axis=-1)
+            return (u >= -0.5 - tol) & (u <= hi) & (v >= -0.5 - tol) & (v <= hi)
 
     # ---- geometry in the mirror frame
     def _height(self, x, y):
@@ -1507,9 +1514,9 @@ class BuiltCamera:
             on the mirror's reflecting side, in front of the pinhole, imaged inside the image
         """
         g = self._geo
-        P = (np.asarray(P_cam, dtype=float) - g["t_mc"]) @ g["R_mc"]
+        P = rotate(g["R_mc"].T, np.asarray(P_cam, dtype=float) - g["t_mc"])
         M, ok = self.reflection_points(P)
-        q = (M - g["F_m"]) @ g["R_pm"]  # pinhole frame
+        q = rotate(g["R_pm"].T, M - g["F_m"])  # pinhole frame
         n = self._normals(M)
         with np.errstate(invalid="ignore", divide="ignore"):
             ok &= q[..., 2] < 0
@@ -1540,25 +1547,31 @@ class BuiltCamera:
             lies outside the image
         """
         g = self._geo
-        a, b, c, F = g["a"], g["b"], g["c"], g["F_m"]
+        d, M, ok = self._pixel_hits(uv)
+        n = self._normals(M)
+        rdir = d - 2.0 * _dot3(d, n)[..., None] * n
+        origins = rotate(g["R_mc"], M) + g["t_mc"]
+        rays = rotate(g["R_mc"], rdir)
+        origins[~ok] = np.nan
+        rays[~ok] = np.nan
+        return origins, rays, ok
+
+    def _pixel_hits(self, uv):
+        """Pinhole rays of pixels (mirror frame, unit) and their mirror points within the rim:
+        ``(d, M, ok)``."""
+        g = self._geo
         uv = np.asarray(uv, dtype=float)
         cx, cy = self.principal_point
         q = np.stack(
             [(uv[..., 0] - cx) / self.f, (uv[..., 1] - cy) / self.f, -np.ones(uv.shape[:-1])], -1
         )
-        d = q @ g["R_pm"].T
-        d /= np.linalg.norm(d, axis=-1, keepdims=True)
-        M, ok = mirror_hit(F, d, a, b, c)
-        n = self._normals(M)
-        rdir = d - 2.0 * _dot3(d, n)[..., None] * n
+        d = rotate(g["R_pm"], q)
+        d /= np.sqrt(_dot3(d, d))[..., None]
+        M, ok = mirror_hit(g["F_m"], d, g["a"], g["b"], g["c"])
         with np.errstate(invalid="ignore"):
             ok &= M[..., 0] ** 2 + M[..., 1] ** 2 <= (g["rim"] * (1.0 + 1e-12)) ** 2
         ok &= self.in_image(uv)
-        origins = M @ g["R_mc"].T + g["t_mc"]
-        rays = rdir @ g["R_mc"].T
-        origins[~ok] = np.nan
-        rays[~ok] = np.nan
-        return origins, rays, ok
+        return d, M, ok
 
     def project_jacobian(self, P_cam, step=1e-7):
         """d(u, v)/d(P_cam), (n, 2, 3), pixels per metre, by central differences (the reflection
@@ -1604,7 +1617,7 @@ class BuiltCamera:
     def valid_mask(self) -> np.ndarray:
         """(H, W) bool: pixel centres whose ray meets the mirror within its rim."""
         W = self.image_size
-        return self.unproject(_pixel_grid(W, W).reshape(-1, 2))[2].reshape(W, W)
+        return self._pixel_hits(_pixel_grid(W, W).reshape(-1, 2))[2].reshape(W, W)
 
 
 def _dot3(x, y):
@@ -1628,10 +1641,10 @@ def mirror_hit(F, d, a, b, c):
         disc = B * B - 4.0 * A * C
         sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
         qq = -0.5 * (B + np.copysign(sq, B))
-        roots = np.stack([qq / A, C / qq], -1)
-        z = F[..., 2:3] + roots * d[..., 2:3]
-        good = np.isfinite(roots) & (roots > 0) & (z < c)
-        t = np.where(good, roots, np.inf).min(axis=-1)
+        t = np.full(A.shape, np.inf)
+        for root in (qq / A, C / qq):  # the nearer of the two roots on the sheet z < c
+            good = np.isfinite(root) & (root > 0) & (F[..., 2] + root * d[..., 2] < c)
+            t = np.where(good, np.minimum(t, root), t)
     ok = np.isfinite(t)
     M = F + np.where(ok, t, np.nan)[..., None] * d
     return M, ok
