@@ -450,3 +450,32 @@ def test_misassembled_or_calibrated_rig_refused(tmp_path, capsys):
     )
     assert main(["tolerance", str(rig), "--out", str(tmp_path / "o")]) == 2
     assert "assembly" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_new_assembly_errors_reuse_the_compiled_kernel(variant):
+    """Every number of the non-central sensor is opaque: new errors and poses launch only the
+    kernels the first built camera compiled."""
+    from render.engine import render_camera
+    from scenes.targets import Checkerboard
+    from tests.jitcount import jit_kernels
+
+    board = [Checkerboard("b", 7, 10, 0.05, (0.0, 1.0, 1.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))]
+
+    def cam(asm, x=0.0):
+        c = {"eccentricity": 2.0, "perspective_fov_deg": 60.0, "image_size": 120}
+        e = dict(c, name="c", position=[x, 0.0, 1.0], axis=[0.0, 1.0, 0.0], assembly=asm)
+        return parse_rig({"cameras": [e]}).cameras[0]
+
+    a = cam({"pinhole_offset_mm": [1.0, 0.0, 0.0]})
+    first = jit_kernels(lambda: render_camera(a, board, spp=4, seed=1))
+    first |= jit_kernels(lambda: render_camera(a, board, spp=4, seed=2))
+    assert first
+    others = (
+        cam({"pinhole_offset_mm": [0.0, -0.7, 0.4], "camera_tilt_deg": [0.5, 0.2]}, 0.2),
+        cam({"mirror_tilt_deg": [0.3, 0.0], "eccentricity": 2.05, "rim_radius": 0.031}),
+        cam({"mount_rotation_deg": [0.0, 0.0, 2.0], "mount_offset_mm": [5.0, 0.0, 0.0]}, -0.1),
+    )
+    for e in others:
+        again = jit_kernels(lambda e=e: render_camera(e, board, spp=4, seed=2))
+        assert again <= first, (again - first, [len(h) for h in (first, again)])
