@@ -153,7 +153,7 @@ def _draw_errors(values: dict, nominal: OmniCamera) -> AssemblyErrors:
     return AssemblyErrors(**kw)
 
 
-class _Study:
+class Study:
     """The rig's nominal cameras, the region's points seen by all of them, their pixels."""
 
     def __init__(self, rig: Rig, P_world):
@@ -207,6 +207,36 @@ class _Study:
         ok &= good
         return np.where(ok[:, None], P, np.nan)
 
+    def draw(self, spec: ToleranceSpec, rng) -> tuple[dict, dict]:
+        """One rig from the spec: ``({camera: {parameter: value}}, {camera: AssemblyErrors})``,
+        every active component uniform in ``[-t, t]`` (cameras in order, parameters in
+        :data:`PARAMETERS` order: the draw is a function of the rng state only)."""
+        sd = spec.model_dump()
+        active = [p for p in PARAMETERS if sd[p.spec] > 0]
+        draws = {
+            k: {p.name: float(rng.uniform(-sd[p.spec], sd[p.spec])) for p in active}
+            for k in range(len(self.cams))
+        }
+        return draws, {k: _draw_errors(v, self.cams[k]) for k, v in draws.items()}
+
+    def jacobians(self, spec: ToleranceSpec) -> dict:
+        """``{(camera, parameter name): dP/d delta (n, 3)}`` for the spec's active tolerances."""
+        sd = spec.model_dump()
+        return {
+            (k, p.name): self.derivative(k, p)
+            for k in range(len(self.cams))
+            for p in PARAMETERS
+            if sd[p.spec] > 0
+        }
+
+    def linear(self, J: dict, draws: dict):
+        """First-order displacement ``sum_p dP/d delta_p delta_p`` of a draw, (n, 3)."""
+        out = np.zeros_like(self.P)
+        for k, v in draws.items():
+            for name, x in v.items():
+                out += J[(k, name)] * x
+        return out
+
     def derivative(self, k: int, p: Parameter, scale: float = 1.0):
         """dP/d(delta_p) of camera ``k``, (n, 3), metres per unit (central differences at
         ``scale * p.step``)."""
@@ -258,7 +288,7 @@ def first_order(rig: Rig, P_world, spec: ToleranceSpec | None, budget_m: float) 
     """
     if not (math.isfinite(budget_m) and budget_m > 0):
         raise InputError(f"the error budget must be a finite number > 0 m, got {budget_m!r}")
-    st = _Study(rig, P_world)
+    st = Study(rig, P_world)
     sd = spec.model_dump() if spec is not None else {}
     rows = []
     lin = np.zeros(len(st.P))  # sum_p s_p t_p over every camera
@@ -315,25 +345,15 @@ def monte_carlo(rig: Rig, P_world, spec: ToleranceSpec, trials: int, seed: int) 
     compared with the first-order prediction of each draw (see the module docstring)."""
     if isinstance(trials, bool) or not isinstance(trials, int) or not 1 <= trials <= MAX_TRIALS:
         raise InputError(f"--trials must be an integer in [1, {MAX_TRIALS}], got {trials!r}")
-    st = _Study(rig, P_world)
-    sd = spec.model_dump()
-    active = [p for p in PARAMETERS if sd[p.spec] > 0]
-    J = {(k, p.name): st.derivative(k, p) for k in range(len(st.cams)) for p in active}
+    st = Study(rig, P_world)
+    J = st.jacobians(spec)
     rng = np.random.default_rng(seed)
     worst, mean, pred_worst, pred_mean, miss = [], [], [], [], []
     for _ in range(trials):
-        draws = {
-            k: {p.name: float(rng.uniform(-sd[p.spec], sd[p.spec])) for p in active}
-            for k in range(len(st.cams))
-        }
-        built = {k: _draw_errors(v, st.cams[k]) for k, v in draws.items()}
+        draws, built = st.draw(spec, rng)
         Phat = st.triangulate(built)
         err = np.linalg.norm(Phat - st.P, axis=1)
-        lin = sum(
-            (J[(k, name)] * x for k, v in draws.items() for name, x in v.items()),
-            np.zeros_like(st.P),
-        )
-        perr = np.linalg.norm(lin, axis=1)
+        perr = np.linalg.norm(st.linear(J, draws), axis=1)
         ok = np.isfinite(err) & np.isfinite(perr)
         miss.append(float(1.0 - ok.mean()))
         worst.append(float(err[ok].max()) if ok.any() else math.nan)

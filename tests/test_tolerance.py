@@ -290,10 +290,10 @@ def _region(step=0.25):
 
 def test_zero_errors_triangulate_exactly_and_nominal_E():
     from optimize.error_model import CameraArrays, point_errors
-    from optimize.tolerance import _Study, nominal_errors
+    from optimize.tolerance import Study, nominal_errors
 
     rig, P = _study_rig(), _region()
-    st = _Study(rig, P)
+    st = Study(rig, P)
     assert len(st.P) > 100
     assert np.abs(st.triangulate({}) - st.P).max() < 1e-9
     # the built camera with zero errors is the same camera: still exact
@@ -304,9 +304,9 @@ def test_zero_errors_triangulate_exactly_and_nominal_E():
 
 
 def test_first_order_is_linear_and_predicts_the_error():
-    from optimize.tolerance import PARAMETERS, _errors, _Study
+    from optimize.tolerance import PARAMETERS, Study, _errors
 
-    st = _Study(_study_rig(), _region())
+    st = Study(_study_rig(), _region())
     for p in PARAMETERS:
         J = st.derivative(0, p)
         J4 = st.derivative(0, p, scale=0.25)
@@ -324,13 +324,13 @@ def test_first_order_is_linear_and_predicts_the_error():
 
 
 def test_budget_value_reaches_the_budget():
-    from optimize.tolerance import PARAMETERS, ToleranceSpec, _errors, _Study, first_order
+    from optimize.tolerance import PARAMETERS, Study, ToleranceSpec, _errors, first_order
 
     rig, P = _study_rig(), _region()
     budget = 0.005
     fo = first_order(rig, P, ToleranceSpec(), budget)
     assert fo["combined"] is not None and fo["within_budget"]  # an all-zero spec
-    st = _Study(rig, P)
+    st = Study(rig, P)
     rows = {(r["camera"], r["parameter"]): r for r in fo["rows"]}
     assert len(rows) == 2 * len(PARAMETERS)
     for name in ("pinhole_x", "camera_tilt_y", "mount_z", "eccentricity"):
