@@ -179,6 +179,7 @@ class Study:
             uv.append(u)
         if seen.sum() < 1:
             raise InputError("no point of the measurement region is seen by every camera")
+        self.seen = seen  # (n,) bool over the points given: those seen by every camera
         self.P = P[seen]
         self.uv0 = [u[seen] for u in uv]
 

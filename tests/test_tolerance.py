@@ -479,3 +479,32 @@ def test_new_assembly_errors_reuse_the_compiled_kernel(variant):
     for e in others:
         again = jit_kernels(lambda e=e: render_camera(e, board, spp=4, seed=2))
         assert again <= first, (again - first, [len(h) for h in (first, again)])
+
+
+@pytest.mark.slow
+def test_rendered_check_agrees_with_the_forward_model(tmp_path, capsys, variant):
+    """Rendered Monte Carlo (1 drawn rig + the ideal one, 8 spp): corners detected in the
+    physical renders and triangulated with the nominal model land where the forward model
+    puts them, to within a few times the ideal rig's own detection error."""
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    spec = _write(
+        tmp_path,
+        "tol.toml",
+        "[tolerances]\npinhole_across_mm = 0.2\ncamera_tilt_deg = 0.2\nmount_position_mm = 2.0\n",
+    )
+    out = tmp_path / "out"
+    argv = ["tolerance", str(rig), "--spec", str(spec), "--out", str(out), "--trials", "0"]
+    assert main([*argv, "--render-trials", "1", "--spp", "8", "--step", "0.5"]) == 0, (
+        capsys.readouterr().err
+    )
+    rc = json.loads((out / "tolerance.json").read_text())["rendered"]
+    ideal, drawn = rc["per_trial"]
+    assert ideal["points"] > 50 and drawn["points"] > 50
+    floor = rc["ideal_rig_rendered_mean_mm"]
+    assert drawn["forward_mm"]["mean"] > 5 * floor  # the errors matter here
+    assert drawn["rendered_minus_forward_mm"]["mean"] <= 3 * floor + 0.5
+    f, o = drawn["forward_mm"]["mean"], drawn["first_order_mm"]["mean"]
+    assert abs(f - o) <= 5 * TOL["tolerance_linear_rel"] * f
+    assert (out / "renders" / "0001" / "labels.json").exists()

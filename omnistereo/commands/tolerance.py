@@ -28,6 +28,8 @@ MAX_BUDGET_CM = 1000.0
 #: region ahead of a rig given without a room: x over the cameras, y 0.5..2.5 m in front of
 #: the foremost camera, z within +-0.5 m of the cameras' mean height
 RIG_REGION_AHEAD = (0.5, 2.5, 0.5)
+#: most rendered trials of one study
+MAX_RENDER_TRIALS = 1000
 
 
 def add_parsers(sub) -> None:
@@ -52,6 +54,14 @@ def add_parsers(sub) -> None:
         help=f"Monte Carlo rigs drawn from the spec (0: none; default {DEFAULT_TRIALS})",
     )
     t.add_argument("--seed", type=int, default=0)
+    t.add_argument(
+        "--render-trials",
+        type=int,
+        default=0,
+        help="also render this many drawn rigs (+ the ideal one), detect the corners and "
+        "triangulate them with the nominal model (default 0)",
+    )
+    t.add_argument("--spp", type=int, default=16, help="samples per pixel of those renders")
     t.add_argument("--room", type=Path, help="with a rig: the room whose measurement region to use")
     t.add_argument("--step", type=float, help="sample spacing of the region, metres")
     t.set_defaults(func=cmd_tolerance)
@@ -69,6 +79,12 @@ def cmd_tolerance(args) -> int:
 
     if not 0 <= args.trials <= MAX_TRIALS:
         raise InputError(f"--trials must lie in [0, {MAX_TRIALS}], got {args.trials}")
+    if not 0 <= args.render_trials <= MAX_RENDER_TRIALS:
+        raise InputError(
+            f"--render-trials must lie in [0, {MAX_RENDER_TRIALS}], got {args.render_trials}"
+        )
+    if not 1 <= args.spp <= 4096:
+        raise InputError(f"--spp must lie in [1, 4096], got {args.spp}")
     if args.step is not None and not (math.isfinite(args.step) and args.step >= 1e-3):
         raise InputError(f"--step must be a finite number >= 0.001 m, got {args.step}")
     suffix = args.source.suffix.lower()
@@ -79,7 +95,18 @@ def cmd_tolerance(args) -> int:
     spec = load_spec(args.spec or DEFAULT_SPEC)
     out = check_output(args.out)
     t0 = time.perf_counter()
-    rep = study(args.source, out, spec, b / 100.0, args.trials, args.seed, args.room, args.step)
+    rep = study(
+        args.source,
+        out,
+        spec,
+        b / 100.0,
+        args.trials,
+        args.seed,
+        args.room,
+        args.step,
+        render_trials=args.render_trials,
+        spp=args.spp,
+    )
     print(summary(rep))
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0
@@ -106,7 +133,18 @@ def _region(rig, room, step):
     return box.grid(s), {"source": "box ahead of the rig", "min": lo, "max": hi, "step_m": s}
 
 
-def study(source, out, spec, budget_m, trials, seed, room_path=None, step=None) -> dict:
+def study(
+    source,
+    out,
+    spec,
+    budget_m,
+    trials,
+    seed,
+    room_path=None,
+    step=None,
+    render_trials: int = 0,
+    spp: int = 16,
+) -> dict:
     """Load, analyse, write ``out`` atomically; returns the report (what tolerance.json holds)."""
     from optimize import tolerance as tl
     from scenes.outputs import atomic_dir, write_json, write_text
@@ -135,9 +173,103 @@ def study(source, out, spec, budget_m, trials, seed, room_path=None, step=None) 
     }
     with atomic_dir(out) as tmp:
         write_text(tmp / "rig.json", rig.to_json())
+        if render_trials:
+            rep["rendered"] = render_check(rig, room, spec, render_trials, seed, spp, tmp)
         write_json(tmp / "tolerance.json", rep)
         write_text(tmp / "report.md", report_md(rep))
     return rep
+
+
+def _with_errors(rig, built: dict):
+    """The rig with ``{camera index: AssemblyErrors}`` written into its entries."""
+    from scenes.rig import parse_rig
+
+    data = rig.model_dump(mode="json", exclude_none=True)
+    for k, e in built.items():
+        asm = e.to_dict()
+        if asm:
+            data["cameras"][k]["assembly"] = asm
+    return parse_rig(data, "drawn rig")
+
+
+def render_check(rig, room, spec, trials: int, seed: int, spp: int, work: Path) -> dict:
+    """Rendered Monte Carlo: the ideal rig (trial 0: the detection's own error) and
+    ``trials`` rigs drawn from ``spec`` (rng ``[seed, 1]``, a stream apart from the forward
+    study's) rendered physically (non-central sensor), corners detected, triangulated with
+    the nominal model; beside it, at the same corners, the forward model's error and the
+    first-order prediction of the same draw. Renders stay under ``work/renders/<trial>/``."""
+    from omnistereo.pipeline import evaluation_boards, measure
+    from optimize import tolerance as tl
+    from render.engine import render_rig
+
+    boards = evaluation_boards(rig, room)
+    if not boards:
+        raise InputError("no evaluation board plane is seen well by the cameras: no render check")
+    rng = np.random.default_rng([seed, 1])
+    nominal = tl.Study(rig, np.vstack([b.corners_world() for b in boards]))
+    out = []
+    for k in range(trials + 1):
+        if k == 0:
+            draws, built = {}, {}
+        else:
+            draws, built = nominal.draw(spec, rng)
+        d = work / "renders" / f"{k:04d}"
+        render_rig(_with_errors(rig, built), boards, d, spp=spp, seed=seed, progress=False)
+        m = measure(rig, boards, d)
+        if not m["points"]:
+            out.append({"trial": k, "points": 0})
+            continue
+        truth = np.array([p["truth"] for p in m["points"]])
+        meas = np.array([p["measured"] for p in m["points"]])
+        st = tl.Study(rig, truth)
+        seen = st.seen
+        fwd = st.triangulate(built)
+        lin = st.linear(st.jacobians(spec), draws) if draws else 0.0
+        rendered = np.linalg.norm(meas[seen] - truth[seen], axis=1)
+        forward = np.linalg.norm(fwd - st.P, axis=1)
+        first = np.linalg.norm(np.zeros_like(st.P) + lin, axis=1)
+        gap = np.linalg.norm(meas[seen] - fwd, axis=1)
+        out.append(
+            {
+                "trial": k,
+                "assembly": dict(
+                    zip(_names(rig), [e.to_dict() for e in _errs(rig, built)], strict=True)
+                ),
+                "points": int(seen.sum()),
+                "detection_px_mean": m["detection_px"]["mean"],
+                "rendered_mm": _mm_stats(rendered),
+                "forward_mm": _mm_stats(forward),
+                "first_order_mm": _mm_stats(first),
+                "rendered_minus_forward_mm": _mm_stats(gap),
+            }
+        )
+    floor = out[0].get("rendered_mm", {}).get("mean")
+    return {
+        "trials": trials,
+        "seed": seed,
+        "spp": spp,
+        "boards": [b.name for b in boards],
+        "ideal_rig_rendered_mean_mm": floor,
+        "per_trial": out,
+    }
+
+
+def _names(rig):
+    return [e.name for e in rig.cameras]
+
+
+def _errs(rig, built):
+    from scenes.camera import AssemblyErrors
+
+    return [built.get(k, AssemblyErrors()) for k in range(len(rig.cameras))]
+
+
+def _mm_stats(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"mean": None, "max": None}
+    return {"mean": float(1e3 * x.mean()), "max": float(1e3 * x.max())}
 
 
 def _f(x, digits=3) -> str:
@@ -200,6 +332,31 @@ def report_md(rep: dict) -> str:
             f"{_f(100 * rel['max'])} % at most; points lost from view (near the rim): "
             f"{_f(100 * mc['points_lost_frac']['mean'])} % on average.",
         ]
+    rc = rep.get("rendered")
+    if rc:
+        lines += [
+            "",
+            f"## Rendered check ({rc['trials']} drawn rigs + the ideal one, {rc['spp']} spp, "
+            f"boards {', '.join(rc['boards'])})",
+            "",
+            "Corners detected in physical renders, triangulated with the nominal model; beside "
+            "them, at the same corners, the forward model and the first-order prediction (mm).",
+            "",
+            "| trial | points | detection px | rendered mean / max | forward mean / max | "
+            "first order mean / max | rendered - forward mean |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for t in rc["per_trial"]:
+            if not t["points"]:
+                lines.append(f"| {t['trial']} | 0 | - | - | - | - | - |")
+                continue
+            r, f, o, g = (t[k] for k in ("rendered_mm", "forward_mm", "first_order_mm",
+                                           "rendered_minus_forward_mm"))  # fmt: skip
+            lines.append(
+                f"| {t['trial']} | {t['points']} | {_f(t['detection_px_mean'])} | "
+                f"{_f(r['mean'])} / {_f(r['max'])} | {_f(f['mean'])} / {_f(f['max'])} | "
+                f"{_f(o['mean'])} / {_f(o['max'])} | {_f(g['mean'])} |"
+            )
     return "\n".join(lines) + "\n"
 
 
