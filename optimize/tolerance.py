@@ -238,6 +238,34 @@ class Study:
                 out += J[(k, name)] * x
         return out
 
+    def calibrated(self, built: dict):
+        """Points triangulated after an **ideal calibration** of each built camera: the central
+        model (Mei's unified model with radial-tangential distortion, :class:`MeiCamera`) and
+        the pose that best fit (least squares in pixels) the built camera's own pixels of the
+        region's points -- what a calibration with perfect corners everywhere can absorb.
+        What remains is the non-centrality (pinhole off the focus, tilts). (n, 3)."""
+        O, D = [], []
+        ok = np.ones(len(self.P), bool)
+        for k, (cam, T) in enumerate(zip(self.cams, self.T, strict=True)):
+            Pc = self._to_cam(self.P, T)
+            if k in built:
+                uv, seen = BuiltCamera(cam, built[k]).project(Pc)
+                ok &= seen
+                mei, R, t = _fit_central(cam, Pc[seen], uv[seen])
+                rays = np.full_like(Pc, np.nan)
+                rays[seen] = rotate(R, mei.unproject(uv[seen])[0])
+                origin = T[:3, 3] + T[:3, :3] @ t
+            else:
+                rays, seen = cam.unproject(self.uv0[k])
+                origin = T[:3, 3]
+            ok &= np.isfinite(rays).all(axis=1)
+            O.append(np.broadcast_to(origin, self.P.shape))
+            D.append(rotate(T[:3, :3], rays))
+        D = [np.where(ok[:, None], d, 1.0) for d in D]
+        P, good = midpoint_many(np.stack(O), np.stack(D))
+        ok &= good
+        return np.where(ok[:, None], P, np.nan)
+
     def derivative(self, k: int, p: Parameter, scale: float = 1.0):
         """dP/d(delta_p) of camera ``k``, (n, 3), metres per unit (central differences at
         ``scale * p.step``)."""
@@ -245,6 +273,48 @@ class Study:
         up = self.triangulate({k: _errors(p, h, self.cams[k])})
         dn = self.triangulate({k: _errors(p, -h, self.cams[k])})
         return (up - dn) / (2.0 * h)
+
+
+#: parameters of the central model fitted by :meth:`Study.calibrated`
+_FIT = ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
+
+
+def _fit_central(cam: OmniCamera, P_cam, uv):
+    """Mei camera + pose (rotation R, origin t in the nominal camera frame) whose projections
+    of ``P_cam`` best match ``uv`` (Levenberg-Marquardt from the nominal camera)."""
+    from scipy.optimize import least_squares
+
+    from scenes.camera import MeiCamera, rotation_from_vector_deg
+
+    m0 = cam.as_mei()
+    x0 = np.array([*(getattr(m0, k) for k in _FIT), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    W = cam.image_size
+    # scales: pixels for the focal lengths and centre, unit-ish for the rest, 1 mm, 0.1 deg
+    scale = np.array([0.01, W, W, W, W, 0.01, 0.01, 0.001, 0.001, 0.1, 0.1, 0.1, 1e-3, 1e-3, 1e-3])
+
+    def model(x):
+        kw = dict(zip(_FIT, x[:9], strict=True))
+        return MeiCamera(**kw, width=W, height=W), rotation_from_vector_deg(x[9:12]), x[12:]
+
+    def residual(x):
+        mei, R, t = model(x)
+        q = rotate(R.T, P_cam - t)
+        return np.nan_to_num(_mei_px(mei, q) - uv, nan=1e3).ravel()
+
+    sol = least_squares(residual, x0, x_scale=scale, method="lm", xtol=1e-12, ftol=1e-12)
+    return model(sol.x)
+
+
+def _mei_px(mei, P):
+    """Mei's projection without the image-bounds test (the fit must see every residual)."""
+    from scenes.camera import mei_distort
+
+    r = np.sqrt(np.einsum("...k,...k->...", P, P))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = P[..., 2] + mei.xi * r
+        x, y = P[..., 0] / w, P[..., 1] / w
+    xd, yd = mei_distort(x, y, *mei.distortion)
+    return np.stack([mei.fx * xd + mei.skew * yd + mei.cx, mei.fy * yd + mei.cy], -1)
 
 
 def _stat(x) -> dict:
@@ -341,17 +411,24 @@ def _combined(lin, var) -> dict:
     }
 
 
-def monte_carlo(rig: Rig, P_world, spec: ToleranceSpec, trials: int, seed: int) -> dict:
+def monte_carlo(
+    rig: Rig, P_world, spec: ToleranceSpec, trials: int, seed: int, calibrated: bool = False
+) -> dict:
     """``trials`` rigs drawn from ``spec`` (seeded), measured through the forward model and
-    compared with the first-order prediction of each draw (see the module docstring)."""
+    compared with the first-order prediction of each draw (see the module docstring);
+    ``calibrated``: also the error left after an ideal calibration (:meth:`Study.calibrated`)."""
     if isinstance(trials, bool) or not isinstance(trials, int) or not 1 <= trials <= MAX_TRIALS:
         raise InputError(f"--trials must be an integer in [1, {MAX_TRIALS}], got {trials!r}")
     st = Study(rig, P_world)
     J = st.jacobians(spec)
     rng = np.random.default_rng(seed)
     worst, mean, pred_worst, pred_mean, miss = [], [], [], [], []
+    cal = []
     for _ in range(trials):
         draws, built = st.draw(spec, rng)
+        if calibrated:
+            c = np.linalg.norm(st.calibrated(built) - st.P, axis=1)
+            cal.append(_stat(c))
         Phat = st.triangulate(built)
         err = np.linalg.norm(Phat - st.P, axis=1)
         perr = np.linalg.norm(st.linear(J, draws), axis=1)
@@ -363,7 +440,7 @@ def monte_carlo(rig: Rig, P_world, spec: ToleranceSpec, trials: int, seed: int) 
         pred_mean.append(float(perr[ok].mean()) if ok.any() else math.nan)
     w, m, pw, pm = (np.asarray(x) for x in (worst, mean, pred_worst, pred_mean))
     rel = np.abs(w - pw) / np.maximum(w, 1e-300)
-    return {
+    out = {
         "trials": trials,
         "seed": seed,
         "model": "forward model (BuiltCamera), no rendering",
@@ -378,6 +455,14 @@ def monte_carlo(rig: Rig, P_world, spec: ToleranceSpec, trials: int, seed: int) 
             for a, b, c in zip(worst, mean, pred_worst, strict=True)
         ],
     }
+    if calibrated:
+        cw = np.array([np.nan if c["worst"] is None else c["worst"] for c in cal])
+        cm = np.array([np.nan if c["mean"] is None else c["mean"] for c in cal])
+        out["calibrated_worst_mm"] = _dist(1e3 * cw)
+        out["calibrated_mean_mm"] = _dist(1e3 * cm)
+        for t, a, b in zip(out["per_trial"], cw, cm, strict=True):
+            t["calibrated_worst_mm"], t["calibrated_mean_mm"] = 1e3 * a, 1e3 * b
+    return out
 
 
 def _dist(x) -> dict:

@@ -508,3 +508,26 @@ def test_rendered_check_agrees_with_the_forward_model(tmp_path, capsys, variant)
     f, o = drawn["forward_mm"]["mean"], drawn["first_order_mm"]["mean"]
     assert abs(f - o) <= 5 * TOL["tolerance_linear_rel"] * f
     assert (out / "renders" / "0001" / "labels.json").exists()
+
+
+def test_ideal_calibration_absorbs_central_errors_only():
+    """Mounting and eccentricity errors keep the camera central: the fitted Mei model + pose
+    removes them; a pinhole off the focus leaves the non-central residual (measured 0.037 mm
+    worst of 64 mm for 0.2 mm)."""
+    from optimize.tolerance import Study, monte_carlo, parse_spec
+
+    st = Study(_study_rig(), _region(0.5))
+    central = AssemblyErrors(
+        mount_offset_mm=(3.0, 2.0, 1.0), mount_rotation_deg=(0.2, 0.1, 0.3), eccentricity=2.02
+    )
+    raw = np.linalg.norm(st.triangulate({0: central}) - st.P, axis=1)
+    cal = np.linalg.norm(st.calibrated({0: central}) - st.P, axis=1)
+    assert np.nanmax(raw) > 0.01
+    assert np.nanmax(cal) <= TOL["calibrated_absorbed_m"]
+    off = AssemblyErrors(pinhole_offset_mm=(0.2, 0.0, 0.0))
+    raw = np.linalg.norm(st.triangulate({1: off}) - st.P, axis=1)
+    cal = np.linalg.norm(st.calibrated({1: off}) - st.P, axis=1)
+    assert 10 * TOL["calibrated_absorbed_m"] < np.nanmax(cal) < 0.01 * np.nanmax(raw)
+    spec = parse_spec({"tolerances": {"pinhole_across_mm": 0.1, "mount_position_mm": 1.0}})
+    mc = monte_carlo(_study_rig(), _region(0.5), spec, 2, 0, calibrated=True)
+    assert mc["calibrated_worst_mm"]["max"] < 0.05 * mc["worst_mm"]["mean"]

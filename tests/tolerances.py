@@ -75,4 +75,5 @@ TOL = {
     "built_jacobian_rel": 1e-5,  # central-difference Jacobian vs a wider-step one
     "built_corner_px": 0.05,  # misassembled camera: renders vs forward model, mean (issue 19)
     "tolerance_linear_rel": 0.02,  # first-order sensitivity at h vs at h/4 (linearity)
+    "calibrated_absorbed_m": 1e-7,  # central errors after an ideal calibration (2e-14 seen)
 }

@@ -55,6 +55,12 @@ def add_parsers(sub) -> None:
     )
     t.add_argument("--seed", type=int, default=0)
     t.add_argument(
+        "--calibrated",
+        action="store_true",
+        help="Monte Carlo also after an ideal calibration of each built camera (central Mei "
+        "model + pose fitted to its pixels: what calibration absorbs)",
+    )
+    t.add_argument(
         "--render-trials",
         type=int,
         default=0,
@@ -106,6 +112,7 @@ def cmd_tolerance(args) -> int:
         args.step,
         render_trials=args.render_trials,
         spp=args.spp,
+        calibrated=args.calibrated,
     )
     print(summary(rep))
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
@@ -144,6 +151,7 @@ def study(
     step=None,
     render_trials: int = 0,
     spp: int = 16,
+    calibrated: bool = False,
 ) -> dict:
     """Load, analyse, write ``out`` atomically; returns the report (what tolerance.json holds)."""
     from optimize import tolerance as tl
@@ -169,7 +177,9 @@ def study(
         "nominal": tl.nominal_errors(rig, P),
         "spec": spec.model_dump(),
         "first_order": tl.first_order(rig, P, spec, budget_m),
-        "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed) if trials > 0 else None,
+        "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed, calibrated)
+        if trials > 0
+        else None,
     }
     with atomic_dir(out) as tmp:
         write_text(tmp / "rig.json", rig.to_json())
@@ -322,7 +332,9 @@ def report_md(rep: dict) -> str:
             "| | mean | p95 | max |",
             "|---|---|---|---|",
         ]
-        for k in ("worst_mm", "predicted_worst_mm", "mean_mm", "predicted_mean_mm"):
+        keys = ["worst_mm", "predicted_worst_mm", "mean_mm", "predicted_mean_mm"]
+        keys += [k for k in ("calibrated_worst_mm", "calibrated_mean_mm") if k in mc]
+        for k in keys:
             d = mc[k]
             lines.append(f"| {k} | {_f(d['mean'])} | {_f(d['p95'])} | {_f(d['max'])} |")
         rel = mc["worst_vs_prediction_rel"]
