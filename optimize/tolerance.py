@@ -208,11 +208,11 @@ class Study:
         ok &= good
         return np.where(ok[:, None], P, np.nan)
 
-    def draw(self, spec: ToleranceSpec, rng) -> tuple[dict, dict]:
+    def draw(self, spec: ToleranceSpec, rng, factor: float = 1.0) -> tuple[dict, dict]:
         """One rig from the spec: ``({camera: {parameter: value}}, {camera: AssemblyErrors})``,
         every active component uniform in ``[-t, t]`` (cameras in order, parameters in
         :data:`PARAMETERS` order: the draw is a function of the rng state only)."""
-        sd = spec.model_dump()
+        sd = {k: factor * v for k, v in spec.model_dump().items()}
         active = [p for p in PARAMETERS if sd[p.spec] > 0]
         draws = {
             k: {p.name: float(rng.uniform(-sd[p.spec], sd[p.spec])) for p in active}
@@ -455,6 +455,7 @@ def monte_carlo(
             for a, b, c in zip(worst, mean, pred_worst, strict=True)
         ],
     }
+    out["where_first_order_parts"] = _scaling(st, spec, J, seed)
     if calibrated:
         cw = np.array([np.nan if c["worst"] is None else c["worst"] for c in cal])
         cm = np.array([np.nan if c["mean"] is None else c["mean"] for c in cal])
@@ -463,6 +464,29 @@ def monte_carlo(
         for t, a, b in zip(out["per_trial"], cw, cm, strict=True):
             t["calibrated_worst_mm"], t["calibrated_mean_mm"] = 1e3 * a, 1e3 * b
     return out
+
+
+#: spec multiples and trials per multiple of the first-order validity scan
+SCALING = (1.0, 3.0, 10.0, 30.0)
+SCALING_TRIALS = 5
+
+
+def _scaling(st: Study, spec: ToleranceSpec, J: dict, seed: int) -> list:
+    """Worst error measured vs predicted for the spec scaled by :data:`SCALING` (rng
+    ``[seed, 2]``): where the first order parts from the forward model."""
+    rng = np.random.default_rng([seed, 2])
+    rows = []
+    for f in SCALING:
+        rel = []
+        for _ in range(SCALING_TRIALS):
+            draws, built = st.draw(spec, rng, f)
+            err = np.linalg.norm(st.triangulate(built) - st.P, axis=1)
+            lin = np.linalg.norm(st.linear(J, draws), axis=1)
+            ok = np.isfinite(err) & np.isfinite(lin)
+            if ok.any():
+                rel.append(abs(err[ok].max() - lin[ok].max()) / max(err[ok].max(), 1e-300))
+        rows.append({"factor": f, "worst_vs_prediction_rel": _dist(np.asarray(rel))})
+    return rows
 
 
 def _dist(x) -> dict:

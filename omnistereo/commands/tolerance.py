@@ -343,6 +343,14 @@ def report_md(rep: dict) -> str:
             f"Measured worst error vs first-order prediction: {_f(100 * rel['mean'])} % mean, "
             f"{_f(100 * rel['max'])} % at most; points lost from view (near the rim): "
             f"{_f(100 * mc['points_lost_frac']['mean'])} % on average.",
+            "",
+            "Where the first order parts (the spec scaled; worst error, |measured - predicted| "
+            "/ measured, mean over trials): "
+            + ", ".join(
+                f"x{r['factor']:g}: {_f(100 * r['worst_vs_prediction_rel']['mean'])} %"
+                for r in mc["where_first_order_parts"]
+            )
+            + ".",
         ]
     rc = rep.get("rendered")
     if rc:
