@@ -366,6 +366,7 @@ def test_tolerance_command_outputs_and_determinism(tmp_path, capsys):
     argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "3", "--seed", "7"]
     assert main([*argv, "--out", str(tmp_path / "a")]) == 0, capsys.readouterr().err
     assert main([*argv, "--out", str(tmp_path / "b")]) == 0
+    assert (tmp_path / "a" / "budget.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for f in ("tolerance.json", "report.md", "rig.json"):
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
     rep = json.loads((tmp_path / "a" / "tolerance.json").read_text())

@@ -187,7 +187,51 @@ def study(
             rep["rendered"] = render_check(rig, room, spec, render_trials, seed, spp, tmp)
         write_json(tmp / "tolerance.json", rep)
         write_text(tmp / "report.md", report_md(rep))
+        budget_figure(rep, tmp / "budget.png")
     return rep
+
+
+def budget_figure(rep: dict, path: Path) -> None:
+    """``budget.png``: per tolerance, the worst 3D error (over cameras) at the spec's value
+    and at the largest value within the budget -- the budget line -- against the value, from
+    the first-order table (the error grows linearly with each tolerance)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from scenes.outputs import write_figure
+
+    fo = rep["first_order"]
+    budget_mm = 1e3 * fo["budget_m"]
+    worst: dict = {}
+    for r in fo["rows"]:
+        s = r["sensitivity_mm_per_unit"]["worst"]
+        if s is not None and s > worst.get(r["parameter"], (0.0, ""))[0]:
+            worst[r["parameter"]] = (s, r["unit"], r["spec"] or 0.0)
+    fig, axes = plt.subplots(4, 4, figsize=(13, 10), constrained_layout=True)
+    for ax, (name, (s, unit, spec)) in zip(axes.ravel(), worst.items(), strict=False):
+        tmax = budget_mm / s
+        hi = max(3 * tmax, 1.5 * spec)
+        t = np.linspace(0.0, hi, 50)
+        ax.plot(t, s * t, color="tab:blue")
+        ax.axhline(budget_mm, color="tab:red", lw=1, ls="--")
+        ax.axvline(tmax, color="tab:red", lw=1)
+        if spec:
+            ax.plot([spec], [s * spec], "o", color="black")
+        ax.set_title(f"{name} (max +-{tmax:.3g} {unit})", fontsize=9)
+        ax.set_xlabel(f"+- {unit}", fontsize=8)
+        ax.set_ylabel("worst 3D error, mm", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[len(worst) :]:
+        ax.axis("off")
+    fig.suptitle(
+        f"Worst added 3D error per tolerance (first order; dashed: the {budget_mm:g} mm budget, "
+        "dot: the spec)",
+        fontsize=11,
+    )
+    write_figure(path, fig, dpi=80)
+    plt.close(fig)
 
 
 def _with_errors(rig, built: dict):
