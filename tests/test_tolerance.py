@@ -532,3 +532,24 @@ def test_ideal_calibration_absorbs_central_errors_only():
     spec = parse_spec({"tolerances": {"pinhole_across_mm": 0.1, "mount_position_mm": 1.0}})
     mc = monte_carlo(_study_rig(), _region(0.5), spec, 2, 0, calibrated=True)
     assert mc["calibrated_worst_mm"]["max"] < 0.05 * mc["worst_mm"]["mean"]
+
+
+def test_mesh_stand_ins_are_the_built_mirror_and_pinhole():
+    """Mesh mode's stand-in camera has the built mirror's a, b, c and rim; the pinhole pose
+    carries the nominal pinhole onto the built one (and is the identity without errors)."""
+    cam = _camera()
+    ideal = BuiltCamera(cam, AssemblyErrors())
+    assert np.abs(ideal.pinhole_pose() - np.eye(4)).max() < 1e-15
+    assert np.abs(ideal.mirror_pose() - np.eye(4)).max() < 1e-15
+    m0 = ideal.mirror_camera()
+    assert abs(m0.a - cam.a) < 1e-15 and abs(m0.tau_max - cam.tau_max) < 1e-12
+    b = BuiltCamera(cam, EVERYTHING)
+    m = b.mirror_camera()
+    g = b.mirror
+    for k in ("a", "b", "c"):
+        assert abs(getattr(m, k) - g[k]) <= 1e-12 * g["c"], k
+    assert m.rim_radius == g["rim"] and m.eccentricity == g["eps"]
+    F, R = b.pinhole
+    T = b.pinhole_pose()
+    assert np.abs(T[:3, :3] @ cam.pinhole + T[:3, 3] - F).max() < 1e-15
+    assert np.abs(T[:3, :3] - R).max() == 0.0
