@@ -373,6 +373,14 @@ def test_tolerance_command_outputs_and_determinism(tmp_path, capsys):
     assert rep["monte_carlo"]["trials"] == 3 and rep["nominal"]["E_w"] > 0
     assert "pinhole_x" in (tmp_path / "a" / "report.md").read_text()
     assert "pinhole_x +-" in capsys.readouterr().out
+    # the budget as a fraction of E_w: the same sensitivities, every bound scaled
+    assert main([*argv, "--out", str(tmp_path / "c"), "--budget-ew", "0.1"]) == 0
+    rep_c = json.loads((tmp_path / "c" / "tolerance.json").read_text())
+    E_w = rep["nominal"]["E_w"]
+    assert rep_c["budget"] == {"m": 0.1 * E_w, "fraction_of_E_w": 0.1}
+    r0, r1 = rep["first_order"]["rows"][0], rep_c["first_order"]["rows"][0]
+    ratio = r1["max_within_budget"] / r0["max_within_budget"]
+    assert abs(ratio - 0.1 * E_w / 0.01) < 1e-12 * ratio
 
 
 def test_failed_study_leaves_the_earlier_result_whole(tmp_path, monkeypatch):
@@ -429,6 +437,11 @@ def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, spec, words):
         ["--trials", "1000000000"],
         ["--seed", "-3"],
         ["--step", "0"],
+        ["--budget-ew", "-0.1"],
+        ["--budget-ew", "nan"],
+        ["--budget-ew", "0.1", "--budget-cm", "1"],
+        ["--render-trials", "-1"],
+        ["--spp", "0"],
     ],
 )
 def test_bad_arguments_exit_2(tmp_path, capsys, extra):

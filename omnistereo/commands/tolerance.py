@@ -25,6 +25,8 @@ DEFAULT_BUDGET_CM = 1.0
 DEFAULT_TRIALS = 50
 #: largest budget accepted, centimetres (beyond it the first-order table means nothing)
 MAX_BUDGET_CM = 1000.0
+#: largest budget as a fraction of E_w x 1 px
+MAX_BUDGET_EW = 100.0
 #: region ahead of a rig given without a room: x over the cameras, y 0.5..2.5 m in front of
 #: the foremost camera, z within +-0.5 m of the cameras' mean height
 RIG_REGION_AHEAD = (0.5, 2.5, 0.5)
@@ -41,11 +43,17 @@ def add_parsers(sub) -> None:
     t.add_argument("source", type=Path, help="a room (.toml: designed first) or a rig (.json)")
     t.add_argument("--out", type=Path, required=True, help="output directory")
     t.add_argument("--spec", type=Path, help=f"tolerances (TOML; default {DEFAULT_SPEC.name})")
-    t.add_argument(
+    g = t.add_mutually_exclusive_group()
+    g.add_argument(
         "--budget-cm",
         type=float,
-        default=DEFAULT_BUDGET_CM,
         help=f"3D error the assembly may add, cm (default {DEFAULT_BUDGET_CM:g})",
+    )
+    g.add_argument(
+        "--budget-ew",
+        type=float,
+        help="the budget as a fraction of the rig's nominal E_w times 1 px (0.1: the assembly "
+        "may add 10 %% of the worst error a 1-px detection error gives)",
     )
     t.add_argument(
         "--trials",
@@ -76,9 +84,12 @@ def add_parsers(sub) -> None:
 def cmd_tolerance(args) -> int:
     from scenes.outputs import check_output
 
-    b = args.budget_cm
+    b = DEFAULT_BUDGET_CM if args.budget_cm is None else args.budget_cm
     if not (math.isfinite(b) and 0 < b <= MAX_BUDGET_CM):
         raise InputError(f"--budget-cm must lie in (0, {MAX_BUDGET_CM:g}], got {b}")
+    ew = args.budget_ew
+    if ew is not None and not (math.isfinite(ew) and 0 < ew <= MAX_BUDGET_EW):
+        raise InputError(f"--budget-ew must lie in (0, {MAX_BUDGET_EW:g}], got {ew}")
     if not 0 <= args.seed < 2**32:
         raise InputError(f"--seed must be 0 <= seed < 2**32, got {args.seed}")
     from optimize.tolerance import MAX_TRIALS, load_spec
@@ -113,6 +124,7 @@ def cmd_tolerance(args) -> int:
         render_trials=args.render_trials,
         spp=args.spp,
         calibrated=args.calibrated,
+        budget_ew=ew,
     )
     print(summary(rep))
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
@@ -152,6 +164,7 @@ def study(
     render_trials: int = 0,
     spp: int = 16,
     calibrated: bool = False,
+    budget_ew: float | None = None,
 ) -> dict:
     """Load, analyse, write ``out`` atomically; returns the report (what tolerance.json holds)."""
     from optimize import tolerance as tl
@@ -171,10 +184,16 @@ def study(
         if room_path is not None:
             room = load_room(room_path)
     P, region = _region(rig, room, step)
+    nominal = tl.nominal_errors(rig, P)
+    if budget_ew is not None:
+        if nominal["E_w"] is None:
+            raise InputError("--budget-ew: the rig has no finite E_w over the region")
+        budget_m = budget_ew * nominal["E_w"]  # E_w (m/px) times 1 px
     rep = {
         "source": str(source),
         "region": region,
-        "nominal": tl.nominal_errors(rig, P),
+        "budget": {"m": budget_m, "fraction_of_E_w": budget_ew},
+        "nominal": nominal,
         "spec": spec.model_dump(),
         "first_order": tl.first_order(rig, P, spec, budget_m),
         "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed, calibrated)
@@ -226,7 +245,7 @@ def budget_figure(rep: dict, path: Path) -> None:
     for ax in axes.ravel()[len(worst) :]:
         ax.axis("off")
     fig.suptitle(
-        f"Worst added 3D error per tolerance (first order; dashed: the {budget_mm:g} mm budget, "
+        f"Worst added 3D error per tolerance (first order; dashed: the {budget_mm:.3g} mm budget, "
         "dot: the spec)",
         fontsize=11,
     )
@@ -341,7 +360,7 @@ def report_md(rep: dict) -> str:
         f"seen by every camera. Nominal rig: E_w = {_f(nom['E_w'])} m/px, mean E = "
         f"{_f(nom['E_mean'])} m/px.",
         "",
-        f"Budget: the assembly may add {budget_cm:g} cm to the worst 3D error (nominal model "
+        f"Budget: the assembly may add {budget_cm:.3g} cm to the worst 3D error (nominal model "
         "used for triangulation, no calibration).",
         "",
         "| camera | tolerance | unit | worst mm/unit | mean mm/unit | spec +- | worst mm at "
@@ -434,6 +453,6 @@ def summary(rep: dict) -> str:
     items = ", ".join(f"{k} +-{_f(v[0], 2)} {v[1]}" for k, v in worst.items())
     head = (
         f"nominal E_w {_f(rep['nominal']['E_w'])} m/px over {fo['points']} points; to keep "
-        f"the worst added error under {100 * fo['budget_m']:g} cm (one error at a time): "
+        f"the worst added error under {100 * fo['budget_m']:.3g} cm (one error at a time): "
     )
     return head + items
