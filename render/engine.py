@@ -235,18 +235,12 @@ def camera_scene_dict(
             raise InputError(f"extra shape {name!r} collides with a board or wall shape")
         shapes[name] = scn.shape_in_frame(shape, frame)
     built = entry.built_camera()
-    if isinstance(
-        built, BuiltCamera
-    ):  # misassembled: the real pinhole and mirror (render.noncentral_sensor)
-        from render import noncentral_sensor as ncs
+    if isinstance(built, BuiltCamera):  # misassembled: the real pinhole and mirror
+        from render.noncentral_sensor import built_scene_parts
 
-        if mode == "mesh":
-            M = T @ built.mirror_pose()
-            shapes["mirror"] = scn.mirror_mesh_shape(built.mirror_camera(), M, frame, ring_px)
-            sensor = scn.pinhole_sensor(cam, T @ built.pinhole_pose(), spp, seed, frame, sampler)
-        else:
-            ncs.register()
-            sensor = ncs.noncentral_sensor_dict(built, T, spp, seed, sampler)
+        mirror, sensor = built_scene_parts(built, T, mode, spp, seed, frame, ring_px, sampler)
+        if mirror is not None:
+            shapes["mirror"] = mirror
     elif mode == "mesh":
         shapes["mirror"] = scn.mirror_mesh_shape(cam, T, frame, ring_px)
         sensor = scn.pinhole_sensor(cam, T, spp, seed, frame, sampler)

@@ -59,6 +59,22 @@ def noncentral_sensor_dict(
     }
 
 
+def built_scene_parts(cam: BuiltCamera, cam2world, mode, spp, seed, frame, ring_px, sampler):
+    """``(mirror shape or None, sensor dict)`` of a misassembled camera for the scene builder:
+    mesh mode, the built pinhole (a perspective sensor) looking at the built mirror's mesh
+    (``BuiltCamera.mirror_camera`` at ``BuiltCamera.mirror_pose``) in the render ``frame``;
+    analytic mode, the exact ``omni_noncentral`` sensor (registered here)."""
+    from scenes import mitsuba as scn
+
+    T = np.asarray(cam2world, dtype=float)
+    if mode == "mesh":
+        mirror = scn.mirror_mesh_shape(cam.mirror_camera(), T @ cam.mirror_pose(), frame, ring_px)
+        pin = scn.pinhole_sensor(cam.nominal, T @ cam.pinhole_pose(), spp, seed, frame, sampler)
+        return mirror, pin
+    register()
+    return None, noncentral_sensor_dict(cam, T, spp, seed, sampler)
+
+
 _registered: set[str] = set()
 
 
