@@ -41,7 +41,7 @@ from render.settings import (  # noqa: F401  (constants re-exported for callers)
     as_int,
 )
 from render.variants import choose_variant
-from scenes.camera import MeiCamera, rim_mask  # noqa: F401  (rim_mask: re-exported)
+from scenes.camera import BuiltCamera, MeiCamera, rim_mask  # noqa: F401  (rim_mask: re-exported)
 from scenes.errors import InputError
 from scenes.inputs import mem_available
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
@@ -167,7 +167,14 @@ def camera_scene_dict(
         if name in shapes:
             raise InputError(f"extra shape {name!r} collides with a board or wall shape")
         shapes[name] = scn.shape_in_frame(shape, frame)
-    if mode == "mesh":
+    built = entry.built_camera()
+    if isinstance(built, BuiltCamera):  # misassembled: the real pinhole and mirror
+        from render.noncentral_sensor import built_scene_parts
+
+        mirror, sensor = built_scene_parts(built, T, mode, spp, seed, frame, st.ring_px, sampler)
+        if mirror is not None:
+            shapes["mirror"] = mirror
+    elif mode == "mesh":
         shapes["mirror"] = scn.mirror_mesh_shape(cam, T, frame, st.ring_px)
         sensor = scn.pinhole_sensor(cam, T, spp, seed, frame, sampler)
     else:
@@ -229,7 +236,7 @@ def render_camera(
 
     st = RenderSettings.make(settings, **kw)
     aovs, seed, mode = st.aovs, st.seed, st.mode
-    cam = entry.camera()
+    cam = entry.built_camera()  # its valid pixels (a misassembled camera's rim moves)
     req = check_render_request(max(cam.size), st, available=2**62)
     d = camera_scene_dict(entry, boards, st, walls=walls, extra_shapes=extra_shapes)
     t0 = time.perf_counter()

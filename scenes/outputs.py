@@ -263,6 +263,7 @@ KINDS = {
     "rig": "omnistereo design or calibrate-rig",
     "calibration": "omnistereo calibrate",
     "export": "omnistereo export",
+    "tolerance": "omnistereo tolerance",
 }
 #: the kind of a result is recorded by the file only that command writes at its top: the
 #: first of its files in this list (no marker file is added, so every result keeps exactly
@@ -277,6 +278,7 @@ SIGNATURES = (
     ("simulation.json", "simulate"),
     ("table1.json", "simulate"),
     ("table2.json", "simulate"),
+    ("tolerance.json", "tolerance"),
     ("labels.json", "render"),
 )
 #: files by which an existing directory is recognised as an earlier omnistereo result: only

@@ -48,6 +48,10 @@ COMMANDS = {
         "omnistereo.commands.preview",
         "one offline HTML page that shows a design in its room",
     ),
+    "tolerance": (
+        "omnistereo.commands.tolerance",
+        "how precisely a rig must be built: assembly-error budget, Monte Carlo",
+    ),
 }
 
 #: bounds of command-line numbers that are not render settings (those: render.settings)

@@ -1,0 +1,458 @@
+"""``omnistereo tolerance RIG|ROOM --out DIR [--spec TOL.toml] [--budget-cm X] [--trials N]
+[--seed S]``: how precisely the rig must be built (:mod:`optimize.tolerance`).
+
+Writes ``DIR/tolerance.json`` (the budget table, the nominal E, the Monte Carlo check),
+``DIR/report.md`` and ``DIR/rig.json`` as one atomic directory; same inputs and seed, same
+bytes (timings go to the console only).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from scenes.errors import InputError
+
+#: default spec: the documented example (scenes/examples/tolerances.toml)
+DEFAULT_SPEC = Path(__file__).resolve().parents[2] / "scenes" / "examples" / "tolerances.toml"
+#: default budget: the 3D error the assembly may add, centimetres
+DEFAULT_BUDGET_CM = 1.0
+#: default Monte Carlo trials (forward model, no rendering)
+DEFAULT_TRIALS = 50
+#: largest budget accepted, centimetres (beyond it the first-order table means nothing)
+MAX_BUDGET_CM = 1000.0
+#: largest budget as a fraction of E_w x 1 px
+MAX_BUDGET_EW = 100.0
+#: region ahead of a rig given without a room: x over the cameras, y 0.5..2.5 m in front of
+#: the foremost camera, z within +-0.5 m of the cameras' mean height
+RIG_REGION_AHEAD = (0.5, 2.5, 0.5)
+#: most rendered trials of one study
+MAX_RENDER_TRIALS = 1000
+
+
+def add_parsers(sub) -> None:
+    t = sub.add_parser(
+        "tolerance",
+        help="how precisely a rig must be built: first-order budget (+ Monte Carlo check)",
+        description=__doc__.split("\n\n")[0],
+    )
+    t.add_argument("source", type=Path, help="a room (.toml: designed first) or a rig (.json)")
+    t.add_argument("--out", type=Path, required=True, help="output directory")
+    t.add_argument("--spec", type=Path, help=f"tolerances (TOML; default {DEFAULT_SPEC.name})")
+    g = t.add_mutually_exclusive_group()
+    g.add_argument(
+        "--budget-cm",
+        type=float,
+        help=f"3D error the assembly may add, cm (default {DEFAULT_BUDGET_CM:g})",
+    )
+    g.add_argument(
+        "--budget-ew",
+        type=float,
+        help="the budget as a fraction of the rig's nominal E_w times 1 px (0.1: the assembly "
+        "may add 10 %% of the worst error a 1-px detection error gives)",
+    )
+    t.add_argument(
+        "--trials",
+        type=int,
+        default=DEFAULT_TRIALS,
+        help=f"Monte Carlo rigs drawn from the spec (0: none; default {DEFAULT_TRIALS})",
+    )
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument(
+        "--calibrated",
+        action="store_true",
+        help="Monte Carlo also after an ideal calibration of each built camera (central Mei "
+        "model + pose fitted to its pixels: what calibration absorbs)",
+    )
+    t.add_argument(
+        "--render-trials",
+        type=int,
+        default=0,
+        help="also render this many drawn rigs (+ the ideal one), detect the corners and "
+        "triangulate them with the nominal model (default 0)",
+    )
+    t.add_argument("--spp", type=int, default=16, help="samples per pixel of those renders")
+    t.add_argument("--room", type=Path, help="with a rig: the room whose measurement region to use")
+    t.add_argument("--step", type=float, help="sample spacing of the region, metres")
+    t.set_defaults(func=cmd_tolerance)
+
+
+def cmd_tolerance(args) -> int:
+    from scenes.outputs import check_output
+
+    b = DEFAULT_BUDGET_CM if args.budget_cm is None else args.budget_cm
+    if not (math.isfinite(b) and 0 < b <= MAX_BUDGET_CM):
+        raise InputError(f"--budget-cm must lie in (0, {MAX_BUDGET_CM:g}], got {b}")
+    ew = args.budget_ew
+    if ew is not None and not (math.isfinite(ew) and 0 < ew <= MAX_BUDGET_EW):
+        raise InputError(f"--budget-ew must lie in (0, {MAX_BUDGET_EW:g}], got {ew}")
+    if not 0 <= args.seed < 2**32:
+        raise InputError(f"--seed must be 0 <= seed < 2**32, got {args.seed}")
+    from optimize.tolerance import MAX_TRIALS, load_spec
+
+    if not 0 <= args.trials <= MAX_TRIALS:
+        raise InputError(f"--trials must lie in [0, {MAX_TRIALS}], got {args.trials}")
+    if not 0 <= args.render_trials <= MAX_RENDER_TRIALS:
+        raise InputError(
+            f"--render-trials must lie in [0, {MAX_RENDER_TRIALS}], got {args.render_trials}"
+        )
+    if not 1 <= args.spp <= 4096:
+        raise InputError(f"--spp must lie in [1, 4096], got {args.spp}")
+    if args.step is not None and not (math.isfinite(args.step) and args.step >= 1e-3):
+        raise InputError(f"--step must be a finite number >= 0.001 m, got {args.step}")
+    suffix = args.source.suffix.lower()
+    if suffix not in (".toml", ".json"):
+        raise InputError(f"{args.source}: give a room (.toml) or a rig (.json)")
+    if args.room is not None and suffix == ".toml":
+        raise InputError("--room goes with a rig (.json); a room gives its own region")
+    spec = load_spec(args.spec or DEFAULT_SPEC)
+    out = check_output(args.out, kind="tolerance")
+    t0 = time.perf_counter()
+    rep = study(
+        args.source,
+        out,
+        spec,
+        b / 100.0,
+        args.trials,
+        args.seed,
+        args.room,
+        args.step,
+        render_trials=args.render_trials,
+        spp=args.spp,
+        calibrated=args.calibrated,
+        budget_ew=ew,
+    )
+    print(summary(rep))
+    print(f"wrote {out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    return 0
+
+
+def _region(rig, room, step):
+    from optimize.design import DEFAULT_MEASUREMENT_STEP
+
+    if room is not None:
+        s = step or room.measurement.step or DEFAULT_MEASUREMENT_STEP
+        return room.measurement.samples(s, getattr(room, "base_dir", None)), {
+            "source": "room measurement region",
+            "step_m": s,
+        }
+    from scenes.room import Box
+
+    P = np.array([c.position for c in rig.cameras], dtype=float)
+    near, far, dz = RIG_REGION_AHEAD
+    cz = float(P[:, 2].mean())
+    lo = (float(P[:, 0].min()), float(P[:, 1].max() + near), cz - dz)
+    hi = (float(P[:, 0].max()), float(P[:, 1].max() + far), cz + dz)
+    s = step or DEFAULT_MEASUREMENT_STEP
+    box = Box.model_validate({"min": lo, "max": hi})
+    return box.grid(s), {"source": "box ahead of the rig", "min": lo, "max": hi, "step_m": s}
+
+
+def study(
+    source,
+    out,
+    spec,
+    budget_m,
+    trials,
+    seed,
+    room_path=None,
+    step=None,
+    render_trials: int = 0,
+    spp: int = 16,
+    calibrated: bool = False,
+    budget_ew: float | None = None,
+) -> dict:
+    """Load, analyse, write ``out`` atomically; returns the report (what tolerance.json holds)."""
+    from optimize import tolerance as tl
+    from scenes.outputs import atomic_dir, write_json, write_text
+    from scenes.rig import load_rig
+    from scenes.room import load_room
+
+    source = Path(source)
+    room = None
+    if source.suffix.lower() == ".toml":
+        from optimize.design import design
+
+        room = load_room(source)
+        rig = design(room, "bisection")
+    else:
+        rig = load_rig(source)
+        if room_path is not None:
+            room = load_room(room_path)
+    P, region = _region(rig, room, step)
+    nominal = tl.nominal_errors(rig, P)
+    if budget_ew is not None:
+        if nominal["E_w"] is None:
+            raise InputError("--budget-ew: the rig has no finite E_w over the region")
+        budget_m = budget_ew * nominal["E_w"]  # E_w (m/px) times 1 px
+    rep = {
+        "source": str(source),
+        "region": region,
+        "budget": {"m": budget_m, "fraction_of_E_w": budget_ew},
+        "nominal": nominal,
+        "spec": spec.model_dump(),
+        "first_order": tl.first_order(rig, P, spec, budget_m),
+        "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed, calibrated)
+        if trials > 0
+        else None,
+    }
+    with atomic_dir(out, kind="tolerance") as tmp:
+        write_text(tmp / "rig.json", rig.to_json())
+        if render_trials:
+            rep["rendered"] = render_check(rig, room, spec, render_trials, seed, spp, tmp)
+        write_json(tmp / "tolerance.json", rep)
+        write_text(tmp / "report.md", report_md(rep))
+        budget_figure(rep, tmp / "budget.png")
+    return rep
+
+
+def budget_figure(rep: dict, path: Path) -> None:
+    """``budget.png``: per tolerance, the worst 3D error (over cameras) at the spec's value
+    and at the largest value within the budget -- the budget line -- against the value, from
+    the first-order table (the error grows linearly with each tolerance)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from scenes.outputs import write_figure
+
+    fo = rep["first_order"]
+    budget_mm = 1e3 * fo["budget_m"]
+    worst: dict = {}
+    for r in fo["rows"]:
+        s = r["sensitivity_mm_per_unit"]["worst"]
+        if s is not None and s > worst.get(r["parameter"], (0.0, ""))[0]:
+            worst[r["parameter"]] = (s, r["unit"], r["spec"] or 0.0)
+    fig, axes = plt.subplots(4, 4, figsize=(13, 10), constrained_layout=True)
+    for ax, (name, (s, unit, spec)) in zip(axes.ravel(), worst.items(), strict=False):
+        tmax = budget_mm / s
+        hi = max(3 * tmax, 1.5 * spec)
+        t = np.linspace(0.0, hi, 50)
+        ax.plot(t, s * t, color="tab:blue")
+        ax.axhline(budget_mm, color="tab:red", lw=1, ls="--")
+        ax.axvline(tmax, color="tab:red", lw=1)
+        if spec:
+            ax.plot([spec], [s * spec], "o", color="black")
+        ax.set_title(f"{name} (max +-{tmax:.3g} {unit})", fontsize=9)
+        ax.set_xlabel(f"+- {unit}", fontsize=8)
+        ax.set_ylabel("worst 3D error, mm", fontsize=8)
+        ax.tick_params(labelsize=7)
+    for ax in axes.ravel()[len(worst) :]:
+        ax.axis("off")
+    fig.suptitle(
+        f"Worst added 3D error per tolerance (first order; dashed: the {budget_mm:.3g} mm budget, "
+        "dot: the spec)",
+        fontsize=11,
+    )
+    write_figure(path, fig, dpi=80)
+    plt.close(fig)
+
+
+def _with_errors(rig, built: dict):
+    """The rig with ``{camera index: AssemblyErrors}`` written into its entries."""
+    from scenes.rig import parse_rig
+
+    data = rig.model_dump(mode="json", exclude_none=True)
+    for k, e in built.items():
+        asm = e.to_dict()
+        if asm:
+            data["cameras"][k]["assembly"] = asm
+    return parse_rig(data, "drawn rig")
+
+
+def render_check(rig, room, spec, trials: int, seed: int, spp: int, work: Path) -> dict:
+    """Rendered Monte Carlo: the ideal rig (trial 0: the detection's own error) and
+    ``trials`` rigs drawn from ``spec`` (rng ``[seed, 1]``, a stream apart from the forward
+    study's) rendered physically (non-central sensor), corners detected, triangulated with
+    the nominal model; beside it, at the same corners, the forward model's error and the
+    first-order prediction of the same draw. Renders stay under ``work/renders/<trial>/``."""
+    from omnistereo.pipeline import evaluation_boards, measure
+    from optimize import tolerance as tl
+    from render.engine import render_rig
+
+    boards = evaluation_boards(rig, room)
+    if not boards:
+        raise InputError("no evaluation board plane is seen well by the cameras: no render check")
+    rng = np.random.default_rng([seed, 1])
+    nominal = tl.Study(rig, np.vstack([b.corners_world() for b in boards]))
+    out = []
+    for k in range(trials + 1):
+        if k == 0:
+            draws, built = {}, {}
+        else:
+            draws, built = nominal.draw(spec, rng)
+        d = work / "renders" / f"{k:04d}"
+        render_rig(_with_errors(rig, built), boards, d, spp=spp, seed=seed, progress=False)
+        m = measure(rig, boards, d)
+        if not m["points"]:
+            out.append({"trial": k, "points": 0})
+            continue
+        truth = np.array([p["truth"] for p in m["points"]])
+        meas = np.array([p["measured"] for p in m["points"]])
+        st = tl.Study(rig, truth)
+        seen = st.seen
+        fwd = st.triangulate(built)
+        lin = st.linear(st.jacobians(spec), draws) if draws else 0.0
+        rendered = np.linalg.norm(meas[seen] - truth[seen], axis=1)
+        forward = np.linalg.norm(fwd - st.P, axis=1)
+        first = np.linalg.norm(np.zeros_like(st.P) + lin, axis=1)
+        gap = np.linalg.norm(meas[seen] - fwd, axis=1)
+        out.append(
+            {
+                "trial": k,
+                "assembly": dict(
+                    zip(_names(rig), [e.to_dict() for e in _errs(rig, built)], strict=True)
+                ),
+                "points": int(seen.sum()),
+                "detection_px_mean": m["detection_px"]["mean"],
+                "rendered_mm": _mm_stats(rendered),
+                "forward_mm": _mm_stats(forward),
+                "first_order_mm": _mm_stats(first),
+                "rendered_minus_forward_mm": _mm_stats(gap),
+            }
+        )
+    floor = out[0].get("rendered_mm", {}).get("mean")
+    return {
+        "trials": trials,
+        "seed": seed,
+        "spp": spp,
+        "boards": [b.name for b in boards],
+        "ideal_rig_rendered_mean_mm": floor,
+        "per_trial": out,
+    }
+
+
+def _names(rig):
+    return [e.name for e in rig.cameras]
+
+
+def _errs(rig, built):
+    from scenes.camera import AssemblyErrors
+
+    return [built.get(k, AssemblyErrors()) for k in range(len(rig.cameras))]
+
+
+def _mm_stats(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"mean": None, "max": None}
+    return {"mean": float(1e3 * x.mean()), "max": float(1e3 * x.max())}
+
+
+def _f(x, digits=3) -> str:
+    return "-" if x is None else f"{x:.{digits}g}"
+
+
+def report_md(rep: dict) -> str:
+    fo = rep["first_order"]
+    nom = rep["nominal"]
+    budget_cm = 100 * fo["budget_m"]
+    lines = [
+        "# Tolerance analysis",
+        "",
+        f"Source `{rep['source']}`; {fo['points']} points of the {rep['region']['source']} "
+        f"seen by every camera. Nominal rig: E_w = {_f(nom['E_w'])} m/px, mean E = "
+        f"{_f(nom['E_mean'])} m/px.",
+        "",
+        f"Budget: the assembly may add {budget_cm:.3g} cm to the worst 3D error (nominal model "
+        "used for triangulation, no calibration).",
+        "",
+        "| camera | tolerance | unit | worst mm/unit | mean mm/unit | spec +- | worst mm at "
+        "spec | largest within budget |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in fo["rows"]:
+        s = r["sensitivity_mm_per_unit"]
+        at = r["error_at_spec_mm"] or {}
+        lines.append(
+            f"| {r['camera']} | {r['parameter']} | {r['unit']} | {_f(s['worst'])} | "
+            f"{_f(s['mean'])} | {_f(r['spec'])} | {_f(at.get('worst'))} | "
+            f"{_f(r['max_within_budget'])} |"
+        )
+    if fo["combined"]:
+        lines += ["", "| all errors of | worst-case sum, mm (worst / mean) | "
+                  "std of uniform errors, mm (worst / mean) |", "|---|---|---|"]  # fmt: skip
+        for name, c in fo["combined"].items():
+            w, s = c["worst_case_sum_mm"], c["std_uniform_mm"]
+            lines.append(
+                f"| {name} | {_f(w['worst'])} / {_f(w['mean'])} | "
+                f"{_f(s['worst'])} / {_f(s['mean'])} |"
+            )
+        verdict = "within" if fo["within_budget"] else "NOT within"
+        lines += ["", f"The spec's worst-case sum is {verdict} the budget."]
+    mc = rep["monte_carlo"]
+    if mc:
+        lines += [
+            "",
+            f"## Monte Carlo ({mc['trials']} rigs, seed {mc['seed']}, {mc['model']})",
+            "",
+            "| | mean | p95 | max |",
+            "|---|---|---|---|",
+        ]
+        keys = ["worst_mm", "predicted_worst_mm", "mean_mm", "predicted_mean_mm"]
+        keys += [k for k in ("calibrated_worst_mm", "calibrated_mean_mm") if k in mc]
+        for k in keys:
+            d = mc[k]
+            lines.append(f"| {k} | {_f(d['mean'])} | {_f(d['p95'])} | {_f(d['max'])} |")
+        rel = mc["worst_vs_prediction_rel"]
+        lines += [
+            "",
+            f"Measured worst error vs first-order prediction: {_f(100 * rel['mean'])} % mean, "
+            f"{_f(100 * rel['max'])} % at most; points lost from view (near the rim): "
+            f"{_f(100 * mc['points_lost_frac']['mean'])} % on average.",
+            "",
+            "Where the first order parts (the spec scaled; worst error, |measured - predicted| "
+            "/ measured, mean over trials): "
+            + ", ".join(
+                f"x{r['factor']:g}: {_f(100 * r['worst_vs_prediction_rel']['mean'])} %"
+                for r in mc["where_first_order_parts"]
+            )
+            + ".",
+        ]
+    rc = rep.get("rendered")
+    if rc:
+        lines += [
+            "",
+            f"## Rendered check ({rc['trials']} drawn rigs + the ideal one, {rc['spp']} spp, "
+            f"boards {', '.join(rc['boards'])})",
+            "",
+            "Corners detected in physical renders, triangulated with the nominal model; beside "
+            "them, at the same corners, the forward model and the first-order prediction (mm).",
+            "",
+            "| trial | points | detection px | rendered mean / max | forward mean / max | "
+            "first order mean / max | rendered - forward mean |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for t in rc["per_trial"]:
+            if not t["points"]:
+                lines.append(f"| {t['trial']} | 0 | - | - | - | - | - |")
+                continue
+            r, f, o, g = (t[k] for k in ("rendered_mm", "forward_mm", "first_order_mm",
+                                           "rendered_minus_forward_mm"))  # fmt: skip
+            lines.append(
+                f"| {t['trial']} | {t['points']} | {_f(t['detection_px_mean'])} | "
+                f"{_f(r['mean'])} / {_f(r['max'])} | {_f(f['mean'])} / {_f(f['max'])} | "
+                f"{_f(o['mean'])} / {_f(o['max'])} | {_f(g['mean'])} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def summary(rep: dict) -> str:
+    fo = rep["first_order"]
+    worst: dict = {}
+    for r in fo["rows"]:
+        m = r["max_within_budget"]
+        if m is not None and (r["parameter"] not in worst or m < worst[r["parameter"]][0]):
+            worst[r["parameter"]] = (m, r["unit"])
+    items = ", ".join(f"{k} +-{_f(v[0], 2)} {v[1]}" for k, v in worst.items())
+    head = (
+        f"nominal E_w {_f(rep['nominal']['E_w'])} m/px over {fo['points']} points; to keep "
+        f"the worst added error under {100 * fo['budget_m']:.3g} cm (one error at a time): "
+    )
+    return head + items

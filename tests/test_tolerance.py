@@ -1,0 +1,568 @@
+"""Tolerance analysis (issue 19): assembly errors, the non-central camera, the budget."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from scenes.camera import AssemblyErrors, BuiltCamera, OmniCamera, built_camera
+from scenes.errors import InputError
+from scenes.rig import parse_rig
+from tests.tolerances import TOL
+
+#: the issue's test camera: pinhole 2 mm off the focus across the axis, 1 deg tilt
+MISASSEMBLED = AssemblyErrors(pinhole_offset_mm=(2.0, 0.0, 0.0), camera_tilt_deg=(1.0, 0.0))
+#: every kind of error at once
+EVERYTHING = AssemblyErrors(
+    pinhole_offset_mm=(1.5, -0.7, 0.8),
+    camera_tilt_deg=(0.6, -0.4),
+    mirror_decentre_mm=(0.3, -0.2),
+    mirror_tilt_deg=(0.4, 0.25),
+    eccentricity=2.03,
+    rim_radius=0.0305,
+    mount_offset_mm=(3.0, -2.0, 1.0),
+    mount_rotation_deg=(0.5, -0.3, 0.7),
+)
+
+
+def _camera():
+    return OmniCamera.from_fov(2.0065, 60.0, 600)
+
+
+def _points(rng, n):
+    """Scene points around the camera (metres), in front of and beside the mirror."""
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return d * rng.uniform(0.3, 10.0, (n, 1))
+
+
+def _pixels(rng, n, size=600):
+    return rng.uniform(-0.5, size - 0.5, (n, 2))
+
+
+def test_zero_errors_equal_ideal_camera():
+    cam = _camera()
+    rng = np.random.default_rng(1)
+    b = BuiltCamera(cam, AssemblyErrors())
+    P = _points(rng, 4000)
+    uv0, ok0 = cam.project(P)
+    uv1, ok1 = b.project(P)
+    assert ok0.sum() > 1000
+    assert np.array_equal(ok0, ok1)
+    assert np.abs(uv0[ok0] - uv1[ok1]).max() <= TOL["built_ideal_px"]
+    uv = _pixels(rng, 4000)
+    r0, k0 = cam.unproject(uv)
+    o1, r1, k1 = b.unproject(uv)
+    assert np.array_equal(k0, k1)
+    assert np.abs(r0[k0] - r1[k1]).max() <= TOL["built_ray"]
+    # the origins lie on the mirror along the ray from the single viewpoint O
+    assert np.abs(np.cross(o1[k1], r1[k1])).max() <= TOL["built_ray"]
+    assert built_camera(cam, AssemblyErrors()) is cam
+    assert built_camera(cam, AssemblyErrors(eccentricity=cam.eccentricity)) is cam
+
+
+@pytest.mark.parametrize("errors", [MISASSEMBLED, EVERYTHING], ids=["issue", "all"])
+def test_roundtrip_same_world_ray(errors):
+    b = BuiltCamera(_camera(), errors)
+    assert not b.is_central
+    rng = np.random.default_rng(2)
+    uv = _pixels(rng, 3000)
+    o, r, ok = b.unproject(uv)
+    assert ok.sum() > 1500
+    t = rng.uniform(0.2, 20.0, ok.sum())
+    P = o[ok] + t[:, None] * r[ok]
+    uv2, ok2 = b.project(P)
+    assert ok2.all()
+    assert np.abs(uv2 - uv[ok]).max() <= TOL["built_roundtrip_px"]
+    # project -> unproject: the ray through the reflection point reaches the point again
+    o3, r3, ok3 = b.unproject(uv2)
+    assert ok3.all()
+    v = P - o3
+    assert np.linalg.norm(np.cross(v, r3), axis=1).max() <= TOL["built_ray"] * 10.0
+    assert (np.einsum("ij,ij->i", v, r3) > 0).all()
+
+
+def test_noncentral_viewpoints_spread():
+    """A displaced pinhole breaks the single viewpoint: the rays miss O by ~ the offset."""
+    b = BuiltCamera(_camera(), MISASSEMBLED)
+    o, r, ok = b.unproject(_pixels(np.random.default_rng(3), 2000))
+    miss = np.linalg.norm(np.cross(o[ok], r[ok]), axis=1)  # distance of each ray from O
+    assert 1e-5 < np.median(miss) < 5e-3
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    eps=st.floats(1.3, 4.0),
+    fov=st.floats(30.0, 90.0),
+    px=st.floats(-3.0, 3.0),
+    pz=st.floats(-3.0, 3.0),
+    tilt=st.floats(-2.0, 2.0),
+    mtilt=st.floats(-1.0, 1.0),
+    seed=st.integers(0, 2**31),
+)
+def test_roundtrip_hypothesis(eps, fov, px, pz, tilt, mtilt, seed):
+    cam = OmniCamera.from_fov(max(eps, 1.0 / np.cos(np.radians(fov / 2)) + 0.05), fov, 200)
+    e = AssemblyErrors(
+        pinhole_offset_mm=(px, -0.5 * px, pz),
+        camera_tilt_deg=(tilt, 0.3 * tilt),
+        mirror_tilt_deg=(mtilt, -mtilt),
+        mount_rotation_deg=(0.2, 0.1, tilt),
+    )
+    b = BuiltCamera(cam, e)
+    rng = np.random.default_rng(seed)
+    uv = _pixels(rng, 200, 200)
+    o, r, ok = b.unproject(uv)
+    if not ok.any():
+        return
+    P = o[ok] + rng.uniform(0.5, 10.0, ok.sum())[:, None] * r[ok]
+    uv2, ok2 = b.project(P)
+    assert ok2.all()
+    assert np.abs(uv2 - uv[ok]).max() <= TOL["built_roundtrip_px"]
+
+
+def test_jacobian_consistent():
+    b = BuiltCamera(_camera(), EVERYTHING)
+    rng = np.random.default_rng(4)
+    o, r, ok = b.unproject(_pixels(rng, 400))
+    P = o[ok] + rng.uniform(1.0, 5.0, ok.sum())[:, None] * r[ok]
+    J1 = b.project_jacobian(P)
+    J2 = b.project_jacobian(P, step=1e-5)
+    assert np.all(np.isfinite(J1))
+    scale = np.abs(J1).max(axis=(1, 2), keepdims=True)
+    assert (np.abs(J1 - J2) / scale).max() <= TOL["built_jacobian_rel"]
+    # along its own ray the image does not move: J r = 0 near the far end (P - o ~ r t)
+    along = np.einsum("nij,nj->ni", J1, r[ok])
+    assert np.abs(along).max() / scale.max() < 1e-3
+
+
+# --------------------------------------------------------------------------- rig JSON
+def _rig(assembly=None):
+    cams = [
+        {"name": "left", "position": [0.0, 0.0, 2.5], "axis": [0.0, 1.0, 0.0],
+         "eccentricity": 2.0065, "perspective_fov_deg": 60.0, "image_size": 600},
+        {"name": "right", "position": [1.0, 0.0, 2.5], "axis": [0.0, 1.0, 0.0],
+         "eccentricity": 2.0065, "perspective_fov_deg": 60.0, "image_size": 600},
+    ]  # fmt: skip
+    if assembly is not None:
+        cams[1]["assembly"] = assembly
+    return {"method": "given", "cameras": cams}
+
+
+def test_rig_assembly_roundtrip_and_zero_writes_nothing():
+    plain = parse_rig(_rig()).to_json()
+    assert parse_rig(_rig({"pinhole_offset_mm": [0.0, 0.0, 0.0]})).to_json() == plain
+    assert parse_rig(_rig({"eccentricity": 2.0065})).to_json() == plain
+    rig = parse_rig(_rig({"pinhole_offset_mm": [2.0, 0.0, 0.0], "camera_tilt_deg": [1.0, 0.0]}))
+    data = json.loads(rig.to_json())
+    assert data["cameras"][1]["assembly"] == {
+        "pinhole_offset_mm": [2.0, 0.0, 0.0],
+        "camera_tilt_deg": [1.0, 0.0],
+    }
+    assert "assembly" not in data["cameras"][0]
+    assert "assembly" not in rig.cameras[0].model_dump()  # labels.json embeds this dump
+    assert parse_rig(data).to_json() == rig.to_json()
+    assert isinstance(rig.cameras[1].built_camera(), BuiltCamera)
+    assert isinstance(rig.cameras[0].built_camera(), OmniCamera)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"pinhole_offset_mm": [50.0, 0.0, 0.0]},
+        {"pinhole_offset_mm": [1.0, 0.0]},
+        {"camera_tilt_deg": [20.0, 0.0]},
+        {"mirror_tilt": [1.0, 0.0]},
+        {"eccentricity": 0.9},
+        {"eccentricity": 9.0},
+        {"rim_radius": -0.01},
+        {"rim_radius": 0.3},
+        {"mount_offset_mm": [0.0, 0.0, 5000.0]},
+        {"mount_rotation_deg": ["1", 0.0, 0.0]},
+    ],
+)
+def test_rig_assembly_rejects(bad):
+    with pytest.raises(InputError) as e:
+        parse_rig(_rig(bad))
+    assert "\n" not in str(e.value) and "assembly" in str(e.value)
+
+
+def test_assembly_on_calibrated_camera_refused():
+    d = _rig()
+    d["cameras"][1] = {
+        "name": "right", "position": [1.0, 0.0, 2.5], "axis": [0.0, 1.0, 0.0], "model": "mei",
+        "xi": 0.8, "fx": 300.0, "fy": 300.0, "cx": 299.5, "cy": 299.5, "width": 600,
+        "height": 600, "assembly": {"pinhole_offset_mm": [1.0, 0.0, 0.0]},
+    }  # fmt: skip
+    with pytest.raises(InputError, match="hyperbolic"):
+        parse_rig(d)
+
+
+# --------------------------------------------------------------------------- rendering
+def _render_rig(assembly=None, size=400):
+    """Two cameras 20 m out (as tests/test_render.py's mode comparison: Mitsuba's spawn
+    offset is then the same for both modes)."""
+    c = {"eccentricity": 2.0, "perspective_fov_deg": 60.0, "image_size": size}
+    cams = [
+        dict(c, name="left", position=[20.0, 0.0, 1.0], axis=[0.0, 1.0, 0.0]),
+        dict(c, name="right", position=[21.0, 0.0, 1.0], axis=[0.0, 1.0, 0.0]),
+    ]
+    if assembly is not None:
+        cams[0]["assembly"] = assembly
+    return parse_rig({"cameras": cams})
+
+
+@pytest.fixture(scope="module")
+def variant():
+    import mitsuba as mi
+
+    from render.variants import choose_variant
+
+    v = choose_variant(None, "analytic")
+    mi.set_variant(v)
+    return v
+
+
+@pytest.mark.slow
+def test_noncentral_sensor_without_errors_is_the_analytic_sensor(variant):
+    import mitsuba as mi
+
+    from render import noncentral_sensor as ncs
+    from render.engine import camera_scene_dict, render_camera
+    from tests.test_render import board_at
+
+    e = _render_rig(size=200).cameras[0]
+    b = board_at(30, origin=(20, 0, 1), square=0.1)
+    a = render_camera(e, [b], mode="analytic", spp=8, seed=1).image[..., 0]
+    d = camera_scene_dict(e, [b], mode="analytic", spp=8, seed=1)
+    ncs.register()
+    ideal = BuiltCamera(e.camera(), AssemblyErrors())
+    d["sensor"] = ncs.noncentral_sensor_dict(ideal, e.cam2world(), 8, 1)
+    scene = mi.load_dict(d)
+    mi.render(scene, spp=8, seed=1)
+    n = np.array(scene.sensors()[0].film().bitmap(raw=False))[..., 0]
+    assert a.max() > 0.5
+    assert (np.abs(n - a) > 1e-3).mean() <= TOL["sensor_same_frac"]
+
+
+@pytest.mark.slow
+def test_noncentral_sensor_mesh_and_forward_model_agree_on_corners(variant):
+    """The issue's camera (pinhole 2 mm off the focus across the axis, 1 deg tilt), 400 px,
+    32 spp: cornerSubPix in both renders against the forward model's labels. Measured
+    (2026-12-16): mean offset 0.005 / 0.0005 px (phi 0 / 35 deg), non-central vs mesh mean
+    distance 0.015 / 0.020 px; the labels move 12 px from the ideal camera's."""
+    from render.engine import render_camera
+    from render.labels import corner_visibility
+    from tests.test_render import board_at, subpix
+
+    rig = _render_rig({"pinhole_offset_mm": [2.0, 0.0, 0.0], "camera_tilt_deg": [1.0, 0.0]})
+    ideal = _render_rig().cameras[0]
+    e = rig.cameras[0]
+    for phi in (0, 35):
+        b = board_at(phi, origin=(20, 0, 1), square=0.1)
+        uv, vis = corner_visibility(e, [b])["b"]
+        uv0, _ = corner_visibility(ideal, [b])["b"]
+        assert vis.sum() == 70
+        assert np.linalg.norm(uv - uv0, axis=1).mean() > 5.0  # the errors matter here
+        nc = render_camera(e, [b], mode="analytic", spp=32, seed=1).image[..., 0]
+        mesh = render_camera(e, [b], mode="mesh", spp=32, seed=1).image[..., 0]
+        dn = subpix(nc, uv[vis]) - uv[vis]
+        dm = subpix(mesh, uv[vis]) - uv[vis]
+        for d in (dn, dm):
+            assert np.abs(d.mean(axis=0)).max() <= TOL["built_corner_px"], phi
+            assert np.sqrt((d**2).sum(axis=1).mean()) < TOL["corner_rms_px"]
+        assert np.linalg.norm(dn - dm, axis=1).mean() <= TOL["built_corner_px"], phi
+
+
+# --------------------------------------------------------------------------- the budget
+def _study_rig():
+    return parse_rig(_rig())
+
+
+def _region(step=0.25):
+    from omnistereo.commands.tolerance import _region as region
+
+    return region(_study_rig(), None, step)[0]
+
+
+def test_zero_errors_triangulate_exactly_and_nominal_E():
+    from optimize.error_model import CameraArrays, point_errors
+    from optimize.tolerance import Study, nominal_errors
+
+    rig, P = _study_rig(), _region()
+    st = Study(rig, P)
+    assert len(st.P) > 100
+    assert np.abs(st.triangulate({}) - st.P).max() < 1e-9
+    # the built camera with zero errors is the same camera: still exact
+    assert np.abs(st.triangulate({0: AssemblyErrors()}) - st.P).max() < 1e-9
+    cams = CameraArrays.from_cameras(rig.omni_cameras(), rig.cam2worlds())
+    E = point_errors(P, cams.take(0), cams.take(1))
+    assert nominal_errors(rig, P)["E_w"] == float(E[np.isfinite(E)].max())
+
+
+def test_first_order_is_linear_and_predicts_the_error():
+    from optimize.tolerance import PARAMETERS, Study, _errors
+
+    st = Study(_study_rig(), _region())
+    for p in PARAMETERS:
+        J = st.derivative(0, p)
+        J4 = st.derivative(0, p, scale=0.25)
+        s = np.linalg.norm(J, axis=1)
+        assert np.nanmax(s) > 0, p.name
+        assert np.nanmax(np.abs(J - J4)) <= TOL["tolerance_linear_rel"] * np.nanmax(s), p.name
+        # a value twice the step: the triangulated point moves by J t (the second-order term
+        # is largest near the axis: 6 % of the worst J t at a 0.1 mm pinhole offset there)
+        t = 2 * p.step
+        err = st.triangulate({0: _errors(p, t, st.cams[0])}) - st.P
+        ok = np.isfinite(err).all(axis=1)
+        pred = J[ok] * t
+        rel = np.linalg.norm(err[ok] - pred, axis=1).max() / np.linalg.norm(pred, axis=1).max()
+        assert rel <= TOL["tolerance_linear_rel"], p.name
+
+
+def test_budget_value_reaches_the_budget():
+    from optimize.tolerance import PARAMETERS, Study, ToleranceSpec, _errors, first_order
+
+    rig, P = _study_rig(), _region()
+    budget = 0.005
+    fo = first_order(rig, P, ToleranceSpec(), budget)
+    assert fo["combined"] is not None and fo["within_budget"]  # an all-zero spec
+    st = Study(rig, P)
+    rows = {(r["camera"], r["parameter"]): r for r in fo["rows"]}
+    assert len(rows) == 2 * len(PARAMETERS)
+    for name in ("pinhole_x", "camera_tilt_y", "mount_z", "eccentricity"):
+        p = next(q for q in PARAMETERS if q.name == name)
+        t = rows[("right", name)]["max_within_budget"]
+        err = np.linalg.norm(st.triangulate({1: _errors(p, t, st.cams[1])}) - st.P, axis=1)
+        assert abs(np.nanmax(err) / budget - 1) <= 5 * TOL["tolerance_linear_rel"], name
+
+
+def test_monte_carlo_agrees_with_first_order_for_small_tolerances():
+    from omnistereo.commands.tolerance import DEFAULT_SPEC
+    from optimize.tolerance import load_spec, monte_carlo
+
+    spec = load_spec(DEFAULT_SPEC)
+    a = monte_carlo(_study_rig(), _region(0.5), spec, 8, 3)
+    b = monte_carlo(_study_rig(), _region(0.5), spec, 8, 3)
+    assert a == b
+    assert a["worst_mm"]["mean"] > 0.1
+    assert a["worst_vs_prediction_rel"]["max"] <= 5 * TOL["tolerance_linear_rel"]
+
+
+# --------------------------------------------------------------------------- the command
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_tolerance_command_outputs_and_determinism(tmp_path, capsys):
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "3", "--seed", "7"]
+    assert main([*argv, "--out", str(tmp_path / "a")]) == 0, capsys.readouterr().err
+    assert main([*argv, "--out", str(tmp_path / "b")]) == 0
+    assert (tmp_path / "a" / "budget.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for f in ("tolerance.json", "report.md", "rig.json"):
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+    rep = json.loads((tmp_path / "a" / "tolerance.json").read_text())
+    assert rep["monte_carlo"]["trials"] == 3 and rep["nominal"]["E_w"] > 0
+    assert "pinhole_x" in (tmp_path / "a" / "report.md").read_text()
+    assert "pinhole_x +-" in capsys.readouterr().out
+    # the budget as a fraction of E_w: the same sensitivities, every bound scaled
+    assert main([*argv, "--out", str(tmp_path / "c"), "--budget-ew", "0.1"]) == 0
+    rep_c = json.loads((tmp_path / "c" / "tolerance.json").read_text())
+    E_w = rep["nominal"]["E_w"]
+    assert rep_c["budget"] == {"m": 0.1 * E_w, "fraction_of_E_w": 0.1}
+    r0, r1 = rep["first_order"]["rows"][0], rep_c["first_order"]["rows"][0]
+    ratio = r1["max_within_budget"] / r0["max_within_budget"]
+    assert abs(ratio - 0.1 * E_w / 0.01) < 1e-12 * ratio
+
+
+def test_failed_study_leaves_the_earlier_result_whole(tmp_path, monkeypatch):
+    from omnistereo.cli import main
+    from omnistereo.commands import tolerance as cmd
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    out = tmp_path / "out"
+    argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "0", "--out", str(out)]
+    assert main(argv) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def boom(rep):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(cmd, "report_md", boom)
+    assert main([*argv[:-1], str(out), "--budget-cm", "2"]) == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "rig.json"]
+
+
+@pytest.mark.parametrize(
+    "spec, words",
+    [
+        ("[tolerances]\npinhole_across_mm = -0.1\n", "greater than or equal"),
+        ("[tolerances]\npinhole_across_mm = nan\n", "finite"),
+        ("[tolerances]\npinhole_acros_mm = 0.1\n", "unknown key"),
+        ("[tolerances]\nmount_position_mm = 1e6\n", "less than or equal"),
+        ("[tolerances]\ncamera_tilt_deg = '0.1'\n", "number"),
+        ("pinhole_across_mm = 0.1\n", "unknown key"),
+        ("", "tolerances] missing"),
+        ("[tolerances\n", "TOML"),
+    ],
+)
+def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, spec, words):
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    s = _write(tmp_path, "tol.toml", spec)
+    out = tmp_path / "out"
+    assert main(["tolerance", str(rig), "--spec", str(s), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and words.lower() in err.lower(), err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--budget-cm", "-1"],
+        ["--budget-cm", "nan"],
+        ["--budget-cm", "1e9"],
+        ["--trials", "-1"],
+        ["--trials", "1000000000"],
+        ["--seed", "-3"],
+        ["--step", "0"],
+        ["--budget-ew", "-0.1"],
+        ["--budget-ew", "nan"],
+        ["--budget-ew", "0.1", "--budget-cm", "1"],
+        ["--render-trials", "-1"],
+        ["--spp", "0"],
+    ],
+)
+def test_bad_arguments_exit_2(tmp_path, capsys, extra):
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    out = tmp_path / "out"
+    assert main(["tolerance", str(rig), "--out", str(out), *extra]) == 2
+    assert "\n" not in capsys.readouterr().err.strip()
+    assert not out.exists()
+
+
+def test_misassembled_or_calibrated_rig_refused(tmp_path, capsys):
+    from omnistereo.cli import main
+
+    rig = _write(
+        tmp_path,
+        "rig.json",
+        parse_rig(_rig({"pinhole_offset_mm": [1.0, 0.0, 0.0]})).to_json(),
+    )
+    assert main(["tolerance", str(rig), "--out", str(tmp_path / "o")]) == 2
+    assert "assembly" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_new_assembly_errors_reuse_the_compiled_kernel(variant):
+    """Every number of the non-central sensor is opaque: new errors and poses launch only the
+    kernels the first built camera compiled."""
+    from render.engine import render_camera
+    from scenes.targets import Checkerboard
+    from tests.jitcount import jit_kernels
+
+    board = [Checkerboard("b", 7, 10, 0.05, (0.0, 1.0, 1.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))]
+
+    def cam(asm, x=0.0):
+        c = {"eccentricity": 2.0, "perspective_fov_deg": 60.0, "image_size": 120}
+        e = dict(c, name="c", position=[x, 0.0, 1.0], axis=[0.0, 1.0, 0.0], assembly=asm)
+        return parse_rig({"cameras": [e]}).cameras[0]
+
+    a = cam({"pinhole_offset_mm": [1.0, 0.0, 0.0]})
+    first = jit_kernels(lambda: render_camera(a, board, spp=4, seed=1))
+    first |= jit_kernels(lambda: render_camera(a, board, spp=4, seed=2))
+    assert first
+    others = (
+        cam({"pinhole_offset_mm": [0.0, -0.7, 0.4], "camera_tilt_deg": [0.5, 0.2]}, 0.2),
+        cam({"mirror_tilt_deg": [0.3, 0.0], "eccentricity": 2.05, "rim_radius": 0.031}),
+        cam({"mount_rotation_deg": [0.0, 0.0, 2.0], "mount_offset_mm": [5.0, 0.0, 0.0]}, -0.1),
+    )
+    for e in others:
+        again = jit_kernels(lambda e=e: render_camera(e, board, spp=4, seed=2))
+        assert again <= first, (again - first, [len(h) for h in (first, again)])
+
+
+@pytest.mark.slow
+def test_rendered_check_agrees_with_the_forward_model(tmp_path, capsys, variant):
+    """Rendered Monte Carlo (1 drawn rig + the ideal one, 8 spp): corners detected in the
+    physical renders and triangulated with the nominal model land where the forward model
+    puts them, to within a few times the ideal rig's own detection error."""
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    spec = _write(
+        tmp_path,
+        "tol.toml",
+        "[tolerances]\npinhole_across_mm = 0.2\ncamera_tilt_deg = 0.2\nmount_position_mm = 2.0\n",
+    )
+    out = tmp_path / "out"
+    argv = ["tolerance", str(rig), "--spec", str(spec), "--out", str(out), "--trials", "0"]
+    assert main([*argv, "--render-trials", "1", "--spp", "8", "--step", "0.5"]) == 0, (
+        capsys.readouterr().err
+    )
+    rc = json.loads((out / "tolerance.json").read_text())["rendered"]
+    ideal, drawn = rc["per_trial"]
+    assert ideal["points"] > 50 and drawn["points"] > 50
+    floor = rc["ideal_rig_rendered_mean_mm"]
+    assert drawn["forward_mm"]["mean"] > 5 * floor  # the errors matter here
+    assert drawn["rendered_minus_forward_mm"]["mean"] <= 3 * floor + 0.5
+    f, o = drawn["forward_mm"]["mean"], drawn["first_order_mm"]["mean"]
+    assert abs(f - o) <= 5 * TOL["tolerance_linear_rel"] * f
+    assert (out / "renders" / "0001" / "labels.json").exists()
+
+
+def test_ideal_calibration_absorbs_central_errors_only():
+    """Mounting and eccentricity errors keep the camera central: the fitted Mei model + pose
+    removes them; a pinhole off the focus leaves the non-central residual (measured 0.037 mm
+    worst of 64 mm for 0.2 mm)."""
+    from optimize.tolerance import Study, monte_carlo, parse_spec
+
+    st = Study(_study_rig(), _region(0.5))
+    central = AssemblyErrors(
+        mount_offset_mm=(3.0, 2.0, 1.0), mount_rotation_deg=(0.2, 0.1, 0.3), eccentricity=2.02
+    )
+    raw = np.linalg.norm(st.triangulate({0: central}) - st.P, axis=1)
+    cal = np.linalg.norm(st.calibrated({0: central}) - st.P, axis=1)
+    assert np.nanmax(raw) > 0.01
+    assert np.nanmax(cal) <= TOL["calibrated_absorbed_m"]
+    off = AssemblyErrors(pinhole_offset_mm=(0.2, 0.0, 0.0))
+    raw = np.linalg.norm(st.triangulate({1: off}) - st.P, axis=1)
+    cal = np.linalg.norm(st.calibrated({1: off}) - st.P, axis=1)
+    assert 10 * TOL["calibrated_absorbed_m"] < np.nanmax(cal) < 0.01 * np.nanmax(raw)
+    spec = parse_spec({"tolerances": {"pinhole_across_mm": 0.1, "mount_position_mm": 1.0}})
+    mc = monte_carlo(_study_rig(), _region(0.5), spec, 2, 0, calibrated=True)
+    assert mc["calibrated_worst_mm"]["max"] < 0.05 * mc["worst_mm"]["mean"]
+
+
+def test_mesh_stand_ins_are_the_built_mirror_and_pinhole():
+    """Mesh mode's stand-in camera has the built mirror's a, b, c and rim; the pinhole pose
+    carries the nominal pinhole onto the built one (and is the identity without errors)."""
+    cam = _camera()
+    ideal = BuiltCamera(cam, AssemblyErrors())
+    assert np.abs(ideal.pinhole_pose() - np.eye(4)).max() < 1e-15
+    assert np.abs(ideal.mirror_pose() - np.eye(4)).max() < 1e-15
+    m0 = ideal.mirror_camera()
+    assert abs(m0.a - cam.a) < 1e-15 and abs(m0.tau_max - cam.tau_max) < 1e-12
+    b = BuiltCamera(cam, EVERYTHING)
+    m = b.mirror_camera()
+    g = b.mirror
+    for k in ("a", "b", "c"):
+        assert abs(getattr(m, k) - g[k]) <= 1e-12 * g["c"], k
+    assert m.rim_radius == g["rim"] and m.eccentricity == g["eps"]
+    F, R = b.pinhole
+    T = b.pinhole_pose()
+    assert np.abs(T[:3, :3] @ cam.pinhole + T[:3, 3] - F).max() < 1e-15
+    assert np.abs(T[:3, :3] - R).max() == 0.0
