@@ -392,9 +392,19 @@ def test_all_or_nothing_commits_both_results_or_neither(tmp_path):
 def test_design_with_preview_on_a_full_disk_writes_neither(tmp_path, monkeypatch, capsys):
     """``design --out rig.json --preview P``: the preview fails writing (ENOSPC): exit 1,
     and rig.json is not written either."""
-    import omnistereo.preview_cli as pc
+    import importlib
+    from pathlib import Path
+
+    import omnistereo
     from omnistereo.cli import main
     from scenes.room import EXAMPLES
+
+    # design imports design_preview when it runs: patch the module it imports it from (the
+    # command modules of the house order, or the plug-in module before them)
+    where = "omnistereo.commands.preview"
+    if not (Path(omnistereo.__file__).parent / "commands" / "preview.py").exists():
+        where = "omnistereo.preview_cli"
+    pc = importlib.import_module(where)
 
     def full_disk(args, rig, room):
         with atomic_dir(args.preview, kind="preview") as tmp:
