@@ -397,6 +397,8 @@ def _check_dest(dest: Path, want_dir: bool, kind: str | None = None, inputs=()) 
         if want_dir:
             _replaceable(dest)
         check_kind(dest, kind)
+    if kind not in (None, "dataset", "sample"):
+        _outside_datasets(dest)
     for parent in [dest.parent, *dest.parent.parents]:
         if parent.exists():
             if not parent.is_dir():
@@ -404,6 +406,17 @@ def _check_dest(dest: Path, want_dir: bool, kind: str | None = None, inputs=()) 
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise InputError(f"{dest}: cannot write in {parent} (no permission or read-only)")
             break
+
+
+def _outside_datasets(dest: Path) -> None:
+    """Refuse a result of another command inside a dataset (``dataset verify`` would report
+    it as a stray, and a resume does not expect it): the dataset command alone writes there."""
+    for up in real_path(dest).parents:
+        if any(os.path.exists(up / name) for name, kind in SIGNATURES if kind == "dataset"):
+            raise InputError(
+                f"{dest}: is inside the dataset {up} (only omnistereo dataset writes there); "
+                "give another --out"
+            )
 
 
 def _same(a: Path, b: Path) -> bool:
