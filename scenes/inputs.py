@@ -26,6 +26,9 @@ Bounds (each quantity has one bound with one meaning; every reader checks agains
 ``MAX_DISTORTION``        ``|k1|, |k2|, |p1|, |p2|``
 ``MAX_TEXT_BYTES``        a spec, rig, targets or calibration file, bytes
 ``MAX_DATA_BYTES``        a region's points or mesh file, bytes
+``MAX_CAMERAS``           cameras of one rig file
+``MAX_BOARDS``            boards of one targets file
+``MAX_PARTS``             boxes of one region; obstacles of one room
 ========================  =================================================================
 """
 
@@ -57,6 +60,9 @@ MAX_FOCAL_PX = 1e6
 MAX_DISTORTION = 100.0
 MAX_TEXT_BYTES = 16 * 2**20
 MAX_DATA_BYTES = 256 * 2**20
+MAX_CAMERAS = 64
+MAX_BOARDS = 100
+MAX_PARTS = 1000
 
 
 def check_spp(spp, what: str = "--spp") -> int:

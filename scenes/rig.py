@@ -39,6 +39,7 @@ from scenes.camera import (
 )
 from scenes.errors import InputError
 from scenes.inputs import (
+    MAX_CAMERAS,
     MAX_COORD_M,
     MAX_DISTORTION,
     MAX_FOCAL_PX,
@@ -278,7 +279,7 @@ class Rig(BaseModel):
 
     method: str | None = None
     criterion: dict | None = None
-    cameras: list[CameraEntry] = Field(min_length=1)
+    cameras: list[CameraEntry] = Field(min_length=1, max_length=MAX_CAMERAS)
 
     @model_validator(mode="after")
     def _distinct(self):

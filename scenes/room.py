@@ -33,6 +33,7 @@ from scenes.inputs import (  # mem_available: looked up in this module (tests pa
     MAX_COORD_M,
     MAX_DATA_BYTES,
     MAX_IMAGE_SIZE,
+    MAX_PARTS,
     Int,
     Num,
     Vec3,
@@ -139,7 +140,7 @@ class Region(_Strict):
     """
 
     box: Box | None = None
-    boxes: list[Box] | None = None
+    boxes: list[Box] | None = Field(default=None, max_length=MAX_PARTS)
     points: str | None = Field(default=None, description="CSV/whitespace file of x y z rows")
     mesh: str | None = Field(default=None, description="closed mesh (STL/OBJ/PLY) volume")
     step: Num | None = Field(default=None, ge=MIN_STEP_M, description="sample spacing, metres")
@@ -213,7 +214,11 @@ class Region(_Strict):
             step = self.step or self.default_step(default_count, base_dir)
         elif not (math.isfinite(step) and step >= MIN_STEP_M):
             raise InputError(f"sample step must be finite and >= {MIN_STEP_M:g} m (got {step})")
-        parts = [b.grid(step) for b in self.all_boxes()]
+        boxes = self.all_boxes()
+        if len(boxes) > 1:  # each box is bounded alone; so is their union, before any grid
+            n = sum(float(np.prod([float(k) for k in b.grid_counts(step)])) for b in boxes)
+            check_sample_count(n, "region", step)
+        parts = [b.grid(step) for b in boxes]
         base = Path(base_dir) if base_dir is not None else Path(".")
         if self.points is not None:
             parts.append(self._points(base))
@@ -292,7 +297,7 @@ class Room(_Strict):
     camera: CameraSpec
     measurement: Region
     placement: Region
-    obstacle: list[Obstacle] = Field(default_factory=list)
+    obstacle: list[Obstacle] = Field(default_factory=list, max_length=MAX_PARTS)
     #: folder the room file was read from (relative file names in regions resolve there)
     base_dir: str | None = None
 

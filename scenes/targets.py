@@ -32,7 +32,16 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from scenes.errors import InputError
-from scenes.inputs import MAX_COORD_M, Int, Num, Vec3, finite_within, read_toml, validate
+from scenes.inputs import (
+    MAX_BOARDS,
+    MAX_COORD_M,
+    Int,
+    Num,
+    Vec3,
+    finite_within,
+    read_toml,
+    validate,
+)
 from scenes.outputs import validate_name
 
 #: width of the white margin around the pattern, in squares
@@ -141,7 +150,7 @@ class _BoardSpec(BaseModel):
 
 class _TargetsFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    board: list[_BoardSpec] = Field(min_length=1)
+    board: list[_BoardSpec] = Field(min_length=1, max_length=MAX_BOARDS)
 
 
 def parse_targets(data: dict, source: str = "targets") -> list[Checkerboard]:

@@ -278,6 +278,69 @@ CASES = [
         "o",
         "absent",
     ),
+    (
+        "region-boxes-union-too-many",  # each box alone is allowed, their union is not
+        ["design", "{t}/r.toml", "--method", "search", "--out", "{t}/o.json"],
+        {
+            "r.toml": _room(
+                "box = { min = [-5.0, 0.0, 0.0], max = [5.0, 2.5, 5.0] }",
+                "step = 0.015\nboxes = ["
+                + ", ".join(
+                    f"{{ min = [{x}.0, 0.0, 0.0], max = [{x + 1}.0, 1.0, 1.0] }}" for x in range(10)
+                )
+                + "]",
+            )
+        },
+        2,
+        f"region: about {10 * (round(1 / 0.015) + 1) ** 3:.3g} samples at step 0.015 m",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-too-many-obstacles",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {
+            "r.toml": ROOM_TEXT
+            + "".join(
+                f"\n[[obstacle]]\nbox = {{ min = [0.0, 1.0, {k * 1e-3}], max = [0.1, 1.1, 0.1] }}"
+                for k in range(1001)
+            )
+        },
+        2,
+        "[obstacle] List should have at most 1000 items",
+        "o.json",
+        "absent",
+    ),
+    (
+        "rig-too-many-cameras",  # (the pairwise checks would take minutes before)
+        _export("{t}/rig.json"),
+        {
+            "rig.json": json.dumps(
+                {
+                    "cameras": [
+                        {**json.loads(RIG)["cameras"][0], "name": f"c{k}", "position": [k, 0, 1]}
+                        for k in range(65)
+                    ]
+                }
+            )
+        },
+        2,
+        "[cameras] List should have at most 64 items",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "targets-too-many-boards",
+        ["render", "{t}/rig.json", "--targets", "{t}/t.toml", "--out", "{t}/o"],
+        {
+            "rig.json": RIG,
+            "t.toml": "".join(_targets(name=f'"b{k}"') + "\n" for k in range(101)),
+        },
+        2,
+        "[board] List should have at most 100 items",
+        "o",
+        "absent",
+    ),
     # --- --out that no write can fix, in every command
     (
         "design-out-is-dir",
