@@ -197,7 +197,8 @@ def output_lock(dest) -> Iterator[None]:
     lp = _lock_path(dest)
     while True:
         with checked(lp):
-            fd = os.open(lp, os.O_RDWR | os.O_CREAT, 0o644)
+            # O_NOFOLLOW: a symlink planted at the lock path never truncates its target
+            fd = os.open(lp, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

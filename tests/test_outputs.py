@@ -454,3 +454,15 @@ def test_a_file_result_is_replaced_only_by_its_own_kind(tmp_path, content, kind,
         return
     write_json_atomic(dest, {"new": 1}, kind=kind)
     assert json.loads(dest.read_text()) == {"new": 1} and _siblings(dest) == []
+
+
+def test_a_symlink_at_the_lock_path_is_never_followed(tmp_path):
+    """A lock path that is a symlink (planted, or left by something else) is refused; its
+    target is not truncated."""
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me")
+    (tmp_path / ".out.lock").symlink_to(precious)
+    with pytest.raises(InputError, match="cannot write"):
+        with atomic_dir(tmp_path / "out"):
+            pass
+    assert precious.read_text() == "keep me" and not (tmp_path / "out").exists()
