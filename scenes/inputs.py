@@ -27,6 +27,9 @@ Bounds (each quantity has one bound with one meaning; every reader checks agains
 ``MAX_TEXT_BYTES``        a spec, rig, targets or calibration file, bytes
 ``MAX_DATA_BYTES``        a region's points or mesh file, bytes
 ``MAX_CAMERAS``           cameras of one rig file
+``MIN_FOV_DEG``           a pinhole's full FOV, degrees (``MIN_FOV_DEG <= fov < 180``)
+``MAX_ECCENTRICITY``      a designed mirror's eccentricity (``1 < e <= MAX_ECCENTRICITY``)
+``MIN_RIM_M, MAX_RIM_M``  a mirror's rim radius, metres
 ``MAX_BOARDS``            boards of one targets file
 ``MAX_PARTS``             boxes of one region; obstacles of one room
 ========================  =================================================================
@@ -42,7 +45,7 @@ import tomllib
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import Strict, ValidationError
+from pydantic import Field, Strict, ValidationError
 
 from scenes.errors import InputError
 
@@ -61,8 +64,18 @@ MAX_DISTORTION = 100.0
 MAX_TEXT_BYTES = 16 * 2**20
 MAX_DATA_BYTES = 256 * 2**20
 MAX_CAMERAS = 64
+MIN_FOV_DEG = 1.0
+MAX_ECCENTRICITY = 1e6
+MIN_RIM_M, MAX_RIM_M = 1e-4, 10.0
 MAX_BOARDS = 100
 MAX_PARTS = 1000
+
+
+#: the designed camera's numbers, one bound each, shared by room and rig files (NaN and inf
+#: fail the bounds; past them the closed forms overflow)
+FovDeg = Annotated[Num, Field(ge=MIN_FOV_DEG, lt=180)]
+Eccentricity = Annotated[Num, Field(gt=1, le=MAX_ECCENTRICITY)]
+RimRadius = Annotated[Num, Field(ge=MIN_RIM_M, le=MAX_RIM_M)]
 
 
 def check_spp(spp, what: str = "--spp") -> int:

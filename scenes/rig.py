@@ -45,8 +45,11 @@ from scenes.inputs import (
     MAX_FOCAL_PX,
     MAX_IMAGE_SIZE,
     MAX_XI,
+    Eccentricity,
+    FovDeg,
     Int,
     Num,
+    RimRadius,
     Vec3,
     finite_within,
     read_json_object,
@@ -113,11 +116,11 @@ class CameraEntry(BaseModel):
     name: str = Field(min_length=1)
     position: Vec3
     axis: Vec3 | None = None  # optional when ``rotation`` is given
-    eccentricity: Num | None = Field(default=None, gt=1)
-    perspective_fov_deg: Num | None = Field(default=None, gt=0, lt=180)
+    eccentricity: Eccentricity | None = None
+    perspective_fov_deg: FovDeg | None = None
     image_size: Int | None = Field(default=None, ge=16, le=MAX_IMAGE_SIZE)
     phi_max_deg: Num | None = None
-    mirror_rim_radius: Num = Field(default=DEFAULT_RIM_RADIUS, gt=0, le=MAX_COORD_M)
+    mirror_rim_radius: RimRadius = DEFAULT_RIM_RADIUS
     # a calibrated camera, Mei's unified model (scenes.camera.MeiCamera): "model": "mei"
     model: Literal["hyperbolic", "mei"] | None = None
     xi: Xi | None = None

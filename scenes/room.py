@@ -34,8 +34,11 @@ from scenes.inputs import (  # mem_available: looked up in this module (tests pa
     MAX_DATA_BYTES,
     MAX_IMAGE_SIZE,
     MAX_PARTS,
+    Eccentricity,
+    FovDeg,
     Int,
     Num,
+    RimRadius,
     Vec3,
     check_file,
     mem_available,
@@ -268,10 +271,10 @@ class Obstacle(_Strict):
 
 
 class CameraSpec(_Strict):
-    perspective_fov_deg: Num = Field(gt=0, lt=180)
+    perspective_fov_deg: FovDeg
     image_size: Int = Field(ge=16, le=MAX_IMAGE_SIZE)
-    eccentricity: Num | None = Field(default=None, gt=1)
-    mirror_rim_radius: Num | None = Field(default=None, gt=0)
+    eccentricity: Eccentricity | None = None
+    mirror_rim_radius: RimRadius | None = None
 
     @field_validator("eccentricity", "perspective_fov_deg", "mirror_rim_radius")
     @classmethod

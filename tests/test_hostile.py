@@ -341,6 +341,51 @@ CASES = [
         "o",
         "absent",
     ),
+    (
+        "rig-eccentricity-1e300",  # overflowed in the closed forms: exit 1, warnings on stderr
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _rig(eccentricity=1e300)},
+        2,
+        "less than or equal to 1000000",
+        "o",
+        "absent",
+    ),
+    (
+        "rig-fov-1e-300",  # a focal length of 1e302 px: overflow warnings, a black image
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _rig(perspective_fov_deg=1e-300)},
+        2,
+        "greater than or equal to 1",
+        "o",
+        "absent",
+    ),
+    (
+        "rig-rim-1e-300",
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _rig(mirror_rim_radius=1e-300)},
+        2,
+        "greater than or equal to 0.0001",
+        "o",
+        "absent",
+    ),
+    (
+        "room-fov-tiny",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": _room("perspective_fov_deg = 60", "perspective_fov_deg = 0.5")},
+        2,
+        "[camera.perspective_fov_deg] Input should be greater than or equal to 1",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-eccentricity-huge",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": _room("image_size = 600", "image_size = 600\neccentricity = 1e300")},
+        2,
+        "[camera.eccentricity] Input should be less than or equal to 1000000",
+        "o.json",
+        "absent",
+    ),
     # --- --out that no write can fix, in every command
     (
         "design-out-is-dir",

@@ -45,7 +45,7 @@ def test_example_rooms_load():
         ("max = [5.0, 2.5, 5.0]", "max = [-6.0, 2.5, 5.0]", "min > max along x"),
         ("box = { min = [-5.0, 0.0, 0.0], max = [5.0, 2.5, 5.0] }", "", "region is empty"),
         ("perspective_fov_deg = 60", "perspective_fov_deg = 180", "less than 180"),
-        ("perspective_fov_deg = 60", "perspective_fov_deg = 0", "greater than 0"),
+        ("perspective_fov_deg = 60", "perspective_fov_deg = 0", "greater than or equal to 1"),
         ("image_size = 600", "image_size = 600\neccentricity = 1.0", "greater than 1"),
         ("image_size = 600", "image_size = 600\neccentricity = 0.5", "greater than 1"),
         ("image_size = 600", "image_size = 0", "image_size"),
