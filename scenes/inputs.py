@@ -23,6 +23,7 @@ Bounds (each quantity has one bound with one meaning; every reader checks agains
 ``MAX_SEED``              largest seed, inclusive: seeds are ``0 <= seed < 2**32``
 ``MAX_XI``                Mei's xi, inclusive (``0 <= xi <= MAX_XI``)
 ``MAX_FOCAL_PX``          fx, fy, ``|skew|``, ``|cx|``, ``|cy|``, pixels
+``MIN_FOCAL_PX``          fx, fy, pixels
 ``MAX_DISTORTION``        ``|k1|, |k2|, |p1|, |p2|``
 ``MAX_TEXT_BYTES``        a spec, rig, targets or calibration file, bytes
 ``MAX_DATA_BYTES``        a region's points or mesh file, bytes
@@ -60,6 +61,7 @@ MAX_SPP = 4096  # beyond it corner accuracy no longer improves measurably
 MAX_SEED = 2**32 - 1  # Mitsuba's samplers and numpy both take a uint32
 MAX_XI = 100.0
 MAX_FOCAL_PX = 1e6
+MIN_FOCAL_PX = 1.0  # under one pixel a whole hemisphere images into a pixel (1e-300: 1/0)
 MAX_DISTORTION = 100.0
 MAX_TEXT_BYTES = 16 * 2**20
 MAX_DATA_BYTES = 256 * 2**20

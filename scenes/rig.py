@@ -45,6 +45,7 @@ from scenes.inputs import (
     MAX_FOCAL_PX,
     MAX_IMAGE_SIZE,
     MAX_XI,
+    MIN_FOCAL_PX,
     Eccentricity,
     FovDeg,
     Int,
@@ -67,7 +68,7 @@ MIN_BASELINE = 1e-6
 
 #: a calibrated camera's numbers, one bound each (scenes/inputs.py); NaN and inf fail the bounds
 Xi = Annotated[Num, Field(ge=0, le=MAX_XI)]
-Focal = Annotated[Num, Field(gt=0, le=MAX_FOCAL_PX)]
+Focal = Annotated[Num, Field(ge=MIN_FOCAL_PX, le=MAX_FOCAL_PX)]
 Pixels = Annotated[Num, Field(ge=-MAX_FOCAL_PX, le=MAX_FOCAL_PX)]
 Distortion = Annotated[Num, Field(ge=-MAX_DISTORTION, le=MAX_DISTORTION)]
 Side = Annotated[Int, Field(ge=2, le=MAX_IMAGE_SIZE)]

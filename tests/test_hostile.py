@@ -1203,6 +1203,15 @@ CASES = [
         "absent",
     ),
     (
+        "rig-mei-fx-1e-300",  # was an internal error (ZeroDivisionError) in the render
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _mei_rig(fx=1e-300)},
+        2,
+        "[cameras.0.fx] Input should be greater than or equal to 1",
+        "o",
+        "absent",
+    ),
+    (
         "rig-mei-k1-huge",
         _export("{t}/rig.json"),
         {"rig.json": _mei_rig(k1=1e300)},
