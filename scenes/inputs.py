@@ -190,6 +190,8 @@ def read_toml(path, what: str = "TOML file") -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise InputError(f"{path}: not valid TOML ({str(err).splitlines()[0]})") from None
+    except RecursionError:  # tomllib recurses per nesting level
+        raise InputError(f"{path}: not valid TOML (nested too deeply)") from None
 
 
 def _no_constant(name: str):

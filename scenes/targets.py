@@ -49,6 +49,7 @@ BORDER_SQUARES = 1.0
 #: bounds of a targets file: inner corners per side, square size (metres)
 MAX_CORNERS = 200
 MAX_SQUARE_M = 10.0
+MIN_SQUARE_M = 1e-4
 
 
 @dataclass(frozen=True)
@@ -130,7 +131,7 @@ class _BoardSpec(BaseModel):
     name: str = Field(min_length=1)
     rows: Int = Field(ge=2, le=MAX_CORNERS)
     cols: Int = Field(ge=2, le=MAX_CORNERS)
-    square: Num = Field(gt=0, le=MAX_SQUARE_M)
+    square: Num = Field(ge=MIN_SQUARE_M, le=MAX_SQUARE_M)
     center: Vec3
     normal: Vec3
     up: Vec3 = (0.0, 0.0, 1.0)

@@ -386,6 +386,24 @@ CASES = [
         "o.json",
         "absent",
     ),
+    (
+        "room-nested-too-deeply",  # tomllib's RecursionError was an internal error
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": "a = " + "[" * 100000 + "]" * 100000},
+        2,
+        "not valid TOML (nested too deeply)",
+        "o.json",
+        "absent",
+    ),
+    (
+        "board-square-1e-300",  # rendered (exit 0) a board of no size
+        ["render", "{t}/rig.json", "--targets", "{t}/t.toml", "--out", "{t}/o"],
+        {"rig.json": RIG, "t.toml": _targets(square="1e-300")},
+        2,
+        "[board.0.square] Input should be greater than or equal to 0.0001",
+        "o",
+        "absent",
+    ),
     # --- --out that no write can fix, in every command
     (
         "design-out-is-dir",
