@@ -44,13 +44,18 @@ from scenes.camera import (
 )
 from scenes.errors import InputError
 from scenes.inputs import (
+    MAX_CAMERAS,
     MAX_COORD_M,
     MAX_DISTORTION,
     MAX_FOCAL_PX,
     MAX_IMAGE_SIZE,
     MAX_XI,
+    MIN_FOCAL_PX,
+    Eccentricity,
+    FovDeg,
     Int,
     Num,
+    RimRadius,
     Vec3,
     finite_within,
     read_json_object,
@@ -118,7 +123,7 @@ class Assembly(BaseModel):
 
 #: a calibrated camera's numbers, one bound each (scenes/inputs.py); NaN and inf fail the bounds
 Xi = Annotated[Num, Field(ge=0, le=MAX_XI)]
-Focal = Annotated[Num, Field(gt=0, le=MAX_FOCAL_PX)]
+Focal = Annotated[Num, Field(ge=MIN_FOCAL_PX, le=MAX_FOCAL_PX)]
 Pixels = Annotated[Num, Field(ge=-MAX_FOCAL_PX, le=MAX_FOCAL_PX)]
 Distortion = Annotated[Num, Field(ge=-MAX_DISTORTION, le=MAX_DISTORTION)]
 Side = Annotated[Int, Field(ge=2, le=MAX_IMAGE_SIZE)]
@@ -167,11 +172,11 @@ class CameraEntry(BaseModel):
     name: str = Field(min_length=1)
     position: Vec3
     axis: Vec3 | None = None  # optional when ``rotation`` is given
-    eccentricity: Num | None = Field(default=None, gt=1)
-    perspective_fov_deg: Num | None = Field(default=None, gt=0, lt=180)
+    eccentricity: Eccentricity | None = None
+    perspective_fov_deg: FovDeg | None = None
     image_size: Int | None = Field(default=None, ge=16, le=MAX_IMAGE_SIZE)
     phi_max_deg: Num | None = None
-    mirror_rim_radius: Num = Field(default=DEFAULT_RIM_RADIUS, gt=0, le=MAX_COORD_M)
+    mirror_rim_radius: RimRadius = DEFAULT_RIM_RADIUS
     # a calibrated camera, Mei's unified model (scenes.camera.MeiCamera): "model": "mei"
     model: Literal["hyperbolic", "mei"] | None = None
     xi: Xi | None = None
@@ -397,7 +402,7 @@ class Rig(BaseModel):
 
     method: str | None = None
     criterion: dict | None = None
-    cameras: list[CameraEntry] = Field(min_length=1)
+    cameras: list[CameraEntry] = Field(min_length=1, max_length=MAX_CAMERAS)
 
     @model_validator(mode="after")
     def _distinct(self):

@@ -33,8 +33,12 @@ from scenes.inputs import (  # mem_available: looked up in this module (tests pa
     MAX_COORD_M,
     MAX_DATA_BYTES,
     MAX_IMAGE_SIZE,
+    MAX_PARTS,
+    Eccentricity,
+    FovDeg,
     Int,
     Num,
+    RimRadius,
     Vec3,
     check_file,
     mem_available,
@@ -139,7 +143,7 @@ class Region(_Strict):
     """
 
     box: Box | None = None
-    boxes: list[Box] | None = None
+    boxes: list[Box] | None = Field(default=None, max_length=MAX_PARTS)
     points: str | None = Field(default=None, description="CSV/whitespace file of x y z rows")
     mesh: str | None = Field(default=None, description="closed mesh (STL/OBJ/PLY) volume")
     step: Num | None = Field(default=None, ge=MIN_STEP_M, description="sample spacing, metres")
@@ -213,7 +217,11 @@ class Region(_Strict):
             step = self.step or self.default_step(default_count, base_dir)
         elif not (math.isfinite(step) and step >= MIN_STEP_M):
             raise InputError(f"sample step must be finite and >= {MIN_STEP_M:g} m (got {step})")
-        parts = [b.grid(step) for b in self.all_boxes()]
+        boxes = self.all_boxes()
+        if len(boxes) > 1:  # each box is bounded alone; so is their union, before any grid
+            n = sum(float(np.prod([float(k) for k in b.grid_counts(step)])) for b in boxes)
+            check_sample_count(n, "region", step)
+        parts = [b.grid(step) for b in boxes]
         base = Path(base_dir) if base_dir is not None else Path(".")
         if self.points is not None:
             parts.append(self._points(base))
@@ -312,10 +320,10 @@ class Obstacle(_Strict):
 
 
 class CameraSpec(_Strict):
-    perspective_fov_deg: Num = Field(gt=0, lt=180)
+    perspective_fov_deg: FovDeg
     image_size: Int = Field(ge=16, le=MAX_IMAGE_SIZE)
-    eccentricity: Num | None = Field(default=None, gt=1)
-    mirror_rim_radius: Num | None = Field(default=None, gt=0)
+    eccentricity: Eccentricity | None = None
+    mirror_rim_radius: RimRadius | None = None
 
     @field_validator("eccentricity", "perspective_fov_deg", "mirror_rim_radius")
     @classmethod
@@ -341,7 +349,7 @@ class Room(_Strict):
     camera: CameraSpec
     measurement: Region
     placement: Region
-    obstacle: list[Obstacle] = Field(default_factory=list)
+    obstacle: list[Obstacle] = Field(default_factory=list, max_length=MAX_PARTS)
     #: folder the room file was read from (relative file names in regions resolve there)
     base_dir: str | None = None
 

@@ -32,7 +32,16 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from scenes.errors import InputError
-from scenes.inputs import MAX_COORD_M, Int, Num, Vec3, finite_within, read_toml, validate
+from scenes.inputs import (
+    MAX_BOARDS,
+    MAX_COORD_M,
+    Int,
+    Num,
+    Vec3,
+    finite_within,
+    read_toml,
+    validate,
+)
 from scenes.outputs import validate_name
 
 #: width of the white margin around the pattern, in squares
@@ -40,6 +49,7 @@ BORDER_SQUARES = 1.0
 #: bounds of a targets file: inner corners per side, square size (metres)
 MAX_CORNERS = 200
 MAX_SQUARE_M = 10.0
+MIN_SQUARE_M = 1e-4
 
 
 @dataclass(frozen=True)
@@ -121,7 +131,7 @@ class _BoardSpec(BaseModel):
     name: str = Field(min_length=1)
     rows: Int = Field(ge=2, le=MAX_CORNERS)
     cols: Int = Field(ge=2, le=MAX_CORNERS)
-    square: Num = Field(gt=0, le=MAX_SQUARE_M)
+    square: Num = Field(ge=MIN_SQUARE_M, le=MAX_SQUARE_M)
     center: Vec3
     normal: Vec3
     up: Vec3 = (0.0, 0.0, 1.0)
@@ -141,7 +151,7 @@ class _BoardSpec(BaseModel):
 
 class _TargetsFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    board: list[_BoardSpec] = Field(min_length=1)
+    board: list[_BoardSpec] = Field(min_length=1, max_length=MAX_BOARDS)
 
 
 def parse_targets(data: dict, source: str = "targets") -> list[Checkerboard]:

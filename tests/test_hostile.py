@@ -278,6 +278,132 @@ CASES = [
         "o",
         "absent",
     ),
+    (
+        "region-boxes-union-too-many",  # each box alone is allowed, their union is not
+        ["design", "{t}/r.toml", "--method", "search", "--out", "{t}/o.json"],
+        {
+            "r.toml": _room(
+                "box = { min = [-5.0, 0.0, 0.0], max = [5.0, 2.5, 5.0] }",
+                "step = 0.015\nboxes = ["
+                + ", ".join(
+                    f"{{ min = [{x}.0, 0.0, 0.0], max = [{x + 1}.0, 1.0, 1.0] }}" for x in range(10)
+                )
+                + "]",
+            )
+        },
+        2,
+        f"region: about {10 * (round(1 / 0.015) + 1) ** 3:.3g} samples at step 0.015 m",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-too-many-obstacles",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {
+            "r.toml": ROOM_TEXT
+            + "".join(
+                f"\n[[obstacle]]\nbox = {{ min = [0.0, 1.0, {k * 1e-3}], max = [0.1, 1.1, 0.1] }}"
+                for k in range(1001)
+            )
+        },
+        2,
+        "[obstacle] List should have at most 1000 items",
+        "o.json",
+        "absent",
+    ),
+    (
+        "rig-too-many-cameras",  # (the pairwise checks would take minutes before)
+        _export("{t}/rig.json"),
+        {
+            "rig.json": json.dumps(
+                {
+                    "cameras": [
+                        {**json.loads(RIG)["cameras"][0], "name": f"c{k}", "position": [k, 0, 1]}
+                        for k in range(65)
+                    ]
+                }
+            )
+        },
+        2,
+        "[cameras] List should have at most 64 items",
+        "o.yaml",
+        "absent",
+    ),
+    (
+        "targets-too-many-boards",
+        ["render", "{t}/rig.json", "--targets", "{t}/t.toml", "--out", "{t}/o"],
+        {
+            "rig.json": RIG,
+            "t.toml": "".join(_targets(name=f'"b{k}"') + "\n" for k in range(101)),
+        },
+        2,
+        "[board] List should have at most 100 items",
+        "o",
+        "absent",
+    ),
+    (
+        "rig-eccentricity-1e300",  # overflowed in the closed forms: exit 1, warnings on stderr
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _rig(eccentricity=1e300)},
+        2,
+        "less than or equal to 1000000",
+        "o",
+        "absent",
+    ),
+    (
+        "rig-fov-1e-300",  # a focal length of 1e302 px: overflow warnings, a black image
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _rig(perspective_fov_deg=1e-300)},
+        2,
+        "greater than or equal to 1",
+        "o",
+        "absent",
+    ),
+    (
+        "rig-rim-1e-300",
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _rig(mirror_rim_radius=1e-300)},
+        2,
+        "greater than or equal to 0.0001",
+        "o",
+        "absent",
+    ),
+    (
+        "room-fov-tiny",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": _room("perspective_fov_deg = 60", "perspective_fov_deg = 0.5")},
+        2,
+        "[camera.perspective_fov_deg] Input should be greater than or equal to 1",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-eccentricity-huge",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": _room("image_size = 600", "image_size = 600\neccentricity = 1e300")},
+        2,
+        "[camera.eccentricity] Input should be less than or equal to 1000000",
+        "o.json",
+        "absent",
+    ),
+    (
+        "room-nested-too-deeply",  # tomllib's RecursionError was an internal error
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {"r.toml": "a = " + "[" * 100000 + "]" * 100000},
+        2,
+        "not valid TOML (nested too deeply)",
+        "o.json",
+        "absent",
+    ),
+    (
+        "board-square-1e-300",  # rendered (exit 0) a board of no size
+        ["render", "{t}/rig.json", "--targets", "{t}/t.toml", "--out", "{t}/o"],
+        {"rig.json": RIG, "t.toml": _targets(square="1e-300")},
+        2,
+        "[board.0.square] Input should be greater than or equal to 0.0001",
+        "o",
+        "absent",
+    ),
     # --- --out that no write can fix, in every command
     (
         "design-out-is-dir",
@@ -629,6 +755,24 @@ CASES = [
         {"r.toml": ROOM_TEXT},
         2,
         "is a dataset",
+        "o",
+        "dataset",
+    ),
+    (
+        "render-inside-dataset",
+        ["render", "{t}/rig.json", "--out", "{t}/o/samples/extra"],
+        {"rig.json": RIG},
+        2,
+        "is inside the dataset",
+        "o",
+        "dataset",
+    ),
+    (
+        "export-inside-dataset",
+        _export("{t}/rig.json", out="{t}/o/cams.yaml"),
+        {"rig.json": RIG},
+        2,
+        "is inside the dataset",
         "o",
         "dataset",
     ),
@@ -1074,6 +1218,15 @@ CASES = [
         2,
         "not a number JSON allows",
         "o.yaml",
+        "absent",
+    ),
+    (
+        "rig-mei-fx-1e-300",  # was an internal error (ZeroDivisionError) in the render
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _mei_rig(fx=1e-300)},
+        2,
+        "[cameras.0.fx] Input should be greater than or equal to 1",
+        "o",
         "absent",
     ),
     (

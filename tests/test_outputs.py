@@ -392,9 +392,19 @@ def test_all_or_nothing_commits_both_results_or_neither(tmp_path):
 def test_design_with_preview_on_a_full_disk_writes_neither(tmp_path, monkeypatch, capsys):
     """``design --out rig.json --preview P``: the preview fails writing (ENOSPC): exit 1,
     and rig.json is not written either."""
-    import omnistereo.commands.preview as pc
+    import importlib
+    from pathlib import Path
+
+    import omnistereo
     from omnistereo.cli import main
     from scenes.room import EXAMPLES
+
+    # design imports design_preview when it runs: patch the module it imports it from (the
+    # command modules of the house order, or the plug-in module before them)
+    where = "omnistereo.commands.preview"
+    if not (Path(omnistereo.__file__).parent / "commands" / "preview.py").exists():
+        where = "omnistereo.preview_cli"
+    pc = importlib.import_module(where)
 
     def full_disk(args, rig, room):
         with atomic_dir(args.preview, kind="preview") as tmp:
@@ -444,3 +454,15 @@ def test_a_file_result_is_replaced_only_by_its_own_kind(tmp_path, content, kind,
         return
     write_json_atomic(dest, {"new": 1}, kind=kind)
     assert json.loads(dest.read_text()) == {"new": 1} and _siblings(dest) == []
+
+
+def test_a_symlink_at_the_lock_path_is_never_followed(tmp_path):
+    """A lock path that is a symlink (planted, or left by something else) is refused; its
+    target is not truncated."""
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me")
+    (tmp_path / ".out.lock").symlink_to(precious)
+    with pytest.raises(InputError, match="cannot write"):
+        with atomic_dir(tmp_path / "out"):
+            pass
+    assert precious.read_text() == "keep me" and not (tmp_path / "out").exists()
