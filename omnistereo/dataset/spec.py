@@ -20,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from render import world
 from scenes.errors import InputError
-from scenes.inputs import MAX_IMAGE_SIZE, Int, Num, read_toml, validate
+from scenes.inputs import MAX_IMAGE_SIZE, MAX_SEED, MAX_SPP, Int, Num, read_toml, validate
 from scenes.rig import parse_rig
 
 LAYOUT_VERSION = 1
@@ -56,9 +56,9 @@ class _S(BaseModel):
 
 class DatasetSection(_S):
     samples: Int = Field(ge=1, le=MAX_DATASET_SAMPLES)
-    seed: Int = Field(default=0, ge=0, le=2**32 - 1)
+    seed: Int = Field(default=0, ge=0, le=MAX_SEED)
     image_size: Int = Field(default=600, ge=16, le=MAX_IMAGE_SIZE)
-    spp: Int = Field(default=16, ge=1, le=4096)
+    spp: Int = Field(default=16, ge=1, le=MAX_SPP)
     mode: Literal["analytic", "mesh"] = "analytic"
     outputs: list[Literal[OUTPUTS]] = Field(default_factory=lambda: ["png8"], min_length=1)
 
