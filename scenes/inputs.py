@@ -67,7 +67,8 @@ MAX_TEXT_BYTES = 16 * 2**20
 MAX_DATA_BYTES = 256 * 2**20
 MAX_CAMERAS = 64
 MIN_FOV_DEG = 1.0
-MAX_ECCENTRICITY = 1e6
+MAX_ECCENTRICITY = 1e12  # the regular methods reach 1.5e10 where phi_max nears tau_max (a far
+# placement, tests/test_regular.py); 1e12 keeps eps**2 far from overflow
 MIN_RIM_M, MAX_RIM_M = 1e-4, 10.0
 MAX_BOARDS = 100
 MAX_PARTS = 1000

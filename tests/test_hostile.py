@@ -382,7 +382,7 @@ CASES = [
         ["design", "{t}/r.toml", "--out", "{t}/o.json"],
         {"r.toml": _room("image_size = 600", "image_size = 600\neccentricity = 1e300")},
         2,
-        "[camera.eccentricity] Input should be less than or equal to 1000000",
+        "[camera.eccentricity] Input should be less than or equal to 1000000000000",
         "o.json",
         "absent",
     ),
