@@ -422,3 +422,23 @@ def test_real_rim_measured_where_opencv_puts_the_centre():
     assert rim.found
     assert math.dist(rim.center, (K[0, 2], K[1, 2])) < 2 * TOL["rim_px"]
     assert 0 < rim.dead_radius < 0.2 * rim.radius
+
+
+@pytest.mark.slow
+def test_auto_keeps_distortion_a_square_centred_image_shows():
+    """Issue 17: ``auto`` is decided by the residuals, not by the frame: a square image whose
+    mirror circle is the inscribed one (what our renders look like) but whose lens distorts
+    keeps distortion (its residual without it is worse beyond its noise)."""
+    from calibrate.intrinsics import calibrate
+
+    W = 480
+    c = (W - 1) / 2.0
+    cam = MeiCamera(
+        xi=0.95, fx=150.0, fy=150.0, cx=c, cy=c, k1=-0.08, k2=0.01, p1=0.0, p2=0.0,
+        width=W, height=W, mask=ValidMask((c, c), W / 2.0, 0.0),
+    )  # fmt: skip
+    poses = ring_poses(6, math.radians(55), cam.phi_max - math.radians(22), 0.9, seed=6)
+    images = render_views(cam, poses, ROWS, COLS, SQ, ss=2, seed=6)
+    cal = calibrate(images, ROWS, COLS, SQ)
+    assert cal.model in ("mei", "mei-radtan")
+    assert cal.camera.k1 < 0 and cal.rms_px < TOL["calib_real_rms_px"]
