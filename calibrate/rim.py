@@ -79,7 +79,7 @@ def find_rim(grays, center=None, radius=None) -> Rim:
     cx, cy, r = (W - 1) / 2.0, (H - 1) / 2.0, min(W, H) / 2.0
     found = center is not None and radius is not None
     if not found:
-        best = _measure(sm, center, radius)
+        best = _measure(sm, center, radius, soft=cv2.GaussianBlur(m, (0, 0), SOFT_SIGMA))
         if best is not None:
             cx, cy, r = best
             found = True
@@ -91,10 +91,16 @@ def find_rim(grays, center=None, radius=None) -> Rim:
     return Rim((float(cx), float(cy)), float(r), dead, found)
 
 
-def _measure(sm, center=None, radius=None):
+#: the second, coarser smoothing the rim is also refined on (px): a soft rim (MiniOmni's glass
+#: tube, a 25 px ramp) shows its edge there, the boards' reflections inside blur away
+SOFT_SIGMA = 6.0
+
+
+def _measure(sm, center=None, radius=None, soft=None):
     """The best-supported circle among the coarse candidates (Hough on the mean image, the
     largest bright region), each refined on radial edges of either polarity (a dark or a
-    bright housing); None when none reaches :data:`MIN_SUPPORT`."""
+    bright housing) on the mean image smoothed twice (``sm``, and ``soft`` for soft rims);
+    None when none reaches :data:`MIN_SUPPORT`."""
     cands = _hough(sm)
     try:
         cands.append(_coarse(sm))
@@ -106,15 +112,16 @@ def _measure(sm, center=None, radius=None):
         cands = [(c0, radius if radius is not None else r) for _, r in cands] or [
             (c0, min(W, H) / 2.0)
         ]
-    best = None
-    for (x, y), r0 in cands:
-        for sign in (1.0, -1.0):
-            cx, cy, r, support = _refine(sm, x, y, r0, sign=sign)
-            if best is None or support > best[3]:
-                best = (cx, cy, r, support)
-    if best is None or best[3] < MIN_SUPPORT:
-        return None
-    return best[:3]
+    for img in (sm,) if soft is None else (sm, soft):  # the coarser only where needed
+        best = None
+        for (x, y), r0 in cands:
+            for sign in (1.0, -1.0):
+                cx, cy, r, support = _refine(img, x, y, r0, sign=sign)
+                if best is None or support > best[3]:
+                    best = (cx, cy, r, support)
+        if best is not None and best[3] >= MIN_SUPPORT:
+            return best[:3]
+    return None
 
 
 def _hough(sm, n=4):
