@@ -143,11 +143,14 @@ def _orient(corners, rows, cols, gray, predicted=None):
         P = np.asarray(predicted, dtype=float).reshape(rows, cols, 2)
         err = [np.nanmean(np.linalg.norm(o - P, axis=2)) for o in options]
         return options[int(np.argmin(err))].reshape(-1, 2)
-    # the square just outside corner (0, 0), away from the grid, is dark
+    # the first square inside the grid (between corners (0, 0) and (1, 1)) is dark, as the
+    # one just outside corner (0, 0) is; inside, because outside may lie beyond the rim (dark
+    # housing) on a board the rim cuts. Where rows + cols is even both ends are dark: the
+    # pattern is symmetric and either labelling is the board
     h, w = gray.shape
     vals = []
     for o in options:
-        p = o[0, 0] - 0.5 * (o[0, 1] - o[0, 0]) - 0.5 * (o[1, 0] - o[0, 0])
+        p = 0.25 * (o[0, 0] + o[0, 1] + o[1, 0] + o[1, 1])
         x, y = round(p[0]), round(p[1])
         vals.append(float(gray[min(max(y, 0), h - 1), min(max(x, 0), w - 1)]))
     return options[int(np.argmin(vals))].reshape(-1, 2)
