@@ -12,18 +12,23 @@ focal lengths, principal point and, by model,
 
 Images may have any size. The pipeline:
 
-1. The mirror rim in the images (:func:`calibrate.rim.find_rim`) gives the initial centre
-   and a parabolic start (``xi = 1``, the rim at 100 deg from the axis); the board is
-   searched in virtual perspective views of that model
-   (:func:`calibrate.corners.find_board_anywhere`), which straightens curved boards.
-2. ``gamma`` by a 1-D search over the detected boards' pose fits, then all parameters and
-   every board's pose by non-linear least squares on the reprojection error (sparse
-   finite-difference Jacobian, ``scipy.optimize.least_squares``).
-3. Iterate with the current model: boards not yet found are searched again in its views,
-   every board is re-detected on its own plane resampled through the model and its pose
-   (:func:`calibrate.corners.find_board_on_plane`: near-rim and strongly curved boards become
-   plain grids), and the fit is repeated. Views that do not fit (rms above
-   ``max(0.1 px, 4 x median)``) are dropped one at a time and listed.
+1. The boards where the raw image shows them (:func:`calibrate.corners.detect_raw`: OpenCV's
+   classic detector, its SB detector where that fails, ``cornerSubPix``), no model needed.
+   The mirror rim (:func:`calibrate.rim.find_rim`) gives the initial centre and a parabolic
+   start (``xi = 1``, the rim at 100 deg from the axis); only when the raw images give fewer
+   than three boards are they searched in virtual perspective views of that start
+   (:func:`calibrate.corners.find_board_anywhere`).
+2. ``gamma`` by a 1-D search over the pose fits of at most :data:`BOOT_VIEWS` boards, then all
+   parameters and every board's pose by non-linear least squares on the reprojection error
+   (grouped finite-difference Jacobian, MINPACK's LM).
+3. Iterate with the current model: the boards the raw image missed are searched once in
+   virtual views sized to the boards' angular extent, over the band of elevations where the
+   others are (whole, else partial); every board is re-detected on its own plane resampled
+   through the model and its pose (:func:`calibrate.corners.find_board_on_plane`), those
+   corners kept unless they fit clearly worse than the present ones (:func:`_better`); refit.
+   Views that do not fit (rms above ``max(0.1 px, 4 x median)``) are dropped one at a time
+   and listed. ``auto``: the fit runs with ``mei-radtan``, then the simplest model whose
+   residual is not worse beyond its noise is kept (:func:`_simplest_model`).
 4. Uncertainty: the covariance ``sigma^2 (J^T J)^+`` at the optimum (``sigma^2`` the residual
    variance), propagated to ``eps`` and ``f`` by the delta method. A centre known to worse
    than :data:`CENTRE_WARN_PX` is reported as poorly determined.
