@@ -492,20 +492,29 @@ def calibrate(
 
 def _plane_corners(item, args):
     """One view's corners re-detected on its board's plane (through the current model and
-    the view's fitted pose), or None where the view's present corners fit better."""
+    the view's fitted pose); the present corners where those fit clearly better. Either way
+    the corners whose squares are not all inside the mirror are left out (the rim pulls
+    them, whichever detector found them). None: nothing to change."""
     g, old, q = item
     cam, intr, rows, cols, square, obj = args
     R, _ = cv2.Rodrigues(q[:3])
     b = _board_in_cam(R, q[3:], rows, cols, square)
     bv = board_view(cam, np.eye(4), b, 16.0)  # one plane map for the three uses
+    support = corner_support(cam, np.eye(4), b, bv=bv)
+    kept = np.where(support[:, None], old, np.nan)
+    if np.isfinite(kept[:, 0]).sum() < MIN_PARTIAL * len(kept):
+        kept = old  # the pose is too rough to judge the rim by
     uv = find_board_on_plane(g, cam, np.eye(4), b, bv=bv)
-    if uv is not None:  # corners against the rim: the detector's guesses, left out
-        uv = np.where(corner_support(cam, np.eye(4), b, bv=bv)[:, None], uv, np.nan)
+    if uv is not None:
+        uv = np.where(support[:, None], uv, np.nan)
     else:  # a partial board: the corners it shows
         uv, _ = corners_on_plane(g, cam, np.eye(4), b, bv=bv)
         if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * len(uv):
-            return None
-    return uv if _better(intr, uv, old, q, obj) else None
+            uv = None
+    if uv is not None and _better(intr, uv, kept, q, obj):
+        return uv
+    same = np.array_equal(np.isfinite(kept[:, 0]), np.isfinite(old[:, 0]))
+    return None if same else kept
 
 
 def _search_missing(g, args):
