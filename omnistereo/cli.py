@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["auto", "ideal", "mei", "mei-radtan"],
         default="auto",
         help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2 "
-        "(auto: the simplest of them the residuals do not reject, likelihood-ratio test)",
+        "(auto: ideal for square renders whose rim is the inscribed circle, else mei-radtan)",
     )
     c.add_argument("--center", help="mirror circle centre X,Y in pixels (default: found)")
     c.add_argument("--radius", type=float, help="mirror circle radius, pixels (default: found)")
