@@ -25,8 +25,8 @@ def add_parser(sub) -> None:
         choices=("auto", *MODELS),
         default="auto",
         help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2 "
-        "(default auto: ideal for square renders whose rim is the inscribed circle, else "
-        "mei-radtan)",
+        "(default auto: fit with full distortion, keep the simplest model whose residual is "
+        "not worse beyond its noise: a chi-square test at p = 1e-3)",
     )
     c.add_argument("--center", help="mirror circle centre X,Y in pixels (default: found)")
     c.add_argument("--radius", type=float, help="mirror circle radius, pixels (default: found)")
