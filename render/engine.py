@@ -44,6 +44,7 @@ from render.variants import choose_variant
 from scenes.camera import BuiltCamera, MeiCamera, rim_mask  # noqa: F401  (rim_mask: re-exported)
 from scenes.errors import InputError
 from scenes.inputs import mem_available
+from scenes.interrupts import deferred
 from scenes.outputs import atomic_dir, check_output, write_exr, write_json, write_png
 from scenes.rig import CameraEntry, Rig
 from scenes.targets import Checkerboard
@@ -240,7 +241,8 @@ def render_camera(
     req = check_render_request(max(cam.size), st, available=2**62)
     d = camera_scene_dict(entry, boards, st, walls=walls, extra_shapes=extra_shapes)
     t0 = time.perf_counter()
-    scene = mi.load_dict(d)
+    with deferred():  # Python plugins' constructors run inside (see scenes.interrupts)
+        scene = mi.load_dict(d)
     mi.render(scene, spp=req["spp"], seed=seed)
     layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
     names = _shape_ids(scene) if "shape_index" in aovs else None

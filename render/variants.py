@@ -74,6 +74,13 @@ def choose_variant(requested: str | None = None, mode: str = "analytic") -> str:
     InputError
         when the requested variant cannot run here, or analytic mode has no JIT variant.
     """
+    from scenes.interrupts import deferred
+
+    with deferred():  # a Ctrl-C inside Mitsuba's import or set-up aborted the process
+        return _choose_variant(requested, mode)
+
+
+def _choose_variant(requested: str | None, mode: str) -> str:
     import mitsuba as mi
 
     avail = available_variants()

@@ -72,29 +72,13 @@ class WorkerFailed(RuntimeError):
 
 
 def import_trimesh() -> None:
-    """Import trimesh with SIGINT/SIGTERM noted, not raised, meanwhile: its ``except
-    BaseException`` around its own imports would swallow the KeyboardInterrupt of a Ctrl-C
-    that arrives during the import. A signal noted is re-delivered to the handler that was
-    in place once the import is done."""
-    import signal
+    """Import trimesh with SIGINT/SIGTERM held back meanwhile (:func:`scenes.interrupts.deferred`):
+    its ``except BaseException`` around its own imports would swallow the KeyboardInterrupt of
+    a Ctrl-C that arrives during the import."""
+    from scenes.interrupts import deferred
 
-    got: list[int] = []
-    sigs = (signal.SIGINT, signal.SIGTERM)
-    try:
-        old = {s: signal.signal(s, lambda signum, frame: got.append(signum)) for s in sigs}
-    except ValueError:  # not the main thread: signals are not ours to handle
-        old = {}
-    try:
+    with deferred():
         import trimesh  # noqa: F401
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
-    for s in dict.fromkeys(got):
-        h = old.get(s)
-        if callable(h):
-            h(s, None)
-        elif h == signal.SIG_DFL:
-            signal.raise_signal(s)
 
 
 def needs_trimesh(spec: Spec) -> bool:
