@@ -43,6 +43,8 @@ bench: setup
 	$(PY) benchmarks/bench_dataset.py
 	$(PY) benchmarks/bench_search.py --grid-1cm
 	$(PY) benchmarks/bench_calibrate_peer.py --memo
+	$(PY) benchmarks/bench_calibrate_real.py
+	$(PY) benchmarks/bench_tolerance.py
 	$(VENV)/bin/omnistereo simulate --table2 --out out/table2
 	$(VENV)/bin/omnistereo simulate --table1 --out out/table1
 	$(PY) benchmarks/fig12.py --out out/fig12
