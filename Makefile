@@ -26,6 +26,7 @@ demo: setup
 	@echo "preview: open file://$(CURDIR)/out/demo/preview/index.html"
 	$(VENV)/bin/omnistereo dataset scenes/examples/dataset-calibration.toml --out out/demo/dataset --limit 4
 	$(VENV)/bin/omnistereo dataset verify out/demo/dataset
+	$(VENV)/bin/omnistereo tolerance scenes/examples/paper-room.toml --out out/demo/tolerance --trials 20
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
