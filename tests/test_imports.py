@@ -1,0 +1,143 @@
+"""The house rules, read from the imports (ast: every import, at the top or inside a function):
+the three stages (optimize, render, calibrate) never import each other; ``scenes`` imports no
+stage, no command layer and no renderer (mitsuba, drjit); the command layer's modules form no
+circle. See docs/architecture.md, "Layout"."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGES = ("optimize", "render", "calibrate")
+PACKAGES = ("scenes", *STAGES, "omnistereo")
+RENDERERS = ("mitsuba", "drjit")
+
+#: (file, imported top-level name) pairs that break a rule on purpose, with the reason
+ALLOWED = {
+    # Mitsuba's Bitmap is the EXR codec of scenes.outputs.write_exr (imported inside it, so
+    # reading or writing anything else never loads a renderer)
+    ("scenes/outputs.py", "mitsuba"),
+    # the dataset sample generator designs rigs; the dataset package moves it to the command
+    # layer (omnistereo/dataset/, issue 15 item 2): this entry goes with the file
+    ("render/dataset.py", "optimize"),
+}
+
+
+def _modname(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def _imports(path: Path, modname: str | None = None) -> set[str]:
+    """Absolute module names ``path`` imports anywhere in its code (relative ones resolved;
+    ``modname``: the module's name, default from its place under the repository)."""
+    tree = ast.parse(path.read_text(), str(path))
+    pkg = (modname or _modname(path)).split(".")
+    if path.name != "__init__.py":
+        pkg = pkg[:-1]
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(pkg[: len(pkg) - node.level + 1] + ([base] if base else []))
+            out.add(base)
+            # ``from pkg import mod``: the submodule itself when it is one
+            for a in node.names:
+                if (ROOT / Path(*base.split("."), a.name + ".py")).is_file():
+                    out.add(f"{base}.{a.name}")
+    return out
+
+
+def _files(package: str) -> list[Path]:
+    return sorted((ROOT / package).rglob("*.py"))
+
+
+GRAPH = {
+    str(f.relative_to(ROOT)): _imports(f)
+    for pkg in PACKAGES
+    for f in _files(pkg)
+    if "examples" not in f.parts
+}
+
+
+def _breaks(package: str, forbidden) -> list[str]:
+    bad = []
+    for rel, mods in GRAPH.items():
+        if not rel.startswith(package + "/"):
+            continue
+        for m in sorted(mods):
+            top = m.split(".")[0]
+            if top in forbidden and (rel, top) not in ALLOWED:
+                bad.append(f"{rel} imports {m}")
+    return bad
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_no_stage_imports_another(stage):
+    assert _breaks(stage, set(STAGES) - {stage} | {"omnistereo"}) == []
+
+
+def test_scenes_imports_no_stage_and_no_renderer():
+    assert _breaks("scenes", {*STAGES, "omnistereo", *RENDERERS}) == []
+
+
+def test_the_rules_can_fail(tmp_path):
+    """The reader sees lazy and relative imports, and the circle finder finds a circle (a
+    rule that never fires proves nothing)."""
+    probe = tmp_path / "probe.py"
+    probe.write_text(
+        "from . import world\nimport os\n\ndef f():\n    from optimize.design import design\n"
+    )
+    assert {"render.world", "optimize.design", "os"} <= _imports(probe, "render.probe")
+    assert _find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+    assert _find_cycle({"a": {"b"}, "b": set()}) == []
+
+
+def _find_cycle(edges: dict) -> list:
+    state: dict = {}
+    found: list = []
+
+    def visit(m, stack):
+        state[m] = 1
+        for d in sorted(edges[m]):
+            if state.get(d) == 1:
+                found.extend([*stack[stack.index(d) :], d])
+                return True
+            if d not in state and visit(d, [*stack, d]):
+                return True
+        state[m] = 2
+        return False
+
+    for m in sorted(edges):
+        if m not in state and visit(m, [m]):
+            break
+    return found
+
+
+def test_command_layer_has_no_circle():
+    """Module-level and lazy imports between omnistereo modules form a DAG."""
+    mods = {_modname(ROOT / rel): deps for rel, deps in GRAPH.items() if rel.startswith("omni")}
+    edges = {m: {d for d in deps if d in mods and d != m} for m, deps in mods.items()}
+    assert len(edges) > 10 and any(edges.values())  # the graph was read
+    cycle = _find_cycle(edges)
+    assert cycle == [], " -> ".join(cycle)
+
+
+def test_the_console_script_imports_only_the_standard_library_first():
+    """cli.py's top imports nothing of the project or a third party: a Ctrl-C during the
+    imports then lands inside main's handler (omnistereo: interrupted)."""
+    tree = ast.parse((ROOT / "omnistereo" / "cli.py").read_text())
+    top = set()
+    for node in tree.body:
+        if isinstance(node, ast.Import):
+            top.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            top.add(node.module.split(".")[0])
+    assert top <= {"__future__", "os", "signal", "sys"}, top
