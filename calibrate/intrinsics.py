@@ -163,21 +163,29 @@ def _jacobian(p, obj, obs, model):
     n_i = len(PARAMS[model])
     n_v = (len(p) - n_i) // 6
     f0 = _residuals(p, obj, obs, model)
+    row_view = np.repeat(np.arange(n_v), len(f0) // max(1, n_v))
+    return grouped_jacobian(lambda q: _residuals(q, obj, obs, model), p, f0, n_i, row_view)
+
+
+def grouped_jacobian(residuals, p, f0, n_single: int, row_group) -> np.ndarray:
+    """Forward-difference Jacobian (dense) of ``residuals`` at ``p`` (``f0`` its value):
+    each of the first ``n_single`` parameters alone, then the six pose components of every
+    group at once (parameters ``n_single + 6 g + c``; groups share no residual rows: row r
+    belongs to group ``row_group[r]``). Intrinsic and rig calibration both use it."""
     J = np.zeros((len(f0), len(p)))
-    for c in range(n_i):
+    for c in range(n_single):
         h = _FD_STEP * max(1.0, abs(p[c]))
         q = p.copy()
         q[c] += h
-        J[:, c] = (_residuals(q, obj, obs, model) - f0) / h
-    rows = len(f0) // max(1, n_v)
+        J[:, c] = (residuals(q) - f0) / h
+    n_g = (len(p) - n_single) // 6
+    rows = np.arange(len(f0))
     for c in range(6):
-        cols = n_i + 6 * np.arange(n_v) + c
+        cols = n_single + 6 * np.arange(n_g) + c
         h = _FD_STEP * np.maximum(1.0, np.abs(p[cols]))
         q = p.copy()
         q[cols] += h
-        d = ((_residuals(q, obj, obs, model) - f0).reshape(n_v, rows)) / h[:, None]
-        for v in range(n_v):
-            J[v * rows : (v + 1) * rows, cols[v]] = d[v]
+        J[rows, cols[row_group]] = (residuals(q) - f0) / h[row_group]
     return J
 
 

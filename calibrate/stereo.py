@@ -31,6 +31,7 @@ from calibrate.intrinsics import (
     board_points,
     calibrate,
     fitted_camera,
+    grouped_jacobian,
     intrinsics_of,
     params_of,
     project_points,
@@ -38,7 +39,6 @@ from calibrate.intrinsics import (
 from scenes.errors import InputError
 from scenes.rig import CameraEntry, Rig
 
-_FD_STEP = 1.5e-8
 _NAMES = ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
 
 
@@ -222,21 +222,7 @@ def _refine(cals, rel0, boards0, views, corners, rows, cols, square):
     def jacobian(p):
         """Forward differences, grouped: each intrinsic and relative-pose column alone, each
         of the six board-pose components of every board at once (boards share no rows)."""
-        f0 = residuals(p)
-        J = np.zeros((len(f0), len(p)))
-        for c in range(b0):
-            h = _FD_STEP * max(1.0, abs(p[c]))
-            q = p.copy()
-            q[c] += h
-            J[:, c] = (residuals(q) - f0) / h
-        rows_all = np.arange(len(f0))
-        for c in range(6):
-            cols_b = b0 + 6 * np.arange(n_b) + c
-            h = _FD_STEP * np.maximum(1.0, np.abs(p[cols_b]))
-            q = p.copy()
-            q[cols_b] += h
-            J[rows_all, cols_b[row_board]] = (residuals(q) - f0) / h[row_board]
-        return J
+        return grouped_jacobian(residuals, p, residuals(p), b0, row_board)
 
     sol = least_squares(
         residuals, p0, jac=jacobian, method="lm", x_scale="jac", xtol=1e-12, ftol=1e-12
