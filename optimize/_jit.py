@@ -86,6 +86,15 @@ def _cut(a, b, gmax, H, pos, power, bound):
 
 
 @_jit
+def _e_at(G1, G2, c):
+    """E of one pair at one point from G1, G2 and the cosine (``general._pair_e``)."""
+    s2 = 1.0 - c * c
+    if s2 > 1e-24 and G1 < _INF and G2 < _INF:
+        return math.sqrt((G1 * G1 + 2 * G1 * G2 * abs(c) + G2 * G2) / s2)
+    return _INF
+
+
+@_jit
 def pair_e(G, Dx, Dy, Dz, gmax, H, pos, power, i, j, cols, partial, bound):
     """``general._EvalE`` over pairs (i, j) and points ``cols``, reduced by max.
 
@@ -113,12 +122,8 @@ def pair_e(G, Dx, Dy, Dz, gmax, H, pos, power, i, j, cols, partial, bound):
             G1 = G[a, m]
             G2 = G[b, m]
             c = Dx[a, m] * Dx[b, m] + Dy[a, m] * Dy[b, m] + Dz[a, m] * Dz[b, m]
-            s2 = 1.0 - c * c
             count += 1
-            if s2 > 1e-24 and G1 < _INF and G2 < _INF:
-                E = math.sqrt((G1 * G1 + 2 * G1 * G2 * abs(c) + G2 * G2) / s2)
-            else:
-                E = _INF
+            E = _e_at(G1, G2, c)
             if E > mx:
                 mx = E
         partial[p] = mx
@@ -232,21 +237,14 @@ def pair_cov(D, B, ok, gmax, H, pos, power, i, j, cols, crit, partial, bound):
                                 v = np.linalg.eigvalsh(S)[-1]
             if v > mx:
                 mx = v
+        # the same early-exit bookkeeping as pair_e's (intentional: numba kernels cannot
+        # take the criterion as a closure without compiling one kernel per criterion anyway)
         partial[p] = mx
         if mx < bound:
             full += 1
             bound = mx
             best = p
     return count, best, bound, full, cut
-
-
-@_jit
-def _e_at(G1, G2, c):
-    """E of one pair at one point from G1, G2 and the cosine (``general._EvalE``)."""
-    s2 = 1.0 - c * c
-    if s2 > 1e-24 and G1 < _INF and G2 < _INF:
-        return math.sqrt((G1 * G1 + 2 * G1 * G2 * abs(c) + G2 * G2) / s2)
-    return _INF
 
 
 @_jit

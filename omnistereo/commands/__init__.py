@@ -75,6 +75,20 @@ def add(sub, name: str, **kw) -> argparse.ArgumentParser:
     return sub.add_parser(name, help=COMMANDS[name][1], formatter_class=HelpFormatter, **kw)
 
 
+#: what each design method is, for the commands' --help
+METHOD_HELP = "bisection: Algorithm 1; analytic: Algorithm 2; search: Sec. VI over any region"
+
+
+def add_method(p, default: str) -> None:
+    """The ``--method`` option of a command that designs (design, evaluate, preview): each
+    command says its own default (design and preview bisection, evaluate search)."""
+    from optimize.design import METHODS
+
+    p.add_argument(
+        "--method", choices=METHODS, default=default, help=f"design method ({METHOD_HELP})"
+    )
+
+
 def parse_board(board: str, square: float):
     """``ROWSxCOLS`` inner corners and a square size > 0 (metres), validated."""
     try:

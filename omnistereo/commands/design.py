@@ -4,23 +4,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from omnistereo.commands import add
+from omnistereo.commands import add, add_method
 from omnistereo.console import out
 from scenes.errors import InputError
 
 
 def add_parser(sub) -> None:
-    from optimize.design import METHODS
     from optimize.general import CRITERIA
 
     d = add(sub, "design")
     d.add_argument("room", type=Path, help="room spec (TOML)")
-    d.add_argument(
-        "--method",
-        choices=METHODS,
-        default="bisection",
-        help="bisection: Algorithm 1; analytic: Algorithm 2; search: Sec. VI over any region",
-    )
+    add_method(d, "bisection")
     d.add_argument(
         "--criterion",
         choices=CRITERIA,

@@ -6,13 +6,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from omnistereo.commands import add, check_seed
+from omnistereo.commands import add, add_method, check_seed
 from omnistereo.console import out
 from scenes.errors import InputError
 
 
 def add_parser(sub) -> None:
-    from optimize.design import METHODS
     from render.settings import MAX_SPP, MODES
 
     v = add(sub, "evaluate")
@@ -25,12 +24,7 @@ def add_parser(sub) -> None:
         help="uniform noise added to detected corners (+- px; Table III: 5)",
     )
     v.add_argument("--boards", type=Path, help="targets TOML (default: planes Y = 0, 1, 2)")
-    v.add_argument(
-        "--method",
-        choices=METHODS,
-        default="search",
-        help="design method for a room source (Sec. VI's search: any region shape)",
-    )
+    add_method(v, "search")
     v.add_argument("--spp", type=int, default=16, help=f"samples per pixel (1..{MAX_SPP})")
     v.add_argument("--seed", type=int, default=0, help="sampler seed (0..2**32-1)")
     v.add_argument(

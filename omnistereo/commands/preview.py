@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from omnistereo.commands import add
+from omnistereo.commands import add, add_method
 from omnistereo.console import out
 
 
@@ -32,18 +32,12 @@ def add_preview_options(p) -> None:
 
 
 def add_parser(sub) -> None:
-    from optimize.design import METHODS
 
     p = add(sub, "preview")
     p.add_argument("source", type=Path, help="room TOML (designs first) or rig JSON")
     p.add_argument("--room", type=Path, help="room TOML for a rig source")
     p.add_argument("--out", type=Path, required=True, help="output directory (index.html)")
-    p.add_argument(
-        "--method",
-        choices=METHODS,
-        default="bisection",
-        help="design method for a room source (Algorithm 1)",
-    )
+    add_method(p, "bisection")
     add_preview_options(p)
     p.set_defaults(func=run)
 
