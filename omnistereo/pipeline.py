@@ -408,10 +408,10 @@ def _report_md(rep, boards, out: Path) -> None:
         write_figure(out / "error_per_corner.png", fig, dpi=80)
         plt.close(fig)
         fig, ax = plt.subplots(figsize=(4.5, 4))
-        e = [p["predicted_E"] for p in pts if p["predicted_E"] is not None]
+        e = [100 * p["predicted_E"] for p in pts if p["predicted_E"] is not None]
         m = [100 * p["error_m"] for p in pts if p["predicted_E"] is not None]
         ax.scatter(e, m, s=6)
-        ax.set_xlabel("predicted E (m per px)")
+        ax.set_xlabel("predicted E (cm/px)")
         ax.set_ylabel("measured 3D error (cm)")
         ax.set_title(f"r = {fmt(rep['correlation_predicted_measured'])}")
         fig.tight_layout()

@@ -29,7 +29,9 @@ def add_parser(sub) -> None:
     d.add_argument("--no-prune", action="store_true", help="search: evaluate every pair fully")
     d.add_argument("--out", type=Path, help="write the rig JSON here")
     d.add_argument("--preview", type=Path, help="also write the design's preview page (DIR)")
-    d.add_argument("--sensor-mm", type=float, help="with --preview: sensor width for the lens")
+    d.add_argument(
+        "--sensor-mm", type=float, help="with --preview: the sensor's short side, mm (for the lens)"
+    )
     d.set_defaults(func=run)
 
 

@@ -17,7 +17,8 @@ def add_preview_options(p) -> None:
     p.add_argument(
         "--sensor-mm",
         type=float,
-        help="sensor width, mm: the spec sheet then gives the lens focal length",
+        help="the sensor's short side, mm (the rim circle must fit it): the spec sheet then "
+        "gives the lens focal length",
     )
     p.add_argument(
         "--criteria",
@@ -51,6 +52,11 @@ def report(data: dict, out_dir: Path, seconds: float) -> None:
         f"{100 * both:.1f}% seen by both cameras; {len(data['figures'])} figures, "
         f"{seconds:.1f} s"
     )
+    if data.get("room_assumed"):
+        out.print(
+            "room assumed (a rig without --room): a box ahead of the rig is the measurement "
+            "region, the cameras' bounding box the placement region"
+        )
     out.print(f"open {Path(out_dir).resolve() / 'index.html'}")
 
 

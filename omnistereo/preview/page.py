@@ -32,6 +32,14 @@ SPEC_ROWS = (
 )
 
 
+def _criterion(row: dict) -> str:
+    """A design's criterion, E in the page's unit (cm/px; the rig file keeps m/px)."""
+    value, unit = row["criterion_value"], row["criterion_unit"] or ""
+    if unit == "m/px" and value is not None:
+        value, unit = 100.0 * value, "cm/px"
+    return f"{esc(row['criterion_name'])} = {fmt(value)} {esc(unit)}"
+
+
 def page_html(data: dict, fragments: dict) -> str:
     """index.html from preview.json's numbers and the plotly fragments."""
     rig, sheets = data["rig"], data["spec_sheet"]
@@ -172,7 +180,7 @@ def page_html(data: dict, fragments: dict) -> str:
     sensor = next(iter(sheets.values()))["sensor_mm"] if sheets else None
     rows.append(
         [
-            f"lens focal length (mm) for a {fmt(sensor)} mm wide sensor"
+            f"lens focal length (mm) for a sensor whose short side is {fmt(sensor)} mm"
             if sensor
             else "lens focal length (mm): give <code>--sensor-mm</code>"
         ]
@@ -221,8 +229,7 @@ def page_html(data: dict, fragments: dict) -> str:
                     esc(label),
                     "<br>".join(fmt_vec(p, 3) for p in r["positions_m"]),
                     ", ".join(fmt(e, 5) for e in r["eccentricity"]),
-                    f"{esc(r['criterion_name'])} = {fmt(r['criterion_value'])} "
-                    f"{esc(r['criterion_unit'] or '')}",
+                    _criterion(r),
                     fmt(None if r["E_w_3d_m_per_px"] is None else 100 * r["E_w_3d_m_per_px"]),
                     pct(r["coverage_3d"]),
                 ]
