@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from scenes.camera import OmniCamera
+from scenes.camera import OmniCamera, world_to_camera
 
 _SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
 #: grey level of view pixels outside the camera's view (beyond the rim, the camera body):
@@ -319,7 +319,7 @@ def board_view(cam: OmniCamera, cam2world, board, px_per_square: float = 24.0) -
         + ((xx - (w - 1) / 2.0) * s)[..., None] * right
         - ((yy - (h - 1) / 2.0) * s)[..., None] * up
     ).reshape(-1, 3)
-    uv, ok = cam.project((P - T[:3, 3]) @ T[:3, :3])
+    uv, ok = cam.project(world_to_camera(T, P))
     uv[~ok] = -1.0
     return BoardView(
         c,
@@ -363,7 +363,7 @@ def find_board_on_plane(
     )
     c = _orient(c, board.rows, board.cols, v, pred)
     T = np.asarray(cam2world, dtype=float)
-    uv, ok = cam.project((bv.points(c) - T[:3, 3]) @ T[:3, :3])
+    uv, ok = cam.project(world_to_camera(T, bv.points(c)))
     if not ok.all():
         return None
     return _refine_on_omni(gray, uv, board.rows, board.cols) if refine_omni else uv
@@ -443,7 +443,7 @@ def corners_on_plane(
         half = int(max(2, round(0.3 * px_per_square)))
         c = saddle_refine(v, pred[ok], half=half, sigma=max(0.8, px_per_square / 16))
         T = np.asarray(cam2world, dtype=float)
-        q, okp = cam.project((bv.points(c) - T[:3, 3]) @ T[:3, :3])
+        q, okp = cam.project(world_to_camera(T, bv.points(c)))
         idx = np.flatnonzero(ok)
         uv[idx[okp]] = q[okp]
     return uv, float(np.sum(signed))

@@ -24,10 +24,7 @@ METHODS = ("midpoint", "weighted")
 
 def backproject(entry: CameraEntry, uv):
     """World rays of image points: origins (3,), unit directions (n, 3), ok (n,)."""
-    cam = entry.camera()
-    T = entry.cam2world()
-    rays, ok = cam.unproject(np.asarray(uv, dtype=float))
-    return T[:3, 3], rays @ T[:3, :3].T, ok
+    return entry.rays(np.asarray(uv, dtype=float))
 
 
 def triangulate_pair(O1, d1, O2, d2, method: str = "midpoint", min_sin: float = MIN_SIN):
