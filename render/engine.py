@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from render import scene as scn
-from render.labels import observations, observations_single
+from render.labels import camera_label, observations, observations_single, target_label
 from render.settings import (  # noqa: F401  (constants re-exported for callers)
     AOV_TYPES,
     DEFAULT_SPP,
@@ -344,9 +344,7 @@ def render_rig(
     if st.integrator != "emitter":
         labels["render"]["integrator"] = st.integrator
     for b in boards:
-        d = b.to_dict()
-        d["corners_world"] = b.corners_world().tolist()
-        labels["targets"].append(d)
+        labels["targets"].append(target_label(b))
     timings = {}
     entries = list(rig.cameras)
     prog = None
@@ -375,14 +373,7 @@ def render_rig(
                         fn = f"{name}_{a}.exr"
                         write_exr(tmp / fn, getattr(r, a))
                     files[a] = fn
-                cam = entry.camera()
-                labels["cameras"][name] = {
-                    **files,
-                    "width": cam.width,
-                    "height": cam.height,
-                    "opencv_omnidir": cam.opencv_omnidir(entry.cam2world()),
-                    "rig": entry.model_dump(mode="json"),
-                }
+                labels["cameras"][name] = camera_label(entry, **files)
                 if r.shape_names is not None:
                     labels["cameras"][name]["shapes"] = list(r.shape_names)
                 timings[name] = r.seconds

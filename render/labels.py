@@ -136,3 +136,21 @@ def default_boards(rig: Rig, rows: int = 7, cols: int = 10, square_px: float = 1
     up = (0.0, 0.0, 1.0) if abs(axis[2]) < 0.9 else (0.0, 1.0, 0.0)
     square = square_for(rig, center, square_px, normal=normal, up=up, rows=rows, cols=cols)
     return [Checkerboard("board0", rows, cols, square, tuple(float(x) for x in center), normal, up)]
+
+
+def camera_label(entry: CameraEntry, **files) -> dict:
+    """A camera's entry in ``labels.json`` (render directories and dataset samples): its
+    files, image size, OpenCV omnidir export and the rig entry."""
+    cam = entry.camera()
+    return {
+        **files,
+        "width": cam.width,
+        "height": cam.height,
+        "opencv_omnidir": cam.opencv_omnidir(entry.cam2world()),
+        "rig": entry.model_dump(mode="json"),
+    }
+
+
+def target_label(board: Checkerboard, **extra) -> dict:
+    """A board's entry in ``labels.json``: its definition and world corners."""
+    return {**board.to_dict(), "corners_world": board.corners_world().tolist(), **extra}
