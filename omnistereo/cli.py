@@ -37,7 +37,7 @@ def _on_signal(signum, frame):
 
 def build_parser(command: str | None = None):
     """The argument parser: every command's (``command`` None), or only ``command``'s in full
-    and the others by name (so one command imports only its own module)."""
+    and the others by name (so one command imports only its own module; ``""``: none)."""
     import argparse
     import importlib
     import importlib.util
@@ -120,7 +120,8 @@ def _main(argv) -> int:
         warnings.showwarning = one_line_warning
         args_in = sys.argv[1:] if argv is None else list(argv)
         first = next((a for a in args_in if not a.startswith("-")), None)
-        parser = build_parser(first if first in COMMANDS else None)
+        # only the command that runs is built in full ("": none, for the top-level --help)
+        parser = build_parser(first if first in COMMANDS else "")
         args = parser.parse_args(args_in)
         code = int(args.func(args) or 0)
         if _SIGNALS:  # the signal was swallowed by a library; the result is whole but late

@@ -9,8 +9,8 @@ from omnistereo.console import log_to_stdout, out
 
 
 def add_parser(sub) -> None:
-    from render.scene import DEFAULT_SAMPLER, SAMPLERS
-    from render.settings import DEFAULT_SPP, MAX_SPP, MODES
+
+    from render.settings import DEFAULT_SAMPLER, DEFAULT_SPP, MAX_SPP, MODES, SAMPLERS
     from render.variants import ALL_VARIANTS
 
     r = add(sub, "render")
