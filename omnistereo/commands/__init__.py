@@ -89,6 +89,19 @@ def add_method(p, default: str) -> None:
     )
 
 
+def add_mode(p) -> None:
+    """The ``--mode`` option of a command that renders (render, evaluate)."""
+    from render.settings import MODES
+
+    p.add_argument(
+        "--mode",
+        choices=MODES,
+        default="analytic",
+        help="analytic: the camera model as the sensor; mesh: a pinhole looking at a mirror "
+        "mesh (runs without a JIT variant)",
+    )
+
+
 def parse_board(board: str, square: float):
     """``ROWSxCOLS`` inner corners and a square size > 0 (metres), validated."""
     try:

@@ -6,13 +6,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from omnistereo.commands import add, add_method, check_seed
+from omnistereo.commands import add, add_method, add_mode, check_seed
 from omnistereo.console import out
 from scenes.errors import InputError
 
 
 def add_parser(sub) -> None:
-    from render.settings import MAX_SPP, MODES
+    from render.settings import MAX_SPP
 
     v = add(sub, "evaluate")
     v.add_argument("source", type=Path, help="room TOML (designs first) or rig JSON")
@@ -27,12 +27,7 @@ def add_parser(sub) -> None:
     add_method(v, "search")
     v.add_argument("--spp", type=int, default=16, help=f"samples per pixel (1..{MAX_SPP})")
     v.add_argument("--seed", type=int, default=0, help="sampler seed (0..2**32-1)")
-    v.add_argument(
-        "--mode",
-        choices=MODES,
-        default="analytic",
-        help="render mode (mesh: a mirror mesh, runs without a JIT variant)",
-    )
+    add_mode(v)
     v.add_argument(
         "--compare-criteria",
         action="store_true",

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from omnistereo.commands import add
+from omnistereo.commands import add, add_mode
 from omnistereo.console import log_to_stdout, out
 
 
 def add_parser(sub) -> None:
 
-    from render.settings import DEFAULT_SAMPLER, DEFAULT_SPP, MAX_SPP, MODES, SAMPLERS
+    from render.settings import DEFAULT_SAMPLER, DEFAULT_SPP, MAX_SPP, SAMPLERS
     from render.variants import ALL_VARIANTS
 
     r = add(sub, "render")
@@ -30,12 +30,7 @@ def add_parser(sub) -> None:
         help=f"pixel sampler (default {DEFAULT_SAMPLER}; some round --spp up, labels say to what)",
     )
     r.add_argument("--seed", type=int, default=0, help="sampler seed (0..2**32-1)")
-    r.add_argument(
-        "--mode",
-        choices=MODES,
-        default="analytic",
-        help="analytic: the camera model as a sensor; mesh: a pinhole and a mirror mesh",
-    )
+    add_mode(r)
     r.add_argument(
         "--variant", choices=ALL_VARIANTS, help="Mitsuba variant (default: the fastest here)"
     )
