@@ -556,3 +556,79 @@ def test_cli_default_spp_is_the_engines():
 
     args = build_parser().parse_args(["render", "rig.json", "--out", "o"])
     assert args.spp == DEFAULT_SPP and args.sampler is None
+
+
+def test_posed_camera_projects_world_points_as_opencv_does(rng):
+    """A rig entry is a posed camera: project(P_world) equals cv2.omnidir.projectPoints of
+    its export (world -> camera once, in scenes.camera.world_to_camera), and rays() goes back
+    through the same points."""
+    rig = parse_rig(
+        {
+            "method": "test",
+            "cameras": [
+                {
+                    "name": "a",
+                    "position": [0.3, -0.2, 1.1],
+                    "axis": [0.2, 1.0, -0.1],
+                    "eccentricity": 1.9,
+                    "perspective_fov_deg": 60.0,
+                    "image_size": 400,
+                },
+                {
+                    "name": "b",
+                    "position": [-0.3, -0.2, 1.1],
+                    "axis": [-0.2, 1.0, 0.1],
+                    "eccentricity": 1.9,
+                    "perspective_fov_deg": 60.0,
+                    "image_size": 400,
+                },
+            ],
+        }
+    )
+    e = rig.cameras[0]
+    P = (
+        e.position
+        + rng.uniform(-1.0, 1.0, (200, 3))
+        + 2.0 * np.asarray(e.axis) / np.linalg.norm(e.axis)
+    )
+    uv, ok = e.project(P)
+    assert ok.sum() > 100 and np.array_equal(ok, e.in_view(P) & ok)
+    ex = e.camera().opencv_omnidir(e.cam2world())
+    ref, _ = cv2.omnidir.projectPoints(
+        P[ok].reshape(-1, 1, 3),
+        np.asarray(ex["rvec"], float),
+        np.asarray(ex["tvec"], float),
+        np.asarray(ex["K"], float),
+        float(ex["xi"]),
+        np.asarray(ex["D"], float).reshape(1, 4),
+    )
+    np.testing.assert_allclose(uv[ok], ref.reshape(-1, 2), atol=TOL["opencv_px"])
+    O, d, okr = e.rays(uv[ok])
+    back = (P[ok] - O) / np.linalg.norm(P[ok] - O, axis=1, keepdims=True)
+    assert okr.all()
+    np.testing.assert_allclose(d, back, atol=1e-9)
+
+
+def test_render_settings_are_validated_once_when_made():
+    from render.settings import RenderSettings
+
+    s = RenderSettings.make(None, spp=np.int64(12), aov=True)
+    assert (s.spp, type(s.spp), s.aovs) == (12, int, ("depth", "position"))
+    assert RenderSettings.make(s, aovs=("normal",)).aovs == ("normal",)
+    assert RenderSettings(mode="mesh", integrator="path").depth == 1 + 6
+    for kw, msg in (
+        ({"mode": "ray"}, "unknown mode"),
+        ({"sampler": "sobol"}, "unknown sampler"),
+        ({"aovs": ("albedo",)}, "unknown AOV"),
+        ({"mode": "mesh", "aovs": ("depth",)}, "AOVs need --mode analytic"),
+        ({"spp": 0}, "--spp must be in 1.."),
+        ({"seed": 2**32}, "--seed must be in 0.."),
+        ({"max_depth": 0}, "max_depth must be >= 1"),
+        ({"spp": True}, "--spp must be an integer"),
+    ):
+        with pytest.raises(InputError, match=msg):
+            RenderSettings.make(None, **kw)
+    with pytest.raises(TypeError, match="unknown render setting"):
+        RenderSettings.make(None, spp_=4)
+    with pytest.raises(AttributeError):
+        s.spp = 3  # frozen: validated once, then unchanged
