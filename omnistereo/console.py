@@ -8,8 +8,9 @@ import sys
 
 from rich.console import Console
 
-# wide enough for the rig table when piped (rich falls back to 80 columns)
-out = Console(width=None if sys.stdout.isatty() else 120)
+# wide enough for the rig table when piped (rich falls back to 80 columns); a long line of
+# text is never broken mid-sentence (soft_wrap: the terminal wraps it, a pipe keeps it whole)
+out = Console(width=None if sys.stdout.isatty() else 120, soft_wrap=True)
 
 
 def one_line(err: BaseException | str) -> str:
