@@ -393,13 +393,15 @@ def _report_md(rep, boards, out: Path) -> None:
     pts = rep["points"]
     names = [b.name for b in boards if any(p["board"] == b.name for p in pts)]
     if names:
+        # one colour scale for every board (a darker square is a larger error on any board)
+        vmax = max(100 * p["error_m"] for p in pts if p["board"] in names)
         fig, axes = plt.subplots(1, len(names), figsize=(4.5 * len(names), 3.6), squeeze=False)
         for ax, b in zip(axes[0], [b for b in boards if b.name in names], strict=True):
             grid = np.full((b.rows, b.cols), np.nan)
             for p in pts:
                 if p["board"] == b.name:
                     grid[p["row"], p["col"]] = 100 * p["error_m"]
-            im = ax.imshow(grid, cmap="gray_r")
+            im = ax.imshow(grid, cmap="gray_r", vmin=0.0, vmax=vmax)
             ax.set_title(f"board {b.name}: 3D error (cm)")
             ax.set_xlabel("col")
             ax.set_ylabel("row")
@@ -408,12 +410,18 @@ def _report_md(rep, boards, out: Path) -> None:
         write_figure(out / "error_per_corner.png", fig, dpi=80)
         plt.close(fig)
         fig, ax = plt.subplots(figsize=(4.5, 4))
-        e = [100 * p["predicted_E"] for p in pts if p["predicted_E"] is not None]
-        m = [100 * p["error_m"] for p in pts if p["predicted_E"] is not None]
-        ax.scatter(e, m, s=6)
+        for name in names:  # one colour per board
+            sel = [p for p in pts if p["board"] == name and p["predicted_E"] is not None]
+            ax.scatter(
+                [100 * p["predicted_E"] for p in sel],
+                [100 * p["error_m"] for p in sel],
+                s=6,
+                label=f"board {name}",
+            )
         ax.set_xlabel("predicted E (cm/px)")
         ax.set_ylabel("measured 3D error (cm)")
         ax.set_title(f"r = {fmt(rep['correlation_predicted_measured'])}")
+        ax.legend(fontsize=7, markerscale=2)
         fig.tight_layout()
         write_figure(out / "predicted_vs_measured.png", fig, dpi=80)
         plt.close(fig)

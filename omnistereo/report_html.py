@@ -104,8 +104,11 @@ def page(rep: dict, boards, out: Path) -> str:
     ]
     figs = ""
     for fn, cap in (
-        ("error_per_corner.png", "3D error per corner, per board (cm)."),
-        ("predicted_vs_measured.png", "Predicted E against the measured 3D error per corner."),
+        ("error_per_corner.png", "3D error per corner, per board (cm; one scale for all)."),
+        (
+            "predicted_vs_measured.png",
+            "Predicted E against the measured 3D error per corner, coloured by board.",
+        ),
     ):
         if (out / fn).is_file():
             figs += img(fn, fn, esc(cap))
