@@ -8,8 +8,10 @@ Signals: SIGINT and SIGTERM are honoured from main's first instruction; this mod
 only the standard library at its top, every other import runs inside main's handler, so a
 Ctrl-C during the imports is "omnistereo: interrupted" too. Once a signal has arrived, any
 error that follows (an extension module turning the KeyboardInterrupt into a RuntimeError, a
-library that swallowed it) is reported as the interruption. A process started as the command
-(the console script, ``python -m omnistereo.cli``) then ends with ``os._exit`` after flushing:
+library that swallowed it) is reported as the interruption, and one that landed where Python
+cannot raise it (a weakref callback during garbage collection) is delivered again. A process
+started as the command (the console script, ``python -m omnistereo.cli``) then ends with
+``os._exit`` after flushing:
 the temporaries and the lock are gone by then (removed while the stack unwound), and no
 native thread pool can abort the interpreter's shutdown ("GIL is released", exit -6); a
 process that finished ignores SIGINT/SIGTERM during the interpreter's teardown, so its exit
@@ -24,6 +26,10 @@ import sys
 
 #: signals received while a command ran (the handler records them, then interrupts)
 _SIGNALS: list[int] = []
+#: interrupts to deliver again (timers started by the unraisable hook)
+_PENDING: list = []
+#: the interruption's line, once said
+_SAID: list[str] = []
 
 
 class _Interrupted(Exception):
@@ -33,6 +39,28 @@ class _Interrupted(Exception):
 def _on_signal(signum, frame):
     _SIGNALS.append(signum)
     raise KeyboardInterrupt  # SIGTERM cleans up like Ctrl-C: temporaries removed, exit 1
+
+
+def _unraisable(hook):
+    """``sys.unraisablehook`` that re-delivers an interrupt which landed where Python cannot
+    raise it (a weakref callback or ``__del__`` during garbage collection: Python prints
+    "Exception ignored in ..." and goes on); other unraisable errors go to ``hook``."""
+
+    def on_unraisable(u):
+        if _SIGNALS and isinstance(u.exc_value, KeyboardInterrupt):
+            # once this hook has returned (raised in here it would be ignored again): the
+            # handler for SIGINT runs in the main thread at its next bytecode
+            import _thread
+            import threading
+
+            t = threading.Timer(0.001, _thread.interrupt_main)
+            t.daemon = True
+            _PENDING.append(t)
+            t.start()
+            return
+        hook(u)
+
+    return on_unraisable
 
 
 def build_parser(command: str | None = None):
@@ -83,14 +111,21 @@ def main(argv: list[str] | None = None, *, exit_process: bool | None = None) -> 
     except ValueError:  # not the main thread: leave signals alone
         pass
     _SIGNALS.clear()
+    _SAID.clear()
+    hook = sys.unraisablehook
+    if prev:
+        sys.unraisablehook = _unraisable(hook)
     code = 1
     try:
         code = _main(argv)
     except BaseException:  # a signal while the handler itself ran (still interrupted)
         if not _SIGNALS:
             raise
-        code = _say("interrupted")
+        code = 1 if _SAID else _say("interrupted")
     finally:
+        while _PENDING:  # not delivered by now: the exit status says "interrupted" anyway
+            _PENDING.pop().cancel()
+        sys.unraisablehook = hook
         for sig, h in prev.items():
             # a process that is the command has finished its work (the result committed or
             # cleaned away): a signal during the interpreter's teardown must not change the
@@ -106,7 +141,10 @@ def main(argv: list[str] | None = None, *, exit_process: bool | None = None) -> 
 
 
 def _say(message: str) -> int:
-    print(f"omnistereo: {message}", file=sys.stderr)
+    """The one line of an interruption (once, however many signals arrive)."""
+    if not _SAID:
+        _SAID.append(message)
+        print(f"omnistereo: {message}", file=sys.stderr)
     return 1
 
 

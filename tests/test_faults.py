@@ -13,6 +13,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -290,8 +291,21 @@ def test_sigint_during_the_imports_is_one_line(tmp_path, module):
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
+class _InterruptedFinalizer:
+    def __del__(self):  # Python cannot raise out of here: "Exception ignored in ..."
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100):
+            pass
+
+
 def _fake_export(behaviour):
     def run(args):
+        if behaviour == "finalizer":
+            _InterruptedFinalizer()  # collected at once, the interrupt lands in __del__
+            t = time.monotonic()
+            while time.monotonic() - t < 5.0:  # re-delivered: it interrupts here
+                pass
+            return 0  # lost: main would still say "interrupted", but this test fails below
         try:
             os.kill(os.getpid(), signal.SIGINT)
             for _ in range(100):  # the handler runs at the next bytecode
@@ -306,13 +320,15 @@ def _fake_export(behaviour):
     return run
 
 
-@pytest.mark.parametrize("behaviour", ["swallow", "runtime_error"])
+@pytest.mark.parametrize("behaviour", ["swallow", "runtime_error", "finalizer"])
 def test_an_interrupt_a_library_hides_is_still_interrupted(monkeypatch, capsys, behaviour):
     from omnistereo.cli import main
     from omnistereo.commands import export
 
     monkeypatch.setattr(export, "run", _fake_export(behaviour))
+    t = time.monotonic()
     code = main(["export", "rig.json", "--format", "opencv", "--out", "x.yaml"])
+    assert time.monotonic() - t < 4.0  # interrupted, not run to its end
     assert code == 1
     assert capsys.readouterr().err == "omnistereo: interrupted\n"
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
