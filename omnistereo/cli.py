@@ -9,7 +9,9 @@ only the standard library at its top, every other import runs inside main's hand
 Ctrl-C during the imports is "omnistereo: interrupted" too. Once a signal has arrived, any
 error that follows (an extension module turning the KeyboardInterrupt into a RuntimeError, a
 library that swallowed it) is reported as the interruption, and one that landed where Python
-cannot raise it (a weakref callback during garbage collection) is delivered again. A process
+cannot raise it (a weakref callback during garbage collection) is delivered again, and one
+that arrives while Mitsuba's or Dr.Jit's native modules initialise (where an exception aborts
+the process) is delivered when that import has finished. A process
 started as the command (the console script, ``python -m omnistereo.cli``) then ends with
 ``os._exit`` after flushing:
 the temporaries and the lock are gone by then (removed while the stack unwound), and no
@@ -36,8 +38,37 @@ class _Interrupted(Exception):
     """A command that returned although a signal arrived (a library swallowed it)."""
 
 
+#: native packages whose module initialisation runs Python code that must not be interrupted
+#: (a KeyboardInterrupt inside nanobind's module init aborts the process: exit -6 or -11)
+_FRAGILE_IMPORTS = ("drjit", "mitsuba")
+
+
+def _in_fragile_import(frame) -> bool:
+    while frame is not None:
+        if frame.f_code.co_name == "_find_and_load":
+            name = str(frame.f_locals.get("name", ""))
+            if name.split(".")[0] in _FRAGILE_IMPORTS:
+                return True
+        frame = frame.f_back
+    return False
+
+
+def _redeliver(delay: float) -> None:
+    """The SIGINT handler again, in the main thread, after ``delay`` seconds."""
+    import _thread
+    import threading
+
+    t = threading.Timer(delay, _thread.interrupt_main)
+    t.daemon = True
+    _PENDING.append(t)
+    t.start()
+
+
 def _on_signal(signum, frame):
     _SIGNALS.append(signum)
+    if _in_fragile_import(frame):  # deferred until that import has finished
+        _redeliver(0.05)
+        return
     raise KeyboardInterrupt  # SIGTERM cleans up like Ctrl-C: temporaries removed, exit 1
 
 
@@ -50,13 +81,7 @@ def _unraisable(hook):
         if _SIGNALS and isinstance(u.exc_value, KeyboardInterrupt):
             # once this hook has returned (raised in here it would be ignored again): the
             # handler for SIGINT runs in the main thread at its next bytecode
-            import _thread
-            import threading
-
-            t = threading.Timer(0.001, _thread.interrupt_main)
-            t.daemon = True
-            _PENDING.append(t)
-            t.start()
+            _redeliver(0.001)
             return
         hook(u)
 

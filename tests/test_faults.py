@@ -261,6 +261,7 @@ def test_read_only_out_is_exit_2_before_any_work(tmp_path, capsys, argv):
 
 # --- signals: honoured from main's first instruction, always one line, never an abort ------
 
+_RENDER_ARGV = ["render", "rig.json", "--spp", "1", "--out", "o"]
 _INTERRUPT_AT_IMPORT = """
 import importlib.abc, os, signal, sys
 target = sys.argv.pop(1)
@@ -276,11 +277,17 @@ sys.exit(main())
 """
 
 
-@pytest.mark.parametrize("module", ["scenes.outputs", "omnistereo.commands.render", "numpy"])
+@pytest.mark.parametrize(
+    "module", ["scenes.outputs", "omnistereo.commands.render", "numpy", "drjit._drjit_ext"]
+)
 def test_sigint_during_the_imports_is_one_line(tmp_path, module):
-    """A Ctrl-C while the command's modules load (they load inside main's handler)."""
+    """A Ctrl-C while the command's modules load (they load inside main's handler), also
+    while Dr.Jit's native module loads (the handler defers it until that import has finished:
+    raised inside nanobind's module init it aborted the process, exit -6 or -11, about one
+    run in 20 killed at 0.6 s; this row checks the deferred path still ends in one line)."""
+    (tmp_path / "rig.json").write_text(_rig_json(32))
     r = subprocess.run(
-        [sys.executable, "-c", _INTERRUPT_AT_IMPORT, module, "render", "x.json", "--out", "o"],
+        [sys.executable, "-c", _INTERRUPT_AT_IMPORT, module, *_RENDER_ARGV],
         capture_output=True,
         text=True,
         cwd=tmp_path,
@@ -288,7 +295,7 @@ def test_sigint_during_the_imports_is_one_line(tmp_path, module):
         timeout=120,
     )
     assert (r.returncode, r.stderr) == (1, "omnistereo: interrupted\n")
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.json"]
 
 
 class _InterruptedFinalizer:
