@@ -8,8 +8,12 @@ Signals: SIGINT and SIGTERM are honoured from main's first instruction; this mod
 only the standard library at its top, every other import runs inside main's handler, so a
 Ctrl-C during the imports is "omnistereo: interrupted" too. Once a signal has arrived, any
 error that follows (an extension module turning the KeyboardInterrupt into a RuntimeError, a
-library that swallowed it) is reported as the interruption. A process started as the command
-(the console script, ``python -m omnistereo.cli``) then ends with ``os._exit`` after flushing:
+library that swallowed it) is reported as the interruption, and one that landed where Python
+cannot raise it (a weakref callback during garbage collection) is delivered again, and one
+that arrives while Mitsuba's or Dr.Jit's native modules initialise (where an exception aborts
+the process) is delivered when that import has finished. A process
+started as the command (the console script, ``python -m omnistereo.cli``) then ends with
+``os._exit`` after flushing:
 the temporaries and the lock are gone by then (removed while the stack unwound), and no
 native thread pool can abort the interpreter's shutdown ("GIL is released", exit -6); a
 process that finished ignores SIGINT/SIGTERM during the interpreter's teardown, so its exit
@@ -24,20 +28,69 @@ import sys
 
 #: signals received while a command ran (the handler records them, then interrupts)
 _SIGNALS: list[int] = []
+#: interrupts to deliver again (timers started by the unraisable hook)
+_PENDING: list = []
+#: the interruption's line, once said
+_SAID: list[str] = []
 
 
 class _Interrupted(Exception):
     """A command that returned although a signal arrived (a library swallowed it)."""
 
 
+#: native packages whose module initialisation runs Python code that must not be interrupted
+#: (a KeyboardInterrupt inside nanobind's module init aborts the process: exit -6 or -11)
+_FRAGILE_IMPORTS = ("drjit", "mitsuba")
+
+
+def _in_fragile_import(frame) -> bool:
+    while frame is not None:
+        if frame.f_code.co_name == "_find_and_load":
+            name = str(frame.f_locals.get("name", ""))
+            if name.split(".")[0] in _FRAGILE_IMPORTS:
+                return True
+        frame = frame.f_back
+    return False
+
+
+def _redeliver(delay: float) -> None:
+    """The SIGINT handler again, in the main thread, after ``delay`` seconds."""
+    import _thread
+    import threading
+
+    t = threading.Timer(delay, _thread.interrupt_main)
+    t.daemon = True
+    _PENDING.append(t)
+    t.start()
+
+
 def _on_signal(signum, frame):
     _SIGNALS.append(signum)
+    if _in_fragile_import(frame):  # deferred until that import has finished
+        _redeliver(0.05)
+        return
     raise KeyboardInterrupt  # SIGTERM cleans up like Ctrl-C: temporaries removed, exit 1
+
+
+def _unraisable(hook):
+    """``sys.unraisablehook`` that re-delivers an interrupt which landed where Python cannot
+    raise it (a weakref callback or ``__del__`` during garbage collection: Python prints
+    "Exception ignored in ..." and goes on); other unraisable errors go to ``hook``."""
+
+    def on_unraisable(u):
+        if _SIGNALS and isinstance(u.exc_value, KeyboardInterrupt):
+            # once this hook has returned (raised in here it would be ignored again): the
+            # handler for SIGINT runs in the main thread at its next bytecode
+            _redeliver(0.001)
+            return
+        hook(u)
+
+    return on_unraisable
 
 
 def build_parser(command: str | None = None):
     """The argument parser: every command's (``command`` None), or only ``command``'s in full
-    and the others by name (so one command imports only its own module)."""
+    and the others by name (so one command imports only its own module; ``""``: none)."""
     import argparse
     import importlib
 
@@ -79,14 +132,21 @@ def main(argv: list[str] | None = None, *, exit_process: bool | None = None) -> 
     except ValueError:  # not the main thread: leave signals alone
         pass
     _SIGNALS.clear()
+    _SAID.clear()
+    hook = sys.unraisablehook
+    if prev:
+        sys.unraisablehook = _unraisable(hook)
     code = 1
     try:
         code = _main(argv)
     except BaseException:  # a signal while the handler itself ran (still interrupted)
         if not _SIGNALS:
             raise
-        code = _say("interrupted")
+        code = 1 if _SAID else _say("interrupted")
     finally:
+        while _PENDING:  # not delivered by now: the exit status says "interrupted" anyway
+            _PENDING.pop().cancel()
+        sys.unraisablehook = hook
         for sig, h in prev.items():
             # a process that is the command has finished its work (the result committed or
             # cleaned away): a signal during the interpreter's teardown must not change the
@@ -102,7 +162,10 @@ def main(argv: list[str] | None = None, *, exit_process: bool | None = None) -> 
 
 
 def _say(message: str) -> int:
-    print(f"omnistereo: {message}", file=sys.stderr)
+    """The one line of an interruption (once, however many signals arrive)."""
+    if not _SAID:
+        _SAID.append(message)
+        print(f"omnistereo: {message}", file=sys.stderr)
     return 1
 
 
@@ -116,7 +179,8 @@ def _main(argv) -> int:
         warnings.showwarning = one_line_warning
         args_in = sys.argv[1:] if argv is None else list(argv)
         first = next((a for a in args_in if not a.startswith("-")), None)
-        parser = build_parser(first if first in COMMANDS else None)
+        # only the command that runs is built in full ("": none, for the top-level --help)
+        parser = build_parser(first if first in COMMANDS else "")
         args = parser.parse_args(args_in)
         code = int(args.func(args) or 0)
         if _SIGNALS:  # the signal was swallowed by a library; the result is whole but late

@@ -13,6 +13,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -260,6 +261,7 @@ def test_read_only_out_is_exit_2_before_any_work(tmp_path, capsys, argv):
 
 # --- signals: honoured from main's first instruction, always one line, never an abort ------
 
+_RENDER_ARGV = ["render", "rig.json", "--spp", "1", "--out", "o"]
 _INTERRUPT_AT_IMPORT = """
 import importlib.abc, os, signal, sys
 target = sys.argv.pop(1)
@@ -275,11 +277,17 @@ sys.exit(main())
 """
 
 
-@pytest.mark.parametrize("module", ["scenes.outputs", "omnistereo.commands.render", "numpy"])
+@pytest.mark.parametrize(
+    "module", ["scenes.outputs", "omnistereo.commands.render", "numpy", "drjit._drjit_ext"]
+)
 def test_sigint_during_the_imports_is_one_line(tmp_path, module):
-    """A Ctrl-C while the command's modules load (they load inside main's handler)."""
+    """A Ctrl-C while the command's modules load (they load inside main's handler), also
+    while Dr.Jit's native module loads (the handler defers it until that import has finished:
+    raised inside nanobind's module init it aborted the process, exit -6 or -11, about one
+    run in 20 killed at 0.6 s; this row checks the deferred path still ends in one line)."""
+    (tmp_path / "rig.json").write_text(_rig_json(32))
     r = subprocess.run(
-        [sys.executable, "-c", _INTERRUPT_AT_IMPORT, module, "render", "x.json", "--out", "o"],
+        [sys.executable, "-c", _INTERRUPT_AT_IMPORT, module, *_RENDER_ARGV],
         capture_output=True,
         text=True,
         cwd=tmp_path,
@@ -287,11 +295,24 @@ def test_sigint_during_the_imports_is_one_line(tmp_path, module):
         timeout=120,
     )
     assert (r.returncode, r.stderr) == (1, "omnistereo: interrupted\n")
-    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["rig.json"]
+
+
+class _InterruptedFinalizer:
+    def __del__(self):  # Python cannot raise out of here: "Exception ignored in ..."
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(100):
+            pass
 
 
 def _fake_export(behaviour):
     def run(args):
+        if behaviour == "finalizer":
+            _InterruptedFinalizer()  # collected at once, the interrupt lands in __del__
+            t = time.monotonic()
+            while time.monotonic() - t < 5.0:  # re-delivered: it interrupts here
+                pass
+            return 0  # lost: main would still say "interrupted", but this test fails below
         try:
             os.kill(os.getpid(), signal.SIGINT)
             for _ in range(100):  # the handler runs at the next bytecode
@@ -306,13 +327,15 @@ def _fake_export(behaviour):
     return run
 
 
-@pytest.mark.parametrize("behaviour", ["swallow", "runtime_error"])
+@pytest.mark.parametrize("behaviour", ["swallow", "runtime_error", "finalizer"])
 def test_an_interrupt_a_library_hides_is_still_interrupted(monkeypatch, capsys, behaviour):
     from omnistereo.cli import main
     from omnistereo.commands import export
 
     monkeypatch.setattr(export, "run", _fake_export(behaviour))
+    t = time.monotonic()
     code = main(["export", "rig.json", "--format", "opencv", "--out", "x.yaml"])
+    assert time.monotonic() - t < 4.0  # interrupted, not run to its end
     assert code == 1
     assert capsys.readouterr().err == "omnistereo: interrupted\n"
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored

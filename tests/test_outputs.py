@@ -393,18 +393,12 @@ def test_design_with_preview_on_a_full_disk_writes_neither(tmp_path, monkeypatch
     """``design --out rig.json --preview P``: the preview fails writing (ENOSPC): exit 1,
     and rig.json is not written either."""
     import importlib
-    from pathlib import Path
 
-    import omnistereo
     from omnistereo.cli import main
     from scenes.room import EXAMPLES
 
-    # design imports design_preview when it runs: patch the module it imports it from (the
-    # command modules of the house order, or the plug-in module before them)
-    where = "omnistereo.commands.preview"
-    if not (Path(omnistereo.__file__).parent / "commands" / "preview.py").exists():
-        where = "omnistereo.preview_cli"
-    pc = importlib.import_module(where)
+    # design imports design_preview from the preview command's module when it runs
+    pc = importlib.import_module("omnistereo.commands.preview")
 
     def full_disk(args, rig, room):
         with atomic_dir(args.preview, kind="preview") as tmp:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from omnistereo.commands import add
+from omnistereo.commands import add, add_method
 from omnistereo.console import out
 
 
@@ -17,7 +17,8 @@ def add_preview_options(p) -> None:
     p.add_argument(
         "--sensor-mm",
         type=float,
-        help="sensor width, mm: the spec sheet then gives the lens focal length",
+        help="the sensor's short side, mm (the rim circle must fit it): the spec sheet then "
+        "gives the lens focal length",
     )
     p.add_argument(
         "--criteria",
@@ -32,18 +33,12 @@ def add_preview_options(p) -> None:
 
 
 def add_parser(sub) -> None:
-    from optimize.design import METHODS
 
     p = add(sub, "preview")
     p.add_argument("source", type=Path, help="room TOML (designs first) or rig JSON")
     p.add_argument("--room", type=Path, help="room TOML for a rig source")
     p.add_argument("--out", type=Path, required=True, help="output directory (index.html)")
-    p.add_argument(
-        "--method",
-        choices=METHODS,
-        default="bisection",
-        help="design method for a room source (Algorithm 1)",
-    )
+    add_method(p, "bisection")
     add_preview_options(p)
     p.set_defaults(func=run)
 
@@ -57,6 +52,11 @@ def report(data: dict, out_dir: Path, seconds: float) -> None:
         f"{100 * both:.1f}% seen by both cameras; {len(data['figures'])} figures, "
         f"{seconds:.1f} s"
     )
+    if data.get("room_assumed"):
+        out.print(
+            "room assumed (a rig without --room): a box ahead of the rig is the measurement "
+            "region, the cameras' bounding box the placement region"
+        )
     out.print(f"open {Path(out_dir).resolve() / 'index.html'}")
 
 
