@@ -622,12 +622,12 @@ def test_render_settings_are_validated_once_when_made():
         ({"sampler": "sobol"}, "unknown sampler"),
         ({"aovs": ("albedo",)}, "unknown AOV"),
         ({"mode": "mesh", "aovs": ("depth",)}, "AOVs need --mode analytic"),
-        ({"spp": 0}, "--spp must be in 1.."),
-        ({"seed": 2**32}, "--seed must be in 0.."),
+        ({"spp": 0}, "--spp must be an integer in [1, "),
+        ({"seed": 2**32}, "--seed must be an integer in [0, 2**32)"),
         ({"max_depth": 0}, "max_depth must be >= 1"),
         ({"spp": True}, "--spp must be an integer"),
     ):
-        with pytest.raises(InputError, match=msg):
+        with pytest.raises(InputError, match=re.escape(msg)):
             RenderSettings.make(None, **kw)
     with pytest.raises(TypeError, match="unknown render setting"):
         RenderSettings.make(None, spp_=4)

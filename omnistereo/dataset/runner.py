@@ -258,7 +258,7 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
             if address
             else {"address": "local", "num_cpus": max(1, workers), "_node_ip_address": "127.0.0.1"}
         )
-        from omnistereo.dataset import reaper
+        import omnistereo.dataset.reaper as reaper
 
         watcher = None if address else reaper.start()  # a local Ray: its agents die with us
         try:
