@@ -28,6 +28,7 @@ from scipy.optimize import least_squares
 from calibrate.intrinsics import (
     PARAMS,
     Calibration,
+    _uncertainty,
     board_points,
     calibrate,
     fitted_camera,
@@ -39,6 +40,9 @@ from scenes.errors import InputError
 from scenes.rig import CameraEntry, Rig
 
 _FD_STEP = 1.5e-8
+#: fewer views shared by every camera than this: the relative poses rest on few boards (a
+#: 3-view rig calibration was seen 9 % off in baseline) and calibrate-rig says so
+MIN_SHARED_VIEWS = 6
 _NAMES = ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
 
 
@@ -69,6 +73,11 @@ class RigCalibration:
     shared_views: list  # view indices used by every camera
     relative: list  # T_c1->cj, (4, 4) per camera (identity for the first)
     boards: dict = None  # view index -> board -> camera 1, (4, 4)
+    #: the rig's own 1-sigma, from the joint adjustment: per camera its intrinsics (as
+    #: Calibration.std) and, for cameras 2..N, its translation from camera 1 (m), the
+    #: baseline |t| (m) and the rotation vector (deg)
+    std: list = None
+    warnings: list = None
 
     def rig(self, world_board=None) -> Rig:
         entries = [
@@ -85,6 +94,8 @@ class RigCalibration:
                     {"name": n, "rms_px": c.rms_px, "views": len(c.views), "std": c.std}
                     for n, c in zip(self.names, self.calibrations, strict=True)
                 ],
+                **({"rig_std": self.std} if self.std is not None else {}),
+                **({"warnings": self.warnings} if self.warnings else {}),
             },
         }
         return Rig(cameras=entries, **extra)
@@ -157,11 +168,17 @@ def calibrate_rig(
     for k in views:
         j = next(j for j in range(len(cals)) if k in pose[j])
         boards0.append(np.linalg.inv(rel0[j]) @ pose[j][k])  # board -> camera 1
-    cams, rel, boards, rms = _refine(cals, rel0, boards0, views, corners, rows, cols, square)
+    cams, rel, boards, rms, std = _refine(cals, rel0, boards0, views, corners, rows, cols, square)
     cals = [replace(c, camera=cam) for c, cam in zip(cals, cams, strict=True)]
     board_of = dict(zip(views, boards, strict=True))
     cam2world = world_frames(rel, board_of, world_board)
-    return RigCalibration(list(names), cals, cam2world, rms, shared, rel, board_of)
+    warnings = []
+    if len(shared) < MIN_SHARED_VIEWS:
+        warnings.append(
+            f"only {len(shared)} views have the board found by every camera "
+            f"({MIN_SHARED_VIEWS} or more recommended): the relative poses rest on few boards"
+        )
+    return RigCalibration(list(names), cals, cam2world, rms, shared, rel, board_of, std, warnings)
 
 
 def world_frames(rel, board_of, world_board=None):
@@ -245,4 +262,33 @@ def _refine(cals, rel0, boards0, views, corners, rows, cols, square):
     cams = [fitted_camera(d, c.camera.size, c.rim) for d, c in zip(intr, cals, strict=True)]
     n_used = sum(int(np.isfinite(uv[:, 0]).sum()) for _, _, uv in obs)
     rms = float(math.sqrt(np.sum(sol.fun**2) / max(1, n_used)))
-    return cams, rels, bs, rms
+    return cams, rels, bs, rms, _rig_std(sol, cals, i0, r0, rels, 2 * n_used)
+
+
+def _rig_std(sol, cals, i0, r0, rels, m) -> list:
+    """1-sigma from the joint adjustment's ``sigma^2 (J^T J)^+``: each camera's intrinsics
+    (:func:`calibrate.intrinsics._uncertainty` on the columns put camera j's first), and for
+    cameras 2..N the relative translation, the baseline and the rotation vector."""
+    from types import SimpleNamespace
+
+    J = np.asarray(sol.jac)
+    n = J.shape[1]
+    C = float(np.sum(sol.fun**2) / max(1, m - n)) * np.linalg.pinv(J.T @ J)
+    out = []
+    for j, cal in enumerate(cals):
+        first = np.arange(i0[j], i0[j + 1])
+        perm = np.concatenate([first, np.setdiff1d(np.arange(n), first)])
+        view = SimpleNamespace(jac=J[:, perm], fun=sol.fun, x=sol.x[perm])
+        d = {"intrinsics": _uncertainty(view, cal.model, m)[0]}
+        if j > 0:
+            k = r0 + 6 * (j - 1)
+            t = rels[j][:3, 3]
+            g = t / max(np.linalg.norm(t), 1e-300)
+            Ct = C[k + 3 : k + 6, k + 3 : k + 6]
+            d["translation_m"] = [float(math.sqrt(max(v, 0.0))) for v in np.diag(Ct)]
+            d["baseline_m"] = float(math.sqrt(max(g @ Ct @ g, 0.0)))
+            d["rotation_deg"] = [
+                float(math.degrees(math.sqrt(max(v, 0.0)))) for v in np.diag(C)[k : k + 3]
+            ]
+        out.append(d)
+    return out

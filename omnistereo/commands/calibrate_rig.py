@@ -56,12 +56,18 @@ def run(args) -> int:
         raise InputError("--camera names must be distinct")
     rc = calibrate_rig(sets, names, rows, cols, args.square, args.model, args.world_board, paths)
     save_rig(rc.rig(args.world_board), args.out)
-    for n, c in zip(rc.names, rc.calibrations, strict=True):
-        print(f"{n}: {len(c.views)} views, RMS {c.rms_px:.4f} px, xi {c.xi:.4f}")
+    for n, c, s in zip(rc.names, rc.calibrations, rc.std, strict=True):
+        si = s["intrinsics"]
+        print(
+            f"{n}: {len(c.views)} views, RMS {c.rms_px:.4f} px, xi {c.camera.xi:.5f} +- "
+            f"{si['xi']:.5f}, fx {c.camera.fx:.3f} +- {si['fx']:.3f} px (joint fit)"
+        )
     b = np.linalg.norm(rc.relative[1][:3, 3])
     print(
         f"{len(rc.shared_views)} shared views, joint RMS {rc.rms_px:.4f} px, "
-        f"baseline {rc.names[0]}-{rc.names[1]} {b:.4f} m"
+        f"baseline {rc.names[0]}-{rc.names[1]} {b:.4f} +- {rc.std[1]['baseline_m']:.4f} m"
     )
+    for w in rc.warnings:
+        print(f"warning: {w}")
     print(f"wrote {args.out}")
     return 0

@@ -327,7 +327,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
         for b in boards
     }
-    min_c = spec.scene.boards.min_cameras
+    min_c = spec.scene.boards.min_cameras if sc["board_required"] is None else sc["board_required"]
+    role = {} if sc["board_role"] is None else {"role": sc["board_role"]}
     labels = {
         "cameras": cams_labels,
         "targets": [
@@ -338,6 +339,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 "instance_id": k + 1,
                 "seen_whole_by": whole[b.name],
                 "flagged": len(whole[b.name]) < min_c,
+                **role,
             }
             for k, b in enumerate(boards)
         ],

@@ -195,6 +195,77 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi) -> list[Checkerboard]:
     return boards
 
 
+def _pose_ok(b: Checkerboard, boards, P, lo, hi) -> bool:
+    """Inside the room, clear of the other boards and of the cameras."""
+    ext = board_corners_extent(b)
+    if np.any(ext < lo + 0.05) or np.any(ext > hi - 0.05):
+        return False
+    r_b = math.hypot(*b.board_half_size)
+    c = np.asarray(b.center, dtype=float)
+    if any(
+        np.linalg.norm(np.asarray(o.center) - c) < r_b + math.hypot(*o.board_half_size)
+        for o in boards
+    ):
+        return False
+    return bool(np.min(np.linalg.norm(P - c, axis=1)) >= r_b + 0.2)
+
+
+def calibration_role(rig: Rig, index: int) -> tuple[str, bool]:
+    """``placement = 'calibration'``: (reference camera, for the whole rig?) of sample
+    ``index``: even samples show the board to the whole rig, odd ones close to one camera;
+    the reference camera changes every second sample."""
+    return rig.cameras[(index // 2) % len(rig.cameras)].name, index % 2 == 0
+
+
+def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int):
+    """The one board of a calibration set at a pose for sample ``index``, centred on the ray
+    of a pixel of the reference camera (:func:`calibration_role`) drawn area-uniformly over
+    the image annulus ``rim_fraction`` (so the views reach out to the rim), tilted by
+    ``tilt_deg``: for the whole rig ``distance`` metres from that camera and seen whole by
+    ``min_cameras`` cameras, else ``near`` metres and seen whole by the reference camera.
+    After ``tries`` poses the best is kept (the labels flag it). Returns
+    (boards, cameras required, role)."""
+    bs = spec.scene.boards
+    ref, whole_rig = calibration_role(rig, index)
+    need = bs.min_cameras if whole_rig else 1
+    e = rig.entry(ref)
+    cam = e.camera()
+    P = np.array([c.position for c in rig.cameras])
+    cx, cy = cam.principal_point
+    R = cam.image_size / 2.0  # the rim: the inscribed circle
+    q0, q1 = (x * x for x in _pair(bs.rim_fraction))
+    best, best_n = None, -1
+    for _ in range(bs.tries):
+        rho = R * math.sqrt(rng.uniform(q0, q1) if q1 > q0 else q0)
+        psi = rng.uniform(0, 2 * np.pi)
+        uv = np.array([[cx + rho * math.cos(psi), cy + rho * math.sin(psi)]])
+        O, d, ok = e.rays(uv, cam)
+        dist = _u(rng, bs.distance if whole_rig else bs.near)
+        normal = _tilt(rng, -d[0], bs.tilt_deg)
+        if not ok[0]:
+            continue
+        center = np.asarray(O, dtype=float) + dist * d[0]
+        up = (0.0, 0.0, 1.0) if abs(normal[2]) < 0.95 else (0.0, 1.0, 0.0)
+        b = Checkerboard(
+            "board0",
+            bs.rows,
+            bs.cols,
+            bs.square,
+            tuple(map(float, center)),
+            tuple(map(float, normal)),
+            up,
+        )
+        if not _pose_ok(b, [], P, lo, hi):
+            continue
+        seen = seen_whole(rig, [b])[b.name]
+        m = len(seen) if ref in seen else 0
+        if m > best_n:
+            best, best_n = b, m
+        if m >= need:
+            break
+    return ([] if best is None else [best]), need, ("rig" if whole_rig else f"near {ref}")
+
+
 def scene_of_sample(spec: Spec, index: int) -> dict:
     """Everything random about sample ``index`` except the render noise: rig, room, textures,
     boards, props, lights (as parameters), sensor parameters and seeds."""
@@ -214,7 +285,11 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
     tile = _u(r_room, spec.scene.tile_m)
     bright = _u(r_room, spec.scene.wall_brightness)
     r_boards = np.random.default_rng(s_boards)
-    boards = place_boards(r_boards, spec, rig, lo, hi)
+    calib = spec.scene.boards.placement == "calibration"
+    if calib:
+        boards, required, role = place_calibration_board(r_boards, spec, rig, lo, hi, index)
+    else:
+        boards, required, role = place_boards(r_boards, spec, rig, lo, hi), None, None
     missing = _i(np.random.default_rng(s_boards), spec.scene.boards.count) - len(boards)
     if missing:  # no pose inside the room: said in the labels, never silently
         notes["boards_not_placed"] = missing
@@ -250,6 +325,9 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         "tile_m": tile,
         "wall_brightness": bright,
         "boards": boards,
+        # placement = 'calibration': cameras that must see the board whole, and for whom
+        "board_required": required,
+        "board_role": role,
         "props": props,
         "lights": lights,
         "render_seeds": render_seeds,

@@ -19,22 +19,29 @@ def srgb_encode(x: np.ndarray) -> np.ndarray:
 
 
 def sensor_params(rng, s: SensorSection) -> dict:
-    return {
+    p = {
         "noise_sigma": _u(rng, s.noise_sigma),
         "photons": None if s.photons is None else _u(rng, s.photons),
         "blur_sigma_px": _u(rng, s.blur_sigma_px),
         "vignetting": _u(rng, s.vignetting),
         "encoding": s.encoding,
     }
+    exposure = _u(rng, s.exposure)  # drawn last: specs without it keep their draws
+    if exposure != 1.0:
+        p["exposure"] = exposure
+    return p
 
 
 def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarray:
-    """Linear radiance (W, W, 3) -> linear sensor signal in [0, 1]: vignetting, Gaussian blur,
-    photon (Poisson) and additive Gaussian noise, in that order; outside the rim stays 0."""
+    """Linear radiance (W, W, 3) -> linear sensor signal in [0, 1]: exposure (a gain),
+    vignetting, Gaussian blur, photon (Poisson) and additive Gaussian noise, in that order;
+    outside the rim stays 0."""
     import cv2
 
     x = np.array(img, dtype=np.float64)  # a copy: the steps below work in place
     W = x.shape[0]
+    if p.get("exposure", 1.0) != 1.0:
+        x *= p["exposure"]
     if p["vignetting"] > 0:
         x *= (1.0 - p["vignetting"] * _radius2(W))[..., None]
     if p["blur_sigma_px"] > 0:

@@ -127,9 +127,32 @@ class BoardsSection(_S):
     tilt_deg: Range = (0.0, 40.0)
     min_cameras: Int = Field(default=2, ge=1, le=MAX_CAMERAS)
     tries: Int = Field(default=60, ge=1, le=10_000)
+    #: ``random``: poses around the rig's middle; ``calibration``: one board of the stated
+    #: size, samples alternating between a board seen whole by ``min_cameras`` cameras
+    #: (``distance`` from the rig's middle) and a board close to one camera (``near``) at a
+    #: pixel drawn over the image annulus ``rim_fraction`` (towards the rim)
+    placement: Literal["random", "calibration"] = "random"
+    near: Range = (0.6, 1.2)  # calibration: distance of a one-camera board from its camera
+    rim_fraction: Range = (0.25, 0.85)  # calibration: image radius / rim radius of its centre
 
     @model_validator(mode="after")
     def _ok(self):
+        if self.placement == "calibration":
+            for k in ("count", "rows", "cols", "square"):
+                if isinstance(getattr(self, k), tuple):
+                    raise ValueError(
+                        f"boards.{k}: placement = 'calibration' takes one board for the whole "
+                        "dataset (a value, not a range)"
+                    )
+            if self.count != 1:
+                raise ValueError("boards.count: placement = 'calibration' places one board")
+            if self.rows % 2 == self.cols % 2:
+                raise ValueError(
+                    "boards.rows x cols: placement = 'calibration' needs odd x even inner "
+                    f"corners (no 180-degree ambiguity), got {self.rows} x {self.cols}"
+                )
+        _check_range(self.near, "boards.near", 0.05, 1000.0)
+        _check_range(self.rim_fraction, "boards.rim_fraction", 0.0, 1.0)
         _check_range(self.count, "boards.count", 0, MAX_BOARDS)
         _check_range(self.rows, "boards.rows", 2, 40)
         _check_range(self.cols, "boards.cols", 2, 40)
@@ -179,6 +202,7 @@ class SensorSection(_S):
     photons: Range | None = None  # full-scale photon count (Poisson noise); None: off
     blur_sigma_px: Range = 0.0
     vignetting: Range = 0.0  # relative loss of brightness at the rim
+    exposure: Range = 1.0  # gain on the rendered radiance before noise and clipping
     encoding: Literal["linear", "srgb"] = "linear"
 
     @model_validator(mode="after")
@@ -188,6 +212,7 @@ class SensorSection(_S):
             _check_range(self.photons, "photons", 1.0, 1e9)
         _check_range(self.blur_sigma_px, "blur_sigma_px", 0.0, 50.0)
         _check_range(self.vignetting, "vignetting", 0.0, 1.0)
+        _check_range(self.exposure, "exposure", 1e-3, 1e3)
         return self
 
 
@@ -302,10 +327,27 @@ def load_spec(path) -> Spec:
     return parse_spec(read_toml(path), str(path), path.parent)
 
 
+#: keys added after layout 1, left out of :func:`spec_dict` while at their default so that a
+#: spec that does not use them keeps its hash (and its samples their bytes)
+LATER_KEYS = {
+    ("scene", "boards"): {"placement": "random", "near": [0.6, 1.2], "rim_fraction": [0.25, 0.85]},
+    ("sensor",): {"exposure": 1.0},
+}
+
+
 def spec_dict(spec: Spec) -> dict:
     """The resolved spec with every default filled in (what ``dataset.json`` records and the
-    hash covers; not a form the validators accept back: see :func:`spec_wire`)."""
-    return spec.model_dump(mode="json")
+    hash covers; not a form the validators accept back: see :func:`spec_wire`); the
+    :data:`LATER_KEYS` at their default are left out."""
+    d = spec.model_dump(mode="json")
+    for path, defaults in LATER_KEYS.items():
+        t = d
+        for k in path:
+            t = t[k]
+        for k, v in defaults.items():
+            if t.get(k) == v:
+                del t[k]
+    return d
 
 
 def spec_hash(spec: Spec | dict) -> str:
