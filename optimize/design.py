@@ -37,6 +37,7 @@ def _entry(name, pos, axis, eps, phi_max, room) -> CameraEntry:
         image_size=int(cam.image_size),
         phi_max_deg=math.degrees(phi_max),
         **({"mirror_rim_radius": cam.mirror_rim_radius} if cam.mirror_rim_radius else {}),
+        body=cam.body,
     )
 
 
@@ -112,6 +113,7 @@ def design(room, method: str = "bisection", criterion: str = "E", **search_kw) -
                 image_size=omni.image_size,
                 phi_max_deg=math.degrees(omni.phi_max),
                 mirror_rim_radius=omni.rim_radius,
+                body=room.camera.body,
             )
         )
     fr = res.frame

@@ -163,6 +163,7 @@ def camera_scene_dict(
         shapes.update(scn.board_shapes(b, frame=frame))
     if walls is not None:
         shapes.update(scn.room_shapes(*walls, frame=frame))
+    shapes.update(scn.body_shapes(entry, frame))  # the camera's own body, if it states one
     for name, shape in (extra_shapes or {}).items():
         if name in shapes:
             raise InputError(f"extra shape {name!r} collides with a board or wall shape")

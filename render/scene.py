@@ -437,3 +437,41 @@ def scene_dict(
         spec = ",".join(f"{short[n]}:{t}" for n, t in aovs)
         integrator = {"type": "aov", "aovs": spec, "integrator": integrator}
     return {"type": "scene", "integrator": integrator, "sensor": sensor, **shapes}
+
+
+#: reflectance of the camera body and lens barrel (:func:`body_shapes`): near black
+BODY_REFLECTANCE = 0.03
+
+
+def body_shapes(entry, frame=None, key: str | None = None) -> dict:
+    """The camera hardware of a rig entry with a :class:`scenes.rig.Body`: the lens barrel and
+    the body as closed cylinders (side, front and back disks) on the optical axis behind the
+    pinhole, near-black diffuse (:data:`BODY_REFLECTANCE`); ``{}`` without a body. The front
+    faces sit ``1e-4 c`` behind the pinhole so that mesh mode's rays, which start there, do
+    not hit them. World coordinates (or ``frame``'s)."""
+    if getattr(entry, "body", None) is None:
+        return {}
+    cam = entry.camera()
+    T = entry.cam2world()
+    bsdf = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [BODY_REFLECTANCE] * 3}}
+    name = scene_key(key or entry.name)
+    out = {}
+    for k, (r, z0, z1) in enumerate(entry.body.cylinders(cam.c)):
+        z0 += 1e-4 * cam.c
+        side = np.diag([r, r, z1 - z0, 1.0])
+        side[2, 3] = z0
+        front = np.diag([r, -r, -1.0, 1.0])  # a disk facing -z (towards the mirror)
+        front[2, 3] = z0
+        back = np.diag([r, r, 1.0, 1.0])
+        back[2, 3] = z1
+        for part, kind, M in (
+            ("side", "cylinder", side),
+            ("front", "disk", front),
+            ("back", "disk", back),
+        ):
+            out[f"body_{name}_{k}_{part}"] = {
+                "type": kind,
+                "to_world": _transform(_apply(frame, T @ M)),
+                "bsdf": bsdf,
+            }
+    return out

@@ -82,6 +82,47 @@ class Mask(BaseModel):
     dead_radius: Annotated[Num, Field(ge=0, le=MAX_FOCAL_PX)] = 0.0
 
 
+class Body(BaseModel):
+    """The camera body and lens barrel in front of the mirror (metres), on the optical axis:
+    a lens barrel of ``lens_diameter`` from the pinhole (the mirror's outer focus, ``2c``
+    from the viewpoint) ``lens_length`` away from the mirror, then the body, a cylinder of
+    ``diameter`` and ``length``. Defaults: ``length`` 2 x ``diameter``, ``lens_diameter``
+    0.6 x, ``lens_length`` 0.5 x. Directions within :meth:`blind_phi` of the axis see the
+    hardware instead of the scene (the dark disc in the image centre)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    diameter: Annotated[Num, Field(gt=0, le=10.0)]
+    length: Annotated[Num, Field(gt=0, le=10.0)] | None = None
+    lens_diameter: Annotated[Num, Field(gt=0, le=10.0)] | None = None
+    lens_length: Annotated[Num, Field(ge=0, le=10.0)] | None = None
+
+    @model_validator(mode="after")
+    def _defaults(self):
+        if self.length is None:
+            self.length = 2.0 * self.diameter
+        if self.lens_diameter is None:
+            self.lens_diameter = min(0.6 * self.diameter, self.diameter)
+        if self.lens_length is None:
+            self.lens_length = 0.5 * self.diameter
+        if self.lens_diameter > self.diameter:
+            raise ValueError("body: lens_diameter must not exceed diameter")
+        return self
+
+    def cylinders(self, c: float) -> list[tuple[float, float, float]]:
+        """(radius, z0, z1) of the lens barrel and the body in the camera frame of a mirror
+        of focal half-distance ``c`` (z along the axis, the viewpoint at 0)."""
+        z0 = 2.0 * c
+        z1 = z0 + self.lens_length
+        out = [(self.lens_diameter / 2, z0, z1)] if self.lens_length > 0 else []
+        return [*out, (self.diameter / 2, z1, z1 + self.length)]
+
+    def blind_phi(self, c: float) -> float:
+        """Half-angle (radians) of the cone about the axis, seen from the viewpoint, that the
+        hardware hides: the widest front face of :meth:`cylinders`."""
+        return max(math.atan2(r, z0) for r, z0, _ in self.cylinders(c))
+
+
 class MeiSpec(BaseModel):
     """A calibrated camera (Mei's unified model, :meth:`scenes.camera.MeiCamera.to_dict`),
     strictly read: the one schema of the ``camera`` of a CALIB.json (rig entries declare the
@@ -137,6 +178,8 @@ class CameraEntry(BaseModel):
     # cam2world rotation (rows of the 3x3 matrix; columns x_c, y_c, z_c in world): a calibrated
     # pose; without it the frame follows the axis rule of scenes.camera.axis_rotation
     rotation: tuple[Vec3, Vec3, Vec3] | None = None
+    #: the camera hardware in front of the mirror (:class:`Body`); None: not modelled
+    body: Body | None = None
 
     @field_validator("name")
     @classmethod
@@ -197,7 +240,7 @@ class CameraEntry(BaseModel):
                 for k in ("xi", "fx", "fy", "cx", "cy", "width", "height")
                 if getattr(self, k) is None
             ]
-            extra = [k for k in _HYP_KEYS if getattr(self, k) is not None]
+            extra = [k for k in (*_HYP_KEYS, "body") if getattr(self, k) is not None]
             if missing:
                 raise ValueError(f"a mei camera needs {', '.join(missing)}")
         else:
@@ -233,7 +276,15 @@ class CameraEntry(BaseModel):
         data = handler(self)
         if self.model == "mei":  # a calibrated camera has no designed mirror
             data.pop("mirror_rim_radius", None)
+        if self.body is None:  # not modelled: entries stay as they were before the key
+            data.pop("body", None)
         return data
+
+    def blind_phi(self) -> float:
+        """Half-angle of the cone about the axis hidden by :attr:`body` (0 without one)."""
+        if self.body is None:
+            return 0.0
+        return self.body.blind_phi(self.camera().c)
 
     def camera(self) -> OmniCamera | MeiCamera:
         """The camera model: :class:`OmniCamera` (designed) or :class:`MeiCamera` (calibrated)."""
@@ -260,20 +311,44 @@ class CameraEntry(BaseModel):
         """World points (n, 3) in this camera's frame (world -> camera: R^T (P - O))."""
         return world_to_camera(self.cam2world(), P_world)
 
+    def _unblind(self, d_cam, camera) -> np.ndarray:
+        """(n,) False where camera-frame directions lie in the :attr:`body`'s blind cone."""
+        if self.body is None:
+            return np.ones(len(d_cam), dtype=bool)
+        d = np.asarray(d_cam, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cphi = d[:, 2] / np.linalg.norm(d, axis=1)
+        return ~(cphi > math.cos(self.body.blind_phi(camera.c)))
+
     def project(self, P_world, camera=None):
         """(uv (n, 2), ok (n,)) of world points; ``camera``: this entry's model if already
-        built (:meth:`camera` builds it anew)."""
-        return (camera or self.camera()).project(self.to_camera(P_world))
+        built (:meth:`camera` builds it anew). With a :attr:`body`, points in its blind cone
+        are not ok (NaN)."""
+        cam = camera or self.camera()
+        P = self.to_camera(P_world)
+        uv, ok = cam.project(P)
+        if self.body is not None:
+            hid = ok & ~self._unblind(P, cam)
+            uv[hid] = np.nan
+            ok = ok & ~hid
+        return uv, ok
 
     def in_view(self, P_world, camera=None) -> np.ndarray:
-        """(n,) True where world points are inside this camera's view."""
-        return (camera or self.camera()).in_view(self.to_camera(P_world))
+        """(n,) True where world points are inside this camera's view (and, with a
+        :attr:`body`, outside its blind cone)."""
+        cam = camera or self.camera()
+        P = self.to_camera(P_world)
+        return cam.in_view(P) & self._unblind(P, cam)
 
     def rays(self, uv, camera=None):
         """(origin (3,), unit world directions (n, 3), ok (n,)) of image points: the
-        viewpoint and the viewing rays in world."""
+        viewpoint and the viewing rays in world (with a :attr:`body`, rays into its blind
+        cone are not ok)."""
         T = self.cam2world()
-        d, ok = (camera or self.camera()).unproject(uv)
+        cam = camera or self.camera()
+        d, ok = cam.unproject(uv)
+        if self.body is not None:
+            ok = ok & self._unblind(d, cam)
         return T[:3, 3], camera_to_world_dirs(T, d), ok
 
     @classmethod

@@ -42,6 +42,7 @@ from scenes.inputs import (  # mem_available: looked up in this module (tests pa
     read_toml,
     validate,
 )
+from scenes.rig import Body
 
 #: documented bounds of regions, checked when a file is read (before any work); the bounds
 #: shared by every file (coordinates, image sides, spp, seeds) live in scenes/inputs.py
@@ -316,6 +317,9 @@ class CameraSpec(_Strict):
     image_size: Int = Field(ge=16, le=MAX_IMAGE_SIZE)
     eccentricity: Num | None = Field(default=None, gt=1)
     mirror_rim_radius: Num | None = Field(default=None, gt=0)
+    #: the camera hardware in front of each mirror (:class:`scenes.rig.Body`): designed
+    #: entries carry it and the coverage leaves out its blind cone; None: not modelled
+    body: Body | None = None
 
     @field_validator("eccentricity", "perspective_fov_deg", "mirror_rim_radius")
     @classmethod

@@ -189,7 +189,7 @@ def _id_radiance(i: int) -> list:
     return [float(i), float(i) * float(i), 1.0]
 
 
-def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int) -> np.ndarray:
+def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None) -> np.ndarray:
     """(W, W) uint16 instance ids from an emitter-only pass in which every shape emits
     ``(id, id^2, 1)``: a pixel is pure where the variance ``E[id^2] - E[id]^2`` of its
     samples is 0; pixels mixing shapes get :data:`MIXED_ID`, the room and nothing 0.
@@ -218,6 +218,9 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int) -> np.nd
     mode = spec.dataset.mode
     ply = _tmpdir() if mode == "mesh" else None
     shapes.update(world.prop_shapes(ids, "emitter", 1.0, ply_dir=ply))
+    for o in rig.cameras if rig is not None else ():  # other cameras' bodies: id 0
+        if o.name != entry.name:
+            shapes.update(scn.body_shapes(o))
     r = render_camera(
         entry,
         [],
@@ -237,6 +240,16 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int) -> np.nd
     out = np.where(pure, k, MIXED_ID)
     out[hit < 1e-6] = 0
     return np.clip(out, 0, MIXED_ID).astype(np.uint16)
+
+
+def valid_mask(entry) -> np.ndarray:
+    """(W, W) bool: pixel centres inside the rim whose rays leave the viewpoint past the
+    camera's body (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule)."""
+    cam = entry.camera()
+    W = cam.image_size
+    v, u = np.mgrid[0:W, 0:W]
+    _, _, ok = entry.rays(np.stack([u.ravel(), v.ravel()], 1).astype(float), cam)
+    return ok.reshape(W, W) & _rim(W)
 
 
 def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> dict[str, bytes]:
@@ -274,6 +287,9 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             if n_l > 0:  # the same lights for every camera: a generator from one fixed state
                 shapes["lights"] = partial(_lights_in_frame, lo, hi, light_state, n_l, light_power)
             shapes.update(_lit_boards(boards))
+        for o in rig.cameras:  # the other cameras' hardware (its own: render_camera)
+            if o.name != e.name:
+                shapes.update(scn.body_shapes(o))
         if props:
             if mode == "mesh":
                 shapes.update(
@@ -293,6 +309,10 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             aovs=aovs,
         )
         inside = _rim(e.camera().image_size)
+        if e.body is not None:
+            files[camera_files(e.name)["valid"]] = encode_png(
+                np.where(valid_mask(e), 255, 0).astype(np.uint8), rgb=False
+            )
         sig = apply_sensor(
             r.image, sc["sensor"], np.random.default_rng(sc["sensor_seeds"][k]), inside
         )
@@ -310,7 +330,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 if "npy" in outs:
                     files[fn[f"npy_{o}"]] = npy_bytes(getattr(r, o))
         if "instance" in outs:
-            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k])
+            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], rig)
             files[fn["instance"]] = encode_png(inst, rgb=False)
         image = fn["png8"] if "png8" in outs else fn["png16"] if "png16" in outs else fn["exr"]
         cam = e.camera()
@@ -321,6 +341,11 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             "opencv_omnidir": cam.opencv_omnidir(e.cam2world()),
             "rig": e.model_dump(mode="json"),
             "render_seed": sc["render_seeds"][k],
+            **(
+                {"blind_phi_deg": float(np.degrees(e.blind_phi())), "valid": fn["valid"]}
+                if e.body is not None
+                else {}
+            ),
         }
     vis = visibility(rig, boards, props)
     whole = {

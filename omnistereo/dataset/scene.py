@@ -75,6 +75,7 @@ def random_rig(rng, spec: Spec, lo, hi) -> tuple[Rig, dict]:
                 perspective_fov_deg=fov,
                 image_size=spec.dataset.image_size,
                 mirror_rim_radius=r.rim_radius,
+                body=r.body,
             )
         )
     return Rig(method="random", cameras=cams), notes

@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from render import world
 from scenes.errors import InputError
 from scenes.inputs import MAX_IMAGE_SIZE, Int, Num, read_toml, validate
-from scenes.rig import parse_rig
+from scenes.rig import Body, parse_rig
 
 LAYOUT_VERSION = 1
 #: ``npy`` writes each geometric AOV also as a ``.npy`` (float32, readable with numpy alone)
@@ -88,12 +88,15 @@ class RigSection(_S):
     tilt_deg: Range = 0.0
     axis: Literal["horizontal", "down", "up"] = "horizontal"
     rim_radius: Num = Field(default=0.03, gt=0, le=1.0)
+    #: the camera hardware in front of every mirror (:class:`scenes.rig.Body`, metres),
+    #: rendered and left out of the valid mask; with ``file``/``room`` it replaces theirs
+    body: Body | None = None
 
     @model_validator(mode="after")
     def _ok(self):
         if self.file is not None and self.room is not None:
             raise ValueError("give file or room, not both")
-        random_keys = self.model_fields_set - {"file", "room"}
+        random_keys = self.model_fields_set - {"file", "room", "body"}
         if (self.file or self.room) and random_keys:
             raise ValueError(f"{sorted(random_keys)[0]} applies to random rigs (no file or room)")
         _check_range(self.cameras, "cameras", 2, MAX_CAMERAS)
@@ -244,6 +247,7 @@ def camera_files(name: str) -> dict[str, str]:
         **{o: f"{name}_{o}.exr" for o in AOV_OUTPUTS},
         **{f"npy_{o}": f"{name}_{o}.npy" for o in AOV_OUTPUTS},
         "instance": f"{name}_instance.png",
+        "valid": f"{name}_valid.png",
         "opencv": f"{name}_opencv.yaml",
     }
 
@@ -314,6 +318,8 @@ def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
         for c in d["cameras"]:  # every sample of a dataset has the dataset's image size
             if "image_size" in c:
                 c["image_size"] = size
+            if spec.rig.body is not None:
+                c["body"] = spec.rig.body.model_dump(mode="json")
         spec.fixed_rig = {"cameras": d["cameras"], "method": d.get("method")}
     _check_resolved(spec, source)
     from render.engine import check_render_request
@@ -330,6 +336,7 @@ def load_spec(path) -> Spec:
 #: keys added after layout 1, left out of :func:`spec_dict` while at their default so that a
 #: spec that does not use them keeps its hash (and its samples their bytes)
 LATER_KEYS = {
+    ("rig",): {"body": None},
     ("scene", "boards"): {"placement": "random", "near": [0.6, 1.2], "rim_fraction": [0.25, 0.85]},
     ("sensor",): {"exposure": 1.0},
 }
