@@ -1,0 +1,125 @@
+"""The camera body in front of the mirror (issue 16 item 3): its blind cone (one rule in
+:class:`scenes.rig.CameraEntry`), the rendered dark disc and the dataset's valid mask, the
+design/preview coverage without the blind points; no body stated: nothing changes."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from omnistereo.cli import main
+from optimize.coverage import BOTH, coverage_3d, error_field
+from optimize.design import design
+from scenes.rig import Body, CameraEntry
+from scenes.room import load_room
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "scenes" / "examples"
+
+
+def _entry(body=None, **kw):
+    d = dict(
+        name="a",
+        position=(0.0, 0.0, 1.0),
+        axis=(0.0, 1.0, 0.0),
+        eccentricity=1.58,
+        perspective_fov_deg=60.0,
+        image_size=200,
+    )
+    d.update(kw)
+    return CameraEntry(**d, **({"body": body} if body is not None else {}))
+
+
+def test_blind_cone_geometry_and_defaults():
+    b = Body(diameter=0.02)
+    assert (b.length, b.lens_diameter, b.lens_length) == pytest.approx((0.04, 0.012, 0.01))
+    e = _entry(b)
+    c = e.camera().c
+    # the widest front face seen from the viewpoint: lens at 2c, body at 2c + lens_length
+    want = max(math.atan2(0.006, 2 * c), math.atan2(0.01, 2 * c + 0.01))
+    assert e.blind_phi() == pytest.approx(want, rel=1e-12)
+    assert _entry().blind_phi() == 0.0
+    # points just inside / outside the cone (camera frame z = axis = world +y)
+    rng = np.random.default_rng(5)
+    phi = e.blind_phi() + np.array([-1e-3, 1e-3])
+    psi = rng.uniform(0, 2 * np.pi, 2)
+    d = np.stack([np.sin(phi) * np.cos(psi), np.cos(phi), np.sin(phi) * np.sin(psi)], 1)
+    P = np.asarray(e.position) + 3.0 * d
+    assert e.in_view(P).tolist() == [False, True]
+    uv, ok = e.project(P)
+    assert ok.tolist() == [False, True] and np.isnan(uv[0]).all()
+    assert _entry().in_view(P).all()  # without a body both are seen
+    _, _, ok_r = e.rays(_entry().project(P)[0])
+    assert ok_r.tolist() == [False, True]
+
+
+def test_no_body_leaves_entries_as_they_were():
+    e = _entry()
+    assert "body" not in e.model_dump(mode="json")
+    assert "body" in _entry(Body(diameter=0.02)).model_dump(mode="json")
+    with pytest.raises(ValueError, match="lens_diameter"):
+        Body(diameter=0.01, lens_diameter=0.02)
+
+
+def test_coverage_leaves_out_the_blind_cone(tmp_path):
+    text = (EXAMPLES / "paper-room.toml").read_text()
+    text = text.replace("[camera]\n", "[camera]\nbody = { diameter = 0.02 }\n", 1)
+    p = tmp_path / "room.toml"
+    p.write_text(text)
+    room_b, room = load_room(p), load_room(EXAMPLES / "paper-room.toml")
+    rig_b, rig = design(room_b, "bisection"), design(room, "bisection")
+    assert all(e.body is not None for e in rig_b.cameras)
+    assert all(e.body is None for e in rig.cameras)
+    cb, c0 = rig_b.coverage_3d, rig.coverage_3d
+    assert cb["in_both_views"] < c0["in_both_views"]
+    assert cb == coverage_3d(rig_b, room_b)
+    # a point on the first camera's axis, seen by the other: BOTH without the body only
+    e0 = rig.cameras[0]
+    P = np.asarray(e0.position) + 2.0 * np.asarray(e0.axis)
+    assert error_field(rig, P[None]).coverage[0] == BOTH
+    assert error_field(rig_b, P[None]).coverage[0] != BOTH
+
+
+@pytest.mark.slow
+def test_dataset_renders_the_body_and_masks_it(tmp_path):
+    rig = json.loads((EXAMPLES / "dataset-calibration-rig.json").read_text())
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        "[dataset]\nsamples = 1\nseed = 3\nimage_size = 160\nspp = 4\n"
+        'outputs = ["png8", "depth"]\n[rig]\nfile = "rig.json"\n'
+        'body = { diameter = 0.03 }\n[scene]\ntextures = ["noise"]\n'
+        "wall_brightness = 0.6\n[scene.boards]\ncount = 0\n"
+    )
+    out = tmp_path / "D"
+    assert main(["dataset", str(spec), "--out", str(out)]) == 0
+    s = out / "samples" / "0000000"
+    labels = json.loads((s / "labels.json").read_text())
+    for cam in ("left", "right"):
+        img = cv2.imread(str(s / f"{cam}.png"), cv2.IMREAD_GRAYSCALE)
+        valid = cv2.imread(str(s / f"{cam}_valid.png"), cv2.IMREAD_GRAYSCALE) > 0
+        entry = CameraEntry(**labels["cameras"][cam]["rig"])
+        assert labels["cameras"][cam]["blind_phi_deg"] == pytest.approx(
+            math.degrees(entry.blind_phi())
+        )
+        W = img.shape[0]
+        r = np.hypot(*(np.mgrid[0:W, 0:W] - (W - 1) / 2))
+        blind = ~valid & (r < W / 4)
+        assert blind.sum() > 20  # the disc is there
+        core = cv2.erode(blind.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        assert img[core].max() <= 2  # near-black hardware, no scene behind it
+        ring = valid & (r < W / 4) & ~(cv2.dilate(blind.astype(np.uint8), np.ones((5, 5))) > 0)
+        assert img[ring].mean() > 20  # the walls around it
+    # without the body: no mask file, the centre shows the scene
+    spec.write_text(spec.read_text().replace("body = { diameter = 0.03 }\n", ""))
+    out2 = tmp_path / "D2"
+    assert main(["dataset", str(spec), "--out", str(out2)]) == 0
+    s2 = out2 / "samples" / "0000000"
+    assert not (s2 / "left_valid.png").exists()
+    img2 = cv2.imread(str(s2 / "left.png"), cv2.IMREAD_GRAYSCALE)
+    assert img2[core].mean() > 20
