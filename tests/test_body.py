@@ -115,6 +115,10 @@ def test_dataset_renders_the_body_and_masks_it(tmp_path):
         assert img[core].max() <= 2  # near-black hardware, no scene behind it
         ring = valid & (r < W / 4) & ~(cv2.dilate(blind.astype(np.uint8), np.ones((5, 5))) > 0)
         assert img[ring].mean() > 20  # the walls around it
+    from omnistereo.dataset import Dataset
+
+    got = Dataset(out)[0]["valid"]["right"]
+    assert got.dtype == bool and np.array_equal(got, valid)
     # without the body: no mask file, the centre shows the scene
     spec.write_text(spec.read_text().replace("body = { diameter = 0.03 }\n", ""))
     out2 = tmp_path / "D2"

@@ -115,9 +115,10 @@ class Dataset:
     uint8/uint16 RGB or float32 EXR), ``depth[cam]`` ((W, W) float32 metres, NaN where
     nothing was hit), ``position[cam]``, ``normal[cam]`` ((W, W, 3) float32),
     ``instance[cam]`` ((W, W) uint16) and ``mixed[cam]`` ((W, W) bool: pixels whose samples
-    hit different shapes, where depth, position and normal blend two surfaces), each present
-    when the dataset wrote it. EXRs are read with numpy (:func:`read_exr`), no Mitsuba. ``uv`` holds
-    the observations as arrays: ``uv[cam][board]`` (n, 2) float64 with NaN where unseen.
+    hit different shapes, where depth, position and normal blend two surfaces) and
+    ``valid[cam]`` ((W, W) bool, with a camera body: inside the rim and off its dark disc),
+    each present when the dataset wrote it. EXRs are read with numpy (:func:`read_exr`), no
+    Mitsuba. ``uv`` holds the observations as arrays: ``uv[cam][board]`` (n, 2) float64 with NaN where unseen.
     The samples are the manifest's lines (which must be in index order, one per sample);
     each sample's ``meta.json`` must be the one its line names (a swapped or replaced sample
     is refused). ``verify=True`` also checks every hash when opening. Every problem raises
@@ -234,6 +235,8 @@ class Dataset:
                 # pixels whose samples hit different shapes: their depth/position/normal are
                 # blends of two surfaces ("flying pixels")
                 out.setdefault("mixed", {})[cam] = inst == MIXED_ID
+            if fn["valid"] in have:  # with a camera body: False on its dark disc
+                out.setdefault("valid", {})[cam] = _read(d, fn["valid"], _read_image) > 0
         try:
             out["uv"] = {
                 cam: {
@@ -250,7 +253,7 @@ class Dataset:
 
 
 #: per-camera arrays :func:`collate` stacks (when every sample of the batch has them)
-_STACKED = ("images", "depth", "position", "normal", "instance", "mixed")
+_STACKED = ("images", "depth", "position", "normal", "instance", "mixed", "valid")
 
 
 def collate(batch: list[dict]) -> dict:
