@@ -118,7 +118,8 @@ class Dataset:
     hit different shapes, where depth, position and normal blend two surfaces) and
     ``valid[cam]`` ((W, W) bool, with a camera body: inside the rim and off its dark disc),
     each present when the dataset wrote it. EXRs are read with numpy (:func:`read_exr`), no
-    Mitsuba. ``uv`` holds the observations as arrays: ``uv[cam][board]`` (n, 2) float64 with NaN where unseen.
+    Mitsuba. ``uv`` holds the observations as arrays: ``uv[cam][board]`` (n, 2) float64 with
+    NaN where unseen.
     The samples are the manifest's lines (which must be in index order, one per sample);
     each sample's ``meta.json`` must be the one its line names (a swapped or replaced sample
     is refused). ``verify=True`` also checks every hash when opening. Every problem raises
