@@ -15,6 +15,7 @@ Files of a sample (``<cam>`` = camera name):
 ``<cam>.png``               the image (8-bit with ``png8``; ``png16`` writes ``<cam>_16.png``),
                             after the sensor model (vignetting, blur, photon and additive noise,
                             sRGB or linear), model orientation
+``<cam>.jpg``               with ``jpeg``: the 8-bit image as JPEG at ``sensor.jpeg_quality``
 ``<cam>.exr``               float RGB after the sensor model, before quantization (``exr``)
 ``<cam>_depth.exr``         distance from the effective viewpoint, metres, 0 where no hit
 ``<cam>_position.exr``      world position of the hit, metres
@@ -153,6 +154,20 @@ def exr_bytes(arr: np.ndarray) -> bytes:
     start = len(header) + 8 * H
     offsets = (start + np.arange(H, dtype=np.int64) * (8 + line)).astype("<u8")
     return header + offsets.tobytes() + rows.tobytes()
+
+
+def jpeg_bytes(img: np.ndarray, quality: int) -> bytes:
+    """Baseline JPEG of an 8-bit (H, W) or (H, W, 3) RGB image at ``quality`` (OpenCV's
+    libjpeg, 4:2:0 for colour: the same array gives the same bytes with the same OpenCV)."""
+    import cv2
+
+    a = np.ascontiguousarray(img)
+    if a.ndim == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".jpg", a, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError(f"JPEG encoding failed for an image of shape {img.shape}")
+    return buf.tobytes()
 
 
 def npy_bytes(arr: np.ndarray) -> bytes:
@@ -322,6 +337,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             files[fn["png8"]] = encode_png(quantize(sig, enc, 8))
         if "png16" in outs:
             files[fn["png16"]] = encode_png(quantize(sig, enc, 16))
+        if "jpeg" in outs:
+            files[fn["jpeg"]] = jpeg_bytes(quantize(sig, enc, 8), spec.sensor.jpeg_quality)
         if "exr" in outs:
             files[fn["exr"]] = exr_bytes(sig.astype(np.float32))
         for o in AOV_OUTPUTS:
@@ -332,7 +349,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         if "instance" in outs:
             inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], rig)
             files[fn["instance"]] = encode_png(inst, rgb=False)
-        image = fn["png8"] if "png8" in outs else fn["png16"] if "png16" in outs else fn["exr"]
+        image = next(fn[o] for o in ("png8", "png16", "jpeg", "exr") if o in outs)
         cam = e.camera()
         cams_labels[e.name] = {
             "image": image,

@@ -26,24 +26,40 @@ def sensor_params(rng, s: SensorSection) -> dict:
         "vignetting": _u(rng, s.vignetting),
         "encoding": s.encoding,
     }
-    exposure = _u(rng, s.exposure)  # drawn last: specs without it keep their draws
+    exposure = _u(rng, s.exposure)  # drawn last: specs without them keep their draws
     if exposure != 1.0:
         p["exposure"] = exposure
+    if s.gain_dn is not None:  # Poisson: 255 / gain electrons at full scale
+        p["gain_dn"] = _u(rng, s.gain_dn)
+        p["photons"] = 255.0 / p["gain_dn"]
+    if s.read_noise_dn is not None:  # Gaussian read noise, DN of 255
+        p["read_noise_dn"] = _u(rng, s.read_noise_dn)
+        p["noise_sigma"] = p["read_noise_dn"] / 255.0
+    if s.monochrome:
+        p["monochrome"] = True
     return p
 
 
+#: Rec. 709 luma weights (linear RGB -> one channel) of ``monochrome`` sensors
+LUMA = (0.2126, 0.7152, 0.0722)
+
+
 def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarray:
-    """Linear radiance (W, W, 3) -> linear sensor signal in [0, 1]: exposure (a gain),
-    vignetting, Gaussian blur, photon (Poisson) and additive Gaussian noise, in that order;
-    outside the rim stays 0."""
+    """Linear radiance (W, W, 3) -> linear sensor signal in [0, 1] ((W, W) when
+    ``monochrome``: Rec. 709 luma first): exposure (a gain), vignetting, Gaussian blur, photon
+    (Poisson; ``gain_dn`` sets the count) and additive Gaussian noise (``read_noise_dn``), in
+    that order; outside the rim stays 0."""
     import cv2
 
     x = np.array(img, dtype=np.float64)  # a copy: the steps below work in place
+    if p.get("monochrome"):
+        x = x @ np.array(LUMA)
     W = x.shape[0]
     if p.get("exposure", 1.0) != 1.0:
         x *= p["exposure"]
     if p["vignetting"] > 0:
-        x *= (1.0 - p["vignetting"] * _radius2(W))[..., None]
+        v = 1.0 - p["vignetting"] * _radius2(W)
+        x *= v if x.ndim == 2 else v[..., None]
     if p["blur_sigma_px"] > 0:
         x = cv2.GaussianBlur(x, (0, 0), p["blur_sigma_px"], borderType=cv2.BORDER_REPLICATE)
     if p["photons"] is not None:

@@ -25,7 +25,9 @@ from scenes.rig import Body, parse_rig
 
 LAYOUT_VERSION = 1
 #: ``npy`` writes each geometric AOV also as a ``.npy`` (float32, readable with numpy alone)
-OUTPUTS = ("png8", "png16", "exr", "depth", "position", "normal", "instance", "npy")
+#: ``jpeg`` writes the 8-bit image as ``<cam>.jpg`` at ``sensor.jpeg_quality``
+OUTPUTS = ("png8", "png16", "exr", "depth", "position", "normal", "instance", "npy", "jpeg")
+IMAGE_OUTPUTS = ("png8", "png16", "exr", "jpeg")
 AOV_OUTPUTS = {"depth": "depth", "position": "position", "normal": "normal"}
 MAX_DATASET_SAMPLES = 10_000_000
 MAX_CAMERAS = 16
@@ -64,9 +66,9 @@ class DatasetSection(_S):
 
     @model_validator(mode="after")
     def _ok(self):
-        if not ({"png8", "png16", "exr"} & set(self.outputs)):
-            raise ValueError("outputs needs an image: png8, png16 or exr")
-        aov = set(self.outputs) - {"png8", "png16", "exr", "instance"}  # instance: own pass
+        if not (set(IMAGE_OUTPUTS) & set(self.outputs)):
+            raise ValueError("outputs needs an image: png8, png16, exr or jpeg")
+        aov = set(self.outputs) - {*IMAGE_OUTPUTS, "instance"}  # instance: own pass
         if aov and self.mode != "analytic":
             raise ValueError(f"outputs {sorted(aov)} need mode = 'analytic'")
         if len(set(self.outputs)) != len(self.outputs):
@@ -206,6 +208,13 @@ class SensorSection(_S):
     blur_sigma_px: Range = 0.0
     vignetting: Range = 0.0  # relative loss of brightness at the rim
     exposure: Range = 1.0  # gain on the rendered radiance before noise and clipping
+    #: Poisson-Gaussian sensor in 8-bit DN: ``gain_dn`` DN per electron (shot noise at
+    #: 255 / gain_dn electrons full scale) and ``read_noise_dn`` DN of Gaussian read noise
+    #: (the same steps as ``photons`` / ``noise_sigma``, stated as a camera's data sheet)
+    gain_dn: Range | None = None
+    read_noise_dn: Range | None = None
+    monochrome: bool = False  # one channel (Rec. 709 luma of the radiance), 1-channel images
+    jpeg_quality: Int = Field(default=95, ge=1, le=100)  # for outputs "jpeg"
     encoding: Literal["linear", "srgb"] = "linear"
 
     @model_validator(mode="after")
@@ -216,6 +225,14 @@ class SensorSection(_S):
         _check_range(self.blur_sigma_px, "blur_sigma_px", 0.0, 50.0)
         _check_range(self.vignetting, "vignetting", 0.0, 1.0)
         _check_range(self.exposure, "exposure", 1e-3, 1e3)
+        if self.gain_dn is not None:
+            if self.photons is not None:
+                raise ValueError("give photons or gain_dn (both set the shot noise), not both")
+            _check_range(self.gain_dn, "gain_dn", 1e-6, 255.0)
+        if self.read_noise_dn is not None:
+            if self.noise_sigma != 0.0:
+                raise ValueError("give noise_sigma or read_noise_dn, not both")
+            _check_range(self.read_noise_dn, "read_noise_dn", 0.0, 255.0)
         return self
 
 
@@ -243,6 +260,7 @@ def camera_files(name: str) -> dict[str, str]:
     return {
         "png8": f"{name}.png",
         "png16": f"{name}_16.png",
+        "jpeg": f"{name}.jpg",
         "exr": f"{name}.exr",
         **{o: f"{name}_{o}.exr" for o in AOV_OUTPUTS},
         **{f"npy_{o}": f"{name}_{o}.npy" for o in AOV_OUTPUTS},
@@ -338,7 +356,13 @@ def load_spec(path) -> Spec:
 LATER_KEYS = {
     ("rig",): {"body": None},
     ("scene", "boards"): {"placement": "random", "near": [0.6, 1.2], "rim_fraction": [0.25, 0.85]},
-    ("sensor",): {"exposure": 1.0},
+    ("sensor",): {
+        "exposure": 1.0,
+        "gain_dn": None,
+        "read_noise_dn": None,
+        "monochrome": False,
+        "jpeg_quality": 95,
+    },
 }
 
 

@@ -1,0 +1,65 @@
+"""The dataset's sensor model as a camera's data sheet (issue 16 item 5): Poisson-Gaussian
+noise from a gain (DN per electron) and a read noise (DN), monochrome sensors, JPEG output;
+specs without these keys keep their parameters."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from omnistereo.cli import main
+from omnistereo.dataset import Dataset
+from omnistereo.dataset.sensor import LUMA, apply_sensor, sensor_params
+from omnistereo.dataset.spec import SensorSection, parse_spec
+from scenes.errors import InputError
+
+
+def test_poisson_gaussian_noise_in_dn():
+    """Flat grey: the DN variance is gain * signal + read^2 (shot plus read noise)."""
+    W = 256
+    s = SensorSection(gain_dn=0.5, read_noise_dn=1.5, monochrome=True)
+    p = sensor_params(np.random.default_rng(0), s)
+    assert p["photons"] == pytest.approx(255 / 0.5) and p["noise_sigma"] == pytest.approx(1.5 / 255)
+    rgb = (0.2, 0.5, 0.8)
+    img = np.broadcast_to(np.array(rgb), (W, W, 3))
+    x = apply_sensor(img, p, np.random.default_rng(1), np.ones((W, W), bool))
+    assert x.shape == (W, W)  # monochrome: one channel
+    level = float(np.dot(LUMA, rgb))
+    dn = 255.0 * x
+    assert dn.mean() == pytest.approx(255 * level, rel=5e-3)
+    want = np.sqrt(0.5 * 255 * level + 1.5**2)
+    assert dn.std() == pytest.approx(want, rel=0.03)  # 65536 samples: ~0.3 % of sigma
+    # without the new keys: the parameters are as before (no extra key, same draws)
+    q = sensor_params(np.random.default_rng(0), SensorSection(noise_sigma=(0.0, 0.01)))
+    assert set(q) == {"noise_sigma", "photons", "blur_sigma_px", "vignetting", "encoding"}
+
+
+def test_sensor_keys_refused_together():
+    for sensor in ({"gain_dn": 1.0, "photons": 100.0}, {"read_noise_dn": 1.0, "noise_sigma": 0.01}):
+        with pytest.raises(InputError, match="not both"):
+            parse_spec({"dataset": {"samples": 1}, "sensor": sensor}, "t")
+
+
+@pytest.mark.slow
+def test_monochrome_jpeg_dataset(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        '[dataset]\nsamples = 1\nimage_size = 96\nspp = 2\noutputs = ["jpeg", "png8"]\n'
+        "[sensor]\ngain_dn = 0.4\nread_noise_dn = 1.0\nmonochrome = true\njpeg_quality = 80\n"
+    )
+    out = tmp_path / "D"
+    assert main(["dataset", str(spec), "--out", str(out)]) == 0
+    s = out / "samples" / "0000000"
+    jpg = cv2.imread(str(s / "cam0.jpg"), cv2.IMREAD_UNCHANGED)
+    png = cv2.imread(str(s / "cam0.png"), cv2.IMREAD_UNCHANGED)
+    assert jpg.ndim == 2 and png.ndim == 2 and jpg.shape == (96, 96)
+    # the same picture, JPEG-coded: the same mean, differences of the order of the noise
+    assert abs(float(jpg.mean()) - float(png.mean())) < 1.0
+    assert np.abs(jpg.astype(int) - png).mean() < 8
+    labels = json.loads((s / "labels.json").read_text())
+    assert labels["sensor"]["gain_dn"] == 0.4 and labels["sensor"]["monochrome"] is True
+    assert labels["cameras"]["cam0"]["image"] == "cam0.png"
+    assert Dataset(out)[0]["images"]["cam0"].shape == (96, 96)
