@@ -138,7 +138,7 @@ BAD_SPECS = [
     ("unknown key", "[dataset]\nsamples = 2\ncolour = 1\n", "colour"),
     ("string number", '[dataset]\nsamples = "2"\n', "samples"),
     ("bool number", "[dataset]\nsamples = true\n", "samples"),
-    ("unknown output", '[dataset]\nsamples = 2\noutputs = ["jpeg"]\n', "outputs"),
+    ("unknown output", '[dataset]\nsamples = 2\noutputs = ["tiff"]\n', "outputs"),
     (
         "aov in mesh mode",
         '[dataset]\nsamples = 2\nmode = "mesh"\noutputs = ["png8", "depth"]\n',
