@@ -63,3 +63,29 @@ def test_monochrome_jpeg_dataset(tmp_path):
     assert labels["sensor"]["gain_dn"] == 0.4 and labels["sensor"]["monochrome"] is True
     assert labels["cameras"]["cam0"]["image"] == "cam0.png"
     assert Dataset(out)[0]["images"]["cam0"].shape == (96, 96)
+
+
+def test_soft_rim_and_housing_ring():
+    """A flat scene fades to the housing level over the stated 10-90 % width inside the rim;
+    the ring holds the housing level out to its width, black beyond."""
+    W = 200
+    s = SensorSection(rim_soft_px=12.0, housing_dn=25.0, housing_width_px=8.0)
+    p = sensor_params(np.random.default_rng(0), s)
+    inside = np.hypot(*(np.mgrid[0:W, 0:W] - (W - 1) / 2)) <= W / 2
+    x = apply_sensor(np.full((W, W, 3), 0.6), p, np.random.default_rng(1), inside)
+    r = np.hypot(*(np.mgrid[0:W, 0:W] - (W - 1) / 2)).ravel()
+    v = x[..., 0].ravel()
+    order = np.argsort(r)
+    r, v = r[order], v[order]
+    lo, hi = 25 / 255, 0.6
+    frac = (v - lo) / (hi - lo)
+    sel = r <= W / 2
+    r90 = r[sel][frac[sel] >= 0.9].max()
+    r10 = r[sel][frac[sel] >= 0.1].max()
+    assert r10 - r90 == pytest.approx(12.0, abs=1.0)
+    ring = (r > W / 2 + 0.5) & (r <= W / 2 + 8)
+    assert np.allclose(v[ring], lo) and np.all(v[r > W / 2 + 8] == 0)
+    assert np.allclose(v[r < W / 2 - 20], hi)
+    # not stated: the hard edge on black, as before
+    y = apply_sensor(np.full((W, W, 3), 0.6), sensor_params(None, SensorSection()), None, inside)
+    assert np.all(y[inside] == 0.6) and np.all(y[~inside] == 0)

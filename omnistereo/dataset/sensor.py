@@ -37,6 +37,11 @@ def sensor_params(rng, s: SensorSection) -> dict:
         p["noise_sigma"] = p["read_noise_dn"] / 255.0
     if s.monochrome:
         p["monochrome"] = True
+    if s.rim_soft_px is not None:
+        p["rim_soft_px"] = _u(rng, s.rim_soft_px)
+    if s.housing_dn is not None:
+        p["housing_dn"] = _u(rng, s.housing_dn)
+        p["housing_width_px"] = _u(rng, s.housing_width_px)
     return p
 
 
@@ -62,13 +67,44 @@ def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarra
         x *= v if x.ndim == 2 else v[..., None]
     if p["blur_sigma_px"] > 0:
         x = cv2.GaussianBlur(x, (0, 0), p["blur_sigma_px"], borderType=cv2.BORDER_REPLICATE)
+    keep = inside
+    if "rim_soft_px" in p or "housing_dn" in p:
+        x, keep = _rim_and_housing(x, p, inside)
     if p["photons"] is not None:
         x = rng.poisson(np.clip(x, 0, None) * p["photons"]) / p["photons"]
     if p["noise_sigma"] > 0:
         x += rng.normal(0.0, p["noise_sigma"], x.shape)
     np.clip(x, 0.0, 1.0, out=x)
-    x[~inside] = 0.0
+    x[~keep] = 0.0
     return x
+
+
+def _rim_and_housing(x, p, inside):
+    """The scene faded to the housing level inside the rim over ``rim_soft_px`` (a linear
+    ramp of 1.25 x that width ending at the rim: its 10-90 % width is ``rim_soft_px``) and
+    the housing ring outside the rim; returns (signal, pixels kept by the noise steps)."""
+    W = x.shape[0]
+    R = W / 2.0
+    r = _radius_px(W)
+    level = p.get("housing_dn", 0.0) / 255.0
+    w = 1.25 * p.get("rim_soft_px", 0.0)
+    s = np.clip((R - r) / w, 0.0, 1.0) if w > 0 else inside.astype(float)
+    s = np.where(inside, s, 0.0)
+    if x.ndim == 3:
+        s = s[..., None]
+    ring = r <= R + p.get("housing_width_px", 0.0) if "housing_dn" in p else inside
+    x = x * s + level * (1.0 - s) * (ring if x.ndim == 2 else ring[..., None])
+    return x, ring | inside
+
+
+@lru_cache(maxsize=4)
+def _radius_px(W: int) -> np.ndarray:
+    """(W, W) distance of each pixel centre from the image centre, pixels (read-only)."""
+    c = (W - 1) / 2.0
+    y, xx = np.mgrid[0:W, 0:W]
+    r = np.hypot(xx - c, y - c)
+    r.flags.writeable = False
+    return r
 
 
 @lru_cache(maxsize=4)

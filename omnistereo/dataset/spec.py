@@ -214,6 +214,12 @@ class SensorSection(_S):
     gain_dn: Range | None = None
     read_noise_dn: Range | None = None
     monochrome: bool = False  # one channel (Rec. 709 luma of the radiance), 1-channel images
+    #: the mirror's edge as real frames show it: the scene fades to the housing over
+    #: ``rim_soft_px`` (10-90 % width, px) inside the rim; a housing ring of ``housing_dn``
+    #: (8-bit DN) ``housing_width_px`` wide outside it (None: a hard 1 px edge on black)
+    rim_soft_px: Range | None = None
+    housing_dn: Range | None = None
+    housing_width_px: Range = 0.0
     jpeg_quality: Int = Field(default=95, ge=1, le=100)  # for outputs "jpeg"
     encoding: Literal["linear", "srgb"] = "linear"
 
@@ -229,6 +235,11 @@ class SensorSection(_S):
             if self.photons is not None:
                 raise ValueError("give photons or gain_dn (both set the shot noise), not both")
             _check_range(self.gain_dn, "gain_dn", 1e-6, 255.0)
+        if self.rim_soft_px is not None:
+            _check_range(self.rim_soft_px, "rim_soft_px", 0.0, 1000.0)
+        if self.housing_dn is not None:
+            _check_range(self.housing_dn, "housing_dn", 0.0, 255.0)
+        _check_range(self.housing_width_px, "housing_width_px", 0.0, 1000.0)
         if self.read_noise_dn is not None:
             if self.noise_sigma != 0.0:
                 raise ValueError("give noise_sigma or read_noise_dn, not both")
@@ -362,6 +373,9 @@ LATER_KEYS = {
         "read_noise_dn": None,
         "monochrome": False,
         "jpeg_quality": 95,
+        "rim_soft_px": None,
+        "housing_dn": None,
+        "housing_width_px": 0.0,
     },
 }
 
