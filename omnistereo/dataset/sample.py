@@ -15,6 +15,7 @@ Files of a sample (``<cam>`` = camera name):
 ``<cam>.png``               the image (8-bit with ``png8``; ``png16`` writes ``<cam>_16.png``),
                             after the sensor model (vignetting, blur, photon and additive noise,
                             sRGB or linear), model orientation
+``<cam>.jpg``               with ``jpeg``: the 8-bit image as JPEG at ``sensor.jpeg_quality``
 ``<cam>.exr``               float RGB after the sensor model, before quantization (``exr``)
 ``<cam>_depth.exr``         distance from the effective viewpoint, metres, 0 where no hit
 ``<cam>_position.exr``      world position of the hit, metres
@@ -155,6 +156,20 @@ def exr_bytes(arr: np.ndarray) -> bytes:
     return header + offsets.tobytes() + rows.tobytes()
 
 
+def jpeg_bytes(img: np.ndarray, quality: int) -> bytes:
+    """Baseline JPEG of an 8-bit (H, W) or (H, W, 3) RGB image at ``quality`` (OpenCV's
+    libjpeg, 4:2:0 for colour: the same array gives the same bytes with the same OpenCV)."""
+    import cv2
+
+    a = np.ascontiguousarray(img)
+    if a.ndim == 3:
+        a = cv2.cvtColor(a, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".jpg", a, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError(f"JPEG encoding failed for an image of shape {img.shape}")
+    return buf.tobytes()
+
+
 def npy_bytes(arr: np.ndarray) -> bytes:
     """A float32 ``.npy`` of an AOV (NaN written as 0, as in the EXR): ``numpy.load`` reads it."""
     import io
@@ -189,7 +204,7 @@ def _id_radiance(i: int) -> list:
     return [float(i), float(i) * float(i), 1.0]
 
 
-def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int) -> np.ndarray:
+def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None) -> np.ndarray:
     """(W, W) uint16 instance ids from an emitter-only pass in which every shape emits
     ``(id, id^2, 1)``: a pixel is pure where the variance ``E[id^2] - E[id]^2`` of its
     samples is 0; pixels mixing shapes get :data:`MIXED_ID`, the room and nothing 0.
@@ -218,6 +233,9 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int) -> np.nd
     mode = spec.dataset.mode
     ply = _tmpdir() if mode == "mesh" else None
     shapes.update(world.prop_shapes(ids, "emitter", 1.0, ply_dir=ply))
+    for o in rig.cameras if rig is not None else ():  # other cameras' bodies: id 0
+        if o.name != entry.name:
+            shapes.update(scn.body_shapes(o))
     r = render_camera(
         entry,
         [],
@@ -237,6 +255,16 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int) -> np.nd
     out = np.where(pure, k, MIXED_ID)
     out[hit < 1e-6] = 0
     return np.clip(out, 0, MIXED_ID).astype(np.uint16)
+
+
+def valid_mask(entry) -> np.ndarray:
+    """(W, W) bool: pixel centres inside the rim whose rays leave the viewpoint past the
+    camera's body (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule)."""
+    cam = entry.camera()
+    W = cam.image_size
+    v, u = np.mgrid[0:W, 0:W]
+    _, _, ok = entry.rays(np.stack([u.ravel(), v.ravel()], 1).astype(float), cam)
+    return ok.reshape(W, W) & _rim(W)
 
 
 def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> dict[str, bytes]:
@@ -274,6 +302,9 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             if n_l > 0:  # the same lights for every camera: a generator from one fixed state
                 shapes["lights"] = partial(_lights_in_frame, lo, hi, light_state, n_l, light_power)
             shapes.update(_lit_boards(boards))
+        for o in rig.cameras:  # the other cameras' hardware (its own: render_camera)
+            if o.name != e.name:
+                shapes.update(scn.body_shapes(o))
         if props:
             if mode == "mesh":
                 shapes.update(
@@ -293,6 +324,10 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             aovs=aovs,
         )
         inside = _rim(e.camera().image_size)
+        if e.body is not None:
+            files[camera_files(e.name)["valid"]] = encode_png(
+                np.where(valid_mask(e), 255, 0).astype(np.uint8), rgb=False
+            )
         sig = apply_sensor(
             r.image, sc["sensor"], np.random.default_rng(sc["sensor_seeds"][k]), inside
         )
@@ -302,6 +337,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             files[fn["png8"]] = encode_png(quantize(sig, enc, 8))
         if "png16" in outs:
             files[fn["png16"]] = encode_png(quantize(sig, enc, 16))
+        if "jpeg" in outs:
+            files[fn["jpeg"]] = jpeg_bytes(quantize(sig, enc, 8), spec.sensor.jpeg_quality)
         if "exr" in outs:
             files[fn["exr"]] = exr_bytes(sig.astype(np.float32))
         for o in AOV_OUTPUTS:
@@ -310,9 +347,9 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 if "npy" in outs:
                     files[fn[f"npy_{o}"]] = npy_bytes(getattr(r, o))
         if "instance" in outs:
-            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k])
+            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], rig)
             files[fn["instance"]] = encode_png(inst, rgb=False)
-        image = fn["png8"] if "png8" in outs else fn["png16"] if "png16" in outs else fn["exr"]
+        image = next(fn[o] for o in ("png8", "png16", "jpeg", "exr") if o in outs)
         cam = e.camera()
         cams_labels[e.name] = {
             "image": image,
@@ -321,13 +358,19 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             "opencv_omnidir": cam.opencv_omnidir(e.cam2world()),
             "rig": e.model_dump(mode="json"),
             "render_seed": sc["render_seeds"][k],
+            **(
+                {"blind_phi_deg": float(np.degrees(e.blind_phi())), "valid": fn["valid"]}
+                if e.body is not None
+                else {}
+            ),
         }
     vis = visibility(rig, boards, props)
     whole = {
         b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
         for b in boards
     }
-    min_c = spec.scene.boards.min_cameras
+    min_c = spec.scene.boards.min_cameras if sc["board_required"] is None else sc["board_required"]
+    role = {} if sc["board_role"] is None else {"role": sc["board_role"]}
     labels = {
         "cameras": cams_labels,
         "targets": [
@@ -338,6 +381,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 "instance_id": k + 1,
                 "seen_whole_by": whole[b.name],
                 "flagged": len(whole[b.name]) < min_c,
+                **role,
             }
             for k, b in enumerate(boards)
         ],

@@ -19,33 +19,92 @@ def srgb_encode(x: np.ndarray) -> np.ndarray:
 
 
 def sensor_params(rng, s: SensorSection) -> dict:
-    return {
+    p = {
         "noise_sigma": _u(rng, s.noise_sigma),
         "photons": None if s.photons is None else _u(rng, s.photons),
         "blur_sigma_px": _u(rng, s.blur_sigma_px),
         "vignetting": _u(rng, s.vignetting),
         "encoding": s.encoding,
     }
+    exposure = _u(rng, s.exposure)  # drawn last: specs without them keep their draws
+    if exposure != 1.0:
+        p["exposure"] = exposure
+    if s.gain_dn is not None:  # Poisson: 255 / gain electrons at full scale
+        p["gain_dn"] = _u(rng, s.gain_dn)
+        p["photons"] = 255.0 / p["gain_dn"]
+    if s.read_noise_dn is not None:  # Gaussian read noise, DN of 255
+        p["read_noise_dn"] = _u(rng, s.read_noise_dn)
+        p["noise_sigma"] = p["read_noise_dn"] / 255.0
+    if s.monochrome:
+        p["monochrome"] = True
+    if s.rim_soft_px is not None:
+        p["rim_soft_px"] = _u(rng, s.rim_soft_px)
+    if s.housing_dn is not None:
+        p["housing_dn"] = _u(rng, s.housing_dn)
+        p["housing_width_px"] = _u(rng, s.housing_width_px)
+    return p
+
+
+#: Rec. 709 luma weights (linear RGB -> one channel) of ``monochrome`` sensors
+LUMA = (0.2126, 0.7152, 0.0722)
 
 
 def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarray:
-    """Linear radiance (W, W, 3) -> linear sensor signal in [0, 1]: vignetting, Gaussian blur,
-    photon (Poisson) and additive Gaussian noise, in that order; outside the rim stays 0."""
+    """Linear radiance (W, W, 3) -> linear sensor signal in [0, 1] ((W, W) when
+    ``monochrome``: Rec. 709 luma first): exposure (a gain), vignetting, Gaussian blur, photon
+    (Poisson; ``gain_dn`` sets the count) and additive Gaussian noise (``read_noise_dn``), in
+    that order; outside the rim stays 0."""
     import cv2
 
     x = np.array(img, dtype=np.float64)  # a copy: the steps below work in place
+    if p.get("monochrome"):
+        x = x @ np.array(LUMA)
     W = x.shape[0]
+    if p.get("exposure", 1.0) != 1.0:
+        x *= p["exposure"]
     if p["vignetting"] > 0:
-        x *= (1.0 - p["vignetting"] * _radius2(W))[..., None]
+        v = 1.0 - p["vignetting"] * _radius2(W)
+        x *= v if x.ndim == 2 else v[..., None]
     if p["blur_sigma_px"] > 0:
         x = cv2.GaussianBlur(x, (0, 0), p["blur_sigma_px"], borderType=cv2.BORDER_REPLICATE)
+    keep = inside
+    if "rim_soft_px" in p or "housing_dn" in p:
+        x, keep = _rim_and_housing(x, p, inside)
     if p["photons"] is not None:
         x = rng.poisson(np.clip(x, 0, None) * p["photons"]) / p["photons"]
     if p["noise_sigma"] > 0:
         x += rng.normal(0.0, p["noise_sigma"], x.shape)
     np.clip(x, 0.0, 1.0, out=x)
-    x[~inside] = 0.0
+    x[~keep] = 0.0
     return x
+
+
+def _rim_and_housing(x, p, inside):
+    """The scene faded to the housing level inside the rim over ``rim_soft_px`` (a linear
+    ramp of 1.25 x that width ending at the rim: its 10-90 % width is ``rim_soft_px``) and
+    the housing ring outside the rim; returns (signal, pixels kept by the noise steps)."""
+    W = x.shape[0]
+    R = W / 2.0
+    r = _radius_px(W)
+    level = p.get("housing_dn", 0.0) / 255.0
+    w = 1.25 * p.get("rim_soft_px", 0.0)
+    s = np.clip((R - r) / w, 0.0, 1.0) if w > 0 else inside.astype(float)
+    s = np.where(inside, s, 0.0)
+    if x.ndim == 3:
+        s = s[..., None]
+    ring = r <= R + p.get("housing_width_px", 0.0) if "housing_dn" in p else inside
+    x = x * s + level * (1.0 - s) * (ring if x.ndim == 2 else ring[..., None])
+    return x, ring | inside
+
+
+@lru_cache(maxsize=4)
+def _radius_px(W: int) -> np.ndarray:
+    """(W, W) distance of each pixel centre from the image centre, pixels (read-only)."""
+    c = (W - 1) / 2.0
+    y, xx = np.mgrid[0:W, 0:W]
+    r = np.hypot(xx - c, y - c)
+    r.flags.writeable = False
+    return r
 
 
 @lru_cache(maxsize=4)

@@ -21,11 +21,13 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from render import world
 from scenes.errors import InputError
 from scenes.inputs import MAX_IMAGE_SIZE, MAX_SEED, MAX_SPP, Int, Num, read_toml, validate
-from scenes.rig import parse_rig
+from scenes.rig import Body, parse_rig
 
 LAYOUT_VERSION = 1
 #: ``npy`` writes each geometric AOV also as a ``.npy`` (float32, readable with numpy alone)
-OUTPUTS = ("png8", "png16", "exr", "depth", "position", "normal", "instance", "npy")
+#: ``jpeg`` writes the 8-bit image as ``<cam>.jpg`` at ``sensor.jpeg_quality``
+OUTPUTS = ("png8", "png16", "exr", "depth", "position", "normal", "instance", "npy", "jpeg")
+IMAGE_OUTPUTS = ("png8", "png16", "exr", "jpeg")
 AOV_OUTPUTS = {"depth": "depth", "position": "position", "normal": "normal"}
 MAX_DATASET_SAMPLES = 10_000_000
 MAX_CAMERAS = 16
@@ -64,9 +66,9 @@ class DatasetSection(_S):
 
     @model_validator(mode="after")
     def _ok(self):
-        if not ({"png8", "png16", "exr"} & set(self.outputs)):
-            raise ValueError("outputs needs an image: png8, png16 or exr")
-        aov = set(self.outputs) - {"png8", "png16", "exr", "instance"}  # instance: own pass
+        if not (set(IMAGE_OUTPUTS) & set(self.outputs)):
+            raise ValueError("outputs needs an image: png8, png16, exr or jpeg")
+        aov = set(self.outputs) - {*IMAGE_OUTPUTS, "instance"}  # instance: own pass
         if aov and self.mode != "analytic":
             raise ValueError(f"outputs {sorted(aov)} need mode = 'analytic'")
         if len(set(self.outputs)) != len(self.outputs):
@@ -88,12 +90,15 @@ class RigSection(_S):
     tilt_deg: Range = 0.0
     axis: Literal["horizontal", "down", "up"] = "horizontal"
     rim_radius: Num = Field(default=0.03, gt=0, le=1.0)
+    #: the camera hardware in front of every mirror (:class:`scenes.rig.Body`, metres),
+    #: rendered and left out of the valid mask; with ``file``/``room`` it replaces theirs
+    body: Body | None = None
 
     @model_validator(mode="after")
     def _ok(self):
         if self.file is not None and self.room is not None:
             raise ValueError("give file or room, not both")
-        random_keys = self.model_fields_set - {"file", "room"}
+        random_keys = self.model_fields_set - {"file", "room", "body"}
         if (self.file or self.room) and random_keys:
             raise ValueError(f"{sorted(random_keys)[0]} applies to random rigs (no file or room)")
         _check_range(self.cameras, "cameras", 2, MAX_CAMERAS)
@@ -127,9 +132,32 @@ class BoardsSection(_S):
     tilt_deg: Range = (0.0, 40.0)
     min_cameras: Int = Field(default=2, ge=1, le=MAX_CAMERAS)
     tries: Int = Field(default=60, ge=1, le=10_000)
+    #: ``random``: poses around the rig's middle; ``calibration``: one board of the stated
+    #: size, samples alternating between a board seen whole by ``min_cameras`` cameras
+    #: (``distance`` from the rig's middle) and a board close to one camera (``near``) at a
+    #: pixel drawn over the image annulus ``rim_fraction`` (towards the rim)
+    placement: Literal["random", "calibration"] = "random"
+    near: Range = (0.6, 1.2)  # calibration: distance of a one-camera board from its camera
+    rim_fraction: Range = (0.25, 0.85)  # calibration: image radius / rim radius of its centre
 
     @model_validator(mode="after")
     def _ok(self):
+        if self.placement == "calibration":
+            for k in ("count", "rows", "cols", "square"):
+                if isinstance(getattr(self, k), tuple):
+                    raise ValueError(
+                        f"boards.{k}: placement = 'calibration' takes one board for the whole "
+                        "dataset (a value, not a range)"
+                    )
+            if self.count != 1:
+                raise ValueError("boards.count: placement = 'calibration' places one board")
+            if self.rows % 2 == self.cols % 2:
+                raise ValueError(
+                    "boards.rows x cols: placement = 'calibration' needs odd x even inner "
+                    f"corners (no 180-degree ambiguity), got {self.rows} x {self.cols}"
+                )
+        _check_range(self.near, "boards.near", 0.05, 1000.0)
+        _check_range(self.rim_fraction, "boards.rim_fraction", 0.0, 1.0)
         _check_range(self.count, "boards.count", 0, MAX_BOARDS)
         _check_range(self.rows, "boards.rows", 2, 40)
         _check_range(self.cols, "boards.cols", 2, 40)
@@ -179,6 +207,20 @@ class SensorSection(_S):
     photons: Range | None = None  # full-scale photon count (Poisson noise); None: off
     blur_sigma_px: Range = 0.0
     vignetting: Range = 0.0  # relative loss of brightness at the rim
+    exposure: Range = 1.0  # gain on the rendered radiance before noise and clipping
+    #: Poisson-Gaussian sensor in 8-bit DN: ``gain_dn`` DN per electron (shot noise at
+    #: 255 / gain_dn electrons full scale) and ``read_noise_dn`` DN of Gaussian read noise
+    #: (the same steps as ``photons`` / ``noise_sigma``, stated as a camera's data sheet)
+    gain_dn: Range | None = None
+    read_noise_dn: Range | None = None
+    monochrome: bool = False  # one channel (Rec. 709 luma of the radiance), 1-channel images
+    #: the mirror's edge as real frames show it: the scene fades to the housing over
+    #: ``rim_soft_px`` (10-90 % width, px) inside the rim; a housing ring of ``housing_dn``
+    #: (8-bit DN) ``housing_width_px`` wide outside it (None: a hard 1 px edge on black)
+    rim_soft_px: Range | None = None
+    housing_dn: Range | None = None
+    housing_width_px: Range = 0.0
+    jpeg_quality: Int = Field(default=95, ge=1, le=100)  # for outputs "jpeg"
     encoding: Literal["linear", "srgb"] = "linear"
 
     @model_validator(mode="after")
@@ -188,6 +230,20 @@ class SensorSection(_S):
             _check_range(self.photons, "photons", 1.0, 1e9)
         _check_range(self.blur_sigma_px, "blur_sigma_px", 0.0, 50.0)
         _check_range(self.vignetting, "vignetting", 0.0, 1.0)
+        _check_range(self.exposure, "exposure", 1e-3, 1e3)
+        if self.gain_dn is not None:
+            if self.photons is not None:
+                raise ValueError("give photons or gain_dn (both set the shot noise), not both")
+            _check_range(self.gain_dn, "gain_dn", 1e-6, 255.0)
+        if self.rim_soft_px is not None:
+            _check_range(self.rim_soft_px, "rim_soft_px", 0.0, 1000.0)
+        if self.housing_dn is not None:
+            _check_range(self.housing_dn, "housing_dn", 0.0, 255.0)
+        _check_range(self.housing_width_px, "housing_width_px", 0.0, 1000.0)
+        if self.read_noise_dn is not None:
+            if self.noise_sigma != 0.0:
+                raise ValueError("give noise_sigma or read_noise_dn, not both")
+            _check_range(self.read_noise_dn, "read_noise_dn", 0.0, 255.0)
         return self
 
 
@@ -215,10 +271,12 @@ def camera_files(name: str) -> dict[str, str]:
     return {
         "png8": f"{name}.png",
         "png16": f"{name}_16.png",
+        "jpeg": f"{name}.jpg",
         "exr": f"{name}.exr",
         **{o: f"{name}_{o}.exr" for o in AOV_OUTPUTS},
         **{f"npy_{o}": f"{name}_{o}.npy" for o in AOV_OUTPUTS},
         "instance": f"{name}_instance.png",
+        "valid": f"{name}_valid.png",
         "opencv": f"{name}_opencv.yaml",
     }
 
@@ -289,6 +347,8 @@ def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
         for c in d["cameras"]:  # every sample of a dataset has the dataset's image size
             if "image_size" in c:
                 c["image_size"] = size
+            if spec.rig.body is not None:
+                c["body"] = spec.rig.body.model_dump(mode="json")
         spec.fixed_rig = {"cameras": d["cameras"], "method": d.get("method")}
     _check_resolved(spec, source)
     from render.engine import check_render_request
@@ -302,10 +362,37 @@ def load_spec(path) -> Spec:
     return parse_spec(read_toml(path), str(path), path.parent)
 
 
+#: keys added after layout 1, left out of :func:`spec_dict` while at their default so that a
+#: spec that does not use them keeps its hash (and its samples their bytes)
+LATER_KEYS = {
+    ("rig",): {"body": None},
+    ("scene", "boards"): {"placement": "random", "near": [0.6, 1.2], "rim_fraction": [0.25, 0.85]},
+    ("sensor",): {
+        "exposure": 1.0,
+        "gain_dn": None,
+        "read_noise_dn": None,
+        "monochrome": False,
+        "jpeg_quality": 95,
+        "rim_soft_px": None,
+        "housing_dn": None,
+        "housing_width_px": 0.0,
+    },
+}
+
+
 def spec_dict(spec: Spec) -> dict:
     """The resolved spec with every default filled in (what ``dataset.json`` records and the
-    hash covers; not a form the validators accept back: see :func:`spec_wire`)."""
-    return spec.model_dump(mode="json")
+    hash covers; not a form the validators accept back: see :func:`spec_wire`); the
+    :data:`LATER_KEYS` at their default are left out."""
+    d = spec.model_dump(mode="json")
+    for path, defaults in LATER_KEYS.items():
+        t = d
+        for k in path:
+            t = t[k]
+        for k, v in defaults.items():
+            if t.get(k) == v:
+                del t[k]
+    return d
 
 
 def spec_hash(spec: Spec | dict) -> str:
