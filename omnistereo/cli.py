@@ -64,9 +64,13 @@ def _redeliver(delay: float) -> None:
     t.start()
 
 
+#: True while the unraisable hook runs: an interrupt raised in there is lost again
+_IN_HOOK: list[bool] = [False]
+
+
 def _on_signal(signum, frame):
     _SIGNALS.append(signum)
-    if _in_fragile_import(frame):  # deferred until that import has finished
+    if _IN_HOOK[0] or _in_fragile_import(frame):  # deferred until it has returned/finished
         _redeliver(0.05)
         return
     raise KeyboardInterrupt  # SIGTERM cleans up like Ctrl-C: temporaries removed, exit 1
@@ -80,8 +84,14 @@ def _unraisable(hook):
     def on_unraisable(u):
         if _SIGNALS and isinstance(u.exc_value, KeyboardInterrupt):
             # once this hook has returned (raised in here it would be ignored again): the
-            # handler for SIGINT runs in the main thread at its next bytecode
-            _redeliver(0.001)
+            # handler for SIGINT runs in the main thread at its next bytecode; should the
+            # timer fire before the hook returns (Timer.start waits for its thread: seen in 5
+            # of 40 runs under load), the handler defers it again (_IN_HOOK)
+            _IN_HOOK[0] = True
+            try:
+                _redeliver(0.001)
+            finally:
+                _IN_HOOK[0] = False
             return
         hook(u)
 
