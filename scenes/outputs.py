@@ -37,6 +37,7 @@ import re
 import secrets
 import shutil
 import stat
+import struct
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -151,25 +152,59 @@ def write_text(path, text: str) -> None:
     write_bytes(path, text.encode())
 
 
-def write_exr(path, arr: np.ndarray) -> None:
-    """Float32 OpenEXR through Mitsuba's Bitmap (NaN written as 0); checked and fsynced."""
-    import mitsuba as mi
+def _exr_attr(name: str, kind: str, value: bytes) -> bytes:
+    return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value
 
-    path = Path(path)
+
+def exr_bytes(arr: np.ndarray) -> bytes:
+    """Uncompressed scanline OpenEXR of a float32 image, ``(H, W)`` or ``(H, W, 1)``
+    (channel ``Y``) or ``(H, W, 3)`` (``R``, ``G``, ``B``); NaN written as 0. The one EXR
+    encoder (render directories and datasets): built with numpy in memory, no renderer
+    needed (Mitsuba's writer took ~0.1 s per 600 x 600 image); the same array gives the same
+    bytes; Mitsuba's reader and :func:`omnistereo.dataset.loader.read_exr` return the array
+    exactly (tested).
+    """
     a = np.nan_to_num(np.asarray(arr, dtype=np.float32), nan=0.0)
-    try:
-        mi.Bitmap(np.ascontiguousarray(a)).write(str(path))
-    except Exception as err:  # Mitsuba raises RuntimeError with the OS reason in the text
-        with contextlib.suppress(OSError):
-            path.unlink()
-        msg = str(err).strip().splitlines()[-1] if str(err).strip() else type(err).__name__
-        if "space" in msg.lower() or "quota" in msg.lower():
-            raise OutputFault(f"{path}: write failed ({msg})") from None
-        raise InputError(f"{path}: cannot write EXR ({msg})") from None
-    with checked(path):
-        if path.stat().st_size == 0:
-            raise OutputFault(f"{path}: write failed (EXR is empty)")
-        _fsync_path(path)
+    if a.ndim == 2 or (a.ndim == 3 and a.shape[2] == 1):
+        a = a.reshape(a.shape[0], a.shape[1], 1)
+        names = ["Y"]
+    elif a.ndim == 3 and a.shape[2] == 3:
+        names = ["R", "G", "B"]
+    else:
+        raise ValueError(f"EXR needs (H, W) or (H, W, 3), got {a.shape}")
+    H, W, _ = a.shape
+    order = sorted(range(len(names)), key=lambda k: names[k])  # channels in name order
+    ch = (
+        b"".join(names[k].encode() + b"\0" + struct.pack("<iB3xii", 2, 0, 1, 1) for k in order)
+        + b"\0"
+    )
+    box = struct.pack("<iiii", 0, 0, W - 1, H - 1)
+    header = (
+        struct.pack("<ii", 20000630, 2)
+        + _exr_attr("channels", "chlist", ch)
+        + _exr_attr("compression", "compression", b"\0")
+        + _exr_attr("dataWindow", "box2i", box)
+        + _exr_attr("displayWindow", "box2i", box)
+        + _exr_attr("lineOrder", "lineOrder", b"\0")
+        + _exr_attr("pixelAspectRatio", "float", struct.pack("<f", 1.0))
+        + _exr_attr("screenWindowCenter", "v2f", struct.pack("<ff", 0.0, 0.0))
+        + _exr_attr("screenWindowWidth", "float", struct.pack("<f", 1.0))
+        + b"\0"
+    )
+    line = 4 * W * len(names)
+    rows = np.empty((H, 8 + line), dtype=np.uint8)
+    rows[:, :4] = np.arange(H, dtype="<i4").view(np.uint8).reshape(H, 4)
+    rows[:, 4:8] = np.frombuffer(struct.pack("<i", line), dtype=np.uint8)
+    data = np.ascontiguousarray(a[..., order].transpose(0, 2, 1)).astype("<f4")
+    rows[:, 8:] = data.view(np.uint8).reshape(H, line)
+    start = len(header) + 8 * H
+    offsets = (start + np.arange(H, dtype=np.int64) * (8 + line)).astype("<u8")
+    return header + offsets.tobytes() + rows.tobytes()
+
+
+def write_exr(path, arr: np.ndarray) -> None:
+    """Float32 OpenEXR (:func:`exr_bytes`: uncompressed, NaN written as 0); checked."""
+    write_bytes(path, exr_bytes(arr))
 
 
 # --- one writer per destination ---------------------------------------------------------------

@@ -16,11 +16,7 @@ PACKAGES = ("scenes", *STAGES, "omnistereo")
 RENDERERS = ("mitsuba", "drjit")
 
 #: (file, imported top-level name) pairs that break a rule on purpose, with the reason
-ALLOWED = {
-    # Mitsuba's Bitmap is the EXR codec of scenes.outputs.write_exr (imported inside it, so
-    # reading or writing anything else never loads a renderer)
-    ("scenes/outputs.py", "mitsuba"),
-}
+ALLOWED: set[tuple[str, str]] = set()
 
 
 def _modname(path: Path) -> str:

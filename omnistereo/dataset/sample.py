@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import struct
 import tempfile
 from functools import partial
 from pathlib import Path
@@ -57,7 +56,7 @@ from omnistereo.dataset.spec import (
     versions,
 )
 from render import world
-from scenes.outputs import encode_png, json_bytes
+from scenes.outputs import encode_png, exr_bytes, json_bytes
 from scenes.rig import Rig
 
 # --- camera files ------------------------------------------------------------------------
@@ -104,56 +103,6 @@ def _tmpdir() -> Path:
         atexit.register(shutil.rmtree, d, True)
         _state["tmp"] = d
     return Path(d)
-
-
-def _exr_attr(name: str, kind: str, value: bytes) -> bytes:
-    return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value
-
-
-def exr_bytes(arr: np.ndarray) -> bytes:
-    """Uncompressed scanline OpenEXR of a float32 image, ``(H, W)`` (channel ``Y``) or
-    ``(H, W, 3)`` (``R``, ``G``, ``B``); NaN written as 0 (as :func:`scenes.outputs.write_exr`).
-
-    Built with numpy in memory (Mitsuba's writer took ~0.1 s per 600 x 600 image, 7 % of a
-    sample's render): the same array gives the same bytes; Mitsuba's reader returns the
-    array exactly (tested).
-    """
-    a = np.nan_to_num(np.asarray(arr, dtype=np.float32), nan=0.0)
-    if a.ndim == 2:
-        a = a[..., None]
-        names = ["Y"]
-    elif a.ndim == 3 and a.shape[2] == 3:
-        names = ["R", "G", "B"]
-    else:
-        raise ValueError(f"EXR needs (H, W) or (H, W, 3), got {a.shape}")
-    H, W, _ = a.shape
-    order = sorted(range(len(names)), key=lambda k: names[k])  # channels in name order
-    ch = (
-        b"".join(names[k].encode() + b"\0" + struct.pack("<iB3xii", 2, 0, 1, 1) for k in order)
-        + b"\0"
-    )
-    box = struct.pack("<iiii", 0, 0, W - 1, H - 1)
-    header = (
-        struct.pack("<ii", 20000630, 2)
-        + _exr_attr("channels", "chlist", ch)
-        + _exr_attr("compression", "compression", b"\0")
-        + _exr_attr("dataWindow", "box2i", box)
-        + _exr_attr("displayWindow", "box2i", box)
-        + _exr_attr("lineOrder", "lineOrder", b"\0")
-        + _exr_attr("pixelAspectRatio", "float", struct.pack("<f", 1.0))
-        + _exr_attr("screenWindowCenter", "v2f", struct.pack("<ff", 0.0, 0.0))
-        + _exr_attr("screenWindowWidth", "float", struct.pack("<f", 1.0))
-        + b"\0"
-    )
-    line = 4 * W * len(names)
-    rows = np.empty((H, 8 + line), dtype=np.uint8)
-    rows[:, :4] = np.arange(H, dtype="<i4").view(np.uint8).reshape(H, 4)
-    rows[:, 4:8] = np.frombuffer(struct.pack("<i", line), dtype=np.uint8)
-    data = np.ascontiguousarray(a[..., order].transpose(0, 2, 1)).astype("<f4")
-    rows[:, 8:] = data.view(np.uint8).reshape(H, line)
-    start = len(header) + 8 * H
-    offsets = (start + np.arange(H, dtype=np.int64) * (8 + line)).astype("<u8")
-    return header + offsets.tobytes() + rows.tobytes()
 
 
 def jpeg_bytes(img: np.ndarray, quality: int) -> bytes:
