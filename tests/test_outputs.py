@@ -460,3 +460,30 @@ def test_a_symlink_at_the_lock_path_is_never_followed(tmp_path):
         with atomic_dir(tmp_path / "out"):
             pass
     assert precious.read_text() == "keep me" and not (tmp_path / "out").exists()
+
+
+def test_write_exr_is_the_one_encoder_read_back_exactly(tmp_path):
+    """Render directories and datasets share scenes.outputs.exr_bytes: what write_exr puts on
+    disk is exr_bytes' output, and the numpy loader and Mitsuba both read the array back."""
+    import mitsuba as mi
+
+    from omnistereo.dataset.loader import read_exr
+    from scenes.outputs import exr_bytes, write_exr
+
+    if mi.variant() is None:
+        mi.set_variant("scalar_rgb")
+    rng = np.random.default_rng(20261216)
+    for shape in [(5, 7), (4, 6, 1), (3, 8, 3)]:
+        a = rng.normal(size=shape).astype(np.float32)
+        a.flat[0] = np.nan  # written as 0
+        p = tmp_path / f"x{len(shape)}{shape[-1]}.exr"
+        write_exr(p, a)
+        assert p.read_bytes() == exr_bytes(a)
+        want = (
+            np.nan_to_num(a, nan=0.0)
+            .reshape(shape[0], shape[1], -1)
+            .squeeze(-1 if a.ndim == 2 or shape[-1] == 1 else ())
+        )
+        got = read_exr(p.read_bytes())
+        assert np.array_equal(got.reshape(want.shape), want)
+        assert np.array_equal(np.array(mi.Bitmap(str(p))).reshape(want.shape), want)
