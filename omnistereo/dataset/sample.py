@@ -56,6 +56,7 @@ from omnistereo.dataset.spec import (
     versions,
 )
 from render import world
+from render.labels import camera_label, target_label
 from scenes.outputs import encode_png, exr_bytes, json_bytes
 from scenes.rig import Rig
 
@@ -299,13 +300,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], rig)
             files[fn["instance"]] = encode_png(inst, rgb=False)
         image = next(fn[o] for o in ("png8", "png16", "jpeg", "exr") if o in outs)
-        cam = e.camera()
         cams_labels[e.name] = {
-            "image": image,
-            "width": cam.image_size,
-            "height": cam.image_size,
-            "opencv_omnidir": cam.opencv_omnidir(e.cam2world()),
-            "rig": e.model_dump(mode="json"),
+            **camera_label(e, image=image),
             "render_seed": sc["render_seeds"][k],
             **(
                 {"blind_phi_deg": float(np.degrees(e.blind_phi())), "valid": fn["valid"]}
@@ -323,15 +319,14 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
     labels = {
         "cameras": cams_labels,
         "targets": [
-            {
-                **b.to_dict(),
-                "corners_world": b.corners_world().tolist(),
-                "pose": board_pose(b),
-                "instance_id": k + 1,
-                "seen_whole_by": whole[b.name],
-                "flagged": len(whole[b.name]) < min_c,
+            target_label(
+                b,
+                pose=board_pose(b),
+                instance_id=k + 1,
+                seen_whole_by=whole[b.name],
+                flagged=len(whole[b.name]) < min_c,
                 **role,
-            }
+            )
             for k, b in enumerate(boards)
         ],
         "observations": {
