@@ -194,10 +194,14 @@ def test_a_sigkilled_pool_worker_is_survived_byte_identical(specs, one_worker, t
     try:
         while p.poll() is None and time.monotonic() < t_end and killed is None:
             w = _pool_workers(p.pid)
-            if len(w) == 2:  # both started: kill one (what the OOM killer does)
-                time.sleep(1.0)
-                os.kill(w[0], signal.SIGKILL)
-                killed = w[0]
+            # a worker started: kill it (what the OOM killer does). The pool spawns workers on
+            # demand, so with one sample left after the first kill there is only one to see
+            # (waiting for two made the test fail "nothing was tested" on a quiet machine)
+            if w:
+                time.sleep(0.3)  # inside its sample by now
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(w[0], signal.SIGKILL)
+                    killed = w[0]
             time.sleep(0.05)
         _, err = p.communicate(timeout=180)
     except subprocess.TimeoutExpired:
