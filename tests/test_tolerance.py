@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ from scenes.camera import AssemblyErrors, BuiltCamera, OmniCamera, built_camera
 from scenes.errors import InputError
 from scenes.rig import parse_rig
 from tests.tolerances import TOL
+
+ROOT = Path(__file__).resolve().parents[1]
 
 #: the issue's test camera: pinhole 2 mm off the focus across the axis, 1 deg tilt
 MISASSEMBLED = AssemblyErrors(pinhole_offset_mm=(2.0, 0.0, 0.0), camera_tilt_deg=(1.0, 0.0))
@@ -469,11 +472,24 @@ def test_misassembled_or_calibrated_rig_refused(tmp_path, capsys):
 @pytest.mark.slow
 def test_new_assembly_errors_reuse_the_compiled_kernel(variant):
     """Every number of the non-central sensor is opaque: new errors and poses launch only the
-    kernels the first built camera compiled."""
+    kernels the first built camera compiled. Run in a fresh process: in a shared one, Dr.Jit
+    state left by earlier tests added launches to a later render (seen once in a fresh-clone
+    CI run; the calibrated-sensor check in test_calibrated_rig runs apart for the same reason)."""
+    import subprocess
+    import sys
+
+    code = "from tests.test_tolerance import _check_assembly_kernel_reuse as f; f()"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr[-2000:]
+
+
+def _check_assembly_kernel_reuse():
     from render.engine import render_camera
+    from render.variants import choose_variant
     from scenes.targets import Checkerboard
     from tests.jitcount import jit_kernels
 
+    choose_variant(None, "analytic")
     board = [Checkerboard("b", 7, 10, 0.05, (0.0, 1.0, 1.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))]
 
     def cam(asm, x=0.0):
