@@ -623,39 +623,35 @@ def all_or_nothing() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def atomic_dir(dest, *, lock: bool = True, kind: str | None = None) -> Iterator[Path]:
+def _atomic(dest, is_dir: bool, lock: bool, kind: str | None) -> Iterator[Path]:
+    """The body of :func:`atomic_dir` and :func:`atomic_file`: stage, then commit or discard."""
+    dest = Path(dest)
+    _prepare_parent(dest, want_dir=is_dir, kind=kind)
+    st = _Staged(dest, is_dir, lock, kind)
+    try:
+        yield st.tmp
+    except BaseException:
+        st.discard()
+        raise
+    st.finish()
+
+
+def atomic_dir(dest, *, lock: bool = True, kind: str | None = None):
     """Yield a fresh temporary directory beside ``dest``; on success it replaces ``dest``
     whole, on any exception (KeyboardInterrupt included) it is deleted and ``dest`` is as it
     was. ``lock=False`` when the caller already holds :func:`output_lock` of ``dest``.
 
     ``kind`` (a key of :data:`KINDS`: the writer's command) is checked against the result it
     would replace (:func:`check_kind`), before and again, under the lock, at the commit."""
-    dest = Path(dest)
-    _prepare_parent(dest, want_dir=True, kind=kind)
-    st = _Staged(dest, True, lock, kind)
-    try:
-        yield st.tmp
-    except BaseException:
-        st.discard()
-        raise
-    st.finish()
+    return _atomic(dest, True, lock, kind)
 
 
-@contextlib.contextmanager
-def atomic_file(dest, *, lock: bool = True, kind: str | None = None) -> Iterator[Path]:
+def atomic_file(dest, *, lock: bool = True, kind: str | None = None):
     """Yield a temporary path beside ``dest`` to write; on success it is fsynced and renamed
     onto ``dest``; on failure it is removed and ``dest`` is untouched. ``kind`` (``rig``,
     ``calibration``, ``export``) is checked against the file it would replace, as
     :func:`atomic_dir` does."""
-    dest = Path(dest)
-    _prepare_parent(dest, want_dir=False, kind=kind)
-    st = _Staged(dest, False, lock, kind)
-    try:
-        yield st.tmp
-    except BaseException:
-        st.discard()
-        raise
-    st.finish()
+    return _atomic(dest, False, lock, kind)
 
 
 def write_file_atomic(dest, data: bytes | str, kind: str | None = None) -> None:
