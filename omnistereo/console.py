@@ -84,10 +84,26 @@ def print_rig(rig, title: str = "") -> None:
         ew = cv["E_w_seen"]
         out.print(
             f"whole measurement box ({cv['samples']} samples every {cv['step_m']} m): "
-            f"{100 * cv['in_both_views']:.1f}% in both views"
+            f"{100 * cv['in_both_views']:.1f}% in "
+            + ("both views" if len(rig.cameras) == 2 else "two or more views")
             + (f", E_w there = {ew:.5f} m/px" if ew is not None and math.isfinite(ew) else "")
         )
-    if "search" in extra:
+    if "search" in extra and "fusion" in extra["search"]:
+        st = extra["search"]
+        line = (
+            f"search ({st['cameras']} cameras, {st['fusion']} fusion, {st['method']}): "
+            f"{st['measurement_samples']} measurement x {st['placement_samples']} placement "
+            f"samples ({st['placements_feasible']} feasible)"
+        )
+        if "triples" in st:
+            line += (
+                f"; {st['triples']} triples, {st['triples_evaluated']} evaluated "
+                f"(pruning ratio {st['pruning_ratio']:.6f})"
+            )
+        out.print(line)
+        for t in st.get("tried", []):
+            out.print(f"  {t['cameras']} cameras: E_w = {100 * t['E_w']:.3f} cm/px")
+    elif "search" in extra:
         st = extra["search"]
         out.print(
             f"search: {st['measurement_samples']} measurement x {st['placement_samples']} "

@@ -347,3 +347,150 @@ def triu_baselines(P):
             L[p] = math.sqrt(dx * dx + dy * dy + dz * dz)
             p += 1
     return I, J, L
+
+
+@_jit
+def _av_f(M, g, nc, u0, u1, u2):
+    """sum_i g_i |M_i u| (``multi.all_views_from_rays``'s ``f``)."""
+    s = 0.0
+    for i in range(nc):
+        x0 = M[i, 0, 0] * u0 + M[i, 0, 1] * u1 + M[i, 0, 2] * u2
+        x1 = M[i, 1, 0] * u0 + M[i, 1, 1] * u1 + M[i, 1, 2] * u2
+        x2 = M[i, 2, 0] * u0 + M[i, 2, 1] * u1 + M[i, 2, 2] * u2
+        s += g[i] * math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    return s
+
+
+@_jit
+def all_views(D, G, seen, lattice, steps, n_starts, max_cond, out):
+    """E_av at every point (``multi.all_views_from_rays``, the numpy reference): D (N, n, 3),
+    G (N, n), seen (N, n) bool, lattice (L, 3) -> out (n,)."""
+    N, n = G.shape
+    L = lattice.shape[0]
+    M = np.empty((N, 3, 3))
+    Q = np.empty((N, 3, 3))
+    g = np.empty(N)
+    vals = np.empty(L)
+    A = np.empty((3, 3))
+    Ai = np.empty((3, 3))
+    top = np.empty(n_starts, np.int64)
+    for p in range(n):
+        nc = 0
+        A[:] = 0.0
+        for i in range(N):
+            if seen[i, p]:
+                for a in range(3):
+                    for b in range(3):
+                        q = (1.0 if a == b else 0.0) - D[i, p, a] * D[i, p, b]
+                        Q[nc, a, b] = q
+                        A[a, b] += q
+                g[nc] = G[i, p] if G[i, p] < _INF else 0.0
+                nc += 1
+        if nc < 2:
+            out[p] = _INF
+            continue
+        w, V = np.linalg.eigh(A)
+        if not (w[0] > 0.0 and w[2] / w[0] < max_cond):
+            out[p] = _INF
+            continue
+        for a in range(3):
+            for b in range(3):
+                s = 0.0
+                for c in range(3):
+                    s += V[a, c] / w[c] * V[b, c]
+                Ai[a, b] = s
+        for i in range(nc):
+            for a in range(3):
+                for b in range(3):
+                    s = 0.0
+                    for c in range(3):
+                        s += Q[i, a, c] * Ai[c, b]
+                    M[i, a, b] = s
+        best = 0.0
+        for t in range(L):
+            vals[t] = _av_f(M, g, nc, lattice[t, 0], lattice[t, 1], lattice[t, 2])
+            if vals[t] > best:
+                best = vals[t]
+        # the n_starts largest values, the lowest index first on ties (a stable sort's order)
+        for j in range(n_starts):
+            top[j] = -1
+            for t in range(L):
+                taken = False
+                for jj in range(j):
+                    if top[jj] == t:
+                        taken = True
+                if not taken and (top[j] < 0 or vals[t] > vals[top[j]]):
+                    top[j] = t
+        for st in range(3 + n_starts):
+            if st < 3:
+                u0, u1, u2 = V[0, st], V[1, st], V[2, st]
+            else:
+                t = top[st - 3]
+                u0, u1, u2 = lattice[t, 0], lattice[t, 1], lattice[t, 2]
+            for _ in range(steps):
+                v0 = 0.0
+                v1 = 0.0
+                v2 = 0.0
+                for i in range(nc):
+                    x0 = M[i, 0, 0] * u0 + M[i, 0, 1] * u1 + M[i, 0, 2] * u2
+                    x1 = M[i, 1, 0] * u0 + M[i, 1, 1] * u1 + M[i, 1, 2] * u2
+                    x2 = M[i, 2, 0] * u0 + M[i, 2, 1] * u1 + M[i, 2, 2] * u2
+                    nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+                    wx = g[i] / nx if nx > 0.0 else 0.0
+                    v0 += (M[i, 0, 0] * x0 + M[i, 1, 0] * x1 + M[i, 2, 0] * x2) * wx
+                    v1 += (M[i, 0, 1] * x0 + M[i, 1, 1] * x1 + M[i, 2, 1] * x2) * wx
+                    v2 += (M[i, 0, 2] * x0 + M[i, 1, 2] * x1 + M[i, 2, 2] * x2) * wx
+                nv = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+                if nv > 0.0:
+                    u0, u1, u2 = v0 / nv, v1 / nv, v2 / nv
+            f = _av_f(M, g, nc, u0, u1, u2)
+            if f > best:
+                best = f
+        out[p] = best
+
+
+@_jit
+def cover_bits(G, Dx, Dy, Dz, U, bits):
+    """Bit ``p`` of ``bits[a, b]`` (and ``[b, a]``) set where the pair's E (``general._pair_e``,
+    the same expression) is below ``U`` at point ``p`` (``multi._pair_bits``, the reference)."""
+    k, m = G.shape
+    w = bits.shape[2]
+    for a in range(k):
+        for b in range(a + 1, k):
+            for p in range(m):
+                g1 = G[a, p]
+                g2 = G[b, p]
+                c = Dx[a, p] * Dx[b, p] + Dy[a, p] * Dy[b, p] + Dz[a, p] * Dz[b, p]
+                s2 = 1.0 - c * c
+                if s2 > 1e-24 and g1 < _INF and g2 < _INF:
+                    E = math.sqrt((g1 * g1 + 2 * g1 * g2 * abs(c) + g2 * g2) / s2)
+                    if E < U:
+                        bits[a, b, p >> 6] |= np.uint64(1) << np.uint64(p & 63)
+            for t in range(w):
+                bits[b, a, t] = bits[a, b, t]
+
+
+@_jit
+def cover_triples(bits, full, out):
+    """Triples a < b < c whose three pairs' bits cover ``full``, in lexicographic order: the
+    first ``len(out)`` are written to ``out``; returns how many there are
+    (``multi.exact_triple``'s numpy loop, the reference)."""
+    k = bits.shape[0]
+    w = bits.shape[2]
+    cap = out.shape[0]
+    count = 0
+    for a in range(k - 2):
+        for b in range(a + 1, k - 1):
+            for c in range(b + 1, k):
+                ok = True
+                for t in range(w):
+                    if (bits[a, b, t] | bits[a, c, t] | bits[b, c, t]) != full[t]:
+                        ok = False
+                        break
+                if ok:
+                    if count < cap:
+                        out[count, 0] = a
+                        out[count, 1] = b
+                        out[count, 2] = c
+                    count += 1
+    return count

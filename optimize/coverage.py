@@ -2,8 +2,9 @@
 
 E is Theorem 2 (:func:`optimize.error_model.point_errors`) with ``dA = 1 px^2``: metres of 3D
 error per pixel of detection error. With more than two cameras a point's E is the best
-pair's. A camera "sees" a point when the point is inside its mirror's view (``phi <=
-phi_max``) and no obstacle of the room crosses the segment from the viewpoint to the point
+pair's, or the all-views least-squares error for rigs designed with that fusion
+(:mod:`optimize.multi`). A camera "sees" a point when the point is inside its mirror's view
+(``phi <= phi_max``) and no obstacle of the room crosses the segment from the viewpoint to the point
 (:class:`scenes.occlusion.Occluders`). :func:`error_field` is that rule; :func:`coverage_3d`
 (the numbers a designed rig carries) and the preview's maps and statistics are read from it,
 so a page cannot contradict the rig it shows.
@@ -11,12 +12,12 @@ so a page cannot contradict the rig it shows.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
-from optimize.error_model import CameraArrays, point_errors
+from optimize.error_model import CameraArrays
+from optimize.multi import all_view_errors, best_pair_errors
 from scenes.occlusion import Occluders
 from scenes.rig import Rig
 
@@ -53,23 +54,32 @@ class ErrorField:
 
     E: np.ndarray  # (n,) metres per pixel, inf where no pair sees the point
     coverage: np.ndarray  # (n,) int: NONE, ONE, BOTH or HIDDEN
+    seen: np.ndarray | None = None  # (N, n) bool: camera sees the point past the obstacles
+    winner: np.ndarray | None = None  # (n,) int: the best pair's index in ``pairs``, or -1
+    pairs: np.ndarray | None = None  # (npairs, 2) camera index pairs
 
 
-def error_field(rig: Rig, P, occluders=None) -> ErrorField:
-    """E of the best camera pair that sees each point (Theorem 2), and its coverage class
-    (HIDDEN: fewer than two cameras see it and an obstacle hides it from one that would)."""
+def rig_fusion(rig: Rig) -> str:
+    """The fusion a rig was designed for (best-pair unless its criterion says otherwise)."""
+    return (rig.criterion or {}).get("fusion", "best-pair")
+
+
+def error_field(rig: Rig, P, occluders=None, fusion: str | None = None) -> ErrorField:
+    """E at each point by ``fusion`` (:mod:`optimize.multi`; default the rig's own: the best
+    camera pair that sees it, Theorem 2), with the cameras that see it past the obstacles,
+    and its coverage class (HIDDEN: fewer than two cameras see it and an obstacle hides it
+    from one that would). ``winner``: the index into ``pairs`` of the best pair (-1: none)."""
     P = np.asarray(P, dtype=float)
     cams = rig_arrays(rig)
     in_view, blocked = visibility(rig, P, occluders)
     seen = in_view & ~blocked
-    E = np.full(len(P), np.inf)
-    for i, j in itertools.combinations(range(len(rig.cameras)), 2):
-        Eij = point_errors(P, cams.take(i), cams.take(j))
-        E = np.minimum(E, np.where(seen[i] & seen[j], Eij, np.inf))
+    E, winner, pairs = best_pair_errors(P, cams, seen)
+    if (fusion or rig_fusion(rig)) == "all-views":
+        E = all_view_errors(P, cams, seen)[0]
     n_seen = seen.sum(axis=0)
     cov = np.where(n_seen >= 2, BOTH, np.where(n_seen == 1, ONE, NONE))
     cov = np.where((n_seen < 2) & (in_view & blocked).any(axis=0), HIDDEN, cov)
-    return ErrorField(E, cov)
+    return ErrorField(E, cov, seen, winner, pairs)
 
 
 def coverage_fractions(cov: np.ndarray) -> dict:

@@ -48,13 +48,23 @@ def design_search(
     symmetric: bool = False,
     measurement_step=None,
     placement_step=None,
+    cameras: int = 2,
+    fusion: str = "best-pair",
+    exact: bool | None = None,
 ) -> Rig:
-    """Sec. VI search (optimize.general) -> rig, with the search statistics."""
+    """Sec. VI search (optimize.general) -> rig, with the search statistics; with
+    ``cameras`` > 2 (or all-views fusion) the N-camera search of :mod:`optimize.multi`."""
     from optimize.general import candidates, sample_room, search_pairs
 
     t0 = time.perf_counter()
     M, C = sample_room(room, measurement_step, placement_step)
     cand = candidates(room, M, C)
+    if cameras != 2 or fusion != "best-pair":
+        if criterion != "E":
+            raise InputError("--criterion applies to 2 cameras (best-pair); N cameras use E")
+        if symmetric or not prune:
+            raise InputError("--symmetric and --no-prune apply to 2 cameras (best-pair)")
+        return _design_n(room, cand, M, C, cameras, fusion, exact, t0)
     x0 = None
     if symmetric:
         lo, hi = room.measurement.bounds(getattr(room, "base_dir", None))
@@ -90,6 +100,60 @@ def design_search(
     return rig
 
 
+def _design_n(room, cand, M, C, n, fusion, exact, t0) -> Rig:
+    """The N-camera search's rig: cameras ``cam1..camN`` by increasing x."""
+    from optimize.multi import search_cameras
+
+    S, value, stats = search_cameras(cand, M, n, fusion, exact)
+    S = sorted(S.tolist(), key=lambda i: tuple(cand.position[i]))
+    tau = math.radians(room.camera.perspective_fov_deg) / 2
+    cams = [
+        _entry(
+            f"cam{k + 1}",
+            cand.position[i],
+            cand.axis[i],
+            cand.eps[i],
+            float(phi_from_tau(cand.eps[i], tau)),
+            room,
+        )
+        for k, i in enumerate(S)
+    ]
+    stats["seconds_total"] = time.perf_counter() - t0
+    stats["placement_samples"] = len(C)
+    return Rig(
+        method="search",
+        criterion={
+            "name": "E_w",
+            "value": value,
+            "unit": CRITERION_UNITS["E"],
+            "over": f"{len(M)} measurement samples",
+            "fusion": fusion,
+        },
+        cameras=cams,
+        search=stats,
+        seconds=stats["seconds_total"],
+    )
+
+
+def design_auto(room, budget_m: float, fusion: str = "best-pair", **kw) -> Rig:
+    """The rig of the fewest cameras (2..MAX_DESIGN_CAMERAS) whose E_w is within
+    ``budget_m`` metres per pixel; the values tried are in ``rig.search["tried"]``."""
+    from optimize.multi import MAX_DESIGN_CAMERAS
+
+    tried = []
+    for n in range(2, MAX_DESIGN_CAMERAS + 1):
+        rig = design(room, "search", "E", cameras=n, fusion=fusion, **kw)
+        tried.append({"cameras": n, "E_w": rig.criterion["value"]})
+        if rig.criterion["value"] <= budget_m:
+            rig.search["tried"] = tried
+            return rig
+    best = min(tried, key=lambda t: t["E_w"])
+    raise InputError(
+        f"no rig of 2..{MAX_DESIGN_CAMERAS} cameras meets {100 * budget_m:g} cm/px "
+        f"(best: {100 * best['E_w']:.3f} cm/px with {best['cameras']})"
+    )
+
+
 def design(room, method: str = "bisection", criterion: str = "E", **search_kw) -> Rig:
     """Optimize a rig for ``room`` with ``method`` and return it in the rig file's form."""
     if method not in METHODS:
@@ -100,6 +164,8 @@ def design(room, method: str = "bisection", criterion: str = "E", **search_kw) -
         return rig
     if criterion != "E":
         raise InputError("the regular methods optimize E; --criterion needs --method search")
+    if search_kw.get("cameras", 2) != 2 or search_kw.get("fusion", "best-pair") != "best-pair":
+        raise InputError("--cameras and --fusion need --method search")
     res = design_regular(room, method)
     cams = []
     for name, pos, axis, omni in res.cameras:

@@ -11,6 +11,7 @@ from scenes.errors import InputError
 
 def add_parser(sub) -> None:
     from optimize.general import CRITERIA
+    from optimize.multi import FUSIONS, MAX_DESIGN_CAMERAS
 
     d = add(sub, "design")
     d.add_argument("room", type=Path, help="room spec (TOML)")
@@ -27,6 +28,22 @@ def add_parser(sub) -> None:
         help="search: only pairs mirrored about the measurement region's middle",
     )
     d.add_argument("--no-prune", action="store_true", help="search: evaluate every pair fully")
+    d.add_argument(
+        "--cameras",
+        default="2",
+        help=f"search: how many cameras, 2..{MAX_DESIGN_CAMERAS}, or 'auto' (the fewest that "
+        "meet --budget-cm)",
+    )
+    d.add_argument(
+        "--fusion",
+        choices=FUSIONS,
+        default="best-pair",
+        help="search with N cameras: a point's error is its best pair's E, or the all-views "
+        "least-squares error",
+    )
+    d.add_argument(
+        "--budget-cm", type=float, help="with --cameras auto: the worst error allowed, cm/px"
+    )
     d.add_argument("--out", type=Path, help="write the rig JSON here")
     d.add_argument("--preview", type=Path, help="also write the design's preview page (DIR)")
     d.add_argument(
@@ -35,9 +52,35 @@ def add_parser(sub) -> None:
     d.set_defaults(func=run)
 
 
+def cameras_request(args) -> tuple[int, float | None]:
+    """(cameras, budget in m/px or None) from ``--cameras`` and ``--budget-cm``; exit 2 on
+    anything else than 2..6 or 'auto' with a positive budget."""
+    import math
+
+    from optimize.multi import MAX_DESIGN_CAMERAS
+
+    if args.cameras == "auto":
+        b = args.budget_cm
+        if b is None or not math.isfinite(b) or b <= 0:
+            raise InputError("--cameras auto needs --budget-cm > 0 (the worst error, cm/px)")
+        if args.method != "search":
+            raise InputError("--cameras auto needs --method search")
+        return 0, b / 100.0
+    if args.budget_cm is not None:
+        raise InputError("--budget-cm applies to --cameras auto")
+    try:
+        n = int(args.cameras)
+    except ValueError:
+        n = -1
+    if not 2 <= n <= MAX_DESIGN_CAMERAS:
+        raise InputError(f"--cameras must be 2..{MAX_DESIGN_CAMERAS} or auto (got {args.cameras})")
+    return n, None
+
+
 def run(args) -> int:
     from omnistereo.commands.preview import check_design_preview, design_preview
     from omnistereo.console import print_rig
+    from optimize.coverage import coverage_3d
     from optimize.design import design
     from scenes.outputs import all_or_nothing, check_output
     from scenes.rig import save_rig
@@ -47,13 +90,24 @@ def run(args) -> int:
         check_output(args.out, want_dir=False, kind="rig", inputs=(args.room,))
     if args.preview is not None:
         check_design_preview(args)
+    n, budget = cameras_request(args)
     kw = {}
     if args.method == "search":
         kw = {"prune": not args.no_prune, "symmetric": args.symmetric}
+        if n != 2 or args.fusion != "best-pair":
+            kw.update(cameras=n, fusion=args.fusion)
     elif args.symmetric or args.no_prune:
         raise InputError("--symmetric and --no-prune apply to --method search")
+    elif n != 2 or args.fusion != "best-pair":
+        raise InputError("--cameras and --fusion need --method search")
     room = load_room(args.room)
-    rig = design(room, args.method, args.criterion, **kw)
+    if budget is not None:
+        from optimize.design import design_auto
+
+        rig = design_auto(room, budget, args.fusion)
+        rig.coverage_3d = coverage_3d(rig, room)
+    else:
+        rig = design(room, args.method, args.criterion, **kw)
     print_rig(rig, title=f"{args.room.name}: {args.method}")
     with all_or_nothing():  # the rig and its preview: both written or neither
         if args.out is not None:

@@ -1,0 +1,486 @@
+r"""More than two cameras: E of a point seen by N cameras, and the N-camera search.
+
+Two definitions of a point's error when ``N >= 2`` cameras see it (``dA = 1 px^2``: metres of
+3D error per pixel of detection error, as :mod:`optimize.error_model`):
+
+**best pair** (``best-pair``, the default): the point is measured by the pair of cameras that
+sees it with the smallest E of Theorem 2,
+
+.. math:: E_{bp}(P) = \min_{i<j,\ i,j \text{ see } P} E_{ij}(P)
+
+so with two cameras it is the paper's E, bit for bit.
+
+**all views** (``all-views``): the error of the least-squares (N-view mid-point)
+triangulation of every camera that sees the point (:func:`scenes.triangulation.midpoint_many`,
+what ``evaluate`` runs), linearized, under the same digitization model as Theorem 2: camera
+``i``'s ray turns by up to ``1 / sqrt(R_i)`` radians (one pixel), in any direction. With
+``d_i`` the unit ray, ``Q_i = I - d_i d_i^T``, ``A = \sum_i Q_i`` and
+``G_i = |O_i P| / sqrt(R_i)``, a turn ``delta_i`` (normal to ``d_i``) moves the ray by
+``|O_i P| delta_i`` at ``P`` and the least-squares point by
+``dP = A^{-1} \sum_i |O_i P| \delta_i``; its worst length is
+
+.. math:: E_{av}(P) = \max_{|u| = 1} \sum_i G_i\, |Q_i A^{-1} u|
+
+The maximum of this convex function over the sphere is found by the monotone fixed-point
+ascent ``u <- sum_i G_i Q_i A^{-1} (A^{-1} Q_i u) / |Q_i A^{-1} u|`` (each step cannot
+decrease it) from the three principal directions of ``A`` (``f(u) = f(-u)``); the tests check
+it against dense sampling of the sphere and against Monte Carlo perturbations of the rays.
+Unlike the paper's planar E it counts ray errors out of the epipolar plane too, so
+``E_av >= E`` for two cameras (equal where the worst error lies in that plane), and because
+the least-squares point weighs every ray alike, a far camera's poor ray can make ``E_av``
+exceed the best pair's E at some points (the worst case of an unweighted fit).
+
+The search (``design --cameras N``) picks ``N`` of the feasible placements of
+:func:`optimize.general.candidates` (each sees the whole measurement region past the
+obstacles) minimizing the worst fused error over the measurement samples ``M``:
+
+* ``N = 2``: :func:`optimize.general.search_pairs`, exactly today's search;
+* greedy + local refinement (all fusions, any ``N``): start from the best pair, add the camera
+  that lowers the worst error most, then swap single cameras for any other placement while
+  that lowers it (each round the best swap; ties to the lowest member and placement);
+* exact for ``N = 3`` with best-pair fusion (:func:`exact_triple`): with the refinement's
+  value ``U`` as incumbent, a triple can beat it only if every point is covered by one of its
+  three pairs with ``E_ij < U``; per-pair coverage bitsets test all ``C(k, 3)`` triples
+  (vectorized), and only the triples that pass are evaluated. The answer is the exact minimum
+  over the same candidates; ``stats["pruning_ratio"]`` is the fraction never evaluated.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+import numpy as np
+
+from optimize import kernels
+from optimize.error_model import CameraArrays, point_errors, ray_terms
+from scenes.errors import InputError
+from scenes.triangulation import MIN_SIN
+
+FUSIONS = ("best-pair", "all-views")
+#: cameras a designed rig may have
+MAX_DESIGN_CAMERAS = 6
+#: fixed-point ascent steps of E_av (converges in a few; the tests check the maximum)
+ASCENT_STEPS = 40
+#: hemisphere directions tried before the ascent
+LATTICE = 64
+#: the best lattice directions the ascent starts from (besides the axes of A)
+LATTICE_STARTS = 3
+#: spread-out placements the greedy search also starts from (besides the best pair)
+STARTS = 12
+#: the exact triple search holds a (k, k, words) bitset: above this many bytes, heuristic only
+EXACT_BYTES = 600e6
+#: elements per temporary array when evaluating many camera sets at once
+CHUNK = 2_000_000
+
+
+# ------------------------------------------------------------------ E for N cameras
+def pairs_of(n: int) -> np.ndarray:
+    """(n (n - 1) / 2, 2) camera index pairs ``i < j`` in lexicographic order."""
+    return np.array(list(itertools.combinations(range(n), 2)), dtype=int).reshape(-1, 2)
+
+
+def pair_errors(P, cams: CameraArrays, seen=None, dA: float = 1.0):
+    """E of Theorem 2 of every camera pair at every point, ``inf`` where either camera does
+    not see the point (``seen``: (N, n) bool, e.g. past obstacles; None: the views only).
+
+    Returns ``(E (npairs, n), pairs (npairs, 2))``.
+    """
+    P = np.asarray(P, dtype=float)
+    n_cam = len(np.atleast_1d(cams.eps))
+    pairs = pairs_of(n_cam)
+    E = np.full((len(pairs), len(P)), np.inf)
+    for k, (i, j) in enumerate(pairs):
+        Eij = point_errors(P, cams.take(i), cams.take(j), dA)
+        E[k] = Eij if seen is None else np.where(seen[i] & seen[j], Eij, np.inf)
+    return E, pairs
+
+
+def best_pair_errors(P, cams: CameraArrays, seen=None, dA: float = 1.0):
+    """Best-pair E at every point: ``(E (n,), winner (n,), pairs)``; ``winner`` indexes
+    ``pairs`` (the first pair attaining the minimum), -1 where no pair sees the point."""
+    E, pairs = pair_errors(P, cams, seen, dA)
+    win = np.argmin(E, axis=0)
+    best = E[win, np.arange(E.shape[1])]
+    return best, np.where(np.isfinite(best), win, -1), pairs
+
+
+def _apply(Mi, u):
+    """(N, ..., 3): each camera's ``Q_i A^-1 u``."""
+    return np.einsum("n...ij,...j->n...i", Mi, u)
+
+
+def _hemisphere(n: int) -> np.ndarray:
+    """(n, 3) unit vectors spread over the half sphere z >= 0 (a Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - k / n
+    phi = k * math.pi * (3.0 - math.sqrt(5.0))
+    rho = np.sqrt(1.0 - z * z)
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+
+
+def all_views_from_rays(D, G, seen):
+    """E_av from rays: ``D`` (N, ..., 3) unit rays camera -> point, ``G`` (N, ...) =
+    |OP| / sqrt(R), ``seen`` (N, ...) bool. Returns (...) float, ``inf`` where fewer than two
+    cameras see the point or their rays are (near) parallel (``A``'s condition number at or
+    above ``1 / MIN_SIN``, the rule of :func:`scenes.triangulation.midpoint_many`).
+
+    The compiled kernel (``_jit.all_views``) when available, else
+    :func:`all_views_from_rays_numpy` (the reference it is tested against)."""
+    D = np.asarray(D, dtype=float)
+    lead = D.shape[1:-1]
+    n = math.prod(lead)
+    kernel = kernels.get("all_views", numpy_seconds=2e-5 * n * D.shape[0])
+    if kernel is None:
+        return all_views_from_rays_numpy(D, G, seen)
+    out = np.empty(n)
+    N = D.shape[0]
+    kernel(
+        np.ascontiguousarray(D.reshape(N, n, 3)),
+        np.ascontiguousarray(np.asarray(G, dtype=float).reshape(N, n)),
+        np.ascontiguousarray(np.broadcast_to(seen, (N, *lead)).reshape(N, n)),
+        _hemisphere(LATTICE),
+        ASCENT_STEPS,
+        LATTICE_STARTS,
+        1.0 / MIN_SIN,
+        out,
+    )
+    return out.reshape(lead)
+
+
+def all_views_from_rays_numpy(D, G, seen):
+    """:func:`all_views_from_rays` in numpy (the reference, and the fallback)."""
+    D = np.asarray(D, dtype=float)
+    seen = np.asarray(seen, dtype=bool)
+    g = np.where(seen, np.nan_to_num(G, posinf=0.0), 0.0)
+    eye = np.eye(3)
+    Q = np.where(seen[..., None, None], eye - D[..., :, None] * D[..., None, :], 0.0)
+    A = Q.sum(axis=0)
+    w, V = np.linalg.eigh(A)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = (seen.sum(axis=0) >= 2) & (w[..., 0] > 0) & (w[..., 2] / w[..., 0] < 1.0 / MIN_SIN)
+    w = np.where(ok[..., None], w, 1.0)
+    Ainv = (V / w[..., None, :]) @ np.swapaxes(V, -1, -2)
+    Mi = Q @ Ainv  # (N, ..., 3, 3): u -> Q_i A^-1 u
+
+    def f(u):
+        return np.einsum("n...,n...->...", g, np.linalg.norm(_apply(Mi, u), axis=-1))
+
+    # starts: the principal directions of A and the best few of a hemisphere lattice
+    # (the ascent finds a local maximum; the lattice starts catch the ones the axes miss)
+    lattice = _hemisphere(LATTICE)
+    vals = np.stack([f(np.broadcast_to(d, (*ok.shape, 3))) for d in lattice])
+    top = np.argsort(-vals, axis=0, kind="stable")[:LATTICE_STARTS]
+    starts = [V[..., :, s] for s in range(3)] + [lattice[t] for t in top]
+    best = vals.max(axis=0)
+    for u in starts:
+        for _ in range(ASCENT_STEPS):
+            x = _apply(Mi, u)
+            nx = np.linalg.norm(x, axis=-1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                wx = np.where(nx > 0, g / nx, 0.0)
+            v = np.einsum("n...ji,n...j->...i", Mi, wx[..., None] * x)
+            nv = np.linalg.norm(v, axis=-1, keepdims=True)
+            u = np.where(nv > 0, v / np.where(nv > 0, nv, 1.0), u)
+        best = np.maximum(best, f(u))
+    return np.where(ok, best, np.inf)
+
+
+def all_view_errors(P, cams: CameraArrays, seen=None, dA: float = 1.0):
+    """All-views E at every point: ``(E (n,), seen (N, n))`` (``seen`` combined with each
+    camera's view)."""
+    P = np.asarray(P, dtype=float)
+    (dx, dy, dz), G, ok = ray_terms(P[:, 0], P[:, 1], P[:, 2], cams)
+    seen = ok if seen is None else (ok & np.asarray(seen, dtype=bool))
+    D = np.nan_to_num(np.stack([dx, dy, dz], axis=-1), nan=0.0)
+    return math.sqrt(dA) * all_views_from_rays(D, G, seen), seen
+
+
+def fused_errors(P, cams: CameraArrays, fusion: str = "best-pair", seen=None, dA: float = 1.0):
+    """E (n,) of the points under ``fusion`` (one of :data:`FUSIONS`)."""
+    if fusion == "best-pair":
+        return best_pair_errors(P, cams, seen, dA)[0]
+    if fusion == "all-views":
+        return all_view_errors(P, cams, seen, dA)[0]
+    raise InputError(f"unknown fusion {fusion!r}; choose one of {', '.join(FUSIONS)}")
+
+
+# ------------------------------------------------------------------ the N-camera search
+class SetObjective:
+    """The worst fused E over ``M`` of many camera sets at once, from per-placement rays.
+
+    ``ev``: :class:`optimize.general._EvalE` of the candidates (rays ``D``, ``G``); sets are
+    (s, N) int arrays of placement indices (a set holding one placement twice is ``inf``).
+    :meth:`best` finds the minimum with early stopping: every set is evaluated on the points
+    worst for the incumbent first and dropped as soon as its partial maximum (a lower bound
+    of its value) reaches the incumbent's value, so it never drops the winner.
+    """
+
+    def __init__(self, ev, fusion: str):
+        if fusion not in FUSIONS:
+            raise InputError(f"unknown fusion {fusion!r}; choose one of {', '.join(FUSIONS)}")
+        self.ev = ev
+        self.fusion = fusion
+        self.m = ev.G.shape[1]
+        self.order = np.arange(self.m)
+        self.point_evaluations = 0
+
+    def point_values(self, sets, cols=None) -> np.ndarray:
+        """(s, len(cols)) fused E of each set at each point (all points by default)."""
+        sets = np.asarray(sets, dtype=int)
+        cols = np.arange(self.m) if cols is None else np.asarray(cols, dtype=int)
+        self.point_evaluations += len(sets) * len(cols)
+        if self.fusion == "best-pair":
+            E = np.full((len(sets), len(cols)), np.inf)
+            for a, b in pairs_of(sets.shape[1]):
+                E = np.minimum(E, self.ev(sets[:, a], sets[:, b], cols))
+            return E
+        D = np.moveaxis(self.ev.D[sets][:, :, cols], 1, 0)  # (N, s, m, 3)
+        G = np.moveaxis(self.ev.G[sets][:, :, cols], 1, 0)
+        return all_views_from_rays(D, G, np.isfinite(G))
+
+    def _max(self, sets, cols) -> np.ndarray:
+        per = len(cols) * sets.shape[1] * (9 if self.fusion == "all-views" else 1)
+        step = max(1, CHUNK // max(1, per))
+        parts = [
+            self.point_values(sets[s : s + step], cols).max(axis=1)
+            for s in range(0, len(sets), step)
+        ]
+        return np.concatenate(parts)
+
+    def __call__(self, sets) -> np.ndarray:
+        """(s,) worst fused E of each set (every point); ``inf`` with a repeated placement."""
+        sets = np.asarray(sets, dtype=int)
+        out = self._max(sets, np.arange(self.m))
+        out[_repeats(sets)] = np.inf
+        return out
+
+    def best(self, sets, bound: float = np.inf):
+        """(index, value) of the set of smallest value below ``bound`` (the first on ties),
+        or (-1, bound) if none is below it."""
+        sets = np.asarray(sets, dtype=int)
+        alive = np.nonzero(~_repeats(sets))[0]
+        if not len(alive):
+            return -1, bound
+        partial = np.zeros(len(sets))
+        found = -1
+        if not np.isfinite(bound):  # the first set's value is the first bound
+            found, bound = int(alive[0]), float(self._max(sets[alive[:1]], self.order)[0])
+            alive = alive[1:] if np.isfinite(bound) else alive
+            found = found if np.isfinite(bound) else -1
+        o = self.order
+        for cols in (o[:1], o[1:8], o[8:32], o[32:]):
+            if not len(cols) or not len(alive):
+                continue
+            partial[alive] = np.maximum(partial[alive], self._max(sets[alive], cols))
+            alive = alive[partial[alive] < bound]
+        if not len(alive):
+            return found, bound
+        i = int(alive[np.argmin(partial[alive])])
+        # worst points of the new incumbent first: near-optimal sets share them
+        self.order = np.argsort(-self.point_values(sets[i : i + 1])[0], kind="stable")
+        return i, float(partial[i])
+
+
+def _repeats(sets) -> np.ndarray:
+    srt = np.sort(np.asarray(sets), axis=1)
+    return (np.diff(srt, axis=1) == 0).any(axis=1)
+
+
+def refine(obj: SetObjective, S: np.ndarray, k: int, max_rounds: int = 100):
+    """Single-camera swaps while they lower the worst error: each round tries every member
+    against every placement and takes the best swap (ties: the lowest member, then the lowest
+    placement). Returns (set, value, rounds)."""
+    S = np.array(S, dtype=int)
+    value = float(obj(S[None])[0])
+    obj.order = np.argsort(-obj.point_values(S[None])[0], kind="stable")
+    rounds = 0
+    while rounds < max_rounds:
+        rounds += 1
+        best = (value, -1, -1)
+        for p in range(len(S)):
+            trial = np.repeat(S[None], k, axis=0)
+            trial[:, p] = np.arange(k)
+            c, v = obj.best(trial, best[0])
+            if c >= 0:
+                best = (v, p, c)
+        if best[1] < 0:
+            break
+        value, S[best[1]] = best[0], best[2]
+    return S, value, rounds
+
+
+def greedy(obj: SetObjective, start, n: int, k: int):
+    """Grow ``start`` to ``n`` cameras, each time adding the placement that lowers the worst
+    error most, refining by swaps after each addition. Returns (set, value, rounds)."""
+    S = np.array(start, dtype=int)
+    value = float(obj(S[None])[0])
+    rounds = 0
+    while len(S) < n:
+        trial = np.concatenate([np.repeat(S[None], k, axis=0), np.arange(k)[:, None]], axis=1)
+        c, _ = obj.best(trial)
+        if c < 0:
+            raise InputError(f"no placement can join the {len(S)} cameras")
+        S, value, r = refine(obj, trial[c], k)
+        rounds += r
+    return S, value, rounds
+
+
+def spread(P, count: int) -> np.ndarray:
+    """Indices of ``count`` points of ``P`` spread out by farthest-point sampling from the
+    first (deterministic)."""
+    P = np.asarray(P, dtype=float)
+    pick = [0]
+    d = np.linalg.norm(P - P[0], axis=1)
+    while len(pick) < min(count, len(P)):
+        i = int(np.argmax(d))
+        pick.append(i)
+        d = np.minimum(d, np.linalg.norm(P - P[i], axis=1))
+    return np.array(pick, dtype=int)
+
+
+def multistart(obj: SetObjective, P, start, n: int, k: int, starts: int):
+    """:func:`greedy` from the best pair and from the best pair of each of ``starts``
+    spread-out placements; the best result (ties: the earliest start). Returns (set, value,
+    rounds)."""
+    seeds = [np.asarray(start, dtype=int)]
+    for c in spread(P, starts):
+        trial = np.stack([np.full(k, c), np.arange(k)], axis=1)
+        j, _ = obj.best(trial)
+        if j >= 0:
+            seeds.append(trial[j])
+    best, rounds = (None, np.inf), 0
+    for s in seeds:
+        S, v, r = greedy(obj, s, n, k)
+        rounds += r
+        if v < best[1]:
+            best = (S, v)
+    return best[0], best[1], rounds
+
+
+def _pair_bits(ev, U: float, k: int, compiled: bool = True):
+    """(k, k, words) uint64: bit m of [a, b] set where E_ab(M_m) < U (symmetric, diagonal
+    empty), and the full word mask."""
+    m = ev.G.shape[1]
+    words = (m + 63) // 64
+    full = np.packbits(np.ones(m, dtype=bool), bitorder="little")
+    full = np.concatenate([full, np.zeros(words * 8 - len(full), np.uint8)]).view(np.uint64)
+    kern = kernels.get("cover_bits") if compiled else None
+    if kern is not None:
+        bits = np.zeros((k, k, words), dtype=np.uint64)
+        kern(ev.G, ev.Dx, ev.Dy, ev.Dz, float(U), bits)
+        return bits, full
+    bits = np.zeros((k, k, words * 8), dtype=np.uint8)
+    cols = np.arange(m)
+    I, J = np.triu_indices(k, 1)
+    step = max(1, CHUNK // m)
+    for s in range(0, len(I), step):
+        i, j = I[s : s + step], J[s : s + step]
+        packed = np.packbits(ev(i, j, cols) < U, axis=1, bitorder="little")
+        bits[i, j, : packed.shape[1]] = packed
+        bits[j, i, : packed.shape[1]] = packed
+    return bits.view(np.uint64), full
+
+
+def _covering_triples(bits, full, cap: int, compiled: bool = True):
+    """(triples (<= cap, 3) in lexicographic order, overflow): the triples whose three pairs
+    cover every point."""
+    k = bits.shape[0]
+    kern = kernels.get("cover_triples") if compiled else None
+    if kern is not None:
+        out = np.empty((cap, 3), dtype=np.int64)
+        count = kern(bits, full, out)
+        return out[: min(count, cap)].astype(int), count > cap
+    passed, count = [], 0
+    for a in range(k - 2):
+        X = bits[a, a + 1 :]  # (r, w): pairs (a, b)
+        Y = bits[a + 1 :, a + 1 :]  # (r, r, w): pairs (b, c)
+        cov = ((X[:, None, :] | X[None, :, :] | Y) == full).all(axis=-1)
+        b, c = np.nonzero(np.triu(cov, 1))
+        if len(b):
+            passed.append(np.stack([np.full(len(b), a), a + 1 + b, a + 1 + c], axis=1))
+            count += len(b)
+            if count > cap:
+                T = np.concatenate(passed)
+                return T[:cap], True
+    T = np.concatenate(passed) if passed else np.zeros((0, 3), dtype=int)
+    return T, False
+
+
+def exact_triple(obj: SetObjective, k: int, U: float, S0, cap: int = 100_000, compiled=True):
+    """The exact best-pair minimum over all triples of ``k`` placements, given an incumbent
+    ``S0`` of value ``U`` (see the module text). Returns (set, value, stats)."""
+    S, value = np.sort(np.asarray(S0, dtype=int)), float(U)
+    n_eval, passes = 0, 0
+    while True:
+        # every triple below ``value`` passes the cover test; too many: the best of those
+        # found so far lowers ``value`` and the test runs again (never loses the minimum)
+        bits, full = _pair_bits(obj.ev, value, k, compiled)
+        T, overflow = _covering_triples(bits, full, cap, compiled)
+        passes += 1
+        if len(T):
+            v = obj(T)
+            n_eval += len(T)
+            i = int(np.argmin(v))
+            if v[i] < value:
+                S, value = T[i], float(v[i])
+        if not overflow:
+            break
+    total = k * (k - 1) * (k - 2) // 6
+    stats = {
+        "triples": total,
+        "triples_evaluated": n_eval,
+        "pruning_ratio": 1.0 - n_eval / max(1, total),
+        "cover_passes": passes,
+    }
+    return S, value, stats
+
+
+def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | None = None):
+    """Best ``n`` placements of ``cand`` for the worst fused E over ``M``.
+
+    ``exact``: run :func:`exact_triple` (``n = 3``, best-pair) after the heuristic; None: when
+    its bitset fits :data:`EXACT_BYTES`. Returns (indices (n,), value, stats).
+    """
+    from optimize.general import _EvalE, search_pairs
+
+    t0 = time.perf_counter()
+    if not 2 <= n <= MAX_DESIGN_CAMERAS:
+        raise InputError(f"--cameras must be 2..{MAX_DESIGN_CAMERAS} (got {n})")
+    if fusion not in FUSIONS:
+        raise InputError(f"unknown fusion {fusion!r}; choose one of {', '.join(FUSIONS)}")
+    k = len(cand.position)
+    if k < n:
+        raise InputError(f"{n} cameras need {n} feasible placements; {k} found ({cand.dropped})")
+    pair = search_pairs(cand, M, "E")
+    ev = _EvalE(cand, M)
+    obj = SetObjective(ev, fusion)
+    start = np.array([pair.i, pair.j])
+    stats = {"fusion": fusion, "cameras": n, "placements_feasible": k}
+    stats["measurement_samples"] = len(M)
+    stats["pair_search_seconds"] = pair.stats["seconds"]
+    if n == 2 and fusion == "best-pair":
+        S, value = start, pair.value
+        stats["method"] = "exact (pair search)"
+    else:
+        S, value, rounds = multistart(obj, cand.position, start, n, k, STARTS)
+        stats["refinement_rounds"] = rounds
+        stats["method"] = "greedy + local refinement"
+        stats["heuristic_value"] = value
+        words = (len(M) + 63) // 64
+        fits = k * k * words * 8 <= EXACT_BYTES
+        if exact is None:
+            exact = n == 3 and fusion == "best-pair" and fits
+        if exact:
+            if n != 3 or fusion != "best-pair":
+                raise InputError("the exact search covers 3 cameras with best-pair fusion")
+            S, value, st = exact_triple(obj, k, value, S)
+            stats.update(st)
+            stats["method"] = "exact (pruned triples)"
+            stats["heuristic_gap"] = stats["heuristic_value"] / value - 1.0
+    if not np.isfinite(value):
+        raise InputError(f"no set of {n} cameras measures every measurement location")
+    stats["point_evaluations"] = obj.point_evaluations
+    stats["seconds"] = time.perf_counter() - t0
+    return np.asarray(S, dtype=int), float(value), stats
