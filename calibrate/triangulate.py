@@ -59,16 +59,18 @@ def triangulate_pair(O1, d1, O2, d2, method: str = "midpoint", min_sin: float = 
     return P, ok
 
 
-def triangulate_views(origins, dirs):
+def triangulate_views(origins, dirs, mask=None):
     """N >= 2 views: least-squares mid-point, flagged where ill-conditioned or behind a camera.
 
-    origins (N, 3), dirs (N, n, 3) -> P (n, 3), ok (n,)
+    origins (N, 3) or (N, n, 3), dirs (N, n, 3), mask (N, n) bool (the rays taking part;
+    None: all) -> P (n, 3), ok (n,)
     """
     O = np.asarray(origins, dtype=float)
     D = np.asarray(dirs, dtype=float)
-    Ob = np.broadcast_to(O[:, None, :], D.shape)
-    P, ok = midpoint_many(Ob, D)
+    Ob = np.broadcast_to(O[:, None, :] if O.ndim == 2 else O, D.shape)
+    P, ok = midpoint_many(Ob, D, mask)
     with np.errstate(invalid="ignore"):
-        ahead = (np.einsum("nmk,nmk->nm", P[None] - Ob, D) > 0).all(axis=0)
+        front = np.einsum("nmk,nmk->nm", P[None] - Ob, D) > 0
+        ahead = (front | (False if mask is None else ~np.asarray(mask, bool))).all(axis=0)
     ok &= ahead
     return np.where(ok[:, None], P, np.nan), ok

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from calibrate.corners import find_board_on_plane
-from calibrate.triangulate import backproject, triangulate_pair
+from calibrate.triangulate import backproject, triangulate_pair, triangulate_views
 from omnistereo.report import BOARD_COLUMNS, board_rows
 from optimize.error_model import CameraArrays, point_errors
 from render.engine import check_render_request, render_rig
@@ -47,10 +47,10 @@ MIN_GRAZING_DEG = 15.0
 
 
 def grazing_deg(rig: Rig, center, normal) -> float:
-    """Smallest angle (degrees) between a board's plane and the rays from the rig's first two
-    cameras to its centre: 90 = seen face-on, 0 = edge-on."""
+    """Smallest angle (degrees) between a board's plane and the rays from the rig's cameras to
+    its centre: 90 = seen face-on, 0 = edge-on."""
     n = np.asarray(normal, float) / np.linalg.norm(normal)
-    d = np.asarray(center, float) - np.array([c.position for c in rig.cameras[:2]], float)
+    d = np.asarray(center, float) - np.array([c.position for c in rig.cameras], float)
     s = np.abs(d @ n) / np.linalg.norm(d, axis=1)
     return float(np.degrees(np.arcsin(np.clip(s, 0.0, 1.0))).min())
 
@@ -91,7 +91,7 @@ def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> lis
 
 def occluded_boards(rig: Rig, boards) -> list[str]:
     """Names of the boards part of whose extent (pattern and white border) another board
-    hides from one of the rig's first two cameras. Only these need a render of their own:
+    hides from one of the rig's cameras. Only these need a render of their own:
     elsewhere the joint image holds exactly what the board's own render would (the detector
     reads the board's extent only)."""
     hidden = []
@@ -102,7 +102,7 @@ def occluded_boards(rig: Rig, boards) -> list[str]:
         hw, hh = b.board_half_size
         P = np.asarray(b.center, float) + (a.ravel() * hw)[:, None] * right
         P = P + (b_.ravel() * hh)[:, None] * up
-        blocked = any(ray_hits_boards(e.position, P, boards, skip=k).any() for e in rig.cameras[:2])
+        blocked = any(ray_hits_boards(e.position, P, boards, skip=k).any() for e in rig.cameras)
         if blocked or any(_overlaps(P, o) for j, o in enumerate(boards) if j != k):
             hidden.append(b.name)
     return hidden
@@ -169,6 +169,59 @@ def _sources(render_dir: Path, alone_dir: Path | None) -> dict:
     return out
 
 
+def _triangulate_board(cams, found, noise_px, rng, method, truth, arr):
+    """One board's corners from every camera that found it: the best pair's point (the pair
+    of smallest predicted E at the all-views estimate) and the all-views least-squares
+    point, with the pairs' and all-views' predicted E at the true corners."""
+    from optimize.multi import all_view_errors
+
+    seen = [k for k, e in enumerate(cams) if found[e.name] is not None]
+    rays = {}
+    for k in seen:  # noise drawn camera by camera, in the rig's order
+        uv = found[cams[k].name].copy()
+        if noise_px > 0:
+            uv += rng.uniform(-noise_px, noise_px, uv.shape)
+        rays[k] = backproject(cams[k], uv)
+    n = len(truth)
+    O = np.stack([np.broadcast_to(rays[k][0], (n, 3)) for k in seen])
+    D = np.stack([rays[k][1] for k in seen])
+    ok_ray = np.stack([rays[k][2] for k in seen])
+    P_av, ok_av = triangulate_views(O, D, ok_ray)
+    sub = arr.take(np.array(seen))
+    E_av = all_view_errors(truth, sub)[0]
+    pair_P, pair_ok, pair_pred, pair_rank = [], [], [], []
+    pairs = [(a, b) for i, a in enumerate(seen) for b in seen[i + 1 :]]
+    for a, b in pairs:
+        (O1, d1, ok1), (O2, d2, ok2) = rays[a], rays[b]
+        P, ok = triangulate_pair(O1, d1, O2, d2, method)
+        pair_P.append(P)
+        pair_ok.append(ok & ok1 & ok2)
+        pair_pred.append(point_errors(truth, arr.take(a), arr.take(b)))
+        # the choice a user can make without the truth: E at the all-views estimate
+        at = np.where(ok_av[:, None], P_av, truth)
+        pair_rank.append(point_errors(at, arr.take(a), arr.take(b)))
+    if len(pairs) == 1:
+        win = np.zeros(n, dtype=int)
+    else:
+        rank = np.where(np.array(pair_ok), np.array(pair_rank), np.inf)
+        win = np.argmin(rank, axis=0)
+    idx = np.arange(n)
+    P_bp = np.array(pair_P)[win, idx]
+    ok_bp = np.array(pair_ok)[win, idx]
+    E_bp = np.array(pair_pred)[win, idx]
+    names = [cams[k].name for k in seen]
+    return {
+        "P": P_bp,
+        "ok": ok_bp,
+        "E": E_bp,
+        "pair": [(cams[pairs[w][0]].name, cams[pairs[w][1]].name) for w in win],
+        "cameras": names,
+        "P_av": P_av,
+        "ok_av": ok_av,
+        "E_av": E_av,
+    }
+
+
 def measure(
     rig: Rig,
     boards,
@@ -179,19 +232,21 @@ def measure(
     alone_dir=None,
 ) -> dict:
     """Detect, (perturb,) triangulate and compare, from a render directory (and, for boards
-    that others hide, their own renders under ``alone_dir``). Uses the rig's first two
-    cameras."""
+    that others hide, their own renders under ``alone_dir``), with every camera of the rig:
+    each corner by the best pair of the cameras that found its board (``measured``,
+    ``error_m``: the paper's mid-point of two rays) and by all of them (least squares,
+    ``measured_all_views``). With two cameras both are the mid-point of the pair."""
     src = _sources(Path(render_dir), None if alone_dir is None else Path(alone_dir))
-    e1, e2 = rig.cameras[:2]
+    cams = list(rig.cameras)
     rng = np.random.default_rng(seed)
-    arr = CameraArrays.from_cameras(rig.omni_cameras()[:2], rig.cam2worlds()[:2])
+    arr = CameraArrays.from_cameras(rig.omni_cameras(), rig.cam2worlds())
     points, per_board = [], {}
     det_all = []
     t_detect = 0.0
     for b in boards:
         found = {}
         det_err = []
-        for e in (e1, e2):
+        for e in cams:
             path, truth_uv = src[b.name][e.name]
             img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
             t0 = time.perf_counter()
@@ -207,44 +262,43 @@ def measure(
             "detected": {k: v is not None for k, v in found.items()},
             "detection_px": _stats(det_err),
         }
-        if found[e1.name] is not None and found[e2.name] is not None:
-            uv1, uv2 = found[e1.name].copy(), found[e2.name].copy()
-            if noise_px > 0:
-                uv1 += rng.uniform(-noise_px, noise_px, uv1.shape)
-                uv2 += rng.uniform(-noise_px, noise_px, uv2.shape)
-            O1, d1, ok1 = backproject(e1, uv1)
-            O2, d2, ok2 = backproject(e2, uv2)
-            P, ok = triangulate_pair(O1, d1, O2, d2, method)
-            ok &= ok1 & ok2
+        if sum(v is not None for v in found.values()) >= 2:
             truth = b.corners_world()
-            E = point_errors(truth, arr.take(0), arr.take(1))
-            err = np.linalg.norm(P - truth, axis=1)
-            for (r, c), p, t, e_, er, g in zip(b.corner_ids(), P, truth, E, err, ok, strict=True):
-                if not g:
+            t = _triangulate_board(cams, found, noise_px, rng, method, truth, arr)
+            err = np.linalg.norm(t["P"] - truth, axis=1)
+            err_av = np.linalg.norm(t["P_av"] - truth, axis=1)
+            for n, (r, c) in enumerate(b.corner_ids()):
+                if not t["ok"][n]:
                     continue
-                points.append(
-                    {
-                        "board": b.name,
-                        "row": int(r),
-                        "col": int(c),
-                        "measured": p.tolist(),
-                        "truth": t.tolist(),
-                        "predicted_E": float(e_) if np.isfinite(e_) else None,
-                        "error_m": float(er),
-                    }
-                )
-            entry["error_3d_m"] = _stats(err[ok])
+                e_, e_av = t["E"][n], t["E_av"][n]
+                pt = {
+                    "board": b.name,
+                    "row": int(r),
+                    "col": int(c),
+                    "measured": t["P"][n].tolist(),
+                    "truth": truth[n].tolist(),
+                    "predicted_E": float(e_) if np.isfinite(e_) else None,
+                    "error_m": float(err[n]),
+                }
+                if len(cams) > 2:
+                    pt["cameras"] = t["cameras"]
+                    pt["pair"] = list(t["pair"][n])
+                    pt["measured_all_views"] = t["P_av"][n].tolist() if t["ok_av"][n] else None
+                    pt["error_all_views_m"] = float(err_av[n]) if t["ok_av"][n] else None
+                    pt["predicted_E_all_views"] = float(e_av) if np.isfinite(e_av) else None
+                points.append(pt)
+            entry["error_3d_m"] = _stats(err[t["ok"]])
+            if len(cams) > 2:
+                entry["error_3d_all_views_m"] = _stats(err_av[t["ok_av"]])
         per_board[b.name] = entry
     det = np.concatenate(det_all) if det_all else np.array([])
     err = np.array([p["error_m"] for p in points])
     pred = np.array([np.nan if p["predicted_E"] is None else p["predicted_E"] for p in points])
     good = np.isfinite(pred) & np.isfinite(err)
     corr = float(np.corrcoef(pred[good], err[good])[0, 1]) if good.sum() > 2 else None
-    n_det = sum(
-        int(v["detected"][e1.name]) + int(v["detected"][e2.name]) for v in per_board.values()
-    )
-    return {
-        "cameras": [e1.name, e2.name],
+    n_det = sum(sum(int(x) for x in v["detected"].values()) for v in per_board.values())
+    rep = {
+        "cameras": [e.name for e in cams],
         "noise_px": noise_px,
         "seed": seed,
         "triangulation": method,
@@ -256,6 +310,15 @@ def measure(
         "points": points,
         "detection_ms_per_board_image": 1e3 * t_detect / max(1, n_det),
     }
+    if len(cams) > 2:
+        av = [p["error_all_views_m"] for p in points if p["error_all_views_m"] is not None]
+        rep["error_3d_all_views_m"] = _stats(av)
+        pairs = {}
+        for p in points:
+            key = "+".join(p["pair"])
+            pairs[key] = pairs.get(key, 0) + 1
+        rep["best_pair_counts"] = pairs
+    return rep
 
 
 def compare_criteria(

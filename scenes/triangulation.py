@@ -97,13 +97,14 @@ def midpoint_jacobian(O1, d1, O2, d2):
     return J1, J2
 
 
-def midpoint_many(origins, dirs):
+def midpoint_many(origins, dirs, mask=None):
     """Least-squares point closest to N >= 2 rays (the N-view mid-point).
 
     Parameters
     ----------
     origins : (N, ..., 3) float
     dirs : (N, ..., 3) float (normalized inside)
+    mask : (N, ...) bool or None: the rays taking part (None: all); fewer than two: not ok
 
     Returns
     -------
@@ -115,11 +116,17 @@ def midpoint_many(origins, dirs):
     d = d / np.linalg.norm(d, axis=-1, keepdims=True)
     eye = np.eye(3)
     M = eye - d[..., :, None] * d[..., None, :]  # projectors orthogonal to each ray
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
+        M = np.where(mask[..., None, None], np.nan_to_num(M), 0.0)
+        O = np.where(mask[..., None], O, 0.0)
     A = M.sum(axis=0)
     rhs = np.einsum("n...ij,n...j->...i", M, O)
     with np.errstate(invalid="ignore"):
         cond = np.linalg.cond(A)
     ok = np.isfinite(cond) & (cond < 1.0 / MIN_SIN)
+    if mask is not None:
+        ok &= mask.sum(axis=0) >= 2
     A_safe = np.where(ok[..., None, None], A, eye)
     P = np.linalg.solve(A_safe, rhs[..., None])[..., 0]
     return np.where(ok[..., None], P, np.nan), ok
