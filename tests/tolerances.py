@@ -76,4 +76,9 @@ TOL = {
     "built_corner_px": 0.05,  # misassembled camera: renders vs forward model, mean (issue 19)
     "tolerance_linear_rel": 0.02,  # first-order sensitivity at h vs at h/4 (linearity)
     "calibrated_absorbed_m": 1e-7,  # central errors after an ideal calibration (2e-14 seen)
+    # N cameras (issue 20)
+    "all_views_pair_rel": 1e-12,  # E_av of two cameras vs Theorem 2 (measured 6e-15)
+    "all_views_sphere_rel": 1e-9,  # no sampled direction above the ascent's maximum
+    "all_views_sampling_rel": 2e-3,  # 40,000 sampled directions reach the maximum to this
+    "multi_heuristic_gap": 0.02,  # greedy + refinement vs exhaustive, small rooms (0 measured)
 }
