@@ -242,10 +242,21 @@ def test_two_cameras_are_todays_search(paper_room):
     assert np.array_equal(fld.E, point_errors(M, cams.take(0), cams.take(1)))
 
 
-@pytest.mark.parametrize("name", ["paper-room.toml", "paper-lab.toml", "pillared-corridor.toml"])
-def test_three_cameras_never_worse_than_two_on_the_shipped_rooms(name):
+@pytest.mark.parametrize(
+    ("name", "steps"),
+    [
+        ("paper-room.toml", (1.0, 0.25)),
+        # the fixed mirror fits only near the strip's ends: a finer strip keeps 42 placements
+        ("paper-lab.toml", (0.5, 0.02)),
+        ("pillared-corridor.toml", (1.0, 0.25)),
+    ],
+)
+def test_three_cameras_never_worse_than_two_on_the_shipped_rooms(name, steps):
+    """Coarser samples than shipped, for time. Measured: the paper room and the corridor
+    gain (7.2 -> 5.3 and 20.7 -> 7.9 cm/px at their own sampling), the paper lab does not
+    (its few feasible placements are bunched: 14.86 cm/px either way)."""
     room = load_room(EXAMPLES / name)
-    M, C = sample_room(room, 1.0, 0.25)  # coarser than shipped, for time
+    M, C = sample_room(room, *steps)
     cand = candidates(room, M, C)
     two = search_pairs(cand, M).value
     S, three, st = search_cameras(cand, M, 3)
