@@ -5,6 +5,10 @@
   evaluating every pair on every point;
 * the trace covariance criterion at ``design --method search --criterion trace``'s own
   sampling (180 x 1136): compiled kernel with the trace bounds against the numpy search;
+* N cameras (``design --method search --cameras 3``, what the command runs, at its own
+  sampling): the N = 3 search on the paper room and the pillared corridor, its time against
+  the N = 2 search in the same process, the exact triple pass's pruning ratio and the
+  heuristic's gap to it; ``--cameras-numpy`` adds the same without compiled kernels;
 * ``--grid-1cm``: the placement strip every 1 cm (51,051 samples, 1.28e9 pairs), pruned
   (exhaustive in the sense that every pair is either evaluated or cut by a proven bound),
   compiled against numpy.
@@ -61,7 +65,12 @@ def main():
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grid-1cm", action="store_true")
+    ap.add_argument("--cameras-only", action="store_true", help="only the N-camera part")
+    ap.add_argument("--cameras-numpy", action="store_true", help="N cameras without kernels too")
     args = ap.parse_args()
+    bench_cameras(args.cameras_numpy)
+    if args.cameras_only:
+        return
     jit = kernels.get("pair_e") is not None
     room = load_room(EXAMPLES / "paper-room.toml")
     m_step, p_step = 1.5, 0.075  # 96 measurement x 1072 placement samples
@@ -92,6 +101,43 @@ def main():
             show("E, 1 cm grid, pruned, numpy", *tgn)
             assert same(tg, tgn) and tg[1].value == tgn[1].value
             print(f"1 cm grid: compiled {tgn[0] / tg[0]:.1f}x faster than numpy, same pair")
+
+
+def bench_cameras(numpy_too: bool) -> None:
+    """``design ROOM --method search --cameras N`` for N = 2, 3, 4 (the command's own call)."""
+    from optimize.design import design
+
+    for name in ("paper-room.toml", "pillared-corridor.toml"):
+        room = load_room(EXAMPLES / name)
+        design(room, "search", cameras=3)  # load (or compile) the kernels once
+        variants = [("compiled", "")] + ([("numpy", "1")] if numpy_too else [])
+        for label, nojit in variants:
+            os.environ["OMNISTEREO_NO_JIT"] = nojit
+            try:
+                times = {}
+                for n in (2, 3, 4):
+                    t0 = time.perf_counter()
+                    rig = design(room, "search", cameras=n)
+                    times[n] = time.perf_counter() - t0
+                    st = rig.search
+                    extra = ""
+                    if "pruning_ratio" in st:
+                        extra = (
+                            f", {st['triples']} triples, {st['triples_evaluated']} evaluated "
+                            f"(pruning ratio {st['pruning_ratio']:.7f}), heuristic gap "
+                            f"{100 * st['heuristic_gap']:.3f} %"
+                        )
+                    print(
+                        f"{name:<24} N={n} {label:<8} {times[n]:7.2f} s  E_w "
+                        f"{100 * rig.criterion['value']:.3f} cm/px  {st.get('method', 'pair')}"
+                        f"{extra}"
+                    )
+                print(
+                    f"{name:<24} {label}: N=3 takes {times[3] / times[2]:.1f}x the pair search, "
+                    f"N=4 {times[4] / times[2]:.1f}x"
+                )
+            finally:
+                os.environ.pop("OMNISTEREO_NO_JIT", None)
 
 
 if __name__ == "__main__":

@@ -253,7 +253,7 @@ def test_two_cameras_are_todays_search(paper_room):
 )
 def test_three_cameras_never_worse_than_two_on_the_shipped_rooms(name, steps):
     """Coarser samples than shipped, for time. Measured: the paper room and the corridor
-    gain (7.2 -> 5.3 and 20.7 -> 7.9 cm/px at their own sampling), the paper lab does not
+    gain (7.2 -> 5.3 and 12.4 -> 4.7 cm/px at their own sampling), the paper lab does not
     (its few feasible placements are bunched: 14.86 cm/px either way)."""
     room = load_room(EXAMPLES / name)
     M, C = sample_room(room, *steps)
