@@ -369,3 +369,26 @@ def test_evaluate_with_three_cameras_measures_the_corridor_ends(tmp_path):
     assert set(p["pair"]) <= set(p["cameras"]) and len(p["pair"]) == 2
     assert three["error_3d_all_views_m"]["n"] > 0
     assert sum(three["best_pair_counts"].values()) == len(three["points"])
+
+
+def test_dataset_designs_n_cameras_from_a_room(tmp_path, capsys):
+    """``rig.room`` with ``design_cameras = 3``: every sample renders the designed 3-camera
+    rig; ``design_cameras`` without a room is refused (exit 2)."""
+    from omnistereo.cli import main
+
+    spec = tmp_path / "spec.toml"
+    head = '[dataset]\nsamples = 1\nimage_size = 48\nspp = 2\noutputs = ["png8"]\n'
+    room = EXAMPLES / "pillared-corridor.toml"
+    spec.write_text(head + f'[rig]\nroom = "{room}"\ndesign_cameras = 3\n')
+    out = tmp_path / "ds"
+    assert main(["dataset", str(spec), "--out", str(out), "--no-progress"]) == 0
+    rigs = list(out.rglob("rig.json"))
+    assert len(rigs) == 1
+    rig = json.loads(rigs[0].read_text())
+    assert [c["name"] for c in rig["cameras"]] == ["cam1", "cam2", "cam3"]
+    assert len(list(rigs[0].parent.glob("cam*.png"))) == 3
+    bad = tmp_path / "bad.toml"
+    bad.write_text(head + "[rig]\ndesign_cameras = 3\n")
+    assert main(["dataset", str(bad), "--out", str(tmp_path / "x"), "--no-progress"]) == 2
+    assert "design_cameras applies to rig.room" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

@@ -81,6 +81,9 @@ class DatasetSection(_S):
 class RigSection(_S):
     file: str | None = None  # a rig JSON, relative to the spec file
     room: str | None = None  # a room TOML designed once (bisection)
+    #: with ``room``: design this many cameras by the search (best-pair E, issue 20)
+    #: instead of the two of Algorithm 1
+    design_cameras: Int | None = Field(default=None, ge=2, le=6)
     cameras: IntRange = 2
     eccentricity: Range | None = None
     phi_max_deg: Range | None = None
@@ -98,7 +101,9 @@ class RigSection(_S):
     def _ok(self):
         if self.file is not None and self.room is not None:
             raise ValueError("give file or room, not both")
-        random_keys = self.model_fields_set - {"file", "room", "body"}
+        if self.design_cameras is not None and self.room is None:
+            raise ValueError("design_cameras applies to rig.room")
+        random_keys = self.model_fields_set - {"file", "room", "body", "design_cameras"}
         if (self.file or self.room) and random_keys:
             raise ValueError(f"{sorted(random_keys)[0]} applies to random rigs (no file or room)")
         _check_range(self.cameras, "cameras", 2, MAX_CAMERAS)
@@ -341,7 +346,9 @@ def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
         from optimize.design import design
         from scenes.room import load_room
 
-        rig = design(load_room(base / spec.rig.room), "bisection")
+        room = load_room(base / spec.rig.room)
+        n = spec.rig.design_cameras
+        rig = design(room, "bisection") if n is None else design(room, "search", cameras=n)
     if rig is not None:
         d = rig.model_dump(mode="json", exclude_none=True)
         for c in d["cameras"]:  # every sample of a dataset has the dataset's image size
