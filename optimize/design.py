@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
+
 from optimize.coverage import (  # noqa: F401  (rig_arrays, DEFAULT_MEASUREMENT_STEP: re-exported)
     DEFAULT_MEASUREMENT_STEP,
     coverage_3d,
@@ -51,20 +53,37 @@ def design_search(
     cameras: int = 2,
     fusion: str = "best-pair",
     exact: bool | None = None,
+    refine: bool | None = None,
 ) -> Rig:
     """Sec. VI search (optimize.general) -> rig, with the search statistics; with
-    ``cameras`` > 2 (or all-views fusion) the N-camera search of :mod:`optimize.multi`."""
-    from optimize.general import candidates, sample_room, search_pairs
+    ``cameras`` > 2 (or all-views fusion) the N-camera search of :mod:`optimize.multi`.
+
+    ``refine`` (default: on for the N-camera search, off for today's pair search): add the
+    worst points of the whole region's 3D grid to the measurement samples and search again
+    until the rig's E_w over that grid (obstacles counted) is the one it was designed for
+    (:func:`_refined`)."""
+    from optimize.general import candidates, sample_room
 
     t0 = time.perf_counter()
     M, C = sample_room(room, measurement_step, placement_step)
+    multi = cameras != 2 or fusion != "best-pair"
+    if multi and criterion != "E":
+        raise InputError("--criterion applies to 2 cameras (best-pair); N cameras use E")
+    if multi and (symmetric or not prune):
+        raise InputError("--symmetric and --no-prune apply to 2 cameras (best-pair)")
+    if refine if refine is not None else multi:
+        kw = {"prune": prune, "symmetric": symmetric, "cameras": cameras, "fusion": fusion}
+        return _refined(room, M, C, criterion, kw, exact, t0)
     cand = candidates(room, M, C)
-    if cameras != 2 or fusion != "best-pair":
-        if criterion != "E":
-            raise InputError("--criterion applies to 2 cameras (best-pair); N cameras use E")
-        if symmetric or not prune:
-            raise InputError("--symmetric and --no-prune apply to 2 cameras (best-pair)")
+    if multi:
         return _design_n(room, cand, M, C, cameras, fusion, exact, t0)
+    return _design_pair(room, cand, M, C, criterion, prune, symmetric, t0)
+
+
+def _design_pair(room, cand, M, C, criterion, prune, symmetric, t0) -> Rig:
+    """Today's pair search's rig (``left``, ``right``)."""
+    from optimize.general import search_pairs
+
     x0 = None
     if symmetric:
         lo, hi = room.measurement.bounds(getattr(room, "base_dir", None))
@@ -135,12 +154,55 @@ def _design_n(room, cand, M, C, n, fusion, exact, t0) -> Rig:
     )
 
 
+#: worst grid points added to the samples per refinement round, and rounds at most
+REFINE_POINTS, REFINE_ROUNDS = 64, 12
+
+
+def _refined(room, M, C, criterion, kw, exact, t0) -> Rig:
+    """Search, check the rig on the region's 3D grid (the step :func:`coverage_3d` reports,
+    obstacles counted), add the grid points worse than the design's E_w (the worst
+    :data:`REFINE_POINTS` first) to the samples, and search again, until the grid holds no
+    worse point (then the rig's E_w is its E_w over the whole grid) or
+    :data:`REFINE_ROUNDS` rounds have passed (the rig says so)."""
+    from optimize.coverage import region_field
+    from optimize.general import candidates
+
+    added = rounds = 0
+    while rounds < REFINE_ROUNDS:
+        rounds += 1
+        cand = candidates(room, M, C)
+        if kw["cameras"] != 2 or kw["fusion"] != "best-pair":
+            rig = _design_n(room, cand, M, C, kw["cameras"], kw["fusion"], exact, t0)
+        else:
+            rig = _design_pair(room, cand, M, C, criterion, kw["prune"], kw["symmetric"], t0)
+        step, P, fld = region_field(rig, room)
+        v = rig.criterion["value"]
+        worse = np.nonzero(~(fld.E <= v * (1 + 1e-9)))[0]
+        if not len(worse):
+            break
+        worst = worse[np.argsort(-fld.E[worse], kind="stable")[:REFINE_POINTS]]
+        M = np.unique(np.vstack([M, P[worst]]), axis=0)
+        added += len(worst)
+    rig.search["sample_refinement"] = {
+        "rounds": rounds,
+        "grid_step_m": step,
+        "grid_points": len(P),
+        "points_added": added,
+        "converged": not len(worse),
+        "E_w_grid": float(np.max(fld.E)),
+    }
+    rig.criterion["over"] += f" (incl. {added} worst points of the {step:g} m grid)"
+    return rig
+
+
 def design_auto(room, budget_m: float, fusion: str = "best-pair", **kw) -> Rig:
-    """The rig of the fewest cameras (2..MAX_DESIGN_CAMERAS) whose E_w is within
-    ``budget_m`` metres per pixel; the values tried are in ``rig.search["tried"]``."""
+    """The rig of the fewest cameras (2..MAX_DESIGN_CAMERAS) whose E_w over the whole
+    region's 3D grid (every N refined, :func:`_refined`) is within ``budget_m`` metres per
+    pixel; the values tried are in ``rig.search["tried"]``."""
     from optimize.multi import MAX_DESIGN_CAMERAS
 
     tried = []
+    kw.setdefault("refine", True)
     for n in range(2, MAX_DESIGN_CAMERAS + 1):
         rig = design(room, "search", "E", cameras=n, fusion=fusion, **kw)
         tried.append({"cameras": n, "E_w": rig.criterion["value"]})

@@ -281,11 +281,12 @@ def test_design_cameras_n_writes_an_n_camera_rig(tmp_path):
 
 
 def test_design_cameras_auto_picks_the_fewest_that_meet_the_budget(paper_room):
+    """Every N refined on the 3D grid: the budget is held against the whole region's E_w."""
     from optimize.design import design_auto
 
     kw = {"measurement_step": 1.5, "placement_step": 0.25}
-    e2 = design(paper_room, "search", **kw).criterion["value"]
-    e3 = design(paper_room, "search", cameras=3, **kw).criterion["value"]
+    e2 = design(paper_room, "search", refine=True, **kw).criterion["value"]
+    e3 = design(paper_room, "search", cameras=3, **kw).criterion["value"]  # refined too
     assert e3 < e2
     rig = design_auto(paper_room, 0.5 * (e2 + e3), **kw)
     assert len(rig.cameras) == 3 and [t["cameras"] for t in rig.search["tried"]] == [2, 3]
@@ -392,3 +393,17 @@ def test_dataset_designs_n_cameras_from_a_room(tmp_path, capsys):
     assert main(["dataset", str(bad), "--out", str(tmp_path / "x"), "--no-progress"]) == 2
     assert "design_cameras applies to rig.room" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_refined_design_holds_its_e_w_on_the_whole_grid(paper_room):
+    """The sparse design samples miss the worst points near the cameras' face (measured on
+    the paper room at its own sampling: the 3-camera rig's E_w 5.33 cm/px over 180 samples
+    but 16.3 over the 0.25 m grid); refined, the rig's E_w is its E_w over the grid."""
+    kw = {"measurement_step": 1.5, "placement_step": 0.25}
+    raw = design(paper_room, "search", cameras=3, refine=False, **kw)
+    rig = design(paper_room, "search", cameras=3, **kw)
+    ref = rig.search["sample_refinement"]
+    assert ref["converged"] and ref["points_added"] > 0
+    assert rig.coverage_3d["E_w_seen"] <= rig.criterion["value"] * (1 + 1e-9)
+    assert raw.coverage_3d["E_w_seen"] > raw.criterion["value"]
+    assert rig.coverage_3d["E_w_seen"] <= raw.coverage_3d["E_w_seen"]
