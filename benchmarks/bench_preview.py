@@ -55,8 +55,8 @@ def stages(spp: int) -> dict:
         vol = pv.volume_stats(scene)
         T["E maps + coverage (numbers)"] = time.perf_counter() - t
         t = time.perf_counter()
-        pv.fig_projection(scene, scene.props, (0, 1), "plan", None, out / "plan.png")
-        pv.fig_projection(scene, scene.props, (0, 2), "elevation", None, out / "elev.png")
+        pv.fig_plan(scene, scene.props, None, out / "plan.png")
+        pv.fig_elevation(scene, scene.props, vol["by_height"], None, out / "elev.png")
         pv.fig_emaps(slices, out / "emaps.png")
         pv.fig_coverage(slices, out / "coverage.png")
         T["matplotlib figures"] = time.perf_counter() - t

@@ -199,6 +199,133 @@ def test_panorama_maps_follow_the_model(paper_rig, rng):
     assert np.all(np.diff(el) < 0) and np.all(np.diff(th) > 0)
 
 
+# ------------------------------------------------------------------ what the drawings show
+def _tilted_entry(rng, body=None):
+    from scenes.rig import Body, CameraEntry
+
+    axis = rng.normal(size=3)
+    axis[2] = 0.6 * axis[2]
+    kw = {"body": Body(diameter=body)} if body else {}
+    return CameraEntry(
+        name="t",
+        position=rng.uniform(-1, 1, 3).tolist(),
+        axis=(axis / np.linalg.norm(axis)).tolist(),
+        eccentricity=1.58,
+        perspective_fov_deg=60.0,
+        image_size=200,
+        **kw,
+    )
+
+
+def _in_polygon(poly, pts):
+    from matplotlib.path import Path as MplPath
+
+    return MplPath(poly).contains_points(pts)
+
+
+def _plane_points(entry, axes, rng, n=4000):
+    """(points (n, 3) on the plane through the viewpoint along ``axes``, their (n, 2) drawing
+    coordinates, angle to the optical axis (n,) rad)."""
+    t = rng.uniform(0, 2 * np.pi, n)
+    r = rng.uniform(0.2, 2.0, n)
+    O = np.asarray(entry.position)
+    P = np.repeat(O[None], n, axis=0)
+    P[:, axes[0]] += r * np.cos(t)
+    P[:, axes[1]] += r * np.sin(t)
+    d = (P - O) / np.linalg.norm(P - O, axis=1, keepdims=True)
+    ang = np.arccos(np.clip(d @ pv.optical_axis(entry), -1, 1))
+    return P, P[:, list(axes)], ang
+
+
+def test_view_wedge_is_the_cone_cut_by_the_plane(rng):
+    """The drawn view cone is exactly where the camera sees in the drawing's plane through its
+    viewpoint (the model's in_view), minus the body's blind cone where one is modelled; for
+    any half-angle (beyond 90 deg too) the wedge holds the directions within it."""
+    for k in range(6):
+        e = _tilted_entry(rng, body=0.05 if k % 2 else None)
+        for axes in ((0, 1), (1, 2), (0, 2)):
+            P, uv, ang = _plane_points(e, axes, rng)
+            pm, beta = e.camera().phi_max, pv.blind_half_angle(e)
+            assert (beta > 0) == bool(k % 2)
+            clear = (np.abs(ang - pm) > 1e-3) & (np.abs(ang - beta) > 1e-3)
+            wedge = pv.view_wedge(e, axes, pm, 50.0)
+            drawn = np.zeros(len(P), bool) if wedge is None else _in_polygon(wedge, uv)
+            blind = pv.view_wedge(e, axes, beta, 50.0) if beta > 0 else None
+            if blind is not None:
+                drawn &= ~_in_polygon(blind, uv)
+            np.testing.assert_array_equal(drawn[clear], e.in_view(P)[clear])
+            for phi in np.radians([20.0, 100.0, 170.0]):
+                w = pv.view_wedge(e, axes, phi, 50.0)
+                ok = np.abs(ang - phi) > 1e-3
+                got = np.zeros(len(P), bool) if w is None else _in_polygon(w, uv)
+                np.testing.assert_array_equal(got[ok], (ang <= phi)[ok])
+
+
+def test_height_profile_is_per_level_worst_and_mean(rng):
+    for nz in (7, 300):  # the samples' own levels, and binned
+        z = rng.choice(np.linspace(0.0, 3.0, nz), 5000)
+        P = np.column_stack([rng.uniform(size=(5000, 2)), z])
+        E = rng.uniform(0.01, 0.1, 5000)
+        E[rng.uniform(size=5000) < 0.3] = np.inf
+        E[z >= 2.92] = np.inf  # a top level (and bin) nobody sees
+        prof = pv.height_profile(P, E, levels=40)
+        zc = np.asarray(prof["z_m"])
+        assert len(zc) == min(nz, 40) and np.all(np.diff(zc) > 0)
+        assert sum(prof["points"]) == len(P)
+        if nz <= 40:
+            idx = np.searchsorted(zc, z)
+            np.testing.assert_array_equal(zc[idx], z)
+        else:
+            half = (zc[1] - zc[0]) / 2
+            idx = np.argmin(np.abs(z[:, None] - zc[None]), axis=1)
+            assert np.all(np.abs(z - zc[idx]) <= half + 1e-12)
+        for j in range(len(zc)):
+            e = E[idx == j]
+            fin = e[np.isfinite(e)]
+            assert prof["points"][j] == len(e)
+            assert prof["seen_fraction"][j] == pytest.approx(len(fin) / len(e), abs=1e-15)
+            if len(fin) == 0:
+                assert prof["max_cm_per_px"][j] is None and prof["mean_cm_per_px"][j] is None
+            else:
+                assert prof["max_cm_per_px"][j] == pytest.approx(100 * fin.max(), rel=1e-15)
+                assert prof["mean_cm_per_px"][j] == pytest.approx(100 * fin.mean(), rel=1e-12)
+        assert prof["max_cm_per_px"][-1] is None
+
+
+def test_figure_captions_say_what_is_drawn(paper_rig, tmp_path):
+    """The plan's and elevation's captions list what the figure draws: obstacles and the
+    body's blind cone only when there are some; the elevation runs along the cameras' axes
+    and shows E along the height of the 3D samples."""
+    from scenes.rig import parse_rig
+
+    room, rig = paper_rig
+    scene = _scene(room, rig)
+    vol = pv.volume_stats(scene)
+    _, plan = pv.fig_plan(scene, scene.props, vol["worst_point_m"], tmp_path / "p.png")
+    _, elev = pv.fig_elevation(scene, scene.props, vol["by_height"], None, tmp_path / "e.png")
+    for cap in (plan, elev):
+        assert "view cone" in cap and "solid outline" in cap and "dotted" not in cap.split(";")[0]
+        assert "obstacle" not in cap and "body" not in cap
+    assert "gold star" in plan and "gold star: the worst point of E" not in elev
+    assert pv.side_axis(scene) == 1 and elev.startswith("Side elevation (Y-Z")
+    assert "heights" in elev and "E over the measurement region" in elev
+    d = json.loads(rig.to_json())
+    for c in d["cameras"]:
+        c["body"] = {"diameter": 0.05}
+    room2 = parse_room(
+        {
+            "camera": {"perspective_fov_deg": 60, "image_size": 600},
+            "measurement": {"box": {"min": [-5, 0, 0], "max": [5, 2.5, 5]}, "step": 0.5},
+            "placement": {"box": {"min": [-5, -0.5, 2.5], "max": [5, 0, 2.5]}},
+            "obstacle": [{"box": {"min": [-1.0, 0.5, 0.0], "max": [1.0, 1.0, 3.0]}}],
+        }
+    )
+    s2 = _scene(room2, parse_rig(d))
+    _, plan2 = pv.fig_plan(s2, s2.props, None, tmp_path / "p2.png")
+    assert "hatched grey: obstacles" in plan2 and "camera body hides" in plan2
+    assert "gold star" not in plan2
+
+
 def test_nice_scale_bar_lengths():
     for ext, want in ((10.0, 2.0), (3.0, 0.5), (26.0, 5.0), (0.8, 0.2)):
         assert pv.nice_length(ext) == pytest.approx(want)

@@ -33,6 +33,7 @@ from omnistereo.preview.analysis import (  # noqa: F401  (the package's public n
     assumed_room,
     compare_methods,
     e_slices,
+    height_profile,
     near_face,
     obstacle_props,
     optical_axis,
@@ -42,14 +43,18 @@ from omnistereo.preview.analysis import (  # noqa: F401  (the package's public n
 )
 from omnistereo.preview.figures import (  # noqa: F401
     CAMERA_COLOURS,
+    blind_half_angle,
     cone_points,
     e_scale,
     fig_coverage,
+    fig_elevation,
     fig_emaps,
     fig_methods,
-    fig_projection,
+    fig_plan,
     nice_length,
     save_figure,
+    side_axis,
+    view_wedge,
 )
 from omnistereo.preview.interactive import figure_3d, figure_emaps, plotly_div
 from omnistereo.preview.page import SECTIONS, page_html
@@ -89,11 +94,12 @@ def build_into(
     slices = e_slices(scene)
     vol = volume_stats(scene)
     worst = vol.get("worst_point_m")
-    figs = {
-        "plan": fig_projection(scene, props, (0, 1), "plan (top view)", worst, out / "plan.png"),
-        "elevation": fig_projection(
-            scene, props, (0, 2), "elevation (front view)", worst, out / "elevation.png"
-        ),
+    figs, captions = {}, {}
+    figs["plan"], captions["plan"] = fig_plan(scene, props, worst, out / "plan.png")
+    figs["elevation"], captions["elevation"] = fig_elevation(
+        scene, props, vol["by_height"], worst, out / "elevation.png"
+    )
+    figs |= {
         "emaps": fig_emaps(slices, out / "emaps.png"),
         "coverage": fig_coverage(slices, out / "coverage.png"),
     }
@@ -120,6 +126,7 @@ def build_into(
         "methods": rows,
         "views": views,
         "figures": figs,
+        "captions": captions,
         "sections": [sid for sid, _ in SECTIONS],
         "notes": dict(notes or {}),
     }

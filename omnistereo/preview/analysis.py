@@ -259,7 +259,47 @@ def volume_stats(scene: Scene, step=None) -> dict:
     st = e_stats(fld.E, P)
     st["step_m"] = float(step)
     st["coverage"] = coverage_fractions(fld.coverage)
+    st["by_height"] = {"step_m": float(step), **height_profile(P, fld.E)}
     return st
+
+
+#: most levels of :func:`height_profile` (more distinct heights are binned)
+HEIGHT_LEVELS = 40
+
+
+def height_profile(P, E_m, levels: int = HEIGHT_LEVELS) -> dict:
+    """E and coverage along the height: per level of Z (the samples' own heights, binned
+    into ``levels`` equal bins where there are more), the samples, the share with a finite E
+    (seen by two cameras) and E's worst and mean there, cm/px (None where no sample is seen).
+
+    ``P`` (n, 3) metres, ``E_m`` (n,) metres per pixel, inf where unseen."""
+    P = np.asarray(P, dtype=float)
+    E_m = np.asarray(E_m, dtype=float)
+    z = P[:, 2]
+    zs = np.unique(z)
+    if len(zs) <= levels:
+        centres, idx = zs, np.searchsorted(zs, z)
+    else:
+        edges = np.linspace(zs[0], zs[-1], levels + 1)
+        centres = 0.5 * (edges[:-1] + edges[1:])
+        idx = np.clip(np.searchsorted(edges, z, side="right") - 1, 0, levels - 1)
+    m = len(centres)
+    fin = np.isfinite(E_m)
+    n = np.bincount(idx, minlength=m)
+    n_fin = np.bincount(idx[fin], minlength=m)
+    total = np.bincount(idx[fin], weights=E_m[fin], minlength=m)
+    worst = np.full(m, -np.inf)
+    np.maximum.at(worst, idx[fin], E_m[fin])
+    seen = n_fin > 0
+    return {
+        "z_m": centres.tolist(),
+        "points": n.tolist(),
+        "seen_fraction": (n_fin / np.maximum(n, 1)).tolist(),
+        "max_cm_per_px": [float(100 * v) if s else None for v, s in zip(worst, seen, strict=True)],
+        "mean_cm_per_px": [
+            float(100 * t / c) if s else None for t, c, s in zip(total, n_fin, seen, strict=True)
+        ],
+    }
 
 
 # ------------------------------------------------------------------ the spec sheet

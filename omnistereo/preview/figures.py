@@ -8,7 +8,15 @@ from pathlib import Path
 
 import numpy as np
 
-from omnistereo.preview.analysis import COVERAGE, Scene, Slice, optical_axis
+from omnistereo.preview.analysis import (
+    COVERAGE,
+    WALL_MARGIN,
+    Scene,
+    Slice,
+    near_face,
+    optical_axis,
+    region_bounds,
+)
 from scenes.outputs import write_figure
 
 
@@ -122,21 +130,67 @@ def _draw_region(ax, region, base_dir, axes, colour, label, fill_alpha):
         )
 
 
-def fig_projection(scene: Scene, props, axes, title, worst=None, path=None) -> str:
-    """Plan (axes (0, 1)) or elevation ((0, 2)) of the room to scale, metres."""
+def blind_half_angle(entry) -> float:
+    """Half-angle (radians) of the cone about a camera's optical axis that its hardware hides:
+    the rig's :attr:`~scenes.rig.CameraEntry.body` or a calibrated camera's dead disc (0:
+    none modelled)."""
+    return max(entry.blind_phi(), float(entry.camera().phi_min))
+
+
+def view_wedge(entry, axes, phi: float, reach: float, n: int = 97) -> np.ndarray | None:
+    """(m, 2) polygon, world metres along ``axes``: the cut of the cone of directions within
+    ``phi`` of a camera's optical axis by the plane through its viewpoint spanned by the world
+    axes ``axes``, out to ``reach``; None where the plane misses the cone.
+
+    A direction ``d = cos t e_i + sin t e_j`` of the plane is in the cone when
+    ``d . a >= cos phi``; with ``a_ij = r (cos t0, sin t0)`` the axis in the plane, that is
+    ``|t - t0| <= arccos(cos(phi) / r)`` (every direction when ``cos(phi) <= -r``).
+    """
+    a = optical_axis(entry)[list(axes)]
+    O = np.asarray(entry.position, dtype=float)[list(axes)]
+    r = float(np.hypot(*a))
+    cp = math.cos(phi)
+    if cp >= r:  # the plane misses the cone (or only touches it)
+        return None
+    if cp <= -r:  # every direction of the plane: a disc
+        t = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+        return O + reach * np.stack([np.cos(t), np.sin(t)], 1)
+    half = math.acos(cp / r)
+    t = math.atan2(a[1], a[0]) + np.linspace(-half, half, n)
+    return np.vstack([O[None], O + reach * np.stack([np.cos(t), np.sin(t)], 1)])
+
+
+def _camera_groups(scene: Scene, axes) -> list[tuple[np.ndarray, list[str]]]:
+    """Cameras that fall on one point of the drawing share one label: (point, names)."""
+    out: list[tuple[np.ndarray, list[str]]] = []
+    tol = 1e-6 * float(np.linalg.norm(scene.shell_hi - scene.shell_lo))
+    for e in scene.rig.cameras:
+        p = np.asarray(e.position, dtype=float)[list(axes)]
+        for q, names in out:
+            if np.linalg.norm(q - p) <= tol:
+                names.append(e.name)
+                break
+        else:
+            out.append((p, [e.name]))
+    return out
+
+
+def _draw_room(ax, scene: Scene, props, axes, plane: str, worst=None) -> list[str]:
+    """The room to scale along the world ``axes`` with the cameras' view cones cut by
+    ``plane`` (words: the plane through each viewpoint); returns the caption's phrases, one
+    per kind of thing drawn, in the legend's order."""
     from matplotlib.patches import Polygon
 
-    plt = _plt()
     lo, hi = scene.shell_lo, scene.shell_hi
-    w, h = hi[axes[0]] - lo[axes[0]], hi[axes[1]] - lo[axes[1]]
-    fig, ax = plt.subplots(figsize=(9.0, max(2.6, 9.0 * h / w * 0.9 + 1.2)), dpi=100)
+    ax_ = list(axes)
+    said = [f"grey outline: the room shell (the regions and cameras plus {WALL_MARGIN:g} m)"]
     ax.add_patch(
         Polygon(
             [
-                [lo[axes[0]], lo[axes[1]]],
-                [hi[axes[0]], lo[axes[1]]],
-                [hi[axes[0]], hi[axes[1]]],
-                [lo[axes[0]], hi[axes[1]]],
+                [lo[ax_[0]], lo[ax_[1]]],
+                [hi[ax_[0]], lo[ax_[1]]],
+                [hi[ax_[0]], hi[ax_[1]]],
+                [lo[ax_[0]], hi[ax_[1]]],
             ],
             closed=True,
             fill=False,
@@ -151,10 +205,11 @@ def fig_projection(scene: Scene, props, axes, title, worst=None, path=None) -> s
     _draw_region(
         ax, scene.room.placement, scene.base_dir, axes, "#abdda4", "placement region", 0.45
     )
+    said += ["blue: the measurement region", "green: the placement region"]
     for k, mesh in enumerate(props):
         ax.add_patch(
             Polygon(
-                _hull2(mesh.vertices[:, list(axes)]),
+                _hull2(mesh.vertices[:, ax_]),
                 closed=True,
                 facecolor="0.35",
                 alpha=0.7,
@@ -163,55 +218,89 @@ def fig_projection(scene: Scene, props, axes, title, worst=None, path=None) -> s
                 label="obstacle" if k == 0 else None,
             )
         )
+    if props:
+        said.append("hatched grey: obstacles")
     reach = float(np.linalg.norm(hi - lo))
-    P = np.array([c.position for c in scene.rig.cameras])
+    blind_any = False
     for k, e in enumerate(scene.rig.cameras):
         col = CAMERA_COLOURS[k % len(CAMERA_COLOURS)]
-        O = np.asarray(e.position)
-        ends = cone_points(e, reach)
-        poly = _hull2(np.vstack([O[None], ends])[:, list(axes)])
-        ax.add_patch(
-            Polygon(
-                poly,
-                closed=True,
-                facecolor=col,
-                alpha=0.05,
-                edgecolor=col,
-                lw=0.8,
-                ls=":",
-                label=f"{e.name}: view cone, phi_max {math.degrees(e.camera().phi_max):.1f} deg",
+        pm = e.camera().phi_max
+        wedge = view_wedge(e, axes, pm, reach)
+        if wedge is not None:
+            ax.add_patch(Polygon(wedge, closed=True, facecolor=col, alpha=0.06, edgecolor="none"))
+            ax.add_patch(
+                Polygon(
+                    wedge,
+                    closed=True,
+                    fill=False,
+                    edgecolor=col,
+                    lw=1.6,
+                    label=f"{e.name}: view cone (phi_max {math.degrees(pm):.1f} deg)",
+                )
             )
-        )
-        a = optical_axis(e)[list(axes)]
+        beta = blind_half_angle(e)
+        blind = view_wedge(e, axes, beta, reach) if beta > 0 else None
+        if blind is not None:
+            blind_any = True
+            ax.add_patch(
+                Polygon(
+                    blind,
+                    closed=True,
+                    fill=False,
+                    edgecolor=col,
+                    hatch="xx",
+                    lw=0.8,
+                    label=f"{e.name}: blind cone of the body ({math.degrees(beta):.1f} deg)",
+                )
+            )
+        O = np.asarray(e.position, dtype=float)
+        a = optical_axis(e)[ax_]
         ax.annotate(
             "",
-            O[list(axes)] + 0.12 * reach * a,
-            O[list(axes)],
+            O[ax_] + 0.12 * reach * a,
+            O[ax_],
             arrowprops={"arrowstyle": "->", "color": col, "lw": 2},
         )
-        ax.plot(*O[list(axes)], "o", color=col, ms=7, mec="k")
+        ax.plot(*O[ax_], "o", color=col, ms=7, mec="k")
+    for p, names in _camera_groups(scene, axes):
+        label = ", ".join(names) + (f" (Z {p[1]:.2f} m)" if ax_[1] == 2 else "")
         ax.annotate(
-            e.name,
-            O[list(axes)],
+            label,
+            p,
             textcoords="offset points",
             xytext=(6, -12),
-            color=col,
+            color="k",
             fontsize=9,
             weight="bold",
         )
+    said.append(
+        "dot and name: each camera's effective viewpoint; arrow: its optical axis projected "
+        "on the drawing"
+    )
+    said.append(
+        "solid outline with a light fill in the camera's colour: its view cone (the "
+        f"directions within phi_max of the axis) cut by {plane}"
+    )
+    if blind_any:
+        said.append(
+            "cross-hatched in the camera's colour: the cone about the axis that the camera "
+            "body hides, cut by the same plane"
+        )
+    P = np.array([c.position for c in scene.rig.cameras])
     if len(P) >= 2:
         ax.plot(
-            P[:2, axes[0]],
-            P[:2, axes[1]],
+            P[:2, ax_[0]],
+            P[:2, ax_[1]],
             "-",
             color="k",
             lw=1.2,
             label=f"baseline {np.linalg.norm(P[1] - P[0]):.3f} m",
         )
+        said.append("black line: the baseline")
     if worst is not None:
         ax.plot(
-            worst[axes[0]],
-            worst[axes[1]],
+            worst[ax_[0]],
+            worst[ax_[1]],
             "*",
             color="gold",
             ms=16,
@@ -220,16 +309,111 @@ def fig_projection(scene: Scene, props, axes, title, worst=None, path=None) -> s
             zorder=6,
             label="worst point of E (3D)",
         )
-    ax.set_xlim(lo[axes[0]], hi[axes[0]])
-    ax.set_ylim(lo[axes[1]], hi[axes[1]])
+        said.append("gold star: the worst point of E in 3D")
+    ax.set_xlim(lo[ax_[0]], hi[ax_[0]])
+    ax.set_ylim(lo[ax_[1]], hi[ax_[1]])
     ax.set_aspect("equal")
-    ax.set_xlabel(f"{'XYZ'[axes[0]]} (m)")
-    ax.set_ylabel(f"{'XYZ'[axes[1]]} (m)")
-    ax.set_title(title)
+    ax.set_xlabel(f"{'XYZ'[ax_[0]]} (m)")
+    ax.set_ylabel(f"{'XYZ'[ax_[1]]} (m)")
+    return said
+
+
+def _caption(head: str, said) -> str:
+    return f"{head} " + "; ".join(said) + "."
+
+
+def fig_plan(scene: Scene, props, worst=None, path=None) -> tuple[str, str]:
+    """Plan (top view, X-Y) of the room to scale, metres: (file name, caption)."""
+    plt = _plt()
+    lo, hi = scene.shell_lo, scene.shell_hi
+    w, h = hi[0] - lo[0], hi[1] - lo[1]
+    fig, ax = plt.subplots(figsize=(9.0, max(2.6, 9.0 * h / w * 0.9 + 1.2)), dpi=100)
+    said = _draw_room(ax, scene, props, (0, 1), "the horizontal plane through the viewpoint", worst)
+    ax.set_title("plan (top view)")
     _scale_bar(ax, max(w, h))
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
     fig.tight_layout()
-    return save_figure(fig, path)
+    return save_figure(fig, path), _caption("Plan (top view, X-Y), to scale:", said)
+
+
+def side_axis(scene: Scene) -> int:
+    """The horizontal world axis (0 = X, 1 = Y) the side elevation runs along: the one
+    nearest the cameras' mean optical axis (the E maps' near face is across it)."""
+    lo, hi = region_bounds(scene.room.measurement, scene.base_dir)
+    return near_face(scene, lo, hi)[0]
+
+
+def fig_elevation(scene: Scene, props, profile: dict, worst=None, path=None) -> tuple[str, str]:
+    """Side elevation (the horizontal axis nearest the cameras' optical axes against Z) to
+    scale, and beside it E and coverage along the height over the 3D samples (``profile``:
+    :func:`~omnistereo.preview.analysis.height_profile`): (file name, caption)."""
+    plt = _plt()
+    k = side_axis(scene)
+    lo, hi = scene.shell_lo, scene.shell_hi
+    w, h = hi[k] - lo[k], hi[2] - lo[2]
+    hs = float(np.clip(7.0 * h / w, 2.5, 6.0))  # the side view's height on the page, inches
+    fig, (ax, axe) = plt.subplots(
+        1,
+        2,
+        figsize=(hs * w / h + 3.8, hs + 1.8),
+        dpi=100,
+        gridspec_kw={"width_ratios": (2.6, 1.0)},
+    )
+    said = _draw_room(
+        ax,
+        scene,
+        props,
+        (k, 2),
+        f"the vertical plane through the viewpoint along {'XY'[k]}",
+        worst,
+    )
+    for z in sorted({float(e.position[2]) for e in scene.rig.cameras}):
+        for a_ in (ax, axe):
+            a_.axhline(z, color="0.2", lw=0.8, ls="--", zorder=1)
+    said.append("dashed lines (both panels): the cameras' heights, written beside their names")
+    ax.set_title(f"side elevation ({'XY'[k]}-Z)")
+    _scale_bar(ax, max(w, h))
+    z = np.asarray(profile["z_m"], dtype=float)
+    mx = np.array([np.nan if v is None else v for v in profile["max_cm_per_px"]], dtype=float)
+    mean = np.array([np.nan if v is None else v for v in profile["mean_cm_per_px"]], dtype=float)
+    axe.plot(mx, z, "-o", color="#b2182b", ms=3, lw=1.6, label="worst E at this height")
+    axe.plot(mean, z, "--", color="#2166ac", lw=1.4, label="mean E at this height")
+    if worst is not None and np.isfinite(mx).any():
+        axe.plot(
+            np.nanmax(mx), worst[2], "*", color="gold", ms=14, mec="k", zorder=6, clip_on=False
+        )
+    axe.set_xlim(0.0, 1.08 * float(np.nanmax(mx)) if np.isfinite(mx).any() else 1.0)
+    axe.set_xlabel("E (cm/px)")
+    axe.set_ylim(lo[2], hi[2])
+    axe.set_ylabel("Z (m)")
+    axc = axe.twiny()
+    axc.plot(
+        100.0 * np.asarray(profile["seen_fraction"], dtype=float),
+        z,
+        ":",
+        color="#1a9850",
+        lw=1.6,
+        label="seen by two cameras (%)",
+    )
+    axc.set_xlim(0.0, 105.0)
+    axc.set_xlabel("seen by two cameras (%)", color="#1a9850", fontsize=9)
+    axc.tick_params(axis="x", colors="#1a9850", labelsize=8)
+    he = axe.get_legend_handles_labels()
+    hc = axc.get_legend_handles_labels()
+    axe.legend(he[0] + hc[0], he[1] + hc[1], loc="lower right", fontsize=7, frameon=True)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.14), fontsize=8, frameon=False, ncol=3)
+    fig.tight_layout()
+    ax.apply_aspect()
+    p1, p2 = ax.get_position(), axe.get_position()
+    axe.set_position([p2.x0, p1.y0, p2.width, p1.height])
+    axc.set_position([p2.x0, p1.y0, p2.width, p1.height])
+    said.append(
+        "right: the worst (red) and mean (blue dashed) E over the measurement region's 3D "
+        f"samples at each height (every {profile['step_m']:g} m), and the share of them two "
+        "cameras see (green dotted)"
+    )
+    head = f"Side elevation ({'XY'[k]}-Z, looking along {'YX'[k]}), to scale:"
+    return save_figure(fig, path), _caption(head, said)
 
 
 def slice_grid(n):

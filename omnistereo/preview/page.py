@@ -74,15 +74,8 @@ def page_html(data: dict, fragments: dict) -> str:
     sec["plan"] = img(
         figs["plan"],
         "plan view of the room",
-        "Plan (top view, X-Y), to scale. Blue: "
-        "measurement region; green: placement region; hatched: obstacles; each camera "
-        "with its optical axis (arrow) and the cone of its mirror's view (phi_max, dotted)"
-        "; black line: the baseline; gold star: the worst point of E in 3D.",
-    ) + img(
-        figs["elevation"],
-        "elevation of the room",
-        "Elevation (front view, X-Z), to scale, same symbols.",
-    )
+        esc(data["captions"]["plan"]),
+    ) + img(figs["elevation"], "side elevation of the room", esc(data["captions"]["elevation"]))
     srows = [
         [
             esc(s["title"]),
