@@ -35,7 +35,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from calibrate.intrinsics import board_points, calibrate
+from benchmarks._opencv_omnidir import calibrate_omnidir
+from calibrate.intrinsics import calibrate
 from calibrate.synth import corners_truth, render_views, ring_poses
 from scenes.camera import MeiCamera, ValidMask
 
@@ -86,60 +87,16 @@ def make_set(truth: MeiCamera, n=12, seed=4, ss=3, rim_deg=20.0):
 
 
 def opencv_calibrate(images, rows=ROWS, cols=COLS, square=SQUARE):
-    """OpenCV's pipeline: classic detector + cornerSubPix + cv2.omnidir.calibrate.
+    """OpenCV's pipeline (:mod:`benchmarks._opencv_omnidir`): the subpixel window a third of
+    the corner spacing, 100 iterations to 1e-4; the calibration 300 iterations to 1e-10.
 
-    Returns dict(views_used, found, rms, K, xi, D) or views_used 0 when it cannot run."""
-    obj = board_points(rows, cols, square).reshape(-1, 1, 3)
-    objs, imgs = [], []
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
-    for g in images:
-        ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
-        if not ok:
-            continue
-        # the window a careful user picks: about a third of the corner spacing
-        sp = np.linalg.norm(np.diff(c.reshape(rows, cols, 2), axis=1), axis=2).min()
-        w = int(max(2, min(5, round(0.3 * sp))))
-        c = cv2.cornerSubPix(g, c, (w, w), (-1, -1), crit)
-        objs.append(obj.astype(np.float64))
-        imgs.append(c.reshape(-1, 1, 2).astype(np.float64))
-    out = {"found": len(imgs), "views_used": 0, "rms": None}
-    if len(imgs) < 3:
-        return out
-    H, W = images[0].shape[:2]
-    try:
-        rms, K, xi, D, _rv, _tv, idx = cv2.omnidir.calibrate(
-            objs,
-            imgs,
-            (W, H),
-            None,
-            None,
-            None,
-            cv2.omnidir.CALIB_FIX_SKEW,
-            (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 300, 1e-10),
-        )
-    except cv2.error as err:
-        out["error"] = str(err).strip().splitlines()[-1]
-        return out
-    out.update(
-        views_used=int(np.asarray(idx).size),
-        rms=float(rms),
-        K=np.asarray(K),
-        xi=float(np.asarray(xi).ravel()[0]),
-        D=np.asarray(D).ravel(),
+    Returns dict(found, views_used, rms, K, xi, D, params) or views_used 0 when it cannot
+    run."""
+    out = calibrate_omnidir(
+        images, rows, cols, square, window=None, subpix=(100, 1e-4), stop=(300, 1e-10)
     )
+    out["views_used"] = out.pop("used")
     return out
-
-
-def params_from_opencv(K, xi, D) -> dict:
-    return {
-        "xi": float(xi),
-        "fx": float(K[0, 0]),
-        "fy": float(K[1, 1]),
-        "cx": float(K[0, 2]),
-        "cy": float(K[1, 2]),
-        **dict(zip(("k1", "k2", "p1", "p2"), (float(x) for x in D), strict=True)),
-    }
 
 
 def projection_error(truth: MeiCamera, p: dict, step=8, band=None):
@@ -183,8 +140,6 @@ def compare(truth: MeiCamera, images, poses):
     t = time.perf_counter()
     ocv = opencv_calibrate(images)
     ocv["seconds"] = time.perf_counter() - t
-    if ocv["views_used"]:
-        ocv["params"] = params_from_opencv(ocv["K"], ocv["xi"], ocv["D"])
     t = time.perf_counter()
     ours = omnistereo_calibrate(images)
     ours["seconds"] = time.perf_counter() - t

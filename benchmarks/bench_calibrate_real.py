@@ -28,6 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from benchmarks._opencv_omnidir import calibrate_omnidir
 from calibrate.intrinsics import _pose_rms, _poses, board_points, calibrate
 
 
@@ -61,51 +62,14 @@ def load_set(root: Path, name: str):
 
 
 def opencv_pipeline(gray, rows, cols, square):
-    """OpenCV's own: classic detector on the raw images, cornerSubPix 5 x 5,
-    cv2.omnidir.calibrate. Returns a dict (found, used, rms, K, xi, D, corners used)."""
-    obj = board_points(rows, cols, square).reshape(-1, 1, 3)
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
-    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.1)
-    objs, imgs = [], []
-    for g in gray:
-        ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
-        if not ok:
-            continue
-        c = cv2.cornerSubPix(g, c, (5, 5), (-1, -1), crit)
-        objs.append(obj.astype(np.float64))
-        imgs.append(c.reshape(-1, 1, 2).astype(np.float64))
-    H, W = gray[0].shape
-    rms, K, xi, D, _rv, _tv, idx = cv2.omnidir.calibrate(
-        objs,
-        imgs,
-        (W, H),
-        None,
-        None,
-        None,
-        cv2.omnidir.CALIB_FIX_SKEW,
-        (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-8),
-    )
-    used = np.asarray(idx).ravel().astype(int)
-    return {
-        "found": len(imgs),
-        "used": len(used),
-        "rms": float(rms),
-        "K": np.asarray(K),
-        "xi": float(np.asarray(xi).ravel()[0]),
-        "D": np.asarray(D).ravel(),
-        "corners": [imgs[k].reshape(-1, 2) for k in used],
-    }
-
-
-def intrinsics_dict(K, xi, D) -> dict:
-    return {
-        "xi": float(xi),
-        "fx": float(K[0, 0]),
-        "fy": float(K[1, 1]),
-        "cx": float(K[0, 2]),
-        "cy": float(K[1, 2]),
-        **dict(zip(("k1", "k2", "p1", "p2"), (float(x) for x in D), strict=True)),
-    }
+    """OpenCV's own (:mod:`benchmarks._opencv_omnidir`): classic detector on the raw images,
+    cornerSubPix 5 x 5 (30 iterations to 0.1), cv2.omnidir.calibrate (200 iterations to
+    1e-8). Returns a dict (found, used, rms, K, xi, D, params, corners used)."""
+    out = calibrate_omnidir(gray, rows, cols, square, window=5, subpix=(30, 0.1), stop=(200, 1e-8))
+    if not out["used"]:
+        why = out.get("error") or f"{out['found']} boards found"
+        raise RuntimeError(f"OpenCV's calibration did not run: {why}")
+    return out
 
 
 def rms_on_corners(intr, corners, rows, cols, square, size):
@@ -138,9 +102,7 @@ def compare(gray, rows, cols, square, names=None, repeat=1):
     ours = {k: getattr(c, k) for k in ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")}
     size = gray[0].shape[::-1]
     on_cv = rms_on_corners(ours, ocv["corners"], rows, cols, square, size)
-    cv_on_cv = rms_on_corners(
-        intrinsics_dict(ocv["K"], ocv["xi"], ocv["D"]), ocv["corners"], rows, cols, square, size
-    )
+    cv_on_cv = rms_on_corners(ocv["params"], ocv["corners"], rows, cols, square, size)
     return {
         "opencv": dict(ocv, time=min(t_cv), cpu=min(c_cv)),
         "omnistereo": {
