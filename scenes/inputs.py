@@ -95,14 +95,26 @@ def check_seed(seed, what: str = "--seed") -> int:
     return seed
 
 
-def finite_within(v, bound: float, what: str = "value"):
+def finite(v, what: str = ""):
     """Raise ValueError (inside a pydantic validator: one line) unless every number of ``v``
-    (a number or a sequence) is finite and ``|x| <= bound``."""
-    xs = v if isinstance(v, (list, tuple)) else (v,)
-    if not all(math.isfinite(x) for x in xs):
-        raise ValueError(f"{what} must be finite numbers")
-    if any(abs(x) > bound for x in xs):
-        raise ValueError(f"{what} must lie within +-{bound:g}")
+    (a number or a sequence; None passes) is finite; return ``v``. The one finiteness rule of
+    the strict readers (rig, targets, room)."""
+    if v is None:
+        return v
+    seq = isinstance(v, (list, tuple))
+    if not all(math.isfinite(x) for x in (v if seq else (v,))):
+        msg = "must be finite numbers" if seq else "must be a finite number"
+        raise ValueError(f"{what} {msg}" if what else msg)
+    return v
+
+
+def finite_within(v, bound: float, what: str = "value", unit: str = ""):
+    """Raise ValueError (inside a pydantic validator: one line) unless every number of ``v``
+    (a number or a sequence) is finite (:func:`finite`) and ``|x| <= bound`` (``unit``: how
+    the message writes the bound's unit, e.g. ``" m"``)."""
+    finite(v, what)
+    if any(abs(x) > bound for x in (v if isinstance(v, (list, tuple)) else (v,))):
+        raise ValueError(f"{what} must lie within +-{bound:g}{unit}")
     return v
 
 

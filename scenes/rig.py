@@ -57,6 +57,7 @@ from scenes.inputs import (
     Num,
     RimRadius,
     Vec3,
+    finite,
     finite_within,
     read_json_object,
     validate,
@@ -106,15 +107,11 @@ class Assembly(BaseModel):
             "mount_rotation_deg": MAX_TILT_DEG,
         }
         for k, lim in limits.items():
-            v = getattr(self, k)
-            if not all(math.isfinite(x) for x in v):
-                raise ValueError(f"{k} must be finite numbers")
+            v = finite(getattr(self, k), k)
             if max(abs(x) for x in v) > lim:
                 raise ValueError(f"{k} components must lie within +-{lim:g}")
         for k in ("eccentricity", "rim_radius"):
-            v = getattr(self, k)
-            if v is not None and not math.isfinite(v):
-                raise ValueError(f"{k} must be a finite number")
+            finite(getattr(self, k), k)
         return self
 
     def errors(self) -> AssemblyErrors:
@@ -252,9 +249,7 @@ class CameraEntry(BaseModel):
     @field_validator("position", "axis")
     @classmethod
     def _finite(cls, v):
-        if v is not None and not all(math.isfinite(x) for x in v):
-            raise ValueError("must be finite numbers")
-        return v
+        return finite(v)
 
     @field_validator("position")
     @classmethod
@@ -264,9 +259,7 @@ class CameraEntry(BaseModel):
     @field_validator("eccentricity", "perspective_fov_deg", "phi_max_deg", "mirror_rim_radius")
     @classmethod
     def _finite_number(cls, v):
-        if v is not None and not math.isfinite(v):
-            raise ValueError("must be a finite number")
-        return v
+        return finite(v)
 
     @field_validator("axis")
     @classmethod

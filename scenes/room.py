@@ -41,6 +41,7 @@ from scenes.inputs import (  # mem_available: looked up in this module (tests pa
     RimRadius,
     Vec3,
     check_file,
+    finite_within,
     mem_available,
     read_text,
     read_toml,
@@ -78,11 +79,7 @@ class _Strict(BaseModel):
 
 
 def _finite(v: Vec3) -> Vec3:
-    if not all(math.isfinite(x) for x in v):
-        raise ValueError("coordinates must be finite numbers")
-    if any(abs(x) > MAX_COORD_M for x in v):
-        raise ValueError(f"coordinates must lie within +-{MAX_COORD_M:g} m")
-    return v
+    return finite_within(v, MAX_COORD_M, "coordinates", " m")
 
 
 class Box(_Strict):

@@ -38,6 +38,7 @@ from scenes.inputs import (
     Int,
     Num,
     Vec3,
+    finite,
     finite_within,
     read_toml,
     validate,
@@ -139,9 +140,7 @@ class _BoardSpec(BaseModel):
     @field_validator("center", "normal", "up")
     @classmethod
     def _finite(cls, v):
-        if not all(math.isfinite(x) for x in v):
-            raise ValueError("must be finite numbers")
-        return v
+        return finite(v)
 
     @field_validator("center")
     @classmethod
