@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from optimize import kernels
-from scenes.camera import OmniCamera, axis_rotation, resolution_cos
+from scenes.camera import OmniCamera, axis_rotation, resolution_cos, world_to_camera_dirs
 
 # cos(phi) may exceed cos(phi_max) by rounding on points exactly on the cone.
 _CONE_TOL = 1e-12
@@ -121,10 +121,10 @@ def _ray_terms_models(px, py, pz, cam: CameraArrays):
         r = np.linalg.norm(v, axis=-1)
         with np.errstate(divide="ignore", invalid="ignore"):
             d = v / r[:, None]
-        ok = (r > 0) & np.asarray(model.in_view(v @ rot[k]), dtype=bool)
+        ok = (r > 0) & np.asarray(model.in_view(world_to_camera_dirs(rot[k], v)), dtype=bool)
         # resolution only where the ray is seen (undefined elsewhere)
         R = np.ones(n)
-        R[ok] = model.resolution_dir(d[ok] @ rot[k])
+        R[ok] = model.resolution_dir(world_to_camera_dirs(rot[k], d[ok]))
         ok &= np.isfinite(R) & (R > 0)
         D[k], OK[k] = d, ok
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -359,6 +359,12 @@ def camera_to_world_dirs(cam2world, d_cam) -> np.ndarray:
     return np.asarray(d_cam, dtype=float) @ np.asarray(cam2world, dtype=float)[:3, :3].T
 
 
+def world_to_camera_dirs(cam2world, d_world) -> np.ndarray:
+    """World directions (or world vectors from the viewpoint) (n, 3) in a camera's frame
+    (``R^T d``); ``cam2world`` 4x4, or its 3x3 rotation."""
+    return np.asarray(d_world, dtype=float) @ np.asarray(cam2world, dtype=float)[:3, :3]
+
+
 def _check_tau(tau):
     tau = np.asarray(tau, dtype=float)
     if np.any(~np.isfinite(tau)) or np.any(tau <= 0) or np.any(tau >= math.pi / 2):

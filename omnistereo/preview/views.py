@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from omnistereo.preview.analysis import Scene, region_bounds
+from scenes.camera import world_to_camera_dirs
 from scenes.outputs import write_png
 
 #: the panorama: width in pixels over 360 deg, and the elevation range it covers
@@ -107,7 +108,7 @@ def panorama_maps(entry, width: int = PANORAMA_WIDTH, el_max_deg: float = PANORA
     """
     cam = entry.camera()
     T = entry.cam2world()
-    R, a = T[:3, :3], T[:3, 2]
+    a = T[:3, 2]
     t0 = math.atan2(a[0], a[1])
     theta = t0 + np.linspace(-np.pi, np.pi, width, endpoint=False)
     hmax = math.tan(math.radians(el_max_deg))
@@ -115,7 +116,7 @@ def panorama_maps(entry, width: int = PANORAMA_WIDTH, el_max_deg: float = PANORA
     h = np.linspace(hmax, -hmax, n_rows)
     TH, HH = np.meshgrid(theta, h)
     d = np.stack([np.sin(TH), np.cos(TH), HH], -1).reshape(-1, 3)
-    uv, ok = cam.project(d @ R)  # world -> camera: R^T d, as rows d @ R
+    uv, ok = cam.project(world_to_camera_dirs(T, d))
     uv = np.where(ok[:, None], uv, -1.0).astype(np.float32)
     shape = TH.shape
     return (
