@@ -326,6 +326,91 @@ def test_figure_captions_say_what_is_drawn(paper_rig, tmp_path):
     assert "gold star" not in plan2
 
 
+# ------------------------------------------------------------------ more than two cameras
+def _with_camera(rig, name, position, axis):
+    """The rig with one more camera (a copy of its first one) at ``position`` along ``axis``."""
+    from scenes.rig import parse_rig
+
+    d = json.loads(rig.to_json())
+    d["cameras"].append({**d["cameras"][0], "name": name, "position": position, "axis": axis})
+    return parse_rig(d)
+
+
+def test_three_cameras_winner_and_count_follow_the_model(paper_rig):
+    """Each point's winning pair is the seen pair with the smallest E of Theorem 2 (its E is
+    the map's), and the count is how many cameras' views hold the point."""
+    room, rig = paper_rig
+    rig3 = _with_camera(rig, "middle", [0.0, -0.5, 2.5], [0.0, 1.0, 0.0])
+    slices = pv.e_slices(_scene(room, rig3), [])
+    cams = rig_arrays(rig3)
+    pairs = [(0, 1), (0, 2), (1, 2)]
+    assert pv.pair_names(rig3) == ["left-right", "left-middle", "right-middle"]
+    wins = set()
+    for s in slices:
+        U, V = np.meshgrid(s.u, s.v)
+        P = np.empty((U.size, 3))
+        P[:, s.axes[0]], P[:, s.axes[1]], P[:, s.fixed[0]] = U.ravel(), V.ravel(), s.fixed[1]
+        inside = s.coverage.ravel() >= 0
+        seen = np.array([e.in_view(P) for e in rig3.cameras])
+        np.testing.assert_array_equal(s.count.ravel()[inside], seen.sum(axis=0)[inside])
+        E = np.array(
+            [
+                np.where(seen[i] & seen[j], point_errors(P, cams.take(i), cams.take(j)), np.inf)
+                for i, j in pairs
+            ]
+        )
+        w = s.winner.ravel()
+        ok = w >= 0
+        np.testing.assert_array_equal(ok, inside & np.isfinite(E).any(axis=0))
+        k = np.flatnonzero(ok)
+        np.testing.assert_array_equal(E[w[k], k], E[:, k].min(axis=0))
+        np.testing.assert_allclose(
+            100 * E[w[k], k], s.E_cm.ravel()[k], rtol=TOL["preview_E_rel"], atol=0
+        )
+        assert sum(s.stats["winning_pair"].values()) == pytest.approx(1.0)
+        assert sum(s.stats["seen_by"].values()) == pytest.approx(1.0)
+        wins |= set(np.unique(w[k]).tolist())
+    assert wins == {0, 1, 2}  # every pair wins somewhere in this rig
+
+
+def test_a_camera_that_sees_nothing_changes_no_e(paper_rig):
+    """Best-pair fusion with a third camera that sees none of the region: the same E maps as
+    the pair's, every point won by the pair, the count never above two."""
+    room, rig = paper_rig
+    blind = _with_camera(rig, "back", [0.0, -0.5, 2.5], [0.0, -1.0, 0.0])
+    two, three = pv.e_slices(_scene(room, rig), []), pv.e_slices(_scene(room, blind), [])
+    for a, b in zip(two, three, strict=True):
+        np.testing.assert_array_equal(a.E_cm, b.E_cm)
+        np.testing.assert_array_equal(a.coverage, b.coverage)
+        assert a.winner is None and a.count is None
+        assert set(np.unique(b.winner).tolist()) <= {-1, 0} and b.count.max() <= 2
+        assert b.stats["winning_pair"]["left-right"] == 1.0
+        assert "winning_pair" not in a.stats and "seen_by" not in a.stats
+
+
+def test_three_camera_rig_preview(tmp_path, paper_rig, capsys):
+    _, rig = paper_rig
+    save_rig(_with_camera(rig, "middle", [0.0, -0.5, 2.5], [0.0, 1.0, 0.0]), tmp_path / "r.json")
+    out = tmp_path / "P"
+    assert main(["preview", str(tmp_path / "r.json"), "--out", str(out), "--no-render"]) == 0
+    assert "two or more of the 3 cameras" in capsys.readouterr().out
+    data = json.loads((out / "preview.json").read_text())
+    assert len(data["rig"]["cameras"]) == 3 and len(data["spec_sheet"]) == 3
+    assert {"pairs", "coverage", "plan", "elevation", "emaps"} <= set(data["figures"])
+    v3 = data["e_3d"]
+    assert list(v3["seen_by"]) == ["0", "1", "2", "3"]
+    assert sum(v3["seen_by"].values()) == pytest.approx(1.0)
+    assert sum(v3["winning_pair"].values()) == pytest.approx(1.0)
+    # "two or more" is the coverage's "both" class
+    assert v3["seen_by"]["2"] + v3["seen_by"]["3"] == pytest.approx(v3["coverage"]["both"])
+    assert "baselines of every camera pair" in data["captions"]["plan"]
+    html = (out / "index.html").read_text()
+    assert "two or more of the 3 cameras" in html and "left-middle" in html
+    for fn in data["figures"].values():
+        img = cv2.imread(str(out / fn))
+        assert img is not None and img.std() > 5, fn
+
+
 def test_nice_scale_bar_lengths():
     for ext, want in ((10.0, 2.0), (3.0, 0.5), (26.0, 5.0), (0.8, 0.2)):
         assert pv.nice_length(ext) == pytest.approx(want)
@@ -363,6 +448,8 @@ def test_preview_writes_page_json_and_figures(page):
     cov = data["coverage"]["3d"]
     assert sum(cov.values()) == pytest.approx(1.0)
     assert [r["method"] for r in data["methods"]] == ["bisection", "analytic", "search"]
+    # two cameras: one pair, no winning-pair map or count classes (the page as before)
+    assert "pairs" not in data["figures"] and "seen_by" not in data["e_3d"]
     html = (page / "index.html").read_text()
     # self-contained: no script, style or image fetched from elsewhere
     assert not re.findall(

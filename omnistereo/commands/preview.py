@@ -46,10 +46,13 @@ def add_parser(sub) -> None:
 def report(data: dict, out_dir: Path, seconds: float) -> None:
     v = data["e_3d"]
     both = v["coverage"]["both"]
+    from omnistereo.preview.page import stereo_words
+
+    stereo = stereo_words(len(data["rig"]["cameras"]))
     worst = v.get("max_cm_per_px")
     out.print(
         f"preview: E over the region {'-' if worst is None else f'{worst:.3g}'} cm/px worst, "
-        f"{100 * both:.1f}% seen by both cameras; {len(data['figures'])} figures, "
+        f"{100 * both:.1f}% seen by {stereo}; {len(data['figures'])} figures, "
         f"{seconds:.1f} s"
     )
     if data.get("room_assumed"):

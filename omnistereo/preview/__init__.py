@@ -14,7 +14,8 @@
 
 E is Theorem 2 (:func:`optimize.error_model.point_errors`), with ``dA = 1 px^2``: metres of 3D
 error per pixel of detection error, shown in cm/px. With more than two cameras a point's E is
-the best pair's. A camera "sees" a point when it is inside its mirror's view (``phi <=
+the best pair's (:func:`optimize.multi.best_pair_errors`); the page then also shows which pair
+wins each point (``pairs.png``) and colours coverage by how many cameras see it. A camera "sees" a point when it is inside its mirror's view (``phi <=
 phi_max``) and no obstacle crosses the segment from the viewpoint to the point.
 """
 
@@ -34,9 +35,12 @@ from omnistereo.preview.analysis import (  # noqa: F401  (the package's public n
     compare_methods,
     e_slices,
     height_profile,
+    n_camera_fields,
+    n_camera_stats,
     near_face,
     obstacle_props,
     optical_axis,
+    pair_names,
     region_bounds,
     spec_sheet,
     volume_stats,
@@ -47,9 +51,11 @@ from omnistereo.preview.figures import (  # noqa: F401
     cone_points,
     e_scale,
     fig_coverage,
+    fig_coverage_count,
     fig_elevation,
     fig_emaps,
     fig_methods,
+    fig_pairs,
     fig_plan,
     nice_length,
     save_figure,
@@ -99,10 +105,13 @@ def build_into(
     figs["elevation"], captions["elevation"] = fig_elevation(
         scene, props, vol["by_height"], worst, out / "elevation.png"
     )
-    figs |= {
-        "emaps": fig_emaps(slices, out / "emaps.png"),
-        "coverage": fig_coverage(slices, out / "coverage.png"),
-    }
+    n_cam = len(scene.rig.cameras)
+    figs["emaps"] = fig_emaps(slices, out / "emaps.png")
+    if n_cam > 2:  # the winning pair and coverage by count (two cameras: one pair, both)
+        figs["pairs"] = fig_pairs(slices, pair_names(scene.rig), out / "pairs.png")
+        figs["coverage"] = fig_coverage_count(slices, n_cam, out / "coverage.png")
+    else:
+        figs["coverage"] = fig_coverage(slices, out / "coverage.png")
     rows = []
     if methods and not scene.room_assumed:
         rows = compare_methods(scene.room, criteria, designed)

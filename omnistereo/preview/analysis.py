@@ -10,7 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
-from optimize.coverage import coverage_fractions, e_stats, error_field, region_field
+from optimize.coverage import (
+    coverage_fractions,
+    e_stats,
+    error_field,
+    region_field,
+    rig_arrays,
+    visibility,
+)
 from scenes.errors import InputError
 from scenes.occlusion import Occluders
 from scenes.rig import Rig
@@ -136,6 +143,9 @@ class Slice:
     E_cm: np.ndarray  # (nv, nu) cm/px, NaN outside the region or where unseen
     coverage: np.ndarray  # (nv, nu) int, -1 outside the region
     stats: dict
+    # more than two cameras only: (nv, nu) int, -1 outside the region
+    winner: np.ndarray | None = None  # index into pair_names(rig) of the pair E comes from
+    count: np.ndarray | None = None  # how many cameras see the point (past the obstacles)
 
     def worst_uv(self):
         w = self.stats.get("worst_point_m")
@@ -180,7 +190,49 @@ def _slice_at(scene: Scene, occluders, key, title, axes, fixed, lo, hi) -> Slice
     stats["points"] = int(inside.sum())
     stats["plane"] = {"axis": "xyz"[fixed[0]], "value_m": float(fixed[1])}
     stats["coverage"] = coverage_fractions(fld.coverage[inside])
-    return Slice(key, title, axes, fixed, u, v, E_cm, cov, stats)
+    s = Slice(key, title, axes, fixed, u, v, E_cm, cov, stats)
+    if len(scene.rig.cameras) > 2:
+        win, count = n_camera_fields(scene.rig, P, occluders)
+        s.winner = np.where(inside, win, -1).reshape(U.shape)
+        s.count = np.where(inside, count, -1).reshape(U.shape)
+        stats.update(n_camera_stats(scene.rig, win[inside], count[inside]))
+    return s
+
+
+# ------------------------------------------------------------------ more than two cameras
+def pair_names(rig: Rig) -> list[str]:
+    """Names of the camera pairs in :func:`optimize.multi.pairs_of` order (``"a-b"``)."""
+    from optimize.multi import pairs_of
+
+    names = [c.name for c in rig.cameras]
+    return [f"{names[i]}-{names[j]}" for i, j in pairs_of(len(names))]
+
+
+def n_camera_fields(rig: Rig, P, occluders=None) -> tuple[np.ndarray, np.ndarray]:
+    """Best-pair fusion's winner (n,) (index into :func:`pair_names`, -1 where no pair sees the
+    point: :func:`optimize.multi.best_pair_errors`) and how many cameras see each point (n,),
+    past the obstacles (the visibility rule of :func:`optimize.coverage.error_field`)."""
+    from optimize.multi import best_pair_errors
+
+    in_view, blocked = visibility(rig, P, occluders)
+    seen = in_view & ~blocked
+    _, win, _ = best_pair_errors(P, rig_arrays(rig), seen)
+    return win, seen.sum(axis=0)
+
+
+def n_camera_stats(rig: Rig, win, count) -> dict:
+    """Shares of points (of those given): each pair's wins (of the points some pair sees) and
+    seen by 0..N cameras."""
+    names = pair_names(rig)
+    seen = win >= 0
+    nwin = np.bincount(win[seen], minlength=len(names))
+    ncount = np.bincount(count, minlength=len(rig.cameras) + 1)
+    return {
+        "winning_pair": {
+            n: float(c / max(1, seen.sum())) for n, c in zip(names, nwin, strict=True)
+        },
+        "seen_by": {str(k): float(c / max(1, len(count))) for k, c in enumerate(ncount)},
+    }
 
 
 def near_face(scene: Scene, lo, hi) -> tuple[int, float]:
@@ -260,6 +312,8 @@ def volume_stats(scene: Scene, step=None) -> dict:
     st["step_m"] = float(step)
     st["coverage"] = coverage_fractions(fld.coverage)
     st["by_height"] = {"step_m": float(step), **height_profile(P, fld.E)}
+    if len(scene.rig.cameras) > 2:
+        st.update(n_camera_stats(scene.rig, *n_camera_fields(scene.rig, P, scene.occluders)))
     return st
 
 

@@ -3,6 +3,7 @@ methods."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -287,7 +288,7 @@ def _draw_room(ax, scene: Scene, props, axes, plane: str, worst=None) -> list[st
             "body hides, cut by the same plane"
         )
     P = np.array([c.position for c in scene.rig.cameras])
-    if len(P) >= 2:
+    if len(P) == 2:
         ax.plot(
             P[:2, ax_[0]],
             P[:2, ax_[1]],
@@ -297,6 +298,24 @@ def _draw_room(ax, scene: Scene, props, axes, plane: str, worst=None) -> list[st
             label=f"baseline {np.linalg.norm(P[1] - P[0]):.3f} m",
         )
         said.append("black line: the baseline")
+    elif len(P) > 2:
+        ij = list(itertools.combinations(range(len(P)), 2))
+        lengths = [float(np.linalg.norm(P[j] - P[i])) for i, j in ij]
+        for k, (i, j) in enumerate(ij):
+            ax.plot(
+                P[[i, j], ax_[0]],
+                P[[i, j], ax_[1]],
+                "-",
+                color="k",
+                lw=1.0,
+                alpha=0.7,
+                label=(
+                    f"baselines of the {len(ij)} pairs, {min(lengths):.3f} to {max(lengths):.3f} m"
+                )
+                if k == 0
+                else None,
+            )
+        said.append("black lines: the baselines of every camera pair")
     if worst is not None:
         ax.plot(
             worst[ax_[0]],
@@ -482,6 +501,95 @@ def fig_emaps(slices, path) -> str:
     cax = fig.add_axes((0.91, 0.12, 0.015, 0.74))
     cb = fig.colorbar(im, cax=cax)
     cb.set_label("E (cm/px)")
+    return save_figure(fig, path)
+
+
+#: colours of "seen by k cameras" (k = 0, 1, 2, ...) in the coverage map of more than two
+#: cameras; obstacles' class (HIDDEN) keeps its colour
+COUNT_COLOURS = ("#d9d9d9", "#fdae61", "#a6d96a", "#66bd63", "#1a9850", "#006837", "#00441b")
+
+
+def fig_coverage_count(slices, n_cameras: int, path) -> str:
+    """Coverage of more than two cameras: how many see each point (past the obstacles);
+    hidden by obstacles (fewer than two see it, an obstacle hides it from one that would) in
+    the obstacles' colour."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from optimize.coverage import HIDDEN
+
+    plt = _plt()
+    rows, cols = slice_grid(len(slices))
+    size = _grid_figsize(slices, cols, extra_h=0.4)
+    fig, axs = plt.subplots(rows, cols, figsize=size, dpi=100, squeeze=False)
+    colours = [COUNT_COLOURS[min(k, len(COUNT_COLOURS) - 1)] for k in range(n_cameras + 1)]
+    cmap = ListedColormap([*colours, COVERAGE[HIDDEN][1]])
+    for ax, s in zip(axs.ravel(), slices, strict=False):
+        c = np.where(s.coverage == HIDDEN, n_cameras + 1, s.count).astype(float)
+        ax.imshow(
+            np.ma.masked_less(c, 0),
+            origin="lower",
+            extent=_slice_extent(s),
+            cmap=cmap,
+            vmin=-0.5,
+            vmax=n_cameras + 1.5,
+            interpolation="nearest",
+        )
+        f = s.stats["coverage"]
+        ax.set_title(f"{s.title}\ntwo or more {100 * f['both']:.1f}%", fontsize=9)
+        ax.set_xlabel(f"{'XYZ'[s.axes[0]]} (m)")
+        ax.set_ylabel(f"{'XYZ'[s.axes[1]]} (m)")
+        ax.set_aspect("equal")
+    for ax in axs.ravel()[len(slices) :]:
+        ax.axis("off")
+    handles = [
+        Patch(color=colours[k], label=f"seen by {k} camera{'' if k == 1 else 's'}")
+        for k in range(n_cameras + 1)
+    ] + [Patch(color=COVERAGE[HIDDEN][1], label=COVERAGE[HIDDEN][0])]
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 5), frameon=False)
+    fig.tight_layout(rect=(0, 0.06 + 0.03 * (len(handles) > 5), 1, 1))
+    return save_figure(fig, path)
+
+
+#: colours of the camera pairs in the winning-pair map
+PAIR_COLOURS = (
+    "#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d", "#666666",
+    "#a6cee3", "#fb9a99", "#b2df8a", "#cab2d6", "#fdbf6f", "#ffff99", "#1f78b4",
+)  # fmt: skip
+
+
+def fig_pairs(slices, names, path) -> str:
+    """Best-pair fusion: which camera pair gives each point its E, per slice (blank: outside
+    the region or seen by no pair)."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    plt = _plt()
+    rows, cols = slice_grid(len(slices))
+    size = _grid_figsize(slices, cols, extra_h=0.4)
+    fig, axs = plt.subplots(rows, cols, figsize=size, dpi=100, squeeze=False)
+    colours = [PAIR_COLOURS[k % len(PAIR_COLOURS)] for k in range(len(names))]
+    cmap = ListedColormap(colours)
+    for ax, s in zip(axs.ravel(), slices, strict=False):
+        ax.imshow(
+            np.ma.masked_less(s.winner.astype(float), 0),
+            origin="lower",
+            extent=_slice_extent(s),
+            cmap=cmap,
+            vmin=-0.5,
+            vmax=len(names) - 0.5,
+            interpolation="nearest",
+        )
+        ax.set_title(s.title, fontsize=9)
+        ax.set_xlabel(f"{'XYZ'[s.axes[0]]} (m)")
+        ax.set_ylabel(f"{'XYZ'[s.axes[1]]} (m)")
+        ax.set_aspect("equal")
+    for ax in axs.ravel()[len(slices) :]:
+        ax.axis("off")
+    handles = [Patch(color=c, label=n) for c, n in zip(colours, names, strict=True)]
+    fig.suptitle("best pair: the camera pair whose E each point takes")
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 5), frameon=False)
+    fig.tight_layout(rect=(0, 0.06 + 0.03 * (len(handles) > 5), 1, 1))
     return save_figure(fig, path)
 
 

@@ -160,7 +160,7 @@ def figure_3d(scene: Scene, props, worst=None):
                 hoverinfo="text",
             )
         )
-    if len(P) >= 2:
+    if len(P) == 2:
         traces.append(
             go.Scatter3d(
                 x=P[:2, 0],
@@ -169,6 +169,19 @@ def figure_3d(scene: Scene, props, worst=None):
                 mode="lines",
                 line={"color": "black", "width": 4},
                 name=f"baseline {np.linalg.norm(P[1] - P[0]):.3f} m",
+                hoverinfo="name",
+            )
+        )
+    elif len(P) > 2:  # every pair's baseline, one trace (None breaks the line)
+        seg = [[*P[i], *P[j]] for i in range(len(P)) for j in range(i + 1, len(P))]
+        traces.append(
+            go.Scatter3d(
+                x=[v for q in seg for v in (q[0], q[3], None)],
+                y=[v for q in seg for v in (q[1], q[4], None)],
+                z=[v for q in seg for v in (q[2], q[5], None)],
+                mode="lines",
+                line={"color": "black", "width": 3},
+                name=f"baselines of the {len(seg)} camera pairs",
                 hoverinfo="name",
             )
         )

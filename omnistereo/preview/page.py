@@ -40,12 +40,41 @@ def _criterion(row: dict) -> str:
     return f"{esc(row['criterion_name'])} = {fmt(value)} {esc(unit)}"
 
 
+def stereo_words(n: int) -> str:
+    """What "seen in stereo" means for a rig of ``n`` cameras (page and terminal)."""
+    return "both cameras" if n == 2 else f"two or more of the {n} cameras"
+
+
+def _n_camera_tables(data: dict) -> tuple[str, str]:
+    """More than two cameras: (the winning pairs' shares per slice, the shares seen by
+    0..N cameras per slice), as HTML tables."""
+    v3 = data["e_3d"]
+    parts = [*data["e_maps"].values(), {"title": "whole region (3D samples)", **v3}]
+    names = list(v3["winning_pair"])
+    counts = list(v3["seen_by"])
+    wins = table(
+        ["slice", *names],
+        [[esc(s["title"])] + [pct(s["winning_pair"][n]) for n in names] for s in parts],
+    )
+    seen = table(
+        ["slice", *(f"seen by {k}" for k in counts), "hidden by obstacles"],
+        [
+            [esc(s["title"])]
+            + [pct(s["seen_by"][k]) for k in counts]
+            + [pct(s["coverage"]["hidden_by_obstacles"])]
+            for s in parts
+        ],
+    )
+    return wins, seen
+
+
 def page_html(data: dict, fragments: dict) -> str:
     """index.html from preview.json's numbers and the plotly fragments."""
     rig, sheets = data["rig"], data["spec_sheet"]
     v3 = data["e_3d"]
     crit = rig.get("criterion") or {}
     nav = "".join(f'<a href="#{sid}">{esc(t)}</a>' for sid, t in SECTIONS)
+    stereo = stereo_words(len(rig["cameras"]))
     head = (
         f"<header><h1>omnistereo design preview: {esc(data['title'])}</h1>"
         f"<p>source <code>{esc(data['source'])}</code>; rig from "
@@ -59,7 +88,7 @@ def page_html(data: dict, fragments: dict) -> str:
         + "</p>"
         f"<p>over the measurement region ({v3.get('points', 0)} samples every "
         f"{fmt(v3.get('step_m'))} m): worst E {fmt(v3.get('max_cm_per_px'))} cm/px, "
-        f"mean {fmt(v3.get('mean_cm_per_px'))} cm/px; seen by both cameras "
+        f"mean {fmt(v3.get('mean_cm_per_px'))} cm/px; seen by {stereo} "
         f"{pct(v3['coverage']['both'])}</p>"
         + (
             "<p><b>No room given:</b> the measurement region is assumed (a box ahead of the "
@@ -123,6 +152,19 @@ def page_html(data: dict, fragments: dict) -> str:
         + '<p class="note">Hover for values:</p>'
         + fragments["emaps"]
     )
+    if "pairs" in figs:  # more than two cameras
+        wins, seen = _n_camera_tables(data)
+        sec["emaps"] += (
+            img(
+                figs["pairs"],
+                "winning camera pairs",
+                "Best-pair fusion: each point takes the E of the camera pair that sees it with "
+                "the smallest E; the colour says which pair that is (blank: outside the region "
+                "or seen by no pair).",
+            )
+            + '<p class="note">Share of the points some pair sees that each pair wins:</p>'
+            + wins
+        )
     crow = [
         [esc(s["title"])]
         + [pct(s["coverage"][k]) for k in ("both", "one", "none", "hidden_by_obstacles")]
@@ -132,11 +174,22 @@ def page_html(data: dict, fragments: dict) -> str:
         ["whole region (3D samples)"]
         + [pct(v3["coverage"][k]) for k in ("both", "one", "none", "hidden_by_obstacles")]
     )
-    sec["coverage"] = img(
-        figs["coverage"],
-        "coverage map",
-        "Which cameras see each point: both (stereo), one, none, or hidden by obstacles.",
-    ) + table(["slice", "both", "one", "none", "hidden by obstacles"], crow)
+    if "pairs" in figs:
+        sec["coverage"] = (
+            img(
+                figs["coverage"],
+                "coverage map",
+                "How many cameras see each point past the obstacles; purple: fewer than two "
+                "see it and an obstacle hides it from one that would.",
+            )
+            + seen
+        )
+    else:
+        sec["coverage"] = img(
+            figs["coverage"],
+            "coverage map",
+            "Which cameras see each point: both (stereo), one, none, or hidden by obstacles.",
+        ) + table(["slice", "both", "one", "none", "hidden by obstacles"], crow)
     if data.get("views"):
         vw = data["views"]
         cams = []
