@@ -15,8 +15,9 @@
 E is Theorem 2 (:func:`optimize.error_model.point_errors`), with ``dA = 1 px^2``: metres of 3D
 error per pixel of detection error, shown in cm/px. With more than two cameras a point's E is
 the best pair's (:func:`optimize.multi.best_pair_errors`); the page then also shows which pair
-wins each point (``pairs.png``) and colours coverage by how many cameras see it. A camera "sees" a point when it is inside its mirror's view (``phi <=
-phi_max``) and no obstacle crosses the segment from the viewpoint to the point.
+wins each point (``pairs.png``) and colours coverage by how many cameras see it. A camera
+"sees" a point when it is inside its mirror's view (``phi <= phi_max``) and no obstacle
+crosses the segment from the viewpoint to the point.
 """
 
 from __future__ import annotations

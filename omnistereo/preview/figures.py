@@ -504,6 +504,53 @@ def fig_emaps(slices, path) -> str:
     return save_figure(fig, path)
 
 
+def _class_maps(slices, classes, colours, labels, title, path, suptitle=None) -> str:
+    """Slices coloured by integer classes: ``classes(slice)`` (nv, nu) int (-1: blank),
+    class ``k`` in ``colours[k]`` with legend ``labels[k]``; ``title(slice)`` per panel."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    plt = _plt()
+    rows, cols = slice_grid(len(slices))
+    size = _grid_figsize(slices, cols, extra_h=0.4)
+    fig, axs = plt.subplots(rows, cols, figsize=size, dpi=100, squeeze=False)
+    cmap = ListedColormap(list(colours))
+    for ax, s in zip(axs.ravel(), slices, strict=False):
+        ax.imshow(
+            np.ma.masked_less(classes(s).astype(float), 0),
+            origin="lower",
+            extent=_slice_extent(s),
+            cmap=cmap,
+            vmin=-0.5,
+            vmax=len(colours) - 0.5,
+            interpolation="nearest",
+        )
+        ax.set_title(title(s), fontsize=9)
+        ax.set_xlabel(f"{'XYZ'[s.axes[0]]} (m)")
+        ax.set_ylabel(f"{'XYZ'[s.axes[1]]} (m)")
+        ax.set_aspect("equal")
+    for ax in axs.ravel()[len(slices) :]:
+        ax.axis("off")
+    handles = [Patch(color=c, label=n) for c, n in zip(colours, labels, strict=True)]
+    if suptitle:
+        fig.suptitle(suptitle)
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 5), frameon=False)
+    fig.tight_layout(rect=(0, 0.06 + 0.03 * (len(handles) > 5), 1, 1))
+    return save_figure(fig, path)
+
+
+def fig_coverage(slices, path) -> str:
+    """Coverage of two cameras: seen by none, one, both, or hidden by obstacles."""
+    return _class_maps(
+        slices,
+        lambda s: s.coverage,
+        [COVERAGE[k][1] for k in sorted(COVERAGE)],
+        [COVERAGE[k][0] for k in sorted(COVERAGE)],
+        lambda s: f"{s.title}\nboth {100 * s.stats['coverage']['both']:.1f}%",
+        path,
+    )
+
+
 #: colours of "seen by k cameras" (k = 0, 1, 2, ...) in the coverage map of more than two
 #: cameras; obstacles' class (HIDDEN) keeps its colour
 COUNT_COLOURS = ("#d9d9d9", "#fdae61", "#a6d96a", "#66bd63", "#1a9850", "#006837", "#00441b")
@@ -513,42 +560,18 @@ def fig_coverage_count(slices, n_cameras: int, path) -> str:
     """Coverage of more than two cameras: how many see each point (past the obstacles);
     hidden by obstacles (fewer than two see it, an obstacle hides it from one that would) in
     the obstacles' colour."""
-    from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
-
     from optimize.coverage import HIDDEN
 
-    plt = _plt()
-    rows, cols = slice_grid(len(slices))
-    size = _grid_figsize(slices, cols, extra_h=0.4)
-    fig, axs = plt.subplots(rows, cols, figsize=size, dpi=100, squeeze=False)
     colours = [COUNT_COLOURS[min(k, len(COUNT_COLOURS) - 1)] for k in range(n_cameras + 1)]
-    cmap = ListedColormap([*colours, COVERAGE[HIDDEN][1]])
-    for ax, s in zip(axs.ravel(), slices, strict=False):
-        c = np.where(s.coverage == HIDDEN, n_cameras + 1, s.count).astype(float)
-        ax.imshow(
-            np.ma.masked_less(c, 0),
-            origin="lower",
-            extent=_slice_extent(s),
-            cmap=cmap,
-            vmin=-0.5,
-            vmax=n_cameras + 1.5,
-            interpolation="nearest",
-        )
-        f = s.stats["coverage"]
-        ax.set_title(f"{s.title}\ntwo or more {100 * f['both']:.1f}%", fontsize=9)
-        ax.set_xlabel(f"{'XYZ'[s.axes[0]]} (m)")
-        ax.set_ylabel(f"{'XYZ'[s.axes[1]]} (m)")
-        ax.set_aspect("equal")
-    for ax in axs.ravel()[len(slices) :]:
-        ax.axis("off")
-    handles = [
-        Patch(color=colours[k], label=f"seen by {k} camera{'' if k == 1 else 's'}")
-        for k in range(n_cameras + 1)
-    ] + [Patch(color=COVERAGE[HIDDEN][1], label=COVERAGE[HIDDEN][0])]
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 5), frameon=False)
-    fig.tight_layout(rect=(0, 0.06 + 0.03 * (len(handles) > 5), 1, 1))
-    return save_figure(fig, path)
+    labels = [f"seen by {k} camera{'' if k == 1 else 's'}" for k in range(n_cameras + 1)]
+    return _class_maps(
+        slices,
+        lambda s: np.where(s.coverage == HIDDEN, n_cameras + 1, s.count),
+        [*colours, COVERAGE[HIDDEN][1]],
+        [*labels, COVERAGE[HIDDEN][0]],
+        lambda s: f"{s.title}\ntwo or more {100 * s.stats['coverage']['both']:.1f}%",
+        path,
+    )
 
 
 #: colours of the camera pairs in the winning-pair map
@@ -561,69 +584,15 @@ PAIR_COLOURS = (
 def fig_pairs(slices, names, path) -> str:
     """Best-pair fusion: which camera pair gives each point its E, per slice (blank: outside
     the region or seen by no pair)."""
-    from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
-
-    plt = _plt()
-    rows, cols = slice_grid(len(slices))
-    size = _grid_figsize(slices, cols, extra_h=0.4)
-    fig, axs = plt.subplots(rows, cols, figsize=size, dpi=100, squeeze=False)
-    colours = [PAIR_COLOURS[k % len(PAIR_COLOURS)] for k in range(len(names))]
-    cmap = ListedColormap(colours)
-    for ax, s in zip(axs.ravel(), slices, strict=False):
-        ax.imshow(
-            np.ma.masked_less(s.winner.astype(float), 0),
-            origin="lower",
-            extent=_slice_extent(s),
-            cmap=cmap,
-            vmin=-0.5,
-            vmax=len(names) - 0.5,
-            interpolation="nearest",
-        )
-        ax.set_title(s.title, fontsize=9)
-        ax.set_xlabel(f"{'XYZ'[s.axes[0]]} (m)")
-        ax.set_ylabel(f"{'XYZ'[s.axes[1]]} (m)")
-        ax.set_aspect("equal")
-    for ax in axs.ravel()[len(slices) :]:
-        ax.axis("off")
-    handles = [Patch(color=c, label=n) for c, n in zip(colours, names, strict=True)]
-    fig.suptitle("best pair: the camera pair whose E each point takes")
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 5), frameon=False)
-    fig.tight_layout(rect=(0, 0.06 + 0.03 * (len(handles) > 5), 1, 1))
-    return save_figure(fig, path)
-
-
-def fig_coverage(slices, path) -> str:
-    from matplotlib.colors import ListedColormap
-    from matplotlib.patches import Patch
-
-    plt = _plt()
-    rows, cols = slice_grid(len(slices))
-    size = _grid_figsize(slices, cols, extra_h=0.4)
-    fig, axs = plt.subplots(rows, cols, figsize=size, dpi=100, squeeze=False)
-    cmap = ListedColormap([COVERAGE[k][1] for k in sorted(COVERAGE)])
-    for ax, s in zip(axs.ravel(), slices, strict=False):
-        c = np.ma.masked_less(s.coverage.astype(float), 0)
-        ax.imshow(
-            c,
-            origin="lower",
-            extent=_slice_extent(s),
-            cmap=cmap,
-            vmin=-0.5,
-            vmax=3.5,
-            interpolation="nearest",
-        )
-        f = s.stats["coverage"]
-        ax.set_title(f"{s.title}\nboth {100 * f['both']:.1f}%", fontsize=9)
-        ax.set_xlabel(f"{'XYZ'[s.axes[0]]} (m)")
-        ax.set_ylabel(f"{'XYZ'[s.axes[1]]} (m)")
-        ax.set_aspect("equal")
-    for ax in axs.ravel()[len(slices) :]:
-        ax.axis("off")
-    handles = [Patch(color=COVERAGE[k][1], label=COVERAGE[k][0]) for k in sorted(COVERAGE)]
-    fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    return save_figure(fig, path)
+    return _class_maps(
+        slices,
+        lambda s: s.winner,
+        [PAIR_COLOURS[k % len(PAIR_COLOURS)] for k in range(len(names))],
+        list(names),
+        lambda s: s.title,
+        path,
+        suptitle="best pair: the camera pair whose E each point takes",
+    )
 
 
 def fig_methods(scene: Scene, rows, path) -> str:
