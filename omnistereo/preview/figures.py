@@ -535,7 +535,8 @@ def _class_maps(slices, classes, colours, labels, title, path, suptitle=None) ->
     if suptitle:
         fig.suptitle(suptitle)
     fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 5), frameon=False)
-    fig.tight_layout(rect=(0, 0.06 + 0.03 * (len(handles) > 5), 1, 1))
+    legend_rows = -(-len(handles) // 5)
+    fig.tight_layout(rect=(0, 0.03 + 0.03 * legend_rows, 1, 1))
     return save_figure(fig, path)
 
 
