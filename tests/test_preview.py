@@ -371,6 +371,15 @@ def test_three_cameras_winner_and_count_follow_the_model(paper_rig):
         assert sum(s.stats["seen_by"].values()) == pytest.approx(1.0)
         wins |= set(np.unique(w[k]).tolist())
     assert wins == {0, 1, 2}  # every pair wins somewhere in this rig
+    # all-views fusion (the rig's criterion says so): counts, but no pair wins anything
+    from scenes.rig import parse_rig
+
+    d = json.loads(rig3.to_json())
+    d["criterion"] = {**(d.get("criterion") or {}), "fusion": "all-views"}
+    av = pv.e_slices(_scene(room, parse_rig(d)), [])
+    for a, b in zip(slices, av, strict=True):
+        np.testing.assert_array_equal(a.count, b.count)
+        assert b.winner is None and "winning_pair" not in b.stats and "seen_by" in b.stats
 
 
 def test_a_camera_that_sees_nothing_changes_no_e(paper_rig):

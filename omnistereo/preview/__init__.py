@@ -36,7 +36,6 @@ from omnistereo.preview.analysis import (  # noqa: F401  (the package's public n
     compare_methods,
     e_slices,
     height_profile,
-    n_camera_fields,
     n_camera_stats,
     near_face,
     obstacle_props,
@@ -109,7 +108,8 @@ def build_into(
     n_cam = len(scene.rig.cameras)
     figs["emaps"] = fig_emaps(slices, out / "emaps.png")
     if n_cam > 2:  # the winning pair and coverage by count (two cameras: one pair, both)
-        figs["pairs"] = fig_pairs(slices, pair_names(scene.rig), out / "pairs.png")
+        if all(s.winner is not None for s in slices):  # best-pair fusion
+            figs["pairs"] = fig_pairs(slices, pair_names(scene.rig), out / "pairs.png")
         figs["coverage"] = fig_coverage_count(slices, n_cam, out / "coverage.png")
     else:
         figs["coverage"] = fig_coverage(slices, out / "coverage.png")

@@ -15,8 +15,7 @@ from optimize.coverage import (
     e_stats,
     error_field,
     region_field,
-    rig_arrays,
-    visibility,
+    rig_fusion,
 )
 from scenes.errors import InputError
 from scenes.occlusion import Occluders
@@ -192,10 +191,11 @@ def _slice_at(scene: Scene, occluders, key, title, axes, fixed, lo, hi) -> Slice
     stats["coverage"] = coverage_fractions(fld.coverage[inside])
     s = Slice(key, title, axes, fixed, u, v, E_cm, cov, stats)
     if len(scene.rig.cameras) > 2:
-        win, count = n_camera_fields(scene.rig, P, occluders)
-        s.winner = np.where(inside, win, -1).reshape(U.shape)
+        count = fld.seen.sum(axis=0)
         s.count = np.where(inside, count, -1).reshape(U.shape)
-        stats.update(n_camera_stats(scene.rig, win[inside], count[inside]))
+        if rig_fusion(scene.rig) == "best-pair":
+            s.winner = np.where(inside, fld.winner, -1).reshape(U.shape)
+        stats.update(n_camera_stats(scene.rig, fld, inside))
     return s
 
 
@@ -208,31 +208,22 @@ def pair_names(rig: Rig) -> list[str]:
     return [f"{names[i]}-{names[j]}" for i, j in pairs_of(len(names))]
 
 
-def n_camera_fields(rig: Rig, P, occluders=None) -> tuple[np.ndarray, np.ndarray]:
-    """Best-pair fusion's winner (n,) (index into :func:`pair_names`, -1 where no pair sees the
-    point: :func:`optimize.multi.best_pair_errors`) and how many cameras see each point (n,),
-    past the obstacles (the visibility rule of :func:`optimize.coverage.error_field`)."""
-    from optimize.multi import best_pair_errors
-
-    in_view, blocked = visibility(rig, P, occluders)
-    seen = in_view & ~blocked
-    _, win, _ = best_pair_errors(P, rig_arrays(rig), seen)
-    return win, seen.sum(axis=0)
-
-
-def n_camera_stats(rig: Rig, win, count) -> dict:
-    """Shares of points (of those given): each pair's wins (of the points some pair sees) and
-    seen by 0..N cameras."""
-    names = pair_names(rig)
-    seen = win >= 0
-    nwin = np.bincount(win[seen], minlength=len(names))
+def n_camera_stats(rig: Rig, fld, keep) -> dict:
+    """Shares of the points ``keep`` (bool mask) of an :class:`optimize.coverage.ErrorField`
+    seen by 0..N cameras (past the obstacles) and, with best-pair fusion, each pair's wins
+    (of the points some pair sees)."""
+    count = fld.seen[:, keep].sum(axis=0)
     ncount = np.bincount(count, minlength=len(rig.cameras) + 1)
-    return {
-        "winning_pair": {
-            n: float(c / max(1, seen.sum())) for n, c in zip(names, nwin, strict=True)
-        },
-        "seen_by": {str(k): float(c / max(1, len(count))) for k, c in enumerate(ncount)},
-    }
+    out = {"seen_by": {str(k): float(c / max(1, len(count))) for k, c in enumerate(ncount)}}
+    if rig_fusion(rig) == "best-pair":
+        names = pair_names(rig)
+        win = fld.winner[keep]
+        win = win[win >= 0]
+        nwin = np.bincount(win, minlength=len(names))
+        out["winning_pair"] = {
+            n: float(c / max(1, len(win))) for n, c in zip(names, nwin, strict=True)
+        }
+    return out
 
 
 def near_face(scene: Scene, lo, hi) -> tuple[int, float]:
@@ -313,7 +304,7 @@ def volume_stats(scene: Scene, step=None) -> dict:
     st["coverage"] = coverage_fractions(fld.coverage)
     st["by_height"] = {"step_m": float(step), **height_profile(P, fld.E)}
     if len(scene.rig.cameras) > 2:
-        st.update(n_camera_stats(scene.rig, *n_camera_fields(scene.rig, P, scene.occluders)))
+        st.update(n_camera_stats(scene.rig, fld, np.ones(len(P), dtype=bool)))
     return st
 
 

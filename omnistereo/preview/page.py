@@ -50,8 +50,8 @@ def _n_camera_tables(data: dict) -> tuple[str, str]:
     0..N cameras per slice), as HTML tables."""
     v3 = data["e_3d"]
     parts = [*data["e_maps"].values(), {"title": "whole region (3D samples)", **v3}]
-    names = list(v3["winning_pair"])
     counts = list(v3["seen_by"])
+    names = list(v3.get("winning_pair", ()))  # best-pair fusion only
     wins = table(
         ["slice", *names],
         [[esc(s["title"])] + [pct(s["winning_pair"][n]) for n in names] for s in parts],
@@ -126,9 +126,15 @@ def page_html(data: dict, fragments: dict) -> str:
             pct(v3["coverage"]["both"]),
         ]
     )
+    which = (
+        "for the best camera pair that sees the point past the obstacles"
+        if crit.get("fusion", "best-pair") == "best-pair"
+        else "all-views fusion (the rig's): the linearized error of the least-squares "
+        "triangulation from every camera that sees the point past the obstacles"
+    )
     sec["emaps"] = (
         '<p class="note">E(P) of Theorem 2: centimetres of 3D error per pixel of corner-'
-        "detection error, for the best camera pair that sees the point past the obstacles. "
+        f"detection error, {which}. "
         "One colour scale for all slices; blank: outside the region or not seen by two "
         "cameras.</p>"
         + img(
@@ -152,8 +158,9 @@ def page_html(data: dict, fragments: dict) -> str:
         + '<p class="note">Hover for values:</p>'
         + fragments["emaps"]
     )
-    if "pairs" in figs:  # more than two cameras
-        wins, seen = _n_camera_tables(data)
+    n_tables = _n_camera_tables(data) if "seen_by" in v3 else None  # more than two cameras
+    if "pairs" in figs:
+        wins, _ = n_tables
         sec["emaps"] += (
             img(
                 figs["pairs"],
@@ -174,7 +181,7 @@ def page_html(data: dict, fragments: dict) -> str:
         ["whole region (3D samples)"]
         + [pct(v3["coverage"][k]) for k in ("both", "one", "none", "hidden_by_obstacles")]
     )
-    if "pairs" in figs:
+    if n_tables is not None:
         sec["coverage"] = (
             img(
                 figs["coverage"],
@@ -182,7 +189,7 @@ def page_html(data: dict, fragments: dict) -> str:
                 "How many cameras see each point past the obstacles; purple: fewer than two "
                 "see it and an obstacle hides it from one that would.",
             )
-            + seen
+            + n_tables[1]
         )
     else:
         sec["coverage"] = img(
