@@ -401,10 +401,12 @@ def test_three_camera_rig_preview(tmp_path, paper_rig, capsys):
     _, rig = paper_rig
     save_rig(_with_camera(rig, "middle", [0.0, -0.5, 2.5], [0.0, 1.0, 0.0]), tmp_path / "r.json")
     out = tmp_path / "P"
-    assert main(["preview", str(tmp_path / "r.json"), "--out", str(out), "--no-render"]) == 0
+    argv = ["preview", str(PAPER), "--rig", str(tmp_path / "r.json"), "--out", str(out)]
+    assert main([*argv, "--no-render"]) == 0
     assert "two or more of the 3 cameras" in capsys.readouterr().out
     data = json.loads((out / "preview.json").read_text())
     assert len(data["rig"]["cameras"]) == 3 and len(data["spec_sheet"]) == 3
+    assert not data["room_assumed"] and len(data["methods"]) == 3  # the room's own page
     assert {"pairs", "coverage", "plan", "elevation", "emaps"} <= set(data["figures"])
     v3 = data["e_3d"]
     assert list(v3["seen_by"]) == ["0", "1", "2", "3"]
@@ -501,6 +503,9 @@ def test_rig_source_with_and_without_room(tmp_path, paper_rig):
     assert main([*argv, "--no-render"]) == 0
     d2 = json.loads((out2 / "preview.json").read_text())
     assert not d2["room_assumed"] and len(d2["methods"]) == 3
+    # --rig belongs to a room source
+    argv = ["preview", str(tmp_path / "rig.json"), "--rig", str(tmp_path / "rig.json")]
+    assert main([*argv, "--out", str(tmp_path / "no")]) == 2 and not (tmp_path / "no").exists()
 
 
 @pytest.mark.parametrize(
@@ -510,6 +515,7 @@ def test_rig_source_with_and_without_room(tmp_path, paper_rig):
         (["--seed", "-1"], "--seed"),
         (["--sensor-mm", "0"], "--sensor-mm"),
         (["--room", str(PAPER)], "--room"),
+        (["--rig", str(PAPER)], "--rig"),
     ],
 )
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, argv, fragment):

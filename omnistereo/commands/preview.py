@@ -37,6 +37,11 @@ def add_parser(sub) -> None:
     p = add(sub, "preview")
     p.add_argument("source", type=Path, help="room TOML (designs first) or rig JSON")
     p.add_argument("--room", type=Path, help="room TOML for a rig source")
+    p.add_argument(
+        "--rig",
+        type=Path,
+        help="rig JSON (2..6 cameras) for a room source: that rig in the room, not designed",
+    )
     p.add_argument("--out", type=Path, required=True, help="output directory (index.html)")
     add_method(p, "bisection")
     add_preview_options(p)
@@ -71,6 +76,7 @@ def run(args) -> int:
         args.source,
         args.out,
         room_path=args.room,
+        rig_path=args.rig,
         method=args.method,
         sensor_mm=args.sensor_mm,
         criteria=args.criteria,

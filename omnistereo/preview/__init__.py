@@ -161,8 +161,11 @@ def _without_timings(d):
     return d
 
 
-def load_scene(source, room_path=None, method: str = "bisection", criterion: str = "E"):
-    """(Scene, {(method, criterion): rig}) from a room TOML (designed here) or a rig JSON."""
+def load_scene(
+    source, room_path=None, method: str = "bisection", criterion: str = "E", rig_path=None
+):
+    """(Scene, {(method, criterion): rig}) from a room TOML (designed here, or the rig JSON
+    ``rig_path`` shown in it) or a rig JSON (in the room ``room_path``, or an assumed one)."""
     from optimize.design import design
     from scenes.rig import load_rig
     from scenes.room import load_room
@@ -174,9 +177,15 @@ def load_scene(source, room_path=None, method: str = "bisection", criterion: str
     if suf == ".toml":
         if room_path is not None:
             raise InputError("--room is for a rig source; the room is the source here")
+        if rig_path is not None:  # the same as RIG.json --room ROOM.toml
+            if Path(rig_path).suffix.lower() != ".json":
+                raise InputError(f"--rig must be a rig file (.json), got {rig_path}")
+            return load_scene(rig_path, src, method, criterion)
         room = load_room(src)
         rig = design(room, method, criterion)
         return Scene(rig, room, False, str(src)), {(method, criterion): rig}
+    if rig_path is not None:
+        raise InputError("--rig is for a room source; the rig is the source here")
     rig = load_rig(src)
     if len(rig.cameras) < 2:
         raise InputError(f"{src}: a preview needs a rig with at least two cameras")
@@ -196,6 +205,7 @@ def preview(
     out_dir,
     *,
     room_path=None,
+    rig_path=None,
     method: str = "bisection",
     sensor_mm: float | None = None,
     criteria: bool = False,
@@ -206,7 +216,7 @@ def preview(
     """``omnistereo preview``: validate, design (for a room), and write ``out_dir`` whole."""
     check_request(spp, seed, sensor_mm)
     check_output(out_dir, kind="preview")
-    scene, designed = load_scene(source, room_path, method)
+    scene, designed = load_scene(source, room_path, method, rig_path=rig_path)
     return write_preview(
         scene,
         out_dir,
