@@ -246,7 +246,14 @@ class CameraEntry(BaseModel):
         except InputError as err:
             raise ValueError(str(err)) from None
 
-    @field_validator("position", "axis")
+    @field_validator(
+        "position",
+        "axis",
+        "eccentricity",
+        "perspective_fov_deg",
+        "phi_max_deg",
+        "mirror_rim_radius",
+    )
     @classmethod
     def _finite(cls, v):
         return finite(v)
@@ -255,11 +262,6 @@ class CameraEntry(BaseModel):
     @classmethod
     def _in_reach(cls, v):
         return finite_within(v, MAX_COORD_M, "position (metres)")
-
-    @field_validator("eccentricity", "perspective_fov_deg", "phi_max_deg", "mirror_rim_radius")
-    @classmethod
-    def _finite_number(cls, v):
-        return finite(v)
 
     @field_validator("axis")
     @classmethod
