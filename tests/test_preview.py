@@ -422,6 +422,31 @@ def test_three_camera_rig_preview(tmp_path, paper_rig, capsys):
         assert img is not None and img.std() > 5, fn
 
 
+def test_scale_bar_clears_a_tall_legend():
+    """A flat drawing (a 20 m x 2 m corridor) leaves the legend taller than the axes: the scale
+    bar goes below it, not across it; a tall drawing keeps it at the axes' foot."""
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    from omnistereo.preview import figures as F
+
+    plt = F._plt()
+    for (w, h), moved in (((20.0, 2.0), True), ((10.0, 8.0), False)):
+        fig, ax = plt.subplots(figsize=(9.0, max(2.6, 9.0 * h / w * 0.9 + 1.2)), dpi=100)
+        for k in range(10):
+            ax.plot([0, w], [0, h * k / 10], label=f"line {k}")
+        ax.set_xlim(0, w)
+        ax.set_ylim(0, h)
+        ax.set_aspect("equal")
+        F._legend_and_scale_bar(fig, ax, max(w, h))
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        (bar,) = [a for a in ax.artists if isinstance(a, AnchoredSizeBar)]
+        leg = ax.get_legend().get_window_extent(r)
+        assert not leg.overlaps(bar.get_window_extent(r))
+        assert (bar.loc == 2) == moved  # "upper left": anchored under the legend
+        plt.close(fig)
+
+
 def test_nice_scale_bar_lengths():
     for ext, want in ((10.0, 2.0), (3.0, 0.5), (26.0, 5.0), (0.8, 0.2)):
         assert pv.nice_length(ext) == pytest.approx(want)

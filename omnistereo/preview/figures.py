@@ -47,26 +47,43 @@ def nice_length(extent: float) -> float:
     return min((m * p for m in (1, 2, 5, 10)), key=lambda x: abs(x - raw))
 
 
-def _scale_bar(ax, extent):
+def _scale_bar(ax, extent, loc="lower left", anchor=(1.02, 0.0)):
+    """A scale bar of :func:`nice_length` beside the axes (``anchor`` in axes coordinates)."""
     from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
     L = nice_length(extent)
     label = f"{L:g} m" if L >= 1 else f"{100 * L:g} cm"
-    ax.add_artist(
+    return ax.add_artist(
         AnchoredSizeBar(
             ax.transData,
             L,
             label,
-            "lower left",
+            loc,
             pad=0.4,
             sep=3,
             frameon=False,
             size_vertical=extent / 250,
-            bbox_to_anchor=(1.02, 0.0),
+            bbox_to_anchor=anchor,
             bbox_transform=ax.transAxes,
             borderpad=0.0,
         )
     )
+
+
+def _legend_and_scale_bar(fig, ax, extent) -> None:
+    """The legend right of the axes and the scale bar below it: under the legend's last row
+    where a flat drawing leaves the legend taller than the axes (else at the axes' foot)."""
+    bar = _scale_bar(ax, extent)
+    leg = ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    fig.tight_layout()
+    ax.apply_aspect()  # where drawing puts the axes (equal aspect shrinks a flat one)
+    r = fig.canvas.get_renderer()
+    lb = leg.get_window_extent(r)
+    if lb.overlaps(bar.get_window_extent(r)):
+        bar.remove()
+        y0 = ax.transAxes.inverted().transform((0.0, lb.y0))[1]
+        _scale_bar(ax, extent, "upper left", (1.02, y0 - 0.02))
+        fig.tight_layout()
 
 
 def _hull2(pts2):
@@ -263,13 +280,17 @@ def _draw_room(ax, scene: Scene, props, axes, plane: str, worst=None) -> list[st
             arrowprops={"arrowstyle": "->", "color": col, "lw": 2},
         )
         ax.plot(*O[ax_], "o", color=col, ms=7, mec="k")
+    placed = []  # label points so far: a label near an earlier one goes a line lower
+    near = 0.08 * max(hi[ax_[0]] - lo[ax_[0]], hi[ax_[1]] - lo[ax_[1]])
     for p, names in _camera_groups(scene, axes):
         label = ", ".join(names) + (f" (Z {p[1]:.2f} m)" if ax_[1] == 2 else "")
+        below = sum(np.linalg.norm(p - q) < near for q in placed)
+        placed.append(p)
         ax.annotate(
             label,
             p,
             textcoords="offset points",
-            xytext=(6, -12),
+            xytext=(6, -12 - 11 * below),
             color="k",
             fontsize=9,
             weight="bold",
@@ -349,9 +370,7 @@ def fig_plan(scene: Scene, props, worst=None, path=None) -> tuple[str, str]:
     fig, ax = plt.subplots(figsize=(9.0, max(2.6, 9.0 * h / w * 0.9 + 1.2)), dpi=100)
     said = _draw_room(ax, scene, props, (0, 1), "the horizontal plane through the viewpoint", worst)
     ax.set_title("plan (top view)")
-    _scale_bar(ax, max(w, h))
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    fig.tight_layout()
+    _legend_and_scale_bar(fig, ax, max(w, h))
     return save_figure(fig, path), _caption("Plan (top view, X-Y), to scale:", said)
 
 
@@ -628,7 +647,5 @@ def fig_methods(scene: Scene, rows, path) -> str:
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_title("cameras chosen by each method (plan)")
-    _scale_bar(ax, max(w, h))
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
-    fig.tight_layout()
+    _legend_and_scale_bar(fig, ax, max(w, h))
     return save_figure(fig, path)
