@@ -199,6 +199,254 @@ def test_panorama_maps_follow_the_model(paper_rig, rng):
     assert np.all(np.diff(el) < 0) and np.all(np.diff(th) > 0)
 
 
+# ------------------------------------------------------------------ what the drawings show
+def _tilted_entry(rng, body=None):
+    from scenes.rig import Body, CameraEntry
+
+    axis = rng.normal(size=3)
+    axis[2] = 0.6 * axis[2]
+    kw = {"body": Body(diameter=body)} if body else {}
+    return CameraEntry(
+        name="t",
+        position=rng.uniform(-1, 1, 3).tolist(),
+        axis=(axis / np.linalg.norm(axis)).tolist(),
+        eccentricity=1.58,
+        perspective_fov_deg=60.0,
+        image_size=200,
+        **kw,
+    )
+
+
+def _in_polygon(poly, pts):
+    from matplotlib.path import Path as MplPath
+
+    return MplPath(poly).contains_points(pts)
+
+
+def _plane_points(entry, axes, rng, n=4000):
+    """(points (n, 3) on the plane through the viewpoint along ``axes``, their (n, 2) drawing
+    coordinates, angle to the optical axis (n,) rad)."""
+    t = rng.uniform(0, 2 * np.pi, n)
+    r = rng.uniform(0.2, 2.0, n)
+    O = np.asarray(entry.position)
+    P = np.repeat(O[None], n, axis=0)
+    P[:, axes[0]] += r * np.cos(t)
+    P[:, axes[1]] += r * np.sin(t)
+    d = (P - O) / np.linalg.norm(P - O, axis=1, keepdims=True)
+    ang = np.arccos(np.clip(d @ pv.optical_axis(entry), -1, 1))
+    return P, P[:, list(axes)], ang
+
+
+def test_view_wedge_is_the_cone_cut_by_the_plane(rng):
+    """The drawn view cone is exactly where the camera sees in the drawing's plane through its
+    viewpoint (the model's in_view), minus the body's blind cone where one is modelled; for
+    any half-angle (beyond 90 deg too) the wedge holds the directions within it."""
+    for k in range(6):
+        e = _tilted_entry(rng, body=0.05 if k % 2 else None)
+        for axes in ((0, 1), (1, 2), (0, 2)):
+            P, uv, ang = _plane_points(e, axes, rng)
+            pm, beta = e.camera().phi_max, pv.blind_half_angle(e)
+            assert (beta > 0) == bool(k % 2)
+            clear = (np.abs(ang - pm) > 1e-3) & (np.abs(ang - beta) > 1e-3)
+            wedge = pv.view_wedge(e, axes, pm, 50.0)
+            drawn = np.zeros(len(P), bool) if wedge is None else _in_polygon(wedge, uv)
+            blind = pv.view_wedge(e, axes, beta, 50.0) if beta > 0 else None
+            if blind is not None:
+                drawn &= ~_in_polygon(blind, uv)
+            np.testing.assert_array_equal(drawn[clear], e.in_view(P)[clear])
+            for phi in np.radians([20.0, 100.0, 170.0]):
+                w = pv.view_wedge(e, axes, phi, 50.0)
+                ok = np.abs(ang - phi) > 1e-3
+                got = np.zeros(len(P), bool) if w is None else _in_polygon(w, uv)
+                np.testing.assert_array_equal(got[ok], (ang <= phi)[ok])
+
+
+def test_height_profile_is_per_level_worst_and_mean(rng):
+    for nz in (7, 300):  # the samples' own levels, and binned
+        z = rng.choice(np.linspace(0.0, 3.0, nz), 5000)
+        P = np.column_stack([rng.uniform(size=(5000, 2)), z])
+        E = rng.uniform(0.01, 0.1, 5000)
+        E[rng.uniform(size=5000) < 0.3] = np.inf
+        E[z >= 2.92] = np.inf  # a top level (and bin) nobody sees
+        prof = pv.height_profile(P, E, levels=40)
+        zc = np.asarray(prof["z_m"])
+        assert len(zc) == min(nz, 40) and np.all(np.diff(zc) > 0)
+        assert sum(prof["points"]) == len(P)
+        if nz <= 40:
+            idx = np.searchsorted(zc, z)
+            np.testing.assert_array_equal(zc[idx], z)
+        else:
+            half = (zc[1] - zc[0]) / 2
+            idx = np.argmin(np.abs(z[:, None] - zc[None]), axis=1)
+            assert np.all(np.abs(z - zc[idx]) <= half + 1e-12)
+        for j in range(len(zc)):
+            e = E[idx == j]
+            fin = e[np.isfinite(e)]
+            assert prof["points"][j] == len(e)
+            assert prof["seen_fraction"][j] == pytest.approx(len(fin) / len(e), abs=1e-15)
+            if len(fin) == 0:
+                assert prof["max_cm_per_px"][j] is None and prof["mean_cm_per_px"][j] is None
+            else:
+                assert prof["max_cm_per_px"][j] == pytest.approx(100 * fin.max(), rel=1e-15)
+                assert prof["mean_cm_per_px"][j] == pytest.approx(100 * fin.mean(), rel=1e-12)
+        assert prof["max_cm_per_px"][-1] is None
+
+
+def test_figure_captions_say_what_is_drawn(paper_rig, tmp_path):
+    """The plan's and elevation's captions list what the figure draws: obstacles and the
+    body's blind cone only when there are some; the elevation runs along the cameras' axes
+    and shows E along the height of the 3D samples."""
+    from scenes.rig import parse_rig
+
+    room, rig = paper_rig
+    scene = _scene(room, rig)
+    vol = pv.volume_stats(scene)
+    _, plan = pv.fig_plan(scene, scene.props, vol["worst_point_m"], tmp_path / "p.png")
+    _, elev = pv.fig_elevation(scene, scene.props, vol["by_height"], None, tmp_path / "e.png")
+    for cap in (plan, elev):
+        assert "view cone" in cap and "solid outline" in cap and "dotted" not in cap.split(";")[0]
+        assert "obstacle" not in cap and "body" not in cap
+    assert "gold star" in plan and "gold star: the worst point of E" not in elev
+    assert pv.side_axis(scene) == 1 and elev.startswith("Side elevation (Y-Z")
+    assert "heights" in elev and "E over the measurement region" in elev
+    d = json.loads(rig.to_json())
+    for c in d["cameras"]:
+        c["body"] = {"diameter": 0.05}
+    room2 = parse_room(
+        {
+            "camera": {"perspective_fov_deg": 60, "image_size": 600},
+            "measurement": {"box": {"min": [-5, 0, 0], "max": [5, 2.5, 5]}, "step": 0.5},
+            "placement": {"box": {"min": [-5, -0.5, 2.5], "max": [5, 0, 2.5]}},
+            "obstacle": [{"box": {"min": [-1.0, 0.5, 0.0], "max": [1.0, 1.0, 3.0]}}],
+        }
+    )
+    s2 = _scene(room2, parse_rig(d))
+    _, plan2 = pv.fig_plan(s2, s2.props, None, tmp_path / "p2.png")
+    assert "hatched grey: obstacles" in plan2 and "camera body hides" in plan2
+    assert "gold star" not in plan2
+
+
+# ------------------------------------------------------------------ more than two cameras
+def _with_camera(rig, name, position, axis):
+    """The rig with one more camera (a copy of its first one) at ``position`` along ``axis``."""
+    from scenes.rig import parse_rig
+
+    d = json.loads(rig.to_json())
+    d["cameras"].append({**d["cameras"][0], "name": name, "position": position, "axis": axis})
+    return parse_rig(d)
+
+
+def test_three_cameras_winner_and_count_follow_the_model(paper_rig):
+    """Each point's winning pair is the seen pair with the smallest E of Theorem 2 (its E is
+    the map's), and the count is how many cameras' views hold the point."""
+    room, rig = paper_rig
+    rig3 = _with_camera(rig, "middle", [0.0, -0.5, 2.5], [0.0, 1.0, 0.0])
+    slices = pv.e_slices(_scene(room, rig3), [])
+    cams = rig_arrays(rig3)
+    pairs = [(0, 1), (0, 2), (1, 2)]
+    assert pv.pair_names(rig3) == ["left-right", "left-middle", "right-middle"]
+    wins = set()
+    for s in slices:
+        U, V = np.meshgrid(s.u, s.v)
+        P = np.empty((U.size, 3))
+        P[:, s.axes[0]], P[:, s.axes[1]], P[:, s.fixed[0]] = U.ravel(), V.ravel(), s.fixed[1]
+        inside = s.coverage.ravel() >= 0
+        seen = np.array([e.in_view(P) for e in rig3.cameras])
+        np.testing.assert_array_equal(s.count.ravel()[inside], seen.sum(axis=0)[inside])
+        E = np.array(
+            [
+                np.where(seen[i] & seen[j], point_errors(P, cams.take(i), cams.take(j)), np.inf)
+                for i, j in pairs
+            ]
+        )
+        w = s.winner.ravel()
+        ok = w >= 0
+        np.testing.assert_array_equal(ok, inside & np.isfinite(E).any(axis=0))
+        k = np.flatnonzero(ok)
+        np.testing.assert_array_equal(E[w[k], k], E[:, k].min(axis=0))
+        np.testing.assert_allclose(
+            100 * E[w[k], k], s.E_cm.ravel()[k], rtol=TOL["preview_E_rel"], atol=0
+        )
+        assert sum(s.stats["winning_pair"].values()) == pytest.approx(1.0)
+        assert sum(s.stats["seen_by"].values()) == pytest.approx(1.0)
+        wins |= set(np.unique(w[k]).tolist())
+    assert wins == {0, 1, 2}  # every pair wins somewhere in this rig
+    # all-views fusion (the rig's criterion says so): counts, but no pair wins anything
+    from scenes.rig import parse_rig
+
+    d = json.loads(rig3.to_json())
+    d["criterion"] = {**(d.get("criterion") or {}), "fusion": "all-views"}
+    av = pv.e_slices(_scene(room, parse_rig(d)), [])
+    for a, b in zip(slices, av, strict=True):
+        np.testing.assert_array_equal(a.count, b.count)
+        assert b.winner is None and "winning_pair" not in b.stats and "seen_by" in b.stats
+
+
+def test_a_camera_that_sees_nothing_changes_no_e(paper_rig):
+    """Best-pair fusion with a third camera that sees none of the region: the same E maps as
+    the pair's, every point won by the pair, the count never above two."""
+    room, rig = paper_rig
+    blind = _with_camera(rig, "back", [0.0, -0.5, 2.5], [0.0, -1.0, 0.0])
+    two, three = pv.e_slices(_scene(room, rig), []), pv.e_slices(_scene(room, blind), [])
+    for a, b in zip(two, three, strict=True):
+        np.testing.assert_array_equal(a.E_cm, b.E_cm)
+        np.testing.assert_array_equal(a.coverage, b.coverage)
+        assert a.winner is None and a.count is None
+        assert set(np.unique(b.winner).tolist()) <= {-1, 0} and b.count.max() <= 2
+        assert b.stats["winning_pair"]["left-right"] == 1.0
+        assert "winning_pair" not in a.stats and "seen_by" not in a.stats
+
+
+def test_three_camera_rig_preview(tmp_path, paper_rig, capsys):
+    _, rig = paper_rig
+    save_rig(_with_camera(rig, "middle", [0.0, -0.5, 2.5], [0.0, 1.0, 0.0]), tmp_path / "r.json")
+    out = tmp_path / "P"
+    argv = ["preview", str(PAPER), "--rig", str(tmp_path / "r.json"), "--out", str(out)]
+    assert main([*argv, "--no-render"]) == 0
+    assert "two or more of the 3 cameras" in capsys.readouterr().out
+    data = json.loads((out / "preview.json").read_text())
+    assert len(data["rig"]["cameras"]) == 3 and len(data["spec_sheet"]) == 3
+    assert not data["room_assumed"] and len(data["methods"]) == 3  # the room's own page
+    assert {"pairs", "coverage", "plan", "elevation", "emaps"} <= set(data["figures"])
+    v3 = data["e_3d"]
+    assert list(v3["seen_by"]) == ["0", "1", "2", "3"]
+    assert sum(v3["seen_by"].values()) == pytest.approx(1.0)
+    assert sum(v3["winning_pair"].values()) == pytest.approx(1.0)
+    # "two or more" is the coverage's "both" class
+    assert v3["seen_by"]["2"] + v3["seen_by"]["3"] == pytest.approx(v3["coverage"]["both"])
+    assert "baselines of every camera pair" in data["captions"]["plan"]
+    html = (out / "index.html").read_text()
+    assert "two or more of the 3 cameras" in html and "left-middle" in html
+    for fn in data["figures"].values():
+        img = cv2.imread(str(out / fn))
+        assert img is not None and img.std() > 5, fn
+
+
+def test_scale_bar_clears_a_tall_legend():
+    """A flat drawing (a 20 m x 2 m corridor) leaves the legend taller than the axes: the scale
+    bar goes below it, not across it; a tall drawing keeps it at the axes' foot."""
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    from omnistereo.preview import figures as F
+
+    plt = F._plt()
+    for (w, h), moved in (((20.0, 2.0), True), ((10.0, 8.0), False)):
+        fig, ax = plt.subplots(figsize=(9.0, max(2.6, 9.0 * h / w * 0.9 + 1.2)), dpi=100)
+        for k in range(10):
+            ax.plot([0, w], [0, h * k / 10], label=f"line {k}")
+        ax.set_xlim(0, w)
+        ax.set_ylim(0, h)
+        ax.set_aspect("equal")
+        F._legend_and_scale_bar(fig, ax, max(w, h))
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        (bar,) = [a for a in ax.artists if isinstance(a, AnchoredSizeBar)]
+        leg = ax.get_legend().get_window_extent(r)
+        assert not leg.overlaps(bar.get_window_extent(r))
+        assert (bar.loc == 2) == moved  # "upper left": anchored under the legend
+        plt.close(fig)
+
+
 def test_nice_scale_bar_lengths():
     for ext, want in ((10.0, 2.0), (3.0, 0.5), (26.0, 5.0), (0.8, 0.2)):
         assert pv.nice_length(ext) == pytest.approx(want)
@@ -236,6 +484,8 @@ def test_preview_writes_page_json_and_figures(page):
     cov = data["coverage"]["3d"]
     assert sum(cov.values()) == pytest.approx(1.0)
     assert [r["method"] for r in data["methods"]] == ["bisection", "analytic", "search"]
+    # two cameras: one pair, no winning-pair map or count classes (the page as before)
+    assert "pairs" not in data["figures"] and "seen_by" not in data["e_3d"]
     html = (page / "index.html").read_text()
     # self-contained: no script, style or image fetched from elsewhere
     assert not re.findall(
@@ -278,6 +528,9 @@ def test_rig_source_with_and_without_room(tmp_path, paper_rig):
     assert main([*argv, "--no-render"]) == 0
     d2 = json.loads((out2 / "preview.json").read_text())
     assert not d2["room_assumed"] and len(d2["methods"]) == 3
+    # --rig belongs to a room source
+    argv = ["preview", str(tmp_path / "rig.json"), "--rig", str(tmp_path / "rig.json")]
+    assert main([*argv, "--out", str(tmp_path / "no")]) == 2 and not (tmp_path / "no").exists()
 
 
 @pytest.mark.parametrize(
@@ -287,6 +540,7 @@ def test_rig_source_with_and_without_room(tmp_path, paper_rig):
         (["--seed", "-1"], "--seed"),
         (["--sensor-mm", "0"], "--sensor-mm"),
         (["--room", str(PAPER)], "--room"),
+        (["--rig", str(PAPER)], "--rig"),
     ],
 )
 def test_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys, argv, fragment):

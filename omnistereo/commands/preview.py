@@ -37,6 +37,11 @@ def add_parser(sub) -> None:
     p = add(sub, "preview")
     p.add_argument("source", type=Path, help="room TOML (designs first) or rig JSON")
     p.add_argument("--room", type=Path, help="room TOML for a rig source")
+    p.add_argument(
+        "--rig",
+        type=Path,
+        help="rig JSON (2..6 cameras) for a room source: that rig in the room, not designed",
+    )
     p.add_argument("--out", type=Path, required=True, help="output directory (index.html)")
     add_method(p, "bisection")
     add_preview_options(p)
@@ -46,10 +51,13 @@ def add_parser(sub) -> None:
 def report(data: dict, out_dir: Path, seconds: float) -> None:
     v = data["e_3d"]
     both = v["coverage"]["both"]
+    from omnistereo.preview.page import stereo_words
+
+    stereo = stereo_words(len(data["rig"]["cameras"]))
     worst = v.get("max_cm_per_px")
     out.print(
         f"preview: E over the region {'-' if worst is None else f'{worst:.3g}'} cm/px worst, "
-        f"{100 * both:.1f}% seen by both cameras; {len(data['figures'])} figures, "
+        f"{100 * both:.1f}% seen by {stereo}; {len(data['figures'])} figures, "
         f"{seconds:.1f} s"
     )
     if data.get("room_assumed"):
@@ -68,6 +76,7 @@ def run(args) -> int:
         args.source,
         args.out,
         room_path=args.room,
+        rig_path=args.rig,
         method=args.method,
         sensor_mm=args.sensor_mm,
         criteria=args.criteria,

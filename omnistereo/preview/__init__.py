@@ -14,8 +14,10 @@
 
 E is Theorem 2 (:func:`optimize.error_model.point_errors`), with ``dA = 1 px^2``: metres of 3D
 error per pixel of detection error, shown in cm/px. With more than two cameras a point's E is
-the best pair's. A camera "sees" a point when it is inside its mirror's view (``phi <=
-phi_max``) and no obstacle crosses the segment from the viewpoint to the point.
+the best pair's (:func:`optimize.multi.best_pair_errors`); the page then also shows which pair
+wins each point (``pairs.png``) and colours coverage by how many cameras see it. A camera
+"sees" a point when it is inside its mirror's view (``phi <= phi_max``) and no obstacle
+crosses the segment from the viewpoint to the point.
 """
 
 from __future__ import annotations
@@ -33,23 +35,32 @@ from omnistereo.preview.analysis import (  # noqa: F401  (the package's public n
     assumed_room,
     compare_methods,
     e_slices,
+    height_profile,
+    n_camera_stats,
     near_face,
     obstacle_props,
     optical_axis,
+    pair_names,
     region_bounds,
     spec_sheet,
     volume_stats,
 )
 from omnistereo.preview.figures import (  # noqa: F401
     CAMERA_COLOURS,
+    blind_half_angle,
     cone_points,
     e_scale,
     fig_coverage,
+    fig_coverage_count,
+    fig_elevation,
     fig_emaps,
     fig_methods,
-    fig_projection,
+    fig_pairs,
+    fig_plan,
     nice_length,
     save_figure,
+    side_axis,
+    view_wedge,
 )
 from omnistereo.preview.interactive import figure_3d, figure_emaps, plotly_div
 from omnistereo.preview.page import SECTIONS, page_html
@@ -89,14 +100,19 @@ def build_into(
     slices = e_slices(scene)
     vol = volume_stats(scene)
     worst = vol.get("worst_point_m")
-    figs = {
-        "plan": fig_projection(scene, props, (0, 1), "plan (top view)", worst, out / "plan.png"),
-        "elevation": fig_projection(
-            scene, props, (0, 2), "elevation (front view)", worst, out / "elevation.png"
-        ),
-        "emaps": fig_emaps(slices, out / "emaps.png"),
-        "coverage": fig_coverage(slices, out / "coverage.png"),
-    }
+    figs, captions = {}, {}
+    figs["plan"], captions["plan"] = fig_plan(scene, props, worst, out / "plan.png")
+    figs["elevation"], captions["elevation"] = fig_elevation(
+        scene, props, vol["by_height"], worst, out / "elevation.png"
+    )
+    n_cam = len(scene.rig.cameras)
+    figs["emaps"] = fig_emaps(slices, out / "emaps.png")
+    if n_cam > 2:  # the winning pair and coverage by count (two cameras: one pair, both)
+        if all(s.winner is not None for s in slices):  # best-pair fusion
+            figs["pairs"] = fig_pairs(slices, pair_names(scene.rig), out / "pairs.png")
+        figs["coverage"] = fig_coverage_count(slices, n_cam, out / "coverage.png")
+    else:
+        figs["coverage"] = fig_coverage(slices, out / "coverage.png")
     rows = []
     if methods and not scene.room_assumed:
         rows = compare_methods(scene.room, criteria, designed)
@@ -120,6 +136,7 @@ def build_into(
         "methods": rows,
         "views": views,
         "figures": figs,
+        "captions": captions,
         "sections": [sid for sid, _ in SECTIONS],
         "notes": dict(notes or {}),
     }
@@ -144,8 +161,11 @@ def _without_timings(d):
     return d
 
 
-def load_scene(source, room_path=None, method: str = "bisection", criterion: str = "E"):
-    """(Scene, {(method, criterion): rig}) from a room TOML (designed here) or a rig JSON."""
+def load_scene(
+    source, room_path=None, method: str = "bisection", criterion: str = "E", rig_path=None
+):
+    """(Scene, {(method, criterion): rig}) from a room TOML (designed here, or the rig JSON
+    ``rig_path`` shown in it) or a rig JSON (in the room ``room_path``, or an assumed one)."""
     from optimize.design import design
     from scenes.rig import load_rig
     from scenes.room import load_room
@@ -157,9 +177,15 @@ def load_scene(source, room_path=None, method: str = "bisection", criterion: str
     if suf == ".toml":
         if room_path is not None:
             raise InputError("--room is for a rig source; the room is the source here")
+        if rig_path is not None:  # the same as RIG.json --room ROOM.toml
+            if Path(rig_path).suffix.lower() != ".json":
+                raise InputError(f"--rig must be a rig file (.json), got {rig_path}")
+            return load_scene(rig_path, src, method, criterion)
         room = load_room(src)
         rig = design(room, method, criterion)
         return Scene(rig, room, False, str(src)), {(method, criterion): rig}
+    if rig_path is not None:
+        raise InputError("--rig is for a room source; the rig is the source here")
     rig = load_rig(src)
     if len(rig.cameras) < 2:
         raise InputError(f"{src}: a preview needs a rig with at least two cameras")
@@ -179,6 +205,7 @@ def preview(
     out_dir,
     *,
     room_path=None,
+    rig_path=None,
     method: str = "bisection",
     sensor_mm: float | None = None,
     criteria: bool = False,
@@ -189,7 +216,7 @@ def preview(
     """``omnistereo preview``: validate, design (for a room), and write ``out_dir`` whole."""
     check_request(spp, seed, sensor_mm)
     check_output(out_dir, kind="preview")
-    scene, designed = load_scene(source, room_path, method)
+    scene, designed = load_scene(source, room_path, method, rig_path=rig_path)
     return write_preview(
         scene,
         out_dir,

@@ -10,7 +10,13 @@ from pathlib import Path
 
 import numpy as np
 
-from optimize.coverage import coverage_fractions, e_stats, error_field, region_field
+from optimize.coverage import (
+    coverage_fractions,
+    e_stats,
+    error_field,
+    region_field,
+    rig_fusion,
+)
 from scenes.errors import InputError
 from scenes.occlusion import Occluders
 from scenes.rig import Rig
@@ -136,6 +142,9 @@ class Slice:
     E_cm: np.ndarray  # (nv, nu) cm/px, NaN outside the region or where unseen
     coverage: np.ndarray  # (nv, nu) int, -1 outside the region
     stats: dict
+    # more than two cameras only: (nv, nu) int, -1 outside the region
+    winner: np.ndarray | None = None  # index into pair_names(rig) of the pair E comes from
+    count: np.ndarray | None = None  # how many cameras see the point (past the obstacles)
 
     def worst_uv(self):
         w = self.stats.get("worst_point_m")
@@ -180,7 +189,41 @@ def _slice_at(scene: Scene, occluders, key, title, axes, fixed, lo, hi) -> Slice
     stats["points"] = int(inside.sum())
     stats["plane"] = {"axis": "xyz"[fixed[0]], "value_m": float(fixed[1])}
     stats["coverage"] = coverage_fractions(fld.coverage[inside])
-    return Slice(key, title, axes, fixed, u, v, E_cm, cov, stats)
+    s = Slice(key, title, axes, fixed, u, v, E_cm, cov, stats)
+    if len(scene.rig.cameras) > 2:
+        count = fld.seen.sum(axis=0)
+        s.count = np.where(inside, count, -1).reshape(U.shape)
+        if rig_fusion(scene.rig) == "best-pair":
+            s.winner = np.where(inside, fld.winner, -1).reshape(U.shape)
+        stats.update(n_camera_stats(scene.rig, fld, inside))
+    return s
+
+
+# ------------------------------------------------------------------ more than two cameras
+def pair_names(rig: Rig) -> list[str]:
+    """Names of the camera pairs in :func:`optimize.multi.pairs_of` order (``"a-b"``)."""
+    from optimize.multi import pairs_of
+
+    names = [c.name for c in rig.cameras]
+    return [f"{names[i]}-{names[j]}" for i, j in pairs_of(len(names))]
+
+
+def n_camera_stats(rig: Rig, fld, keep) -> dict:
+    """Shares of the points ``keep`` (bool mask) of an :class:`optimize.coverage.ErrorField`
+    seen by 0..N cameras (past the obstacles) and, with best-pair fusion, each pair's wins
+    (of the points some pair sees)."""
+    count = fld.seen[:, keep].sum(axis=0)
+    ncount = np.bincount(count, minlength=len(rig.cameras) + 1)
+    out = {"seen_by": {str(k): float(c / max(1, len(count))) for k, c in enumerate(ncount)}}
+    if rig_fusion(rig) == "best-pair":
+        names = pair_names(rig)
+        win = fld.winner[keep]
+        win = win[win >= 0]
+        nwin = np.bincount(win, minlength=len(names))
+        out["winning_pair"] = {
+            n: float(c / max(1, len(win))) for n, c in zip(names, nwin, strict=True)
+        }
+    return out
 
 
 def near_face(scene: Scene, lo, hi) -> tuple[int, float]:
@@ -259,7 +302,49 @@ def volume_stats(scene: Scene, step=None) -> dict:
     st = e_stats(fld.E, P)
     st["step_m"] = float(step)
     st["coverage"] = coverage_fractions(fld.coverage)
+    st["by_height"] = {"step_m": float(step), **height_profile(P, fld.E)}
+    if len(scene.rig.cameras) > 2:
+        st.update(n_camera_stats(scene.rig, fld, np.ones(len(P), dtype=bool)))
     return st
+
+
+#: most levels of :func:`height_profile` (more distinct heights are binned)
+HEIGHT_LEVELS = 40
+
+
+def height_profile(P, E_m, levels: int = HEIGHT_LEVELS) -> dict:
+    """E and coverage along the height: per level of Z (the samples' own heights, binned
+    into ``levels`` equal bins where there are more), the samples, the share with a finite E
+    (seen by two cameras) and E's worst and mean there, cm/px (None where no sample is seen).
+
+    ``P`` (n, 3) metres, ``E_m`` (n,) metres per pixel, inf where unseen."""
+    P = np.asarray(P, dtype=float)
+    E_m = np.asarray(E_m, dtype=float)
+    z = P[:, 2]
+    zs = np.unique(z)
+    if len(zs) <= levels:
+        centres, idx = zs, np.searchsorted(zs, z)
+    else:
+        edges = np.linspace(zs[0], zs[-1], levels + 1)
+        centres = 0.5 * (edges[:-1] + edges[1:])
+        idx = np.clip(np.searchsorted(edges, z, side="right") - 1, 0, levels - 1)
+    m = len(centres)
+    fin = np.isfinite(E_m)
+    n = np.bincount(idx, minlength=m)
+    n_fin = np.bincount(idx[fin], minlength=m)
+    total = np.bincount(idx[fin], weights=E_m[fin], minlength=m)
+    worst = np.full(m, -np.inf)
+    np.maximum.at(worst, idx[fin], E_m[fin])
+    seen = n_fin > 0
+    return {
+        "z_m": centres.tolist(),
+        "points": n.tolist(),
+        "seen_fraction": (n_fin / np.maximum(n, 1)).tolist(),
+        "max_cm_per_px": [float(100 * v) if s else None for v, s in zip(worst, seen, strict=True)],
+        "mean_cm_per_px": [
+            float(100 * t / c) if s else None for t, c, s in zip(total, n_fin, seen, strict=True)
+        ],
+    }
 
 
 # ------------------------------------------------------------------ the spec sheet

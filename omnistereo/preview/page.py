@@ -40,12 +40,41 @@ def _criterion(row: dict) -> str:
     return f"{esc(row['criterion_name'])} = {fmt(value)} {esc(unit)}"
 
 
+def stereo_words(n: int) -> str:
+    """What "seen in stereo" means for a rig of ``n`` cameras (page and terminal)."""
+    return "both cameras" if n == 2 else f"two or more of the {n} cameras"
+
+
+def _n_camera_tables(data: dict) -> tuple[str, str]:
+    """More than two cameras: (the winning pairs' shares per slice, the shares seen by
+    0..N cameras per slice), as HTML tables."""
+    v3 = data["e_3d"]
+    parts = [*data["e_maps"].values(), {"title": "whole region (3D samples)", **v3}]
+    counts = list(v3["seen_by"])
+    names = list(v3.get("winning_pair", ()))  # best-pair fusion only
+    wins = table(
+        ["slice", *names],
+        [[esc(s["title"])] + [pct(s["winning_pair"][n]) for n in names] for s in parts],
+    )
+    seen = table(
+        ["slice", *(f"seen by {k}" for k in counts), "hidden by obstacles"],
+        [
+            [esc(s["title"])]
+            + [pct(s["seen_by"][k]) for k in counts]
+            + [pct(s["coverage"]["hidden_by_obstacles"])]
+            for s in parts
+        ],
+    )
+    return wins, seen
+
+
 def page_html(data: dict, fragments: dict) -> str:
     """index.html from preview.json's numbers and the plotly fragments."""
     rig, sheets = data["rig"], data["spec_sheet"]
     v3 = data["e_3d"]
     crit = rig.get("criterion") or {}
     nav = "".join(f'<a href="#{sid}">{esc(t)}</a>' for sid, t in SECTIONS)
+    stereo = stereo_words(len(rig["cameras"]))
     head = (
         f"<header><h1>omnistereo design preview: {esc(data['title'])}</h1>"
         f"<p>source <code>{esc(data['source'])}</code>; rig from "
@@ -59,7 +88,7 @@ def page_html(data: dict, fragments: dict) -> str:
         + "</p>"
         f"<p>over the measurement region ({v3.get('points', 0)} samples every "
         f"{fmt(v3.get('step_m'))} m): worst E {fmt(v3.get('max_cm_per_px'))} cm/px, "
-        f"mean {fmt(v3.get('mean_cm_per_px'))} cm/px; seen by both cameras "
+        f"mean {fmt(v3.get('mean_cm_per_px'))} cm/px; seen by {stereo} "
         f"{pct(v3['coverage']['both'])}</p>"
         + (
             "<p><b>No room given:</b> the measurement region is assumed (a box ahead of the "
@@ -74,15 +103,8 @@ def page_html(data: dict, fragments: dict) -> str:
     sec["plan"] = img(
         figs["plan"],
         "plan view of the room",
-        "Plan (top view, X-Y), to scale. Blue: "
-        "measurement region; green: placement region; hatched: obstacles; each camera "
-        "with its optical axis (arrow) and the cone of its mirror's view (phi_max, dotted)"
-        "; black line: the baseline; gold star: the worst point of E in 3D.",
-    ) + img(
-        figs["elevation"],
-        "elevation of the room",
-        "Elevation (front view, X-Z), to scale, same symbols.",
-    )
+        esc(data["captions"]["plan"]),
+    ) + img(figs["elevation"], "side elevation of the room", esc(data["captions"]["elevation"]))
     srows = [
         [
             esc(s["title"]),
@@ -104,9 +126,15 @@ def page_html(data: dict, fragments: dict) -> str:
             pct(v3["coverage"]["both"]),
         ]
     )
+    which = (
+        "for the best camera pair that sees the point past the obstacles"
+        if crit.get("fusion", "best-pair") == "best-pair"
+        else "all-views fusion (the rig's): the linearized error of the least-squares "
+        "triangulation from every camera that sees the point past the obstacles"
+    )
     sec["emaps"] = (
         '<p class="note">E(P) of Theorem 2: centimetres of 3D error per pixel of corner-'
-        "detection error, for the best camera pair that sees the point past the obstacles. "
+        f"detection error, {which}. "
         "One colour scale for all slices; blank: outside the region or not seen by two "
         "cameras.</p>"
         + img(
@@ -130,6 +158,20 @@ def page_html(data: dict, fragments: dict) -> str:
         + '<p class="note">Hover for values:</p>'
         + fragments["emaps"]
     )
+    n_tables = _n_camera_tables(data) if "seen_by" in v3 else None  # more than two cameras
+    if "pairs" in figs:
+        wins, _ = n_tables
+        sec["emaps"] += (
+            img(
+                figs["pairs"],
+                "winning camera pairs",
+                "Best-pair fusion: each point takes the E of the camera pair that sees it with "
+                "the smallest E; the colour says which pair that is (blank: outside the region "
+                "or seen by no pair).",
+            )
+            + '<p class="note">Share of the points some pair sees that each pair wins:</p>'
+            + wins
+        )
     crow = [
         [esc(s["title"])]
         + [pct(s["coverage"][k]) for k in ("both", "one", "none", "hidden_by_obstacles")]
@@ -139,11 +181,22 @@ def page_html(data: dict, fragments: dict) -> str:
         ["whole region (3D samples)"]
         + [pct(v3["coverage"][k]) for k in ("both", "one", "none", "hidden_by_obstacles")]
     )
-    sec["coverage"] = img(
-        figs["coverage"],
-        "coverage map",
-        "Which cameras see each point: both (stereo), one, none, or hidden by obstacles.",
-    ) + table(["slice", "both", "one", "none", "hidden by obstacles"], crow)
+    if n_tables is not None:
+        sec["coverage"] = (
+            img(
+                figs["coverage"],
+                "coverage map",
+                "How many cameras see each point past the obstacles; purple: fewer than two "
+                "see it and an obstacle hides it from one that would.",
+            )
+            + n_tables[1]
+        )
+    else:
+        sec["coverage"] = img(
+            figs["coverage"],
+            "coverage map",
+            "Which cameras see each point: both (stereo), one, none, or hidden by obstacles.",
+        ) + table(["slice", "both", "one", "none", "hidden by obstacles"], crow)
     if data.get("views"):
         vw = data["views"]
         cams = []
