@@ -69,6 +69,9 @@ LATTICE = 64
 LATTICE_STARTS = 3
 #: spread-out placements the greedy search also starts from (besides the best pair)
 STARTS = 12
+#: placements the greedy search grows sets from (a spread-out subset beyond; swaps then
+#: range over every placement)
+MAX_POOL = 1500
 #: the exact triple search holds a (k, k, words) bitset: above this many bytes, heuristic only
 EXACT_BYTES = 600e6
 #: elements per temporary array when evaluating many camera sets at once
@@ -288,10 +291,11 @@ def _repeats(sets) -> np.ndarray:
     return (np.diff(srt, axis=1) == 0).any(axis=1)
 
 
-def refine(obj: SetObjective, S: np.ndarray, k: int, max_rounds: int = 100):
+def refine(obj: SetObjective, S: np.ndarray, pool, max_rounds: int = 100):
     """Single-camera swaps while they lower the worst error: each round tries every member
-    against every placement and takes the best swap (ties: the lowest member, then the lowest
-    placement). Returns (set, value, rounds)."""
+    against every placement of ``pool`` and takes the best swap (ties: the lowest member,
+    then the first placement). Returns (set, value, rounds)."""
+    pool = np.asarray(pool, dtype=int)
     S = np.array(S, dtype=int)
     value = float(obj(S[None])[0])
     obj.order = np.argsort(-obj.point_values(S[None])[0], kind="stable")
@@ -300,29 +304,32 @@ def refine(obj: SetObjective, S: np.ndarray, k: int, max_rounds: int = 100):
         rounds += 1
         best = (value, -1, -1)
         for p in range(len(S)):
-            trial = np.repeat(S[None], k, axis=0)
-            trial[:, p] = np.arange(k)
+            trial = np.repeat(S[None], len(pool), axis=0)
+            trial[:, p] = pool
             c, v = obj.best(trial, best[0])
             if c >= 0:
-                best = (v, p, c)
+                best = (v, p, int(pool[c]))
         if best[1] < 0:
             break
         value, S[best[1]] = best[0], best[2]
     return S, value, rounds
 
 
-def greedy(obj: SetObjective, start, n: int, k: int):
-    """Grow ``start`` to ``n`` cameras, each time adding the placement that lowers the worst
-    error most, refining by swaps after each addition. Returns (set, value, rounds)."""
+def greedy(obj: SetObjective, start, n: int, pool):
+    """Grow ``start`` to ``n`` cameras, each time adding the placement of ``pool`` that
+    lowers the worst error most, refining by swaps after each addition. Returns (set, value,
+    rounds)."""
+    pool = np.asarray(pool, dtype=int)
     S = np.array(start, dtype=int)
-    value = float(obj(S[None])[0])
-    rounds = 0
+    value, rounds = float(obj(S[None])[0]), 0
+    if len(S) >= n:
+        S, value, rounds = refine(obj, S, pool)
     while len(S) < n:
-        trial = np.concatenate([np.repeat(S[None], k, axis=0), np.arange(k)[:, None]], axis=1)
+        trial = np.concatenate([np.repeat(S[None], len(pool), axis=0), pool[:, None]], axis=1)
         c, _ = obj.best(trial)
         if c < 0:
             raise InputError(f"no placement can join the {len(S)} cameras")
-        S, value, r = refine(obj, trial[c], k)
+        S, value, r = refine(obj, trial[c], pool)
         rounds += r
     return S, value, rounds
 
@@ -340,19 +347,20 @@ def spread(P, count: int) -> np.ndarray:
     return np.array(pick, dtype=int)
 
 
-def multistart(obj: SetObjective, P, start, n: int, k: int, starts: int):
-    """:func:`greedy` from the best pair and from the best pair of each of ``starts``
-    spread-out placements; the best result (ties: the earliest start). Returns (set, value,
-    rounds)."""
+def multistart(obj: SetObjective, P, start, n: int, pool, starts: int):
+    """:func:`greedy` over ``pool`` from the best pair and from the best pair of each of
+    ``starts`` spread-out placements of ``pool``; the best result (ties: the earliest
+    start). Returns (set, value, rounds)."""
+    pool = np.asarray(pool, dtype=int)
     seeds = [np.asarray(start, dtype=int)]
-    for c in spread(P, starts):
-        trial = np.stack([np.full(k, c), np.arange(k)], axis=1)
+    for c in pool[spread(P[pool], starts)]:
+        trial = np.stack([np.full(len(pool), c), pool], axis=1)
         j, _ = obj.best(trial)
         if j >= 0:
             seeds.append(trial[j])
     best, rounds = (None, np.inf), 0
     for s in seeds:
-        S, v, r = greedy(obj, s, n, k)
+        S, v, r = greedy(obj, s, n, pool)
         rounds += r
         if v < best[1]:
             best = (S, v)
@@ -464,7 +472,14 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
         S, value = start, pair.value
         stats["method"] = "exact (pair search)"
     else:
-        S, value, rounds = multistart(obj, cand.position, start, n, k, STARTS)
+        pool = np.arange(k)
+        if k > MAX_POOL:  # a spread-out subset (with the best pair), then swaps over all
+            pool = np.union1d(spread(cand.position, MAX_POOL), start)
+            stats["placements_in_greedy"] = len(pool)
+        S, value, rounds = multistart(obj, cand.position, start, n, pool, STARTS)
+        if len(pool) < k:
+            S, value, r = refine(obj, S, np.arange(k))
+            rounds += r
         stats["refinement_rounds"] = rounds
         stats["method"] = "greedy + local refinement"
         stats["heuristic_value"] = value
