@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 from omnistereo.commands import add, add_method
@@ -43,6 +44,13 @@ def add_parser(sub) -> None:
     )
     d.add_argument(
         "--budget-cm", type=float, help="with --cameras auto: the worst error allowed, cm/px"
+    )
+    d.add_argument(
+        "--refine",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="search: add the worst points of the 0.25 m grid to the samples until E_w holds "
+        "on the whole region (default: on for --cameras > 2 and auto, off for 2)",
     )
     d.add_argument("--out", type=Path, help="write the rig JSON here")
     d.add_argument("--preview", type=Path, help="also write the design's preview page (DIR)")
@@ -96,15 +104,17 @@ def run(args) -> int:
         kw = {"prune": not args.no_prune, "symmetric": args.symmetric}
         if n != 2 or args.fusion != "best-pair":
             kw.update(cameras=n, fusion=args.fusion)
-    elif args.symmetric or args.no_prune:
-        raise InputError("--symmetric and --no-prune apply to --method search")
+        if args.refine is not None:
+            kw["refine"] = args.refine
+    elif args.symmetric or args.no_prune or args.refine is not None:
+        raise InputError("--symmetric, --no-prune and --refine apply to --method search")
     elif n != 2 or args.fusion != "best-pair":
         raise InputError("--cameras and --fusion need --method search")
     room = load_room(args.room)
     if budget is not None:
         from optimize.design import design_auto
 
-        rig = design_auto(room, budget, args.fusion)
+        rig = design_auto(room, budget, args.fusion, refine=args.refine is not False)
         rig.coverage_3d = coverage_3d(rig, room)
     else:
         rig = design(room, args.method, args.criterion, **kw)
