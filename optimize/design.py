@@ -69,14 +69,14 @@ def design_search(
     multi = cameras != 2 or fusion != "best-pair"
     if multi and criterion != "E":
         raise InputError("--criterion applies to 2 cameras (best-pair); N cameras use E")
-    if multi and (symmetric or not prune):
-        raise InputError("--symmetric and --no-prune apply to 2 cameras (best-pair)")
+    if multi and not prune:
+        raise InputError("--no-prune applies to 2 cameras (best-pair)")
     if refine if refine is not None else multi:
         kw = {"prune": prune, "symmetric": symmetric, "cameras": cameras, "fusion": fusion}
         return _refined(room, M, C, criterion, kw, exact, t0)
     cand = candidates(room, M, C)
     if multi:
-        return _design_n(room, cand, M, C, cameras, fusion, exact, t0)
+        return _design_n(room, cand, M, C, cameras, fusion, exact, t0, symmetric)
     return _design_pair(room, cand, M, C, criterion, prune, symmetric, t0)
 
 
@@ -84,10 +84,7 @@ def _design_pair(room, cand, M, C, criterion, prune, symmetric, t0) -> Rig:
     """Today's pair search's rig (``left``, ``right``)."""
     from optimize.general import search_pairs
 
-    x0 = None
-    if symmetric:
-        lo, hi = room.measurement.bounds(getattr(room, "base_dir", None))
-        x0 = 0.5 * (lo[0] + hi[0])
+    x0 = _mid_x(room) if symmetric else None
     res = search_pairs(cand, M, criterion, prune=prune, symmetric_about=x0)
     i, j = sorted((res.i, res.j), key=lambda n: cand.position[n][0])
     cams = [
@@ -119,11 +116,21 @@ def _design_pair(room, cand, M, C, criterion, prune, symmetric, t0) -> Rig:
     return rig
 
 
-def _design_n(room, cand, M, C, n, fusion, exact, t0) -> Rig:
-    """The N-camera search's rig: cameras ``cam1..camN`` by increasing x."""
-    from optimize.multi import search_cameras
+def _mid_x(room) -> float:
+    lo, hi = room.measurement.bounds(getattr(room, "base_dir", None))
+    return 0.5 * (lo[0] + hi[0])
 
-    S, value, stats = search_cameras(cand, M, n, fusion, exact)
+
+def _design_n(room, cand, M, C, n, fusion, exact, t0, symmetric=False) -> Rig:
+    """The N-camera search's rig: cameras ``cam1..camN`` by increasing x."""
+    from optimize.multi import search_cameras, search_symmetric
+
+    if symmetric:
+        S, value, stats = search_symmetric(cand, M, n, fusion, _mid_x(room))
+        stats.update(fusion=fusion, cameras=n, placements_feasible=len(cand.position))
+        stats["measurement_samples"] = len(M)
+    else:
+        S, value, stats = search_cameras(cand, M, n, fusion, exact)
     S = sorted(S.tolist(), key=lambda i: tuple(cand.position[i]))
     tau = math.radians(room.camera.perspective_fov_deg) / 2
     cams = [
@@ -172,7 +179,9 @@ def _refined(room, M, C, criterion, kw, exact, t0) -> Rig:
         rounds += 1
         cand = candidates(room, M, C)
         if kw["cameras"] != 2 or kw["fusion"] != "best-pair":
-            rig = _design_n(room, cand, M, C, kw["cameras"], kw["fusion"], exact, t0)
+            rig = _design_n(
+                room, cand, M, C, kw["cameras"], kw["fusion"], exact, t0, kw["symmetric"]
+            )
         else:
             rig = _design_pair(room, cand, M, C, criterion, kw["prune"], kw["symmetric"], t0)
         step, P, fld = region_field(rig, room)

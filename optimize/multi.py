@@ -445,6 +445,92 @@ def exact_triple(obj: SetObjective, k: int, U: float, S0, cap: int = 100_000, co
     return S, value, stats
 
 
+#: symmetric sets are enumerated exhaustively up to this many, greedy beyond
+SYMMETRIC_EXHAUSTIVE = 2_000_000
+
+
+def _unit_sets(pair_units, centres, n_pairs, with_centre, limit):
+    """Every set of ``n_pairs`` mirror pairs (and one centre placement), or None if more
+    than ``limit``."""
+    count = math.comb(len(pair_units), n_pairs) * (len(centres) if with_centre else 1)
+    if count > limit:
+        return None
+    combos = np.array(list(itertools.combinations(range(len(pair_units)), n_pairs)), dtype=int)
+    sets = pair_units[combos].reshape(len(combos), -1)
+    if with_centre:
+        sets = np.concatenate(
+            [np.repeat(sets, len(centres), axis=0), np.tile(centres, len(sets))[:, None]], axis=1
+        )
+    return sets
+
+
+def search_symmetric(cand, M, n: int, fusion: str, x0: float):
+    """Best ``n`` cameras mirrored in the plane x = x0: ``n // 2`` mirror-image pairs of
+    placements (same y, z) and, for odd ``n``, one placement on the plane. Exhaustive over
+    those sets up to :data:`SYMMETRIC_EXHAUSTIVE` of them (exact), else greedy by whole
+    units with unit swaps. Returns (indices, value, stats)."""
+    from optimize.general import _EvalE, _symmetric_pairs
+
+    P = cand.position
+    I, J = _symmetric_pairs(P, x0)
+    units = np.stack([I, J], axis=1).astype(int)
+    centres = np.nonzero(np.abs(P[:, 0] - x0) < 1e-6)[0]
+    if n // 2 > len(units) or (n % 2 and not len(centres)):
+        raise InputError(
+            f"no symmetric set of {n} cameras: {len(units)} mirror-image placement pairs and "
+            f"{len(centres)} placements on x = {x0:g}"
+        )
+    obj = SetObjective(_EvalE(cand, M), fusion)
+    stats = {"symmetric_about_x": x0, "mirror_pairs": len(units), "centre_placements": len(centres)}
+    S, value = _symmetric_greedy(obj, units, centres, n)
+    stats["method"] = "greedy + local refinement (symmetric units)"
+    sets = _unit_sets(units, centres, n // 2, n % 2 == 1, SYMMETRIC_EXHAUSTIVE)
+    if sets is not None:  # every symmetric set, against the greedy answer as the bound
+        i, v = obj.best(sets, value)
+        if i >= 0:
+            S, value = sets[i], v
+        stats.update(method="exact (every symmetric set)", sets=len(sets))
+    stats["point_evaluations"] = obj.point_evaluations
+    return np.asarray(S, dtype=int), float(value), stats
+
+
+def _symmetric_greedy(obj, units, centres, n):
+    """Greedy by whole units (a mirror pair, then the centre), then unit swaps."""
+    chosen = []
+    for _ in range(n // 2):
+        base = np.array([u for c in chosen for u in units[c]], dtype=int)
+        trial = np.concatenate([np.repeat(base[None], len(units), axis=0), units], axis=1)
+        c, _ = obj.best(trial)
+        chosen.append(c)
+    cen = None
+    if n % 2:
+        base = units[chosen].ravel()
+        trial = np.concatenate([np.repeat(base[None], len(centres), axis=0), centres[:, None]], 1)
+        cen = int(centres[obj.best(trial)[0]])
+
+    def expand(ch, ce):
+        s = units[ch].ravel()
+        return s if ce is None else np.append(s, ce)
+
+    value = float(obj(expand(chosen, cen)[None])[0])
+    improved = True
+    while improved:
+        improved = False
+        for p in range(len(chosen)):
+            trial = np.array(
+                [expand([*chosen[:p], u, *chosen[p + 1 :]], cen) for u in range(len(units))]
+            )
+            c, v = obj.best(trial, value)
+            if c >= 0:
+                chosen[p], value, improved = c, v, True
+        if cen is not None:
+            trial = np.array([expand(chosen, ce) for ce in centres])
+            c, v = obj.best(trial, value)
+            if c >= 0:
+                cen, value, improved = int(centres[c]), v, True
+    return expand(chosen, cen), value
+
+
 def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | None = None):
     """Best ``n`` placements of ``cand`` for the worst fused E over ``M``.
 

@@ -304,7 +304,7 @@ def test_design_cameras_auto_picks_the_fewest_that_meet_the_budget(paper_room):
         (["--cameras", "auto", "--budget-cm", "nan"], "needs --budget-cm > 0"),
         (["--budget-cm", "3"], "applies to --cameras auto"),
         (["--cameras", "3", "--criterion", "trace"], "--criterion applies to 2 cameras"),
-        (["--cameras", "3", "--symmetric"], "apply to 2 cameras"),
+        (["--cameras", "3", "--no-prune"], "applies to 2 cameras"),
         (["--cameras", "3", "--method", "bisection"], "need --method search"),
         (["--fusion", "all-views", "--method", "analytic"], "need --method search"),
     ],
@@ -407,3 +407,62 @@ def test_refined_design_holds_its_e_w_on_the_whole_grid(paper_room):
     assert rig.coverage_3d["E_w_seen"] <= rig.criterion["value"] * (1 + 1e-9)
     assert raw.coverage_3d["E_w_seen"] > raw.criterion["value"]
     assert rig.coverage_3d["E_w_seen"] <= raw.coverage_3d["E_w_seen"]
+
+
+def _sym_room():
+    return parse_room(
+        {
+            "camera": {"perspective_fov_deg": 60, "image_size": 600},
+            "measurement": {"box": {"min": [-3, 1, 0.5], "max": [3, 3, 2.5]}, "step": 1.0},
+            "placement": {"box": {"min": [-4, -0.5, 1.5], "max": [4, 0.0, 1.5]}, "step": 0.5},
+        }
+    )
+
+
+@pytest.mark.parametrize("n", [3, 4])
+def test_symmetric_search_is_the_best_mirrored_set(n):
+    """``--symmetric`` with N cameras: n // 2 mirror-image pairs (and a camera on the plane
+    for odd n); the answer equals brute force over every such set."""
+    room = _sym_room()
+    M, C = sample_room(room)
+    cand = candidates(room, M, C)
+    from optimize.multi import search_symmetric
+
+    S, value, st = search_symmetric(cand, M, n, "best-pair", 0.0)
+    P = cand.position[S]
+    mirrored = np.array([[-p[0], p[1], p[2]] for p in P])
+    assert all(np.min(np.linalg.norm(P - q, axis=1)) < 1e-9 for q in mirrored)
+    assert st["method"] == "exact (every symmetric set)"
+    # brute force: every symmetric set, straight from the error model
+    X = cand.position
+    mates = [
+        (i, j)
+        for i in range(len(X))
+        for j in range(len(X))
+        if X[i][0] < 0 and np.allclose(X[j], [-X[i][0], X[i][1], X[i][2]])
+    ]
+    centre = [i for i in range(len(X)) if abs(X[i][0]) < 1e-9]
+    arr = cand.arrays()
+    best = math.inf
+    for pp in itertools.combinations(mates, n // 2):
+        for c in centre if n % 2 else [None]:
+            T = [i for m in pp for i in m] + ([c] if c is not None else [])
+            sub = arr.take(np.array(T))
+            E = np.min(
+                [
+                    point_errors(M, sub.take(a), sub.take(b))
+                    for a, b in itertools.combinations(range(n), 2)
+                ],
+                axis=0,
+            )
+            best = min(best, float(E.max()))
+    np.testing.assert_allclose(value, best, rtol=1e-12)
+
+
+def test_symmetric_without_a_centre_placement_is_one_line(capsys):
+    from omnistereo.cli import main
+
+    argv = ["design", str(EXAMPLES / "paper-room.toml"), "--method", "search", "--cameras", "3"]
+    assert main([*argv, "--symmetric"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no symmetric set of 3 cameras" in err[0]
