@@ -22,6 +22,7 @@ demo: setup
 	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method bisection --out out/demo/rig-bisection.json
 	$(VENV)/bin/omnistereo design scenes/examples/paper-room.toml --method analytic --out out/demo/rig-analytic.json
 	$(VENV)/bin/omnistereo evaluate scenes/examples/paper-room.toml --out out/demo/evaluate
+	$(VENV)/bin/omnistereo design scenes/examples/pillared-corridor.toml --method search --cameras auto --budget-cm 6 --out out/demo/rig-corridor.json
 	$(VENV)/bin/omnistereo preview scenes/examples/paper-room.toml --sensor-mm 6.4 --out out/demo/preview
 	@echo "preview: open file://$(CURDIR)/out/demo/preview/index.html"
 	$(VENV)/bin/omnistereo dataset scenes/examples/dataset-calibration.toml --out out/demo/dataset --limit 4
