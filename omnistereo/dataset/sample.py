@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
+from omnistereo.dataset.frame import circle_of, hardware_label
 from omnistereo.dataset.sensor import _rim, apply_sensor, quantize
 from omnistereo.dataset.spec import (
     AOV_OUTPUTS,
@@ -57,6 +58,7 @@ from omnistereo.dataset.spec import (
 )
 from render import world
 from render.labels import camera_label, target_label
+from scenes.camera import MeiCamera
 from scenes.outputs import encode_png, exr_bytes, json_bytes
 from scenes.rig import Rig
 
@@ -184,7 +186,7 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None
     ply = _tmpdir() if mode == "mesh" else None
     shapes.update(world.prop_shapes(ids, "emitter", 1.0, ply_dir=ply))
     for o in rig.cameras if rig is not None else ():  # other cameras' bodies: id 0
-        if o.name != entry.name:
+        if o.name != entry.name:  # (``rig``: the hardware, the designed entries)
             shapes.update(scn.body_shapes(o))
     r = render_camera(
         entry,
@@ -208,9 +210,11 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None
 
 
 def valid_mask(entry) -> np.ndarray:
-    """(W, W) bool: pixel centres inside the rim whose rays leave the viewpoint past the
-    camera's body (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule)."""
+    """(H, W) bool: pixel centres inside the rim whose rays leave the viewpoint past the
+    camera's body (a calibrated camera: inside its mask) (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule)."""
     cam = entry.camera()
+    if isinstance(cam, MeiCamera):  # its mask: the mirror circle less the body's disc
+        return cam.valid_mask()
     W = cam.image_size
     v, u = np.mgrid[0:W, 0:W]
     _, _, ok = entry.rays(np.stack([u.ravel(), v.ravel()], 1).astype(float), cam)
@@ -230,6 +234,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
     variant = ensure_variant(mode)
     sc = scene_of_sample(spec, index)
     rig: Rig = sc["rig"]
+    hardware = {o.name: o for o in sc["hardware"].cameras}  # the designed entries (bodies)
     check_camera_names([e.name for e in rig.cameras])
     boards, props = sc["boards"], sc["props"]
     lo, hi = sc["room"]
@@ -252,7 +257,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             if n_l > 0:  # the same lights for every camera: a generator from one fixed state
                 shapes["lights"] = partial(_lights_in_frame, lo, hi, light_state, n_l, light_power)
             shapes.update(_lit_boards(boards))
-        for o in rig.cameras:  # the other cameras' hardware (its own: render_camera)
+        for o in hardware.values():  # the other cameras' hardware (its own: render_camera)
             if o.name != e.name:
                 shapes.update(scn.body_shapes(o))
         if props:
@@ -273,13 +278,19 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             max_depth=spec.lighting.max_depth if lighting == "path" else None,
             aovs=aovs,
         )
-        inside = _rim(e.camera().image_size)
-        if e.body is not None:
+        cam = e.camera()
+        circle = circle_of(cam)
+        real = isinstance(cam, MeiCamera)  # a real frame: the mask is never the whole image
+        if e.body is not None or real:
             files[camera_files(e.name)["valid"]] = encode_png(
                 np.where(valid_mask(e), 255, 0).astype(np.uint8), rgb=False
             )
         sig = apply_sensor(
-            r.image, sc["sensor"], np.random.default_rng(sc["sensor_seeds"][k]), inside
+            r.image,
+            sc["sensor"],
+            np.random.default_rng(sc["sensor_seeds"][k]),
+            circle.inside(),
+            circle,
         )
         enc = sc["sensor"]["encoding"]
         fn = camera_files(e.name)
@@ -297,7 +308,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 if "npy" in outs:
                     files[fn[f"npy_{o}"]] = npy_bytes(getattr(r, o))
         if "instance" in outs:
-            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], rig)
+            hw = sc["hardware"]
+            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], hw)
             files[fn["instance"]] = encode_png(inst, rgb=False)
         image = next(fn[o] for o in ("png8", "png16", "jpeg", "exr") if o in outs)
         cams_labels[e.name] = {
@@ -306,6 +318,12 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             **(
                 {"blind_phi_deg": float(np.degrees(e.blind_phi())), "valid": fn["valid"]}
                 if e.body is not None
+                else {}
+            ),
+            **({"valid": fn["valid"]} if real else {}),
+            **(
+                {"hardware": hardware_label(hardware[e.name])}
+                if real and hardware[e.name] is not e
                 else {}
             ),
         }

@@ -8,6 +8,13 @@ import math
 
 import numpy as np
 
+from omnistereo.dataset.frame import (
+    FRAME_CHILD,
+    FRAME_ENTROPY,
+    circle_of,
+    draw_frame,
+    real_frame_entry,
+)
 from omnistereo.dataset.sensor import sensor_params
 from omnistereo.dataset.spec import Spec, _i, _tilt, _u, _unit, sample_seed
 from render import world
@@ -232,8 +239,8 @@ def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int):
     e = rig.entry(ref)
     cam = e.camera()
     P = np.array([c.position for c in rig.cameras])
-    cx, cy = cam.principal_point
-    R = cam.image_size / 2.0  # the rim: the inscribed circle
+    circ = circle_of(cam)  # the mirror circle (a designed camera: the inscribed one)
+    cx, cy, R = circ.cx, circ.cy, circ.radius
     q0, q1 = (x * x for x in _pair(bs.rim_fraction))
     best, best_n = None, -1
     for _ in range(bs.tries):
@@ -267,6 +274,23 @@ def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int):
     return ([] if best is None else [best]), need, ("rig" if whole_rig else f"near {ref}")
 
 
+def real_frame_rig(spec: Spec, rig: Rig, index: int) -> Rig:
+    """``rig``'s designed cameras on the spec's real frame (:mod:`omnistereo.dataset.frame`):
+    a fixed rig's frames from the dataset's frame stream (the same in every sample), a random
+    rig's from the sample's; calibrated cameras stay as they are."""
+    fr = spec.frame
+    seed = int(spec.dataset.seed)
+    if spec.fixed_rig is not None:
+        ss = np.random.SeedSequence([seed, FRAME_ENTROPY])
+    else:
+        ss = np.random.SeedSequence([seed, int(index)], spawn_key=(FRAME_CHILD,))
+    cams = []
+    for e, s in zip(rig.cameras, ss.spawn(len(rig.cameras)), strict=True):
+        p = draw_frame(np.random.default_rng(s), fr)
+        cams.append(e if e.model == "mei" else real_frame_entry(e, fr.width, fr.height, p))
+    return Rig(method=rig.method, cameras=cams)
+
+
 def scene_of_sample(spec: Spec, index: int) -> dict:
     """Everything random about sample ``index`` except the render noise: rig, room, textures,
     boards, props, lights (as parameters), sensor parameters and seeds."""
@@ -280,6 +304,9 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
     else:
         lo, hi = room_box(r_room, spec)
         rig, notes = random_rig(np.random.default_rng(s_rig), spec, lo, hi)
+    hardware = rig
+    if spec.frame is not None:
+        rig = real_frame_rig(spec, rig, index)
     kinds = list(spec.scene.textures)
     tex_kind = {f: str(r_room.choice(kinds)) for f in world.FACES}
     tex = {f: world.make_texture(k, r_room) for f, k in tex_kind.items()}
@@ -319,6 +346,9 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         "seed_entropy": [int(spec.dataset.seed), int(index)],
         "sample_seed": sample_seed(spec.dataset.seed, index),
         "rig": rig,
+        # the designed cameras (mirror, body) the rig's cameras are built from: the same
+        # entries as ``rig`` without a [frame]
+        "hardware": hardware,
         "notes": notes,
         "room": (lo, hi),
         "textures": tex,

@@ -49,27 +49,33 @@ def sensor_params(rng, s: SensorSection) -> dict:
 LUMA = (0.2126, 0.7152, 0.0722)
 
 
-def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarray:
-    """Linear radiance (W, W, 3) -> linear sensor signal in [0, 1] ((W, W) when
+def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray, circle=None) -> np.ndarray:
+    """Linear radiance (H, W, 3) -> linear sensor signal in [0, 1] ((H, W) when
     ``monochrome``: Rec. 709 luma first): exposure (a gain), vignetting, Gaussian blur, photon
     (Poisson; ``gain_dn`` sets the count) and additive Gaussian noise (``read_noise_dn``), in
-    that order; outside the rim stays 0."""
+    that order; outside the rim stays 0. ``circle``: the mirror circle
+    (:class:`omnistereo.dataset.frame.Circle`; None: the square image's inscribed circle),
+    about which vignetting, the soft rim and the housing ring are drawn."""
     import cv2
+
+    from omnistereo.dataset.frame import Circle
 
     x = np.array(img, dtype=np.float64)  # a copy: the steps below work in place
     if p.get("monochrome"):
         x = x @ np.array(LUMA)
-    W = x.shape[0]
+    if circle is None:
+        W = x.shape[0]
+        circle = Circle(W, W, (W - 1) / 2.0, (W - 1) / 2.0, W / 2.0)
     if p.get("exposure", 1.0) != 1.0:
         x *= p["exposure"]
     if p["vignetting"] > 0:
-        v = 1.0 - p["vignetting"] * _radius2(W)
+        v = 1.0 - p["vignetting"] * _radius2(circle)
         x *= v if x.ndim == 2 else v[..., None]
     if p["blur_sigma_px"] > 0:
         x = cv2.GaussianBlur(x, (0, 0), p["blur_sigma_px"], borderType=cv2.BORDER_REPLICATE)
     keep = inside
     if "rim_soft_px" in p or "housing_dn" in p:
-        x, keep = _rim_and_housing(x, p, inside)
+        x, keep = _rim_and_housing(x, p, inside, circle)
     if p["photons"] is not None:
         x = rng.poisson(np.clip(x, 0, None) * p["photons"]) / p["photons"]
     if p["noise_sigma"] > 0:
@@ -79,13 +85,12 @@ def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray) -> np.ndarra
     return x
 
 
-def _rim_and_housing(x, p, inside):
+def _rim_and_housing(x, p, inside, circle):
     """The scene faded to the housing level inside the rim over ``rim_soft_px`` (a linear
     ramp of 1.25 x that width ending at the rim: its 10-90 % width is ``rim_soft_px``) and
     the housing ring outside the rim; returns (signal, pixels kept by the noise steps)."""
-    W = x.shape[0]
-    R = W / 2.0
-    r = _radius_px(W)
+    R = circle.radius
+    r = circle.radius_map()
     level = p.get("housing_dn", 0.0) / 255.0
     w = 1.25 * p.get("rim_soft_px", 0.0)
     s = np.clip((R - r) / w, 0.0, 1.0) if w > 0 else inside.astype(float)
@@ -97,23 +102,12 @@ def _rim_and_housing(x, p, inside):
     return x, ring | inside
 
 
-@lru_cache(maxsize=4)
-def _radius_px(W: int) -> np.ndarray:
-    """(W, W) distance of each pixel centre from the image centre, pixels (read-only)."""
-    c = (W - 1) / 2.0
-    y, xx = np.mgrid[0:W, 0:W]
-    r = np.hypot(xx - c, y - c)
-    r.flags.writeable = False
-    return r
-
-
-@lru_cache(maxsize=4)
-def _radius2(W: int) -> np.ndarray:
-    """(W, W) squared distance from the image centre in units of the rim radius, clipped to
-    [0, 1] (read-only; once per image size)."""
-    c = (W - 1) / 2.0
-    y, xx = np.mgrid[0:W, 0:W]
-    r2 = np.clip(((xx - c) ** 2 + (y - c) ** 2) / (W / 2.0) ** 2, 0, 1)
+@lru_cache(maxsize=8)
+def _radius2(circle) -> np.ndarray:
+    """(H, W) squared distance from the circle's centre in units of its radius, clipped to
+    [0, 1] (read-only; once per circle)."""
+    y, xx = np.mgrid[0 : circle.height, 0 : circle.width]
+    r2 = np.clip(((xx - circle.cx) ** 2 + (y - circle.cy) ** 2) / circle.radius**2, 0, 1)
     r2.flags.writeable = False
     return r2
 

@@ -247,12 +247,43 @@ class SensorSection(_S):
         return self
 
 
+class FrameSection(_S):
+    """A real camera's frame (:mod:`omnistereo.dataset.frame`): every designed camera rendered
+    as the calibrated (Mei) camera of a ``width x height`` sensor whose mirror circle of radius
+    ``rim_px`` sits ``offset_px`` (x, y) from the frame's centre (cut by the edges where it
+    does not fit), with radial-tangential distortion ``k1, k2, p1, p2``. A fixed rig's cameras
+    keep one frame for the whole dataset; a random rig's are drawn per sample."""
+
+    width: Int = Field(ge=16, le=MAX_IMAGE_SIZE)
+    height: Int = Field(ge=16, le=MAX_IMAGE_SIZE)
+    rim_px: Range
+    offset_px: tuple[Range, Range] = (0.0, 0.0)
+    k1: Range = 0.0
+    k2: Range = 0.0
+    p1: Range = 0.0
+    p2: Range = 0.0
+
+    @model_validator(mode="after")
+    def _ok(self):
+        _check_range(self.rim_px, "frame.rim_px", 4.0, float(MAX_IMAGE_SIZE))
+        for k, r, side in (("x", self.offset_px[0], self.width), ("y", self.offset_px[1], self.height)):
+            _check_range(r, f"frame.offset_px {k}", -side / 2.0, side / 2.0)
+        for k in ("k1", "k2"):
+            _check_range(getattr(self, k), f"frame.{k}", -1.0, 1.0)
+        for k in ("p1", "p2"):
+            _check_range(getattr(self, k), f"frame.{k}", -0.05, 0.05)
+        return self
+
+
 class Spec(_S):
     dataset: DatasetSection
     rig: RigSection = Field(default_factory=RigSection)
     scene: SceneSection = Field(default_factory=SceneSection)
     lighting: LightingSection = Field(default_factory=LightingSection)
     sensor: SensorSection = Field(default_factory=SensorSection)
+    #: a real camera's frame (rectangular, off-centre circle, distortion); None: the designed
+    #: square image with the mirror's rim as its inscribed circle
+    frame: FrameSection | None = None
     #: filled by :func:`load_spec` for ``rig.file`` / ``rig.room``: the rig every sample uses
     fixed_rig: dict | None = None
     layout_version: Int = LAYOUT_VERSION
@@ -314,12 +345,56 @@ def _check_resolved(spec: Spec, source: str) -> None:
             f"{source}: scene.boards.min_cameras = {bs.min_cameras} but the rig has at most "
             f"{n_max} cameras"
         )
+    if spec.frame is not None:
+        _check_frame(spec, source)
     lights = spec.lighting.lights
     if spec.lighting.mode == "path" and (lights[0] if isinstance(lights, tuple) else lights) < 1:
         raise InputError(
             f"{source}: lighting.mode = 'path' with lights = 0 renders black images: "
             "lights must be >= 1 (or mode = 'emitter')"
         )
+
+
+def _ends(r) -> tuple:
+    return tuple(r) if isinstance(r, tuple) else (r,)
+
+
+def _check_frame(spec: Spec, source: str) -> None:
+    """``[frame]``: analytic mode (a calibrated camera has no mirror to mesh), no
+    ``image_size`` (the frame's size is the image's), and a distortion that keeps the image
+    unfolded out to the rim for every camera the spec can make (fixed rigs: each designed
+    camera; random rigs: the corners of the mirror ranges)."""
+    import itertools
+
+    from omnistereo.dataset.frame import check_distortion, rim_m
+    from scenes.camera import OmniCamera, eccentricity_for_view
+
+    fr = spec.frame
+    if spec.dataset.mode != "analytic":
+        raise InputError(f"{source}: [frame] renders calibrated (Mei) cameras: mode = 'analytic'")
+    if "image_size" in spec.dataset.model_fields_set:
+        raise InputError(
+            f"{source}: dataset.image_size does not apply with [frame] (frame.width x height)"
+        )
+    if spec.fixed_rig is not None:
+        cams = [c.camera() for c in parse_rig(spec.fixed_rig, source).cameras]
+        cams = [c for c in cams if isinstance(c, OmniCamera)]
+    else:
+        r = spec.rig
+        cams = []
+        for fov in _ends(r.fov_deg):
+            if r.eccentricity is not None:
+                eps_all = _ends(r.eccentricity)
+            else:
+                pm = _ends(r.phi_max_deg if r.phi_max_deg is not None else (95.0, 110.0))
+                eps_all = [
+                    float(eccentricity_for_view(math.radians(min(p, 179.0 - fov / 2)),
+                                                math.radians(fov / 2)))
+                    for p in pm
+                ]  # fmt: skip
+            cams += [OmniCamera.from_fov(e, fov, 64) for e in eps_all]
+    for cam, k1, k2 in itertools.product(cams, _ends(fr.k1), _ends(fr.k2)):
+        check_distortion(rim_m(cam), k1, k2, f"{source}: [frame]")
 
 
 def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
@@ -353,6 +428,8 @@ def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
     _check_resolved(spec, source)
     from render.engine import check_render_request
 
+    if spec.frame is not None:
+        size = max(spec.frame.width, spec.frame.height)
     check_render_request(size, spec.dataset.spp, spec.dataset.seed, spec.dataset.mode)
     return spec
 
@@ -365,6 +442,7 @@ def load_spec(path) -> Spec:
 #: keys added after layout 1, left out of :func:`spec_dict` while at their default so that a
 #: spec that does not use them keeps its hash (and its samples their bytes)
 LATER_KEYS = {
+    (): {"frame": None},
     ("rig",): {"body": None},
     ("scene", "boards"): {"placement": "random", "near": [0.6, 1.2], "rim_fraction": [0.25, 0.85]},
     ("sensor",): {
