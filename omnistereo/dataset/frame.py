@@ -186,6 +186,15 @@ def real_frame_entry(entry: CameraEntry, width: int, height: int, p: dict) -> Ca
     return CameraEntry(**d)
 
 
+def calibrated_entry(entry: CameraEntry, camera: dict) -> CameraEntry:
+    """The designed camera ``entry``'s pose with a given calibrated camera (Mei dict, e.g. a
+    ``calibrate`` result's ``camera``): what that real camera would see from there."""
+    d = {"name": entry.name, "position": entry.position, "axis": entry.axis, **camera}
+    if entry.rotation is not None:
+        d["rotation"] = entry.rotation
+    return CameraEntry(**d)
+
+
 def hardware_label(entry: CameraEntry) -> dict:
     """What a real-frame camera is made of (the designed mirror and its body), for labels."""
     cam = entry.camera()

@@ -42,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
 from omnistereo.dataset.frame import circle_of, hardware_label
+from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
 from omnistereo.dataset.sensor import _rim, apply_sensor, quantize
 from omnistereo.dataset.spec import (
     AOV_OUTPUTS,
@@ -211,7 +211,8 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None
 
 def valid_mask(entry) -> np.ndarray:
     """(H, W) bool: pixel centres inside the rim whose rays leave the viewpoint past the
-    camera's body (a calibrated camera: inside its mask) (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule)."""
+    camera's body (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule); a
+    calibrated camera: inside its mask."""
     cam = entry.camera()
     if isinstance(cam, MeiCamera):  # its mask: the mirror circle less the body's disc
         return cam.valid_mask()
@@ -327,7 +328,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 else {}
             ),
         }
-    vis = visibility(rig, boards, props)
+    vis = visibility(rig, boards, props, sc["hardware"])
     whole = {
         b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
         for b in boards

@@ -11,6 +11,7 @@ import numpy as np
 from omnistereo.dataset.frame import (
     FRAME_CHILD,
     FRAME_ENTROPY,
+    calibrated_entry,
     circle_of,
     draw_frame,
     real_frame_entry,
@@ -117,28 +118,74 @@ def board_pose(b: Checkerboard) -> list:
     return T.tolist()
 
 
-def seen_whole(rig: Rig, boards, props=()) -> dict:
-    """``{board: [cameras that see every corner]}`` (boards and props occlude)."""
-    vis = visibility(rig, boards, props)
+def seen_whole(rig: Rig, boards, props=(), hardware: Rig | None = None) -> dict:
+    """``{board: [cameras that see every corner]}`` (boards, props and the other cameras'
+    bodies occlude)."""
+    vis = visibility(rig, boards, props, hardware)
     return {
         b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
         for b in boards
     }
 
 
-def visibility(rig: Rig, boards, props=()) -> dict:
+def segments_hit_cylinder(O, P, T, r, z0, z1) -> np.ndarray:
+    """(n,) True where the segment ``O -> P[i]`` (world) crosses the closed cylinder of radius
+    ``r`` about the z axis of the frame ``T`` (4x4 frame -> world), ``z0 <= z <= z1``: the
+    segment's parameter interval inside the slab meets the one inside the tube."""
+    R, t = T[:3, :3], T[:3, 3]
+    a = (np.asarray(O, dtype=float) - t) @ R  # into the cylinder's frame
+    d = (np.asarray(P, dtype=float) - t) @ R - a
+    n = len(d)
+    lo, hi = np.zeros(n), np.ones(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        flat = d[:, 2] == 0  # parallel to the caps: inside the slab or never
+        s0, s1 = (z0 - a[2]) / d[:, 2], (z1 - a[2]) / d[:, 2]
+        in_slab = z0 <= a[2] <= z1
+        lo = np.where(flat, lo if in_slab else np.inf, np.maximum(lo, np.minimum(s0, s1)))
+        hi = np.where(flat, hi, np.minimum(hi, np.maximum(s0, s1)))
+        A = d[:, 0] ** 2 + d[:, 1] ** 2
+        B = 2 * (a[0] * d[:, 0] + a[1] * d[:, 1])
+        C = a[0] ** 2 + a[1] ** 2 - r * r
+        disc = B * B - 4 * A * C
+        q = np.sqrt(np.maximum(disc, 0.0))
+        axial = A == 0  # along the axis: inside the tube or never
+        t0 = np.where(axial, -np.inf if C <= 0 else np.inf, (-B - q) / (2 * A))
+        t1 = np.where(axial, np.inf, (-B + q) / (2 * A))
+    lo = np.maximum(lo, np.where(disc >= 0, t0, np.inf))
+    hi = np.minimum(hi, t1)
+    return lo < hi
+
+
+def hidden_by_bodies(O, P, hardware: Rig | None, skip: str) -> np.ndarray:
+    """(n,) True where the segment ``O -> P[i]`` crosses the body (:class:`scenes.rig.Body`)
+    of a camera of ``hardware`` other than ``skip`` (the rendered camera bodies)."""
+    hid = np.zeros(len(P), dtype=bool)
+    for o in hardware.cameras if hardware is not None else ():
+        if o.name == skip or o.body is None:
+            continue
+        T = o.cam2world()
+        for r, z0, z1 in o.body.cylinders(o.camera().c):
+            hid |= segments_hit_cylinder(O, P, T, r, z0, z1)
+    return hid
+
+
+def visibility(rig: Rig, boards, props=(), hardware: Rig | None = None) -> dict:
     """``{camera: {board: (uv (n, 2) NaN where unseen, visible (n,) bool)}}`` — the render
-    labels' visibility, plus occlusion by props."""
+    labels' visibility, plus occlusion by props and by the other cameras' bodies
+    (``hardware``: the designed entries, default ``rig``)."""
     from render.labels import corner_visibility
 
+    hardware = rig if hardware is None else hardware
+    bodies = any(o.body is not None for o in hardware.cameras)
     out = {}
     for e in rig.cameras:
         cv = corner_visibility(e, list(boards))
-        if props:
+        if props or bodies:
             O = np.asarray(e.position, dtype=float)
             for b in boards:
                 uv, vis = cv[b.name]
                 hid = world.hidden_by_props(O, b.corners_world(), list(props))
+                hid |= hidden_by_bodies(O, b.corners_world(), hardware, e.name)
                 vis = vis & ~hid
                 uv = uv.copy()
                 uv[~vis] = np.nan
@@ -147,7 +194,7 @@ def visibility(rig: Rig, boards, props=()) -> dict:
     return out
 
 
-def place_boards(rng, spec: Spec, rig: Rig, lo, hi) -> list[Checkerboard]:
+def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Checkerboard]:
     """Boards at random poses in front of the rig, each kept only when ``min_cameras``
     cameras see all its corners (after ``tries`` attempts the best pose found is kept; the
     labels then flag it)."""
@@ -193,7 +240,7 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi) -> list[Checkerboard]:
                 continue
             if np.min(np.linalg.norm(P - center, axis=1)) < r_b + 0.2:
                 continue
-            m = len(seen_whole(rig, [*boards, b])[b.name])
+            m = len(seen_whole(rig, [*boards, b], hardware=hardware)[b.name])
             if m > best_n:
                 best, best_n = b, m
             if m >= bs.min_cameras:
@@ -225,7 +272,7 @@ def calibration_role(rig: Rig, index: int) -> tuple[str, bool]:
     return rig.cameras[(index // 2) % len(rig.cameras)].name, index % 2 == 0
 
 
-def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int):
+def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int, hardware=None):
     """The one board of a calibration set at a pose for sample ``index``, centred on the ray
     of a pixel of the reference camera (:func:`calibration_role`) drawn area-uniformly over
     the image annulus ``rim_fraction`` (so the views reach out to the rim), tilted by
@@ -265,7 +312,7 @@ def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int):
         )
         if not _pose_ok(b, [], P, lo, hi):
             continue
-        seen = seen_whole(rig, [b])[b.name]
+        seen = seen_whole(rig, [b], hardware=hardware)[b.name]
         m = len(seen) if ref in seen else 0
         if m > best_n:
             best, best_n = b, m
@@ -286,8 +333,13 @@ def real_frame_rig(spec: Spec, rig: Rig, index: int) -> Rig:
         ss = np.random.SeedSequence([seed, int(index)], spawn_key=(FRAME_CHILD,))
     cams = []
     for e, s in zip(rig.cameras, ss.spawn(len(rig.cameras)), strict=True):
-        p = draw_frame(np.random.default_rng(s), fr)
-        cams.append(e if e.model == "mei" else real_frame_entry(e, fr.width, fr.height, p))
+        if e.model == "mei":
+            cams.append(e)
+        elif fr.camera is not None:
+            cams.append(calibrated_entry(e, fr.camera))
+        else:
+            p = draw_frame(np.random.default_rng(s), fr)
+            cams.append(real_frame_entry(e, fr.width, fr.height, p))
     return Rig(method=rig.method, cameras=cams)
 
 
@@ -315,9 +367,11 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
     r_boards = np.random.default_rng(s_boards)
     calib = spec.scene.boards.placement == "calibration"
     if calib:
-        boards, required, role = place_calibration_board(r_boards, spec, rig, lo, hi, index)
+        boards, required, role = place_calibration_board(
+            r_boards, spec, rig, lo, hi, index, hardware
+        )
     else:
-        boards, required, role = place_boards(r_boards, spec, rig, lo, hi), None, None
+        boards, required, role = place_boards(r_boards, spec, rig, lo, hi, hardware), None, None
     missing = _i(np.random.default_rng(s_boards), spec.scene.boards.count) - len(boards)
     if missing:  # no pose inside the room: said in the labels, never silently
         notes["boards_not_placed"] = missing

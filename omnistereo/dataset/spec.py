@@ -252,27 +252,60 @@ class FrameSection(_S):
     as the calibrated (Mei) camera of a ``width x height`` sensor whose mirror circle of radius
     ``rim_px`` sits ``offset_px`` (x, y) from the frame's centre (cut by the edges where it
     does not fit), with radial-tangential distortion ``k1, k2, p1, p2``. A fixed rig's cameras
-    keep one frame for the whole dataset; a random rig's are drawn per sample."""
+    keep one frame for the whole dataset; a random rig's are drawn per sample. Or a given
+    calibrated camera for every camera: ``camera`` (a Mei dict, as ``calibrate`` writes it)
+    or ``calibration`` (a ``calibrate`` result JSON, read once into ``camera``)."""
 
-    width: Int = Field(ge=16, le=MAX_IMAGE_SIZE)
-    height: Int = Field(ge=16, le=MAX_IMAGE_SIZE)
-    rim_px: Range
+    width: Int | None = Field(default=None, ge=16, le=MAX_IMAGE_SIZE)
+    height: Int | None = Field(default=None, ge=16, le=MAX_IMAGE_SIZE)
+    rim_px: Range | None = None
     offset_px: tuple[Range, Range] = (0.0, 0.0)
     k1: Range = 0.0
     k2: Range = 0.0
     p1: Range = 0.0
     p2: Range = 0.0
+    calibration: str | None = None  # a calibrate result JSON, relative to the spec file
+    camera: dict | None = None  # a calibrated camera (Mei): every camera's intrinsics
 
     @model_validator(mode="after")
     def _ok(self):
+        given = self.calibration is not None or self.camera is not None
+        geometry = self.model_fields_set & {"width", "height", "rim_px", "offset_px", "k1", "k2",
+                                            "p1", "p2"}  # fmt: skip
+        if given:
+            if geometry:
+                raise ValueError(
+                    f"frame.{sorted(geometry)[0]} does not apply with a given calibrated camera"
+                )
+            if self.camera is not None:
+                from scenes.rig import MeiSpec
+
+                try:
+                    cam = validate(MeiSpec, self.camera, "frame.camera").camera()
+                except InputError as err:
+                    raise ValueError(str(err)) from None
+                self.camera = cam.to_dict()
+            return self
+        missing = [k for k in ("width", "height", "rim_px") if getattr(self, k) is None]
+        if missing:
+            raise ValueError(f"frame needs {', '.join(missing)} (or calibration / camera)")
         _check_range(self.rim_px, "frame.rim_px", 4.0, float(MAX_IMAGE_SIZE))
-        for k, r, side in (("x", self.offset_px[0], self.width), ("y", self.offset_px[1], self.height)):
+        for k, r, side in (
+            ("x", self.offset_px[0], self.width),
+            ("y", self.offset_px[1], self.height),
+        ):
             _check_range(r, f"frame.offset_px {k}", -side / 2.0, side / 2.0)
         for k in ("k1", "k2"):
             _check_range(getattr(self, k), f"frame.{k}", -1.0, 1.0)
         for k in ("p1", "p2"):
             _check_range(getattr(self, k), f"frame.{k}", -0.05, 0.05)
         return self
+
+    def size(self) -> tuple[int, int]:
+        """(width, height) of every camera's image, px."""
+        if self.camera is not None:
+            return int(self.camera["width"]), int(self.camera["height"])
+        return int(self.width), int(self.height)
 
 
 class Spec(_S):
@@ -393,8 +426,22 @@ def _check_frame(spec: Spec, source: str) -> None:
                     for p in pm
                 ]  # fmt: skip
             cams += [OmniCamera.from_fov(e, fov, 64) for e in eps_all]
+    if fr.camera is not None:
+        return  # a calibrated camera: validated as one (MeiSpec)
     for cam, k1, k2 in itertools.product(cams, _ends(fr.k1), _ends(fr.k2)):
         check_distortion(rim_m(cam), k1, k2, f"{source}: [frame]")
+
+
+def _calibration_camera(path: Path, source: str) -> dict:
+    """The calibrated camera of a ``calibrate`` result JSON (its ``camera``), strictly read."""
+    from scenes.inputs import read_json_object
+    from scenes.rig import MeiSpec
+
+    data = read_json_object(path)
+    cam = data.get("camera")
+    if not isinstance(cam, dict):
+        raise InputError(f"{source}: frame.calibration {path} holds no calibrated 'camera'")
+    return validate(MeiSpec, cam, f"{source}: frame.calibration {path}").camera().to_dict()
 
 
 def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
@@ -425,11 +472,13 @@ def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
             if spec.rig.body is not None:
                 c["body"] = spec.rig.body.model_dump(mode="json")
         spec.fixed_rig = {"cameras": d["cameras"], "method": d.get("method")}
+    if spec.frame is not None and spec.frame.calibration is not None:
+        spec.frame.camera = _calibration_camera(base / spec.frame.calibration, source)
     _check_resolved(spec, source)
     from render.engine import check_render_request
 
     if spec.frame is not None:
-        size = max(spec.frame.width, spec.frame.height)
+        size = max(spec.frame.size())
     check_render_request(size, spec.dataset.spp, spec.dataset.seed, spec.dataset.mode)
     return spec
 
