@@ -506,7 +506,7 @@ def test_loader_indexing(reference):
 def test_example_specs_validate():
     from omnistereo.dataset.spec import load_spec
 
-    for name in ("dataset-stereo.toml", "dataset-calibration.toml"):
+    for name in ("dataset-stereo.toml", "dataset-calibration.toml", "dataset-real-camera.toml"):
         spec = load_spec(EXAMPLES / name)
         assert spec.dataset.samples >= 100
     assert load_spec(EXAMPLES / "dataset-calibration.toml").fixed_rig is not None
