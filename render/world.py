@@ -269,14 +269,17 @@ def room_shell(
     return shapes
 
 
-def light_prop(lo, hi, rng: np.random.Generator, count: int = 2, power: float = 3.0) -> Prop:
+def light_prop(
+    lo, hi, rng: np.random.Generator, count: int = 2, power: float = 3.0, size=(0.1, 0.25)
+) -> Prop:
     """``count`` square area lights just below the ceiling of the box, facing down, as ONE
     emitting mesh (sizes and places from ``rng``, one colour temperature).
 
     One emitter, not one per light: with several emitters Mitsuba's JIT path tracer gave
     different noise from run to run for the same seed (the emitters' registry ids, reused
     from freed objects, changed between runs; measured), which would break same seed -> same
-    bytes. No environment either: the room is closed, it would add nothing.
+    bytes. No environment either: the room is closed, it would add nothing. ``size``: the
+    range of each light's half side, a fraction of the room's smaller horizontal side.
     """
     lo = np.asarray(lo, dtype=float)
     hi = np.asarray(hi, dtype=float)
@@ -284,7 +287,7 @@ def light_prop(lo, hi, rng: np.random.Generator, count: int = 2, power: float = 
     warm = rng.uniform(0.85, 1.0)
     V, F = [], []
     for k in range(int(count)):
-        half = rng.uniform(0.1, 0.25) * min(ext[0], ext[1])
+        half = rng.uniform(size[0], size[1]) * min(ext[0], ext[1])
         xy = lo[:2] + rng.uniform(0.25, 0.75, 2) * ext[:2]
         z = hi[2] - 1e-3 * max(ext[2], 1.0)
         sq = [(-1, -1), (1, -1), (1, 1), (-1, 1)]
@@ -302,12 +305,15 @@ def light_prop(lo, hi, rng: np.random.Generator, count: int = 2, power: float = 
     )
 
 
-def lights(lo, hi, rng: np.random.Generator, count: int = 2, power: float = 3.0, frame=None):
+def lights(
+    lo, hi, rng: np.random.Generator, count: int = 2, power: float = 3.0, frame=None,
+    size=(0.1, 0.25),
+):  # fmt: skip
     """``{"lights": mi.Mesh}``: :func:`light_prop` as an area emitter, for ``lighting = "path"``
     (nothing when ``count`` is 0)."""
     if int(count) < 1:
         return {}
-    return prop_shapes([light_prop(lo, hi, rng, count, power)], "emitter", 1.0, frame)
+    return prop_shapes([light_prop(lo, hi, rng, count, power, size)], "emitter", 1.0, frame)
 
 
 # --- props: clutter and obstacles --------------------------------------------------------

@@ -131,10 +131,11 @@ def npy_bytes(arr: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def _lights_in_frame(lo, hi, state, count, power, frame):
+def _lights_in_frame(lo, hi, state, count, power, size, frame):
     """The sample's lights as one mesh in the renderer's frame (a ``frame -> shape`` callable
     for :func:`render.engine.render_camera`'s ``extra_shapes``)."""
-    return world.lights(lo, hi, np.random.default_rng(state), count, power, frame)["lights"]
+    rng = np.random.default_rng(state)
+    return world.lights(lo, hi, rng, count, power, frame, size=size)["lights"]
 
 
 def _lit_boards(boards, frame=None) -> dict:
@@ -254,9 +255,13 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             lighting=lighting,
             brightness=sc["wall_brightness"],
         )
+        if (lighting == "path" or spec.lighting.visible_lights) and n_l > 0:
+            # the same lights for every camera: a generator from one fixed state
+            size = tuple(spec.lighting.light_size)
+            shapes["lights"] = partial(
+                _lights_in_frame, lo, hi, light_state, n_l, light_power, size
+            )
         if lighting == "path":
-            if n_l > 0:  # the same lights for every camera: a generator from one fixed state
-                shapes["lights"] = partial(_lights_in_frame, lo, hi, light_state, n_l, light_power)
             shapes.update(_lit_boards(boards))
         for o in hardware.values():  # the other cameras' hardware (its own: render_camera)
             if o.name != e.name:
@@ -365,7 +370,12 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         },
         "lighting": {
             "mode": lighting,
-            **({"lights": n_l, "power": light_power} if lighting == "path" else {}),
+            **(
+                {"lights": n_l, "power": light_power}
+                if lighting == "path" or spec.lighting.visible_lights
+                else {}
+            ),
+            **({"visible_lights": True} if spec.lighting.visible_lights else {}),
         },
         "sensor": sc["sensor"],
         "render": {

@@ -238,7 +238,7 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Check
                 for o in boards
             ):
                 continue
-            if np.min(np.linalg.norm(P - center, axis=1)) < r_b + 0.2:
+            if np.min(np.linalg.norm(P - center, axis=1)) < r_b + bs.clearance:
                 continue
             m = len(seen_whole(rig, [*boards, b], hardware=hardware)[b.name])
             if m > best_n:
@@ -250,7 +250,7 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Check
     return boards
 
 
-def _pose_ok(b: Checkerboard, boards, P, lo, hi) -> bool:
+def _pose_ok(b: Checkerboard, boards, P, lo, hi, clearance: float = 0.2) -> bool:
     """Inside the room, clear of the other boards and of the cameras."""
     ext = board_corners_extent(b)
     if np.any(ext < lo + 0.05) or np.any(ext > hi - 0.05):
@@ -262,7 +262,7 @@ def _pose_ok(b: Checkerboard, boards, P, lo, hi) -> bool:
         for o in boards
     ):
         return False
-    return bool(np.min(np.linalg.norm(P - c, axis=1)) >= r_b + 0.2)
+    return bool(np.min(np.linalg.norm(P - c, axis=1)) >= r_b + clearance)
 
 
 def calibration_role(rig: Rig, index: int) -> tuple[str, bool]:
@@ -310,7 +310,7 @@ def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int, hardw
             tuple(map(float, normal)),
             up,
         )
-        if not _pose_ok(b, [], P, lo, hi):
+        if not _pose_ok(b, [], P, lo, hi, bs.clearance):
             continue
         seen = seen_whole(rig, [b], hardware=hardware)[b.name]
         m = len(seen) if ref in seen else 0

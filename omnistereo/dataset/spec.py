@@ -139,6 +139,8 @@ class BoardsSection(_S):
     placement: Literal["random", "calibration"] = "random"
     near: Range = (0.6, 1.2)  # calibration: distance of a one-camera board from its camera
     rim_fraction: Range = (0.25, 0.85)  # calibration: image radius / rim radius of its centre
+    #: least gap (metres) between a board's circumscribed sphere and every camera
+    clearance: Num = Field(default=0.2, ge=0.0, le=10.0)
 
     @model_validator(mode="after")
     def _ok(self):
@@ -194,11 +196,18 @@ class LightingSection(_S):
     lights: IntRange = (1, 3)
     power: Range = (2.0, 5.0)
     max_depth: Int = Field(default=6, ge=1, le=64)
+    #: ``emitter`` mode: render the ``lights`` (ceiling panels of radiance ``power``) as
+    #: visible emitters too — bright, saturating patches as real ceiling lights give; the
+    #: scene stays self-lit (``path`` mode always shows its lights)
+    visible_lights: bool = False
+    #: each light's half side, a fraction of the room's smaller horizontal side
+    light_size: tuple[Num, Num] = (0.1, 0.25)
 
     @model_validator(mode="after")
     def _ok(self):
         _check_range(self.lights, "lights", 0, 16)
         _check_range(self.power, "power", 0.0, 1e6)
+        _check_range(self.light_size, "light_size", 0.001, 0.5)
         return self
 
 
@@ -381,6 +390,8 @@ def _check_resolved(spec: Spec, source: str) -> None:
     if spec.frame is not None:
         _check_frame(spec, source)
     lights = spec.lighting.lights
+    if spec.lighting.visible_lights and spec.lighting.mode == "path":
+        raise InputError(f"{source}: lighting.visible_lights is for mode = 'emitter'")
     if spec.lighting.mode == "path" and (lights[0] if isinstance(lights, tuple) else lights) < 1:
         raise InputError(
             f"{source}: lighting.mode = 'path' with lights = 0 renders black images: "
@@ -493,7 +504,13 @@ def load_spec(path) -> Spec:
 LATER_KEYS = {
     (): {"frame": None},
     ("rig",): {"body": None},
-    ("scene", "boards"): {"placement": "random", "near": [0.6, 1.2], "rim_fraction": [0.25, 0.85]},
+    ("scene", "boards"): {
+        "placement": "random",
+        "near": [0.6, 1.2],
+        "rim_fraction": [0.25, 0.85],
+        "clearance": 0.2,
+    },
+    ("lighting",): {"visible_lights": False, "light_size": [0.1, 0.25]},
     ("sensor",): {
         "exposure": 1.0,
         "gain_dn": None,

@@ -1,0 +1,220 @@
+"""Measured realism (issue 16, item 7): real catadioptric images against renders of the same
+camera.
+
+For each set in ``../shared/realdata`` (skipped cleanly when absent): calibrate the set with
+``calibrate`` (:func:`calibrate.intrinsics.calibrate`), render a small dataset whose cameras
+are that calibration (``[frame] calibration = ...``: the calibration rig's poses, the set's
+board, the sensor model of ``scenes/examples/dataset-real-camera.toml``), and print, real
+against rendered, measured by one code path on both:
+
+* mean level inside the mirror annulus (DN of 255),
+* flat-area noise (DN): Immerkaer's estimator on pixels of low gradient inside the annulus,
+* saturation (% of the frame at >= 254 DN),
+* rim 10-90 % width (px): the mean radial profile across the rim, where the frame holds it,
+* dark-disc fraction: the dead radius over the rim radius (:func:`calibrate.rim.find_rim`),
+* corner-detection rate: OpenCV's classic ``findChessboardCorners`` (adaptive threshold +
+  normalize) on the raw images.
+
+Run: ``.venv/bin/python benchmarks/bench_realism.py [--root DIR] [--samples N] [--spp S]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench_calibrate_real import SETS, default_root, load_set  # noqa: E402
+
+from calibrate.intrinsics import calibrate  # noqa: E402
+from calibrate.rim import find_rim  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+RIG = ROOT / "scenes" / "examples" / "dataset-calibration-rig.json"
+
+SPEC = """
+[dataset]
+samples = {n}
+seed = 3
+spp = {spp}
+outputs = ["png8"]
+[rig]
+file = "{rig}"
+[frame]
+calibration = "{calib}"
+[scene]
+size = [[5.0, 7.0], [5.0, 7.0], [3.0, 3.5]]
+textures = ["noise", "grid", "bricks"]
+wall_brightness = [0.3, 0.55]
+[scene.boards]
+placement = "calibration"
+rows = {rows}
+cols = {cols}
+square = {square}
+distance = [{d0}, {d1}]
+near = [{d0}, {d1}]
+min_cameras = 1
+rim_fraction = [0.35, 0.8]
+clearance = 0.0
+tilt_deg = [0.0, 40.0]
+[lighting]
+mode = "emitter"
+visible_lights = true
+lights = [1, 3]
+power = [3.0, 6.0]
+light_size = [0.03, 0.06]
+[sensor]
+exposure = 0.7
+monochrome = true
+gain_dn = [0.01, 0.02]
+read_noise_dn = [0.6, 1.0]
+blur_sigma_px = [0.4, 0.9]
+vignetting = [0.0, 0.2]
+rim_soft_px = [7.5, 15.0]
+housing_dn = [10.0, 35.0]
+housing_width_px = [15.0, 40.0]
+encoding = "srgb"
+"""
+
+
+#: board distances from the reference camera, in squares, per set: as close as the real sets
+#: hold their boards (miniomni's span 86-100 degrees of view)
+NEAR = {"mei-para": (8.0, 14.0), "miniomni": (6.5, 10.0)}
+
+
+def noise_dn(img, annulus) -> float:
+    """Immerkaer's sigma (DN) over pixels inside ``annulus`` whose gradient is low."""
+    g = img.astype(np.float64)
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
+    r = cv2.filter2D(g, -1, k, borderType=cv2.BORDER_REPLICATE)
+    gx = cv2.Sobel(cv2.GaussianBlur(g, (0, 0), 1.5), cv2.CV_64F, 1, 0)
+    gy = cv2.Sobel(cv2.GaussianBlur(g, (0, 0), 1.5), cv2.CV_64F, 0, 1)
+    grad = np.hypot(gx, gy)
+    inner = cv2.erode(annulus.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    flat = inner & (grad < np.percentile(grad[inner], 30))
+    return float(np.sqrt(np.pi / 2) / 6.0 * np.mean(np.abs(r[flat])))
+
+
+def rim_width(mean_img, rim) -> float:
+    """10-90 % width (px) of the mean radial profile across the rim, over the azimuths at
+    which the frame holds the profile."""
+    H, W = mean_img.shape
+    (cx, cy), R = rim.center, rim.radius
+    t = np.linspace(0, 2 * np.pi, 720, endpoint=False)
+    s = np.arange(-30.0, 30.25, 0.25)
+    x = cx + (R + s[None, :]) * np.cos(t)[:, None]
+    y = cy + (R + s[None, :]) * np.sin(t)[:, None]
+    ok = ((x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)).all(axis=1)
+    if ok.sum() < 20:
+        return float("nan")
+    prof = cv2.remap(
+        mean_img.astype(np.float32),
+        x[ok].astype(np.float32),
+        y[ok].astype(np.float32),
+        cv2.INTER_LINEAR,
+    ).mean(axis=0)
+    hi, lo = prof[s <= -20].mean(), prof[s >= 20].mean()
+    f = (prof - lo) / (hi - lo)  # 1 inside, 0 outside (a bright housing: the sign flips)
+    above90 = s[f >= 0.9]
+    below10 = s[f <= 0.1]
+    if not len(above90) or not len(below10):
+        return float("nan")
+    return float(below10.min() - above90.max()) if below10.min() > above90.max() else 0.0
+
+
+def measure(grays, rows, cols) -> dict:
+    rim = find_rim(grays)
+    H, W = grays[0].shape
+    y, x = np.mgrid[0:H, 0:W]
+    r = np.hypot(x - rim.center[0], y - rim.center[1])
+    ann = (r < rim.radius - 3) & (r > rim.dead_radius + 3)
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
+    found = [cv2.findChessboardCorners(g, (cols, rows), flags=flags)[0] for g in grays]
+    mean = np.mean([g.astype(np.float64) for g in grays], axis=0)
+    return {
+        "mean_dn": float(np.mean([g[ann].mean() for g in grays])),
+        "noise_dn": float(np.median([noise_dn(g, ann) for g in grays])),
+        "saturated_pct": float(100 * np.mean([(g >= 254).mean() for g in grays])),
+        "rim_10_90_px": rim_width(mean, rim),
+        "disc_fraction": float(rim.dead_radius / rim.radius),
+        "corners_found_pct": float(100 * np.mean(found)),
+    }
+
+
+def render_like(name, grays, rows, cols, square, n, spp, tmp: Path):
+    from omnistereo.cli import main
+
+    cal = calibrate(grays, rows, cols, square)
+    (tmp / "calib.json").write_text(json.dumps(cal.to_dict()))
+    if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
+        rows += 1
+    text = SPEC.format(
+        n=n, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows, cols=cols,
+        square=square, d0=NEAR[name][0] * square, d1=NEAR[name][1] * square,
+    )  # fmt: skip
+    spec = tmp / f"{name}.toml"
+    spec.write_text(text)
+    out = tmp / name
+    if main(["dataset", str(spec), "--out", str(out), "--no-progress"]) != 0:
+        raise SystemExit(f"{name}: the dataset failed")
+    views = []  # every camera's image in which the sample's board is seen whole
+    for d in sorted(out.glob("samples/*")):
+        labels = json.loads((d / "labels.json").read_text())
+        for cam in labels["targets"][0]["seen_whole_by"] if labels["targets"] else ():
+            views.append(cv2.imread(str(d / f"{cam}.png"), cv2.IMREAD_GRAYSCALE))
+    return cal, views, rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", type=Path, default=default_root())
+    ap.add_argument("--samples", type=int, default=6)
+    ap.add_argument("--spp", type=int, default=8)
+    ap.add_argument("--save", type=Path, help="also write the rendered images' first two here")
+    a = ap.parse_args()
+    keys = ("mean_dn", "noise_dn", "saturated_pct", "rim_10_90_px", "disc_fraction",
+            "corners_found_pct")  # fmt: skip
+    rows_out = {}
+    with tempfile.TemporaryDirectory() as d:
+        for name in SETS:
+            got = load_set(a.root, name)
+            if got is None:
+                print(f"{name}: not found under {a.root} (skipped)")
+                continue
+            _paths, grays, rows, cols, square = got
+            real = measure(grays, rows, cols)
+            cal, rendered, rrows = render_like(
+                name, grays, rows, cols, square, a.samples, a.spp, Path(d)
+            )
+            rend = measure(rendered, rrows, cols)
+            if a.save:
+                a.save.mkdir(parents=True, exist_ok=True)
+                for k, g in enumerate(rendered[:2]):
+                    cv2.imwrite(str(a.save / f"{name}-{k}.png"), g)
+            rows_out[name] = (real, rend)
+            c = cal.camera
+            print(f"\n{name}: {len(grays)} real views {grays[0].shape[::-1]}, calibrated xi "
+                  f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views")  # fmt: skip
+            print(f"  {'figure':<20}{'real':>10}{'rendered':>10}")
+            for k in keys:
+                print(f"  {k:<20}{real[k]:>10.3f}{rend[k]:>10.3f}")
+    if rows_out:
+        print("\nwithin the real range (min..max over the real sets):")
+        for k in keys:
+            lo = min(r[0][k] for r in rows_out.values())
+            hi = max(r[0][k] for r in rows_out.values())
+            for name, (_, rend) in rows_out.items():
+                ok = lo <= rend[k] <= hi
+                print(f"  {k:<20}{name:<10} {rend[k]:8.3f} in [{lo:.3f}, {hi:.3f}]: {ok}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
