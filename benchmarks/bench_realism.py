@@ -31,10 +31,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench_calibrate_real import SETS, default_root, load_set  # noqa: E402
+from bench_calibrate_real import SETS, default_root, load_set
 
-from calibrate.intrinsics import calibrate  # noqa: E402
-from calibrate.rim import find_rim  # noqa: E402
+from calibrate.intrinsics import calibrate
+from calibrate.rim import find_rim
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "scenes" / "examples" / "dataset-calibration-rig.json"
@@ -71,7 +71,7 @@ lights = [1, 3]
 power = [3.0, 6.0]
 light_size = [0.03, 0.06]
 [sensor]
-exposure = 0.7
+exposure = 0.65
 monochrome = true
 gain_dn = [0.01, 0.02]
 read_noise_dn = [0.6, 1.0]
@@ -79,7 +79,7 @@ blur_sigma_px = [0.4, 0.9]
 vignetting = [0.0, 0.2]
 rim_soft_px = [7.5, 15.0]
 housing_dn = [10.0, 35.0]
-housing_width_px = [15.0, 40.0]
+housing_width_px = 1000.0  # the housing fills the frame outside the mirror
 encoding = "srgb"
 """
 
@@ -87,6 +87,16 @@ encoding = "srgb"
 #: board distances from the reference camera, in squares, per set: as close as the real sets
 #: hold their boards (miniomni's span 86-100 degrees of view)
 NEAR = {"mei-para": (8.0, 14.0), "miniomni": (6.5, 10.0)}
+
+
+#: real ranges measured on four real catadioptric sets (issue 16's text); the mean level and
+#: the corner rate have none there: only the sets measured here bound them
+ISSUE_RANGE = {
+    "noise_dn": (0.6, 2.0),
+    "saturated_pct": (0.0, 2.0),
+    "rim_10_90_px": (7.5, 20.0),
+    "disc_fraction": (0.14, 0.24),
+}
 
 
 def noise_dn(img, annulus) -> float:
@@ -200,16 +210,18 @@ def main() -> int:
                     cv2.imwrite(str(a.save / f"{name}-{k}.png"), g)
             rows_out[name] = (real, rend)
             c = cal.camera
-            print(f"\n{name}: {len(grays)} real views {grays[0].shape[::-1]}, calibrated xi "
-                  f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views")  # fmt: skip
+            print(
+                f"\n{name}: {len(grays)} real views {grays[0].shape[::-1]}, calibrated xi "
+                f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views"
+            )
             print(f"  {'figure':<20}{'real':>10}{'rendered':>10}")
             for k in keys:
                 print(f"  {k:<20}{real[k]:>10.3f}{rend[k]:>10.3f}")
     if rows_out:
-        print("\nwithin the real range (min..max over the real sets):")
+        print("\nwithin the real range (the issue's four real sets and the sets measured here):")
         for k in keys:
-            lo = min(r[0][k] for r in rows_out.values())
-            hi = max(r[0][k] for r in rows_out.values())
+            lo = min(ISSUE_RANGE.get(k, (np.inf,))[0], *(r[0][k] for r in rows_out.values()))
+            hi = max(ISSUE_RANGE.get(k, (0, -np.inf))[1], *(r[0][k] for r in rows_out.values()))
             for name, (_, rend) in rows_out.items():
                 ok = lo <= rend[k] <= hi
                 print(f"  {k:<20}{name:<10} {rend[k]:8.3f} in [{lo:.3f}, {hi:.3f}]: {ok}")

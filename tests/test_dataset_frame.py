@@ -256,3 +256,41 @@ def test_segments_hit_cylinder_against_dense_sampling(rng):
     inside = (X[..., 0] ** 2 + X[..., 1] ** 2 <= 0.04) & (X[..., 2] >= 0.1) & (X[..., 2] <= 0.6)
     want = inside.any(axis=1)
     assert want.sum() > 20 and (got != want).sum() <= 2  # grazing segments: the walk's step
+
+
+def test_visible_ceiling_lights_saturate_and_new_keys_keep_old_hashes(tmp_path):
+    """``lighting.visible_lights``: emitter-mode samples show the lights as saturating ceiling
+    panels (refused with path lighting); a spec without the new keys hashes as before."""
+    from omnistereo.dataset.sample import make_sample
+
+    base = """
+[dataset]
+samples = 2
+seed = 4
+image_size = 48
+spp = 1
+[rig]
+cameras = 2
+axis = "up"
+[scene.boards]
+count = 0
+"""
+    plain = parse_spec(read_toml(_write(tmp_path, base, "a.toml")), "spec")
+    same = base + "[lighting]\nvisible_lights = false\nlight_size = [0.1, 0.25]\n"
+    assert spec_hash(parse_spec(read_toml(_write(tmp_path, same, "b.toml")), "s")) == spec_hash(
+        plain
+    )
+    lit = base + "[lighting]\nvisible_lights = true\nlights = 2\npower = 5.0\n"
+    lit += "light_size = [0.1, 0.15]\n"
+    spec = parse_spec(read_toml(_write(tmp_path, lit, "c.toml")), "spec")
+    files = make_sample(spec, 0)
+    labels = json.loads(files["labels.json"])
+    assert labels["lighting"]["lights"] == 2 and labels["lighting"]["visible_lights"]
+    img = cv2.imdecode(np.frombuffer(files["cam0.png"], np.uint8), cv2.IMREAD_UNCHANGED)
+    ref = cv2.imdecode(
+        np.frombuffer(make_sample(plain, 0)["cam0.png"], np.uint8), cv2.IMREAD_UNCHANGED
+    )
+    assert (img == 255).mean() > 0.005 and (ref == 255).mean() == 0
+    bad = lit.replace("[lighting]\n", '[lighting]\nmode = "path"\n')
+    p = _write(tmp_path, bad, "d.toml")
+    assert main(["dataset", str(p), "--out", str(tmp_path / "never")]) == 2
