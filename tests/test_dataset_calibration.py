@@ -24,7 +24,7 @@ from tests.tolerances import TOL
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "scenes" / "examples" / "dataset-calibration.toml"
 #: small enough for make test, large enough for every camera to find its boards
-SIZE, SAMPLES = 320, 8
+SIZE, SAMPLES = 320, 10
 
 
 def _small_spec(tmp_path) -> Path:

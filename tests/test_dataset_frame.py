@@ -294,3 +294,59 @@ count = 0
     bad = lit.replace("[lighting]\n", '[lighting]\nmode = "path"\n')
     p = _write(tmp_path, bad, "d.toml")
     assert main(["dataset", str(p), "--out", str(tmp_path / "never")]) == 2
+
+
+def test_radial_defocus_grows_to_the_rim():
+    """``defocus_px``: the blur's sigma is ``blur_sigma_px`` at the circle's centre and grows
+    as (r / R)^2 to ``blur_sigma_px + defocus_px`` (measured on the spread of single lit
+    pixels, off-centre circle)."""
+    from omnistereo.dataset.frame import Circle
+    from omnistereo.dataset.sensor import DEFOCUS_LEVELS, apply_sensor, sensor_params
+    from omnistereo.dataset.spec import SensorSection
+
+    circ = Circle(240, 200, 110.0, 96.0, 90.0)
+    p = sensor_params(None, SensorSection(blur_sigma_px=0.8, defocus_px=2.4))
+    img = np.zeros((200, 240, 3))
+    spots = []
+    for j in (0, 2, DEFOCUS_LEVELS - 2):
+        r = circ.radius * math.sqrt(j / (DEFOCUS_LEVELS - 1))
+        u, v = round(circ.cx + r), round(circ.cy)
+        img[v, u] = 1.0
+        spots.append((u, v, math.hypot(u - circ.cx, v - circ.cy) / circ.radius))
+    x = apply_sensor(img, p, None, np.ones((200, 240), bool), circ)[..., 0]
+    yy, xx = np.mgrid[-12:13, -12:13]
+    for u, v, rr in spots:
+        w = x[v - 12 : v + 13, u - 12 : u + 13]
+        sig = math.sqrt((w * yy**2).sum() / w.sum())  # across the radius: one level
+        want = 0.8 + 2.4 * rr**2
+        assert abs(sig / want - 1) < 0.06, (rr, sig, want)
+
+
+def test_boards_with_unresolvable_squares_are_flagged(tmp_path):
+    """``boards.min_square_px``: each board's least corner spacing per camera is recorded
+    and a board is flagged when too few cameras see it whole with squares that large."""
+    from omnistereo.dataset.sample import make_sample
+
+    text = """
+[dataset]
+samples = 1
+seed = 11
+image_size = 64
+spp = 1
+[scene.boards]
+rows = 4
+cols = 5
+square = 0.15
+distance = [1.3, 1.6]
+min_cameras = 1
+min_square_px = {px}
+"""
+    out = {}
+    for px in (0.5, 500.0):
+        spec = parse_spec(read_toml(_write(tmp_path, text.format(px=px), f"{px}.toml")), "s")
+        (t,) = json.loads(make_sample(spec, 0)["labels.json"])["targets"]
+        out[px] = t
+    seen = {c: v for c, v in out[0.5]["square_px"].items() if v is not None}
+    assert seen and all(0.5 < v < 500 for v in seen.values())
+    assert not out[0.5]["flagged"] and out[0.5]["seen_whole_by"]
+    assert out[500.0]["flagged"] and out[500.0]["seen_whole_by"] == []

@@ -223,6 +223,23 @@ def valid_mask(entry) -> np.ndarray:
     return ok.reshape(W, W) & _rim(W)
 
 
+def corner_spacing(vis, board) -> dict:
+    """``{camera: the least image distance between neighbouring visible corners of
+    ``board``, px (None when no two neighbours are seen)}``."""
+    out = {}
+    for cam, per in vis.items():
+        uv = per[board.name][0].reshape(board.rows, board.cols, 2)
+        d = np.concatenate(
+            [
+                np.linalg.norm(np.diff(uv, axis=0), axis=-1).ravel(),
+                np.linalg.norm(np.diff(uv, axis=1), axis=-1).ravel(),
+            ]
+        )
+        d = d[np.isfinite(d)]
+        out[cam] = float(d.min()) if len(d) else None
+    return out
+
+
 def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> dict[str, bytes]:
     """Render sample ``index`` of ``spec`` (a :class:`Spec` or its canonical JSON) and return
     its files, ``meta.json`` included. A pure function of (spec, index)."""
@@ -339,6 +356,13 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         for b in boards
     }
     min_c = spec.scene.boards.min_cameras if sc["board_required"] is None else sc["board_required"]
+    min_px = spec.scene.boards.min_square_px
+    square_px = {}
+    if min_px is not None:  # squares too small to resolve: the camera does not count
+        square_px = {b.name: corner_spacing(vis, b) for b in boards}
+        for b in boards:
+            small = {c for c, v in square_px[b.name].items() if v is None or v < min_px}
+            whole[b.name] = [c for c in whole[b.name] if c not in small]
     role = {} if sc["board_role"] is None else {"role": sc["board_role"]}
     labels = {
         "cameras": cams_labels,
@@ -350,6 +374,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 seen_whole_by=whole[b.name],
                 flagged=len(whole[b.name]) < min_c,
                 **role,
+                **({"square_px": square_px[b.name]} if min_px is not None else {}),
             )
             for k, b in enumerate(boards)
         ],

@@ -1,4 +1,5 @@
-"""The sensor model: vignetting, blur, photon and additive noise, sRGB or linear encoding,
+"""The sensor model: vignetting, blur or radial defocus, photon and additive noise, sRGB or
+linear encoding,
 quantization (linear radiance in, sensor signal and integer images out)."""
 
 from __future__ import annotations
@@ -42,7 +43,42 @@ def sensor_params(rng, s: SensorSection) -> dict:
     if s.housing_dn is not None:
         p["housing_dn"] = _u(rng, s.housing_dn)
         p["housing_width_px"] = _u(rng, s.housing_width_px)
+    if s.defocus_px is not None:
+        p["defocus_px"] = _u(rng, s.defocus_px)
     return p
+
+
+#: blur levels between the centre's and the rim's sigma that radial defocus blends
+DEFOCUS_LEVELS = 6
+
+
+def _blur(x, sigma):
+    import cv2
+
+    if sigma <= 0:
+        return x
+    return cv2.GaussianBlur(x, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+
+
+def _defocus(x, base, extra, circle):
+    """Radially varying Gaussian blur, a stated approximation of a mirror's defocus (field
+    curvature): sigma(r) = ``base`` + ``extra`` (r / R)^2 about the circle's centre (R its
+    radius; beyond the rim ``base + extra``), blended linearly between
+    :data:`DEFOCUS_LEVELS` uniformly blurred copies."""
+    t = np.clip(_radius2_open(circle), 0.0, 1.0) * (DEFOCUS_LEVELS - 1)  # (r/R)^2 levels
+    k = np.minimum(np.floor(t).astype(int), DEFOCUS_LEVELS - 2)
+    w = t - k
+    if x.ndim == 3:
+        w = w[..., None]
+    out = np.zeros_like(x)
+    for j in range(DEFOCUS_LEVELS):
+        sel = (k == j)[..., None] if x.ndim == 3 else k == j
+        sel_next = (k == j - 1)[..., None] if x.ndim == 3 else k == j - 1
+        if not (sel.any() or sel_next.any()):
+            continue
+        b = _blur(x, base + extra * j / (DEFOCUS_LEVELS - 1))
+        out += np.where(sel, (1.0 - w) * b, 0.0) + np.where(sel_next, w * b, 0.0)
+    return out
 
 
 #: Rec. 709 luma weights (linear RGB -> one channel) of ``monochrome`` sensors
@@ -71,7 +107,9 @@ def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray, circle=None)
     if p["vignetting"] > 0:
         v = 1.0 - p["vignetting"] * _radius2(circle)
         x *= v if x.ndim == 2 else v[..., None]
-    if p["blur_sigma_px"] > 0:
+    if p.get("defocus_px", 0.0) > 0:
+        x = _defocus(x, p["blur_sigma_px"], p["defocus_px"], circle)
+    elif p["blur_sigma_px"] > 0:
         x = cv2.GaussianBlur(x, (0, 0), p["blur_sigma_px"], borderType=cv2.BORDER_REPLICATE)
     keep = inside
     if "rim_soft_px" in p or "housing_dn" in p:
@@ -100,6 +138,15 @@ def _rim_and_housing(x, p, inside, circle):
     ring = r <= R + p.get("housing_width_px", 0.0) if "housing_dn" in p else inside
     x = x * s + level * (1.0 - s) * (ring if x.ndim == 2 else ring[..., None])
     return x, ring | inside
+
+
+@lru_cache(maxsize=8)
+def _radius2_open(circle) -> np.ndarray:
+    """(H, W) squared distance from the circle's centre in units of its radius (read-only)."""
+    y, xx = np.mgrid[0 : circle.height, 0 : circle.width]
+    r2 = ((xx - circle.cx) ** 2 + (y - circle.cy) ** 2) / circle.radius**2
+    r2.flags.writeable = False
+    return r2
 
 
 @lru_cache(maxsize=8)

@@ -141,6 +141,9 @@ class BoardsSection(_S):
     rim_fraction: Range = (0.25, 0.85)  # calibration: image radius / rim radius of its centre
     #: least gap (metres) between a board's circumscribed sphere and every camera
     clearance: Num = Field(default=0.2, ge=0.0, le=10.0)
+    #: least corner spacing in pixels for a camera to count as seeing a board (None: any);
+    #: a board that fewer than its cameras see so is flagged (corners closer are unresolvable)
+    min_square_px: Num | None = Field(default=None, gt=0.0, le=1000.0)
 
     @model_validator(mode="after")
     def _ok(self):
@@ -215,6 +218,8 @@ class SensorSection(_S):
     noise_sigma: Range = 0.0  # additive Gaussian, fraction of full scale
     photons: Range | None = None  # full-scale photon count (Poisson noise); None: off
     blur_sigma_px: Range = 0.0
+    #: radial defocus: the blur's sigma grows by this at the rim, as (r / R)^2 (None: off)
+    defocus_px: Range | None = None
     vignetting: Range = 0.0  # relative loss of brightness at the rim
     exposure: Range = 1.0  # gain on the rendered radiance before noise and clipping
     #: Poisson-Gaussian sensor in 8-bit DN: ``gain_dn`` DN per electron (shot noise at
@@ -238,6 +243,8 @@ class SensorSection(_S):
         if self.photons is not None:
             _check_range(self.photons, "photons", 1.0, 1e9)
         _check_range(self.blur_sigma_px, "blur_sigma_px", 0.0, 50.0)
+        if self.defocus_px is not None:
+            _check_range(self.defocus_px, "defocus_px", 0.0, 50.0)
         _check_range(self.vignetting, "vignetting", 0.0, 1.0)
         _check_range(self.exposure, "exposure", 1e-3, 1e3)
         if self.gain_dn is not None:
@@ -509,6 +516,7 @@ LATER_KEYS = {
         "near": [0.6, 1.2],
         "rim_fraction": [0.25, 0.85],
         "clearance": 0.2,
+        "min_square_px": None,
     },
     ("lighting",): {"visible_lights": False, "light_size": [0.1, 0.25]},
     ("sensor",): {
@@ -520,6 +528,7 @@ LATER_KEYS = {
         "rim_soft_px": None,
         "housing_dn": None,
         "housing_width_px": 0.0,
+        "defocus_px": None,
     },
 }
 
