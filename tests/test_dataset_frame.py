@@ -198,6 +198,19 @@ def test_frame_dataset_sample_is_consistent(tmp_path):
 
 
 @pytest.mark.slow
+def test_frame_dataset_two_workers_byte_identical(tmp_path):
+    """A fixed rig on a real frame with 2 workers: the same bytes as 1 worker."""
+    from tests.test_dataset import _trees_equal
+
+    spec = _frame_spec(tmp_path)
+    a, b = tmp_path / "A", tmp_path / "B"
+    for out, w in ((a, "1"), (b, "2")):
+        argv = ["dataset", str(spec), "--out", str(out), "--limit", "3", "--workers", w]
+        assert main([*argv, "--no-progress"]) == 0
+    assert _trees_equal(a, b) == []
+
+
+@pytest.mark.slow
 def test_calibrated_camera_renders_and_corners_reproject(tmp_path):
     """``frame.calibration``: every camera is a ``calibrate`` result's camera (Mei with
     distortion); its rendered board corners, found by cornerSubPix, sit on the model's
@@ -314,7 +327,7 @@ def test_radial_defocus_grows_to_the_rim():
         img[v, u] = 1.0
         spots.append((u, v, math.hypot(u - circ.cx, v - circ.cy) / circ.radius))
     x = apply_sensor(img, p, None, np.ones((200, 240), bool), circ)[..., 0]
-    yy, xx = np.mgrid[-12:13, -12:13]
+    yy = np.mgrid[-12:13, -12:13][0]
     for u, v, rr in spots:
         w = x[v - 12 : v + 13, u - 12 : u + 13]
         sig = math.sqrt((w * yy**2).sum() / w.sum())  # across the radius: one level

@@ -111,12 +111,13 @@ class Dataset:
     """A dataset directory as a sequence of samples.
 
     ``Dataset(DIR)[i]`` is a dict: ``index``, ``labels`` (labels.json), ``meta``, ``rig``
-    (rig.json as a dict), ``cameras`` (names), and per camera ``images[cam]`` ((W, W, 3)
-    uint8/uint16 RGB or float32 EXR), ``depth[cam]`` ((W, W) float32 metres, NaN where
-    nothing was hit), ``position[cam]``, ``normal[cam]`` ((W, W, 3) float32),
-    ``instance[cam]`` ((W, W) uint16) and ``mixed[cam]`` ((W, W) bool: pixels whose samples
-    hit different shapes, where depth, position and normal blend two surfaces) and
-    ``valid[cam]`` ((W, W) bool, with a camera body: inside the rim and off its dark disc),
+    (rig.json as a dict), ``cameras`` (names), and per camera ``images[cam]`` ((H, W, 3)
+    uint8/uint16 RGB or float32 EXR; (H, W) monochrome; H = W but on a ``[frame]``),
+    ``depth[cam]`` ((H, W) float32 metres, NaN where nothing was hit), ``position[cam]``,
+    ``normal[cam]`` ((H, W, 3) float32), ``instance[cam]`` ((H, W) uint16) and
+    ``mixed[cam]`` ((H, W) bool: pixels whose samples hit different shapes, where depth,
+    position and normal blend two surfaces) and ``valid[cam]`` ((H, W) bool, with a camera
+    body or a calibrated camera: inside the rim and off its dark disc),
     each present when the dataset wrote it. EXRs are read with numpy (:func:`read_exr`), no
     Mitsuba. ``uv`` holds the observations as arrays: ``uv[cam][board]`` (n, 2) float64 with
     NaN where unseen.
