@@ -363,3 +363,49 @@ min_square_px = {px}
     assert seen and all(0.5 < v < 500 for v in seen.values())
     assert not out[0.5]["flagged"] and out[0.5]["seen_whole_by"]
     assert out[500.0]["flagged"] and out[500.0]["seen_whole_by"] == []
+
+
+def test_hands_over_boards_hide_corners_and_windows_face_the_room(tmp_path, rng):
+    """``boards.hands``: a hand-like prop in front of each board's patterned side, over its
+    edge; the corners it hides are unseen in the labels' visibility. ``lighting.windows``:
+    wall panels inside the room facing into it. Without the keys, the spec hashes as before."""
+    from omnistereo.dataset.sample import window_quads
+    from omnistereo.dataset.scene import visibility
+    from render import world
+
+    text = FRAME_SPEC.format(rig=RIG.as_posix()).replace(
+        "tilt_deg = [0.0, 30.0]\n", "tilt_deg = [0.0, 30.0]\nhands = 1.0\n"
+    )
+    spec = parse_spec(read_toml(_write(tmp_path, text, "h.toml")), "spec", tmp_path)
+    plain = parse_spec(read_toml(_frame_spec(tmp_path)), "spec", tmp_path)
+    same = FRAME_SPEC.format(rig=RIG.as_posix()) + "\n[lighting]\nwindows = 0\n"
+    same = same.replace("tilt_deg = [0.0, 30.0]\n", "tilt_deg = [0.0, 30.0]\nhands = 0.0\n")
+    assert spec_hash(parse_spec(read_toml(_write(tmp_path, same, "s.toml")), "s", tmp_path)) == (
+        spec_hash(plain)
+    )
+    hidden = 0
+    for i in range(6):
+        sc = scene_of_sample(spec, i)
+        (b,) = sc["boards"]
+        hands = [p for p in sc["props"] if p.kind == "hand"]
+        assert len(hands) == 1
+        _, _, n = b.frame()
+        d = (hands[0].vertices - np.asarray(b.center)) @ n
+        assert d.min() > 0.0 and d.max() < 0.2  # in front of the patterned side, close
+        vis = visibility(sc["rig"], sc["boards"], sc["props"], sc["hardware"])
+        for e in sc["rig"].cameras:
+            h = world.hidden_by_props(e.position, b.corners_world(), hands)
+            assert not (vis[e.name][b.name][1] & h).any()
+            hidden += int(h.sum())
+        # the same scene without hands differs only by the hands
+        assert sc["boards"][0].center == scene_of_sample(plain, i)["boards"][0].center
+    assert hidden > 0
+    lo, hi = np.array([-2.0, -3.0, 0.0]), np.array([2.0, 3.0, 2.8])
+    V, F = window_quads(lo, hi, rng, 5)
+    assert V.shape == (20, 3) and F.shape == (10, 3)
+    assert np.all(V >= lo) and np.all(V <= hi)
+    mid = (lo + hi) / 2
+    for f in F:
+        a, b_, c = V[f]
+        nrm = np.cross(b_ - a, c - a)
+        assert nrm @ (mid - a) > 0  # facing into the room

@@ -131,11 +131,49 @@ def npy_bytes(arr: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def _lights_in_frame(lo, hi, state, count, power, size, frame):
-    """The sample's lights as one mesh in the renderer's frame (a ``frame -> shape`` callable
-    for :func:`render.engine.render_camera`'s ``extra_shapes``)."""
+def _lights_in_frame(lo, hi, state, count, power, size, windows, frame):
+    """The sample's lights (and windows) as one mesh in the renderer's frame (a
+    ``frame -> shape`` callable for :func:`render.engine.render_camera`'s ``extra_shapes``)."""
     rng = np.random.default_rng(state)
-    return world.lights(lo, hi, rng, count, power, frame, size=size)["lights"]
+    if not windows:
+        return world.lights(lo, hi, rng, count, power, frame, size=size)["lights"]
+    prop = world.light_prop(lo, hi, rng, count, power, size)
+    V, F = window_quads(lo, hi, rng, windows)
+    prop.faces = np.concatenate([prop.faces, F + len(prop.vertices)])
+    prop.vertices = np.concatenate([prop.vertices, V])
+    return world.prop_shapes([prop], "emitter", 1.0, frame)["lights"]
+
+
+def window_quads(lo, hi, rng, count: int):
+    """``count`` windows: rectangles 0.6-1.5 m wide and 0.8-1.4 m high, their sill 0.7-1.2 m
+    above the floor, 1 mm inside a random side wall and facing into the room (area emitters
+    emit along their normal), as ((4 count, 3) vertices, (2 count, 3) faces)."""
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    V, F = [], []
+    for k in range(int(count)):
+        axis, end = int(rng.integers(2)), int(rng.integers(2))  # the wall: x or y, lo or hi
+        other = 1 - axis
+        span = hi[other] - lo[other]
+        w = min(rng.uniform(0.6, 1.5), 0.8 * span)
+        h = min(rng.uniform(0.8, 1.4), 0.6 * (hi[2] - lo[2]))
+        z0 = min(rng.uniform(0.7, 1.2), hi[2] - h - 0.05)
+        c = rng.uniform(lo[other] + w / 2 + 0.05, hi[other] - w / 2 - 0.05)
+        wall = (hi if end else lo)[axis] + (-1e-3 if end else 1e-3)
+        quad = []
+        for a, b in ((-1, 0), (1, 0), (1, 1), (-1, 1)):
+            p = np.zeros(3)
+            p[axis], p[other], p[2] = wall, c + a * w / 2, z0 + b * h
+            quad.append(p)
+        inward = np.zeros(3)
+        inward[axis] = -1.0 if end else 1.0
+        b0 = 4 * k
+        tri = [(b0, b0 + 1, b0 + 2), (b0, b0 + 2, b0 + 3)]
+        n = np.cross(quad[1] - quad[0], quad[2] - quad[0])
+        if n @ inward < 0:
+            tri = [(i, k_, j) for i, j, k_ in tri]
+        V += quad
+        F += tri
+    return np.array(V, dtype=float).reshape(-1, 3), np.array(F, dtype=int).reshape(-1, 3)
 
 
 def _lit_boards(boards, frame=None) -> dict:
@@ -272,11 +310,12 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             lighting=lighting,
             brightness=sc["wall_brightness"],
         )
-        if (lighting == "path" or spec.lighting.visible_lights) and n_l > 0:
+        n_w = sc["windows"]
+        if (lighting == "path" or spec.lighting.visible_lights) and (n_l > 0 or n_w > 0):
             # the same lights for every camera: a generator from one fixed state
             size = tuple(spec.lighting.light_size)
             shapes["lights"] = partial(
-                _lights_in_frame, lo, hi, light_state, n_l, light_power, size
+                _lights_in_frame, lo, hi, light_state, n_l, light_power, size, n_w
             )
         if lighting == "path":
             shapes.update(_lit_boards(boards))
@@ -401,6 +440,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 else {}
             ),
             **({"visible_lights": True} if spec.lighting.visible_lights else {}),
+            **({"windows": sc["windows"]} if sc["windows"] else {}),
         },
         "sensor": sc["sensor"],
         "render": {

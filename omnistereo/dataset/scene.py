@@ -321,6 +321,53 @@ def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int, hardw
     return ([] if best is None else [best]), need, ("rig" if whole_rig else f"near {ref}")
 
 
+#: the stream of the hand-like occluders within a sample: ``SeedSequence([seed, i])``'s child
+#: 8 (0-6 the sample's first streams, 7 the frames)
+HANDS_CHILD = 8
+
+
+def hand_props(rng, boards, probability: float, first_id: int) -> list[world.Prop]:
+    """Hand-like occluders over the boards' edges (issue 16, item 6): with ``probability``
+    per board, a skin-coloured capsule (radius 35-50 mm, 15-25 cm long: a hand and wrist)
+    2-6 cm in front of the board's patterned side, reaching across a random point of its
+    outer edge past the white border over 0.5-2 squares, as a hand holding it. Props: they
+    occlude in the labels."""
+    import trimesh
+
+    out = []
+    for b in boards:
+        if rng.random() >= probability:
+            continue
+        right, up, n = b.frame()
+        hw, hh = b.board_half_size
+        side = int(rng.integers(4))
+        t = rng.uniform(-0.8, 0.8)
+        edge = [(hw, t * hh), (-hw, t * hh), (t * hw, hh), (t * hw, -hh)][side]
+        inward = [-right, right, -up, up][side]  # from that edge into the board
+        radius = rng.uniform(0.035, 0.05)
+        length = rng.uniform(0.15, 0.25)
+        # how far the hand reaches onto the board: past the white border, over 0.5-2 squares
+        border = b.board_half_size[0] - b.pattern_half_size[0]
+        reach = min(border + rng.uniform(0.5, 2.0) * b.square, 0.8 * length)
+        gap = rng.uniform(0.02, 0.06) + radius
+        c = np.asarray(b.center) + edge[0] * right + edge[1] * up
+        centre = c + (reach - length / 2) * inward + gap * n
+        mesh = trimesh.creation.capsule(height=length, radius=radius, count=[10, 10])
+        z = inward  # the capsule's axis (its local z) across the edge
+        x = np.cross(n, z)
+        R = np.stack([x, np.cross(z, x), z], axis=1)
+        V = np.asarray(mesh.vertices, dtype=float) @ R.T + centre
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, centre
+        tone = rng.uniform(0.55, 0.9)
+        colour = (tone, 0.75 * tone, 0.62 * tone)
+        out.append(
+            world.Prop(f"hand{len(out)}", "hand", V, np.asarray(mesh.faces), colour,
+                       first_id + len(out), "diffuse", T)
+        )  # fmt: skip
+    return out
+
+
 def real_frame_rig(spec: Spec, rig: Rig, index: int) -> Rig:
     """``rig``'s designed cameras on the spec's real frame (:mod:`omnistereo.dataset.frame`):
     a fixed rig's frames from the dataset's frame stream (the same in every sample), a random
@@ -387,6 +434,11 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         keep,
         first_id=len(boards) + 1,
     )
+    hands = spec.scene.boards.hands
+    if hands > 0:
+        ss_h = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(HANDS_CHILD,))
+        props = props + hand_props(np.random.default_rng(ss_h), boards, hands, len(boards)
+                                   + len(props) + 1)  # fmt: skip
     r_light = np.random.default_rng(s_light)
     # count, power, and the state every camera's light generator starts from
     lights = (
@@ -394,6 +446,7 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         _u(r_light, spec.lighting.power),
         s_light.spawn(1)[0].generate_state(4),
     )
+    windows = _i(r_light, spec.lighting.windows)  # drawn last: specs without keep their draws
     n_cam = len(rig.cameras)
     render_seeds = [int(s) for s in s_render.generate_state(n_cam)]
     return {
@@ -415,6 +468,7 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         "board_role": role,
         "props": props,
         "lights": lights,
+        "windows": windows,
         "render_seeds": render_seeds,
         "sensor_seeds": s_sensor.spawn(n_cam),
         "sensor": sensor_params(np.random.default_rng(s_sensor), spec.sensor),

@@ -144,6 +144,9 @@ class BoardsSection(_S):
     #: least corner spacing in pixels for a camera to count as seeing a board (None: any);
     #: a board that fewer than its cameras see so is flagged (corners closer are unresolvable)
     min_square_px: Num | None = Field(default=None, gt=0.0, le=1000.0)
+    #: probability per board of a hand-like occluder over its edge (a prop: labels hide the
+    #: corners behind it)
+    hands: Num = Field(default=0.0, ge=0.0, le=1.0)
 
     @model_validator(mode="after")
     def _ok(self):
@@ -205,12 +208,15 @@ class LightingSection(_S):
     visible_lights: bool = False
     #: each light's half side, a fraction of the room's smaller horizontal side
     light_size: tuple[Num, Num] = (0.1, 0.25)
+    #: windows: bright panels in the side walls, part of the one light mesh (``power``)
+    windows: IntRange = 0
 
     @model_validator(mode="after")
     def _ok(self):
         _check_range(self.lights, "lights", 0, 16)
         _check_range(self.power, "power", 0.0, 1e6)
         _check_range(self.light_size, "light_size", 0.001, 0.5)
+        _check_range(self.windows, "windows", 0, 16)
         return self
 
 
@@ -517,8 +523,9 @@ LATER_KEYS = {
         "rim_fraction": [0.25, 0.85],
         "clearance": 0.2,
         "min_square_px": None,
+        "hands": 0.0,
     },
-    ("lighting",): {"visible_lights": False, "light_size": [0.1, 0.25]},
+    ("lighting",): {"visible_lights": False, "light_size": [0.1, 0.25], "windows": 0},
     ("sensor",): {
         "exposure": 1.0,
         "gain_dn": None,
