@@ -409,3 +409,18 @@ def test_hands_over_boards_hide_corners_and_windows_face_the_room(tmp_path, rng)
         a, b_, c = V[f]
         nrm = np.cross(b_ - a, c - a)
         assert nrm @ (mid - a) > 0  # facing into the room
+
+
+def test_housing_level_is_the_encoded_images():
+    """``housing_dn`` is the 8-bit level of the written image, sRGB encoded or linear."""
+    from omnistereo.dataset.frame import Circle
+    from omnistereo.dataset.sensor import apply_sensor, quantize, sensor_params
+    from omnistereo.dataset.spec import SensorSection
+
+    circ = Circle(80, 60, 40.0, 29.5, 25.0)
+    for enc in ("srgb", "linear"):
+        s = SensorSection(housing_dn=25.0, housing_width_px=100.0, encoding=enc)
+        x = apply_sensor(np.full((60, 80, 3), 0.5), sensor_params(None, s), None,
+                         circ.inside(), circ)  # fmt: skip
+        img = quantize(x, enc, 8)
+        assert np.all(img[circ.radius_map() > circ.radius + 1] == 25), enc

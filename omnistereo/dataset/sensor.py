@@ -19,6 +19,12 @@ def srgb_encode(x: np.ndarray) -> np.ndarray:
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
 
 
+def srgb_decode(y: float) -> float:
+    """sRGB-encoded [0, 1] -> linear (the inverse of :func:`srgb_encode`)."""
+    y = min(max(float(y), 0.0), 1.0)
+    return y / 12.92 if y <= 0.04045 else ((y + 0.055) / 1.055) ** 2.4
+
+
 def sensor_params(rng, s: SensorSection) -> dict:
     p = {
         "noise_sigma": _u(rng, s.noise_sigma),
@@ -130,6 +136,8 @@ def _rim_and_housing(x, p, inside, circle):
     R = circle.radius
     r = circle.radius_map()
     level = p.get("housing_dn", 0.0) / 255.0
+    if p.get("encoding") == "srgb":  # the stated 8-bit level is the encoded image's
+        level = srgb_decode(level)
     w = 1.25 * p.get("rim_soft_px", 0.0)
     s = np.clip((R - r) / w, 0.0, 1.0) if w > 0 else inside.astype(float)
     s = np.where(inside, s, 0.0)
