@@ -227,6 +227,9 @@ def test_calibrated_camera_renders_and_corners_reproject(tmp_path):
     # 16 spp (4 leave the edges' anti-aliasing noisy: 0.11 px mean at 4 spp, measured)
     head = head.replace("spp = 4", "spp = 16")
     spec = _write(tmp_path, head + '[frame]\ncalibration = "calib.json"\n' + boards)
+    parsed = parse_spec(read_toml(spec), "spec", tmp_path)
+    assert parsed.frame.camera["k1"] == -0.08  # read once: workers get the camera itself
+    assert spec_hash(spec_from_wire(spec_wire(parsed))) == spec_hash(parsed)
     out = tmp_path / "D"
     assert main(["dataset", str(spec), "--out", str(out), "--limit", "1", "--no-progress"]) == 0
     errs = []
@@ -235,6 +238,7 @@ def test_calibrated_camera_renders_and_corners_reproject(tmp_path):
         labels = json.loads((d / "labels.json").read_text())
         for name, lab in labels["cameras"].items():
             assert lab["rig"]["k1"] == -0.08 and lab["opencv_omnidir"]["D"][0] == -0.08
+            assert "hardware" not in lab  # a given calibrated camera has no designed mirror
             g = cv2.imread(str(d / f"{name}.png"), cv2.IMREAD_GRAYSCALE).astype(np.float32)
             for pts in labels["observations"][name].values():
                 uv = np.array([p for p in pts if p is not None], dtype=float).reshape(-1, 2)

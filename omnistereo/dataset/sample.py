@@ -21,6 +21,7 @@ Files of a sample (``<cam>`` = camera name):
 ``<cam>_position.exr``      world position of the hit, metres
 ``<cam>_normal.exr``        world shading normal
 ``<cam>_<aov>.npy``         with ``npy``: each AOV above also as a float32 ``.npy`` (numpy alone)
+``<cam>_valid.png``         with a camera body or a calibrated camera: 255 on the valid pixels
 ``<cam>_instance.png``      16-bit instance id: 0 walls/nothing, boards and props as in
                             ``labels.json``, 65535 where a pixel's samples hit different shapes
 ``labels.json``             the render contract's labels plus board poses, props, room, lighting,
@@ -383,9 +384,10 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 else {}
             ),
             **({"valid": fn["valid"]} if real else {}),
+            # a designed camera on a real frame: what it is built from
             **(
                 {"hardware": hardware_label(hardware[e.name])}
-                if real and hardware[e.name] is not e
+                if real and hardware[e.name] is not e and spec.frame.camera is None
                 else {}
             ),
         }
