@@ -428,3 +428,33 @@ def test_housing_level_is_the_encoded_images():
                          circ.inside(), circ)  # fmt: skip
         img = quantize(x, enc, 8)
         assert np.all(img[circ.radius_map() > circ.radius + 1] == 25), enc
+
+
+@pytest.mark.slow
+def test_real_camera_example_small(tmp_path):
+    """The shipped real-camera example at a quarter of its frame: one-channel PNG and JPEG
+    of the frame's size, the circle cut top and bottom, a dark disc of 0.14-0.24 of the rim
+    radius (as real sets show), the housing at its stated level outside the rim."""
+    ex = ROOT / "scenes" / "examples" / "dataset-real-camera.toml"
+    text = ex.read_text().replace('file = "dataset-calibration-rig.json"', f'file = "{RIG}"')
+    text = text.replace("width = 800", "width = 200").replace("height = 600", "height = 150")
+    text = text.replace("rim_px = [300.0, 320.0]", "rim_px = [75.0, 80.0]")
+    text = text.replace("[[-25.0, 25.0], [-12.0, 12.0]]", "[[-6.0, 6.0], [-3.0, 3.0]]")
+    text = text.replace("spp = 16", "spp = 2").replace("min_square_px = 4.0", "")
+    out = tmp_path / "R"
+    argv = ["dataset", str(_write(tmp_path, text)), "--out", str(out), "--limit", "1"]
+    assert main([*argv, "--no-progress"]) == 0
+    d = out / "samples" / "0000000"
+    labels = json.loads((d / "labels.json").read_text())
+    for e in load_rig(d / "rig.json").cameras:
+        m = e.camera().mask
+        assert 0.14 <= m.dead_radius / m.radius <= 0.24
+        png = cv2.imread(str(d / f"{e.name}.png"), cv2.IMREAD_UNCHANGED)
+        jpg = cv2.imread(str(d / f"{e.name}.jpg"), cv2.IMREAD_UNCHANGED)
+        assert png.shape == jpg.shape == (150, 200)
+        valid = cv2.imread(str(d / f"{e.name}_valid.png"), cv2.IMREAD_UNCHANGED) > 0
+        assert valid[0].any() and valid[-1].any()
+        circ = circle_of(e.camera())
+        ring = circ.radius_map() > circ.radius + 3
+        level = labels["sensor"]["housing_dn"]
+        assert abs(np.median(png[ring]) - level) < 3  # noise and JPEG aside
