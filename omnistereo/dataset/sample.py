@@ -21,6 +21,7 @@ Files of a sample (``<cam>`` = camera name):
 ``<cam>_position.exr``      world position of the hit, metres
 ``<cam>_normal.exr``        world shading normal
 ``<cam>_<aov>.npy``         with ``npy``: each AOV above also as a float32 ``.npy`` (numpy alone)
+``<cam>_valid.png``         with a camera body or a calibrated camera: 255 on the valid pixels
 ``<cam>_instance.png``      16-bit instance id: 0 walls/nothing, boards and props as in
                             ``labels.json``, 65535 where a pixel's samples hit different shapes
 ``labels.json``             the render contract's labels plus board poses, props, room, lighting,
@@ -42,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from omnistereo.dataset.frame import circle_of, hardware_label
 from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
 from omnistereo.dataset.sensor import _rim, apply_sensor, quantize
 from omnistereo.dataset.spec import (
@@ -57,6 +59,7 @@ from omnistereo.dataset.spec import (
 )
 from render import world
 from render.labels import camera_label, target_label
+from scenes.camera import MeiCamera
 from scenes.outputs import encode_png, exr_bytes, json_bytes
 from scenes.rig import Rig
 
@@ -129,10 +132,49 @@ def npy_bytes(arr: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def _lights_in_frame(lo, hi, state, count, power, frame):
-    """The sample's lights as one mesh in the renderer's frame (a ``frame -> shape`` callable
-    for :func:`render.engine.render_camera`'s ``extra_shapes``)."""
-    return world.lights(lo, hi, np.random.default_rng(state), count, power, frame)["lights"]
+def _lights_in_frame(lo, hi, state, count, power, size, windows, frame):
+    """The sample's lights (and windows) as one mesh in the renderer's frame (a
+    ``frame -> shape`` callable for :func:`render.engine.render_camera`'s ``extra_shapes``)."""
+    rng = np.random.default_rng(state)
+    if not windows:
+        return world.lights(lo, hi, rng, count, power, frame, size=size)["lights"]
+    prop = world.light_prop(lo, hi, rng, count, power, size)
+    V, F = window_quads(lo, hi, rng, windows)
+    prop.faces = np.concatenate([prop.faces, F + len(prop.vertices)])
+    prop.vertices = np.concatenate([prop.vertices, V])
+    return world.prop_shapes([prop], "emitter", 1.0, frame)["lights"]
+
+
+def window_quads(lo, hi, rng, count: int):
+    """``count`` windows: rectangles 0.6-1.5 m wide and 0.8-1.4 m high, their sill 0.7-1.2 m
+    above the floor, 1 mm inside a random side wall and facing into the room (area emitters
+    emit along their normal), as ((4 count, 3) vertices, (2 count, 3) faces)."""
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    V, F = [], []
+    for k in range(int(count)):
+        axis, end = int(rng.integers(2)), int(rng.integers(2))  # the wall: x or y, lo or hi
+        other = 1 - axis
+        span = hi[other] - lo[other]
+        w = min(rng.uniform(0.6, 1.5), 0.8 * span)
+        h = min(rng.uniform(0.8, 1.4), 0.6 * (hi[2] - lo[2]))
+        z0 = min(rng.uniform(0.7, 1.2), hi[2] - h - 0.05)
+        c = rng.uniform(lo[other] + w / 2 + 0.05, hi[other] - w / 2 - 0.05)
+        wall = (hi if end else lo)[axis] + (-1e-3 if end else 1e-3)
+        quad = []
+        for a, b in ((-1, 0), (1, 0), (1, 1), (-1, 1)):
+            p = np.zeros(3)
+            p[axis], p[other], p[2] = wall, c + a * w / 2, z0 + b * h
+            quad.append(p)
+        inward = np.zeros(3)
+        inward[axis] = -1.0 if end else 1.0
+        b0 = 4 * k
+        tri = [(b0, b0 + 1, b0 + 2), (b0, b0 + 2, b0 + 3)]
+        n = np.cross(quad[1] - quad[0], quad[2] - quad[0])
+        if n @ inward < 0:
+            tri = [(i, k_, j) for i, j, k_ in tri]
+        V += quad
+        F += tri
+    return np.array(V, dtype=float).reshape(-1, 3), np.array(F, dtype=int).reshape(-1, 3)
 
 
 def _lit_boards(boards, frame=None) -> dict:
@@ -184,7 +226,7 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None
     ply = _tmpdir() if mode == "mesh" else None
     shapes.update(world.prop_shapes(ids, "emitter", 1.0, ply_dir=ply))
     for o in rig.cameras if rig is not None else ():  # other cameras' bodies: id 0
-        if o.name != entry.name:
+        if o.name != entry.name:  # (``rig``: the hardware, the designed entries)
             shapes.update(scn.body_shapes(o))
     r = render_camera(
         entry,
@@ -208,13 +250,33 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None
 
 
 def valid_mask(entry) -> np.ndarray:
-    """(W, W) bool: pixel centres inside the rim whose rays leave the viewpoint past the
-    camera's body (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule)."""
+    """(H, W) bool: pixel centres inside the rim whose rays leave the viewpoint past the
+    camera's body (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule); a
+    calibrated camera: inside its mask."""
     cam = entry.camera()
+    if isinstance(cam, MeiCamera):  # its mask: the mirror circle less the body's disc
+        return cam.valid_mask()
     W = cam.image_size
     v, u = np.mgrid[0:W, 0:W]
     _, _, ok = entry.rays(np.stack([u.ravel(), v.ravel()], 1).astype(float), cam)
     return ok.reshape(W, W) & _rim(W)
+
+
+def corner_spacing(vis, board) -> dict:
+    """``{camera: the least image distance between neighbouring visible corners of
+    ``board``, px (None when no two neighbours are seen)}``."""
+    out = {}
+    for cam, per in vis.items():
+        uv = per[board.name][0].reshape(board.rows, board.cols, 2)
+        d = np.concatenate(
+            [
+                np.linalg.norm(np.diff(uv, axis=0), axis=-1).ravel(),
+                np.linalg.norm(np.diff(uv, axis=1), axis=-1).ravel(),
+            ]
+        )
+        d = d[np.isfinite(d)]
+        out[cam] = float(d.min()) if len(d) else None
+    return out
 
 
 def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> dict[str, bytes]:
@@ -230,6 +292,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
     variant = ensure_variant(mode)
     sc = scene_of_sample(spec, index)
     rig: Rig = sc["rig"]
+    hardware = {o.name: o for o in sc["hardware"].cameras}  # the designed entries (bodies)
     check_camera_names([e.name for e in rig.cameras])
     boards, props = sc["boards"], sc["props"]
     lo, hi = sc["room"]
@@ -248,11 +311,16 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             lighting=lighting,
             brightness=sc["wall_brightness"],
         )
+        n_w = sc["windows"]
+        if (lighting == "path" or spec.lighting.visible_lights) and (n_l > 0 or n_w > 0):
+            # the same lights for every camera: a generator from one fixed state
+            size = tuple(spec.lighting.light_size)
+            shapes["lights"] = partial(
+                _lights_in_frame, lo, hi, light_state, n_l, light_power, size, n_w
+            )
         if lighting == "path":
-            if n_l > 0:  # the same lights for every camera: a generator from one fixed state
-                shapes["lights"] = partial(_lights_in_frame, lo, hi, light_state, n_l, light_power)
             shapes.update(_lit_boards(boards))
-        for o in rig.cameras:  # the other cameras' hardware (its own: render_camera)
+        for o in hardware.values():  # the other cameras' hardware (its own: render_camera)
             if o.name != e.name:
                 shapes.update(scn.body_shapes(o))
         if props:
@@ -273,13 +341,19 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             max_depth=spec.lighting.max_depth if lighting == "path" else None,
             aovs=aovs,
         )
-        inside = _rim(e.camera().image_size)
-        if e.body is not None:
+        cam = e.camera()
+        circle = circle_of(cam)
+        real = isinstance(cam, MeiCamera)  # a real frame: the mask is never the whole image
+        if e.body is not None or real:
             files[camera_files(e.name)["valid"]] = encode_png(
                 np.where(valid_mask(e), 255, 0).astype(np.uint8), rgb=False
             )
         sig = apply_sensor(
-            r.image, sc["sensor"], np.random.default_rng(sc["sensor_seeds"][k]), inside
+            r.image,
+            sc["sensor"],
+            np.random.default_rng(sc["sensor_seeds"][k]),
+            circle.inside(),
+            circle,
         )
         enc = sc["sensor"]["encoding"]
         fn = camera_files(e.name)
@@ -297,7 +371,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 if "npy" in outs:
                     files[fn[f"npy_{o}"]] = npy_bytes(getattr(r, o))
         if "instance" in outs:
-            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], rig)
+            hw = sc["hardware"]
+            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], hw)
             files[fn["instance"]] = encode_png(inst, rgb=False)
         image = next(fn[o] for o in ("png8", "png16", "jpeg", "exr") if o in outs)
         cams_labels[e.name] = {
@@ -308,13 +383,27 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 if e.body is not None
                 else {}
             ),
+            **({"valid": fn["valid"]} if real else {}),
+            # a designed camera on a real frame: what it is built from
+            **(
+                {"hardware": hardware_label(hardware[e.name])}
+                if real and hardware[e.name] is not e and spec.frame.camera is None
+                else {}
+            ),
         }
-    vis = visibility(rig, boards, props)
+    vis = visibility(rig, boards, props, sc["hardware"])
     whole = {
         b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
         for b in boards
     }
     min_c = spec.scene.boards.min_cameras if sc["board_required"] is None else sc["board_required"]
+    min_px = spec.scene.boards.min_square_px
+    square_px = {}
+    if min_px is not None:  # squares too small to resolve: the camera does not count
+        square_px = {b.name: corner_spacing(vis, b) for b in boards}
+        for b in boards:
+            small = {c for c, v in square_px[b.name].items() if v is None or v < min_px}
+            whole[b.name] = [c for c in whole[b.name] if c not in small]
     role = {} if sc["board_role"] is None else {"role": sc["board_role"]}
     labels = {
         "cameras": cams_labels,
@@ -326,6 +415,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 seen_whole_by=whole[b.name],
                 flagged=len(whole[b.name]) < min_c,
                 **role,
+                **({"square_px": square_px[b.name]} if min_px is not None else {}),
             )
             for k, b in enumerate(boards)
         ],
@@ -346,7 +436,13 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         },
         "lighting": {
             "mode": lighting,
-            **({"lights": n_l, "power": light_power} if lighting == "path" else {}),
+            **(
+                {"lights": n_l, "power": light_power}
+                if lighting == "path" or spec.lighting.visible_lights
+                else {}
+            ),
+            **({"visible_lights": True} if spec.lighting.visible_lights else {}),
+            **({"windows": sc["windows"]} if sc["windows"] else {}),
         },
         "sensor": sc["sensor"],
         "render": {

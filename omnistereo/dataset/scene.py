@@ -8,6 +8,14 @@ import math
 
 import numpy as np
 
+from omnistereo.dataset.frame import (
+    FRAME_CHILD,
+    FRAME_ENTROPY,
+    calibrated_entry,
+    circle_of,
+    draw_frame,
+    real_frame_entry,
+)
 from omnistereo.dataset.sensor import sensor_params
 from omnistereo.dataset.spec import Spec, _i, _tilt, _u, _unit, sample_seed
 from render import world
@@ -110,28 +118,74 @@ def board_pose(b: Checkerboard) -> list:
     return T.tolist()
 
 
-def seen_whole(rig: Rig, boards, props=()) -> dict:
-    """``{board: [cameras that see every corner]}`` (boards and props occlude)."""
-    vis = visibility(rig, boards, props)
+def seen_whole(rig: Rig, boards, props=(), hardware: Rig | None = None) -> dict:
+    """``{board: [cameras that see every corner]}`` (boards, props and the other cameras'
+    bodies occlude)."""
+    vis = visibility(rig, boards, props, hardware)
     return {
         b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
         for b in boards
     }
 
 
-def visibility(rig: Rig, boards, props=()) -> dict:
+def segments_hit_cylinder(O, P, T, r, z0, z1) -> np.ndarray:
+    """(n,) True where the segment ``O -> P[i]`` (world) crosses the closed cylinder of radius
+    ``r`` about the z axis of the frame ``T`` (4x4 frame -> world), ``z0 <= z <= z1``: the
+    segment's parameter interval inside the slab meets the one inside the tube."""
+    R, t = T[:3, :3], T[:3, 3]
+    a = (np.asarray(O, dtype=float) - t) @ R  # into the cylinder's frame
+    d = (np.asarray(P, dtype=float) - t) @ R - a
+    n = len(d)
+    lo, hi = np.zeros(n), np.ones(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        flat = d[:, 2] == 0  # parallel to the caps: inside the slab or never
+        s0, s1 = (z0 - a[2]) / d[:, 2], (z1 - a[2]) / d[:, 2]
+        in_slab = z0 <= a[2] <= z1
+        lo = np.where(flat, lo if in_slab else np.inf, np.maximum(lo, np.minimum(s0, s1)))
+        hi = np.where(flat, hi, np.minimum(hi, np.maximum(s0, s1)))
+        A = d[:, 0] ** 2 + d[:, 1] ** 2
+        B = 2 * (a[0] * d[:, 0] + a[1] * d[:, 1])
+        C = a[0] ** 2 + a[1] ** 2 - r * r
+        disc = B * B - 4 * A * C
+        q = np.sqrt(np.maximum(disc, 0.0))
+        axial = A == 0  # along the axis: inside the tube or never
+        t0 = np.where(axial, -np.inf if C <= 0 else np.inf, (-B - q) / (2 * A))
+        t1 = np.where(axial, np.inf, (-B + q) / (2 * A))
+    lo = np.maximum(lo, np.where(disc >= 0, t0, np.inf))
+    hi = np.minimum(hi, t1)
+    return lo < hi
+
+
+def hidden_by_bodies(O, P, hardware: Rig | None, skip: str) -> np.ndarray:
+    """(n,) True where the segment ``O -> P[i]`` crosses the body (:class:`scenes.rig.Body`)
+    of a camera of ``hardware`` other than ``skip`` (the rendered camera bodies)."""
+    hid = np.zeros(len(P), dtype=bool)
+    for o in hardware.cameras if hardware is not None else ():
+        if o.name == skip or o.body is None:
+            continue
+        T = o.cam2world()
+        for r, z0, z1 in o.body.cylinders(o.camera().c):
+            hid |= segments_hit_cylinder(O, P, T, r, z0, z1)
+    return hid
+
+
+def visibility(rig: Rig, boards, props=(), hardware: Rig | None = None) -> dict:
     """``{camera: {board: (uv (n, 2) NaN where unseen, visible (n,) bool)}}`` — the render
-    labels' visibility, plus occlusion by props."""
+    labels' visibility, plus occlusion by props and by the other cameras' bodies
+    (``hardware``: the designed entries, default ``rig``)."""
     from render.labels import corner_visibility
 
+    hardware = rig if hardware is None else hardware
+    bodies = any(o.body is not None for o in hardware.cameras)
     out = {}
     for e in rig.cameras:
         cv = corner_visibility(e, list(boards))
-        if props:
+        if props or bodies:
             O = np.asarray(e.position, dtype=float)
             for b in boards:
                 uv, vis = cv[b.name]
                 hid = world.hidden_by_props(O, b.corners_world(), list(props))
+                hid |= hidden_by_bodies(O, b.corners_world(), hardware, e.name)
                 vis = vis & ~hid
                 uv = uv.copy()
                 uv[~vis] = np.nan
@@ -140,7 +194,7 @@ def visibility(rig: Rig, boards, props=()) -> dict:
     return out
 
 
-def place_boards(rng, spec: Spec, rig: Rig, lo, hi) -> list[Checkerboard]:
+def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Checkerboard]:
     """Boards at random poses in front of the rig, each kept only when ``min_cameras``
     cameras see all its corners (after ``tries`` attempts the best pose found is kept; the
     labels then flag it)."""
@@ -184,9 +238,9 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi) -> list[Checkerboard]:
                 for o in boards
             ):
                 continue
-            if np.min(np.linalg.norm(P - center, axis=1)) < r_b + 0.2:
+            if np.min(np.linalg.norm(P - center, axis=1)) < r_b + bs.clearance:
                 continue
-            m = len(seen_whole(rig, [*boards, b])[b.name])
+            m = len(seen_whole(rig, [*boards, b], hardware=hardware)[b.name])
             if m > best_n:
                 best, best_n = b, m
             if m >= bs.min_cameras:
@@ -196,7 +250,7 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi) -> list[Checkerboard]:
     return boards
 
 
-def _pose_ok(b: Checkerboard, boards, P, lo, hi) -> bool:
+def _pose_ok(b: Checkerboard, boards, P, lo, hi, clearance: float = 0.2) -> bool:
     """Inside the room, clear of the other boards and of the cameras."""
     ext = board_corners_extent(b)
     if np.any(ext < lo + 0.05) or np.any(ext > hi - 0.05):
@@ -208,7 +262,7 @@ def _pose_ok(b: Checkerboard, boards, P, lo, hi) -> bool:
         for o in boards
     ):
         return False
-    return bool(np.min(np.linalg.norm(P - c, axis=1)) >= r_b + 0.2)
+    return bool(np.min(np.linalg.norm(P - c, axis=1)) >= r_b + clearance)
 
 
 def calibration_role(rig: Rig, index: int) -> tuple[str, bool]:
@@ -218,7 +272,7 @@ def calibration_role(rig: Rig, index: int) -> tuple[str, bool]:
     return rig.cameras[(index // 2) % len(rig.cameras)].name, index % 2 == 0
 
 
-def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int):
+def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int, hardware=None):
     """The one board of a calibration set at a pose for sample ``index``, centred on the ray
     of a pixel of the reference camera (:func:`calibration_role`) drawn area-uniformly over
     the image annulus ``rim_fraction`` (so the views reach out to the rim), tilted by
@@ -232,8 +286,8 @@ def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int):
     e = rig.entry(ref)
     cam = e.camera()
     P = np.array([c.position for c in rig.cameras])
-    cx, cy = cam.principal_point
-    R = cam.image_size / 2.0  # the rim: the inscribed circle
+    circ = circle_of(cam)  # the mirror circle (a designed camera: the inscribed one)
+    cx, cy, R = circ.cx, circ.cy, circ.radius
     q0, q1 = (x * x for x in _pair(bs.rim_fraction))
     best, best_n = None, -1
     for _ in range(bs.tries):
@@ -256,15 +310,84 @@ def place_calibration_board(rng, spec: Spec, rig: Rig, lo, hi, index: int):
             tuple(map(float, normal)),
             up,
         )
-        if not _pose_ok(b, [], P, lo, hi):
+        if not _pose_ok(b, [], P, lo, hi, bs.clearance):
             continue
-        seen = seen_whole(rig, [b])[b.name]
+        seen = seen_whole(rig, [b], hardware=hardware)[b.name]
         m = len(seen) if ref in seen else 0
         if m > best_n:
             best, best_n = b, m
         if m >= need:
             break
     return ([] if best is None else [best]), need, ("rig" if whole_rig else f"near {ref}")
+
+
+#: the stream of the hand-like occluders within a sample: ``SeedSequence([seed, i])``'s child
+#: 8 (0-6 the sample's first streams, 7 the frames)
+HANDS_CHILD = 8
+
+
+def hand_props(rng, boards, probability: float, first_id: int) -> list[world.Prop]:
+    """Hand-like occluders over the boards' edges (issue 16, item 6): with ``probability``
+    per board, a skin-coloured capsule (radius 35-50 mm, 15-25 cm long: a hand and wrist)
+    2-6 cm in front of the board's patterned side, reaching across a random point of its
+    outer edge past the white border over 0.5-2 squares, as a hand holding it. Props: they
+    occlude in the labels."""
+    import trimesh
+
+    out = []
+    for b in boards:
+        if rng.random() >= probability:
+            continue
+        right, up, n = b.frame()
+        hw, hh = b.board_half_size
+        side = int(rng.integers(4))
+        t = rng.uniform(-0.8, 0.8)
+        edge = [(hw, t * hh), (-hw, t * hh), (t * hw, hh), (t * hw, -hh)][side]
+        inward = [-right, right, -up, up][side]  # from that edge into the board
+        radius = rng.uniform(0.035, 0.05)
+        length = rng.uniform(0.15, 0.25)
+        # how far the hand reaches onto the board: past the white border, over 0.5-2 squares
+        border = b.board_half_size[0] - b.pattern_half_size[0]
+        reach = min(border + rng.uniform(0.5, 2.0) * b.square, 0.8 * length)
+        gap = rng.uniform(0.02, 0.06) + radius
+        c = np.asarray(b.center) + edge[0] * right + edge[1] * up
+        centre = c + (reach - length / 2) * inward + gap * n
+        mesh = trimesh.creation.capsule(height=length, radius=radius, count=[10, 10])
+        z = inward  # the capsule's axis (its local z) across the edge
+        x = np.cross(n, z)
+        R = np.stack([x, np.cross(z, x), z], axis=1)
+        V = np.asarray(mesh.vertices, dtype=float) @ R.T + centre
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R, centre
+        tone = rng.uniform(0.55, 0.9)
+        colour = (tone, 0.75 * tone, 0.62 * tone)
+        out.append(
+            world.Prop(f"hand{len(out)}", "hand", V, np.asarray(mesh.faces), colour,
+                       first_id + len(out), "diffuse", T)
+        )  # fmt: skip
+    return out
+
+
+def real_frame_rig(spec: Spec, rig: Rig, index: int) -> Rig:
+    """``rig``'s designed cameras on the spec's real frame (:mod:`omnistereo.dataset.frame`):
+    a fixed rig's frames from the dataset's frame stream (the same in every sample), a random
+    rig's from the sample's; calibrated cameras stay as they are."""
+    fr = spec.frame
+    seed = int(spec.dataset.seed)
+    if spec.fixed_rig is not None:
+        ss = np.random.SeedSequence([seed, FRAME_ENTROPY])
+    else:
+        ss = np.random.SeedSequence([seed, int(index)], spawn_key=(FRAME_CHILD,))
+    cams = []
+    for e, s in zip(rig.cameras, ss.spawn(len(rig.cameras)), strict=True):
+        if e.model == "mei":
+            cams.append(e)
+        elif fr.camera is not None:
+            cams.append(calibrated_entry(e, fr.camera))
+        else:
+            p = draw_frame(np.random.default_rng(s), fr)
+            cams.append(real_frame_entry(e, fr.width, fr.height, p))
+    return Rig(method=rig.method, cameras=cams)
 
 
 def scene_of_sample(spec: Spec, index: int) -> dict:
@@ -280,6 +403,9 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
     else:
         lo, hi = room_box(r_room, spec)
         rig, notes = random_rig(np.random.default_rng(s_rig), spec, lo, hi)
+    hardware = rig
+    if spec.frame is not None:
+        rig = real_frame_rig(spec, rig, index)
     kinds = list(spec.scene.textures)
     tex_kind = {f: str(r_room.choice(kinds)) for f in world.FACES}
     tex = {f: world.make_texture(k, r_room) for f, k in tex_kind.items()}
@@ -288,9 +414,11 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
     r_boards = np.random.default_rng(s_boards)
     calib = spec.scene.boards.placement == "calibration"
     if calib:
-        boards, required, role = place_calibration_board(r_boards, spec, rig, lo, hi, index)
+        boards, required, role = place_calibration_board(
+            r_boards, spec, rig, lo, hi, index, hardware
+        )
     else:
-        boards, required, role = place_boards(r_boards, spec, rig, lo, hi), None, None
+        boards, required, role = place_boards(r_boards, spec, rig, lo, hi, hardware), None, None
     missing = _i(np.random.default_rng(s_boards), spec.scene.boards.count) - len(boards)
     if missing:  # no pose inside the room: said in the labels, never silently
         notes["boards_not_placed"] = missing
@@ -306,6 +434,11 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         keep,
         first_id=len(boards) + 1,
     )
+    hands = spec.scene.boards.hands
+    if hands > 0:
+        ss_h = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(HANDS_CHILD,))
+        props = props + hand_props(np.random.default_rng(ss_h), boards, hands, len(boards)
+                                   + len(props) + 1)  # fmt: skip
     r_light = np.random.default_rng(s_light)
     # count, power, and the state every camera's light generator starts from
     lights = (
@@ -313,12 +446,16 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         _u(r_light, spec.lighting.power),
         s_light.spawn(1)[0].generate_state(4),
     )
+    windows = _i(r_light, spec.lighting.windows)  # drawn last: specs without keep their draws
     n_cam = len(rig.cameras)
     render_seeds = [int(s) for s in s_render.generate_state(n_cam)]
     return {
         "seed_entropy": [int(spec.dataset.seed), int(index)],
         "sample_seed": sample_seed(spec.dataset.seed, index),
         "rig": rig,
+        # the designed cameras (mirror, body) the rig's cameras are built from: the same
+        # entries as ``rig`` without a [frame]
+        "hardware": hardware,
         "notes": notes,
         "room": (lo, hi),
         "textures": tex,
@@ -331,6 +468,7 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         "board_role": role,
         "props": props,
         "lights": lights,
+        "windows": windows,
         "render_seeds": render_seeds,
         "sensor_seeds": s_sensor.spawn(n_cam),
         "sensor": sensor_params(np.random.default_rng(s_sensor), spec.sensor),

@@ -144,6 +144,14 @@ class BoardsSection(_S):
     placement: Literal["random", "calibration"] = "random"
     near: Range = (0.6, 1.2)  # calibration: distance of a one-camera board from its camera
     rim_fraction: Range = (0.25, 0.85)  # calibration: image radius / rim radius of its centre
+    #: least gap (metres) between a board's circumscribed sphere and every camera
+    clearance: Num = Field(default=0.2, ge=0.0, le=10.0)
+    #: least corner spacing in pixels for a camera to count as seeing a board (None: any);
+    #: a board that fewer than its cameras see so is flagged (corners closer are unresolvable)
+    min_square_px: Num | None = Field(default=None, gt=0.0, le=1000.0)
+    #: probability per board of a hand-like occluder over its edge (a prop: labels hide the
+    #: corners behind it)
+    hands: Num = Field(default=0.0, ge=0.0, le=1.0)
 
     @model_validator(mode="after")
     def _ok(self):
@@ -199,11 +207,21 @@ class LightingSection(_S):
     lights: IntRange = (1, 3)
     power: Range = (2.0, 5.0)
     max_depth: Int = Field(default=6, ge=1, le=64)
+    #: ``emitter`` mode: render the ``lights`` (ceiling panels of radiance ``power``) as
+    #: visible emitters too — bright, saturating patches as real ceiling lights give; the
+    #: scene stays self-lit (``path`` mode always shows its lights)
+    visible_lights: bool = False
+    #: each light's half side, a fraction of the room's smaller horizontal side
+    light_size: tuple[Num, Num] = (0.1, 0.25)
+    #: windows: bright panels in the side walls, part of the one light mesh (``power``)
+    windows: IntRange = 0
 
     @model_validator(mode="after")
     def _ok(self):
         _check_range(self.lights, "lights", 0, 16)
         _check_range(self.power, "power", 0.0, 1e6)
+        _check_range(self.light_size, "light_size", 0.001, 0.5)
+        _check_range(self.windows, "windows", 0, 16)
         return self
 
 
@@ -211,6 +229,8 @@ class SensorSection(_S):
     noise_sigma: Range = 0.0  # additive Gaussian, fraction of full scale
     photons: Range | None = None  # full-scale photon count (Poisson noise); None: off
     blur_sigma_px: Range = 0.0
+    #: radial defocus: the blur's sigma grows by this at the rim, as (r / R)^2 (None: off)
+    defocus_px: Range | None = None
     vignetting: Range = 0.0  # relative loss of brightness at the rim
     exposure: Range = 1.0  # gain on the rendered radiance before noise and clipping
     #: Poisson-Gaussian sensor in 8-bit DN: ``gain_dn`` DN per electron (shot noise at
@@ -234,6 +254,8 @@ class SensorSection(_S):
         if self.photons is not None:
             _check_range(self.photons, "photons", 1.0, 1e9)
         _check_range(self.blur_sigma_px, "blur_sigma_px", 0.0, 50.0)
+        if self.defocus_px is not None:
+            _check_range(self.defocus_px, "defocus_px", 0.0, 50.0)
         _check_range(self.vignetting, "vignetting", 0.0, 1.0)
         _check_range(self.exposure, "exposure", 1e-3, 1e3)
         if self.gain_dn is not None:
@@ -252,12 +274,76 @@ class SensorSection(_S):
         return self
 
 
+class FrameSection(_S):
+    """A real camera's frame (:mod:`omnistereo.dataset.frame`): every designed camera rendered
+    as the calibrated (Mei) camera of a ``width x height`` sensor whose mirror circle of radius
+    ``rim_px`` sits ``offset_px`` (x, y) from the frame's centre (cut by the edges where it
+    does not fit), with radial-tangential distortion ``k1, k2, p1, p2``. A fixed rig's cameras
+    keep one frame for the whole dataset; a random rig's are drawn per sample. Or a given
+    calibrated camera for every camera: ``camera`` (a Mei dict, as ``calibrate`` writes it)
+    or ``calibration`` (a ``calibrate`` result JSON, read once into ``camera``)."""
+
+    width: Int | None = Field(default=None, ge=16, le=MAX_IMAGE_SIZE)
+    height: Int | None = Field(default=None, ge=16, le=MAX_IMAGE_SIZE)
+    rim_px: Range | None = None
+    offset_px: tuple[Range, Range] = (0.0, 0.0)
+    k1: Range = 0.0
+    k2: Range = 0.0
+    p1: Range = 0.0
+    p2: Range = 0.0
+    calibration: str | None = None  # a calibrate result JSON, relative to the spec file
+    camera: dict | None = None  # a calibrated camera (Mei): every camera's intrinsics
+
+    @model_validator(mode="after")
+    def _ok(self):
+        given = self.calibration is not None or self.camera is not None
+        geometry = self.model_fields_set & {"width", "height", "rim_px", "offset_px", "k1", "k2",
+                                            "p1", "p2"}  # fmt: skip
+        if given:
+            if geometry:
+                raise ValueError(
+                    f"frame.{sorted(geometry)[0]} does not apply with a given calibrated camera"
+                )
+            if self.camera is not None:
+                from scenes.rig import MeiSpec
+
+                try:
+                    cam = validate(MeiSpec, self.camera, "frame.camera").camera()
+                except InputError as err:
+                    raise ValueError(str(err)) from None
+                self.camera = cam.to_dict()
+            return self
+        missing = [k for k in ("width", "height", "rim_px") if getattr(self, k) is None]
+        if missing:
+            raise ValueError(f"frame needs {', '.join(missing)} (or calibration / camera)")
+        _check_range(self.rim_px, "frame.rim_px", 4.0, float(MAX_IMAGE_SIZE))
+        for k, r, side in (
+            ("x", self.offset_px[0], self.width),
+            ("y", self.offset_px[1], self.height),
+        ):
+            _check_range(r, f"frame.offset_px {k}", -side / 2.0, side / 2.0)
+        for k in ("k1", "k2"):
+            _check_range(getattr(self, k), f"frame.{k}", -1.0, 1.0)
+        for k in ("p1", "p2"):
+            _check_range(getattr(self, k), f"frame.{k}", -0.05, 0.05)
+        return self
+
+    def size(self) -> tuple[int, int]:
+        """(width, height) of every camera's image, px."""
+        if self.camera is not None:
+            return int(self.camera["width"]), int(self.camera["height"])
+        return int(self.width), int(self.height)
+
+
 class Spec(_S):
     dataset: DatasetSection
     rig: RigSection = Field(default_factory=RigSection)
     scene: SceneSection = Field(default_factory=SceneSection)
     lighting: LightingSection = Field(default_factory=LightingSection)
     sensor: SensorSection = Field(default_factory=SensorSection)
+    #: a real camera's frame (rectangular, off-centre circle, distortion); None: the designed
+    #: square image with the mirror's rim as its inscribed circle
+    frame: FrameSection | None = None
     #: filled by :func:`load_spec` for ``rig.file`` / ``rig.room``: the rig every sample uses
     fixed_rig: dict | None = None
     layout_version: Int = LAYOUT_VERSION
@@ -319,12 +405,72 @@ def _check_resolved(spec: Spec, source: str) -> None:
             f"{source}: scene.boards.min_cameras = {bs.min_cameras} but the rig has at most "
             f"{n_max} cameras"
         )
+    if spec.frame is not None:
+        _check_frame(spec, source)
     lights = spec.lighting.lights
+    if spec.lighting.visible_lights and spec.lighting.mode == "path":
+        raise InputError(f"{source}: lighting.visible_lights is for mode = 'emitter'")
     if spec.lighting.mode == "path" and (lights[0] if isinstance(lights, tuple) else lights) < 1:
         raise InputError(
             f"{source}: lighting.mode = 'path' with lights = 0 renders black images: "
             "lights must be >= 1 (or mode = 'emitter')"
         )
+
+
+def _ends(r) -> tuple:
+    return tuple(r) if isinstance(r, tuple) else (r,)
+
+
+def _check_frame(spec: Spec, source: str) -> None:
+    """``[frame]``: analytic mode (a calibrated camera has no mirror to mesh), no
+    ``image_size`` (the frame's size is the image's), and a distortion that keeps the image
+    unfolded out to the rim for every camera the spec can make (fixed rigs: each designed
+    camera; random rigs: the corners of the mirror ranges)."""
+    import itertools
+
+    from omnistereo.dataset.frame import check_distortion, rim_m
+    from scenes.camera import OmniCamera, eccentricity_for_view
+
+    fr = spec.frame
+    if spec.dataset.mode != "analytic":
+        raise InputError(f"{source}: [frame] renders calibrated (Mei) cameras: mode = 'analytic'")
+    if "image_size" in spec.dataset.model_fields_set:
+        raise InputError(
+            f"{source}: dataset.image_size does not apply with [frame] (frame.width x height)"
+        )
+    if spec.fixed_rig is not None:
+        cams = [c.camera() for c in parse_rig(spec.fixed_rig, source).cameras]
+        cams = [c for c in cams if isinstance(c, OmniCamera)]
+    else:
+        r = spec.rig
+        cams = []
+        for fov in _ends(r.fov_deg):
+            if r.eccentricity is not None:
+                eps_all = _ends(r.eccentricity)
+            else:
+                pm = _ends(r.phi_max_deg if r.phi_max_deg is not None else (95.0, 110.0))
+                eps_all = [
+                    float(eccentricity_for_view(math.radians(min(p, 179.0 - fov / 2)),
+                                                math.radians(fov / 2)))
+                    for p in pm
+                ]  # fmt: skip
+            cams += [OmniCamera.from_fov(e, fov, 64) for e in eps_all]
+    if fr.camera is not None:
+        return  # a calibrated camera: validated as one (MeiSpec)
+    for cam, k1, k2 in itertools.product(cams, _ends(fr.k1), _ends(fr.k2)):
+        check_distortion(rim_m(cam), k1, k2, f"{source}: [frame]")
+
+
+def _calibration_camera(path: Path, source: str) -> dict:
+    """The calibrated camera of a ``calibrate`` result JSON (its ``camera``), strictly read."""
+    from scenes.inputs import read_json_object
+    from scenes.rig import MeiSpec
+
+    data = read_json_object(path)
+    cam = data.get("camera")
+    if not isinstance(cam, dict):
+        raise InputError(f"{source}: frame.calibration {path} holds no calibrated 'camera'")
+    return validate(MeiSpec, cam, f"{source}: frame.calibration {path}").camera().to_dict()
 
 
 def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
@@ -357,9 +503,13 @@ def parse_spec(data: dict, source: str = "spec", base_dir=None) -> Spec:
             if spec.rig.body is not None:
                 c["body"] = spec.rig.body.model_dump(mode="json")
         spec.fixed_rig = {"cameras": d["cameras"], "method": d.get("method")}
+    if spec.frame is not None and spec.frame.calibration is not None:
+        spec.frame.camera = _calibration_camera(base / spec.frame.calibration, source)
     _check_resolved(spec, source)
     from render.engine import check_render_request
 
+    if spec.frame is not None:
+        size = max(spec.frame.size())
     check_render_request(size, spec.dataset.spp, spec.dataset.seed, spec.dataset.mode)
     return spec
 
@@ -372,8 +522,17 @@ def load_spec(path) -> Spec:
 #: keys added after layout 1, left out of :func:`spec_dict` while at their default so that a
 #: spec that does not use them keeps its hash (and its samples their bytes)
 LATER_KEYS = {
+    (): {"frame": None},
     ("rig",): {"body": None},
-    ("scene", "boards"): {"placement": "random", "near": [0.6, 1.2], "rim_fraction": [0.25, 0.85]},
+    ("scene", "boards"): {
+        "placement": "random",
+        "near": [0.6, 1.2],
+        "rim_fraction": [0.25, 0.85],
+        "clearance": 0.2,
+        "min_square_px": None,
+        "hands": 0.0,
+    },
+    ("lighting",): {"visible_lights": False, "light_size": [0.1, 0.25], "windows": 0},
     ("sensor",): {
         "exposure": 1.0,
         "gain_dn": None,
@@ -383,6 +542,7 @@ LATER_KEYS = {
         "rim_soft_px": None,
         "housing_dn": None,
         "housing_width_px": 0.0,
+        "defocus_px": None,
     },
 }
 
