@@ -25,18 +25,18 @@ import cv2
 import numpy as np
 from scipy.optimize import least_squares
 
-from calibrate.intrinsics import (
+from calibrate.fit import (
     PARAMS,
-    Calibration,
     _uncertainty,
     board_points,
-    calibrate,
     fitted_camera,
     grouped_jacobian,
     intrinsics_of,
     params_of,
     project_points,
 )
+from calibrate.intrinsics import calibrate
+from calibrate.result import Calibration
 from scenes.errors import InputError
 from scenes.rig import CameraEntry, Rig
 
@@ -253,7 +253,7 @@ def _refine(cals, rel0, boards0, views, corners, rows, cols, square):
 
 def _rig_std(sol, cals, i0, r0, rels, m) -> list:
     """1-sigma from the joint adjustment's ``sigma^2 (J^T J)^+``: each camera's intrinsics
-    (:func:`calibrate.intrinsics._uncertainty` on the columns put camera j's first), and for
+    (:func:`calibrate.fit._uncertainty` on the columns put camera j's first), and for
     cameras 2..N the relative translation, the baseline and the rotation vector."""
     from types import SimpleNamespace
 
