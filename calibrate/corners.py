@@ -247,25 +247,61 @@ RAW_SUBPIX_HALF = 5
 _RAW_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
 
 
-def detect_raw(gray, rows: int, cols: int):
+def detect_raw(gray, rows: int, cols: int, whole_sb: bool = False):
     """The board in the omni-image itself, as OpenCV's own pipeline finds it: the classic
-    detector (adaptive threshold + normalize), the SB detector where it fails, then
-    ``cornerSubPix``. A board seen whole in the raw image needs no model at all.
+    detector (adaptive threshold + normalize); where it fails, OpenCV's SB detector with a
+    half-size pattern and ``CALIB_CB_LARGER`` (the largest rectangle of corners it can
+    follow: the whole board, or the part the frame or the rim leaves; ~0.06 s where the
+    full-pattern SB detector spends 0.2-0.4 s failing on a cut board); ``whole_sb`` then
+    also tries the full-pattern SB detector (when there is no model yet to place a part
+    with). Every corner is refined by ``cornerSubPix``. A board seen whole in the raw image
+    needs no model at all.
 
-    Returns (rows*cols, 2) pixels in the board's (row, col) order (:func:`_orient`), or None.
+    Returns (uv, grid): ``uv`` (rows*cols, 2) pixels in the board's (row, col) order
+    (:func:`_orient`) for a whole board, else None; ``grid`` (n_rows, n_cols, 2) pixels of a
+    part in OpenCV's row-major order (its place in the board unknown: placed later through a
+    model, :func:`calibrate.intrinsics.place_grid`), else None.
     """
     g = _gray(gray)
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
     ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
-    if not ok or c is None or len(c) != rows * cols:
+    if ok and c is not None and len(c) == rows * cols:
+        return _orient(_raw_subpix(g, c.reshape(rows, cols, 2)), rows, cols, g), None
+    grid = raw_grid(g, rows, cols)
+    if grid is not None and grid.shape[:2] == (rows, cols):
+        return _orient(grid.reshape(-1, 2), rows, cols, g), None
+    if whole_sb:
         ok, c = cv2.findChessboardCornersSB(g, (cols, rows), flags=cv2.CALIB_CB_NORMALIZE_IMAGE)
-    if not ok or c is None or len(c) != rows * cols:
+        if ok and c is not None and len(c) == rows * cols:
+            return _orient(_raw_subpix(g, c.reshape(rows, cols, 2)), rows, cols, g), None
+    return None, grid
+
+
+def raw_grid(gray, rows: int, cols: int):
+    """The largest rectangle of a board's corners in the raw image (OpenCV's SB detector,
+    a pattern of at least half the board each way, ``CALIB_CB_LARGER``), refined by
+    ``cornerSubPix``: (n_rows, n_cols, 2) pixels, row-major as OpenCV gives them, or None
+    (nothing found, or more corners a side than the board has)."""
+    pat = (max(2, cols // 2), max(2, rows // 2))
+    flags = cv2.CALIB_CB_LARGER + cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, c, meta = cv2.findChessboardCornersSBWithMeta(gray, pat, flags=flags)
+    if not ok or c is None or meta is None:
         return None
-    c = c.reshape(-1, 2).astype(np.float32)
-    sp = float(np.min(np.linalg.norm(np.diff(c.reshape(rows, cols, 2), axis=1), axis=2)))
-    w = int(max(2, min(RAW_SUBPIX_HALF, round(0.3 * sp))))
-    c = cv2.cornerSubPix(g, c.reshape(-1, 1, 2), (w, w), (-1, -1), _RAW_SUBPIX)
-    return _orient(c.reshape(-1, 2).astype(float), rows, cols, g)
+    h, w = meta.shape[:2]
+    if h * w != len(c) or not ((h <= rows and w <= cols) or (h <= cols and w <= rows)):
+        return None
+    return _raw_subpix(gray, c.reshape(h, w, 2))
+
+
+def _raw_subpix(gray, grid):
+    """``cornerSubPix`` on a (n_rows, n_cols, 2) grid of raw-image corners: OpenCV's own
+    pipeline's 5 x 5 half-window, smaller on small boards (0.3 of the spacing along a row)."""
+    h, w = grid.shape[:2]
+    c = grid.reshape(-1, 2).astype(np.float32)
+    sp = float(np.min(np.linalg.norm(np.diff(c.reshape(h, w, 2), axis=1), axis=2)))
+    win = int(max(2, min(RAW_SUBPIX_HALF, round(0.3 * sp))))
+    c = cv2.cornerSubPix(gray, c.reshape(-1, 1, 2), (win, win), (-1, -1), _RAW_SUBPIX)
+    return c.reshape(h, w, 2).astype(float)
 
 
 def find_board(

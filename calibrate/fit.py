@@ -12,10 +12,10 @@ finds the corners and calls these is :mod:`calibrate.intrinsics`.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from calibrate.rim import Rim
@@ -25,7 +25,9 @@ from scenes.camera import (
     eccentricity_from_xi,
     focal_from_gamma,
     mei_distort,
+    mei_distort_jacobian,
     mei_project,
+    mei_project_jacobian,
 )
 from scenes.errors import InputError
 from scenes.targets import Checkerboard
@@ -111,24 +113,118 @@ def board_points_in_cameras(poses, obj) -> np.ndarray:
     return (np.einsum("vij,nj->vni", R, obj) + poses[:, None, 3:]).reshape(-1, 3)
 
 
-def _residuals(p, obj, obs, model):
+def _residuals(p, obj, obs, model, P_cam=None):
     """Reprojection residuals of all views at once, (2 * n_views * n,). ``obs`` is the
-    stacked (n_views * n, 2) corners, NaN where a corner is left out (outlier, rim)."""
+    stacked (n_views * n, 2) corners, NaN where a corner is left out (outlier, rim).
+    ``P_cam``: the corners in the camera frame when known (the poses of ``p`` unchanged)."""
     n_i = len(PARAMS[model])
     intr = intrinsics_of(p, model)
-    r = project_points(board_points_in_cameras(p[n_i:], obj), intr) - obs
+    if P_cam is None:
+        P_cam = board_points_in_cameras(p[n_i:], obj)
+    return _residuals_at(P_cam, intr, obs)
+
+
+def _residuals_at(P_cam, intr, obs):
+    """The residuals of :func:`_residuals` at camera-frame points ``P_cam``."""
+    r = project_points(P_cam, intr) - obs
     r[np.isnan(obs)] = 0.0
     return np.where(np.isfinite(r), r, 1e3).ravel()  # a point behind the mirror: large
 
 
-def _jacobian(p, obj, obs, model):
-    """Forward-difference Jacobian (dense), grouped: each intrinsic alone, then each of the
-    six pose components of every view at once (views do not share residuals)."""
-    n_i = len(PARAMS[model])
-    n_v = (len(p) - n_i) // 6
-    f0 = _residuals(p, obj, obs, model)
-    row_view = np.repeat(np.arange(n_v), len(f0) // max(1, n_v))
-    return grouped_jacobian(lambda q: _residuals(q, obj, obs, model), p, f0, n_i, row_view)
+def _left_jacobian(rv):
+    """The left Jacobian ``J_l`` of SO(3) at rotation vectors ``rv`` (n, 3) -> (n, 3, 3):
+    ``R(rv + d) ~ exp([J_l d]_x) R(rv)``, so d(R x)/d(rv) = ``-[R x]_x J_l``."""
+    th = np.linalg.norm(rv, axis=1)
+    small = th < 1e-8
+    ts = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    b = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ts - np.sin(ts)) / ts**3)
+    z = np.zeros(len(rv))
+    x, y, w = rv[:, 0], rv[:, 1], rv[:, 2]
+    K = np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2)
+    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+
+
+def _jacobian_blocks(p, obj, obs, model, f0=None):
+    """Jacobian of :func:`_residuals` (analytic) in two blocks: ``Ji`` (m, n_i), the
+    intrinsics, and ``D`` (m, 6), each view's six pose components on its own rows:
+    ``J[r, n_i + 6 v + c] = D[r, c]`` for row ``r`` of view ``v`` (views share no residuals).
+    ``model`` None: the poses only (``p`` the poses, ``obj``'s intrinsics fixed: ``obj`` is
+    then ``(obj, intr)``). Rows left out (NaN corners, points behind the mirror) are zero."""
+    if model is None:
+        obj, intr = obj
+        n_i, names = 0, ()
+    else:
+        n_i, names = len(PARAMS[model]), PARAMS[model]
+        intr = intrinsics_of(p, model)
+    poses = np.asarray(p[n_i:], dtype=float).reshape(-1, 6)
+    X = np.einsum("vij,nj->vni", Rotation.from_rotvec(poses[:, :3]).as_matrix(), obj)
+    P = (X + poses[:, None, 3:]).reshape(-1, 3)
+    xi, fx, fy = intr["xi"], intr["fx"], intr["fy"]
+    m = mei_project(P, xi, 1.0, 0.0, 0.0)
+    mx, my = m[:, 0], m[:, 1]
+    a, b, c, d = mei_distort_jacobian(mx, my, intr["k1"], intr["k2"], intr["p1"], intr["p2"])
+    Kd = np.stack([np.stack([fx * a, fx * b], -1), np.stack([fy * c, fy * d], -1)], -2)
+    JP = Kd @ mei_project_jacobian(P, xi, 1.0)  # d(u, v)/dP, (N, 2, 3)
+    # d(u, v)/d(rv) = -JP [X]_x J_l: each row a of JP gives -a^T [X]_x = (X x a)^T
+    Xr = X.reshape(-1, 1, 3)
+    Xa = np.stack(
+        [
+            Xr[..., 1] * JP[..., 2] - Xr[..., 2] * JP[..., 1],
+            Xr[..., 2] * JP[..., 0] - Xr[..., 0] * JP[..., 2],
+            Xr[..., 0] * JP[..., 1] - Xr[..., 1] * JP[..., 0],
+        ],
+        -1,
+    )
+    n_v = len(poses)
+    JR = Xa.reshape(n_v, -1, 3) @ _left_jacobian(poses[:, :3])
+    D = np.concatenate([JR.reshape(-1, 3), JP.reshape(-1, 3)], axis=1)
+    Ji = np.zeros((2 * len(P), n_i))
+    if n_i:
+        cols = {}
+        rho = np.linalg.norm(P, axis=1)
+        w = P[:, 2] + xi * rho
+        dm = -m * (rho / w)[:, None]  # dm/dxi
+        cols["xi"] = np.einsum("nij,nj->ni", Kd, dm)
+        xd, yd = mei_distort(mx, my, intr["k1"], intr["k2"], intr["p1"], intr["p2"])
+        zero, one = np.zeros_like(mx), np.ones_like(mx)
+        cols["gamma"] = np.stack([xd, yd], -1)
+        cols["fx"] = np.stack([xd, zero], -1)
+        cols["fy"] = np.stack([zero, yd], -1)
+        cols["cx"] = np.stack([one, zero], -1)
+        cols["cy"] = np.stack([zero, one], -1)
+        r2 = mx * mx + my * my
+        cols["k1"] = np.stack([fx * mx * r2, fy * my * r2], -1)
+        cols["k2"] = np.stack([fx * mx * r2 * r2, fy * my * r2 * r2], -1)
+        cols["p1"] = np.stack([fx * 2.0 * mx * my, fy * (r2 + 2.0 * my * my)], -1)
+        cols["p2"] = np.stack([fx * (r2 + 2.0 * mx * mx), fy * 2.0 * mx * my], -1)
+        Ji = np.stack([cols[k].ravel() for k in names], -1)
+    if f0 is None:
+        f0 = _residuals_at(P, intr, obs)
+    out = (np.asarray(obs) != np.asarray(obs)).ravel() | (f0 == 1e3) | ~np.isfinite(D).all(axis=1)
+    Ji[out] = 0.0
+    D[out] = 0.0
+    return np.nan_to_num(Ji), D
+
+
+def _fd_blocks(residuals, p, f0, n_single: int, row_group):
+    """(Ji, D) of :func:`grouped_jacobian`: ``residuals(q, intr_only)`` (``intr_only``: only
+    one of the first ``n_single`` parameters changed)."""
+    Ji = np.empty((len(f0), n_single))
+    for c in range(n_single):
+        h = _FD_STEP * max(1.0, abs(p[c]))
+        q = p.copy()
+        q[c] += h
+        Ji[:, c] = (residuals(q, True) - f0) / h
+    n_g = (len(p) - n_single) // 6
+    D = np.empty((len(f0), 6))
+    for c in range(6):
+        cols = n_single + 6 * np.arange(n_g) + c
+        h = _FD_STEP * np.maximum(1.0, np.abs(p[cols]))
+        q = p.copy()
+        q[cols] += h
+        D[:, c] = (residuals(q, False) - f0) / h[row_group]
+    return Ji, D
 
 
 def grouped_jacobian(residuals, p, f0, n_single: int, row_group) -> np.ndarray:
@@ -136,39 +232,124 @@ def grouped_jacobian(residuals, p, f0, n_single: int, row_group) -> np.ndarray:
     each of the first ``n_single`` parameters alone, then the six pose components of every
     group at once (parameters ``n_single + 6 g + c``; groups share no residual rows: row r
     belongs to group ``row_group[r]``). Intrinsic and rig calibration both use it."""
-    J = np.zeros((len(f0), len(p)))
-    for c in range(n_single):
-        h = _FD_STEP * max(1.0, abs(p[c]))
-        q = p.copy()
-        q[c] += h
-        J[:, c] = (residuals(q) - f0) / h
-    n_g = (len(p) - n_single) // 6
-    rows = np.arange(len(f0))
+    Ji, D = _fd_blocks(lambda q, _intr_only: residuals(q), p, f0, n_single, row_group)
+    return _dense(Ji, D, row_group, len(p))
+
+
+def _dense(Ji, D, row_group, n):
+    """The dense Jacobian of blocks ``(Ji, D)`` (:func:`_fd_blocks`) with ``n`` columns."""
+    n_single = Ji.shape[1]
+    J = np.zeros((len(Ji), n))
+    J[:, :n_single] = Ji
+    rows = np.arange(len(Ji))
     for c in range(6):
-        cols = n_single + 6 * np.arange(n_g) + c
-        h = _FD_STEP * np.maximum(1.0, np.abs(p[cols]))
-        q = p.copy()
-        q[cols] += h
-        J[rows, cols[row_group]] = (residuals(q) - f0) / h[row_group]
+        J[rows, n_single + 6 * np.asarray(row_group) + c] = D[:, c]
     return J
 
 
 _FD_STEP = 1.5e-8
 
 
-def _adjust(obj, obs, p0, model, max_nfev=2000):
+@dataclass
+class LMResult:
+    """The fit's optimum: parameters ``x``, residuals ``fun``, ``cost`` (half their sum of
+    squares), the dense Jacobian ``jac`` at ``x``, and the counts of evaluations."""
+
+    x: np.ndarray
+    fun: np.ndarray
+    cost: float
+    jac: np.ndarray
+    nfev: int
+    njev: int
+
+
+def _normal_equations(Ji, D, f, n_v):
+    """``J^T J`` and ``J^T f`` of the block Jacobian (``Ji``, ``D``; rows view-major, the same
+    number per view) without forming ``J``: the intrinsics' block, the views' 6 x 6 blocks
+    and their coupling, each summed per view (O(m (n_i + 6)^2), not O(m n^2))."""
+    n_i = Ji.shape[1]
+    k = len(f) // n_v
+    Jv = Ji.reshape(n_v, k, n_i)
+    Dv = D.reshape(n_v, k, 6)
+    fv = f.reshape(n_v, k)
+    n = n_i + 6 * n_v
+    H = np.zeros((n, n))
+    H[:n_i, :n_i] = Ji.T @ Ji
+    Dt = Dv.transpose(0, 2, 1)
+    B = (Jv.transpose(0, 2, 1) @ Dv).transpose(1, 0, 2).reshape(n_i, 6 * n_v)
+    H[:n_i, n_i:] = B
+    H[n_i:, :n_i] = B.T
+    idx = n_i + 6 * np.arange(n_v)[:, None] + np.arange(6)[None, :]
+    H[idx[:, :, None], idx[:, None, :]] = Dt @ Dv
+    g = np.concatenate([Ji.T @ f, (Dt @ fv[:, :, None]).ravel()])
+    return H, g
+
+
+def _adjust(obj, obs, p0, model, max_iter=200, ftol=1e-12, xtol=1e-12):
+    """Levenberg-Marquardt on the reprojection error of all views (:func:`_residuals`),
+    with the block structure of its Jacobian: the normal equations summed per view
+    (:func:`_normal_equations`), Marquardt's scaling by their diagonal (kept at its largest,
+    as MINPACK does), the damping adapted by the gain ratio (Nielsen). Stops, as MINPACK's
+    ``lmder``, when a step lowers the cost by less than ``ftol`` relative, or changes the
+    scaled parameters by less than ``xtol`` relative. Returns an :class:`LMResult`."""
     stacked = np.concatenate(obs).astype(float)
-    return least_squares(
-        _residuals,
+    n_v = (len(p0) - len(PARAMS[model])) // 6
+    return _lm(
+        lambda q: _residuals(q, obj, stacked, model),
+        lambda q, f: _jacobian_blocks(q, obj, stacked, model, f),
         p0,
-        jac=_jacobian,
-        args=(obj, stacked, model),
-        method="lm",  # MINPACK's QR: small dense problems, no BLAS threads to contend for
-        x_scale="jac",
-        xtol=1e-12,
-        ftol=1e-12,
-        max_nfev=max_nfev,
+        n_v,
+        max_iter,
+        ftol,
+        xtol,
     )
+
+
+def _lm(fun, blocks, p0, n_v, max_iter, ftol, xtol) -> LMResult:
+    """The Levenberg-Marquardt loop of :func:`_adjust` for residuals ``fun(p)`` whose
+    Jacobian ``blocks(p, f)`` is in the two blocks of :func:`_fd_blocks` over ``n_v`` views
+    (rows view-major, the same number per view)."""
+    p = np.asarray(p0, dtype=float).copy()
+    f = fun(p)
+    cost = 0.5 * float(f @ f)
+    nfev, njev = 1, 0
+    Ji, D = blocks(p, f)
+    njev += 1
+    H, g = _normal_equations(Ji, D, f, n_v)
+    scale = np.maximum(np.diag(H), 1e-300)
+    lam, nu = 1e-3, 2.0
+    for _ in range(max_iter):
+        if not np.any(g):
+            break
+        try:
+            step = np.linalg.solve(H + lam * np.diag(scale), -g)
+        except np.linalg.LinAlgError:
+            lam, nu = lam * nu, 2.0 * nu
+            continue
+        q = p + step
+        fq = fun(q)
+        nfev += 1
+        cq = 0.5 * float(fq @ fq)
+        pred = -(g @ step + 0.5 * step @ H @ step)
+        rho = (cost - cq) / pred if pred > 0 else -1.0
+        small = np.sqrt(scale @ step**2) <= xtol * np.sqrt(scale @ p**2)
+        if rho > 0 and cq < cost:
+            done = (cost - cq) <= ftol * cost or small
+            p, f, cost = q, fq, cq
+            lam *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            Ji, D = blocks(p, f)
+            njev += 1
+            H, g = _normal_equations(Ji, D, f, n_v)
+            scale = np.maximum(scale, np.diag(H))
+            if done:
+                break
+        else:
+            if small:
+                break
+            lam, nu = lam * nu, 2.0 * nu
+    row_view = np.repeat(np.arange(n_v), len(f) // max(1, n_v))
+    return LMResult(p, f, cost, _dense(Ji, D, row_view, len(p)), nfev, njev)
 
 
 def fitted_camera(intr, size, rim: Rim | None, margin=0.0) -> MeiCamera:
@@ -217,11 +398,17 @@ def _pose_rms(intr, uv, obj, q):
     o, u = obj[ok], uv[ok]
 
     def res(x):
-        R = Rotation.from_rotvec(x[:3]).as_matrix()
-        r = project_points(o @ R.T + x[3:], intr) - u
-        return np.where(np.isfinite(r), r, 1e3).ravel()
+        return _residuals_at(board_points_in_cameras(x, o), intr, u)
 
-    sol = least_squares(res, np.asarray(q, dtype=float), method="lm", xtol=1e-6, ftol=1e-6)
+    sol = _lm(
+        res,
+        lambda x, f: _jacobian_blocks(x, (o, intr), u, None, f),
+        np.asarray(q, dtype=float),
+        1,
+        200,
+        1e-6,
+        1e-6,
+    )
     return float(np.sqrt(2.0 * sol.cost / ok.sum()))
 
 

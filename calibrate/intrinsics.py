@@ -129,13 +129,24 @@ def calibrate(
     obj = board_points(rows, cols, square)
 
     # 1. the boards where the raw image shows them (OpenCV's detectors, no model needed)
-    dets = {i: uv for i, uv in enumerate(_each(gray, detect_raw, rows, cols)) if uv is not None}
+    raw = _each(gray, detect_raw, rows, cols)
+    dets = {i: uv for i, (uv, _grid) in enumerate(raw) if uv is not None}
+    #: parts of boards (cut by the frame or the rim) the raw image shows: placed in the
+    #: board through the model once there is one
+    grids = {i: grid for i, (uv, grid) in enumerate(raw) if uv is None and grid is not None}
     # a parabolic start from the rim
     a = math.radians(START_RIM_DEG)
     g0 = rim.radius * (math.cos(a) + 1.0) / math.sin(a)
     intr = {"xi": 1.0, "fx": g0, "fy": g0, "cx": rim.center[0], "cy": rim.center[1]}
     intr.update(k1=0.0, k2=0.0, p1=0.0, p2=0.0)
-    if len(dets) < MIN_VIEWS:  # too few to start from: virtual views of the start model
+    if len(dets) < MIN_VIEWS:  # too few to start from: the full-pattern SB detector on the
+        # images with a part, then virtual views of the start model
+        for i in sorted(grids):
+            uv, _grid = detect_raw(gray[i], rows, cols, whole_sb=True)
+            if uv is not None:
+                dets[i] = uv
+                del grids[i]
+    if len(dets) < MIN_VIEWS:
         cam0 = fitted_camera(intr, size, rim, margin=2.0)
         for i, g in enumerate(gray):
             if i not in dets:
@@ -179,7 +190,7 @@ def calibrate(
             limit = max(OUTLIER_PX, 4.0 * float(np.median(per)))
 
             found = _each(
-                [gray[i] for i in missing],
+                [(gray[i], grids.get(i)) for i in missing],
                 _search_missing,
                 (cam, rows, cols, square, obj, extent, band, intr, size, limit),
             )
@@ -244,11 +255,23 @@ def _plane_corners(item, args):
     return None if same else kept
 
 
-def _search_missing(g, args):
-    """A board the raw image missed, in virtual views of the current model sized to the
-    boards' extent (whole, else partial: a partial board must fit the current model as
-    well as the others do, within ``limit`` px)."""
+def _search_missing(item, args):
+    """A board the raw image did not show whole: the part it showed (``grid``) placed in
+    the board through the current model (:func:`place_grid`), else searched in virtual views
+    of the model sized to the boards' extent (whole, else partial). A partial board from the
+    virtual views must fit the current model as well as the others do, within ``limit`` px
+    (a misdetection there is possible); a placed raw part is taken as it is (the raw detector
+    found the rectangle and the board's polarity confirmed its place; the bootstrapped model
+    is still rough where such boards lie -- MiniOmni12 fits it at 1.6 px, the final model at
+    0.6 px -- and the final rejection judges every view with the final model)."""
+    g, grid = item
     cam, rows, cols, square, obj, extent, band, intr, size, limit = args
+    if grid is not None:
+        rays, ok = cam.unproject(grid.reshape(-1, 2))
+        rays = np.where(ok[:, None], rays, np.nan).reshape(grid.shape[0], grid.shape[1], 3)
+        uv = place_grid(g, cam, rows, cols, square, obj, rays, grid)
+        if uv is not None:
+            return uv
     uv = find_board_anywhere(g, cam, rows, cols, thorough=False, extent=extent, band=band)
     if uv is None:
         uv = find_partial_board(g, cam, rows, cols, square, obj, extent, band)
@@ -321,43 +344,65 @@ MIN_PARTIAL = 0.5
 
 def find_partial_board(gray, cam, rows, cols, square, obj, extent=None, band=None):
     """A board with corners missing (beyond the rim, hidden): its largest fully visible
-    rectangle of corners (:func:`calibrate.corners.find_subgrid_anywhere`) is placed in the
-    board every possible way (offsets, either end first, either axis), each placement gives
-    a pose, and the pose whose predicted corners show the board's own polarity best wins
-    (:func:`calibrate.corners.corners_on_plane`). Returns (rows*cols, 2) pixels with NaN rows
-    for the corners not seen, or None (fewer than ``MIN_PARTIAL`` of them)."""
+    rectangle of corners in the model's virtual views
+    (:func:`calibrate.corners.find_subgrid_anywhere`) placed in the board
+    (:func:`place_grid`). Returns (rows*cols, 2) pixels with NaN rows for the corners not
+    seen, or None (fewer than ``MIN_PARTIAL`` of them)."""
     found = find_subgrid_anywhere(
         gray, cam, max(2, rows // 2), max(2, cols // 2), extent=extent, band=band
     )
     if found is None:
         return None
     rays, (sr, sc) = found
-    grid = rays.reshape(sr, sc, 3)
+    return place_grid(gray, cam, rows, cols, square, obj, rays.reshape(sr, sc, 3))
+
+
+def place_grid(gray, cam, rows, cols, square, obj, grid, pixels=None):
+    """A rectangle of a board's corners (``grid``: (n_rows, n_cols, 3) unit rays, row-major
+    as OpenCV found them; NaN where unknown) placed in the board every possible way
+    (offsets, either end first, either axis): each placement gives a pose, and the pose
+    whose predicted corners show the board's own dark/light polarity best wins
+    (:func:`calibrate.corners.corners_on_plane`). ``pixels`` (n_rows, n_cols, 2): the
+    rectangle's own corners in the image (raw detections), kept for the corners they give.
+
+    Returns (rows*cols, 2) pixels with NaN rows for the corners not seen, or None (fewer
+    than ``MIN_PARTIAL`` of them)."""
     full = np.arange(rows * cols).reshape(rows, cols)
+    pix = None if pixels is None else np.asarray(pixels, dtype=float)
     best = None
-    for g in (grid, grid.transpose(1, 0, 2)):
+    for t in (False, True):
+        g = grid.transpose(1, 0, 2) if t else grid
+        px = None if pix is None else (pix.transpose(1, 0, 2) if t else pix)
         gr, gc = g.shape[:2]
         if gr > rows or gc > cols:
             continue
-        for order in (g, g[::-1], g[:, ::-1], g[::-1, ::-1]):
-            rr = order.reshape(-1, 3)
+        for fr, fc in ((1, 1), (-1, 1), (1, -1), (-1, -1)):
+            rr = g[::fr, ::fc].reshape(-1, 3)
             for orow in range(rows - gr + 1):
                 for ocol in range(cols - gc + 1):
                     ids = full[orow : orow + gr, ocol : ocol + gc].ravel()
                     try:
-                        rvec, t = _init_pose(rr, obj[ids])
+                        rvec, tv = _init_pose(rr, obj[ids])
                     except (InputError, cv2.error):
                         continue
                     R, _ = cv2.Rodrigues(rvec)
-                    if R[:, 2] @ t <= 0:  # a mirrored placement: the board seen from behind
+                    if R[:, 2] @ tv <= 0:  # a mirrored placement: the board seen from behind
                         continue
-                    b = _board_in_cam(R, t, rows, cols, square)
+                    b = _board_in_cam(R, tv, rows, cols, square)
                     uv, score = corners_on_plane(gray, cam, np.eye(4), b)
                     if best is None or score > best[0]:
-                        best = (score, uv)
-    if best is None or np.isfinite(best[1][:, 0]).sum() < MIN_PARTIAL * rows * cols:
+                        own = None if px is None else (ids, px[::fr, ::fc].reshape(-1, 2))
+                        best = (score, uv, own)
+    if best is None:
         return None
-    return best[1]
+    uv = best[1]
+    if best[2] is not None:  # the raw corners where the placement sees a corner too
+        ids, own = best[2]
+        seen = np.isfinite(uv[ids, 0])
+        uv[ids[seen]] = own[seen]
+    if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * rows * cols:
+        return None
+    return uv
 
 
 #: a corner is left out when its residual exceeds max(OUTLIER_PX, OUTLIER_K x the rms)

@@ -1,0 +1,93 @@
+"""calibrate.fit: the analytic block Jacobian against finite differences, the block LM against
+MINPACK's (scipy) on the same problem, the pose-only fit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import least_squares
+
+from calibrate import fit as F
+from tests.tolerances import TOL
+
+INTR = dict(xi=1.3, fx=316.0, fy=317.5, cx=363.0, cy=223.0, k1=-0.1, k2=0.01, p1=1e-3, p2=2e-3)
+
+
+def _problem(model, n_v=8, seed=0, noise=0.3):
+    rng = np.random.default_rng(seed)
+    obj = F.board_points(7, 11, 0.03)
+    rv = rng.normal(0.0, 0.8, (n_v, 3))
+    rv[0] = 0.0  # the small-angle branch of the left Jacobian
+    rv[1] = [0.0, 0.0, 1e-10]
+    t = rng.normal(0.0, 0.1, (n_v, 3)) + np.array([0.0, 0.0, 0.35])
+    poses = np.concatenate([rv, t], 1)
+    p = np.concatenate([F.params_of(INTR, model), poses.ravel()])
+    intr = F.intrinsics_of(p, model)
+    P = F.board_points_in_cameras(poses, obj)
+    obs = F.project_points(P, intr) + rng.normal(0.0, noise, (len(P), 2))
+    obs[[5, 100]] = np.nan  # corners left out
+    return obj, obs, p
+
+
+@pytest.mark.parametrize("model", F.MODELS)
+def test_analytic_jacobian_matches_finite_differences(model):
+    obj, obs, p = _problem(model)
+    f0 = F._residuals(p, obj, obs, model)
+    n_i = len(F.PARAMS[model])
+    n_v = (len(p) - n_i) // 6
+    rows = np.repeat(np.arange(n_v), len(f0) // n_v)
+    Ji, D = F._jacobian_blocks(p, obj, obs, model, f0)
+    Ja = F._dense(Ji, D, rows, len(p))
+
+    def central(c):
+        h = 1e-6 * max(1.0, abs(p[c]))
+        q1, q2 = p.copy(), p.copy()
+        q1[c] += h
+        q2[c] -= h
+        return (F._residuals(q1, obj, obs, model) - F._residuals(q2, obj, obs, model)) / (2 * h)
+
+    Jc = np.stack([central(c) for c in range(len(p))], 1)
+    scale = np.abs(Jc).max(axis=0) + 1.0
+    assert np.max(np.abs(Ja - Jc) / scale) < TOL["jacobian_rel"]
+    assert not Ja[np.isnan(obs).ravel()].any()  # rows left out have no slope
+
+
+@pytest.mark.parametrize("model", ["ideal", "mei-radtan"])
+def test_block_lm_reaches_minpacks_optimum(model):
+    """The block LM (:func:`calibrate.fit._adjust`) from a perturbed start lands where scipy's
+    MINPACK LM does on the same residuals (same cost, same parameters within noise)."""
+    obj, obs, p_true = _problem(model, n_v=5, seed=3)
+    rng = np.random.default_rng(4)
+    p0 = p_true.copy()
+    n_i = len(F.PARAMS[model])
+    p0[:n_i] *= 1.0 + rng.normal(0.0, 0.01, n_i)
+    p0[n_i:] += rng.normal(0.0, 0.01, len(p0) - n_i)
+    n_v = (len(p0) - n_i) // 6
+    ours = F._adjust(obj, np.split(obs, n_v), p0, model)
+    rows = np.repeat(np.arange(n_v), 2 * len(obj))
+
+    def jac(q, *args):
+        return F._dense(*F._jacobian_blocks(q, *args), rows, len(q))
+
+    ref = least_squares(
+        F._residuals, p0, jac=jac, args=(obj, obs, model), method="lm", x_scale="jac",
+        xtol=1e-12, ftol=1e-12,
+    )  # fmt: skip
+    assert ours.cost <= ref.cost * (1 + 1e-9)
+    # the parameters agree far inside their noise (sigma from the covariance)
+    std, _ = F._uncertainty(ours, model, 2 * int(np.isfinite(obs[:, 0]).sum()))
+    for k, name in enumerate(F.PARAMS[model]):
+        assert abs(ours.x[k] - ref.x[k]) < 1e-3 * std[name]
+
+
+def test_pose_only_fit():
+    """:func:`calibrate.fit._pose_rms`: from a rough pose, the rms of the noise-free corners
+    is ~0, of noisy ones about the noise."""
+    obj, _obs, p = _problem("mei-radtan", n_v=2, noise=0.0)
+    intr = F.intrinsics_of(p, "mei-radtan")
+    q = p[9:15]
+    uv = F.project_points(F.board_points_in_cameras(q, obj), intr)
+    rough = q + np.array([0.02, -0.02, 0.01, 0.005, -0.005, 0.01])
+    assert F._pose_rms(intr, uv, obj, rough) < 1e-3
+    noisy = uv + np.random.default_rng(5).normal(0.0, 0.3, uv.shape)
+    assert 0.2 < F._pose_rms(intr, noisy, obj, rough) < 0.4
