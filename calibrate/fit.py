@@ -261,6 +261,7 @@ class LMResult:
     jac: np.ndarray
     nfev: int
     njev: int
+    H: np.ndarray | None = None  # J^T J at x (the normal equations' matrix)
 
 
 def _normal_equations(Ji, D, f, n_v):
@@ -349,7 +350,7 @@ def _lm(fun, blocks, p0, n_v, max_iter, ftol, xtol) -> LMResult:
                 break
             lam, nu = lam * nu, 2.0 * nu
     row_view = np.repeat(np.arange(n_v), len(f) // max(1, n_v))
-    return LMResult(p, f, cost, _dense(Ji, D, row_view, len(p)), nfev, njev)
+    return LMResult(p, f, cost, _dense(Ji, D, row_view, len(p)), nfev, njev, H)
 
 
 def fitted_camera(intr, size, rim: Rim | None, margin=0.0) -> MeiCamera:
@@ -487,12 +488,17 @@ def _simplest_model(sol, obj, dets, ids, full):
 def _uncertainty(sol, model, m):
     """1-sigma of the intrinsics (and eps, f) from ``sigma^2 (J^T J)^+`` at the optimum;
     ``m`` residuals in use (corners left out contribute none)."""
-    J = sol.jac.toarray() if hasattr(sol.jac, "toarray") else np.asarray(sol.jac)
-    n = J.shape[1]
-    s2 = float(np.sum(sol.fun**2) / max(1, m - n))
-    C = s2 * np.linalg.pinv(J.T @ J)
     names = PARAMS[model]
     n_i = len(names)
+    if getattr(sol, "H", None) is not None:  # the block LM's normal equations at the optimum
+        n = sol.H.shape[0]
+        Cii = _intrinsics_block_of_inverse(sol.H, n_i)
+    else:
+        J = sol.jac.toarray() if hasattr(sol.jac, "toarray") else np.asarray(sol.jac)
+        n = J.shape[1]
+        Cii = np.linalg.pinv(J.T @ J)[:n_i, :n_i]
+    s2 = float(np.sum(sol.fun**2) / max(1, m - n))
+    C = s2 * Cii  # the intrinsics' block of the covariance
     sd = np.sqrt(np.maximum(np.diag(C)[:n_i], 0.0))
     std = {k: float(v) for k, v in zip(names, sd, strict=True)}
     if model == "ideal":
@@ -523,7 +529,7 @@ def _uncertainty(sol, model, m):
             1,
         )
         # covariance of (xi, gamma): gamma = mean of the focal entries
-        A = np.zeros((2, n))
+        A = np.zeros((2, n_i))
         A[0, 0] = 1.0
         A[1, gi] = 1.0 / len(gi)
         Cd = G @ (A @ C @ A.T) @ G.T
@@ -533,6 +539,20 @@ def _uncertainty(sol, model, m):
         std["eccentricity"] = None
         std["f"] = None
     return std, corr
+
+
+def _intrinsics_block_of_inverse(H, n_i):
+    """The first ``n_i`` x ``n_i`` block of ``H^+`` for normal equations whose other
+    parameters come in independent 6 x 6 blocks (each view's pose): the inverse of the Schur
+    complement ``A - sum_v B_v C_v^-1 B_v^T`` (tiny solves; no dense 100 x 100 SVD, which
+    OpenBLAS's threads made cost 0.2-0.5 s on the loaded 2-core machine)."""
+    n_v = (H.shape[0] - n_i) // 6
+    idx = n_i + 6 * np.arange(n_v)[:, None] + np.arange(6)[None, :]
+    Cb = H[idx[:, :, None], idx[:, None, :]]  # (n_v, 6, 6)
+    B = H[:n_i, n_i:].reshape(n_i, n_v, 6).transpose(1, 0, 2)  # (n_v, n_i, 6)
+    X = np.linalg.solve(Cb, B.transpose(0, 2, 1))  # C_v^-1 B_v^T, (n_v, 6, n_i)
+    S = H[:n_i, :n_i] - np.einsum("vic,vcj->ij", B, X)
+    return np.linalg.pinv(0.5 * (S + S.T))
 
 
 def _board_in_cam(R, t, rows, cols, square) -> Checkerboard:

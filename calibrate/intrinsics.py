@@ -163,13 +163,20 @@ def calibrate(
     # 2. bootstrap: gamma by a 1-D search on the pose fits of a few views, then everything
     ids = sorted(dets)
     boot = ids[:: max(1, len(ids) // BOOT_VIEWS)][:BOOT_VIEWS]
-    best = None
-    for s in np.geomspace(0.4, 2.5, 33):
-        trial = dict(intr, fx=g0 * s, fy=g0 * s)
-        score = float(np.median(_view_rms(trial, size, [dets[i] for i in boot], obj)))
-        if best is None or score < best[0]:
-            best = (score, trial)
-    intr = start = best[1]
+    scales = np.geomspace(0.4, 2.5, 33)
+    scores = {}
+
+    def score(k):
+        if k not in scores:
+            trial = dict(intr, fx=g0 * scales[k], fy=g0 * scales[k])
+            scores[k] = float(np.median(_view_rms(trial, size, [dets[i] for i in boot], obj)))
+        return scores[k]
+
+    # coarse to fine: every 4th scale, then the neighbours of the best (the same choice as
+    # trying all 33 wherever the score has one minimum near it; 15 pose fits, not 33)
+    k0 = min(range(0, 33, 4), key=score)
+    k = min(range(max(0, k0 - 3), min(33, k0 + 4)), key=score)
+    intr = start = dict(intr, fx=g0 * scales[k], fy=g0 * scales[k])
     sol, ids = _fit(intr, size, [dets[i] for i in ids], ids, obj, model)
     # 3. iterate with the current model: boards the raw image missed searched in virtual
     # views sized to the boards' extent, every board re-detected on its own plane (kept
@@ -357,6 +364,10 @@ def find_partial_board(gray, cam, rows, cols, square, obj, extent=None, band=Non
     return place_grid(gray, cam, rows, cols, square, obj, rays.reshape(sr, sc, 3))
 
 
+#: placements of a part re-scored on the full plane view (the best by the coarse score)
+PLACE_RESCORE = 3
+
+
 def place_grid(gray, cam, rows, cols, square, obj, grid, pixels=None):
     """A rectangle of a board's corners (``grid``: (n_rows, n_cols, 3) unit rays, row-major
     as OpenCV found them; NaN where unknown) placed in the board every possible way
@@ -369,7 +380,7 @@ def place_grid(gray, cam, rows, cols, square, obj, grid, pixels=None):
     than ``MIN_PARTIAL`` of them)."""
     full = np.arange(rows * cols).reshape(rows, cols)
     pix = None if pixels is None else np.asarray(pixels, dtype=float)
-    best = None
+    cands = []
     for t in (False, True):
         g = grid.transpose(1, 0, 2) if t else grid
         px = None if pix is None else (pix.transpose(1, 0, 2) if t else pix)
@@ -389,12 +400,17 @@ def place_grid(gray, cam, rows, cols, square, obj, grid, pixels=None):
                     if R[:, 2] @ tv <= 0:  # a mirrored placement: the board seen from behind
                         continue
                     b = _board_in_cam(R, tv, rows, cols, square)
-                    uv, score = corners_on_plane(gray, cam, np.eye(4), b)
-                    if best is None or score > best[0]:
-                        own = None if px is None else (ids, px[::fr, ::fc].reshape(-1, 2))
-                        best = (score, uv, own)
-    if best is None:
+                    # ranked on a coarse plane view (8 px a square: a quarter of the work)
+                    _uv, score = corners_on_plane(gray, cam, np.eye(4), b, px_per_square=8.0)
+                    own = None if px is None else (ids, px[::fr, ::fc].reshape(-1, 2))
+                    cands.append((score, len(cands), b, own))
+    if not cands:
         return None
+    best = None
+    for _score, _k, b, own in sorted(cands, key=lambda c: (-c[0], c[1]))[:PLACE_RESCORE]:
+        uv, score = corners_on_plane(gray, cam, np.eye(4), b)
+        if best is None or score > best[0]:
+            best = (score, uv, own)
     uv = best[1]
     if best[2] is not None:  # the raw corners where the placement sees a corner too
         ids, own = best[2]

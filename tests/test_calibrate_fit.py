@@ -91,3 +91,19 @@ def test_pose_only_fit():
     assert F._pose_rms(intr, uv, obj, rough) < 1e-3
     noisy = uv + np.random.default_rng(5).normal(0.0, 0.3, uv.shape)
     assert 0.2 < F._pose_rms(intr, noisy, obj, rough) < 0.4
+
+
+def test_covariance_from_blocks_equals_the_dense_pseudo_inverse():
+    """:func:`calibrate.fit._uncertainty` from the block LM's normal equations (Schur
+    complement) gives the intrinsics' sigma of ``sigma^2 (J^T J)^+`` from the dense J."""
+    from types import SimpleNamespace
+
+    model = "mei-radtan"
+    obj, obs, p = _problem(model, n_v=6, seed=7)
+    n_v = 6
+    sol = F._adjust(obj, np.split(obs, n_v), p, model)
+    m = 2 * int(np.isfinite(obs[:, 0]).sum())
+    a, _ = F._uncertainty(sol, model, m)
+    b, _ = F._uncertainty(SimpleNamespace(jac=sol.jac, fun=sol.fun, x=sol.x), model, m)
+    for k in F.PARAMS[model]:
+        assert abs(a[k] - b[k]) <= 1e-6 * b[k]
