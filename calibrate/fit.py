@@ -145,6 +145,38 @@ def _left_jacobian(rv):
     return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
 
 
+def projection_jacobians(P, intr: dict, names=()):
+    """d(u, v) of :func:`project_points` at camera-frame points ``P`` (N, 3): with respect to
+    the intrinsics ``names`` (a model's :data:`PARAMS`; ``gamma`` moves fx and fy together),
+    (N, 2, len(names)), and with respect to ``P``, (N, 2, 3)."""
+    xi, fx, fy = intr["xi"], intr["fx"], intr["fy"]
+    m = mei_project(P, xi, 1.0, 0.0, 0.0)
+    mx, my = m[:, 0], m[:, 1]
+    k = (intr["k1"], intr["k2"], intr["p1"], intr["p2"])
+    a, b, c, d = mei_distort_jacobian(mx, my, *k)
+    Kd = np.stack([np.stack([fx * a, fx * b], -1), np.stack([fy * c, fy * d], -1)], -2)
+    JP = Kd @ mei_project_jacobian(P, xi, 1.0)  # d(u, v)/dP, (N, 2, 3)
+    cols = {}
+    if len(names):
+        rho = np.linalg.norm(P, axis=1)
+        w = P[:, 2] + xi * rho
+        cols["xi"] = np.einsum("nij,nj->ni", Kd, -m * (rho / w)[:, None])  # via dm/dxi
+        xd, yd = mei_distort(mx, my, *k)
+        zero, one = np.zeros_like(mx), np.ones_like(mx)
+        cols["gamma"] = np.stack([xd, yd], -1)
+        cols["fx"] = np.stack([xd, zero], -1)
+        cols["fy"] = np.stack([zero, yd], -1)
+        cols["cx"] = np.stack([one, zero], -1)
+        cols["cy"] = np.stack([zero, one], -1)
+        r2 = mx * mx + my * my
+        cols["k1"] = np.stack([fx * mx * r2, fy * my * r2], -1)
+        cols["k2"] = np.stack([fx * mx * r2 * r2, fy * my * r2 * r2], -1)
+        cols["p1"] = np.stack([fx * 2.0 * mx * my, fy * (r2 + 2.0 * my * my)], -1)
+        cols["p2"] = np.stack([fx * (r2 + 2.0 * mx * mx), fy * 2.0 * mx * my], -1)
+    Jk = np.stack([cols[n] for n in names], -1) if len(names) else np.zeros((len(P), 2, 0))
+    return Jk, JP
+
+
 def _jacobian_blocks(p, obj, obs, model, f0=None):
     """Jacobian of :func:`_residuals` (analytic) in two blocks: ``Ji`` (m, n_i), the
     intrinsics, and ``D`` (m, 6), each view's six pose components on its own rows:
@@ -160,12 +192,7 @@ def _jacobian_blocks(p, obj, obs, model, f0=None):
     poses = np.asarray(p[n_i:], dtype=float).reshape(-1, 6)
     X = np.einsum("vij,nj->vni", Rotation.from_rotvec(poses[:, :3]).as_matrix(), obj)
     P = (X + poses[:, None, 3:]).reshape(-1, 3)
-    xi, fx, fy = intr["xi"], intr["fx"], intr["fy"]
-    m = mei_project(P, xi, 1.0, 0.0, 0.0)
-    mx, my = m[:, 0], m[:, 1]
-    a, b, c, d = mei_distort_jacobian(mx, my, intr["k1"], intr["k2"], intr["p1"], intr["p2"])
-    Kd = np.stack([np.stack([fx * a, fx * b], -1), np.stack([fy * c, fy * d], -1)], -2)
-    JP = Kd @ mei_project_jacobian(P, xi, 1.0)  # d(u, v)/dP, (N, 2, 3)
+    Ji, JP = projection_jacobians(P, intr, names)
     # d(u, v)/d(rv) = -JP [X]_x J_l: each row a of JP gives -a^T [X]_x = (X x a)^T
     Xr = X.reshape(-1, 1, 3)
     Xa = np.stack(
@@ -179,26 +206,7 @@ def _jacobian_blocks(p, obj, obs, model, f0=None):
     n_v = len(poses)
     JR = Xa.reshape(n_v, -1, 3) @ _left_jacobian(poses[:, :3])
     D = np.concatenate([JR.reshape(-1, 3), JP.reshape(-1, 3)], axis=1)
-    Ji = np.zeros((2 * len(P), n_i))
-    if n_i:
-        cols = {}
-        rho = np.linalg.norm(P, axis=1)
-        w = P[:, 2] + xi * rho
-        dm = -m * (rho / w)[:, None]  # dm/dxi
-        cols["xi"] = np.einsum("nij,nj->ni", Kd, dm)
-        xd, yd = mei_distort(mx, my, intr["k1"], intr["k2"], intr["p1"], intr["p2"])
-        zero, one = np.zeros_like(mx), np.ones_like(mx)
-        cols["gamma"] = np.stack([xd, yd], -1)
-        cols["fx"] = np.stack([xd, zero], -1)
-        cols["fy"] = np.stack([zero, yd], -1)
-        cols["cx"] = np.stack([one, zero], -1)
-        cols["cy"] = np.stack([zero, one], -1)
-        r2 = mx * mx + my * my
-        cols["k1"] = np.stack([fx * mx * r2, fy * my * r2], -1)
-        cols["k2"] = np.stack([fx * mx * r2 * r2, fy * my * r2 * r2], -1)
-        cols["p1"] = np.stack([fx * 2.0 * mx * my, fy * (r2 + 2.0 * my * my)], -1)
-        cols["p2"] = np.stack([fx * (r2 + 2.0 * mx * mx), fy * 2.0 * mx * my], -1)
-        Ji = np.stack([cols[k].ravel() for k in names], -1)
+    Ji = Ji.reshape(2 * len(P), n_i)
     if f0 is None:
         f0 = _residuals_at(P, intr, obs)
     out = (np.asarray(obs) != np.asarray(obs)).ravel() | (f0 == 1e3) | ~np.isfinite(D).all(axis=1)
@@ -487,7 +495,8 @@ def _simplest_model(sol, obj, dets, ids, full):
 
 def _uncertainty(sol, model, m):
     """1-sigma of the intrinsics (and eps, f) from ``sigma^2 (J^T J)^+`` at the optimum;
-    ``m`` residuals in use (corners left out contribute none)."""
+    ``m`` residuals in use (corners left out contribute none). Returns (std, correlations,
+    the intrinsics' covariance in :data:`PARAMS` order)."""
     names = PARAMS[model]
     n_i = len(names)
     if getattr(sol, "H", None) is not None:  # the block LM's normal equations at the optimum
@@ -538,7 +547,7 @@ def _uncertainty(sol, model, m):
     else:
         std["eccentricity"] = None
         std["f"] = None
-    return std, corr
+    return std, corr, C
 
 
 def _intrinsics_block_of_inverse(H, n_i):

@@ -27,6 +27,8 @@ class Calibration:
     rim: Rim | None = None
     warnings: list = field(default_factory=list)
     poses: list = field(default_factory=list)  # (rvec, tvec) board -> camera per used view
+    #: the intrinsics' covariance (PARAMS[model] order, sigma^2 (J^T J)^+), not in CALIB.json
+    cov: np.ndarray | None = None
 
     @property
     def xi(self) -> float:
@@ -111,7 +113,7 @@ def _result(sol, ids, dets, obj, model, size, rim, rejected, names):
         for n in names
         if n not in used and n not in gone
     ]
-    std, corr = _uncertainty(sol, model, 2 * n_used)
+    std, corr, cov = _uncertainty(sol, model, 2 * n_used)
     warnings = []
     if rim is not None and not rim.found:
         warnings.append(
@@ -131,4 +133,4 @@ def _result(sol, ids, dets, obj, model, size, rim, rejected, names):
             "their individual values are uncertain, the projection is not"
         )
     poses = [(q[:3].tolist(), q[3:].tolist()) for q in sol.x[n_i:].reshape(-1, 6)]
-    return Calibration(cam, model, rms, std, views, rejected, rim, warnings, poses)
+    return Calibration(cam, model, rms, std, views, rejected, rim, warnings, poses, cov)

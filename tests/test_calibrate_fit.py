@@ -75,7 +75,7 @@ def test_block_lm_reaches_minpacks_optimum(model):
     )  # fmt: skip
     assert ours.cost <= ref.cost * (1 + 1e-9)
     # the parameters agree far inside their noise (sigma from the covariance)
-    std, _ = F._uncertainty(ours, model, 2 * int(np.isfinite(obs[:, 0]).sum()))
+    std, _, _ = F._uncertainty(ours, model, 2 * int(np.isfinite(obs[:, 0]).sum()))
     for k, name in enumerate(F.PARAMS[model]):
         assert abs(ours.x[k] - ref.x[k]) < 1e-3 * std[name]
 
@@ -103,7 +103,7 @@ def test_covariance_from_blocks_equals_the_dense_pseudo_inverse():
     n_v = 6
     sol = F._adjust(obj, np.split(obs, n_v), p, model)
     m = 2 * int(np.isfinite(obs[:, 0]).sum())
-    a, _ = F._uncertainty(sol, model, m)
-    b, _ = F._uncertainty(SimpleNamespace(jac=sol.jac, fun=sol.fun, x=sol.x), model, m)
+    a, _, _ = F._uncertainty(sol, model, m)
+    b, _, _ = F._uncertainty(SimpleNamespace(jac=sol.jac, fun=sol.fun, x=sol.x), model, m)
     for k in F.PARAMS[model]:
         assert abs(a[k] - b[k]) <= 1e-6 * b[k]
