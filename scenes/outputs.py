@@ -300,6 +300,7 @@ KINDS = {
     "calibration": "omnistereo calibrate",
     "export": "omnistereo export",
     "tolerance": "omnistereo tolerance",
+    "calibration-report": "omnistereo calibrate --report",
 }
 #: the kind of a result is recorded by the file only that command writes at its top: the
 #: first of its files in this list (no marker file is added, so every result keeps exactly
@@ -316,6 +317,7 @@ SIGNATURES = (
     ("table2.json", "simulate"),
     ("tolerance.json", "tolerance"),
     ("labels.json", "render"),
+    ("calibration_report.json", "calibration-report"),
 )
 #: files by which an existing directory is recognised as an earlier omnistereo result: only
 #: such a directory (or an empty one) is replaced whole; any other is refused, so

@@ -31,6 +31,12 @@ def add_parser(sub) -> None:
     c.add_argument("--center", help="mirror circle centre X,Y in pixels (default: found)")
     c.add_argument("--radius", type=float, help="mirror circle radius, pixels (default: found)")
     c.add_argument("--out", type=Path, required=True, help="CALIB.json")
+    c.add_argument(
+        "--report",
+        type=Path,
+        help="also write an HTML report (DIR): per-view residuals on the images, their "
+        "distribution, coverage, projection uncertainty, the views not used and why",
+    )
     c.set_defaults(func=run)
 
 
@@ -49,7 +55,7 @@ def parse_center(text):
 def run(args) -> int:
     from calibrate.images import check_board, read_images
     from calibrate.intrinsics import calibrate
-    from scenes.outputs import check_output, write_json_atomic
+    from scenes.outputs import all_or_nothing, check_output, real_path, write_json_atomic
 
     rows, cols = parse_board(args.board, args.square)
     check_board(rows, cols, args.square)
@@ -57,6 +63,10 @@ def run(args) -> int:
     if args.radius is not None and not (math.isfinite(args.radius) and args.radius > 0):
         raise InputError(f"--radius must be > 0 pixels, got {args.radius!r}")
     check_output(args.out, want_dir=False, kind="calibration")  # a bad --out costs nothing
+    if args.report is not None:
+        if real_path(args.report) == real_path(args.out):
+            raise InputError(f"--report {args.report} is the --out file")
+        check_output(args.report, kind="calibration-report", inputs=args.images)
     images = read_images(args.images)
     cal = calibrate(
         images,
@@ -69,7 +79,16 @@ def run(args) -> int:
         radius=args.radius,
         radial=args.radial,
     )
-    write_json_atomic(args.out, cal.to_dict(), kind="calibration")
+    with all_or_nothing():  # the calibration and its report: both written or neither
+        write_json_atomic(args.out, cal.to_dict(), kind="calibration")
+        if args.report is not None:
+            from calibrate.corners import _gray
+            from calibrate.report import write_report
+
+            names = [str(p) for p in args.images]
+            write_report(
+                args.report, cal, [_gray(im) for im in images], names, rows, cols, args.square
+            )
     s = cal.std
     c = cal.camera
     out.print(
@@ -84,5 +103,5 @@ def run(args) -> int:
         out.print(f"not used: {r['image']}: {r['reason']}")
     for w in cal.warnings:
         out.print(f"warning: {w}")
-    out.print(f"wrote {args.out}")
+    out.print(f"wrote {args.out}" + (f" and {args.report}" if args.report else ""))
     return 0

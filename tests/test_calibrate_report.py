@@ -1,0 +1,212 @@
+"""``calibrate --report DIR`` (issue 17.5): the page's numbers are the fit's, the pictures are
+there and load offline in Chromium with no console errors; a bad --report is refused before
+any work (exit 2, nothing written); a failure while writing leaves neither result."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from calibrate.synth import render_views, ring_poses
+from scenes.camera import MeiCamera, ValidMask
+from tests.test_preview import CHROMIUM, _chromium_or_skip
+
+ROWS, COLS, SQ = 6, 9, 0.06
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    """A small real-style set (480 x 360, distortion, camera body) calibrated by the CLI with
+    --report; returns (folder, argv image paths, CALIB dict, report dict)."""
+    from omnistereo.cli import main
+
+    cam = MeiCamera(
+        xi=1.0, fx=126.6, fy=127.3, cx=242.9, cy=183.6, k1=-0.04, k2=0.008, p1=2e-4,
+        p2=-3e-4, width=480, height=360, mask=ValidMask((243.5, 183.0), 169.0, 29.0),
+    )  # fmt: skip
+    poses = ring_poses(8, math.radians(55), cam.phi_max - math.radians(20), 0.9, seed=11)
+    images = render_views(cam, poses, ROWS, COLS, SQ, ss=2, seed=11)
+    d = tmp_path_factory.mktemp("calib_report")
+    paths = []
+    for k, im in enumerate(images):
+        p = d / f"view{k}.png"
+        cv2.imwrite(str(p), im)
+        paths.append(p)
+    out, rep = d / "calib.json", d / "report"
+    argv = ["calibrate", *map(str, paths), "--board", f"{ROWS}x{COLS}", "--square", str(SQ)]
+    assert main([*argv, "--out", str(out), "--report", str(rep)]) == 0
+    return (
+        d,
+        paths,
+        json.loads(out.read_text()),
+        json.loads((rep / "calibration_report.json").read_text()),
+    )
+
+
+def test_report_numbers_are_the_fits(calibrated):
+    from calibrate.report import SECTIONS
+
+    d, _paths, cal, rep = calibrated
+    assert rep["rms_px"] == cal["rms_px"] and rep["model"] == cal["model"]
+    assert [v["image"] for v in rep["views"]] == [v["image"] for v in cal["views"]]
+    assert [v["rms_px"] for v in rep["views"]] == [v["rms_px"] for v in cal["views"]]
+    for k in ("xi", "cx", "cy"):
+        assert rep["intrinsics"][k]["std"] == cal["std"][k]
+    # the reprojection drawn is the fitted one: its residuals give the fit's rms
+    assert rep["residual_sigma_px"] * math.sqrt(2) == pytest.approx(cal["rms_px"], rel=1e-6)
+    assert rep["projection_sigma_px"]["median"] > 0
+    html = (d / "report" / "index.html").read_text()
+    for sid, title in SECTIONS:
+        assert f'<section id="{sid}"><h2>{title}</h2>' in html
+    srcs = re.findall(r'<img src="([^"]+)"', html)
+    assert len(srcs) == 4 + len(cal["views"])
+    for src in srcs:
+        im = cv2.imread(str(d / "report" / src))
+        assert im is not None and im.std() > 5, src  # a picture, not a blank
+
+
+@pytest.mark.slow
+def test_report_in_chromium(calibrated):
+    _chromium_or_skip()
+    from playwright.sync_api import sync_playwright
+
+    from calibrate.report import SECTIONS
+
+    d = calibrated[0]
+    problems = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
+        try:
+            tab = browser.new_page(viewport={"width": 1200, "height": 900})
+            tab.on(
+                "console",
+                lambda m: (
+                    problems.append(f"console {m.type}: {m.text}")
+                    if m.type in ("error", "assert")
+                    else None
+                ),
+            )
+            tab.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+            tab.on("requestfailed", lambda r: problems.append(f"request failed: {r.url}"))
+
+            def offline(route):
+                if route.request.url.startswith(("file://", "data:")):
+                    return route.continue_()
+                problems.append(f"network request: {route.request.url}")
+                return route.abort()
+
+            tab.route("**/*", offline)
+            tab.goto((d / "report" / "index.html").as_uri(), wait_until="load")
+            images = tab.evaluate(
+                "() => [...document.images].map(i => [i.getAttribute('src'), i.complete,"
+                " i.naturalWidth])"
+            )
+            assert len(images) >= 5
+            bad = [src for src, done, w in images if not done or w == 0]
+            assert not bad, f"images that did not load: {bad}"
+            for sid, title in SECTIONS:
+                text = tab.inner_text(f"section#{sid}")
+                assert title in text and len(text) > len(title) + 10, f"section {sid} is empty"
+            shot = d / "report-shot.png"
+            tab.screenshot(path=str(shot), full_page=True)
+        finally:
+            browser.close()
+    assert not problems, problems
+    shutil.copyfile(shot, "/tmp/calibrate-report-shot.png")
+
+
+@pytest.fixture
+def noise_views(tmp_path):
+    rng = np.random.default_rng(3)
+    paths = []
+    for k in range(3):
+        p = tmp_path / f"v{k}.png"
+        cv2.imwrite(str(p), (rng.random((120, 160)) * 255).astype(np.uint8))
+        paths.append(p)
+    return paths
+
+
+@pytest.mark.parametrize("case", ["foreign-folder", "same-as-out", "a-file", "an-input"])
+def test_bad_report_refused_before_any_work(case, noise_views, tmp_path, capfd):
+    """Refused with one line and exit 2 before an image is decoded (the images are noise:
+    had the calibration run, it would fail with another message); nothing written."""
+    from omnistereo.cli import main
+
+    out = tmp_path / "calib.json"
+    rep = tmp_path / "rep"
+    if case == "foreign-folder":
+        rep.mkdir()
+        (rep / "photo.jpg").write_bytes(b"mine")
+    elif case == "same-as-out":
+        rep = out
+    elif case == "a-file":
+        rep.write_bytes(b"not a folder")
+    else:
+        rep = noise_views[0]
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    rc = main(["calibrate", *map(str, noise_views), "--board", "6x8", "--square", "0.042",
+               "--out", str(out), "--report", str(rep)])  # fmt: skip
+    err = capfd.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "board was found" not in err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+
+
+def test_failure_while_writing_the_report_leaves_neither(calibrated, tmp_path, monkeypatch):
+    """The calibration and its report are committed together (all or nothing): a write that
+    fails in the report leaves no CALIB.json either."""
+    import calibrate.report as R
+    from omnistereo.cli import main
+    from scenes.outputs import OutputFault
+
+    def broken(_data):
+        raise OutputFault("disk full (simulated)")
+
+    monkeypatch.setattr(R, "render_html", broken)
+    _d, paths, _cal, _rep = calibrated
+    out, rep = tmp_path / "calib.json", tmp_path / "report"
+    rc = main(["calibrate", *map(str, paths), "--board", f"{ROWS}x{COLS}", "--square", str(SQ),
+               "--out", str(out), "--report", str(rep)])  # fmt: skip
+    assert rc == 1
+    assert not out.exists() and not rep.exists()
+    assert not list(tmp_path.iterdir())  # no temporaries left either
+
+
+def test_projection_sigma_is_the_covariance_propagated():
+    """:func:`calibrate.report.projection_sigma` against Monte Carlo: intrinsics drawn from the
+    covariance, a fixed ray projected through each draw; the worst-direction 1-sigma of the
+    pixels agrees with the map's (2000 seeded draws: ~3 % sampling error)."""
+    from types import SimpleNamespace
+
+    from calibrate.fit import PARAMS, intrinsics_of, params_of, project_points
+    from calibrate.report import projection_sigma
+
+    cam = MeiCamera(
+        xi=1.1, fx=300.0, fy=302.0, cx=320.0, cy=240.0, k1=-0.05, k2=0.01, p1=1e-4, p2=-2e-4,
+        width=640, height=480, mask=ValidMask((320.0, 240.0), 230.0, 30.0),
+    )  # fmt: skip
+    model = "mei-radtan"
+    rng = np.random.default_rng(21)
+    A = rng.normal(size=(9, 9)) * np.array([1e-3, 0.5, 0.5, 0.3, 0.3, 1e-3, 1e-4, 1e-5, 1e-5])
+    cov = A.T @ A
+    cal = SimpleNamespace(camera=cam, model=model, cov=cov)
+    xs, ys, sig = projection_sigma(cal, step_px=80.0)
+    intr = {k: getattr(cam, k) for k in ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")}
+    p0 = params_of(intr, model)
+    draws = rng.multivariate_normal(p0, cov, size=2000)
+    grid = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    inside = np.isfinite(sig.ravel())
+    rays, _ok = cam.unproject(grid[inside])
+    uv = np.stack([project_points(rays, intrinsics_of(q, model)) for q in draws])  # (D, n, 2)
+    d = uv - uv.mean(axis=0)
+    C = np.einsum("dni,dnj->nij", d, d) / (len(draws) - 1)
+    mc = np.sqrt(np.linalg.eigvalsh(C)[:, -1])
+    assert np.all(np.abs(mc - sig.ravel()[inside]) < 0.1 * mc)
+    checked = int(inside.sum())
+    assert checked >= 10 and len(PARAMS[model]) == 9
