@@ -14,7 +14,8 @@ What it shows (every number from the fit itself, nothing re-estimated):
 
 Files in DIR: ``index.html``, ``calibration_report.json`` (the page's numbers; the file that
 marks DIR as this command's result), ``views/NN.png``, ``residuals.png``, ``field.png``,
-``coverage.png``, ``uncertainty.png``. Written atomically (:func:`scenes.outputs.atomic_dir`).
+``coverage.png``, ``uncertainty.png`` and, with ``--twin``, ``twin/NN.png`` (the digital-twin
+overlays, :mod:`calibrate.twin`). Written atomically (:func:`scenes.outputs.atomic_dir`).
 """
 
 from __future__ import annotations
@@ -37,6 +38,9 @@ SECTIONS = (
     ("uncertainty", "Projection uncertainty"),
     ("images", "Each view"),
 )
+#: the digital-twin section, present when the report was asked with ``--twin``
+TWIN_SECTION = ("twin", "Digital twin")
+INVERTED_NOTE = "; the render inverted on the board (the real squares are the other colour)"
 #: thumbnails and full-frame figures are drawn this many pixels wide at most
 THUMB_W = 480
 FRAME_W = 900
@@ -61,6 +65,12 @@ def _bgr(gray, width):
     s = min(1.0, width / gray.shape[1])
     g = gray if s == 1.0 else cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
     return cv2.cvtColor(g, cv2.COLOR_GRAY2BGR), s
+
+
+def _thumb(bgr):
+    """A colour picture scaled to at most :data:`THUMB_W` pixels wide."""
+    s = min(1.0, THUMB_W / bgr.shape[1])
+    return bgr if s == 1.0 else cv2.resize(bgr, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
 
 
 def _pt(p, s, shift=4):
@@ -179,9 +189,10 @@ def _figures(res, sigma_grid, size):
     return figs, sd
 
 
-def report_data(cal, gray, names, rows, cols, square):
+def report_data(cal, gray, names, rows, cols, square, twin: bool = False):
     """The page's numbers and pictures: (data dict, {file name: BGR image or figure});
-    ``gray`` the images in the order of ``names`` (as the views name them)."""
+    ``gray`` the images in the order of ``names`` (as the views name them); ``twin``: also
+    the digital-twin check (:mod:`calibrate.twin`: a Mitsuba render per view)."""
     pairs = _reprojected(cal, rows, cols, square)
     res = np.concatenate([o - p for o, p in pairs]) if pairs else np.zeros((0, 2))
     norms = np.linalg.norm(res, axis=1)
@@ -203,6 +214,16 @@ def report_data(cal, gray, names, rows, cols, square):
     pictures.update(figs)
     sig = grid[2]
     c = cal.camera
+    twin_data = None
+    if twin:
+        from calibrate.twin import twin_summary, twin_views
+
+        tv = twin_views(cal, gray, names, rows, cols, square)
+        for k, t in enumerate(tv):
+            pictures[f"twin/{k:02d}.png"] = _thumb(t.pop("overlay"))
+            t.pop("render")
+            t["picture"] = f"twin/{k:02d}.png"
+        twin_data = {"views": tv, **twin_summary(tv, cal.rms_px)}
     data = {
         "model": cal.model,
         "rms_px": cal.rms_px,
@@ -226,6 +247,7 @@ def report_data(cal, gray, names, rows, cols, square):
         "views_rejected": cal.rejected,
         "warnings": cal.warnings,
         "magnification": {"views": mag_view, "field": mag_field},
+        "twin": twin_data,
         "projection_sigma_px": {
             "median": float(np.nanmedian(sig)) if np.isfinite(sig).any() else None,
             "max": float(np.nanmax(sig)) if np.isfinite(sig).any() else None,
@@ -329,10 +351,56 @@ def render_html(data) -> str:
         )
         + "</div>",
     }
-    nav = "".join(f'<a href="#{sid}">{esc(t)}</a>' for sid, t in SECTIONS)
+    order = list(SECTIONS)
+    tw = data.get("twin")
+    if tw is not None:
+        order.insert(len(order) - 1, TWIN_SECTION)
+        inv = any(v["inverted"] for v in tw["views"])
+        sections["twin"] = (
+            f"<p class='note'>Each used view rendered as the calibration says it was taken "
+            f"(the board at its fitted pose through the fitted camera, Mitsuba's omni_mei "
+            f"sensor) and its corners found by the same board-plane detector: over "
+            f"{tw['corners']} corners they lie {fmt(tw['mean_px'], 3)} px (mean; rms "
+            f"{fmt(tw['rms_px'], 3)} px) from the corners the calibration used, against its "
+            f"rms {fmt(data['rms_px'], 3)} px: the twin "
+            f"<b>{'holds' if tw['holds'] else 'does not hold'}</b>.</p>"
+            + table(
+                ["image", "corners", "mean (px)", "rms (px)", "max (px)"],
+                [
+                    [
+                        esc(v["image"]),
+                        str(v["corners"]),
+                        fmt(v["mean_px"]),
+                        fmt(v["rms_px"]),
+                        fmt(v["max_px"]),
+                    ]
+                    for v in tw["views"]
+                ],
+            )
+            + "<div class='cam'>"
+            + "".join(
+                img(
+                    v["picture"],
+                    "twin " + v["image"],
+                    f"{esc(v['image'])}: the photo magenta, the render green (grey where they "
+                    f"agree){INVERTED_NOTE if v['inverted'] else ''}",
+                    "omni",
+                )
+                for v in tw["views"]
+            )
+            + "</div>"
+            + (
+                "<p class='note'>The real board's squares are the other colour than the "
+                "rendered convention (with an even rows + cols the corner grid cannot tell): "
+                "the overlays show the render inverted on the board.</p>"
+                if inv
+                else ""
+            )
+        )
+    nav = "".join(f'<a href="#{sid}">{esc(t)}</a>' for sid, t in order)
     body = "".join(
         f'<section id="{sid}"><h2>{esc(title)}</h2>{sections[sid]}</section>'
-        for sid, title in SECTIONS
+        for sid, title in order
     )
     head = (
         "<header><h1>Calibration report</h1>"
@@ -346,7 +414,7 @@ def render_html(data) -> str:
     )
 
 
-def write_report(dest, cal, gray, names, rows, cols, square) -> dict:
+def write_report(dest, cal, gray, names, rows, cols, square, twin: bool = False) -> dict:
     """The report in directory ``dest`` (atomic: whole or not at all; inside
     :func:`scenes.outputs.all_or_nothing` it is committed with the calibration). Returns its
     data."""
@@ -354,10 +422,12 @@ def write_report(dest, cal, gray, names, rows, cols, square) -> dict:
 
     from scenes.outputs import atomic_dir, encode_png, json_bytes, write_bytes, write_figure
 
-    data, pictures = report_data(cal, gray, names, rows, cols, square)
+    data, pictures = report_data(cal, gray, names, rows, cols, square, twin)
     try:
         with atomic_dir(dest, kind="calibration-report") as tmp:
             (tmp / "views").mkdir()
+            if twin:
+                (tmp / "twin").mkdir()
             for name, pic in sorted(pictures.items()):
                 if isinstance(pic, np.ndarray):
                     write_bytes(tmp / name, encode_png(pic, rgb=False))

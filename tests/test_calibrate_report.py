@@ -210,3 +210,38 @@ def test_projection_sigma_is_the_covariance_propagated():
     assert np.all(np.abs(mc - sig.ravel()[inside]) < 0.1 * mc)
     checked = int(inside.sum())
     assert checked >= 10 and len(PARAMS[model]) == 9
+
+
+@pytest.mark.slow
+def test_digital_twin_lands_on_the_detected_corners(calibrated, tmp_path):
+    """Issue 17.6 on the synthetic set: each used view rendered through the fitted camera at
+    its fitted pose (Mitsuba, omni_mei); the render's corners lie on the detected ones within
+    the calibration's rms, view by view, and the overlays are written."""
+    from omnistereo.cli import main
+    from render.variants import available_variants
+
+    if not {"llvm_ad_rgb", "cuda_ad_rgb"} & set(available_variants()):
+        pytest.skip("no JIT Mitsuba variant here (the twin renders in analytic mode)")
+    _d, paths, _cal, _rep = calibrated
+    out, rep = tmp_path / "calib.json", tmp_path / "report"
+    rc = main(["calibrate", *map(str, paths), "--board", f"{ROWS}x{COLS}", "--square", str(SQ),
+               "--out", str(out), "--report", str(rep), "--twin"])  # fmt: skip
+    assert rc == 0
+    data = json.loads((rep / "calibration_report.json").read_text())
+    cal = json.loads(out.read_text())
+    tw = data["twin"]
+    assert tw["holds"] and tw["corners"] >= 0.9 * sum(v["corners"] for v in data["views"])
+    for v, w in zip(tw["views"], cal["views"], strict=True):
+        assert v["image"] == w["image"] and not v["inverted"]
+        assert v["mean_px"] <= max(w["rms_px"], 0.05), v
+        assert (rep / v["picture"]).is_file()
+    assert '<section id="twin">' in (rep / "index.html").read_text()
+
+
+def test_twin_needs_report(noise_views, tmp_path, capfd):
+    from omnistereo.cli import main
+
+    rc = main(["calibrate", *map(str, noise_views), "--board", "6x8", "--square", "0.042",
+               "--out", str(tmp_path / "c.json"), "--twin"])  # fmt: skip
+    assert rc == 2 and "--twin needs --report" in capfd.readouterr().err
+    assert not (tmp_path / "c.json").exists()

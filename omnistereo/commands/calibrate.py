@@ -37,6 +37,12 @@ def add_parser(sub) -> None:
         help="also write an HTML report (DIR): per-view residuals on the images, their "
         "distribution, coverage, projection uncertainty, the views not used and why",
     )
+    c.add_argument(
+        "--twin",
+        action="store_true",
+        help="with --report: the digital-twin check (each view rendered through the fitted "
+        "camera at its fitted pose with Mitsuba, corners compared with the real ones)",
+    )
     c.set_defaults(func=run)
 
 
@@ -63,6 +69,8 @@ def run(args) -> int:
     if args.radius is not None and not (math.isfinite(args.radius) and args.radius > 0):
         raise InputError(f"--radius must be > 0 pixels, got {args.radius!r}")
     check_output(args.out, want_dir=False, kind="calibration")  # a bad --out costs nothing
+    if args.twin and args.report is None:
+        raise InputError("--twin needs --report DIR (the twin check is a section of the report)")
     if args.report is not None:
         if real_path(args.report) == real_path(args.out):
             raise InputError(f"--report {args.report} is the --out file")
@@ -86,9 +94,8 @@ def run(args) -> int:
             from calibrate.report import write_report
 
             names = [str(p) for p in args.images]
-            write_report(
-                args.report, cal, [_gray(im) for im in images], names, rows, cols, args.square
-            )
+            gray = [_gray(im) for im in images]
+            write_report(args.report, cal, gray, names, rows, cols, args.square, args.twin)
     s = cal.std
     c = cal.camera
     out.print(
