@@ -475,7 +475,14 @@ def corner_support(cam, cam2world, board, px_per_square: float = 16.0, bv=None):
 
 
 def corners_on_plane(
-    img, cam, cam2world, board, px_per_square: float = 16.0, min_contrast: float = 25.0, bv=None
+    img,
+    cam,
+    cam2world,
+    board,
+    px_per_square: float = 16.0,
+    min_contrast: float = 25.0,
+    bv=None,
+    polarity: float = 1.0,
 ):
     """The corners of ``board`` that show where its pose puts them: a partial board (cut by
     the rim, partly hidden) gives the corners it has.
@@ -490,6 +497,8 @@ def corners_on_plane(
     uv : (rows*cols, 2) omni pixels, NaN rows for corners not seen
     score : float, the sum of the signed contrasts (a pose one square off, or turned by
         180 degrees, scores low: the polarity flips)
+
+    ``polarity`` -1: the real board's squares are the other colour (:func:`board_polarity`).
     """
     gray = _gray(img)
     bv = board_view(cam, cam2world, board, px_per_square) if bv is None else bv
@@ -510,7 +519,7 @@ def corners_on_plane(
         return v[y, x]
 
     s = 0.5 * (at(a, -a) + at(-a, a) - at(-a, -a) - at(a, a))
-    signed = s * np.where((ids[:, 0] + ids[:, 1]) % 2 == 0, 1.0, -1.0)
+    signed = s * np.where((ids[:, 0] + ids[:, 1]) % 2 == 0, 1.0, -1.0) * polarity
     ok = signed >= min_contrast
     ok &= _squares_inside(bv, pred, px_per_square)
     uv = np.full((len(ids), 2), np.nan)
@@ -522,6 +531,28 @@ def corners_on_plane(
         idx = np.flatnonzero(ok)
         uv[idx[okp]] = q[okp]
     return uv, float(np.sum(signed))
+
+
+def board_polarity(grays, boards, rows: int, cols: int) -> float:
+    """+1 when the real board's squares have the convention's colours in the labelling the
+    detections got (the square inside corners (r, c)..(r+1, c+1) dark when r + c is even),
+    -1 when they are the other colour: measured on whole boards (``boards``: (rows*cols, 2)
+    pixels each, with the image it is in: ``grays``). With an odd ``rows + cols``
+    :func:`_orient` labels by the colours, so the answer is +1; with an even one the grid is
+    symmetric and a board of the other colouring is labelled the same (MiniOmni's is)."""
+    diff = 0.0
+    for g, uv in zip(grays, boards, strict=True):
+        c = np.asarray(uv, dtype=float).reshape(rows, cols, 2)
+        mid = 0.25 * (c[:-1, :-1] + c[:-1, 1:] + c[1:, :-1] + c[1:, 1:])
+        h, w = g.shape
+        x = np.clip(np.rint(mid[..., 0]).astype(int), 0, w - 1)
+        y = np.clip(np.rint(mid[..., 1]).astype(int), 0, h - 1)
+        v = g[y, x].astype(float)
+        r, k = np.meshgrid(np.arange(rows - 1), np.arange(cols - 1), indexing="ij")
+        even = (r + k) % 2 == 0
+        if even.any() and (~even).any():
+            diff += float(v[even].mean() - v[~even].mean())
+    return 1.0 if diff <= 0 else -1.0
 
 
 def board_direction(board, cam2world):

@@ -45,6 +45,7 @@ import numpy as np
 
 from calibrate.corners import (
     _gray,
+    board_polarity,
     board_view,
     corner_support,
     corners_on_plane,
@@ -134,6 +135,10 @@ def calibrate(
     #: parts of boards (cut by the frame or the rim) the raw image shows: placed in the
     #: board through the model once there is one
     grids = {i: grid for i, (uv, grid) in enumerate(raw) if uv is None and grid is not None}
+    #: the real board's colours against the convention (placing parts and partial boards
+    #: go by the board's own dark/light polarity)
+    polarity = board_polarity([gray[i] for i in sorted(dets)], [dets[i] for i in sorted(dets)],
+                              rows, cols)  # fmt: skip
     # a parabolic start from the rim
     a = math.radians(START_RIM_DEG)
     g0 = rim.radius * (math.cos(a) + 1.0) / math.sin(a)
@@ -199,7 +204,7 @@ def calibrate(
             found = _each(
                 [(gray[i], grids.get(i)) for i in missing],
                 _search_missing,
-                (cam, rows, cols, square, obj, extent, band, intr, size, limit),
+                (cam, rows, cols, square, obj, extent, band, intr, size, limit, polarity),
             )
             for i, uv in zip(missing, found, strict=True):
                 if uv is not None:
@@ -208,7 +213,7 @@ def calibrate(
         pose_of = dict(zip(ids, poses, strict=True))
         todo = [i for i in sorted(dets) if i in pose_of]
         items = [(gray[i], dets[i], pose_of[i]) for i in todo]
-        args = (cam, intr, rows, cols, square, obj)
+        args = (cam, intr, rows, cols, square, obj, polarity)
         for i, uv in zip(todo, _each(items, _plane_corners, args), strict=True):
             if uv is not None:
                 dets[i] = uv
@@ -241,7 +246,7 @@ def _plane_corners(item, args):
     the corners whose squares are not all inside the mirror are left out (the rim pulls
     them, whichever detector found them). None: nothing to change."""
     g, old, q = item
-    cam, intr, rows, cols, square, obj = args
+    cam, intr, rows, cols, square, obj, polarity = args
     R, _ = cv2.Rodrigues(q[:3])
     b = _board_in_cam(R, q[3:], rows, cols, square)
     bv = board_view(cam, np.eye(4), b, 16.0)  # one plane map for the three uses
@@ -253,7 +258,7 @@ def _plane_corners(item, args):
     if uv is not None:
         uv = np.where(support[:, None], uv, np.nan)
     else:  # a partial board: the corners it shows
-        uv, _ = corners_on_plane(g, cam, np.eye(4), b, bv=bv)
+        uv, _ = corners_on_plane(g, cam, np.eye(4), b, bv=bv, polarity=polarity)
         if np.isfinite(uv[:, 0]).sum() < MIN_PARTIAL * len(uv):
             uv = None
     if uv is not None and _better(intr, uv, kept, q, obj):
@@ -272,16 +277,16 @@ def _search_missing(item, args):
     is still rough where such boards lie -- MiniOmni12 fits it at 1.6 px, the final model at
     0.6 px -- and the final rejection judges every view with the final model)."""
     g, grid = item
-    cam, rows, cols, square, obj, extent, band, intr, size, limit = args
+    cam, rows, cols, square, obj, extent, band, intr, size, limit, polarity = args
     if grid is not None:
         rays, ok = cam.unproject(grid.reshape(-1, 2))
         rays = np.where(ok[:, None], rays, np.nan).reshape(grid.shape[0], grid.shape[1], 3)
-        uv = place_grid(g, cam, rows, cols, square, obj, rays, grid)
+        uv = place_grid(g, cam, rows, cols, square, obj, rays, grid, polarity)
         if uv is not None:
             return uv
     uv = find_board_anywhere(g, cam, rows, cols, thorough=False, extent=extent, band=band)
     if uv is None:
-        uv = find_partial_board(g, cam, rows, cols, square, obj, extent, band)
+        uv = find_partial_board(g, cam, rows, cols, square, obj, extent, band, polarity)
         if uv is not None and _view_rms(intr, size, [uv], obj)[0] > limit:
             uv = None
     return uv
@@ -349,7 +354,9 @@ def _better(intr, new, old, q, obj) -> bool:
 MIN_PARTIAL = 0.5
 
 
-def find_partial_board(gray, cam, rows, cols, square, obj, extent=None, band=None):
+def find_partial_board(
+    gray, cam, rows, cols, square, obj, extent=None, band=None, polarity: float = 1.0
+):
     """A board with corners missing (beyond the rim, hidden): its largest fully visible
     rectangle of corners in the model's virtual views
     (:func:`calibrate.corners.find_subgrid_anywhere`) placed in the board
@@ -361,14 +368,16 @@ def find_partial_board(gray, cam, rows, cols, square, obj, extent=None, band=Non
     if found is None:
         return None
     rays, (sr, sc) = found
-    return place_grid(gray, cam, rows, cols, square, obj, rays.reshape(sr, sc, 3))
+    return place_grid(
+        gray, cam, rows, cols, square, obj, rays.reshape(sr, sc, 3), polarity=polarity
+    )
 
 
 #: placements of a part re-scored on the full plane view (the best by the coarse score)
 PLACE_RESCORE = 3
 
 
-def place_grid(gray, cam, rows, cols, square, obj, grid, pixels=None):
+def place_grid(gray, cam, rows, cols, square, obj, grid, pixels=None, polarity: float = 1.0):
     """A rectangle of a board's corners (``grid``: (n_rows, n_cols, 3) unit rays, row-major
     as OpenCV found them; NaN where unknown) placed in the board every possible way
     (offsets, either end first, either axis): each placement gives a pose, and the pose
@@ -401,14 +410,16 @@ def place_grid(gray, cam, rows, cols, square, obj, grid, pixels=None):
                         continue
                     b = _board_in_cam(R, tv, rows, cols, square)
                     # ranked on a coarse plane view (8 px a square: a quarter of the work)
-                    _uv, score = corners_on_plane(gray, cam, np.eye(4), b, px_per_square=8.0)
+                    _uv, score = corners_on_plane(
+                        gray, cam, np.eye(4), b, px_per_square=8.0, polarity=polarity
+                    )
                     own = None if px is None else (ids, px[::fr, ::fc].reshape(-1, 2))
                     cands.append((score, len(cands), b, own))
     if not cands:
         return None
     best = None
     for _score, _k, b, own in sorted(cands, key=lambda c: (-c[0], c[1]))[:PLACE_RESCORE]:
-        uv, score = corners_on_plane(gray, cam, np.eye(4), b)
+        uv, score = corners_on_plane(gray, cam, np.eye(4), b, polarity=polarity)
         if best is None or score > best[0]:
             best = (score, uv, own)
     uv = best[1]

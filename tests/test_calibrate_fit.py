@@ -107,3 +107,28 @@ def test_covariance_from_blocks_equals_the_dense_pseudo_inverse():
     b, _, _ = F._uncertainty(SimpleNamespace(jac=sol.jac, fun=sol.fun, x=sol.x), model, m)
     for k in F.PARAMS[model]:
         assert abs(a[k] - b[k]) <= 1e-6 * b[k]
+
+
+def test_board_polarity_measured_on_the_boards():
+    """:func:`calibrate.corners.board_polarity`: +1 on boards drawn in the convention, -1 on
+    the same images with the squares' colours swapped (what MiniOmni's board is to ours);
+    placing a part goes by it (:func:`calibrate.intrinsics.place_grid`)."""
+    import math
+
+    from calibrate.corners import board_polarity
+    from calibrate.synth import corners_truth, render_views, ring_poses
+    from scenes.camera import MeiCamera, ValidMask
+
+    cam = MeiCamera(
+        xi=1.0, fx=100.0, fy=100.0, cx=159.5, cy=119.5, k1=0.0, k2=0.0, p1=0.0, p2=0.0,
+        width=320, height=240, mask=ValidMask((159.5, 119.5), 118.0, 15.0),
+    )  # fmt: skip
+    rows, cols, sq = 5, 7, 0.06  # rows + cols even: the grid cannot tell the colours
+    poses = ring_poses(3, math.radians(50), math.radians(60), 0.6, seed=2)
+    imgs = render_views(cam, poses, rows, cols, sq, ss=1, seed=2)
+    uv = corners_truth(cam, poses, rows, cols, sq)
+    ok = [k for k in range(3) if np.isfinite(uv[k]).all()]
+    assert ok
+    grays = [imgs[k] if imgs[k].ndim == 2 else imgs[k][..., 0] for k in ok]
+    assert board_polarity(grays, [uv[k] for k in ok], rows, cols) == 1.0
+    assert board_polarity([255 - g for g in grays], [uv[k] for k in ok], rows, cols) == -1.0
