@@ -247,25 +247,61 @@ RAW_SUBPIX_HALF = 5
 _RAW_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
 
 
-def detect_raw(gray, rows: int, cols: int):
+def detect_raw(gray, rows: int, cols: int, whole_sb: bool = False):
     """The board in the omni-image itself, as OpenCV's own pipeline finds it: the classic
-    detector (adaptive threshold + normalize), the SB detector where it fails, then
-    ``cornerSubPix``. A board seen whole in the raw image needs no model at all.
+    detector (adaptive threshold + normalize); where it fails, OpenCV's SB detector with a
+    half-size pattern and ``CALIB_CB_LARGER`` (the largest rectangle of corners it can
+    follow: the whole board, or the part the frame or the rim leaves; ~0.06 s where the
+    full-pattern SB detector spends 0.2-0.4 s failing on a cut board); ``whole_sb`` then
+    also tries the full-pattern SB detector (when there is no model yet to place a part
+    with). Every corner is refined by ``cornerSubPix``. A board seen whole in the raw image
+    needs no model at all.
 
-    Returns (rows*cols, 2) pixels in the board's (row, col) order (:func:`_orient`), or None.
+    Returns (uv, grid): ``uv`` (rows*cols, 2) pixels in the board's (row, col) order
+    (:func:`_orient`) for a whole board, else None; ``grid`` (n_rows, n_cols, 2) pixels of a
+    part in OpenCV's row-major order (its place in the board unknown: placed later through a
+    model, :func:`calibrate.intrinsics.place_grid`), else None.
     """
     g = _gray(gray)
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
     ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
-    if not ok or c is None or len(c) != rows * cols:
+    if ok and c is not None and len(c) == rows * cols:
+        return _orient(_raw_subpix(g, c.reshape(rows, cols, 2)), rows, cols, g), None
+    grid = raw_grid(g, rows, cols)
+    if grid is not None and grid.shape[:2] == (rows, cols):
+        return _orient(grid.reshape(-1, 2), rows, cols, g), None
+    if whole_sb:
         ok, c = cv2.findChessboardCornersSB(g, (cols, rows), flags=cv2.CALIB_CB_NORMALIZE_IMAGE)
-    if not ok or c is None or len(c) != rows * cols:
+        if ok and c is not None and len(c) == rows * cols:
+            return _orient(_raw_subpix(g, c.reshape(rows, cols, 2)), rows, cols, g), None
+    return None, grid
+
+
+def raw_grid(gray, rows: int, cols: int):
+    """The largest rectangle of a board's corners in the raw image (OpenCV's SB detector,
+    a pattern of at least half the board each way, ``CALIB_CB_LARGER``), refined by
+    ``cornerSubPix``: (n_rows, n_cols, 2) pixels, row-major as OpenCV gives them, or None
+    (nothing found, or more corners a side than the board has)."""
+    pat = (max(2, cols // 2), max(2, rows // 2))
+    flags = cv2.CALIB_CB_LARGER + cv2.CALIB_CB_NORMALIZE_IMAGE
+    ok, c, meta = cv2.findChessboardCornersSBWithMeta(gray, pat, flags=flags)
+    if not ok or c is None or meta is None:
         return None
-    c = c.reshape(-1, 2).astype(np.float32)
-    sp = float(np.min(np.linalg.norm(np.diff(c.reshape(rows, cols, 2), axis=1), axis=2)))
-    w = int(max(2, min(RAW_SUBPIX_HALF, round(0.3 * sp))))
-    c = cv2.cornerSubPix(g, c.reshape(-1, 1, 2), (w, w), (-1, -1), _RAW_SUBPIX)
-    return _orient(c.reshape(-1, 2).astype(float), rows, cols, g)
+    h, w = meta.shape[:2]
+    if h * w != len(c) or not ((h <= rows and w <= cols) or (h <= cols and w <= rows)):
+        return None
+    return _raw_subpix(gray, c.reshape(h, w, 2))
+
+
+def _raw_subpix(gray, grid):
+    """``cornerSubPix`` on a (n_rows, n_cols, 2) grid of raw-image corners: OpenCV's own
+    pipeline's 5 x 5 half-window, smaller on small boards (0.3 of the spacing along a row)."""
+    h, w = grid.shape[:2]
+    c = grid.reshape(-1, 2).astype(np.float32)
+    sp = float(np.min(np.linalg.norm(np.diff(c.reshape(h, w, 2), axis=1), axis=2)))
+    win = int(max(2, min(RAW_SUBPIX_HALF, round(0.3 * sp))))
+    c = cv2.cornerSubPix(gray, c.reshape(-1, 1, 2), (win, win), (-1, -1), _RAW_SUBPIX)
+    return c.reshape(h, w, 2).astype(float)
 
 
 def find_board(
@@ -439,7 +475,14 @@ def corner_support(cam, cam2world, board, px_per_square: float = 16.0, bv=None):
 
 
 def corners_on_plane(
-    img, cam, cam2world, board, px_per_square: float = 16.0, min_contrast: float = 25.0, bv=None
+    img,
+    cam,
+    cam2world,
+    board,
+    px_per_square: float = 16.0,
+    min_contrast: float = 25.0,
+    bv=None,
+    polarity: float = 1.0,
 ):
     """The corners of ``board`` that show where its pose puts them: a partial board (cut by
     the rim, partly hidden) gives the corners it has.
@@ -454,6 +497,8 @@ def corners_on_plane(
     uv : (rows*cols, 2) omni pixels, NaN rows for corners not seen
     score : float, the sum of the signed contrasts (a pose one square off, or turned by
         180 degrees, scores low: the polarity flips)
+
+    ``polarity`` -1: the real board's squares are the other colour (:func:`board_polarity`).
     """
     gray = _gray(img)
     bv = board_view(cam, cam2world, board, px_per_square) if bv is None else bv
@@ -474,7 +519,7 @@ def corners_on_plane(
         return v[y, x]
 
     s = 0.5 * (at(a, -a) + at(-a, a) - at(-a, -a) - at(a, a))
-    signed = s * np.where((ids[:, 0] + ids[:, 1]) % 2 == 0, 1.0, -1.0)
+    signed = s * np.where((ids[:, 0] + ids[:, 1]) % 2 == 0, 1.0, -1.0) * polarity
     ok = signed >= min_contrast
     ok &= _squares_inside(bv, pred, px_per_square)
     uv = np.full((len(ids), 2), np.nan)
@@ -486,6 +531,28 @@ def corners_on_plane(
         idx = np.flatnonzero(ok)
         uv[idx[okp]] = q[okp]
     return uv, float(np.sum(signed))
+
+
+def board_polarity(grays, boards, rows: int, cols: int) -> float:
+    """+1 when the real board's squares have the convention's colours in the labelling the
+    detections got (the square inside corners (r, c)..(r+1, c+1) dark when r + c is even),
+    -1 when they are the other colour: measured on whole boards (``boards``: (rows*cols, 2)
+    pixels each, with the image it is in: ``grays``). With an odd ``rows + cols``
+    :func:`_orient` labels by the colours, so the answer is +1; with an even one the grid is
+    symmetric and a board of the other colouring is labelled the same (MiniOmni's is)."""
+    diff = 0.0
+    for g, uv in zip(grays, boards, strict=True):
+        c = np.asarray(uv, dtype=float).reshape(rows, cols, 2)
+        mid = 0.25 * (c[:-1, :-1] + c[:-1, 1:] + c[1:, :-1] + c[1:, 1:])
+        h, w = g.shape
+        x = np.clip(np.rint(mid[..., 0]).astype(int), 0, w - 1)
+        y = np.clip(np.rint(mid[..., 1]).astype(int), 0, h - 1)
+        v = g[y, x].astype(float)
+        r, k = np.meshgrid(np.arange(rows - 1), np.arange(cols - 1), indexing="ij")
+        even = (r + k) % 2 == 0
+        if even.any() and (~even).any():
+            diff += float(v[even].mean() - v[~even].mean())
+    return 1.0 if diff <= 0 else -1.0
 
 
 def board_direction(board, cam2world):
