@@ -557,12 +557,26 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
     if n == 2 and fusion == "best-pair":
         S, value = start, pair.value
         stats["method"] = "exact (pair search)"
+    elif n == 2:
+        # E_av of two cameras is Theorem 2's E (6e-15 relative, tested): the pair search's
+        # answer, its value by the all-views definition
+        S, value = start, float(obj(start[None])[0])
+        stats["method"] = "pair search (E_av = E for two cameras)"
     else:
         pool = np.arange(k)
         if k > MAX_POOL:  # a spread-out subset (with the best pair), then swaps over all
             pool = np.union1d(spread(cand.position, MAX_POOL), start)
             stats["placements_in_greedy"] = len(pool)
-        S, value, rounds = multistart(obj, cand.position, start, n, pool, STARTS)
+        if fusion == "best-pair":
+            S, value, rounds = multistart(obj, cand.position, start, n, pool, STARTS)
+        else:
+            # all views cost ~100x a pair's E per point: the best-pair answer (fast) and the
+            # greedy from the best pair, each refined by all-views swaps; the better one
+            bp = SetObjective(ev, "best-pair")
+            S_bp, _, r0 = multistart(bp, cand.position, start, n, pool, STARTS)
+            S1, v1, r1 = refine(obj, S_bp, pool)
+            S2, v2, r2 = greedy(obj, start, n, pool)
+            (S, value), rounds = min(((S1, v1), (S2, v2)), key=lambda t: t[1]), r0 + r1 + r2
         if len(pool) < k:
             S, value, r = refine(obj, S, np.arange(k))
             rounds += r
