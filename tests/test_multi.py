@@ -341,8 +341,8 @@ def test_budget_no_rig_meets_is_one_line(tmp_path, capsys):
 def test_evaluate_with_three_cameras_measures_the_corridor_ends(tmp_path):
     """The pillared corridor: the designed 3-camera rig measures all five boards along it,
     the 2-camera rig only the middle three (the end boards are too grazing for the far
-    camera), and its worst error is larger (measured at spp 4: 0.85 cm for two, 0.30 cm for
-    three; +-2 px noise: 7.9 cm and 4.6 cm)."""
+    camera), and its worst error is larger (measured at spp 4: 0.85 cm for two, 0.39 cm for
+    three; +-2 px noise: 7.9 cm and 4.7 cm)."""
     from omnistereo.cli import main
 
     room = EXAMPLES / "pillared-corridor.toml"
