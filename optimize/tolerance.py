@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -85,6 +86,12 @@ PARAMETERS = (
 
 #: most trials of a Monte Carlo study
 MAX_TRIALS = 100_000
+
+#: the spec's keys that move a ray (one or more :data:`PARAMETERS` each), in table order
+SPEC_KEYS = tuple(dict.fromkeys(p.spec for p in PARAMETERS))
+
+#: the documented example spec (typical machining and mounting values, with sources)
+DEFAULT_SPEC = Path(__file__).resolve().parents[1] / "scenes" / "examples" / "tolerances.toml"
 
 
 class _Strict(BaseModel):
@@ -168,6 +175,7 @@ class Study:
                     f"camera {e.name!r} already carries assembly errors: the analysis starts "
                     "from the designed rig"
                 )
+        self.rig = rig
         self.cams = [e.camera() for e in rig.cameras]
         self.T = [e.cam2world() for e in rig.cameras]
         P = np.asarray(P_world, dtype=float)
@@ -182,6 +190,7 @@ class Study:
         self.seen = seen  # (n,) bool over the points given: those seen by every camera
         self.P = P[seen]
         self.uv0 = [u[seen] for u in uv]
+        self._J: dict = {}  # (camera, parameter name) -> dP/d delta at the parameter's step
 
     @staticmethod
     def _to_cam(P, T):
@@ -269,10 +278,16 @@ class Study:
     def derivative(self, k: int, p: Parameter, scale: float = 1.0):
         """dP/d(delta_p) of camera ``k``, (n, 3), metres per unit (central differences at
         ``scale * p.step``)."""
+        key = (k, p.name)
+        if scale == 1.0 and key in self._J:
+            return self._J[key]
         h = p.step * scale
         up = self.triangulate({k: _errors(p, h, self.cams[k])})
         dn = self.triangulate({k: _errors(p, -h, self.cams[k])})
-        return (up - dn) / (2.0 * h)
+        J = (up - dn) / (2.0 * h)
+        if scale == 1.0:
+            self._J[key] = J
+        return J
 
 
 #: parameters of the central model fitted by :meth:`Study.calibrated`
@@ -325,12 +340,46 @@ def _stat(x) -> dict:
     return {"worst": float(x.max()), "mean": float(x.mean())}
 
 
-def nominal_errors(rig: Rig, P_world) -> dict:
-    """E of Theorem 2 over the points (first two cameras; metres per pixel)."""
+#: region ahead of a rig given without a room: x over the cameras, y 0.5..2.5 m in front of
+#: the foremost camera, z within +-0.5 m of the cameras' mean height
+RIG_REGION_AHEAD = (0.5, 2.5, 0.5)
+
+
+def region(rig: Rig, room, step=None):
+    """The study's points and their description: a room's measurement region (its own step,
+    else the design's default), or without a room a box ahead of the rig
+    (:data:`RIG_REGION_AHEAD`); ``(P (n, 3) metres, {"source", "step_m", ...})``."""
+    from optimize.design import DEFAULT_MEASUREMENT_STEP
+
+    if room is not None:
+        s = step or room.measurement.step or DEFAULT_MEASUREMENT_STEP
+        return room.measurement.samples(s, getattr(room, "base_dir", None)), {
+            "source": "room measurement region",
+            "step_m": s,
+        }
+    from scenes.room import Box
+
+    P = np.array([c.position for c in rig.cameras], dtype=float)
+    near, far, dz = RIG_REGION_AHEAD
+    cz = float(P[:, 2].mean())
+    lo = (float(P[:, 0].min()), float(P[:, 1].max() + near), cz - dz)
+    hi = (float(P[:, 0].max()), float(P[:, 1].max() + far), cz + dz)
+    s = step or DEFAULT_MEASUREMENT_STEP
+    box = Box.model_validate({"min": lo, "max": hi})
+    return box.grid(s), {"source": "box ahead of the rig", "min": lo, "max": hi, "step_m": s}
+
+
+def point_E(rig: Rig, P_world):
+    """E of Theorem 2 at each point (first two cameras; metres per pixel; NaN: not seen)."""
     from optimize.error_model import CameraArrays, point_errors
 
     cams = CameraArrays.from_cameras(rig.omni_cameras()[:2], rig.cam2worlds()[:2])
-    E = point_errors(np.asarray(P_world, dtype=float), cams.take(0), cams.take(1))
+    return point_errors(np.asarray(P_world, dtype=float), cams.take(0), cams.take(1))
+
+
+def nominal_errors(rig: Rig, P_world) -> dict:
+    """E of Theorem 2 over the points (first two cameras; metres per pixel)."""
+    E = point_E(rig, P_world)
     seen = np.isfinite(E)
     return {
         "E_w": float(E[seen].max()) if seen.any() else None,
@@ -340,7 +389,9 @@ def nominal_errors(rig: Rig, P_world) -> dict:
     }
 
 
-def first_order(rig: Rig, P_world, spec: ToleranceSpec | None, budget_m: float) -> dict:
+def first_order(
+    rig: Rig, P_world, spec: ToleranceSpec | None, budget_m: float, study: Study | None = None
+) -> dict:
     """The first-order budget table (see the module docstring).
 
     Parameters
@@ -349,6 +400,7 @@ def first_order(rig: Rig, P_world, spec: ToleranceSpec | None, budget_m: float) 
     P_world : (n, 3) float, metres: the measurement region's samples
     spec : the tolerances (+-half-widths) or None
     budget_m : float, metres: the largest 3D error the assembly may add
+    study : the :class:`Study` of ``rig`` and ``P_world`` (its derivatives are kept), or None
 
     Returns
     -------
@@ -359,7 +411,7 @@ def first_order(rig: Rig, P_world, spec: ToleranceSpec | None, budget_m: float) 
     """
     if not (math.isfinite(budget_m) and budget_m > 0):
         raise InputError(f"the error budget must be a finite number > 0 m, got {budget_m!r}")
-    st = Study(rig, P_world)
+    st = study or Study(rig, P_world)
     sd = spec.model_dump() if spec is not None else {}
     rows = []
     lin = np.zeros(len(st.P))  # sum_p s_p t_p over every camera
@@ -412,20 +464,24 @@ def _combined(lin, var) -> dict:
 
 
 def monte_carlo(
-    rig: Rig, P_world, spec: ToleranceSpec, trials: int, seed: int, calibrated: bool = False
+    rig: Rig,
+    P_world,
+    spec: ToleranceSpec,
+    trials: int,
+    seed: int,
+    calibrated: bool = False,
+    study: Study | None = None,
 ) -> dict:
     """``trials`` rigs drawn from ``spec`` (seeded), measured through the forward model and
     compared with the first-order prediction of each draw (see the module docstring);
     ``calibrated``: also the error left after an ideal calibration (:meth:`Study.calibrated`)."""
     if isinstance(trials, bool) or not isinstance(trials, int) or not 1 <= trials <= MAX_TRIALS:
         raise InputError(f"--trials must be an integer in [1, {MAX_TRIALS}], got {trials!r}")
-    st = Study(rig, P_world)
+    st = study or Study(rig, P_world)
     J = st.jacobians(spec)
-    rng = np.random.default_rng(seed)
     worst, mean, pred_worst, pred_mean, miss = [], [], [], [], []
     cal = []
-    for _ in range(trials):
-        draws, built = st.draw(spec, rng)
+    for draws, built in trial_draws(st, spec, seed, trials):
         if calibrated:
             c = np.linalg.norm(st.calibrated(built) - st.P, axis=1)
             cal.append(_stat(c))
@@ -466,6 +522,20 @@ def monte_carlo(
     return out
 
 
+def trial_draws(st: Study, spec: ToleranceSpec, seed: int, trials: int):
+    """The Monte Carlo study's rigs, in order (rng ``seed``): ``(draws, built)`` per trial;
+    replaying it gives any trial again (the error maps of the worst one)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(trials):
+        yield st.draw(spec, rng)
+
+
+def trial_errors(st: Study, spec: ToleranceSpec, seed: int, index: int):
+    """The 3D error (n,) metres of Monte Carlo trial ``index`` (0-based; NaN: lost from view)."""
+    *_, (_draws, built) = trial_draws(st, spec, seed, index + 1)
+    return np.linalg.norm(st.triangulate(built) - st.P, axis=1)
+
+
 #: spec multiples and trials per multiple of the first-order validity scan
 SCALING = (1.0, 3.0, 10.0, 30.0)
 SCALING_TRIALS = 5
@@ -500,3 +570,133 @@ def _dist(x) -> dict:
         "p95": float(np.percentile(x, 95)),
         "max": float(x.max()),
     }
+
+
+# --------------------------------------------------------------------------- the report's numbers
+def per_parameter(fo: dict) -> dict:
+    """The first-order table over cameras: ``{parameter: {unit, spec, sensitivity_worst_mm,
+    error_at_spec_worst_mm, max_within_budget}}`` (the worst camera's sensitivity and error,
+    the smallest camera's largest value)."""
+    out: dict = {}
+    for r in fo["rows"]:
+        s = r["sensitivity_mm_per_unit"]["worst"]
+        at = (r["error_at_spec_mm"] or {}).get("worst")
+        m = r["max_within_budget"]
+        d = out.setdefault(
+            r["parameter"],
+            {
+                "unit": r["unit"],
+                "spec": r["spec"],
+                "sensitivity_worst_mm": None,
+                "error_at_spec_worst_mm": None,
+                "max_within_budget": None,
+            },
+        )
+        for k, v, pick in (
+            ("sensitivity_worst_mm", s, max),
+            ("error_at_spec_worst_mm", at, max),
+            ("max_within_budget", m, min),
+        ):
+            if v is not None:
+                d[k] = v if d[k] is None else pick(d[k], v)
+    return out
+
+
+def per_key(fo: dict) -> dict:
+    """The same per spec key (what a drawing or an order states: ``pinhole_across_mm`` covers
+    pinhole_x and pinhole_y): ``{key: {unit, spec, parameters, max_within_budget,
+    error_at_spec_worst_mm}}``."""
+    params = per_parameter(fo)
+    out: dict = {}
+    for p in PARAMETERS:
+        if p.name not in params:
+            continue
+        d = params[p.name]
+        k = out.setdefault(
+            p.spec,
+            {
+                "unit": p.unit,
+                "spec": d["spec"],
+                "parameters": [],
+                "max_within_budget": None,
+                "error_at_spec_worst_mm": None,
+            },
+        )
+        k["parameters"].append(p.name)
+        for name, pick in (("max_within_budget", min), ("error_at_spec_worst_mm", max)):
+            v = d[name]
+            if v is not None:
+                k[name] = v if k[name] is None else pick(k[name], v)
+    return out
+
+
+def key_value(key: str, spec: ToleranceSpec | None, keys: dict) -> float | None:
+    """The half-width a key's map and curve show: the spec's, else (zero or no spec) the
+    largest value within the budget."""
+    t = float(getattr(spec, key, 0.0)) if spec is not None else 0.0
+    return t if t > 0 else keys.get(key, {}).get("max_within_budget")
+
+
+def key_error_maps(st: Study, spec: ToleranceSpec | None, keys: dict) -> dict:
+    """Per spec key, the first-order worst-case added error at each point (n,) metres with
+    every component of that key, on every camera, at the value :func:`key_value` gives
+    (``sum s_p(P) t``); ``{key: (t, values)}``."""
+    out = {}
+    for key in SPEC_KEYS:
+        t = key_value(key, spec, keys)
+        if t is None:
+            continue
+        v = np.zeros(len(st.P))
+        for k in range(len(st.cams)):
+            for p in PARAMETERS:
+                if p.spec == key:
+                    v += np.nan_to_num(np.linalg.norm(st.derivative(k, p), axis=1), nan=0.0) * t
+        out[key] = (t, v)
+    return out
+
+
+#: multiples of each key's value (:func:`key_value`) on the 3D-error-vs-tolerance curves,
+#: and Monte Carlo rigs drawn at each
+CURVE_FACTORS = (0.3, 1.0, 3.0, 10.0, 30.0)
+CURVE_TRIALS = 2
+
+
+def curves(st: Study, spec: ToleranceSpec | None, keys: dict, seed: int) -> dict:
+    """3D error against each tolerance alone (rng ``[seed, 3]``): per spec key, the
+    first-order worst-case line (worst and median over the region of ``sum s_p t`` per unit
+    of ``t``) and, at each of :data:`CURVE_FACTORS` times its value, :data:`CURVE_TRIALS` rigs
+    drawn with only that key (uniform in +-t on every camera) measured through the forward
+    model beside the first-order prediction of the same draw (worst and median, mm)."""
+    rng = np.random.default_rng([seed, 3])
+    out = {}
+    maps = key_error_maps(st, spec, keys)
+    for key, (t, v) in maps.items():
+        one = ToleranceSpec.model_construct(**{key: t})  # the key alone (t may pass a bound)
+        J = st.jacobians(one)
+        points = []
+        for f in CURVE_FACTORS:
+            for _ in range(CURVE_TRIALS):
+                draws, built = st.draw(one, rng, f)
+                err = np.linalg.norm(st.triangulate(built) - st.P, axis=1)
+                lin = np.linalg.norm(st.linear(J, draws), axis=1)
+                ok = np.isfinite(err) & np.isfinite(lin)
+                if not ok.any():
+                    continue
+                points.append(
+                    {
+                        "t": f * t,
+                        "worst_mm": 1e3 * float(err[ok].max()),
+                        "median_mm": 1e3 * float(np.median(err[ok])),
+                        "predicted_worst_mm": 1e3 * float(lin[ok].max()),
+                        "predicted_median_mm": 1e3 * float(np.median(lin[ok])),
+                    }
+                )
+        out[key] = {
+            "unit": next(p.unit for p in PARAMETERS if p.spec == key),
+            "value": t,
+            "from": "spec" if spec is not None and getattr(spec, key) > 0 else "budget",
+            "bound_worst_mm_per_unit": 1e3 * float(v.max()) / t,
+            "bound_median_mm_per_unit": 1e3 * float(np.median(v)) / t,
+            "trials": points,
+        }
+    return out

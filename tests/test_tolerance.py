@@ -582,3 +582,183 @@ def test_mesh_stand_ins_are_the_built_mirror_and_pinhole():
     T = b.pinhole_pose()
     assert np.abs(T[:3, :3] @ cam.pinhole + T[:3, 3] - F).max() < 1e-15
     assert np.abs(T[:3, :3] - R).max() == 0.0
+
+
+# --------------------------------------------------------------------------- report.html
+def test_curves_worst_case_bounds_every_draw_and_small_draws_are_linear():
+    """The first-order worst case (sum of |dP/d delta| t) bounds the first-order prediction
+    of every drawn rig (triangle inequality); at the spec's value and below, the forward
+    model's worst error is that prediction to first order."""
+    from optimize import tolerance as tl
+
+    rig, P = _study_rig(), _region(0.5)
+    st = tl.Study(rig, P)
+    spec = tl.load_spec(tl.DEFAULT_SPEC)
+    fo = tl.first_order(rig, P, spec, 0.01, study=st)
+    keys = tl.per_key(fo)
+    c = tl.curves(st, spec, keys, 5)
+    assert set(c) == set(tl.SPEC_KEYS) and c == tl.curves(st, spec, keys, 5)
+    for key, d in c.items():
+        assert d["value"] == getattr(spec, key) and d["from"] == "spec"
+        assert len(d["trials"]) == len(tl.CURVE_FACTORS) * tl.CURVE_TRIALS
+        for p in d["trials"]:
+            bound = d["bound_worst_mm_per_unit"] * p["t"]
+            assert p["predicted_worst_mm"] <= bound * (1 + 1e-9), key
+            assert p["predicted_median_mm"] <= p["predicted_worst_mm"] * (1 + 1e-12)
+            if p["t"] <= d["value"]:
+                rel = abs(p["worst_mm"] - p["predicted_worst_mm"]) / p["worst_mm"]
+                assert rel <= 5 * TOL["tolerance_linear_rel"], (key, p)
+    # a key the spec leaves at zero is shown at its largest value within the budget
+    only = tl.parse_spec({"tolerances": {"mount_position_mm": 1.0}})
+    fo1 = tl.first_order(rig, P, only, 0.01, study=st)
+    k1 = tl.per_key(fo1)
+    assert (
+        tl.key_value("pinhole_across_mm", only, k1) == k1["pinhole_across_mm"]["max_within_budget"]
+    )
+    _t, v = tl.key_error_maps(st, only, k1)["pinhole_across_mm"]
+    # the worst component alone reaches the budget; each of the 2 x 2 (cameras, components)
+    # adds at most the budget
+    assert 0.01 * (1 - 1e-9) <= v.max() <= 4 * 0.01 * (1 + 1e-9)
+
+
+def test_per_key_is_the_table_over_cameras():
+    from optimize import tolerance as tl
+
+    rig, P = _study_rig(), _region(0.5)
+    spec = tl.load_spec(tl.DEFAULT_SPEC)
+    fo = tl.first_order(rig, P, spec, 0.01)
+    keys = tl.per_key(fo)
+    assert list(keys) == list(tl.SPEC_KEYS)
+    for key, d in keys.items():
+        rows = [r for r in fo["rows"] if r["parameter"] in d["parameters"]]
+        assert len(rows) == 2 * len(d["parameters"])
+        assert d["max_within_budget"] == min(r["max_within_budget"] for r in rows)
+        assert d["error_at_spec_worst_mm"] == max(r["error_at_spec_mm"]["worst"] for r in rows)
+        assert d["spec"] == getattr(spec, key)
+
+
+def test_error_map_projection_is_the_largest_along_the_axis(rng):
+    from omnistereo.tolerance_page import project_max
+
+    g = np.stack(np.meshgrid(np.arange(4), np.arange(3), np.arange(5), indexing="ij"), -1)
+    P = 0.25 * g.reshape(-1, 3) + np.array([1.0, -2.0, 0.5])
+    v = rng.uniform(0, 10, len(P))
+    v[rng.uniform(size=len(P)) < 0.2] = np.nan
+    img, ext = project_max(P, v, 0.25, (0, 2))
+    assert img.shape == (5, 4)  # rows: z, columns: x
+    for i in range(4):
+        for k in range(5):
+            sel = (g.reshape(-1, 3)[:, 0] == i) & (g.reshape(-1, 3)[:, 2] == k)
+            want = np.nanmax(v[sel]) if np.isfinite(v[sel]).any() else np.nan
+            assert img[k, i] == want or (np.isnan(want) and np.isnan(img[k, i]))
+    assert ext == pytest.approx((0.875, 1.875, 0.375, 1.625))
+
+
+def _report(tmp_path, name="a", extra=()):
+    from omnistereo.cli import main
+
+    rig = tmp_path / "rig.json"
+    if not rig.exists():
+        rig.write_text(parse_rig(_rig()).to_json())
+    out = tmp_path / name
+    argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "3", "--seed", "7", *extra]
+    assert main([*argv, "--out", str(out)]) == 0
+    return out
+
+
+def test_report_html_same_seed_same_bytes_and_its_numbers(tmp_path):
+    from omnistereo.tolerance_page import SECTIONS, _value
+
+    a, b = _report(tmp_path, "a"), _report(tmp_path, "b")
+    names = sorted(p.name for p in a.iterdir())
+    assert {"report.html", "curves.png", "errors_plan.png", "errors_elevation.png"} <= set(names)
+    for n in names:
+        assert (a / n).read_bytes() == (b / n).read_bytes(), n
+    html = (a / "report.html").read_text()
+    for sid, title in SECTIONS:
+        assert f'<section id="{sid}"><h2>{title}' in html.replace("&#x27;", "'"), sid
+    rep = json.loads((a / "tolerance.json").read_text())
+    from optimize.tolerance import per_key
+
+    for key, d in per_key(rep["first_order"]).items():  # the table shows the json's numbers
+        assert f"&plusmn;{_value(d['max_within_budget'], d['unit'])}" in html, key
+    assert set(rep["curves"]) == set(per_key(rep["first_order"]))
+    # another seed: other draws, other curves
+    c = _report(tmp_path, "c", ["--seed", "8"])
+    assert (c / "curves.png").read_bytes() != (a / "curves.png").read_bytes()
+
+
+@pytest.mark.slow
+def test_report_html_in_chromium(tmp_path):
+    """report.html in a real browser (Debian's Chromium, headless, offline): every section
+    there and not empty, every figure loaded, no console error, no network request."""
+    from tests.test_preview import CHROMIUM, _chromium_or_skip
+
+    _chromium_or_skip()
+    from playwright.sync_api import sync_playwright
+
+    from omnistereo.tolerance_page import SECTIONS
+
+    out = _report(tmp_path)
+    problems = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
+        try:
+            tab = browser.new_page(viewport={"width": 1300, "height": 900})
+            tab.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
+            tab.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+
+            def offline(route):
+                if route.request.url.startswith(("file://", "data:")):
+                    return route.continue_()
+                problems.append(f"network request: {route.request.url}")
+                return route.abort()
+
+            tab.route("**/*", offline)
+            tab.goto((out / "report.html").as_uri(), wait_until="load", timeout=60_000)
+            images = tab.evaluate(
+                "() => [...document.images].map(i => [i.getAttribute('src'), i.complete,"
+                " i.naturalWidth])"
+            )
+            assert len(images) == 4
+            assert not [s for s, done, w in images if not done or w == 0], images
+            for sid, title in SECTIONS:
+                text = tab.inner_text(f"section#{sid}")
+                assert title in text and len(text) > len(title) + 20, sid
+            assert "pinhole" in tab.inner_text("section#budget")
+            shot = tmp_path / "tolerance-shot.png"
+            tab.screenshot(path=str(shot), full_page=True)
+        finally:
+            browser.close()
+    assert not problems, problems
+    import cv2
+
+    assert cv2.imread(str(shot)) is not None
+
+
+def test_preview_budget_is_the_first_order_table():
+    """The preview's budget table: the example spec, 10 % of E_w, the study's first order
+    on the region's grid coarsened to fit; a calibrated rig gets a note instead."""
+    from omnistereo.preview.page import SECTIONS
+    from omnistereo.tolerance_page import PREVIEW_BUDGET_EW, preview_budget, preview_section
+    from optimize import tolerance as tl
+    from scenes.room import EXAMPLES, load_room
+
+    assert "tolerance" in dict(SECTIONS)
+    room = load_room(EXAMPLES / "paper-room.toml")
+    from optimize.design import design
+
+    rig = design(room, "bisection")
+    d = preview_budget(rig, room)
+    P_all, _ = tl.region(rig, room)
+    assert d["E_w"] == tl.nominal_errors(rig, P_all)["E_w"]
+    assert d["budget_m"] == PREVIEW_BUDGET_EW * d["E_w"]
+    P, _ = tl.region(rig, room, d["sensitivity_step_m"])
+    fo = tl.first_order(rig, P, tl.load_spec(tl.DEFAULT_SPEC), d["budget_m"])
+    assert d["per_key"] == tl.per_key(fo) and d["points"] == fo["points"]
+    html = preview_section(d)
+    assert "pinhole" in html and "&plusmn;" in html
+    built = parse_rig(_rig({"pinhole_offset_mm": [1.0, 0.0, 0.0]}))
+    note = preview_budget(built, None)
+    assert set(note) == {"note"} and "assembly" in note["note"]
+    assert "No tolerance budget" in preview_section(note)

@@ -1,9 +1,10 @@
 """``omnistereo tolerance RIG|ROOM --out DIR [--spec TOL.toml] [--budget-cm X] [--trials N]
 [--seed S]``: how precisely the rig must be built (:mod:`optimize.tolerance`).
 
-Writes ``DIR/tolerance.json`` (the budget table, the nominal E, the Monte Carlo check),
-``DIR/report.md`` and ``DIR/rig.json`` as one atomic directory; same inputs and seed, same
-bytes (timings go to the console only).
+Writes ``DIR/tolerance.json`` (the budget table, the nominal E, the Monte Carlo check, the
+error-vs-tolerance curves), ``DIR/report.md``, ``DIR/report.html`` with its figures
+(:mod:`omnistereo.tolerance_page`) and ``DIR/rig.json`` as one atomic directory; same inputs
+and seed, same bytes (timings go to the console only).
 """
 
 from __future__ import annotations
@@ -15,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from optimize.tolerance import DEFAULT_SPEC
 from scenes.errors import InputError
 
-#: default spec: the documented example (scenes/examples/tolerances.toml)
-DEFAULT_SPEC = Path(__file__).resolve().parents[2] / "scenes" / "examples" / "tolerances.toml"
 #: default budget: the 3D error the assembly may add, centimetres
 DEFAULT_BUDGET_CM = 1.0
 #: default Monte Carlo trials (forward model, no rendering)
@@ -27,9 +27,6 @@ DEFAULT_TRIALS = 50
 MAX_BUDGET_CM = 1000.0
 #: largest budget as a fraction of E_w x 1 px
 MAX_BUDGET_EW = 100.0
-#: region ahead of a rig given without a room: x over the cameras, y 0.5..2.5 m in front of
-#: the foremost camera, z within +-0.5 m of the cameras' mean height
-RIG_REGION_AHEAD = (0.5, 2.5, 0.5)
 #: most rendered trials of one study
 MAX_RENDER_TRIALS = 1000
 
@@ -132,24 +129,9 @@ def cmd_tolerance(args) -> int:
 
 
 def _region(rig, room, step):
-    from optimize.design import DEFAULT_MEASUREMENT_STEP
+    from optimize.tolerance import region
 
-    if room is not None:
-        s = step or room.measurement.step or DEFAULT_MEASUREMENT_STEP
-        return room.measurement.samples(s, getattr(room, "base_dir", None)), {
-            "source": "room measurement region",
-            "step_m": s,
-        }
-    from scenes.room import Box
-
-    P = np.array([c.position for c in rig.cameras], dtype=float)
-    near, far, dz = RIG_REGION_AHEAD
-    cz = float(P[:, 2].mean())
-    lo = (float(P[:, 0].min()), float(P[:, 1].max() + near), cz - dz)
-    hi = (float(P[:, 0].max()), float(P[:, 1].max() + far), cz + dz)
-    s = step or DEFAULT_MEASUREMENT_STEP
-    box = Box.model_validate({"min": lo, "max": hi})
-    return box.grid(s), {"source": "box ahead of the rig", "min": lo, "max": hi, "step_m": s}
+    return region(rig, room, step)
 
 
 def study(
@@ -167,6 +149,7 @@ def study(
     budget_ew: float | None = None,
 ) -> dict:
     """Load, analyse, write ``out`` atomically; returns the report (what tolerance.json holds)."""
+    from omnistereo import tolerance_page as tp
     from optimize import tolerance as tl
     from scenes.outputs import atomic_dir, write_json, write_text
     from scenes.rig import load_rig
@@ -189,16 +172,19 @@ def study(
         if nominal["E_w"] is None:
             raise InputError("--budget-ew: the rig has no finite E_w over the region")
         budget_m = budget_ew * nominal["E_w"]  # E_w (m/px) times 1 px
+    st = tl.Study(rig, P)  # one study: its derivatives serve the table, the trials, the maps
+    fo = tl.first_order(rig, P, spec, budget_m, study=st)
     rep = {
         "source": str(source),
         "region": region,
         "budget": {"m": budget_m, "fraction_of_E_w": budget_ew},
         "nominal": nominal,
         "spec": spec.model_dump(),
-        "first_order": tl.first_order(rig, P, spec, budget_m),
-        "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed, calibrated)
+        "first_order": fo,
+        "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed, calibrated, study=st)
         if trials > 0
         else None,
+        "curves": tl.curves(st, spec, tl.per_key(fo), seed),
     }
     with atomic_dir(out, kind="tolerance") as tmp:
         write_text(tmp / "rig.json", rig.to_json())
@@ -207,6 +193,8 @@ def study(
         write_json(tmp / "tolerance.json", rep)
         write_text(tmp / "report.md", report_md(rep))
         budget_figure(rep, tmp / "budget.png")
+        figs = tp.write_figures(rep, st, spec, tmp)
+        write_text(tmp / "report.html", tp.page_html(rep, figs))
     return rep
 
 
@@ -219,15 +207,16 @@ def budget_figure(rep: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from optimize.tolerance import per_parameter
     from scenes.outputs import write_figure
 
     fo = rep["first_order"]
     budget_mm = 1e3 * fo["budget_m"]
-    worst: dict = {}
-    for r in fo["rows"]:
-        s = r["sensitivity_mm_per_unit"]["worst"]
-        if s is not None and s > worst.get(r["parameter"], (0.0, ""))[0]:
-            worst[r["parameter"]] = (s, r["unit"], r["spec"] or 0.0)
+    worst = {
+        name: (d["sensitivity_worst_mm"], d["unit"], d["spec"] or 0.0)
+        for name, d in per_parameter(fo).items()
+        if d["sensitivity_worst_mm"]
+    }
     fig, axes = plt.subplots(4, 4, figsize=(13, 10), constrained_layout=True)
     for ax, (name, (s, unit, spec)) in zip(axes.ravel(), worst.items(), strict=False):
         tmax = budget_mm / s
@@ -444,12 +433,14 @@ def report_md(rep: dict) -> str:
 
 
 def summary(rep: dict) -> str:
+    from optimize.tolerance import per_parameter
+
     fo = rep["first_order"]
-    worst: dict = {}
-    for r in fo["rows"]:
-        m = r["max_within_budget"]
-        if m is not None and (r["parameter"] not in worst or m < worst[r["parameter"]][0]):
-            worst[r["parameter"]] = (m, r["unit"])
+    worst = {
+        name: (d["max_within_budget"], d["unit"])
+        for name, d in per_parameter(fo).items()
+        if d["max_within_budget"] is not None
+    }
     items = ", ".join(f"{k} +-{_f(v[0], 2)} {v[1]}" for k, v in worst.items())
     head = (
         f"nominal E_w {_f(rep['nominal']['E_w'])} m/px over {fo['points']} points; to keep "

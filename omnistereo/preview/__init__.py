@@ -54,6 +54,7 @@ from omnistereo.preview.figures import (  # noqa: F401
 from omnistereo.preview.interactive import figure_3d, figure_emaps, plotly_div
 from omnistereo.preview.page import SECTIONS, page_html
 from omnistereo.preview.views import panorama, panorama_maps, render_views  # noqa: F401
+from omnistereo.tolerance_page import preview_budget
 from optimize.coverage import error_field  # noqa: F401
 from render.settings import MAX_SEED, MAX_SPP, check_seed, check_spp  # noqa: F401
 from scenes.errors import InputError
@@ -118,6 +119,7 @@ def build_into(
         "coverage": {"3d": vol["coverage"], **{s.key: s.stats["coverage"] for s in slices}},
         "shell_m": [scene.shell_lo.tolist(), scene.shell_hi.tolist()],
         "methods": rows,
+        "tolerance": preview_budget(scene.rig, scene.room),
         "views": views,
         "figures": figs,
         "sections": [sid for sid, _ in SECTIONS],

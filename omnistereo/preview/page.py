@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from omnistereo.html import CSS, esc, fmt, fmt_vec, img, pct, table
+from omnistereo.tolerance_page import preview_section
 
 #: page sections, in order: (id, title); the browser test checks every one is there
 SECTIONS = (
@@ -11,6 +12,7 @@ SECTIONS = (
     ("coverage", "Coverage"),
     ("views", "What each camera sees"),
     ("spec", "Spec sheet: what to order"),
+    ("tolerance", "Tolerance budget: how precisely to build"),
     ("view3d", "Interactive 3D view"),
     ("methods", "Methods side by side"),
 )
@@ -204,6 +206,7 @@ def page_html(data: dict, fragments: dict) -> str:
         "The mirror's rim is seen at the pinhole's half-angle tau_max and fills the image's "
         "inscribed circle.</p>" + table(["quantity", *names], rows)
     )
+    sec["tolerance"] = preview_section(data.get("tolerance"))
     sec["view3d"] = (
         '<p class="note">Drag to turn, scroll to zoom; click legend entries to hide them.</p>'
         + fragments["view3d"]
