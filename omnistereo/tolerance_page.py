@@ -35,6 +35,7 @@ SECTIONS = (
     ("maps", "Error maps"),
     ("montecarlo", "Monte Carlo"),
     ("rendered", "Rendered check"),
+    ("calibration", "Calibration from renders"),
 )
 
 #: what each spec key is, in words (the tables' first column)
@@ -514,6 +515,7 @@ def page_html(rep: dict, figs: dict) -> str:
             '<p class="note">No rendered trials (<code>--render-trials K</code> renders K drawn '
             "rigs).</p>"
         )
+    sec["calibration"] = calibration_html(rep.get("calibrated_from_renders"))
     body = "".join(
         f'<section id="{sid}"><h2>{esc(title)}</h2>{sec[sid]}</section>' for sid, title in SECTIONS
     )
@@ -526,6 +528,54 @@ def page_html(rep: dict, figs: dict) -> str:
         f"<title>omnistereo tolerance: {esc(Path(rep['source']).name)}</title>"
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         f"<style>{CSS}</style></head><body>{head}{body}{foot}</body></html>\n"
+    )
+
+
+def calibration_rows(cr: dict) -> list:
+    """Per trial: the cameras' calibration (rms px of the fit, px of the region's points
+    through the calibrated model) and the 3D error (mean / max mm) through the nominal model,
+    the ideal calibration and the calibration from renders (plain text cells)."""
+    rows = []
+    for t in cr["per_trial"]:
+        cams = "; ".join(
+            f"{n}: {fmt(c['rms_px'], 2)} / {fmt(c['region_px']['mean'], 2)} px"
+            for n, c in t["cameras"].items()
+        )
+        rows.append(
+            [
+                "0 (ideal rig)" if t["trial"] == 0 else str(t["trial"]),
+                cams,
+                _pair(t["nominal_model_mm"]),
+                _pair(t["ideal_calibration_mm"]),
+                _pair(t["calibrated_from_renders_mm"]),
+            ]
+        )
+    return rows
+
+
+CALIBRATION_HEAD = [
+    "trial",
+    "per camera: calibration rms / region px",
+    "nominal model mean / max (mm)",
+    "ideal calibration mean / max (mm)",
+    "calibrated from renders mean / max (mm)",
+]
+
+
+def calibration_html(cr: dict | None) -> str:
+    if not cr:
+        return (
+            '<p class="note">No calibration from renders (<code>--calibrate-renders K</code> '
+            "renders each built camera's calibration views and calibrates it).</p>"
+        )
+    return (
+        f'<p class="note">Each camera of the ideal rig (trial 0) and of {cr["trials"]} drawn '
+        f"rig(s) calibrated from {cr['views_per_camera']} renders of a "
+        f"{cr['board']['rows']}x{cr['board']['cols']} board ({cr['spp']} spp, the built "
+        f"camera's physical image), model {esc(cr['model'])}, its frame from the same corners "
+        "and the boards' known places; the region's points then triangulated through the "
+        f"calibrated models ({cr['points']} points).</p>"
+        + table(CALIBRATION_HEAD, calibration_rows(cr))
     )
 
 

@@ -253,6 +253,18 @@ class Study:
         the pose that best fit (least squares in pixels) the built camera's own pixels of the
         region's points -- what a calibration with perfect corners everywhere can absorb.
         What remains is the non-centrality (pinhole off the focus, tilts). (n, 3)."""
+        fits = {}
+        for k in built:
+            Pc = self._to_cam(self.P, self.T[k])
+            uv, seen = BuiltCamera(self.cams[k], built[k]).project(Pc)
+            fits[k] = _fit_central(self.cams[k], Pc[seen], uv[seen])
+        return self.triangulate_models(built, fits)
+
+    def triangulate_models(self, built: dict, fits: dict):
+        """Points triangulated from the built cameras' pixels, back-projected through
+        ``fits`` (``{camera: (MeiCamera, R, t)}``: a central model and its frame in the nominal
+        camera frame, ``X_nominal = R X_model + t``) where given, else through the nominal
+        model; (n, 3), NaN where a camera does not see a point."""
         O, D = [], []
         ok = np.ones(len(self.P), bool)
         for k, (cam, T) in enumerate(zip(self.cams, self.T, strict=True)):
@@ -260,12 +272,17 @@ class Study:
             if k in built:
                 uv, seen = BuiltCamera(cam, built[k]).project(Pc)
                 ok &= seen
-                mei, R, t = _fit_central(cam, Pc[seen], uv[seen])
+            else:
+                uv = self.uv0[k]
+            if k in fits:
+                mei, R, t = fits[k]
                 rays = np.full_like(Pc, np.nan)
-                rays[seen] = rotate(R, mei.unproject(uv[seen])[0])
+                good = np.isfinite(uv).all(axis=1)
+                rays[good] = rotate(R, mei.unproject(uv[good])[0])
                 origin = T[:3, 3] + T[:3, :3] @ t
             else:
-                rays, seen = cam.unproject(self.uv0[k])
+                rays, seen = cam.unproject(uv)
+                ok &= seen
                 origin = T[:3, 3]
             ok &= np.isfinite(rays).all(axis=1)
             O.append(np.broadcast_to(origin, self.P.shape))
@@ -320,6 +337,31 @@ def _fit_central(cam: OmniCamera, P_cam, uv):
     return model(sol.x)
 
 
+def fit_pose(mei, P_cam, uv):
+    """The frame ``(R, t)`` of a calibrated camera ``mei`` in the nominal camera frame
+    (``X_nominal = R X_model + t``) whose projections of the points ``P_cam`` (nominal frame)
+    best match the pixels ``uv`` (Levenberg-Marquardt from the identity): the extrinsic
+    calibration against known points (boards whose place is known)."""
+    from scipy.optimize import least_squares
+
+    from scenes.camera import rotation_from_vector_deg
+
+    P_cam, uv = np.asarray(P_cam, dtype=float), np.asarray(uv, dtype=float)
+
+    def residual(x):
+        R = rotation_from_vector_deg(x[:3])
+        return np.nan_to_num(_mei_px(mei, rotate(R.T, P_cam - x[3:])) - uv, nan=1e3).ravel()
+
+    scale = np.array([0.1, 0.1, 0.1, 1e-3, 1e-3, 1e-3])
+    sol = least_squares(residual, np.zeros(6), x_scale=scale, method="lm", xtol=1e-12, ftol=1e-12)
+    return rotation_from_vector_deg(sol.x[:3]), sol.x[3:]
+
+
+def model_px(mei, R, t, P_cam):
+    """Pixels of nominal-frame points through a calibrated camera in frame ``(R, t)``."""
+    return _mei_px(mei, rotate(R.T, np.asarray(P_cam, dtype=float) - t))
+
+
 def _mei_px(mei, P):
     """Mei's projection without the image-bounds test (the fit must see every residual)."""
     from scenes.camera import mei_distort
@@ -330,6 +372,27 @@ def _mei_px(mei, P):
         x, y = P[..., 0] / w, P[..., 1] / w
     xd, yd = mei_distort(x, y, *mei.distortion)
     return np.stack([mei.fx * xd + mei.skew * yd + mei.cx, mei.fy * yd + mei.cy], -1)
+
+
+def with_errors(rig: Rig, built: dict) -> Rig:
+    """The rig with ``{camera index: AssemblyErrors}`` written into its entries."""
+    from scenes.rig import parse_rig
+
+    data = rig.model_dump(mode="json", exclude_none=True)
+    for k, e in built.items():
+        asm = e.to_dict()
+        if asm:
+            data["cameras"][k]["assembly"] = asm
+    return parse_rig(data, "drawn rig")
+
+
+def mm_stats(x) -> dict:
+    """Mean and max of finite metres, in mm (None: no finite value)."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"mean": None, "max": None}
+    return {"mean": float(1e3 * x.mean()), "max": float(1e3 * x.max())}
 
 
 def _stat(x) -> dict:

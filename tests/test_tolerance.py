@@ -762,3 +762,39 @@ def test_preview_budget_is_the_first_order_table():
     note = preview_budget(built, None)
     assert set(note) == {"note"} and "assembly" in note["note"]
     assert "No tolerance budget" in preview_section(note)
+
+
+@pytest.mark.slow
+def test_calibration_from_renders_recovers_the_accuracy(tmp_path, capsys, variant):
+    """Each built camera calibrated from 12 renders of its calibration views (4 spp): the
+    calibrated model (its frame from the same corners) removes most of the nominal model's
+    3D error; what is left is of the order of the ideal rig's own calibration error."""
+    from omnistereo.cli import main
+
+    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
+    spec = _write(
+        tmp_path,
+        "tol.toml",
+        "[tolerances]\npinhole_across_mm = 0.2\ncamera_tilt_deg = 0.2\nmount_position_mm = 2.0\n",
+    )
+    out = tmp_path / "out"
+    argv = ["tolerance", str(rig), "--spec", str(spec), "--out", str(out), "--trials", "0"]
+    argv += ["--calibrate-renders", "1", "--spp", "4", "--step", "0.5"]
+    assert main(argv) == 0, capsys.readouterr().err
+    cr = json.loads((out / "tolerance.json").read_text())["calibrated_from_renders"]
+    ideal, drawn = cr["per_trial"]
+    assert ideal["nominal_model_mm"]["max"] < 1e-6  # the ideal rig, exact pixels
+    assert drawn["nominal_model_mm"]["mean"] > 5.0  # the errors matter here
+    nominal = drawn["nominal_model_mm"]["mean"]
+    left = drawn["calibrated_from_renders_mm"]["mean"]
+    assert left <= TOL["calib_renders_left_frac"] * nominal, (left, nominal)
+    # the ideal calibration (perfect pixels everywhere) bounds what renders can reach
+    assert drawn["ideal_calibration_mm"]["mean"] <= left
+    assert left <= 5 * cr["ideal_rig_calibrated_mm"]["mean"]
+    for t in (ideal, drawn):
+        for name, c in t["cameras"].items():
+            assert c["views_used"] >= 10, name
+            assert c["region_px"]["mean"] <= TOL["calib_renders_px"], (name, c)
+    assert len(list((out / "calibration" / "0001" / "right").glob("*.png"))) == 12
+    html = (out / "report.html").read_text()
+    assert "calibrated from renders" in html and "0 (ideal rig)" in html

@@ -76,4 +76,9 @@ TOL = {
     "built_corner_px": 0.05,  # misassembled camera: renders vs forward model, mean (issue 19)
     "tolerance_linear_rel": 0.02,  # first-order sensitivity at h vs at h/4 (linearity)
     "calibrated_absorbed_m": 1e-7,  # central errors after an ideal calibration (2e-14 seen)
+    # calibration from renders of built cameras (4 spp): the fraction of the nominal model's
+    # mean 3D error left (0.075 seen) and the calibrated model's mean pixel error over the
+    # region (0.02-0.04 px seen)
+    "calib_renders_left_frac": 0.2,
+    "calib_renders_px": 0.1,
 }

@@ -72,6 +72,13 @@ def add_parsers(sub) -> None:
         help="also render this many drawn rigs (+ the ideal one), detect the corners and "
         "triangulate them with the nominal model (default 0)",
     )
+    t.add_argument(
+        "--calibrate-renders",
+        type=int,
+        default=0,
+        help="also calibrate this many drawn rigs (+ the ideal one) from renders of each built "
+        "camera's calibration views, and triangulate through the calibrated models (default 0)",
+    )
     t.add_argument("--spp", type=int, default=16, help="samples per pixel of those renders")
     t.add_argument("--room", type=Path, help="with a rig: the room whose measurement region to use")
     t.add_argument("--step", type=float, help="sample spacing of the region, metres")
@@ -96,6 +103,11 @@ def cmd_tolerance(args) -> int:
     if not 0 <= args.render_trials <= MAX_RENDER_TRIALS:
         raise InputError(
             f"--render-trials must lie in [0, {MAX_RENDER_TRIALS}], got {args.render_trials}"
+        )
+    if not 0 <= args.calibrate_renders <= MAX_RENDER_TRIALS:
+        raise InputError(
+            f"--calibrate-renders must lie in [0, {MAX_RENDER_TRIALS}], got "
+            f"{args.calibrate_renders}"
         )
     if not 1 <= args.spp <= 4096:
         raise InputError(f"--spp must lie in [1, 4096], got {args.spp}")
@@ -122,6 +134,7 @@ def cmd_tolerance(args) -> int:
         spp=args.spp,
         calibrated=args.calibrated,
         budget_ew=ew,
+        calibrate_renders=args.calibrate_renders,
     )
     print(summary(rep))
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
@@ -147,6 +160,7 @@ def study(
     spp: int = 16,
     calibrated: bool = False,
     budget_ew: float | None = None,
+    calibrate_renders: int = 0,
 ) -> dict:
     """Load, analyse, write ``out`` atomically; returns the report (what tolerance.json holds)."""
     from omnistereo import tolerance_page as tp
@@ -190,6 +204,14 @@ def study(
         write_text(tmp / "rig.json", rig.to_json())
         if render_trials:
             rep["rendered"] = render_check(rig, room, spec, render_trials, seed, spp, tmp)
+        if calibrate_renders:
+            from omnistereo.tolerance_calib import calibrate_renders as cal_renders
+            from render.variants import choose_variant
+
+            choose_variant(None, "analytic")
+            rep["calibrated_from_renders"] = cal_renders(
+                rig, P, spec, calibrate_renders, seed, spp, tmp
+            )
         write_json(tmp / "tolerance.json", rep)
         write_text(tmp / "report.md", report_md(rep))
         budget_figure(rep, tmp / "budget.png")
@@ -242,18 +264,6 @@ def budget_figure(rep: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def _with_errors(rig, built: dict):
-    """The rig with ``{camera index: AssemblyErrors}`` written into its entries."""
-    from scenes.rig import parse_rig
-
-    data = rig.model_dump(mode="json", exclude_none=True)
-    for k, e in built.items():
-        asm = e.to_dict()
-        if asm:
-            data["cameras"][k]["assembly"] = asm
-    return parse_rig(data, "drawn rig")
-
-
 def render_check(rig, room, spec, trials: int, seed: int, spp: int, work: Path) -> dict:
     """Rendered Monte Carlo: the ideal rig (trial 0: the detection's own error) and
     ``trials`` rigs drawn from ``spec`` (rng ``[seed, 1]``, a stream apart from the forward
@@ -276,7 +286,7 @@ def render_check(rig, room, spec, trials: int, seed: int, spp: int, work: Path) 
         else:
             draws, built = nominal.draw(spec, rng)
         d = work / "renders" / f"{k:04d}"
-        render_rig(_with_errors(rig, built), boards, d, spp=spp, seed=seed, progress=False)
+        render_rig(tl.with_errors(rig, built), boards, d, spp=spp, seed=seed, progress=False)
         m = measure(rig, boards, d)
         if not m["points"]:
             out.append({"trial": k, "points": 0})
@@ -299,10 +309,10 @@ def render_check(rig, room, spec, trials: int, seed: int, spp: int, work: Path) 
                 ),
                 "points": int(seen.sum()),
                 "detection_px_mean": m["detection_px"]["mean"],
-                "rendered_mm": _mm_stats(rendered),
-                "forward_mm": _mm_stats(forward),
-                "first_order_mm": _mm_stats(first),
-                "rendered_minus_forward_mm": _mm_stats(gap),
+                "rendered_mm": tl.mm_stats(rendered),
+                "forward_mm": tl.mm_stats(forward),
+                "first_order_mm": tl.mm_stats(first),
+                "rendered_minus_forward_mm": tl.mm_stats(gap),
             }
         )
     floor = out[0].get("rendered_mm", {}).get("mean")
@@ -324,14 +334,6 @@ def _errs(rig, built):
     from scenes.camera import AssemblyErrors
 
     return [built.get(k, AssemblyErrors()) for k in range(len(rig.cameras))]
-
-
-def _mm_stats(x) -> dict:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    if len(x) == 0:
-        return {"mean": None, "max": None}
-    return {"mean": float(1e3 * x.mean()), "max": float(1e3 * x.max())}
 
 
 def _f(x, digits=3) -> str:
@@ -429,6 +431,19 @@ def report_md(rep: dict) -> str:
                 f"{_f(r['mean'])} / {_f(r['max'])} | {_f(f['mean'])} / {_f(f['max'])} | "
                 f"{_f(o['mean'])} / {_f(o['max'])} | {_f(g['mean'])} |"
             )
+    cr = rep.get("calibrated_from_renders")
+    if cr:
+        from omnistereo.tolerance_page import CALIBRATION_HEAD, calibration_rows
+
+        lines += [
+            "",
+            f"## Calibration from renders ({cr['trials']} drawn rigs + the ideal one, "
+            f"{cr['views_per_camera']} views per camera, {cr['spp']} spp, {cr['model']})",
+            "",
+            "| " + " | ".join(CALIBRATION_HEAD) + " |",
+            "|" + "---|" * len(CALIBRATION_HEAD),
+        ]
+        lines += ["| " + " | ".join(r) + " |" for r in calibration_rows(cr)]
     return "\n".join(lines) + "\n"
 
 
