@@ -34,6 +34,12 @@ from scenes.errors import InputError
 
 #: calibration views per camera
 VIEWS = 12
+#: rings of board directions: from RING_LO rad off the axis to RING_RIM rad inside phi_max
+RINGS = 3
+RING_LO = 0.55
+RING_RIM = 0.3
+#: board distances from the viewpoint, metres (uniform)
+DISTANCE_M = (0.9, 1.8)
 #: (rows, cols, square m) of the calibration board (inner corners)
 BOARD = (7, 10, 0.08)
 #: a detected corner is its board corner if the forward model puts that within this, px
@@ -51,8 +57,9 @@ def board_poses(entry, seed: int) -> list:
     rows, cols, sq = BOARD
     rng = np.random.default_rng([seed, 5])
     out = []
+    rings = np.linspace(RING_LO, cam.phi_max - RING_RIM, RINGS)
     for k in range(VIEWS):
-        phi = [0.55, cam.phi_max - 0.45][k % 2]
+        phi = rings[k % RINGS]
         az = 2 * math.pi * k / VIEWS + rng.uniform(-0.1, 0.1)
         d_cam = np.array(
             [math.sin(phi) * math.cos(az), math.sin(phi) * math.sin(az), math.cos(phi)]
@@ -64,7 +71,7 @@ def board_poses(entry, seed: int) -> list:
                 rows,
                 cols,
                 sq,
-                tuple(T[:3, 3] + d * rng.uniform(0.9, 1.2)),
+                tuple(T[:3, 3] + d * rng.uniform(*DISTANCE_M)),
                 tuple(-d + rng.normal(0, 0.2, 3)),
                 tuple(rng.normal(0, 1, 3)),
             )
