@@ -18,7 +18,10 @@ camera:
 4. the region's points imaged by the built cameras (forward model) and triangulated through
    the calibrated models: the 3D error beside the nominal model's (no calibration) and the
    ideal calibration's (:meth:`optimize.tolerance.Study.calibrated`: the central model fitted
-   to perfect pixels of every region point, the bound of what calibration can absorb).
+   to perfect pixels of every region point, the bound of what calibration can absorb); and,
+   to tell the intrinsics from the frame, through the calibrated intrinsics in the frame
+   fitted to the region's exact pixels (what a rig calibration with boards all over the
+   measurement region would approach).
 
 The calibration images stay under ``DIR/calibration/<trial>/<camera>/``.
 """
@@ -37,7 +40,7 @@ VIEWS = 12
 #: rings of board directions: from RING_LO rad off the axis to RING_RIM rad inside phi_max
 RINGS = 3
 RING_LO = 0.55
-RING_RIM = 0.3
+RING_RIM = 0.15
 #: board distances from the viewpoint, metres (uniform)
 DISTANCE_M = (0.9, 1.8)
 #: (rows, cols, square m) of the calibration board (inner corners)
@@ -145,21 +148,26 @@ def calibrate_renders(rig, P, spec, trials: int, seed: int, spp: int, work: Path
     for trial in range(trials + 1):
         built = st.draw(spec, rng)[1] if trial else {}  # trial 0: the ideal rig (the floor)
         drawn = tl.with_errors(rig, built)
-        fits, infos = {}, {}
+        fits, region_fits, infos = {}, {}, {}
         for k, entry in enumerate(drawn.cameras):
             d = work / "calibration" / f"{trial:04d}" / entry.name
             d.mkdir(parents=True)
             fits[k], infos[entry.name] = calibrate_camera(
                 entry, st.cams[k], st.T[k], spp, seed + 100 * trial + 10 * k, d
             )
-            # the calibrated model on the region's exact pixels (what it is used for)
+            # the calibrated model on the region's exact pixels (what it is used for): in the
+            # frame from the boards, and in the frame that fits the region best
             Pc = st._to_cam(st.P, st.T[k])
             uvb, seen = BuiltCamera(st.cams[k], built.get(k, AssemblyErrors())).project(Pc)
-            px = np.linalg.norm(tl.model_px(*fits[k], Pc[seen]) - uvb[seen], axis=1)
-            infos[entry.name]["region_px"] = {"mean": float(px.mean()), "max": float(px.max())}
+            mei = fits[k][0]
+            region_fits[k] = (mei, *tl.fit_pose(mei, Pc[seen], uvb[seen]))
+            for key, f in (("region_px", fits[k]), ("region_px_frame_fitted", region_fits[k])):
+                px = np.linalg.norm(tl.model_px(*f, Pc[seen]) - uvb[seen], axis=1)
+                infos[entry.name][key] = {"mean": float(px.mean()), "max": float(px.max())}
         nominal = np.linalg.norm(st.triangulate(built) - st.P, axis=1)
         ideal = np.linalg.norm(st.calibrated(built) - st.P, axis=1)
         rendered = np.linalg.norm(st.triangulate_models(built, fits) - st.P, axis=1)
+        framed = np.linalg.norm(st.triangulate_models(built, region_fits) - st.P, axis=1)
         out.append(
             {
                 "trial": trial,
@@ -171,6 +179,7 @@ def calibrate_renders(rig, P, spec, trials: int, seed: int, spp: int, work: Path
                 "nominal_model_mm": tl.mm_stats(nominal),
                 "ideal_calibration_mm": tl.mm_stats(ideal),
                 "calibrated_from_renders_mm": tl.mm_stats(rendered),
+                "intrinsics_from_renders_frame_fitted_mm": tl.mm_stats(framed),
             }
         )
     floor = out[0]["calibrated_from_renders_mm"]

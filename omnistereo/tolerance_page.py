@@ -157,10 +157,14 @@ def project_max(P, values, step: float, axes: tuple[int, int]):
 
 def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, path) -> str:
     """One panel per ``(title, values mm)``, each with its own colour scale."""
+    import textwrap
+
     plt = _plt()
     cols = 3
     rows = math.ceil(len(panels) / cols)
-    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), dpi=80, squeeze=False)
+    ext = np.ptp(np.asarray(P, dtype=float)[:, list(axes)], axis=0) + step
+    ph = 3.3 * float(np.clip(ext[1] / ext[0], 0.2, 1.5)) + 1.3  # panel height, inches
+    fig, axs = plt.subplots(rows, cols, figsize=(4.6 * cols, ph * rows), dpi=80, squeeze=False)
     names = "XYZ"
     for ax, (label, v) in zip(axs.ravel(), panels, strict=False):
         im, ext = project_max(P, v, step, axes)
@@ -169,7 +173,7 @@ def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, pa
         cb.set_label("mm", fontsize=8)
         cb.ax.tick_params(labelsize=7)
         worst = np.nanmax(v) if np.isfinite(v).any() else float("nan")
-        ax.set_title(f"{label}\n(worst {worst:.3g} mm)", fontsize=8)
+        ax.set_title(textwrap.fill(label, 48) + f"\n(worst {worst:.3g} mm)", fontsize=8)
         ax.set_xlabel(f"{names[axes[0]]} (m)", fontsize=8)
         ax.set_ylabel(f"{names[axes[1]]} (m)", fontsize=8)
         ax.tick_params(labelsize=7)
@@ -180,10 +184,10 @@ def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, pa
     fig.subplots_adjust(
         left=0.06,
         right=0.94,
-        bottom=0.5 / (3.0 * rows),
-        top=1 - 0.75 / (3.0 * rows),
+        bottom=0.5 / (ph * rows),
+        top=1 - 0.75 / (ph * rows),
         wspace=0.45,
-        hspace=0.55,
+        hspace=1.5 / (ph - 1.3),
     )
     return _save(fig, path)
 
@@ -548,6 +552,7 @@ def calibration_rows(cr: dict) -> list:
                 _pair(t["nominal_model_mm"]),
                 _pair(t["ideal_calibration_mm"]),
                 _pair(t["calibrated_from_renders_mm"]),
+                _pair(t["intrinsics_from_renders_frame_fitted_mm"]),
             ]
         )
     return rows
@@ -559,6 +564,7 @@ CALIBRATION_HEAD = [
     "nominal model mean / max (mm)",
     "ideal calibration mean / max (mm)",
     "calibrated from renders mean / max (mm)",
+    "its intrinsics, frame fitted over the region, mean / max (mm)",
 ]
 
 

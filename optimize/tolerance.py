@@ -703,7 +703,8 @@ def key_value(key: str, spec: ToleranceSpec | None, keys: dict) -> float | None:
 def key_error_maps(st: Study, spec: ToleranceSpec | None, keys: dict) -> dict:
     """Per spec key, the first-order worst-case added error at each point (n,) metres with
     every component of that key, on every camera, at the value :func:`key_value` gives
-    (``sum s_p(P) t``); ``{key: (t, values)}``."""
+    (``sum s_p(P) t``; NaN where a step of the derivative leaves the view);
+    ``{key: (t, values)}``."""
     out = {}
     for key in SPEC_KEYS:
         t = key_value(key, spec, keys)
@@ -712,8 +713,8 @@ def key_error_maps(st: Study, spec: ToleranceSpec | None, keys: dict) -> dict:
         v = np.zeros(len(st.P))
         for k in range(len(st.cams)):
             for p in PARAMETERS:
-                if p.spec == key:
-                    v += np.nan_to_num(np.linalg.norm(st.derivative(k, p), axis=1), nan=0.0) * t
+                if p.spec == key:  # NaN where a derivative is: the point leaves the view
+                    v += np.linalg.norm(st.derivative(k, p), axis=1) * t
         out[key] = (t, v)
     return out
 
@@ -758,8 +759,8 @@ def curves(st: Study, spec: ToleranceSpec | None, keys: dict, seed: int) -> dict
             "unit": next(p.unit for p in PARAMETERS if p.spec == key),
             "value": t,
             "from": "spec" if spec is not None and getattr(spec, key) > 0 else "budget",
-            "bound_worst_mm_per_unit": 1e3 * float(v.max()) / t,
-            "bound_median_mm_per_unit": 1e3 * float(np.median(v)) / t,
+            "bound_worst_mm_per_unit": 1e3 * float(np.nanmax(v)) / t,
+            "bound_median_mm_per_unit": 1e3 * float(np.nanmedian(v)) / t,
             "trials": points,
         }
     return out

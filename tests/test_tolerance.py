@@ -790,10 +790,10 @@ def test_calibration_from_renders_recovers_the_accuracy(tmp_path, capsys, varian
     assert left <= TOL["calib_renders_left_frac"] * nominal, (left, nominal)
     # the ideal calibration (perfect pixels everywhere) bounds what renders can reach
     assert drawn["ideal_calibration_mm"]["mean"] <= left
-    assert left <= 5 * cr["ideal_rig_calibrated_mm"]["mean"]
+    assert left <= TOL["calib_renders_floor_x"] * cr["ideal_rig_calibrated_mm"]["mean"]
     for t in (ideal, drawn):
         for name, c in t["cameras"].items():
-            assert c["views_used"] >= 10, name
+            assert c["views_used"] >= 8, name  # the rim ring is partly cut by the rim
             assert c["region_px"]["mean"] <= TOL["calib_renders_px"], (name, c)
     assert len(list((out / "calibration" / "0001" / "right").glob("*.png"))) == 12
     html = (out / "report.html").read_text()

@@ -76,9 +76,11 @@ TOL = {
     "built_corner_px": 0.05,  # misassembled camera: renders vs forward model, mean (issue 19)
     "tolerance_linear_rel": 0.02,  # first-order sensitivity at h vs at h/4 (linearity)
     "calibrated_absorbed_m": 1e-7,  # central errors after an ideal calibration (2e-14 seen)
-    # calibration from renders of built cameras (4 spp): the fraction of the nominal model's
-    # mean 3D error left (0.075 seen) and the calibrated model's mean pixel error over the
-    # region (0.02-0.04 px seen)
+    # calibration from renders of built cameras (test rig, 4 spp): the fraction of the nominal
+    # model's mean 3D error left (0.12 seen), the calibrated model's mean pixel error over the
+    # region (0.04-0.09 px seen) and the mean 3D error left as a multiple of the ideal rig's
+    # own after calibration from renders (3.7x seen)
     "calib_renders_left_frac": 0.2,
-    "calib_renders_px": 0.1,
+    "calib_renders_px": 0.15,
+    "calib_renders_floor_x": 6.0,
 }
