@@ -602,7 +602,11 @@ def preview_budget(rig, room) -> dict | None:
         step = reg["step_m"]
         while len(P) > PREVIEW_MAX_POINTS:  # a coarser grid keeps the region's corners
             step *= 2.0
-            P, _ = tl.region(rig, room, step)
+            Q, _ = tl.region(rig, room, step)
+            if len(Q) >= len(P):  # a point set keeps its points: every k-th of them
+                P = P[:: math.ceil(len(P) / PREVIEW_MAX_POINTS)]
+                break
+            P = Q
         st = tl.Study(rig, P)
         spec = tl.load_spec(tl.DEFAULT_SPEC)
         budget = PREVIEW_BUDGET_EW * nominal["E_w"]

@@ -798,3 +798,24 @@ def test_calibration_from_renders_recovers_the_accuracy(tmp_path, capsys, varian
     assert len(list((out / "calibration" / "0001" / "right").glob("*.png"))) == 12
     html = (out / "report.html").read_text()
     assert "calibrated from renders" in html and "0 (ideal rig)" in html
+
+
+def test_preview_budget_of_a_point_set_region(tmp_path):
+    """A measurement region given as points keeps its points at any step: the preview's
+    budget takes every k-th of them (at most PREVIEW_MAX_POINTS), not a coarser grid."""
+    from omnistereo.tolerance_page import PREVIEW_MAX_POINTS, preview_budget
+    from scenes.room import load_room
+
+    rng = np.random.default_rng(4)
+    n = 3 * PREVIEW_MAX_POINTS + 7
+    pts = np.column_stack([rng.uniform(0, 1, n), rng.uniform(1, 2.5, n), rng.uniform(2, 3, n)])
+    (tmp_path / "pts.csv").write_text("\n".join(",".join(f"{x:.4f}" for x in p) for p in pts))
+    room = tmp_path / "r.toml"
+    room.write_text(
+        "[camera]\nperspective_fov_deg = 60\nimage_size = 600\n"
+        '[measurement]\npoints = "pts.csv"\n'
+        "[placement]\nbox = { min = [-1.0, -0.5, 2.5], max = [2.0, 0.0, 2.5] }\n"
+    )
+    d = preview_budget(parse_rig(_rig()), load_room(room))
+    assert "note" not in d, d
+    assert 0 < d["points"] <= PREVIEW_MAX_POINTS
