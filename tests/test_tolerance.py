@@ -369,21 +369,40 @@ def test_tolerance_command_outputs_and_determinism(tmp_path, capsys):
     argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "3", "--seed", "7"]
     assert main([*argv, "--out", str(tmp_path / "a")]) == 0, capsys.readouterr().err
     assert main([*argv, "--out", str(tmp_path / "b")]) == 0
-    assert (tmp_path / "a" / "budget.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    for f in ("tolerance.json", "report.md", "rig.json"):
-        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes()
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert (a / "budget.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    names = sorted(p.name for p in a.iterdir())
+    assert {"report.html", "curves.png", "errors_plan.png", "errors_elevation.png"} <= set(names)
+    for n in names:  # same seed, same bytes: the json, the reports, every figure
+        assert (a / n).read_bytes() == (b / n).read_bytes(), n
     rep = json.loads((tmp_path / "a" / "tolerance.json").read_text())
+    _check_report_html(a, rep)
     assert rep["monte_carlo"]["trials"] == 3 and rep["nominal"]["E_w"] > 0
     assert "pinhole_x" in (tmp_path / "a" / "report.md").read_text()
     assert "pinhole_x +-" in capsys.readouterr().out
-    # the budget as a fraction of E_w: the same sensitivities, every bound scaled
-    assert main([*argv, "--out", str(tmp_path / "c"), "--budget-ew", "0.1"]) == 0
+    # the budget as a fraction of E_w: the same sensitivities, every bound scaled (and another
+    # seed: other draws, other curves)
+    assert main([*argv, "--out", str(tmp_path / "c"), "--budget-ew", "0.1", "--seed", "8"]) == 0
+    assert (tmp_path / "c" / "curves.png").read_bytes() != (a / "curves.png").read_bytes()
     rep_c = json.loads((tmp_path / "c" / "tolerance.json").read_text())
     E_w = rep["nominal"]["E_w"]
     assert rep_c["budget"] == {"m": 0.1 * E_w, "fraction_of_E_w": 0.1}
     r0, r1 = rep["first_order"]["rows"][0], rep_c["first_order"]["rows"][0]
     ratio = r1["max_within_budget"] / r0["max_within_budget"]
     assert abs(ratio - 0.1 * E_w / 0.01) < 1e-12 * ratio
+
+
+def _check_report_html(out, rep):
+    """report.html has every section and shows tolerance.json's budget numbers."""
+    from omnistereo.tolerance_page import SECTIONS, _value
+    from optimize.tolerance import per_key
+
+    html = (out / "report.html").read_text()
+    for sid, title in SECTIONS:
+        assert f'<section id="{sid}"><h2>{title}' in html.replace("&#x27;", "'"), sid
+    for key, d in per_key(rep["first_order"]).items():
+        assert f"&plusmn;{_value(d['max_within_budget'], d['unit'])}" in html, key
+    assert set(rep["curves"]) == set(per_key(rep["first_order"]))
 
 
 def test_failed_study_leaves_the_earlier_result_whole(tmp_path, monkeypatch):
@@ -664,28 +683,6 @@ def _report(tmp_path, name="a", extra=()):
     argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "3", "--seed", "7", *extra]
     assert main([*argv, "--out", str(out)]) == 0
     return out
-
-
-def test_report_html_same_seed_same_bytes_and_its_numbers(tmp_path):
-    from omnistereo.tolerance_page import SECTIONS, _value
-
-    a, b = _report(tmp_path, "a"), _report(tmp_path, "b")
-    names = sorted(p.name for p in a.iterdir())
-    assert {"report.html", "curves.png", "errors_plan.png", "errors_elevation.png"} <= set(names)
-    for n in names:
-        assert (a / n).read_bytes() == (b / n).read_bytes(), n
-    html = (a / "report.html").read_text()
-    for sid, title in SECTIONS:
-        assert f'<section id="{sid}"><h2>{title}' in html.replace("&#x27;", "'"), sid
-    rep = json.loads((a / "tolerance.json").read_text())
-    from optimize.tolerance import per_key
-
-    for key, d in per_key(rep["first_order"]).items():  # the table shows the json's numbers
-        assert f"&plusmn;{_value(d['max_within_budget'], d['unit'])}" in html, key
-    assert set(rep["curves"]) == set(per_key(rep["first_order"]))
-    # another seed: other draws, other curves
-    c = _report(tmp_path, "c", ["--seed", "8"])
-    assert (c / "curves.png").read_bytes() != (a / "curves.png").read_bytes()
 
 
 @pytest.mark.slow

@@ -239,7 +239,8 @@ def budget_figure(rep: dict, path: Path) -> None:
         for name, d in per_parameter(fo).items()
         if d["sensitivity_worst_mm"]
     }
-    fig, axes = plt.subplots(4, 4, figsize=(13, 10), constrained_layout=True)
+    fig, axes = plt.subplots(4, 4, figsize=(13, 10))
+    fig.subplots_adjust(left=0.05, right=0.98, bottom=0.06, top=0.92, wspace=0.35, hspace=0.55)
     for ax, (name, (s, unit, spec)) in zip(axes.ravel(), worst.items(), strict=False):
         tmax = budget_mm / s
         hi = max(3 * tmax, 1.5 * spec)
