@@ -8,7 +8,8 @@
 * **forward model**: ``BuiltCamera.project`` (the Newton reflection-point solve) against
   ``OmniCamera.project`` (closed form), per point;
 * **budget**: the first-order budget of the paper room's designed rig (16 tolerances x 2
-  cameras, two triangulations each) at the command's default step.
+  cameras, two triangulations each) at the command's default step, the Monte Carlo per
+  trial, and the report's curves (3D error against each tolerance) and figures.
 
     python benchmarks/bench_tolerance.py [--size 600] [--spp 16] [--frames 5] [--step 0.25]
 """
@@ -109,24 +110,47 @@ def main():
     print(f"OmniCamera.project   {1e9 * tc / n:8.1f} ns/point  1.00")
     print(f"BuiltCamera.project  {1e9 * tb / n:8.1f} ns/point  {tb / tc:.1f}")
 
+    budget(args.step)
+
+
+def budget(step: float) -> None:
+    """The first-order budget, the Monte Carlo and the report's parts (curves, figures) of
+    the paper room's designed rig, timed in one run."""
+    import tempfile
+    from pathlib import Path
+
+    from omnistereo import tolerance_page as tp
     from optimize import tolerance as tl
     from optimize.design import design
     from scenes.room import EXAMPLES, load_room
 
     room = load_room(EXAMPLES / "paper-room.toml")
     r = design(room, "bisection")
-    Pm = room.measurement.samples(args.step)
+    Pm = room.measurement.samples(step)
     spec = tl.load_spec(EXAMPLES / "tolerances.toml")
+    st = tl.Study(r, Pm)
     t0 = time.perf_counter()
-    fo = tl.first_order(r, Pm, spec, 0.01)
+    fo = tl.first_order(r, Pm, spec, 0.01, study=st)
     t_fo = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tl.monte_carlo(r, Pm, spec, 10, 0)
+    mc = tl.monte_carlo(r, Pm, spec, 10, 0, study=st)
     t_mc = (time.perf_counter() - t0) / 10
     print(
-        f"first-order budget, paper room, step {args.step} m ({fo['points']} points): "
+        f"first-order budget, paper room, step {step} m ({fo['points']} points): "
         f"{t_fo:.2f} s; Monte Carlo {t_mc:.3f} s/trial (forward model) "
         f"= {t_mc / t_fo:.2f} of the budget"
+    )
+    t0 = time.perf_counter()
+    curves = tl.curves(st, spec, tl.per_key(fo), 0)
+    t_cu = time.perf_counter() - t0
+    rep = {"first_order": fo, "monte_carlo": mc, "curves": curves, "region": {"step_m": step}}
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        tp.write_figures(rep, st, spec, Path(d))
+        t_fig = time.perf_counter() - t0
+    print(
+        f"report.html: curves {t_cu:.2f} s = {t_cu / t_fo:.2f} of the budget; error maps and "
+        f"curves figures {t_fig:.2f} s = {t_fig / t_fo:.2f} of the budget"
     )
 
 
