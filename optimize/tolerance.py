@@ -32,6 +32,16 @@ nominal model: the measured worst and mean 3D error per trial beside the first-o
 prediction of the same draw (``|sum_p dP/d delta_p * delta_p|``). Rendering the drawn rigs
 and detecting their corners is not part of this module.
 
+The report's numbers
+--------------------
+:func:`per_parameter` / :func:`per_key` fold the table over cameras (and components: what a
+drawing states); :func:`key_error_maps` gives each spec key's first-order worst case at every
+point (the error maps); :func:`curves` the 3D error against each key alone, the first-order
+worst-case line beside rigs drawn at :data:`CURVE_FACTORS` times its value (forward model);
+:func:`trial_errors` replays one Monte Carlo trial (the worst one's map). :func:`fit_pose` and
+:meth:`Study.triangulate_models` serve the calibration from renders
+(:mod:`omnistereo.tolerance_calib`).
+
 Triangulation is the least-squares point of all cameras' rays
 (:func:`scenes.triangulation.midpoint_many`; for two cameras the paper's mid-point).
 """

@@ -463,6 +463,8 @@ def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, spec, words):
         ["--budget-ew", "nan"],
         ["--budget-ew", "0.1", "--budget-cm", "1"],
         ["--render-trials", "-1"],
+        ["--calibrate-renders", "-1"],
+        ["--calibrate-renders", "1000000"],
         ["--spp", "0"],
     ],
 )
