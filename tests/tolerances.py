@@ -81,4 +81,11 @@ TOL = {
     "all_views_sphere_rel": 1e-9,  # no sampled direction above the ascent's maximum
     "all_views_sampling_rel": 2e-3,  # 40,000 sampled directions reach the maximum to this
     "multi_heuristic_gap": 0.02,  # greedy + refinement vs exhaustive, small rooms (0 measured)
+    # calibration from renders of built cameras (test rig, 4 spp): the fraction of the nominal
+    # model's mean 3D error left (0.12 seen), the calibrated model's mean pixel error over the
+    # region (0.04-0.09 px seen) and the mean 3D error left as a multiple of the ideal rig's
+    # own after calibration from renders (3.7x seen)
+    "calib_renders_left_frac": 0.2,
+    "calib_renders_px": 0.15,
+    "calib_renders_floor_x": 6.0,
 }

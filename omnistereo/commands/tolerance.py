@@ -1,9 +1,10 @@
 """``omnistereo tolerance RIG|ROOM --out DIR [--spec TOL.toml] [--budget-cm X] [--trials N]
 [--seed S]``: how precisely the rig must be built (:mod:`optimize.tolerance`).
 
-Writes ``DIR/tolerance.json`` (the budget table, the nominal E, the Monte Carlo check),
-``DIR/report.md`` and ``DIR/rig.json`` as one atomic directory; same inputs and seed, same
-bytes (timings go to the console only).
+Writes ``DIR/tolerance.json`` (the budget table, the nominal E, the Monte Carlo check, the
+error-vs-tolerance curves), ``DIR/report.md``, ``DIR/report.html`` with its figures
+(:mod:`omnistereo.tolerance_page`) and ``DIR/rig.json`` as one atomic directory; same inputs
+and seed, same bytes (timings go to the console only).
 """
 
 from __future__ import annotations
@@ -15,10 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from optimize.tolerance import DEFAULT_SPEC
 from scenes.errors import InputError
 
-#: default spec: the documented example (scenes/examples/tolerances.toml)
-DEFAULT_SPEC = Path(__file__).resolve().parents[2] / "scenes" / "examples" / "tolerances.toml"
 #: default budget: the 3D error the assembly may add, centimetres
 DEFAULT_BUDGET_CM = 1.0
 #: default Monte Carlo trials (forward model, no rendering)
@@ -27,9 +27,6 @@ DEFAULT_TRIALS = 50
 MAX_BUDGET_CM = 1000.0
 #: largest budget as a fraction of E_w x 1 px
 MAX_BUDGET_EW = 100.0
-#: region ahead of a rig given without a room: x over the cameras, y 0.5..2.5 m in front of
-#: the foremost camera, z within +-0.5 m of the cameras' mean height
-RIG_REGION_AHEAD = (0.5, 2.5, 0.5)
 #: most rendered trials of one study
 MAX_RENDER_TRIALS = 1000
 
@@ -75,6 +72,13 @@ def add_parsers(sub) -> None:
         help="also render this many drawn rigs (+ the ideal one), detect the corners and "
         "triangulate them with the nominal model (default 0)",
     )
+    t.add_argument(
+        "--calibrate-renders",
+        type=int,
+        default=0,
+        help="also calibrate this many drawn rigs (+ the ideal one) from renders of each built "
+        "camera's calibration views, and triangulate through the calibrated models (default 0)",
+    )
     t.add_argument("--spp", type=int, default=16, help="samples per pixel of those renders")
     t.add_argument("--room", type=Path, help="with a rig: the room whose measurement region to use")
     t.add_argument("--step", type=float, help="sample spacing of the region, metres")
@@ -99,6 +103,11 @@ def cmd_tolerance(args) -> int:
     if not 0 <= args.render_trials <= MAX_RENDER_TRIALS:
         raise InputError(
             f"--render-trials must lie in [0, {MAX_RENDER_TRIALS}], got {args.render_trials}"
+        )
+    if not 0 <= args.calibrate_renders <= MAX_RENDER_TRIALS:
+        raise InputError(
+            f"--calibrate-renders must lie in [0, {MAX_RENDER_TRIALS}], got "
+            f"{args.calibrate_renders}"
         )
     if not 1 <= args.spp <= 4096:
         raise InputError(f"--spp must lie in [1, 4096], got {args.spp}")
@@ -125,6 +134,7 @@ def cmd_tolerance(args) -> int:
         spp=args.spp,
         calibrated=args.calibrated,
         budget_ew=ew,
+        calibrate_renders=args.calibrate_renders,
     )
     print(summary(rep))
     print(f"wrote {out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
@@ -132,24 +142,9 @@ def cmd_tolerance(args) -> int:
 
 
 def _region(rig, room, step):
-    from optimize.design import DEFAULT_MEASUREMENT_STEP
+    from optimize.tolerance import region
 
-    if room is not None:
-        s = step or room.measurement.step or DEFAULT_MEASUREMENT_STEP
-        return room.measurement.samples(s, getattr(room, "base_dir", None)), {
-            "source": "room measurement region",
-            "step_m": s,
-        }
-    from scenes.room import Box
-
-    P = np.array([c.position for c in rig.cameras], dtype=float)
-    near, far, dz = RIG_REGION_AHEAD
-    cz = float(P[:, 2].mean())
-    lo = (float(P[:, 0].min()), float(P[:, 1].max() + near), cz - dz)
-    hi = (float(P[:, 0].max()), float(P[:, 1].max() + far), cz + dz)
-    s = step or DEFAULT_MEASUREMENT_STEP
-    box = Box.model_validate({"min": lo, "max": hi})
-    return box.grid(s), {"source": "box ahead of the rig", "min": lo, "max": hi, "step_m": s}
+    return region(rig, room, step)
 
 
 def study(
@@ -165,8 +160,10 @@ def study(
     spp: int = 16,
     calibrated: bool = False,
     budget_ew: float | None = None,
+    calibrate_renders: int = 0,
 ) -> dict:
     """Load, analyse, write ``out`` atomically; returns the report (what tolerance.json holds)."""
+    from omnistereo import tolerance_page as tp
     from optimize import tolerance as tl
     from scenes.outputs import atomic_dir, write_json, write_text
     from scenes.rig import load_rig
@@ -189,24 +186,37 @@ def study(
         if nominal["E_w"] is None:
             raise InputError("--budget-ew: the rig has no finite E_w over the region")
         budget_m = budget_ew * nominal["E_w"]  # E_w (m/px) times 1 px
+    st = tl.Study(rig, P)  # one study: its derivatives serve the table, the trials, the maps
+    fo = tl.first_order(rig, P, spec, budget_m, study=st)
     rep = {
         "source": str(source),
         "region": region,
         "budget": {"m": budget_m, "fraction_of_E_w": budget_ew},
         "nominal": nominal,
         "spec": spec.model_dump(),
-        "first_order": tl.first_order(rig, P, spec, budget_m),
-        "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed, calibrated)
+        "first_order": fo,
+        "monte_carlo": tl.monte_carlo(rig, P, spec, trials, seed, calibrated, study=st)
         if trials > 0
         else None,
+        "curves": tl.curves(st, spec, tl.per_key(fo), seed),
     }
     with atomic_dir(out, kind="tolerance") as tmp:
         write_text(tmp / "rig.json", rig.to_json())
         if render_trials:
             rep["rendered"] = render_check(rig, room, spec, render_trials, seed, spp, tmp)
+        if calibrate_renders:
+            from omnistereo.tolerance_calib import calibrate_renders as cal_renders
+            from render.variants import choose_variant
+
+            choose_variant(None, "analytic")
+            rep["calibrated_from_renders"] = cal_renders(
+                rig, P, spec, calibrate_renders, seed, spp, tmp
+            )
         write_json(tmp / "tolerance.json", rep)
         write_text(tmp / "report.md", report_md(rep))
         budget_figure(rep, tmp / "budget.png")
+        figs = tp.write_figures(rep, st, spec, tmp)
+        write_text(tmp / "report.html", tp.page_html(rep, figs))
     return rep
 
 
@@ -219,16 +229,18 @@ def budget_figure(rep: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from optimize.tolerance import per_parameter
     from scenes.outputs import write_figure
 
     fo = rep["first_order"]
     budget_mm = 1e3 * fo["budget_m"]
-    worst: dict = {}
-    for r in fo["rows"]:
-        s = r["sensitivity_mm_per_unit"]["worst"]
-        if s is not None and s > worst.get(r["parameter"], (0.0, ""))[0]:
-            worst[r["parameter"]] = (s, r["unit"], r["spec"] or 0.0)
-    fig, axes = plt.subplots(4, 4, figsize=(13, 10), constrained_layout=True)
+    worst = {
+        name: (d["sensitivity_worst_mm"], d["unit"], d["spec"] or 0.0)
+        for name, d in per_parameter(fo).items()
+        if d["sensitivity_worst_mm"]
+    }
+    fig, axes = plt.subplots(4, 4, figsize=(13, 10))
+    fig.subplots_adjust(left=0.05, right=0.98, bottom=0.06, top=0.92, wspace=0.35, hspace=0.55)
     for ax, (name, (s, unit, spec)) in zip(axes.ravel(), worst.items(), strict=False):
         tmax = budget_mm / s
         hi = max(3 * tmax, 1.5 * spec)
@@ -253,18 +265,6 @@ def budget_figure(rep: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def _with_errors(rig, built: dict):
-    """The rig with ``{camera index: AssemblyErrors}`` written into its entries."""
-    from scenes.rig import parse_rig
-
-    data = rig.model_dump(mode="json", exclude_none=True)
-    for k, e in built.items():
-        asm = e.to_dict()
-        if asm:
-            data["cameras"][k]["assembly"] = asm
-    return parse_rig(data, "drawn rig")
-
-
 def render_check(rig, room, spec, trials: int, seed: int, spp: int, work: Path) -> dict:
     """Rendered Monte Carlo: the ideal rig (trial 0: the detection's own error) and
     ``trials`` rigs drawn from ``spec`` (rng ``[seed, 1]``, a stream apart from the forward
@@ -287,7 +287,7 @@ def render_check(rig, room, spec, trials: int, seed: int, spp: int, work: Path) 
         else:
             draws, built = nominal.draw(spec, rng)
         d = work / "renders" / f"{k:04d}"
-        render_rig(_with_errors(rig, built), boards, d, spp=spp, seed=seed, progress=False)
+        render_rig(tl.with_errors(rig, built), boards, d, spp=spp, seed=seed, progress=False)
         m = measure(rig, boards, d)
         if not m["points"]:
             out.append({"trial": k, "points": 0})
@@ -310,10 +310,10 @@ def render_check(rig, room, spec, trials: int, seed: int, spp: int, work: Path) 
                 ),
                 "points": int(seen.sum()),
                 "detection_px_mean": m["detection_px"]["mean"],
-                "rendered_mm": _mm_stats(rendered),
-                "forward_mm": _mm_stats(forward),
-                "first_order_mm": _mm_stats(first),
-                "rendered_minus_forward_mm": _mm_stats(gap),
+                "rendered_mm": tl.mm_stats(rendered),
+                "forward_mm": tl.mm_stats(forward),
+                "first_order_mm": tl.mm_stats(first),
+                "rendered_minus_forward_mm": tl.mm_stats(gap),
             }
         )
     floor = out[0].get("rendered_mm", {}).get("mean")
@@ -335,14 +335,6 @@ def _errs(rig, built):
     from scenes.camera import AssemblyErrors
 
     return [built.get(k, AssemblyErrors()) for k in range(len(rig.cameras))]
-
-
-def _mm_stats(x) -> dict:
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    if len(x) == 0:
-        return {"mean": None, "max": None}
-    return {"mean": float(1e3 * x.mean()), "max": float(1e3 * x.max())}
 
 
 def _f(x, digits=3) -> str:
@@ -440,16 +432,31 @@ def report_md(rep: dict) -> str:
                 f"{_f(r['mean'])} / {_f(r['max'])} | {_f(f['mean'])} / {_f(f['max'])} | "
                 f"{_f(o['mean'])} / {_f(o['max'])} | {_f(g['mean'])} |"
             )
+    cr = rep.get("calibrated_from_renders")
+    if cr:
+        from omnistereo.tolerance_page import CALIBRATION_HEAD, calibration_rows
+
+        lines += [
+            "",
+            f"## Calibration from renders ({cr['trials']} drawn rigs + the ideal one, "
+            f"{cr['views_per_camera']} views per camera, {cr['spp']} spp, {cr['model']})",
+            "",
+            "| " + " | ".join(CALIBRATION_HEAD) + " |",
+            "|" + "---|" * len(CALIBRATION_HEAD),
+        ]
+        lines += ["| " + " | ".join(r) + " |" for r in calibration_rows(cr)]
     return "\n".join(lines) + "\n"
 
 
 def summary(rep: dict) -> str:
+    from optimize.tolerance import per_parameter
+
     fo = rep["first_order"]
-    worst: dict = {}
-    for r in fo["rows"]:
-        m = r["max_within_budget"]
-        if m is not None and (r["parameter"] not in worst or m < worst[r["parameter"]][0]):
-            worst[r["parameter"]] = (m, r["unit"])
+    worst = {
+        name: (d["max_within_budget"], d["unit"])
+        for name, d in per_parameter(fo).items()
+        if d["max_within_budget"] is not None
+    }
     items = ", ".join(f"{k} +-{_f(v[0], 2)} {v[1]}" for k, v in worst.items())
     head = (
         f"nominal E_w {_f(rep['nominal']['E_w'])} m/px over {fo['points']} points; to keep "
