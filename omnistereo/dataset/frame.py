@@ -133,7 +133,7 @@ def check_distortion(m_rim: float, k1: float, k2: float, what: str = "frame") ->
 
 def draw_frame(rng, fr) -> dict:
     """One camera's frame parameters from the spec's ``[frame]`` table (ranges sampled)."""
-    from omnistereo.dataset.spec import _u
+    from omnistereo.dataset.draw import _u
 
     return {
         "rim_px": _u(rng, fr.rim_px),

@@ -18,6 +18,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from omnistereo.dataset.draw import _i, _u  # noqa: F401  (re-exported)
 from render import world
 from scenes.errors import InputError
 from scenes.inputs import MAX_IMAGE_SIZE, MAX_SEED, MAX_SPP, Int, Num, read_toml, validate
@@ -620,18 +621,6 @@ def _versions() -> dict:
 
 
 # --- sampling helpers ----------------------------------------------------------------------
-
-
-def _u(rng, r) -> float:
-    if isinstance(r, (tuple, list)):
-        return float(rng.uniform(r[0], r[1])) if r[1] > r[0] else float(r[0])
-    return float(r)
-
-
-def _i(rng, r) -> int:
-    if isinstance(r, (tuple, list)):
-        return int(rng.integers(r[0], r[1] + 1))
-    return int(r)
 
 
 def _unit(v) -> np.ndarray:
