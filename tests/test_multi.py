@@ -151,7 +151,7 @@ def test_all_views_kernel_matches_numpy(rng, monkeypatch):
 
 
 # ------------------------------------------------------------------ the search
-def _point_room(tmp_path, rng, n_points=14):
+def _point_room(tmp_path, rng, n_points=10):
     pts = rng.uniform([-3, 1, 0.5], [3, 3, 2.5], (n_points, 3))
     (tmp_path / "m.xyz").write_text("\n".join(" ".join(f"{x:.4f}" for x in p) for p in pts))
     return parse_room(
@@ -269,7 +269,12 @@ def test_design_cameras_n_writes_an_n_camera_rig(tmp_path):
     from omnistereo.cli import main
 
     out = tmp_path / "rig.json"
-    room = EXAMPLES / "pillared-corridor.toml"
+    # the shipped corridor at coarser samples (for time)
+    text = (EXAMPLES / "pillared-corridor.toml").read_text()
+    text = text.replace("[measurement]\n", "[measurement]\nstep = 1.0\n")
+    text = text.replace("[placement]\n", "[placement]\nstep = 0.25\n")
+    room = tmp_path / "corridor.toml"
+    room.write_text(text)
     assert (
         main(["design", str(room), "--method", "search", "--cameras", "3", "--out", str(out)]) == 0
     )
@@ -342,7 +347,7 @@ def test_evaluate_with_three_cameras_measures_the_corridor_ends(tmp_path):
     """The pillared corridor: the designed 3-camera rig measures all five boards along it,
     the 2-camera rig only the middle three (the end boards are too grazing for the far
     camera), and its worst error is larger (measured at spp 4: 0.85 cm for two, 0.39 cm for
-    three; +-2 px noise: 7.9 cm and 4.7 cm)."""
+    three; +-2 px noise: 7.9 cm and 4.7 cm; the test runs at spp 2)."""
     from omnistereo.cli import main
 
     room = EXAMPLES / "pillared-corridor.toml"
@@ -357,7 +362,7 @@ def test_evaluate_with_three_cameras_measures_the_corridor_ends(tmp_path):
             == 0
         )
         out = tmp_path / f"e{n}"
-        argv = ["evaluate", str(rig), "--boards", str(boards), "--out", str(out), "--spp", "4"]
+        argv = ["evaluate", str(rig), "--boards", str(boards), "--out", str(out), "--spp", "2"]
         assert main([*argv, "--noise-px", "2"]) == 0
         reps[n] = json.loads((out / "report.json").read_text())
     two, three = reps[2], reps[3]

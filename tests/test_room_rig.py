@@ -33,9 +33,15 @@ def test_example_rooms_load():
     from scenes.inputs import read_toml
 
     rooms = [
-        p for p in EXAMPLES.glob("*.toml") if not {"dataset", "tolerances"} & set(read_toml(p))
+        p
+        for p in EXAMPLES.glob("*.toml")
+        if not {"dataset", "tolerances", "board"} & set(read_toml(p))
     ]
-    assert {p.name for p in rooms} >= {"paper-room.toml", "paper-lab.toml"}
+    assert {p.name for p in rooms} >= {
+        "paper-room.toml",
+        "paper-lab.toml",
+        "pillared-corridor.toml",
+    }
     for p in rooms:  # the dataset specs beside them are read by omnistereo dataset
         load_room(p)
 
