@@ -86,6 +86,7 @@ def add_parsers(sub) -> None:
 
 
 def cmd_tolerance(args) -> int:
+    from render.settings import check_seed, check_spp
     from scenes.outputs import check_output
 
     b = DEFAULT_BUDGET_CM if args.budget_cm is None else args.budget_cm
@@ -94,8 +95,7 @@ def cmd_tolerance(args) -> int:
     ew = args.budget_ew
     if ew is not None and not (math.isfinite(ew) and 0 < ew <= MAX_BUDGET_EW):
         raise InputError(f"--budget-ew must lie in (0, {MAX_BUDGET_EW:g}], got {ew}")
-    if not 0 <= args.seed < 2**32:
-        raise InputError(f"--seed must be 0 <= seed < 2**32, got {args.seed}")
+    check_seed(args.seed)  # the one seed range of every command
     from optimize.tolerance import MAX_TRIALS, load_spec
 
     if not 0 <= args.trials <= MAX_TRIALS:
@@ -109,8 +109,7 @@ def cmd_tolerance(args) -> int:
             f"--calibrate-renders must lie in [0, {MAX_RENDER_TRIALS}], got "
             f"{args.calibrate_renders}"
         )
-    if not 1 <= args.spp <= 4096:
-        raise InputError(f"--spp must lie in [1, 4096], got {args.spp}")
+    check_spp(args.spp)  # the one spp range of every render
     if args.step is not None and not (math.isfinite(args.step) and args.step >= 1e-3):
         raise InputError(f"--step must be a finite number >= 0.001 m, got {args.step}")
     suffix = args.source.suffix.lower()
