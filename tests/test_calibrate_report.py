@@ -15,7 +15,7 @@ import pytest
 
 from calibrate.synth import render_views, ring_poses
 from scenes.camera import MeiCamera, ValidMask
-from tests.test_preview import CHROMIUM, _chromium_or_skip
+from tests.browser import broken_images, offline_tab
 
 ROWS, COLS, SQ = 6, 9, 0.06
 
@@ -73,50 +73,19 @@ def test_report_numbers_are_the_fits(calibrated):
 
 @pytest.mark.slow
 def test_report_in_chromium(calibrated):
-    _chromium_or_skip()
-    from playwright.sync_api import sync_playwright
-
     from omnistereo.calibration_report import SECTIONS
 
     d = calibrated[0]
-    problems = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
-        try:
-            tab = browser.new_page(viewport={"width": 1200, "height": 900})
-            tab.on(
-                "console",
-                lambda m: (
-                    problems.append(f"console {m.type}: {m.text}")
-                    if m.type in ("error", "assert")
-                    else None
-                ),
-            )
-            tab.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-            tab.on("requestfailed", lambda r: problems.append(f"request failed: {r.url}"))
-
-            def offline(route):
-                if route.request.url.startswith(("file://", "data:")):
-                    return route.continue_()
-                problems.append(f"network request: {route.request.url}")
-                return route.abort()
-
-            tab.route("**/*", offline)
-            tab.goto((d / "report" / "index.html").as_uri(), wait_until="load")
-            images = tab.evaluate(
-                "() => [...document.images].map(i => [i.getAttribute('src'), i.complete,"
-                " i.naturalWidth])"
-            )
-            assert len(images) >= 5
-            bad = [src for src, done, w in images if not done or w == 0]
-            assert not bad, f"images that did not load: {bad}"
-            for sid, title in SECTIONS:
-                text = tab.inner_text(f"section#{sid}")
-                assert title in text and len(text) > len(title) + 10, f"section {sid} is empty"
-            shot = d / "report-shot.png"
-            tab.screenshot(path=str(shot), full_page=True)
-        finally:
-            browser.close()
+    with offline_tab(1200, 900) as (tab, problems):
+        tab.goto((d / "report" / "index.html").as_uri(), wait_until="load")
+        n_images, bad = broken_images(tab)
+        assert n_images >= 5
+        assert not bad, f"images that did not load: {bad}"
+        for sid, title in SECTIONS:
+            text = tab.inner_text(f"section#{sid}")
+            assert title in text and len(text) > len(title) + 10, f"section {sid} is empty"
+        shot = d / "report-shot.png"
+        tab.screenshot(path=str(shot), full_page=True)
     assert not problems, problems
     shutil.copyfile(shot, "/tmp/calibrate-report-shot.png")
 

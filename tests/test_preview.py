@@ -7,7 +7,6 @@ import json
 import math
 import re
 import shutil
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -22,10 +21,10 @@ from scenes.errors import InputError
 from scenes.occlusion import Occluders
 from scenes.rig import save_rig
 from scenes.room import EXAMPLES, Region, inside_section, parse_room
+from tests.browser import broken_images, offline_tab
 from tests.tolerances import TOL
 
 PAPER = EXAMPLES / "paper-room.toml"
-CHROMIUM = Path("/usr/bin/chromium")
 SPEC_KEYS = (
     "a_mm",
     "b_mm",
@@ -593,15 +592,6 @@ def test_evaluate_report_html_links_the_preview(tmp_path, paper_rig):
 
 
 # ------------------------------------------------------------------ the page in a browser
-def _chromium_or_skip():
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        pytest.skip("playwright is not installed (pip install -e '.[dev]')")
-    if not CHROMIUM.exists():
-        pytest.skip(f"{CHROMIUM} missing: run `make system` (scripts/ensure_chromium.sh)")
-
-
 def _nonblank(png_bytes) -> tuple[float, int]:
     img = cv2.imdecode(np.frombuffer(png_bytes, np.uint8), cv2.IMREAD_COLOR)
     bg = np.median(img.reshape(-1, 3), axis=0)
@@ -611,71 +601,40 @@ def _nonblank(png_bytes) -> tuple[float, int]:
 
 @pytest.mark.slow
 def test_page_in_chromium(page, tmp_path):
-    _chromium_or_skip()
-    from playwright.sync_api import sync_playwright
-
-    problems = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
-        try:
-            tab = browser.new_page(viewport={"width": 1300, "height": 900})
-            tab.on(
-                "console",
-                lambda m: (
-                    problems.append(f"console {m.type}: {m.text}")
-                    if m.type in ("error", "assert")
-                    else None
-                ),
-            )
-            tab.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-            tab.on("requestfailed", lambda r: problems.append(f"request failed: {r.url}"))
-
-            def offline(route):  # the page must work offline: anything but file:// fails
-                if route.request.url.startswith(("file://", "data:", "blob:")):
-                    return route.continue_()
-                problems.append(f"network request: {route.request.url}")
-                return route.abort()
-
-            tab.route("**/*", offline)
-            tab.goto((page / "index.html").as_uri(), wait_until="load", timeout=120_000)
-            tab.wait_for_function(
-                "() => document.querySelector('#view3d-plot .gl-container canvas') !== null",
-                timeout=60_000,
-            )
-            tab.wait_for_timeout(1000)
-            images = tab.evaluate(
-                "() => [...document.images].map(i => [i.getAttribute('src'), i.complete,"
-                " i.naturalWidth])"
-            )
-            assert len(images) >= 9
-            bad = [src for src, done, w in images if not done or w == 0]
-            assert not bad, f"images that did not load: {bad}"
-            for sid, title in pv.SECTIONS:
-                text = tab.inner_text(f"section#{sid}")
-                assert title in text and len(text) > len(title) + 20, f"section {sid} is empty"
-            # the E maps give their values on hover (the camera-height slice's middle)
-            drag = tab.locator("#emaps-plot .nsewdrag").nth(1)
-            drag.scroll_into_view_if_needed()
-            b = drag.bounding_box()
-            tab.mouse.move(b["x"] + b["width"] / 2, b["y"] + b["height"] * 0.6)
-            tab.wait_for_selector("#emaps-plot .hovertext", timeout=10_000)
-            hover = tab.locator("#emaps-plot .hoverlayer").text_content()
-            assert "cm/px" in hover and re.search(r"E \d+\.\d{3} cm/px", hover), hover
-            tab.evaluate("() => Plotly.relayout('view3d-plot', {showlegend: false})")
-            tab.wait_for_timeout(500)
-            box = tab.locator("#view3d-plot .gl-container canvas").first.bounding_box()
-            assert box and box["width"] > 200 and box["height"] > 200
-            shot = tab.locator("#view3d-plot").screenshot()
-            frac, colours = _nonblank(shot)
-            assert frac > TOL["nonblank_frac"] and colours > 50, (
-                f"3D view looks blank: {100 * frac:.2f}% drawn, {colours} colours"
-            )
-            tab.evaluate("() => Plotly.relayout('view3d-plot', {showlegend: true})")
-            tab.wait_for_timeout(300)
-            full = tmp_path / "preview-shot.png"
-            tab.screenshot(path=str(full), full_page=True)
-        finally:
-            browser.close()
+    with offline_tab(1300, 900) as (tab, problems):
+        tab.goto((page / "index.html").as_uri(), wait_until="load", timeout=120_000)
+        tab.wait_for_function(
+            "() => document.querySelector('#view3d-plot .gl-container canvas') !== null",
+            timeout=60_000,
+        )
+        tab.wait_for_timeout(1000)
+        n_images, bad = broken_images(tab)
+        assert n_images >= 9
+        assert not bad, f"images that did not load: {bad}"
+        for sid, title in pv.SECTIONS:
+            text = tab.inner_text(f"section#{sid}")
+            assert title in text and len(text) > len(title) + 20, f"section {sid} is empty"
+        # the E maps give their values on hover (the camera-height slice's middle)
+        drag = tab.locator("#emaps-plot .nsewdrag").nth(1)
+        drag.scroll_into_view_if_needed()
+        b = drag.bounding_box()
+        tab.mouse.move(b["x"] + b["width"] / 2, b["y"] + b["height"] * 0.6)
+        tab.wait_for_selector("#emaps-plot .hovertext", timeout=10_000)
+        hover = tab.locator("#emaps-plot .hoverlayer").text_content()
+        assert "cm/px" in hover and re.search(r"E \d+\.\d{3} cm/px", hover), hover
+        tab.evaluate("() => Plotly.relayout('view3d-plot', {showlegend: false})")
+        tab.wait_for_timeout(500)
+        box = tab.locator("#view3d-plot .gl-container canvas").first.bounding_box()
+        assert box and box["width"] > 200 and box["height"] > 200
+        shot = tab.locator("#view3d-plot").screenshot()
+        frac, colours = _nonblank(shot)
+        assert frac > TOL["nonblank_frac"] and colours > 50, (
+            f"3D view looks blank: {100 * frac:.2f}% drawn, {colours} colours"
+        )
+        tab.evaluate("() => Plotly.relayout('view3d-plot', {showlegend: true})")
+        tab.wait_for_timeout(300)
+        full = tmp_path / "preview-shot.png"
+        tab.screenshot(path=str(full), full_page=True)
     assert not problems, problems
     shutil.copyfile(full, "/tmp/preview-shot.png")
     assert cv2.imread(str(full)) is not None

@@ -691,44 +691,21 @@ def _report(tmp_path, name="a", extra=()):
 def test_report_html_in_chromium(tmp_path):
     """report.html in a real browser (Debian's Chromium, headless, offline): every section
     there and not empty, every figure loaded, no console error, no network request."""
-    from tests.test_preview import CHROMIUM, _chromium_or_skip
-
-    _chromium_or_skip()
-    from playwright.sync_api import sync_playwright
-
     from omnistereo.tolerance_page import SECTIONS
+    from tests.browser import broken_images, chromium_or_skip, offline_tab
 
+    chromium_or_skip()
     out = _report(tmp_path)
-    problems = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
-        try:
-            tab = browser.new_page(viewport={"width": 1300, "height": 900})
-            tab.on("console", lambda m: problems.append(m.text) if m.type == "error" else None)
-            tab.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-
-            def offline(route):
-                if route.request.url.startswith(("file://", "data:")):
-                    return route.continue_()
-                problems.append(f"network request: {route.request.url}")
-                return route.abort()
-
-            tab.route("**/*", offline)
-            tab.goto((out / "report.html").as_uri(), wait_until="load", timeout=60_000)
-            images = tab.evaluate(
-                "() => [...document.images].map(i => [i.getAttribute('src'), i.complete,"
-                " i.naturalWidth])"
-            )
-            assert len(images) == 4
-            assert not [s for s, done, w in images if not done or w == 0], images
-            for sid, title in SECTIONS:
-                text = tab.inner_text(f"section#{sid}")
-                assert title in text and len(text) > len(title) + 20, sid
-            assert "pinhole" in tab.inner_text("section#budget")
-            shot = tmp_path / "tolerance-shot.png"
-            tab.screenshot(path=str(shot), full_page=True)
-        finally:
-            browser.close()
+    with offline_tab(1300, 900) as (tab, problems):
+        tab.goto((out / "report.html").as_uri(), wait_until="load", timeout=60_000)
+        n_images, bad = broken_images(tab)
+        assert n_images == 4 and not bad, bad
+        for sid, title in SECTIONS:
+            text = tab.inner_text(f"section#{sid}")
+            assert title in text and len(text) > len(title) + 20, sid
+        assert "pinhole" in tab.inner_text("section#budget")
+        shot = tmp_path / "tolerance-shot.png"
+        tab.screenshot(path=str(shot), full_page=True)
     assert not problems, problems
     import cv2
 
