@@ -37,7 +37,9 @@ obstacles) minimizing the worst fused error over the measurement samples ``M``:
 * ``N = 2``: :func:`optimize.general.search_pairs`, exactly today's search;
 * greedy + local refinement (all fusions, any ``N``): start from the best pair, add the camera
   that lowers the worst error most, then swap single cameras for any other placement while
-  that lowers it (each round the best swap; ties to the lowest member and placement);
+  that lowers it (each round the best swap; ties to the lowest member and placement); for
+  ``N >= 4`` also the coarse-to-fine start (:func:`coarse_start`: the best of every N-set of
+  a spread-out subset, refined by swaps);
 * exact for ``N = 3`` with best-pair fusion (:func:`exact_triple`): with the refinement's
   value ``U`` as incumbent, a triple can beat it only if every point is covered by one of its
   three pairs with ``E_ij < U``; per-pair coverage bitsets test all ``C(k, 3)`` triples
@@ -69,6 +71,9 @@ LATTICE = 64
 LATTICE_STARTS = 3
 #: spread-out placements the greedy search also starts from (besides the best pair)
 STARTS = 12
+#: the coarse start enumerates at most this many sets (a spread-out subset of the placements),
+#: and keeps those within this factor of the greedy's value (they are then refined)
+COARSE_SETS, COARSE_SLACK = 150_000, 1.5
 #: placements the greedy search grows sets from (a spread-out subset beyond; swaps then
 #: range over every placement)
 MAX_POOL = 1500
@@ -364,7 +369,36 @@ def multistart(obj: SetObjective, P, start, n: int, pool, starts: int):
         rounds += r
         if v < best[1]:
             best = (S, v)
+    if n >= 4:  # the coarse-to-fine start: every n-set of a spread-out subset, then swaps
+        S, v, r = coarse_start(obj, P, n, pool, best[1])
+        rounds += r
+        if S is not None and v < best[1]:
+            best = (S, v)
     return best[0], best[1], rounds
+
+
+def coarse_size(n: int, limit: int = COARSE_SETS) -> int:
+    """The largest subset size s with C(s, n) <= ``limit``."""
+    s = n
+    while math.comb(s + 1, n) <= limit:
+        s += 1
+    return s
+
+
+def coarse_start(obj: SetObjective, P, n: int, pool, bound: float):
+    """The best of every ``n``-set of a spread-out subset of ``pool`` (those below ``bound``
+    only: the incumbent prunes, exactly), refined by swaps over the whole pool. Single swaps
+    from a greedy set cannot move several cameras at once (measured on the corridor, N = 4:
+    the greedy sets stayed 50 % above the exhaustive optimum); a coarse global answer can.
+    Returns (set or None, value, rounds)."""
+    pool = np.asarray(pool, dtype=int)
+    sub = pool[spread(P[pool], coarse_size(n))]
+    sub = np.sort(sub)
+    combos = np.array(list(itertools.combinations(range(len(sub)), n)), dtype=int)
+    i, _ = obj.best(sub[combos], bound * COARSE_SLACK)
+    if i < 0:
+        return None, np.inf, 0
+    return refine(obj, sub[combos[i]], pool)
 
 
 def _pair_bits(ev, U: float, k: int, compiled: bool = True):

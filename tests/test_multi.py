@@ -471,3 +471,24 @@ def test_symmetric_without_a_centre_placement_is_one_line(capsys):
     assert main([*argv, "--symmetric"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no symmetric set of 3 cameras" in err[0]
+
+
+def test_four_cameras_greedy_with_the_coarse_start_reaches_the_optimum():
+    """N = 4 on the corridor at coarse samples (more placements than the coarse start's
+    subset): the heuristic's answer equals the minimum over every 4-set (enumerated with
+    the incumbent as bound, which never drops the winner). Without the coarse start the
+    greedy sets stayed 50 % above it (measured, 41 placements)."""
+    room = load_room(EXAMPLES / "pillared-corridor.toml")
+    M, C = sample_room(room, 2.0, 0.4)
+    cand = candidates(room, M, C)
+    k = len(cand.position)
+    assert k > 45  # beyond the coarse subset (45 placements for N = 4)
+    _, h, _ = search_cameras(cand, M, 4)
+    obj = SetObjective(_EvalE(cand, M), "best-pair")
+    best = h * (1 + 1e-12)
+    for a in range(k - 3):
+        rest = np.array(list(itertools.combinations(range(a + 1, k), 3)))
+        i, v = obj.best(np.concatenate([np.full((len(rest), 1), a), rest], axis=1), best)
+        if i >= 0:
+            best = v
+    assert h <= best * (1 + TOL["kernel_rel"])
