@@ -362,23 +362,38 @@ def _write(tmp_path, name, text):
     return p
 
 
-def test_tolerance_command_outputs_and_determinism(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def study_a(tmp_path_factory):
+    """One small study (``--step 0.5 --trials 3 --seed 7``), shared by the determinism and
+    the browser tests: (rig path, output directory)."""
     from omnistereo.cli import main
 
-    rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
-    argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "3", "--seed", "7"]
-    assert main([*argv, "--out", str(tmp_path / "a")]) == 0, capsys.readouterr().err
-    assert main([*argv, "--out", str(tmp_path / "b")]) == 0
-    a, b = tmp_path / "a", tmp_path / "b"
+    d = tmp_path_factory.mktemp("study")
+    rig = d / "rig.json"
+    rig.write_text(parse_rig(_rig()).to_json())
+    assert main(["tolerance", str(rig), *STUDY_ARGS, "--out", str(d / "a")]) == 0
+    return rig, d / "a"
+
+
+STUDY_ARGS = ("--step", "0.5", "--trials", "3", "--seed", "7")
+
+
+def test_tolerance_command_outputs_and_determinism(study_a, tmp_path, capsys):
+    from omnistereo.cli import main
+
+    rig, a = study_a
+    argv = ["tolerance", str(rig), *STUDY_ARGS]
+    assert main([*argv, "--out", str(tmp_path / "b")]) == 0, capsys.readouterr().err
+    b = tmp_path / "b"
     assert (a / "budget.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     names = sorted(p.name for p in a.iterdir())
     assert {"report.html", "curves.png", "errors_plan.png", "errors_elevation.png"} <= set(names)
     for n in names:  # same seed, same bytes: the json, the reports, every figure
         assert (a / n).read_bytes() == (b / n).read_bytes(), n
-    rep = json.loads((tmp_path / "a" / "tolerance.json").read_text())
+    rep = json.loads((a / "tolerance.json").read_text())
     _check_report_html(a, rep)
     assert rep["monte_carlo"]["trials"] == 3 and rep["nominal"]["E_w"] > 0
-    assert "pinhole_x" in (tmp_path / "a" / "report.md").read_text()
+    assert "pinhole_x" in (a / "report.md").read_text()
     assert "pinhole_x +-" in capsys.readouterr().out
     # the budget as a fraction of E_w: the same sensitivities, every bound scaled (and another
     # seed: other draws, other curves)
@@ -675,27 +690,15 @@ def test_error_map_projection_is_the_largest_along_the_axis(rng):
     assert ext == pytest.approx((0.875, 1.875, 0.375, 1.625))
 
 
-def _report(tmp_path, name="a", extra=()):
-    from omnistereo.cli import main
-
-    rig = tmp_path / "rig.json"
-    if not rig.exists():
-        rig.write_text(parse_rig(_rig()).to_json())
-    out = tmp_path / name
-    argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "3", "--seed", "7", *extra]
-    assert main([*argv, "--out", str(out)]) == 0
-    return out
-
-
 @pytest.mark.slow
-def test_report_html_in_chromium(tmp_path):
+def test_report_html_in_chromium(study_a, tmp_path):
     """report.html in a real browser (Debian's Chromium, headless, offline): every section
     there and not empty, every figure loaded, no console error, no network request."""
     from omnistereo.tolerance_page import SECTIONS
     from tests.browser import broken_images, chromium_or_skip, offline_tab
 
     chromium_or_skip()
-    out = _report(tmp_path)
+    out = study_a[1]
     with offline_tab(1300, 900) as (tab, problems):
         tab.goto((out / "report.html").as_uri(), wait_until="load", timeout=60_000)
         n_images, bad = broken_images(tab)
