@@ -26,7 +26,8 @@ def add_parser(sub) -> None:
     d.add_argument(
         "--symmetric",
         action="store_true",
-        help="search: only pairs mirrored about the measurement region's middle",
+        help="search: only rigs mirrored about the measurement region's middle (N cameras: "
+        "N//2 mirrored pairs, and one camera on the plane for odd N)",
     )
     d.add_argument("--no-prune", action="store_true", help="search: evaluate every pair fully")
     d.add_argument(
