@@ -247,6 +247,13 @@ RAW_SUBPIX_HALF = 5
 _RAW_SUBPIX = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
 
 
+#: the classic detector's passes on the raw image, cheapest first: the global threshold alone
+#: (one binarization, ~3-15 ms; it finds boards against the frame's edge that the adaptive
+#: pass misses), then OpenCV's own adaptive threshold + normalize (7 x 8 binarizations: 0.1-0.2 s
+#: to fail on a cut board)
+RAW_CLASSIC_FLAGS = (0, cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE)
+
+
 def detect_raw(gray, rows: int, cols: int, whole_sb: bool = False):
     """The board in the omni-image itself, as OpenCV's own pipeline finds it: the classic
     detector (adaptive threshold + normalize); where it fails, OpenCV's SB detector with a
@@ -263,10 +270,10 @@ def detect_raw(gray, rows: int, cols: int, whole_sb: bool = False):
     model, :func:`calibrate.intrinsics.place_grid`), else None.
     """
     g = _gray(gray)
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
-    ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
-    if ok and c is not None and len(c) == rows * cols:
-        return _orient(_raw_subpix(g, c.reshape(rows, cols, 2)), rows, cols, g), None
+    for flags in RAW_CLASSIC_FLAGS:
+        ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=flags)
+        if ok and c is not None and len(c) == rows * cols:
+            return _orient(_raw_subpix(g, c.reshape(rows, cols, 2)), rows, cols, g), None
     grid = raw_grid(g, rows, cols)
     if grid is not None and grid.shape[:2] == (rows, cols):
         return _orient(grid.reshape(-1, 2), rows, cols, g), None
