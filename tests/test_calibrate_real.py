@@ -442,3 +442,33 @@ def test_auto_keeps_distortion_a_square_centred_image_shows():
     cal = calibrate(images, ROWS, COLS, SQ)
     assert cal.model in ("mei", "mei-radtan")
     assert cal.camera.k1 < 0 and cal.rms_px < TOL["calib_real_rms_px"]
+
+
+def test_raw_detector_global_pass_first_keeps_opencvs_boards():
+    """Issue 17 speed: ``detect_raw`` tries the classic detector's global threshold before
+    OpenCV's adaptive pass. On MiniOmni it must find every board the adaptive pass finds, at
+    the same corners; each board only it finds must be the grid the SB detector sees there
+    (every SB corner next to one of its corners, well within half a square: not a grid
+    shifted by a square)."""
+    from calibrate.corners import RAW_CLASSIC_FLAGS, _orient, _raw_subpix, detect_raw, raw_grid
+
+    _paths, gray, rows, cols, _square = _real_set("miniomni")
+    n_adaptive = n_ours = 0
+    for g in gray:
+        uv, _grid = detect_raw(g, rows, cols)
+        n_ours += uv is not None
+        ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=RAW_CLASSIC_FLAGS[-1])
+        if ok:
+            n_adaptive += 1
+            ref = _orient(_raw_subpix(g, c.reshape(rows, cols, 2)), rows, cols, g)
+            assert uv is not None
+            d = np.linalg.norm(uv - ref, axis=1)
+            assert d.mean() <= TOL["detect_bias_px"] and d.max() <= TOL["detect_max_px"]
+        elif uv is not None:
+            part = raw_grid(g, rows, cols)
+            assert part is not None
+            spacing = np.min(np.linalg.norm(np.diff(uv.reshape(rows, cols, 2), axis=1), axis=2))
+            d = np.linalg.norm(part.reshape(-1, 1, 2) - uv[None], axis=2).min(axis=1)
+            assert d.max() < 0.25 * spacing
+    # and it finds more: boards against the frame's edge (3 on MiniOmni, measured)
+    assert n_ours > n_adaptive
