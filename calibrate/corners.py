@@ -393,12 +393,11 @@ def board_view(cam: OmniCamera, cam2world, board, px_per_square: float = 24.0) -
     s = board.square / px_per_square
     w, h = 2 * math.ceil(bw / s) + 1, 2 * math.ceil(bh / s) + 1
     c = np.asarray(board.center, dtype=float)
-    yy, xx = np.mgrid[0:h, 0:w].astype(float)
-    P = (
-        c
-        + ((xx - (w - 1) / 2.0) * s)[..., None] * right
-        - ((yy - (h - 1) / 2.0) * s)[..., None] * up
-    ).reshape(-1, 3)
+    # c + x right - y up, a row and a column broadcast (the same operations per pixel as on
+    # full (h, w) grids, so the same bits, at a quarter of the time)
+    x = (np.arange(w, dtype=float) - (w - 1) / 2.0) * s
+    y = (np.arange(h, dtype=float) - (h - 1) / 2.0) * s
+    P = ((c + x[:, None] * right)[None, :, :] - (y[:, None] * up)[:, None, :]).reshape(-1, 3)
     uv, ok = cam.project(world_to_camera(T, P))
     uv[~ok] = -1.0
     return BoardView(
