@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 from pathlib import Path
@@ -35,6 +36,8 @@ from bench_calibrate_real import SETS, default_root, load_set
 
 from calibrate.intrinsics import calibrate
 from calibrate.rim import find_rim
+from omnistereo.dataset.scene import calibration_role
+from scenes.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[1]
 RIG = ROOT / "scenes" / "examples" / "dataset-calibration-rig.json"
@@ -58,12 +61,12 @@ placement = "calibration"
 rows = {rows}
 cols = {cols}
 square = {square}
-distance = [{d0}, {d1}]
-near = [{d0}, {d1}]
+distance = [{d0:.4f}, {d1:.4f}]
+near = [{d0:.4f}, {d1:.4f}]
 min_cameras = 1
-rim_fraction = [0.35, 0.8]
+rim_fraction = [{f0:.4f}, {f1:.4f}]
 clearance = 0.0
-tilt_deg = [0.0, 40.0]
+tilt_deg = [{t0:.2f}, {t1:.2f}]
 [lighting]
 mode = "emitter"
 visible_lights = true
@@ -82,11 +85,6 @@ housing_dn = [10.0, 35.0]
 housing_width_px = 1000.0  # the housing fills the frame outside the mirror
 encoding = "srgb"
 """
-
-
-#: board distances from the reference camera, in squares, per set: as close as the real sets
-#: hold their boards (miniomni's span 86-100 degrees of view)
-NEAR = {"mei-para": (8.0, 14.0), "miniomni": (6.5, 10.0)}
 
 
 #: real ranges measured on four real catadioptric sets (issue 16's text); the mean level and
@@ -139,8 +137,10 @@ def rim_width(mean_img, rim) -> float:
     return float(below10.min() - above90.max()) if below10.min() > above90.max() else 0.0
 
 
-def measure(grays, rows, cols) -> dict:
-    rim = find_rim(grays)
+def measure(grays, rows, cols, rim=None) -> dict:
+    """The figures of a set of images, plus ``"per_view"``: each per-view figure's values
+    (mean level, noise, saturation; the corner rate is one found/not per view)."""
+    rim = find_rim(grays) if rim is None else rim
     H, W = grays[0].shape
     y, x = np.mgrid[0:H, 0:W]
     r = np.hypot(x - rim.center[0], y - rim.center[1])
@@ -148,50 +148,123 @@ def measure(grays, rows, cols) -> dict:
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
     found = [cv2.findChessboardCorners(g, (cols, rows), flags=flags)[0] for g in grays]
     mean = np.mean([g.astype(np.float64) for g in grays], axis=0)
+    per = {
+        "mean_dn": [float(g[ann].mean()) for g in grays],
+        "noise_dn": [noise_dn(g, ann) for g in grays],
+        "saturated_pct": [float(100 * (g >= 254).mean()) for g in grays],
+    }
     return {
-        "mean_dn": float(np.mean([g[ann].mean() for g in grays])),
-        "noise_dn": float(np.median([noise_dn(g, ann) for g in grays])),
-        "saturated_pct": float(100 * np.mean([(g >= 254).mean() for g in grays])),
+        "mean_dn": float(np.mean(per["mean_dn"])),
+        "noise_dn": float(np.median(per["noise_dn"])),
+        "saturated_pct": float(np.mean(per["saturated_pct"])),
         "rim_10_90_px": rim_width(mean, rim),
         "disc_fraction": float(rim.dead_radius / rim.radius),
         "corners_found_pct": float(100 * np.mean(found)),
+        "found": int(np.sum(found)),
+        "per_view": per,
     }
 
 
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson's 95 % interval (percent) of a rate of ``k`` in ``n``."""
+    p = k / n
+    m = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    c = p + z * z / (2 * n)
+    return (100 * (c - m) / (1 + z * z / n), 100 * (c + m) / (1 + z * z / n))
+
+
+#: random halves of a real set over which the set-level figures' repeatability is measured
+HALVES = 8
+
+
+def real_range(grays, figures: dict, seed: int = 0) -> dict:
+    """Each figure's range on one real set, from that set alone: per-view figures (mean
+    level, noise, saturation) their min..max over the views; the corner rate Wilson's 95 %
+    interval of found / views (the set's own sampling error); the set-level figures (rim
+    width, dark-disc fraction: :func:`calibrate.rim.find_rim` on the set) their min..max
+    over ``HALVES`` random halves of the set (the measurement's repeatability), with the
+    whole set's value."""
+    out = {k: (min(v), max(v)) for k, v in figures["per_view"].items()}
+    out["corners_found_pct"] = wilson(figures["found"], len(grays))
+    rng = np.random.default_rng(seed)
+    rim_w, disc = [figures["rim_10_90_px"]], [figures["disc_fraction"]]
+    for _ in range(HALVES):
+        half = [grays[i] for i in rng.choice(len(grays), (len(grays) + 1) // 2, replace=False)]
+        rim = find_rim(half)
+        if rim.dead_radius > 0:
+            disc.append(rim.dead_radius / rim.radius)
+        w = rim_width(np.mean([g.astype(np.float64) for g in half], axis=0), rim)
+        if np.isfinite(w):
+            rim_w.append(w)
+    out["rim_10_90_px"] = (min(rim_w), max(rim_w))
+    out["disc_fraction"] = (min(disc), max(disc))
+    return out
+
+
+def real_poses(cal, rows, cols, square) -> dict:
+    """What the real captures did, from the calibration's own board poses: the board
+    centre's distance from the viewpoint (m), the image radius of its centre over the rim
+    radius, and the board's tilt from facing the camera (degrees), each (min, max) over the
+    calibrated views."""
+    cam = cal.camera
+    local = np.array([(cols - 1) / 2 * square, (rows - 1) / 2 * square, 0.0])
+    dist, frac, tilt = [], [], []
+    for p in np.asarray(cal.poses, dtype=float).reshape(-1, 6):
+        R = cv2.Rodrigues(p[:3])[0]
+        c = R @ local + p[3:]
+        uv, _ok = cam.project(c[None])
+        dist.append(np.linalg.norm(c))
+        frac.append(np.hypot(uv[0, 0] - cal.rim.center[0], uv[0, 1] - cal.rim.center[1]))
+        tilt.append(np.degrees(np.arccos(abs(R[:, 2] @ c) / np.linalg.norm(c))))
+    frac = np.asarray(frac) / cal.rim.radius
+    return {k: (float(np.min(v)), float(np.max(v))) for k, v in
+            (("distance", dist), ("rim_fraction", frac), ("tilt_deg", tilt))}  # fmt: skip
+
+
 def render_like(name, grays, rows, cols, square, n, spp, tmp: Path):
+    """Calibrate the real set, then render ``n`` samples of its board with that calibration
+    for each camera of the rig, each sample's board placed for its reference camera
+    (:func:`omnistereo.dataset.scene.calibration_role`) over the real captures' own ranges
+    of distance, image radius and tilt (:func:`real_poses`). A real set is one camera's
+    deliberate captures: only the reference camera's view is its counterpart (the other
+    camera's view of the same board is incidental, often a few px a square)."""
     from omnistereo.cli import main
 
     cal = calibrate(grays, rows, cols, square)
     (tmp / "calib.json").write_text(json.dumps(cal.to_dict()))
+    got = real_poses(cal, rows, cols, square)
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
         rows += 1
+    (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]
     text = SPEC.format(
-        n=n, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows, cols=cols,
-        square=square, d0=NEAR[name][0] * square, d1=NEAR[name][1] * square,
+        n=n, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows,
+        cols=cols, square=square, d0=d0, d1=d1, f0=f0, f1=f1, t0=t0, t1=t1,
     )  # fmt: skip
     spec = tmp / f"{name}.toml"
     spec.write_text(text)
     out = tmp / name
     if main(["dataset", str(spec), "--out", str(out), "--no-progress"]) != 0:
         raise SystemExit(f"{name}: the dataset failed")
-    views = []  # every camera's image in which the sample's board is seen whole
-    for d in sorted(out.glob("samples/*")):
+    rig = load_rig(RIG)
+    views = []  # the reference camera's image of each sample whose board it sees whole
+    for i, d in enumerate(sorted(out.glob("samples/*"))):
         labels = json.loads((d / "labels.json").read_text())
-        for cam in labels["targets"][0]["seen_whole_by"] if labels["targets"] else ():
-            views.append(cv2.imread(str(d / f"{cam}.png"), cv2.IMREAD_GRAYSCALE))
+        ref = calibration_role(rig, i)[0]
+        if labels["targets"] and ref in labels["targets"][0]["seen_whole_by"]:
+            views.append(cv2.imread(str(d / f"{ref}.png"), cv2.IMREAD_GRAYSCALE))
     return cal, views, rows
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=default_root())
-    ap.add_argument("--samples", type=int, default=6)
+    ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--spp", type=int, default=8)
     ap.add_argument("--save", type=Path, help="also write the rendered images' first two here")
     a = ap.parse_args()
     keys = ("mean_dn", "noise_dn", "saturated_pct", "rim_10_90_px", "disc_fraction",
             "corners_found_pct")  # fmt: skip
-    rows_out = {}
+    verdicts = []
     with tempfile.TemporaryDirectory() as d:
         for name in SETS:
             got = load_set(a.root, name)
@@ -200,6 +273,7 @@ def main() -> int:
                 continue
             _paths, grays, rows, cols, square = got
             real = measure(grays, rows, cols)
+            rng_real = real_range(grays, real)
             cal, rendered, rrows = render_like(
                 name, grays, rows, cols, square, a.samples, a.spp, Path(d)
             )
@@ -208,23 +282,27 @@ def main() -> int:
                 a.save.mkdir(parents=True, exist_ok=True)
                 for k, g in enumerate(rendered[:2]):
                     cv2.imwrite(str(a.save / f"{name}-{k}.png"), g)
-            rows_out[name] = (real, rend)
             c = cal.camera
             print(
                 f"\n{name}: {len(grays)} real views {grays[0].shape[::-1]}, calibrated xi "
-                f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views"
+                f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views "
+                f"(boards found: real {real['found']}/{len(grays)}, rendered "
+                f"{rend['found']}/{len(rendered)})"
             )
-            print(f"  {'figure':<20}{'real':>10}{'rendered':>10}")
+            print(f"  {'figure':<20}{'real':>10}{'rendered':>10}   real range (this set)"
+                  "   real range (with the issue's four sets)   within")  # fmt: skip
             for k in keys:
-                print(f"  {k:<20}{real[k]:>10.3f}{rend[k]:>10.3f}")
-    if rows_out:
-        print("\nwithin the real range (the issue's four real sets and the sets measured here):")
-        for k in keys:
-            lo = min(ISSUE_RANGE.get(k, (np.inf,))[0], *(r[0][k] for r in rows_out.values()))
-            hi = max(ISSUE_RANGE.get(k, (0, -np.inf))[1], *(r[0][k] for r in rows_out.values()))
-            for name, (_, rend) in rows_out.items():
-                ok = lo <= rend[k] <= hi
-                print(f"  {k:<20}{name:<10} {rend[k]:8.3f} in [{lo:.3f}, {hi:.3f}]: {ok}")
+                lo, hi = rng_real[k]
+                wide = ISSUE_RANGE.get(k, (lo, hi))
+                wlo, whi = min(lo, wide[0]), max(hi, wide[1])
+                ok = wlo <= rend[k] <= whi
+                verdicts.append(ok)
+                print(
+                    f"  {k:<20}{real[k]:>10.3f}{rend[k]:>10.3f}   [{lo:8.3f}, {hi:8.3f}]"
+                    f"{'':5}[{wlo:8.3f}, {whi:8.3f}]{'':20}{ok}"
+                )
+    if verdicts:
+        print(f"\nevery rendered figure within the real range: {all(verdicts)}")
     return 0
 
 

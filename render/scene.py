@@ -446,7 +446,8 @@ BODY_REFLECTANCE = 0.03
 def body_shapes(entry, frame=None, key: str | None = None) -> dict:
     """The camera hardware of a rig entry with a :class:`scenes.rig.Body`: the lens barrel and
     the body as closed cylinders (side, front and back disks) on the optical axis behind the
-    pinhole, near-black diffuse (:data:`BODY_REFLECTANCE`); ``{}`` without a body. The front
+    pinhole, and the mirror holder's struts (:meth:`scenes.rig.Body.strut_cylinders`, open
+    cylinders), near-black diffuse (:data:`BODY_REFLECTANCE`); ``{}`` without a body. The front
     faces sit ``1e-4 c`` behind the pinhole so that mesh mode's rays, which start there, do
     not hit them. World coordinates (or ``frame``'s)."""
     if getattr(entry, "body", None) is None:
@@ -474,4 +475,12 @@ def body_shapes(entry, frame=None, key: str | None = None) -> dict:
                 "to_world": _transform(_apply(frame, T @ M)),
                 "bsdf": bsdf,
             }
+    for k, (x, y, r, z0, z1) in enumerate(entry.body.strut_cylinders(cam)):
+        M = np.diag([r, r, z1 - z0, 1.0])  # the mirror holder's struts: as dark as the body
+        M[:3, 3] = (x, y, z0)
+        out[f"body_{name}_strut_{k}"] = {
+            "type": "cylinder",
+            "to_world": _transform(_apply(frame, T @ M)),
+            "bsdf": bsdf,
+        }
     return out

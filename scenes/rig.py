@@ -143,7 +143,16 @@ class Body(BaseModel):
     from the viewpoint) ``lens_length`` away from the mirror, then the body, a cylinder of
     ``diameter`` and ``length``. Defaults: ``length`` 2 x ``diameter``, ``lens_diameter``
     0.6 x, ``lens_length`` 0.5 x. Directions within :meth:`blind_phi` of the axis see the
-    hardware instead of the scene (the dark disc in the image centre)."""
+    hardware instead of the scene (the dark disc in the image centre).
+
+    The mirror holder (off by default: ``struts = 0``): ``struts`` dark rods parallel to the
+    axis, evenly spaced in azimuth from the camera frame's +x, of ``strut_diameter``
+    (default 0.1 x ``diameter``) with their axes ``holder_radius`` from the optical axis
+    (default: the mirror's rim radius plus one strut diameter, so that they clear the
+    mirror), running from the mirror rim's plane to the pinhole's (the camera's front):
+    what real catadioptric cameras hold their mirror with (a glass tube, being clear, hides
+    nothing and is not modelled). Rays that hit a strut see the strut (:meth:`struts_hit`,
+    the one rule for the masks, coverage and occlusion)."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -151,6 +160,9 @@ class Body(BaseModel):
     length: Annotated[Num, Field(gt=0, le=10.0)] | None = None
     lens_diameter: Annotated[Num, Field(gt=0, le=10.0)] | None = None
     lens_length: Annotated[Num, Field(ge=0, le=10.0)] | None = None
+    struts: Annotated[int, Field(ge=0, le=12)] = 0
+    strut_diameter: Annotated[Num, Field(gt=0, le=1.0)] | None = None
+    holder_radius: Annotated[Num, Field(gt=0, le=10.0)] | None = None
 
     @model_validator(mode="after")
     def _defaults(self):
@@ -162,7 +174,19 @@ class Body(BaseModel):
             self.lens_length = 0.5 * self.diameter
         if self.lens_diameter > self.diameter:
             raise ValueError("body: lens_diameter must not exceed diameter")
+        if self.struts and self.strut_diameter is None:
+            self.strut_diameter = 0.1 * self.diameter
+        if not self.struts and (self.strut_diameter, self.holder_radius) != (None, None):
+            raise ValueError("body: strut_diameter and holder_radius need struts >= 1")
         return self
+
+    @model_serializer(mode="wrap")
+    def _drop_holder(self, handler):
+        data = handler(self)
+        if not self.struts:  # no holder: entries stay as they were before the keys
+            for k in ("struts", "strut_diameter", "holder_radius"):
+                data.pop(k, None)
+        return data
 
     def cylinders(self, c: float) -> list[tuple[float, float, float]]:
         """(radius, z0, z1) of the lens barrel and the body in the camera frame of a mirror
@@ -176,6 +200,47 @@ class Body(BaseModel):
         """Half-angle (radians) of the cone about the axis, seen from the viewpoint, that the
         hardware hides: the widest front face of :meth:`cylinders`."""
         return max(math.atan2(r, z0) for r, z0, _ in self.cylinders(c))
+
+    def strut_cylinders(self, camera) -> list[tuple[float, float, float, float, float]]:
+        """(x, y, radius, z0, z1) of each strut in the camera frame of ``camera`` (a designed
+        :class:`scenes.camera.OmniCamera`: its mirror rim places them); ``[]`` without."""
+        if not self.struts:
+            return []
+        if not hasattr(camera, "rim_z"):
+            raise ValueError("body.struts: the mirror holder needs a designed camera (its rim)")
+        r = self.strut_diameter / 2
+        R = self.holder_radius if self.holder_radius is not None else camera.rim_radius + 2 * r
+        if R - r <= camera.rim_radius:
+            raise ValueError(
+                f"body.holder_radius: {R} m puts the struts into the mirror (rim radius "
+                f"{camera.rim_radius} m, strut radius {r} m)"
+            )
+        z0, z1 = camera.rim_z, 2.0 * camera.c
+        t = 2 * np.pi * np.arange(self.struts) / self.struts
+        return [(float(R * np.cos(a)), float(R * np.sin(a)), r, z0, z1) for a in t]
+
+    def struts_hit(self, d_cam, camera) -> np.ndarray:
+        """(n,) True where rays from the viewpoint along camera-frame directions ``d_cam``
+        hit a strut (vectorised: rays against each strut's finite cylinder)."""
+        d = np.asarray(d_cam, dtype=float).reshape(-1, 3)
+        hit = np.zeros(len(d), dtype=bool)
+        for x, y, r, z0, z1 in self.strut_cylinders(camera):
+            A = d[:, 0] ** 2 + d[:, 1] ** 2
+            B = -2.0 * (x * d[:, 0] + y * d[:, 1])
+            C = x * x + y * y - r * r  # > 0: the viewpoint is outside every strut
+            disc = B * B - 4 * A * C
+            with np.errstate(divide="ignore", invalid="ignore"):
+                q = np.sqrt(np.maximum(disc, 0.0))
+                t0, t1 = (-B - q) / (2 * A), (-B + q) / (2 * A)
+                # the t at which the ray is between the strut's end planes
+                s0, s1 = z0 / d[:, 2], z1 / d[:, 2]
+            lo = np.maximum(np.maximum(t0, np.minimum(s0, s1)), 0.0)
+            hi = np.minimum(t1, np.maximum(s0, s1))
+            flat = d[:, 2] == 0  # parallel to the end planes: between them (z = 0) or never
+            lo = np.where(flat, np.maximum(t0, 0.0) if z0 <= 0 <= z1 else np.inf, lo)
+            hi = np.where(flat, t1, hi)
+            hit |= (A > 0) & (disc > 0) & (lo < hi)
+        return hit
 
 
 class MeiSpec(BaseModel):
@@ -413,7 +478,10 @@ class CameraEntry(BaseModel):
         d = np.asarray(d_cam, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             cphi = d[:, 2] / np.linalg.norm(d, axis=1)
-        return ~(cphi > math.cos(self.body.blind_phi(camera.c)))
+        ok = ~(cphi > math.cos(self.body.blind_phi(camera.c)))
+        if self.body.struts:  # the mirror holder's struts (the same rays, one rule)
+            ok &= ~self.body.struts_hit(d, camera)
+        return ok
 
     def project(self, P_world, camera=None):
         """(uv (n, 2), ok (n,)) of world points; ``camera``: this entry's model if already

@@ -127,3 +127,81 @@ def test_dataset_renders_the_body_and_masks_it(tmp_path):
     assert not (s2 / "left_valid.png").exists()
     img2 = cv2.imread(str(s2 / "left.png"), cv2.IMREAD_GRAYSCALE)
     assert img2[core].mean() > 20
+
+
+def _strut_entry(**holder):
+    return _entry(Body(diameter=0.02, struts=3, **holder))
+
+
+def test_struts_geometry_and_defaults():
+    e = _strut_entry()
+    cam = e.camera()
+    b = e.body
+    assert b.strut_diameter == pytest.approx(0.002)
+    rods = b.strut_cylinders(cam)
+    assert len(rods) == 3
+    R = np.hypot(rods[0][0], rods[0][1])
+    assert R == pytest.approx(cam.rim_radius + 0.002)  # default: clear of the mirror
+    assert rods[0][3:] == pytest.approx((cam.rim_z, 2 * cam.c))
+    # rays from the viewpoint at the middle of each rod hit; between the rods, and past
+    # either end, they do not (independent of the solver: built from the rods' positions)
+    rng = np.random.default_rng(11)
+    hit, miss = [], []
+    for x, y, r, z0, z1 in rods:
+        for z in rng.uniform(z0, z1, 4):
+            hit.append((x, y, z))
+            s = rng.uniform(-0.8, 0.8) * r  # across the rod, inside it
+            hit.append((x - s * y / R, y + s * x / R, z))
+            s = rng.uniform(1.2, 3.0) * r  # beside it
+            miss.append((x - s * y / R, y + s * x / R, z))
+        miss += [(x, y, z1 + 0.01), (x, y, z0 - 0.01)]
+        a = math.atan2(y, x) + math.pi / 3  # half-way to the next rod
+        miss.append((R * math.cos(a), R * math.sin(a), 0.5 * (z0 + z1)))
+    assert b.struts_hit(np.array(hit), cam).all()
+    assert not b.struts_hit(np.array(miss), cam).any()
+    assert not b.struts_hit(-np.array(hit), cam).any()  # behind the viewpoint
+    # one rule: a world point behind a rod is out of view, and its pixel has no ray
+    d = np.array(hit[:1]) / np.linalg.norm(hit[0])
+    P = e.cam2world()[:3, :3] @ (3.0 * d[0]) + np.asarray(e.position)
+    assert not e.in_view(P[None])[0]
+    assert not e.project(P[None])[1][0]
+    uv = _entry(Body(diameter=0.02)).project(P[None])[0]
+    assert not e.rays(uv)[2][0]
+    # nothing stated: entries and dumps as before (no keys), the cone alone
+    assert "struts" not in Body(diameter=0.02).model_dump(mode="json")
+    assert e.model_dump(mode="json")["body"]["struts"] == 3
+    with pytest.raises(ValueError, match="into the mirror"):
+        _strut_entry(holder_radius=cam.rim_radius).in_view(P[None])
+    with pytest.raises(ValueError, match="need struts"):
+        Body(diameter=0.02, holder_radius=0.05)
+
+
+def test_struts_rendered_dark_and_masked(tmp_path):
+    rig = json.loads((EXAMPLES / "dataset-calibration-rig.json").read_text())
+    (tmp_path / "rig.json").write_text(json.dumps(rig))
+    spec = tmp_path / "s.toml"
+    spec.write_text(
+        "[dataset]\nsamples = 1\nseed = 3\nimage_size = 96\nspp = 2\n"
+        'outputs = ["png8"]\n[rig]\nfile = "rig.json"\n'
+        "body = { diameter = 0.03, struts = 4, strut_diameter = 0.004 }\n"
+        '[scene]\ntextures = ["noise"]\nwall_brightness = 0.6\n[scene.boards]\ncount = 0\n'
+    )
+    out = tmp_path / "D"
+    assert main(["dataset", str(spec), "--out", str(out)]) == 0
+    s = out / "samples" / "0000000"
+    labels = json.loads((s / "labels.json").read_text())
+    entry = CameraEntry(**labels["cameras"]["left"]["rig"])
+    assert entry.body.struts == 4
+    img = cv2.imread(str(s / "left.png"), cv2.IMREAD_GRAYSCALE)
+    valid = cv2.imread(str(s / "left_valid.png"), cv2.IMREAD_GRAYSCALE) > 0
+    W = img.shape[0]
+    v, u = np.mgrid[0:W, 0:W]
+    cam = entry.camera()
+    d, ok = cam.unproject(np.stack([u.ravel(), v.ravel()], 1).astype(float))
+    rod = (ok & entry.body.struts_hit(d, cam)).reshape(W, W)
+    assert rod.sum() > 20  # the struts are in the picture
+    assert not (valid & rod).any()  # and out of the mask
+    core = cv2.erode(rod.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    assert core.any() and img[core].mean() <= 8  # near-black rods
+    ring = valid & ~(cv2.dilate(rod.astype(np.uint8), np.ones((5, 5))) > 0)
+    assert img[ring].mean() > 20

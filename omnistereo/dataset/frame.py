@@ -151,6 +151,8 @@ def real_frame_entry(entry: CameraEntry, width: int, height: int, p: dict) -> Ca
     cam = entry.camera()
     if not isinstance(cam, OmniCamera):
         raise InputError(f"camera {entry.name!r}: [frame] applies to designed cameras")
+    if entry.body is not None and entry.body.struts:  # a circle mask cannot hold them
+        raise InputError(f"camera {entry.name!r}: [frame] does not take body.struts")
     xi = float(xi_from_eccentricity(cam.eccentricity))
     k1, k2, p1, p2 = (float(p[k]) for k in ("k1", "k2", "p1", "p2"))
     m_r = rim_m(cam)

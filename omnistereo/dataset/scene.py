@@ -163,9 +163,13 @@ def hidden_by_bodies(O, P, hardware: Rig | None, skip: str) -> np.ndarray:
     for o in hardware.cameras if hardware is not None else ():
         if o.name == skip or o.body is None:
             continue
-        T = o.cam2world()
-        for r, z0, z1 in o.body.cylinders(o.camera().c):
+        T, cam = o.cam2world(), o.camera()
+        for r, z0, z1 in o.body.cylinders(cam.c):
             hid |= segments_hit_cylinder(O, P, T, r, z0, z1)
+        for x, y, r, z0, z1 in o.body.strut_cylinders(cam):  # its mirror holder's struts
+            S = T.copy()
+            S[:3, 3] = T[:3, :3] @ (x, y, 0.0) + T[:3, 3]
+            hid |= segments_hit_cylinder(O, P, S, r, z0, z1)
     return hid
 
 
