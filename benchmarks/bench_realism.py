@@ -76,12 +76,12 @@ light_size = [0.03, 0.06]
 [sensor]
 exposure = 0.65
 monochrome = true
-gain_dn = [0.01, 0.02]
-read_noise_dn = [0.6, 1.0]
-blur_sigma_px = [0.4, 0.9]
+gain_dn = {gain:.5f}
+read_noise_dn = {read:.4f}
+blur_sigma_px = [{b0}, {b1}]
 vignetting = [0.0, 0.2]
-rim_soft_px = [7.5, 15.0]
-housing_dn = [10.0, 35.0]
+rim_soft_px = {soft:.3f}
+housing_dn = {housing:.3f}
 housing_width_px = 1000.0  # the housing fills the frame outside the mirror
 encoding = "srgb"
 """
@@ -221,7 +221,49 @@ def real_poses(cal, rows, cols, square) -> dict:
             (("distance", dist), ("rim_fraction", frac), ("tilt_deg", tilt))}  # fmt: skip
 
 
-def render_like(name, grays, rows, cols, square, n, spp, tmp: Path):
+#: the sensor's noise split (``scenes/examples/dataset-real-camera.toml``'s middle): read
+#: noise (DN) and gain (DN per electron), scaled together to a real set's noise
+READ_DN, GAIN_DN = 0.8, 0.015
+
+
+def sensor_noise(noise_dn: float, mean_dn: float) -> tuple[float, float]:
+    """(gain_dn, read_noise_dn) whose Poisson-Gaussian noise, at the linear level of
+    ``mean_dn`` (8-bit sRGB) and through the sRGB curve's slope there, is ``noise_dn``: the
+    split of :data:`READ_DN` and :data:`GAIN_DN` scaled by one factor (read x k, gain
+    x k^2)."""
+    from omnistereo.dataset.sensor import srgb_decode, srgb_encode
+
+    lin = srgb_decode(mean_dn / 255.0)
+    h = 1e-6
+    slope = float(srgb_encode(np.array(lin + h)) - srgb_encode(np.array(lin - h))) / (2 * h)
+    sigma_lin = math.sqrt(READ_DN**2 + GAIN_DN * 255.0 * lin)  # DN of the linear signal
+    k = noise_dn / (slope * sigma_lin)
+    return GAIN_DN * k * k, READ_DN * k
+
+
+#: the spec's blur (``blur_sigma_px``, px): its middle widens the rim's ramp
+BLUR_SIGMA = (0.4, 0.9)
+
+
+def ramp_width(rim_10_90: float) -> float:
+    """``rim_soft_px`` (the ramp's own 10-90 % width) whose ramp, blurred by the middle of
+    :data:`BLUR_SIGMA` (a Gaussian's 10-90 % width is 2.563 sigma; widths add in
+    quadrature, to first order), measures ``rim_10_90`` px."""
+    g = 2.563 * float(np.mean(BLUR_SIGMA))
+    return math.sqrt(max(rim_10_90**2 - g * g, 0.0))
+
+
+def housing_level(grays, rim) -> float:
+    """The housing's level (DN): the median of the set's mean image 20-60 px outside the
+    rim, where the frame holds it (NaN where it holds none)."""
+    m = np.mean([g.astype(np.float64) for g in grays], axis=0)
+    y, x = np.mgrid[0 : m.shape[0], 0 : m.shape[1]]
+    r = np.hypot(x - rim.center[0], y - rim.center[1])
+    ring = (r > rim.radius + 20) & (r < rim.radius + 60)
+    return float(np.median(m[ring])) if ring.any() else float("nan")
+
+
+def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
     """Calibrate the real set, then render ``n`` samples of its board with that calibration
     for each camera of the rig, each sample's board placed for its reference camera
     (:func:`omnistereo.dataset.scene.calibration_role`) over the real captures' own ranges
@@ -231,14 +273,23 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path):
     from omnistereo.cli import main
 
     cal = calibrate(grays, rows, cols, square)
-    (tmp / "calib.json").write_text(json.dumps(cal.to_dict()))
+    soft = ramp_width(real["rim_10_90_px"])
+    d = cal.to_dict()
+    # calibrate's mask circle is the rim's half-way point (find_rim), while the sensor's
+    # soft rim is a ramp of 1.25 x rim_soft_px that ends at the mask circle: the mirror
+    # images the scene half a ramp beyond the measured rim
+    d["camera"]["mask"]["radius"] += 0.5 * 1.25 * soft
+    (tmp / "calib.json").write_text(json.dumps(d))
     got = real_poses(cal, rows, cols, square)
+    gain, read = sensor_noise(real["noise_dn"], real["mean_dn"])
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
         rows += 1
     (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]
     text = SPEC.format(
         n=n, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows,
         cols=cols, square=square, d0=d0, d1=d1, f0=f0, f1=f1, t0=t0, t1=t1,
+        soft=soft, housing=housing_level(grays, cal.rim),
+        gain=gain, read=read, b0=BLUR_SIGMA[0], b1=BLUR_SIGMA[1],
     )  # fmt: skip
     spec = tmp / f"{name}.toml"
     spec.write_text(text)
@@ -264,7 +315,7 @@ def main() -> int:
     a = ap.parse_args()
     keys = ("mean_dn", "noise_dn", "saturated_pct", "rim_10_90_px", "disc_fraction",
             "corners_found_pct")  # fmt: skip
-    verdicts = []
+    verdicts, own_all = [], []
     with tempfile.TemporaryDirectory() as d:
         for name in SETS:
             got = load_set(a.root, name)
@@ -275,7 +326,7 @@ def main() -> int:
             real = measure(grays, rows, cols)
             rng_real = real_range(grays, real)
             cal, rendered, rrows = render_like(
-                name, grays, rows, cols, square, a.samples, a.spp, Path(d)
+                name, grays, rows, cols, square, a.samples, a.spp, Path(d), real
             )
             rend = measure(rendered, rrows, cols)
             if a.save:
@@ -289,20 +340,24 @@ def main() -> int:
                 f"(boards found: real {real['found']}/{len(grays)}, rendered "
                 f"{rend['found']}/{len(rendered)})"
             )
-            print(f"  {'figure':<20}{'real':>10}{'rendered':>10}   real range (this set)"
-                  "   real range (with the issue's four sets)   within")  # fmt: skip
+            print(f"  {'figure':<20}{'real':>10}{'rendered':>10}   {'this set':<24}{'in':<7}"
+                  f"{'real cameras':<24}in")  # fmt: skip
             for k in keys:
                 lo, hi = rng_real[k]
                 wide = ISSUE_RANGE.get(k, (lo, hi))
                 wlo, whi = min(lo, wide[0]), max(hi, wide[1])
-                ok = wlo <= rend[k] <= whi
+                own, ok = lo <= rend[k] <= hi, wlo <= rend[k] <= whi
                 verdicts.append(ok)
+                own_all.append(own)
                 print(
-                    f"  {k:<20}{real[k]:>10.3f}{rend[k]:>10.3f}   [{lo:8.3f}, {hi:8.3f}]"
-                    f"{'':5}[{wlo:8.3f}, {whi:8.3f}]{'':20}{ok}"
+                    f"  {k:<20}{real[k]:>10.4f}{rend[k]:>10.4f}   [{lo:9.4f}, {hi:9.4f}]  "
+                    f"{own!s:<7}[{wlo:9.4f}, {whi:9.4f}]  {ok}"
                 )
     if verdicts:
-        print(f"\nevery rendered figure within the real range: {all(verdicts)}")
+        print(
+            f"\nevery rendered figure within the real range (real cameras): {all(verdicts)}; "
+            f"within its own set's range: {sum(own_all)} of {len(own_all)}"
+        )
     return 0
 
 
