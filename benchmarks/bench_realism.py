@@ -2,10 +2,21 @@
 camera.
 
 For each set in ``../shared/realdata`` (skipped cleanly when absent): calibrate the set with
-``calibrate`` (:func:`calibrate.intrinsics.calibrate`), render a small dataset whose cameras
-are that calibration (``[frame] calibration = ...``: the calibration rig's poses, the set's
-board, the sensor model of ``scenes/examples/dataset-real-camera.toml``), and print, real
-against rendered, measured by one code path on both:
+``calibrate`` (:func:`calibrate.intrinsics.calibrate`) and render a small dataset of what
+*that* camera would see (``[frame] calibration = ...`` on the calibration rig's poses):
+
+* the board: the set's own (rows, cols, square; one row more where the placement needs odd
+  x even), placed over the real captures' own ranges of distance, image radius of its centre
+  and tilt, read from the calibration's board poses (:func:`real_poses`); a real set is one
+  camera's deliberate captures, so each sample counts its reference camera's view only
+  (:func:`omnistereo.dataset.scene.calibration_role`), not the other camera's incidental one;
+* the sensor: ``scenes/examples/dataset-real-camera.toml``'s model with its noise scaled to
+  the set's measured noise (:func:`sensor_noise`), its soft rim to the set's measured rim
+  width (:func:`ramp_width`), its housing to the set's housing level (:func:`housing_level`),
+  ``exposure = 0.65`` for every set; the mask circle extends half the rim's ramp beyond
+  calibrate's (which is the ramp's half-way point).
+
+Then it prints, real against rendered, measured by one code path on both:
 
 * mean level inside the mirror annulus (DN of 255),
 * flat-area noise (DN): Immerkaer's estimator on pixels of low gradient inside the annulus,
@@ -13,7 +24,16 @@ against rendered, measured by one code path on both:
 * rim 10-90 % width (px): the mean radial profile across the rim, where the frame holds it,
 * dark-disc fraction: the dead radius over the rim radius (:func:`calibrate.rim.find_rim`),
 * corner-detection rate: OpenCV's classic ``findChessboardCorners`` (adaptive threshold +
-  normalize) on the raw images.
+  normalize) on the raw images,
+
+each against two ranges: *this set*'s own (:func:`real_range`: per-view figures their
+min..max over the views, the corner rate Wilson's 95 % interval of found / views, the
+set-level figures their min..max over random halves of the set), and *real cameras*' (this
+set's widened to the issue's four real sets where the issue states a range: noise 0.6-2.0
+DN, saturation 0-2 %, rim 7.5-20 px, disc 0.14-0.24). The pass line is the second; the count
+of figures within the first is printed beside it. Independent outcomes: mean level,
+saturation, disc fraction, corner rate; noise, rim width and housing are set from the real
+set, so their rows check that the sensor model renders what it is told.
 
 Run: ``.venv/bin/python benchmarks/bench_realism.py [--root DIR] [--samples N] [--spp S]``.
 """

@@ -344,6 +344,8 @@ class CameraEntry(BaseModel):
         self._check_rotation()
         cam = self.camera()
         self._check_assembly(cam)
+        if self.body is not None and self.body.struts:
+            self.body.strut_cylinders(cam)  # refused here: into the mirror, or no mirror rim
         phi = math.degrees(cam.phi_max)
         if self.phi_max_deg is None:
             self.phi_max_deg = phi

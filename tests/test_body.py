@@ -171,7 +171,7 @@ def test_struts_geometry_and_defaults():
     assert "struts" not in Body(diameter=0.02).model_dump(mode="json")
     assert e.model_dump(mode="json")["body"]["struts"] == 3
     with pytest.raises(ValueError, match="into the mirror"):
-        _strut_entry(holder_radius=cam.rim_radius).in_view(P[None])
+        _strut_entry(holder_radius=cam.rim_radius)
     with pytest.raises(ValueError, match="need struts"):
         Body(diameter=0.02, holder_radius=0.05)
 
@@ -205,3 +205,17 @@ def test_struts_rendered_dark_and_masked(tmp_path):
     assert core.any() and img[core].mean() <= 8  # near-black rods
     ring = valid & ~(cv2.dilate(rod.astype(np.uint8), np.ones((5, 5))) > 0)
     assert img[ring].mean() > 20
+
+
+def test_struts_refused_where_no_mirror_rim_places_them():
+    from omnistereo.dataset.frame import real_frame_entry
+    from scenes.errors import InputError
+
+    e = _strut_entry()
+    p0 = {"rim_px": 90.0, "offset_px": [0.0, 0.0], "k1": 0.0, "k2": 0.0, "p1": 0, "p2": 0}
+    with pytest.raises(InputError, match="struts"):
+        real_frame_entry(e, 200, 200, p0)  # a circle mask cannot hold them
+    m = real_frame_entry(_entry(Body(diameter=0.02)), 200, 200, p0).model_dump(mode="json")
+    m["body"] = {"diameter": 0.02, "struts": 2}  # a calibrated entry has no mirror rim
+    with pytest.raises(ValueError, match="body"):
+        CameraEntry(**m)
