@@ -88,4 +88,9 @@ TOL = {
     "calib_renders_left_frac": 0.2,
     "calib_renders_px": 0.15,
     "calib_renders_floor_x": 6.0,
+    # bench_realism's sensor settings (issue 16 item 7): noise asked for vs got through the
+    # sensor and 8-bit sRGB (relative), rim 10-90 % width asked for vs measured (px; the
+    # profile is sampled every 0.25 px)
+    "realism_noise_rel": 0.03,
+    "realism_rim_px": 0.5,
 }

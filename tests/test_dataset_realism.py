@@ -1,0 +1,74 @@
+"""The models ``benchmarks/bench_realism.py`` sets a real camera's sensor with (issue 16,
+item 7): the noise it asks the sensor for is the noise the sensor gives, the rim ramp it
+asks for measures the rim width it wanted, and its corner-rate interval is Wilson's. Numpy
+only, small images."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from omnistereo.dataset.frame import Circle
+from omnistereo.dataset.sensor import apply_sensor, quantize, srgb_decode
+from tests.tolerances import TOL
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+@pytest.fixture
+def bench(monkeypatch):
+    monkeypatch.syspath_prepend(str(BENCH))
+    import bench_realism
+
+    return bench_realism
+
+
+def _params(gain, read, **kw):
+    p = {"noise_sigma": read / 255.0, "photons": 255.0 / gain, "blur_sigma_px": 0.0}
+    p.update(vignetting=0.0, encoding="srgb", gain_dn=gain, read_noise_dn=read, **kw)
+    return p
+
+
+@pytest.mark.parametrize("sigma, mean", [(1.1, 110.0), (1.5, 115.0), (0.8, 60.0)])
+def test_sensor_noise_gives_the_noise_asked_for(bench, sigma, mean):
+    gain, read = bench.sensor_noise(sigma, mean)
+    W = 256
+    img = np.full((W, W), srgb_decode(mean / 255.0))
+    inside = np.ones((W, W), dtype=bool)
+    circle = Circle(W, W, (W - 1) / 2, (W - 1) / 2, 4.0 * W)  # the whole frame inside
+    x = apply_sensor(img, _params(gain, read), np.random.default_rng(7), inside, circle)
+    dn = quantize(x, "srgb", 8).astype(np.float64)
+    got = math.sqrt(max(dn.var() - 1.0 / 12.0, 0.0))  # less the 8-bit rounding's own
+    assert abs(dn.mean() - mean) < 0.5
+    assert got == pytest.approx(sigma, rel=TOL["realism_noise_rel"])
+
+
+@pytest.mark.parametrize("want", [6.0, 14.5])
+def test_ramp_width_measures_the_rim_width_asked_for(bench, want):
+    from calibrate.rim import Rim
+
+    blur = float(np.mean(bench.BLUR_SIGMA))
+    W, R = 240, 90.0
+    c = (W - 1) / 2
+    circle = Circle(W, W, c, c, R)
+    inside = circle.inside()
+    img = np.where(inside, 0.3, 0.0)
+    p = _params(1e-9, 1e-9, rim_soft_px=bench.ramp_width(want), housing_dn=20.0)
+    p.update(blur_sigma_px=blur, housing_width_px=1000.0, noise_sigma=0.0, photons=None)
+    x = apply_sensor(img, p, np.random.default_rng(0), inside, circle)
+    dn = quantize(x, "srgb", 8).astype(np.float64)
+    got = bench.rim_width(dn, Rim((c, c), R, 0.0, True))
+    assert got == pytest.approx(want, abs=TOL["realism_rim_px"])
+    assert bench.ramp_width(want) < want  # the blur's share taken off
+
+
+def test_wilson_interval_is_the_score_interval(bench):
+    z = 1.96
+    for k, n in [(10, 15), (5, 8), (10, 10), (0, 6)]:
+        lo, hi = bench.wilson(k, n)
+        assert 0.0 <= lo <= 100 * k / n <= hi <= 100.0
+        for q in (lo / 100, hi / 100):  # each end solves |k/n - q| = z sqrt(q (1 - q) / n)
+            assert (k / n - q) ** 2 == pytest.approx(z * z * q * (1 - q) / n, abs=1e-12)
