@@ -219,3 +219,24 @@ def test_struts_refused_where_no_mirror_rim_places_them():
     m["body"] = {"diameter": 0.02, "struts": 2}  # a calibrated entry has no mirror rim
     with pytest.raises(ValueError, match="body"):
         CameraEntry(**m)
+
+
+def test_struts_hide_boards_from_the_other_cameras():
+    from types import SimpleNamespace
+
+    from omnistereo.dataset.scene import hidden_by_bodies
+
+    e = _strut_entry()
+    cam, T = e.camera(), e.cam2world()
+    x, y, r, z0, z1 = e.body.strut_cylinders(cam)[1]
+    S = T[:3, :3] @ (x, y, 0.5 * (z0 + z1)) + T[:3, 3]  # a rod's middle, world
+    axis = T[:3, 2]
+    radial = T[:3, :3] @ (x, y, 0.0)
+    v = np.cross(axis, radial / np.linalg.norm(radial))  # tangent: clear of the body
+    ru = radial / np.linalg.norm(radial)
+    O, P = S + 0.5 * v, np.stack([S - 0.5 * v, S - 0.5 * v + 8 * r * ru])  # through, beside
+    rig = SimpleNamespace(cameras=[e])
+    assert hidden_by_bodies(O, P, rig, "other").tolist() == [True, False]
+    assert not hidden_by_bodies(O, P, rig, e.name).any()  # its own struts: by the cone rule
+    plain = SimpleNamespace(cameras=[_entry(Body(diameter=0.02))])
+    assert not hidden_by_bodies(O, P, plain, "other").any()
