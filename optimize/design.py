@@ -213,14 +213,19 @@ def design_auto(room, budget_m: float, fusion: str = "best-pair", **kw) -> Rig:
     tried = []
     kw.setdefault("refine", True)
     for n in range(2, MAX_DESIGN_CAMERAS + 1):
-        rig = design(room, "search", "E", cameras=n, fusion=fusion, **kw)
+        try:
+            rig = design(room, "search", "E", cameras=n, fusion=fusion, **kw)
+        except InputError:
+            if not tried:
+                raise
+            break  # e.g. fewer feasible placements than n: the budget message says the rest
         tried.append({"cameras": n, "E_w": rig.criterion["value"]})
         if rig.criterion["value"] <= budget_m:
             rig.search["tried"] = tried
             return rig
     best = min(tried, key=lambda t: t["E_w"])
     raise InputError(
-        f"no rig of 2..{MAX_DESIGN_CAMERAS} cameras meets {100 * budget_m:g} cm/px "
+        f"no rig of 2..{tried[-1]['cameras']} cameras meets {100 * budget_m:g} cm/px "
         f"(best: {100 * best['E_w']:.3f} cm/px with {best['cameras']})"
     )
 

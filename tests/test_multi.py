@@ -492,3 +492,21 @@ def test_four_cameras_greedy_with_the_coarse_start_reaches_the_optimum():
         if i >= 0:
             best = v
     assert h <= best * (1 + TOL["kernel_rel"])
+
+
+def test_budget_with_fewer_placements_than_six_says_how_far_it_got(tmp_path, capsys):
+    """Three feasible placements: auto tries 2 and 3 cameras, then says the budget is not met
+    by 2..3 (not that 4 cameras need 4 placements)."""
+    from omnistereo.cli import main
+
+    room = tmp_path / "tiny.toml"
+    room.write_text(
+        "[camera]\nperspective_fov_deg = 60\nimage_size = 600\n[measurement]\n"
+        "box = { min = [-1.0, 1.0, 0.0], max = [1.0, 2.0, 1.0] }\nstep = 0.5\n[placement]\n"
+        "box = { min = [-1.0, -0.5, 0.5], max = [1.0, -0.5, 0.5] }\nstep = 1.0\n"
+    )
+    argv = ["design", str(room), "--method", "search", "--cameras", "auto", "--budget-cm"]
+    assert main([*argv, "1e-6", "--out", str(tmp_path / "r.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no rig of 2..3 cameras meets" in err[0], err
+    assert not (tmp_path / "r.json").exists()
