@@ -273,9 +273,68 @@ def _table1(room, seed, step):
     return res
 
 
+def monte_carlo_n(cams, cam2worlds, P_world, fusion, noise="gauss", level=1.0, reps=10, seed=0):
+    """:func:`monte_carlo` for N >= 2 cameras under a fusion of :mod:`optimize.multi`: each
+    point by its best pair (the pair of smallest E at the point, as E_bp defines it;
+    mid-point) or by all the cameras that see it (least squares). Pixels are perturbed camera
+    by camera in the rig's order. Returns (mean_err, first_err) as :func:`monte_carlo`."""
+    from optimize.multi import best_pair_errors
+    from scenes.triangulation import midpoint_many
+
+    if noise not in ("gauss", "uniform"):
+        raise InputError(f"unknown noise {noise!r} (gauss or uniform)")
+    if reps < 1:
+        raise InputError("reps must be >= 1")
+    rng = np.random.default_rng(seed)
+    P = np.asarray(P_world, dtype=float)
+    T = np.asarray(cam2worlds, dtype=float)
+    uv, vis = [], []
+    for cam, Ti in zip(cams, T, strict=True):
+        q, ok = cam.project(world_to_camera(Ti, P))
+        uv.append(q)
+        vis.append(ok)
+    vis = np.array(vis)
+    arr = CameraArrays.from_cameras(cams, T)
+    _, win, pairs = best_pair_errors(P, arr, vis)
+    total, count, first = np.zeros(len(P)), np.zeros(len(P)), None
+    O = np.broadcast_to(T[:, None, :3, 3], (len(cams), len(P), 3))
+    for _ in range(reps):
+        rays, good = [], vis.copy()
+        for k, (cam, Ti, q) in enumerate(zip(cams, T, uv, strict=True)):
+            dq = (
+                rng.normal(0.0, level, q.shape)
+                if noise == "gauss"
+                else rng.uniform(-level, level, q.shape)
+            )
+            r, ok = cam.unproject(q + dq)
+            good[k] &= ok
+            rays.append(np.nan_to_num(r @ Ti[:3, :3].T))
+        rays = np.array(rays)
+        X = np.full((len(P), 3), np.nan)
+        valid = np.zeros(len(P), bool)
+        if fusion == "all-views":
+            X, valid = midpoint_many(O, rays, good)
+        else:
+            for w, (i, j) in enumerate(pairs):
+                sel = win == w
+                if sel.any():
+                    Xi, ok, _ = midpoint(T[i, :3, 3], rays[i][sel], T[j, :3, 3], rays[j][sel])
+                    X[sel], valid[sel] = Xi, ok & good[i][sel] & good[j][sel]
+        err = np.linalg.norm(X - P, axis=1)
+        if first is None:
+            first = np.where(valid, err, np.nan)
+        total += np.where(valid, err, 0.0)
+        count += valid
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(count > 0, total / count, np.nan)
+    return mean, first
+
+
 def simulate_rig(rig, P_world, out_dir, noise="gauss", level=1.0, reps=10, seed=0) -> dict:
-    """Monte Carlo of any rig's first two cameras at given points; writes simulation.json and
-    points.csv into ``out_dir`` (atomically, as one directory)."""
+    """Monte Carlo of a rig at given points; writes simulation.json and points.csv into
+    ``out_dir`` (atomically, as one directory). Two cameras: the paper's mid-point against
+    Theorem 2; more: every camera, under the rig's fusion (best pair or all views) against
+    that fusion's E (:mod:`optimize.multi`)."""
     if len(rig.cameras) < 2:
         raise InputError("simulation needs a rig with at least two cameras")
     with atomic_dir(out_dir, kind="simulate") as out:
@@ -283,17 +342,26 @@ def simulate_rig(rig, P_world, out_dir, noise="gauss", level=1.0, reps=10, seed=
 
 
 def _simulate_rig(rig, P_world, out, noise, level, reps, seed) -> dict:
-    cams = rig.omni_cameras()[:2]
-    T = rig.cam2worlds()[:2]
-    mean, _ = monte_carlo(cams, T, P_world, noise, level, reps, seed)
+    cams = rig.omni_cameras()
+    T = rig.cam2worlds()
     arr = CameraArrays.from_cameras(cams, T)
-    E = point_errors(P_world, arr.take(0), arr.take(1))
+    fusion = (rig.criterion or {}).get("fusion", "best-pair")
+    if len(cams) == 2:
+        mean, _ = monte_carlo(cams, T, P_world, noise, level, reps, seed)
+        E = point_errors(P_world, arr.take(0), arr.take(1))
+    else:
+        from optimize.multi import fused_errors
+
+        mean, _ = monte_carlo_n(cams, T, P_world, fusion, noise, level, reps, seed)
+        E = fused_errors(P_world, arr, fusion)
     seen = np.isfinite(mean) & np.isfinite(E)
     if not seen.any():
-        raise InputError("no point is seen by both cameras")
+        raise InputError(
+            "no point is seen by " + ("both cameras" if len(cams) == 2 else "two cameras")
+        )
     m, e = mean[seen], E[seen]
     res = {
-        "cameras": [c.name for c in rig.cameras[:2]],
+        "cameras": [c.name for c in rig.cameras],
         "points": len(P_world),
         "points_seen": int(seen.sum()),
         "noise": {"kind": noise, "level_px": level, "reps": reps, "seed": seed},
@@ -307,6 +375,8 @@ def _simulate_rig(rig, P_world, out, noise, level, reps, seed) -> dict:
         "correlation_E_vs_simulated": float(np.corrcoef(e, m)[0, 1]),
         "psnr_db_E": psnr(E, mean),
     }
+    if len(cams) > 2:
+        res["fusion"] = fusion
     write_json(out / "simulation.json", res)
     rows = np.column_stack([P_world[seen], m, e])
     buf = io.StringIO()

@@ -113,7 +113,8 @@ def midpoint_many(origins, dirs, mask=None):
     """
     O = np.asarray(origins, dtype=float)
     d = np.asarray(dirs, dtype=float)
-    d = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):  # masked-out rays may be zero
+        d = d / np.linalg.norm(d, axis=-1, keepdims=True)
     eye = np.eye(3)
     M = eye - d[..., :, None] * d[..., None, :]  # projectors orthogonal to each ray
     if mask is not None:

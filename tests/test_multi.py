@@ -510,3 +510,24 @@ def test_budget_with_fewer_placements_than_six_says_how_far_it_got(tmp_path, cap
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no rig of 2..3 cameras meets" in err[0], err
     assert not (tmp_path / "r.json").exists()
+
+
+@pytest.mark.parametrize("fusion", ["best-pair", "all-views"])
+def test_simulate_with_three_cameras_stays_under_its_e(fusion, tmp_path):
+    """``simulate`` of a 3-camera rig triangulates as the fusion says (best pair: the pair of
+    smallest E, mid-point; all views: least squares) and compares with that fusion's E:
+    with pixels moved by at most 0.5 sqrt(2) px (uniform +-0.5 px) every point's mean error
+    stays under 0.71 E (first order), and the two rise together (correlation measured: 0.89
+    best pair, 0.75 all views, 20 repetitions)."""
+    from optimize.simulate import simulate_rig
+
+    room = _sym_room()
+    M, _ = sample_room(room)
+    rig = design(room, "search", cameras=3, fusion=fusion)
+    rep = simulate_rig(rig, M, tmp_path / "s", noise="uniform", level=0.5, reps=20, seed=3)
+    assert rep["cameras"] == ["cam1", "cam2", "cam3"] and rep["fusion"] == fusion
+    rows = np.loadtxt(tmp_path / "s" / "points.csv", delimiter=",", skiprows=1)
+    sim, E = rows[:, 3], rows[:, 4]
+    assert len(rows) == len(M)
+    assert np.all(sim <= 0.5 * math.sqrt(2) * E * (1 + 1e-2))
+    assert rep["correlation_E_vs_simulated"] > 0.6
