@@ -509,6 +509,15 @@ def _report_md(rep, boards, out: Path) -> None:
             f"| correlation of predicted E with measured error | "
             f"{fmt(rep['correlation_predicted_measured'])} |",
         ]
+    av = rep.get("error_3d_all_views_m", {})
+    if av.get("n"):
+        lines += [
+            f"| 3D error, all views (least squares) min / mean / max (cm) | "
+            f"{100 * av['min']:.3f} / {100 * av['mean']:.3f} / {100 * av['max']:.3f} |",
+            "| corners by best pair | "
+            + ", ".join(f"{k}: {v}" for k, v in sorted(rep["best_pair_counts"].items()))
+            + " |",
+        ]
     lines += ["", "| " + " | ".join(BOARD_COLUMNS) + " |", "|---|---|---|---|"]
     lines += ["| " + " | ".join(row) + " |" for row in board_rows(rep)]
     lines += [

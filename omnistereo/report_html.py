@@ -92,9 +92,27 @@ def page(rep: dict, boards, out: Path) -> str:
         ["quantity", "n", "min", "mean", "max", "std"],
         [
             _stats_row("detection error against the exact labels (px)", d, 1.0, 3),
-            _stats_row("3D error of triangulated corners (cm)", e3, 100.0, 3),
+            _stats_row(
+                "3D error of triangulated corners (cm)"
+                + (" — each by its best pair" if len(rep.get("cameras", [])) > 2 else ""),
+                e3,
+                100.0,
+                3,
+            ),
             _stats_row("predicted E at those corners (cm/px)", pe, 100.0, 3),
-        ],
+        ]
+        + (
+            [
+                _stats_row(
+                    "3D error, all views: least squares of every camera (cm)",
+                    rep["error_3d_all_views_m"],
+                    100.0,
+                    3,
+                )
+            ]
+            if rep.get("error_3d_all_views_m", {}).get("n")
+            else []
+        ),
     )
     corr = rep.get("correlation_predicted_measured")
     hidden = set(rep.get("occluded_boards", []))

@@ -375,6 +375,9 @@ def test_evaluate_with_three_cameras_measures_the_corridor_ends(tmp_path):
     assert set(p["pair"]) <= set(p["cameras"]) and len(p["pair"]) == 2
     assert three["error_3d_all_views_m"]["n"] > 0
     assert sum(three["best_pair_counts"].values()) == len(three["points"])
+    for page in ("report.md", "report.html"):  # both pages say it; the 2-camera ones do not
+        assert "all views" in (tmp_path / "e3" / page).read_text()
+        assert "all views" not in (tmp_path / "e2" / page).read_text()
 
 
 def test_dataset_designs_n_cameras_from_a_room(tmp_path, capsys):
