@@ -117,16 +117,39 @@ ISSUE_RANGE = {
 }
 
 
-def noise_dn(img, annulus) -> float:
-    """Immerkaer's sigma (DN) over pixels inside ``annulus`` whose gradient is low."""
+#: half-width (DN) of the level band the flat-area noise is measured in (:func:`noise_dn`)
+LEVEL_BAND = 20.0
+
+
+def flat_pixels(img, annulus):
+    """(flat mask, smoothed image): pixels inside ``annulus`` (eroded 7 x 7) whose gradient
+    is in its lowest 30 %, and the image smoothed by the gradient's Gaussian (sigma 1.5)."""
     g = img.astype(np.float64)
-    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
-    r = cv2.filter2D(g, -1, k, borderType=cv2.BORDER_REPLICATE)
-    gx = cv2.Sobel(cv2.GaussianBlur(g, (0, 0), 1.5), cv2.CV_64F, 1, 0)
-    gy = cv2.Sobel(cv2.GaussianBlur(g, (0, 0), 1.5), cv2.CV_64F, 0, 1)
-    grad = np.hypot(gx, gy)
+    sm = cv2.GaussianBlur(g, (0, 0), 1.5)
+    grad = np.hypot(cv2.Sobel(sm, cv2.CV_64F, 1, 0), cv2.Sobel(sm, cv2.CV_64F, 0, 1))
     inner = cv2.erode(annulus.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
-    flat = inner & (grad < np.percentile(grad[inner], 30))
+    return inner & (grad < np.percentile(grad[inner], 30)), sm
+
+
+def flat_level(img, annulus) -> float:
+    """The median level (DN) of the flat pixels (:func:`flat_pixels`)."""
+    flat, sm = flat_pixels(img, annulus)
+    return float(np.median(sm[flat]))
+
+
+def noise_dn(img, annulus, level: float | None = None) -> float:
+    """Immerkaer's sigma (DN) over pixels inside ``annulus`` whose gradient is low
+    (:func:`flat_pixels`); with ``level``, only those whose smoothed level is within
+    :data:`LEVEL_BAND` of it. A sensor's noise depends on the level (photon noise, the sRGB
+    curve's slope: 2.6 DN at 60 DN, 1.2 DN at 180 DN for MiniOmni's fitted sensor), so two
+    image sets whose flat areas lie at different levels are compared at one level."""
+    flat, sm = flat_pixels(img, annulus)
+    if level is not None:
+        flat &= np.abs(sm - level) <= LEVEL_BAND
+        if flat.sum() < 200:  # too few pixels at that level to measure
+            return float("nan")
+    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
+    r = cv2.filter2D(img.astype(np.float64), -1, k, borderType=cv2.BORDER_REPLICATE)
     return float(np.sqrt(np.pi / 2) / 6.0 * np.mean(np.abs(r[flat])))
 
 
@@ -157,9 +180,12 @@ def rim_width(mean_img, rim) -> float:
     return float(below10.min() - above90.max()) if below10.min() > above90.max() else 0.0
 
 
-def measure(grays, rows, cols, rim=None) -> dict:
+def measure(grays, rows, cols, rim=None, level=None) -> dict:
     """The figures of a set of images, plus ``"per_view"``: each per-view figure's values
-    (mean level, noise, saturation; the corner rate is one found/not per view)."""
+    (mean level, noise, saturation; the corner rate is one found/not per view), and
+    ``"flat_level_dn"``: the median over the views of their flat pixels' median level, the
+    level the noise is measured at (``level``: another set's, e.g. the real set's for its
+    renders; None: this set's own)."""
     rim = find_rim(grays) if rim is None else rim
     H, W = grays[0].shape
     y, x = np.mgrid[0:H, 0:W]
@@ -168,14 +194,17 @@ def measure(grays, rows, cols, rim=None) -> dict:
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
     found = [cv2.findChessboardCorners(g, (cols, rows), flags=flags)[0] for g in grays]
     mean = np.mean([g.astype(np.float64) for g in grays], axis=0)
+    flat = float(np.median([flat_level(g, ann) for g in grays]))
+    level = flat if level is None else level
     per = {
         "mean_dn": [float(g[ann].mean()) for g in grays],
-        "noise_dn": [noise_dn(g, ann) for g in grays],
+        "noise_dn": [noise_dn(g, ann, level) for g in grays],
         "saturated_pct": [float(100 * (g >= 254).mean()) for g in grays],
     }
     return {
         "mean_dn": float(np.mean(per["mean_dn"])),
-        "noise_dn": float(np.median(per["noise_dn"])),
+        "noise_dn": float(np.nanmedian(per["noise_dn"])),
+        "flat_level_dn": flat,
         "saturated_pct": float(np.mean(per["saturated_pct"])),
         "rim_10_90_px": rim_width(mean, rim),
         "disc_fraction": float(rim.dead_radius / rim.radius),
@@ -204,7 +233,7 @@ def real_range(grays, figures: dict, seed: int = 0) -> dict:
     width, dark-disc fraction: :func:`calibrate.rim.find_rim` on the set) their min..max
     over ``HALVES`` random halves of the set (the measurement's repeatability), with the
     whole set's value."""
-    out = {k: (min(v), max(v)) for k, v in figures["per_view"].items()}
+    out = {k: (float(np.nanmin(v)), float(np.nanmax(v))) for k, v in figures["per_view"].items()}
     out["corners_found_pct"] = wilson(figures["found"], len(grays))
     rng = np.random.default_rng(seed)
     rim_w, disc = [figures["rim_10_90_px"]], [figures["disc_fraction"]]
@@ -246,18 +275,20 @@ def real_poses(cal, rows, cols, square) -> dict:
 READ_DN, GAIN_DN = 0.8, 0.015
 
 
-def sensor_noise(noise_dn: float, mean_dn: float) -> tuple[float, float]:
+def sensor_noise(noise_dn: float, level_dn: float) -> tuple[float, float]:
     """(gain_dn, read_noise_dn) whose Poisson-Gaussian noise, at the linear level of
-    ``mean_dn`` (8-bit sRGB) and through the sRGB curve's slope there, is ``noise_dn``: the
-    split of :data:`READ_DN` and :data:`GAIN_DN` scaled by one factor (read x k, gain
-    x k^2)."""
+    ``level_dn`` (8-bit sRGB; the level the real noise was measured at, :func:`noise_dn`)
+    and through the sRGB curve's slope there, is ``noise_dn`` once the 8-bit quantization's
+    own 1/12 DN^2 is added (the real figure holds its quantization; the render quantizes
+    after the noise): the split of :data:`READ_DN` and :data:`GAIN_DN` scaled by one factor
+    (read x k, gain x k^2)."""
     from omnistereo.dataset.sensor import srgb_decode, srgb_encode
 
-    lin = srgb_decode(mean_dn / 255.0)
+    lin = srgb_decode(level_dn / 255.0)
     h = 1e-6
     slope = float(srgb_encode(np.array(lin + h)) - srgb_encode(np.array(lin - h))) / (2 * h)
     sigma_lin = math.sqrt(READ_DN**2 + GAIN_DN * 255.0 * lin)  # DN of the linear signal
-    k = noise_dn / (slope * sigma_lin)
+    k = math.sqrt(max(noise_dn**2 - 1.0 / 12.0, 0.0)) / (slope * sigma_lin)
     return GAIN_DN * k * k, READ_DN * k
 
 
@@ -301,7 +332,7 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
     d["camera"]["mask"]["radius"] += 0.5 * 1.25 * soft
     (tmp / "calib.json").write_text(json.dumps(d))
     got = real_poses(cal, rows, cols, square)
-    gain, read = sensor_noise(real["noise_dn"], real["mean_dn"])
+    gain, read = sensor_noise(real["noise_dn"], real["flat_level_dn"])
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
         rows += 1
     (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]
@@ -348,7 +379,7 @@ def main() -> int:
             cal, rendered, rrows = render_like(
                 name, grays, rows, cols, square, a.samples, a.spp, Path(d), real
             )
-            rend = measure(rendered, rrows, cols)
+            rend = measure(rendered, rrows, cols, level=real["flat_level_dn"])
             if a.save:
                 a.save.mkdir(parents=True, exist_ok=True)
                 for k, g in enumerate(rendered[:2]):
