@@ -117,8 +117,8 @@ ISSUE_RANGE = {
 }
 
 
-#: half-width (DN) of the level band the flat-area noise is measured in (:func:`noise_dn`)
-LEVEL_BAND = 20.0
+#: level bins (DN) over which the flat-area noise is matched between two sets (:func:`noise_dn`)
+LEVEL_BINS = np.arange(0.0, 257.0, 16.0)
 
 
 def flat_pixels(img, annulus):
@@ -131,26 +131,52 @@ def flat_pixels(img, annulus):
     return inner & (grad < np.percentile(grad[inner], 30)), sm
 
 
-def flat_level(img, annulus) -> float:
-    """The median level (DN) of the flat pixels (:func:`flat_pixels`)."""
-    flat, sm = flat_pixels(img, annulus)
-    return float(np.median(sm[flat]))
+#: Immerkaer's 3 x 3 Laplacian difference and its scale to sigma
+IMMERKAER = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
+IMMERKAER_C = math.sqrt(math.pi / 2) / 6.0
 
 
-def noise_dn(img, annulus, level: float | None = None) -> float:
-    """Immerkaer's sigma (DN) over pixels inside ``annulus`` whose gradient is low
-    (:func:`flat_pixels`); with ``level``, only those whose smoothed level is within
-    :data:`LEVEL_BAND` of it. A sensor's noise depends on the level (photon noise, the sRGB
-    curve's slope: 2.6 DN at 60 DN, 1.2 DN at 180 DN for MiniOmni's fitted sensor), so two
-    image sets whose flat areas lie at different levels are compared at one level."""
+def noise_bins(img, annulus) -> np.ndarray:
+    """(2, bins) count and sum of Immerkaer's |residual| of the flat pixels
+    (:func:`flat_pixels`) in each level bin (:data:`LEVEL_BINS`)."""
     flat, sm = flat_pixels(img, annulus)
-    if level is not None:
-        flat &= np.abs(sm - level) <= LEVEL_BAND
-        if flat.sum() < 200:  # too few pixels at that level to measure
-            return float("nan")
-    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
-    r = cv2.filter2D(img.astype(np.float64), -1, k, borderType=cv2.BORDER_REPLICATE)
-    return float(np.sqrt(np.pi / 2) / 6.0 * np.mean(np.abs(r[flat])))
+    r = np.abs(cv2.filter2D(img.astype(np.float64), -1, IMMERKAER, borderType=cv2.BORDER_REPLICATE))
+    b = np.clip(np.digitize(sm[flat], LEVEL_BINS) - 1, 0, len(LEVEL_BINS) - 2)
+    m = len(LEVEL_BINS) - 1
+    return np.stack([np.bincount(b, minlength=m), np.bincount(b, weights=r[flat], minlength=m)])
+
+
+def noise_dn(bins: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """Immerkaer's sigma (DN) from :func:`noise_bins`: over all flat pixels (``weights``
+    None), or the mean of each level bin's sigma weighted by ``weights`` (bins holding
+    under 50 pixels dropped and the weights renormalized; NaN where those hold under half
+    the weight). A sensor's noise depends on the level (photon noise, the sRGB curve's
+    slope), so two sets whose flat areas lie at different levels are compared over one
+    level distribution (:func:`matched_noise`)."""
+    n, s = bins
+    if weights is None:
+        return float(IMMERKAER_C * s.sum() / n.sum())
+    ok = (n >= 50) & (weights > 0)
+    if weights[ok].sum() < 0.5 * weights.sum():
+        return float("nan")
+    return float(IMMERKAER_C * np.sum(weights[ok] * s[ok] / n[ok]) / weights[ok].sum())
+
+
+#: least pooled flat pixels a level bin needs in both sets to be compared in
+MATCH_MIN = 500
+
+
+def matched_noise(real_bins, rend_bins) -> tuple[list, list, np.ndarray]:
+    """Per-view noise of the real and the rendered views over the level bins both sets hold
+    (:data:`MATCH_MIN` pooled flat pixels each), weighted by the real set's count there:
+    the same levels measured on both; returns (real per view, rendered per view, weights)."""
+    rn = np.sum([b[0] for b in real_bins], axis=0)
+    dn = np.sum([b[0] for b in rend_bins], axis=0)
+    w = np.where((rn >= MATCH_MIN) & (dn >= MATCH_MIN), rn, 0.0)
+    if not w.any():
+        nan = [float("nan")]
+        return nan * len(real_bins), nan * len(rend_bins), w
+    return [noise_dn(b, w) for b in real_bins], [noise_dn(b, w) for b in rend_bins], w
 
 
 def rim_width(mean_img, rim) -> float:
@@ -180,12 +206,11 @@ def rim_width(mean_img, rim) -> float:
     return float(below10.min() - above90.max()) if below10.min() > above90.max() else 0.0
 
 
-def measure(grays, rows, cols, rim=None, level=None) -> dict:
+def measure(grays, rows, cols, rim=None) -> dict:
     """The figures of a set of images, plus ``"per_view"``: each per-view figure's values
-    (mean level, noise, saturation; the corner rate is one found/not per view), and
-    ``"flat_level_dn"``: the median over the views of their flat pixels' median level, the
-    level the noise is measured at (``level``: another set's, e.g. the real set's for its
-    renders; None: this set's own)."""
+    (mean level, noise over all flat pixels, saturation; the corner rate is one found/not
+    per view), ``"noise_bins"``: each view's :func:`noise_bins`, and ``"level_hist"``: the
+    flat pixels' level distribution over the set (:data:`LEVEL_BINS`, sums to 1)."""
     rim = find_rim(grays) if rim is None else rim
     H, W = grays[0].shape
     y, x = np.mgrid[0:H, 0:W]
@@ -194,17 +219,17 @@ def measure(grays, rows, cols, rim=None, level=None) -> dict:
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
     found = [cv2.findChessboardCorners(g, (cols, rows), flags=flags)[0] for g in grays]
     mean = np.mean([g.astype(np.float64) for g in grays], axis=0)
-    flat = float(np.median([flat_level(g, ann) for g in grays]))
-    level = flat if level is None else level
+    bins = [noise_bins(g, ann) for g in grays]
     per = {
         "mean_dn": [float(g[ann].mean()) for g in grays],
-        "noise_dn": [noise_dn(g, ann, level) for g in grays],
+        "noise_dn": [noise_dn(b) for b in bins],
         "saturated_pct": [float(100 * (g >= 254).mean()) for g in grays],
     }
     return {
         "mean_dn": float(np.mean(per["mean_dn"])),
         "noise_dn": float(np.nanmedian(per["noise_dn"])),
-        "flat_level_dn": flat,
+        "noise_bins": bins,
+        "level_hist": np.sum([b[0] for b in bins], axis=0) / np.sum([b[0] for b in bins]),
         "saturated_pct": float(np.mean(per["saturated_pct"])),
         "rim_10_90_px": rim_width(mean, rim),
         "disc_fraction": float(rim.dead_radius / rim.radius),
@@ -275,20 +300,26 @@ def real_poses(cal, rows, cols, square) -> dict:
 READ_DN, GAIN_DN = 0.8, 0.015
 
 
-def sensor_noise(noise_dn: float, level_dn: float) -> tuple[float, float]:
-    """(gain_dn, read_noise_dn) whose Poisson-Gaussian noise, at the linear level of
-    ``level_dn`` (8-bit sRGB; the level the real noise was measured at, :func:`noise_dn`)
-    and through the sRGB curve's slope there, is ``noise_dn`` once the 8-bit quantization's
-    own 1/12 DN^2 is added (the real figure holds its quantization; the render quantizes
-    after the noise): the split of :data:`READ_DN` and :data:`GAIN_DN` scaled by one factor
-    (read x k, gain x k^2)."""
+def sensor_noise(noise_dn: float, levels, weights=None) -> tuple[float, float]:
+    """(gain_dn, read_noise_dn) whose Poisson-Gaussian noise, through the sRGB curve's slope
+    and averaged over the 8-bit levels ``levels`` (DN; ``weights``: their weights, None
+    equal), is ``noise_dn`` once the 8-bit quantization's own 1/12 DN^2 is added (the real
+    figure holds its quantization; the render quantizes after the noise): the split of
+    :data:`READ_DN` and :data:`GAIN_DN` scaled by one factor (read x k, gain x k^2). The
+    bench passes the real set's flat-pixel level distribution (the levels its noise was
+    measured at: :data:`LEVEL_BINS`' middles, weighted by ``level_hist``)."""
     from omnistereo.dataset.sensor import srgb_decode, srgb_encode
 
-    lin = srgb_decode(level_dn / 255.0)
+    levels = np.atleast_1d(np.asarray(levels, dtype=np.float64))
+    w = np.ones_like(levels) if weights is None else np.asarray(weights, dtype=np.float64)
+    lin = np.array([srgb_decode(v / 255.0) for v in levels])
     h = 1e-6
-    slope = float(srgb_encode(np.array(lin + h)) - srgb_encode(np.array(lin - h))) / (2 * h)
-    sigma_lin = math.sqrt(READ_DN**2 + GAIN_DN * 255.0 * lin)  # DN of the linear signal
-    k = math.sqrt(max(noise_dn**2 - 1.0 / 12.0, 0.0)) / (slope * sigma_lin)
+    lo = np.maximum(lin - h, 0.0)
+    slope = (srgb_encode(lin + h) - srgb_encode(lo)) / (lin + h - lo)
+    sigma_lin = np.sqrt(READ_DN**2 + GAIN_DN * 255.0 * lin)  # DN of the linear signal
+    # the figure is the weighted mean of each level's sigma, which scales by k exactly
+    net = math.sqrt(max(noise_dn**2 - 1.0 / 12.0, 0.0))
+    k = net / float(np.sum(w * slope * sigma_lin) / np.sum(w))
     return GAIN_DN * k * k, READ_DN * k
 
 
@@ -332,7 +363,8 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
     d["camera"]["mask"]["radius"] += 0.5 * 1.25 * soft
     (tmp / "calib.json").write_text(json.dumps(d))
     got = real_poses(cal, rows, cols, square)
-    gain, read = sensor_noise(real["noise_dn"], real["flat_level_dn"])
+    mid = 0.5 * (LEVEL_BINS[1:] + LEVEL_BINS[:-1])
+    gain, read = sensor_noise(real["noise_dn"], mid, real["level_hist"])
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
         rows += 1
     (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]
@@ -379,7 +411,12 @@ def main() -> int:
             cal, rendered, rrows = render_like(
                 name, grays, rows, cols, square, a.samples, a.spp, Path(d), real
             )
-            rend = measure(rendered, rrows, cols, level=real["flat_level_dn"])
+            rend = measure(rendered, rrows, cols)
+            # the noise over the levels both sets' flat areas hold (:func:`matched_noise`)
+            real_v, rend_v, _w = matched_noise(real["noise_bins"], rend["noise_bins"])
+            all_real, all_rend = real["noise_dn"], rend["noise_dn"]
+            real["noise_dn"], rend["noise_dn"] = np.nanmedian(real_v), np.nanmedian(rend_v)
+            rng_real["noise_dn"] = (float(np.nanmin(real_v)), float(np.nanmax(real_v)))
             if a.save:
                 a.save.mkdir(parents=True, exist_ok=True)
                 for k, g in enumerate(rendered[:2]):
@@ -390,6 +427,14 @@ def main() -> int:
                 f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views "
                 f"(boards found: real {real['found']}/{len(grays)}, rendered "
                 f"{rend['found']}/{len(rendered)})"
+            )
+            lv = LEVEL_BINS[:-1][_w > 0]
+            print(
+                f"  noise over all flat pixels (unmatched levels): real {all_real:.4f}, rendered "
+                f"{all_rend:.4f} DN; matched over levels {lv.min() if len(lv) else 0:.0f}-"
+                f"{lv.max() + 16 if len(lv) else 0:.0f} DN holding "
+                f"{100 * _w.sum() / sum(b[0].sum() for b in real['noise_bins']):.0f} % of the "
+                "real flat pixels"
             )
             print(f"  {'figure':<20}{'real':>10}{'rendered':>10}   {'this set':<24}{'in':<7}"
                   f"{'real cameras':<24}in")  # fmt: skip

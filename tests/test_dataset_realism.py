@@ -5,7 +5,6 @@ only, small images."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +40,40 @@ def test_sensor_noise_gives_the_noise_asked_for(bench, sigma, mean):
     circle = Circle(W, W, (W - 1) / 2, (W - 1) / 2, 4.0 * W)  # the whole frame inside
     x = apply_sensor(img, _params(gain, read), np.random.default_rng(7), inside, circle)
     dn = quantize(x, "srgb", 8).astype(np.float64)
-    got = math.sqrt(max(dn.var() - 1.0 / 12.0, 0.0))  # less the 8-bit rounding's own
+    got = dn.std()  # the 8-bit rounding's own included: a real set's figure holds it
     assert abs(dn.mean() - mean) < 0.5
     assert got == pytest.approx(sigma, rel=TOL["realism_noise_rel"])
+
+
+def test_matched_noise_compares_one_level_distribution(bench):
+    """One sensor, two sets whose flat areas lie at different levels: the noise over all
+    flat pixels differs (the sRGB curve's slope), the noise over the levels both hold does
+    not."""
+    gain, read = bench.sensor_noise(1.4, [115.0])
+    W = 192
+    circle = Circle(W, W, (W - 1) / 2, (W - 1) / 2, 4.0 * W)
+    inside = np.ones((W, W), dtype=bool)
+    rng = np.random.default_rng(11)
+
+    def views(levels):  # flat patches side by side, one level each
+        lin = np.array([srgb_decode(v / 255.0) for v in levels])
+        img = np.tile(np.repeat(lin, W // len(levels)), (W, 1))
+        return [
+            quantize(apply_sensor(img, _params(gain, read), rng, inside, circle), "srgb", 8)
+            for _ in range(3)
+        ]
+
+    dark = views([60.0, 105.0, 105.0, 150.0])
+    bright = views([105.0, 150.0, 150.0, 150.0])
+    ann = np.ones((W, W), dtype=bool)
+    bd = [bench.noise_bins(g, ann) for g in dark]
+    bb = [bench.noise_bins(g, ann) for g in bright]
+    all_d = np.median([bench.noise_dn(b) for b in bd])
+    all_b = np.median([bench.noise_dn(b) for b in bb])
+    assert all_d > all_b * (1 + 5 * TOL["realism_noise_rel"])
+    md, mb, w = bench.matched_noise(bd, bb)
+    assert w[bench.LEVEL_BINS[:-1] <= 60.0].sum() == 0  # 60 DN: one set only
+    assert np.median(md) == pytest.approx(np.median(mb), rel=TOL["realism_noise_rel"])
 
 
 @pytest.mark.parametrize("want", [6.0, 14.5])
