@@ -300,27 +300,51 @@ def real_poses(cal, rows, cols, square) -> dict:
 READ_DN, GAIN_DN = 0.8, 0.015
 
 
-def sensor_noise(noise_dn: float, levels, weights=None) -> tuple[float, float]:
-    """(gain_dn, read_noise_dn) whose Poisson-Gaussian noise, through the sRGB curve's slope
-    and averaged over the 8-bit levels ``levels`` (DN; ``weights``: their weights, None
-    equal), is ``noise_dn`` once the 8-bit quantization's own 1/12 DN^2 is added (the real
-    figure holds its quantization; the render quantizes after the noise): the split of
-    :data:`READ_DN` and :data:`GAIN_DN` scaled by one factor (read x k, gain x k^2). The
-    bench passes the real set's flat-pixel level distribution (the levels its noise was
-    measured at: :data:`LEVEL_BINS`' middles, weighted by ``level_hist``)."""
+def _srgb_terms(levels):
+    """Each 8-bit sRGB level's (slope of the encoding in DN per linear DN, linear level in
+    [0, 1]): the sensor's noise at that level in DN is slope x sigma of the linear signal."""
     from omnistereo.dataset.sensor import srgb_decode, srgb_encode
 
-    levels = np.atleast_1d(np.asarray(levels, dtype=np.float64))
-    w = np.ones_like(levels) if weights is None else np.asarray(weights, dtype=np.float64)
-    lin = np.array([srgb_decode(v / 255.0) for v in levels])
+    lin = np.array([srgb_decode(v / 255.0) for v in np.atleast_1d(levels)])
     h = 1e-6
     lo = np.maximum(lin - h, 0.0)
-    slope = (srgb_encode(lin + h) - srgb_encode(lo)) / (lin + h - lo)
-    sigma_lin = np.sqrt(READ_DN**2 + GAIN_DN * 255.0 * lin)  # DN of the linear signal
-    # the figure is the weighted mean of each level's sigma, which scales by k exactly
-    net = math.sqrt(max(noise_dn**2 - 1.0 / 12.0, 0.0))
-    k = net / float(np.sum(w * slope * sigma_lin) / np.sum(w))
-    return GAIN_DN * k * k, READ_DN * k
+    return (srgb_encode(lin + h) - srgb_encode(lo)) / (lin + h - lo), lin
+
+
+def sensor_noise(levels, sigmas, weights=None) -> tuple[float, float]:
+    """(gain_dn, read_noise_dn) of the Poisson-Gaussian sensor, encoded sRGB and quantized
+    to 8 bits, whose noise best fits the noise ``sigmas`` (DN) measured at the 8-bit levels
+    ``levels`` (DN; ``weights``: each level's weight, e.g. its pixel count; None equal):
+    the variance at a level is slope^2 (read^2 + gain 255 lin) + 1/12 (the quantization's,
+    which a real figure holds), linear in (read^2, gain), fitted by weighted non-negative
+    least squares. One level fixes only the scale: there the split of :data:`READ_DN` and
+    :data:`GAIN_DN` is kept, scaled by one factor (read x k, gain x k^2)."""
+    from scipy.optimize import nnls
+
+    slope, lin = _srgb_terms(levels)
+    v = np.maximum(np.asarray(sigmas, dtype=np.float64) ** 2 - 1.0 / 12.0, 0.0)
+    w = np.ones_like(v) if weights is None else np.asarray(weights, dtype=np.float64)
+    if len(v) == 1:
+        k2 = v[0] / (slope[0] ** 2 * (READ_DN**2 + GAIN_DN * 255.0 * lin[0]))
+        return GAIN_DN * k2, READ_DN * math.sqrt(k2)
+    a = np.stack([slope**2, slope**2 * 255.0 * lin], axis=1) * np.sqrt(w)[:, None]
+    (read2, gain), _res = nnls(a, v * np.sqrt(w))
+    return max(float(gain), 1e-6), math.sqrt(read2)
+
+
+#: levels (DN) at and above which the noise is clipped by the 255 ceiling (not fitted)
+CLIP_DN = 240.0
+
+
+def real_noise_curve(bins) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(levels DN, sigma DN, pixel count) of a set's flat pixels per level bin holding
+    :data:`MATCH_MIN` of them below :data:`CLIP_DN`, pooled over the views
+    (:func:`noise_bins`)."""
+    n = np.sum([b[0] for b in bins], axis=0)
+    s = np.sum([b[1] for b in bins], axis=0)
+    mid = 0.5 * (LEVEL_BINS[1:] + LEVEL_BINS[:-1])
+    ok = (n >= MATCH_MIN) & (mid < CLIP_DN)
+    return mid[ok], IMMERKAER_C * s[ok] / n[ok], n[ok]
 
 
 #: the spec's blur (``blur_sigma_px``, px): its middle widens the rim's ramp
@@ -363,8 +387,7 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
     d["camera"]["mask"]["radius"] += 0.5 * 1.25 * soft
     (tmp / "calib.json").write_text(json.dumps(d))
     got = real_poses(cal, rows, cols, square)
-    mid = 0.5 * (LEVEL_BINS[1:] + LEVEL_BINS[:-1])
-    gain, read = sensor_noise(real["noise_dn"], mid, real["level_hist"])
+    gain, read = sensor_noise(*real_noise_curve(real["noise_bins"]))
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
         rows += 1
     (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]

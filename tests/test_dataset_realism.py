@@ -33,7 +33,7 @@ def _params(gain, read, **kw):
 
 @pytest.mark.parametrize("sigma, mean", [(1.1, 110.0), (1.5, 115.0), (0.8, 60.0)])
 def test_sensor_noise_gives_the_noise_asked_for(bench, sigma, mean):
-    gain, read = bench.sensor_noise(sigma, mean)
+    gain, read = bench.sensor_noise([mean], [sigma])
     W = 256
     img = np.full((W, W), srgb_decode(mean / 255.0))
     inside = np.ones((W, W), dtype=bool)
@@ -45,11 +45,36 @@ def test_sensor_noise_gives_the_noise_asked_for(bench, sigma, mean):
     assert got == pytest.approx(sigma, rel=TOL["realism_noise_rel"])
 
 
+def test_sensor_noise_fits_a_noise_curve(bench):
+    """The (gain, read) fitted to the noise a known sensor gives at several levels are that
+    sensor's, and the noise they give at each level is the noise measured there."""
+    gain0, read0 = 0.03, 0.5
+    levels = [40.0, 90.0, 150.0, 200.0]
+    W = 128
+    circle = Circle(W, W, (W - 1) / 2, (W - 1) / 2, 4.0 * W)
+    inside = np.ones((W, W), dtype=bool)
+    rng = np.random.default_rng(5)
+
+    def sigmas(gain, read):
+        out = []
+        for v in levels:
+            img = np.full((W, W), srgb_decode(v / 255.0))
+            x = apply_sensor(img, _params(gain, read), rng, inside, circle)
+            out.append(quantize(x, "srgb", 8).astype(np.float64).std())
+        return np.array(out)
+
+    got = sigmas(gain0, read0)
+    gain, read = bench.sensor_noise(levels, got)
+    again = sigmas(gain, read)
+    np.testing.assert_allclose(again, got, rtol=TOL["realism_noise_rel"])
+    assert gain == pytest.approx(gain0, rel=0.2)  # the split itself, looser: two unknowns
+
+
 def test_matched_noise_compares_one_level_distribution(bench):
     """One sensor, two sets whose flat areas lie at different levels: the noise over all
     flat pixels differs (the sRGB curve's slope), the noise over the levels both hold does
     not."""
-    gain, read = bench.sensor_noise(1.4, [115.0])
+    gain, read = bench.sensor_noise([115.0], [1.4])
     W = 192
     circle = Circle(W, W, (W - 1) / 2, (W - 1) / 2, 4.0 * W)
     inside = np.ones((W, W), dtype=bool)
