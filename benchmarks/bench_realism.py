@@ -257,14 +257,21 @@ def real_range(grays, figures: dict, seed: int = 0) -> dict:
     interval of found / views (the set's own sampling error); the set-level figures (rim
     width, dark-disc fraction: :func:`calibrate.rim.find_rim` on the set) their min..max
     over ``HALVES`` random halves of the set (the measurement's repeatability), with the
-    whole set's value."""
+    whole set's value. A half on which find_rim finds no rim (MiniOmni: every half of 8 of
+    15 views; its bright housing needs 10-14) is redrawn one view larger until it does; a
+    subset that finds none measures nothing (its stand-in circle is not the rim)."""
     out = {k: (float(np.nanmin(v)), float(np.nanmax(v))) for k, v in figures["per_view"].items()}
     out["corners_found_pct"] = wilson(figures["found"], len(grays))
     rng = np.random.default_rng(seed)
     rim_w, disc = [figures["rim_10_90_px"]], [figures["disc_fraction"]]
     for _ in range(HALVES):
-        half = [grays[i] for i in rng.choice(len(grays), (len(grays) + 1) // 2, replace=False)]
-        rim = find_rim(half)
+        for size in range((len(grays) + 1) // 2, len(grays)):  # the least that finds a rim
+            half = [grays[i] for i in rng.choice(len(grays), size, replace=False)]
+            rim = find_rim(half)
+            if rim.found:
+                break
+        if not rim.found:  # no subset found the rim: nothing measured (no stand-in circle)
+            continue
         if rim.dead_radius > 0:
             disc.append(rim.dead_radius / rim.radius)
         w = rim_width(np.mean([g.astype(np.float64) for g in half], axis=0), rim)
