@@ -10,8 +10,9 @@ For each set in ``../shared/realdata`` (skipped cleanly when absent): calibrate 
   and tilt, read from the calibration's board poses (:func:`real_poses`); a real set is one
   camera's deliberate captures, so each sample counts its reference camera's view only
   (:func:`omnistereo.dataset.scene.calibration_role`), not the other camera's incidental one;
-* the sensor: ``scenes/examples/dataset-real-camera.toml``'s model with its noise scaled to
-  the set's measured noise (:func:`sensor_noise`), its soft rim to the set's measured rim
+* the sensor: ``scenes/examples/dataset-real-camera.toml``'s model with its read noise and
+  gain fitted to the set's flat-area noise per level (:func:`real_noise_curve`,
+  :func:`sensor_noise`), its soft rim to the set's measured rim
   width (:func:`ramp_width`), its housing to the set's housing level (:func:`housing_level`),
   ``exposure = 0.65`` for every set; the mask circle extends half the rim's ramp beyond
   calibrate's (which is the ramp's half-way point).
@@ -20,6 +21,8 @@ Then it prints, real against rendered, measured by one code path on both:
 
 * mean level inside the mirror annulus (DN of 255),
 * flat-area noise (DN): Immerkaer's estimator on pixels of low gradient inside the annulus,
+  over the level bins both the real and the rendered flat areas hold, weighted by the real
+  set's counts there (:func:`matched_noise`: the sensor's noise depends on the level),
 * saturation (% of the frame at >= 254 DN),
 * rim 10-90 % width (px): the mean radial profile across the rim, where the frame holds it,
 * dark-disc fraction: the dead radius over the rim radius (:func:`calibrate.rim.find_rim`),
