@@ -10,8 +10,9 @@ For each set in ``../shared/realdata`` (skipped cleanly when absent): calibrate 
   and tilt, read from the calibration's board poses (:func:`real_poses`); a real set is one
   camera's deliberate captures, so each sample counts its reference camera's view only
   (:func:`omnistereo.dataset.scene.calibration_role`), not the other camera's incidental one;
-* the sensor: ``scenes/examples/dataset-real-camera.toml``'s model with its noise scaled to
-  the set's measured noise (:func:`sensor_noise`), its soft rim to the set's measured rim
+* the sensor: ``scenes/examples/dataset-real-camera.toml``'s model with its read noise and
+  gain fitted to the set's flat-area noise per level (:func:`real_noise_curve`,
+  :func:`sensor_noise`), its soft rim to the set's measured rim
   width (:func:`ramp_width`), its housing to the set's housing level (:func:`housing_level`),
   ``exposure = 0.65`` for every set; the mask circle extends half the rim's ramp beyond
   calibrate's (which is the ramp's half-way point).
@@ -20,6 +21,8 @@ Then it prints, real against rendered, measured by one code path on both:
 
 * mean level inside the mirror annulus (DN of 255),
 * flat-area noise (DN): Immerkaer's estimator on pixels of low gradient inside the annulus,
+  over the level bins both the real and the rendered flat areas hold, weighted by the real
+  set's counts there (:func:`matched_noise`: the sensor's noise depends on the level),
 * saturation (% of the frame at >= 254 DN),
 * rim 10-90 % width (px): the mean radial profile across the rim, where the frame holds it,
 * dark-disc fraction: the dead radius over the rim radius (:func:`calibrate.rim.find_rim`),
@@ -117,17 +120,66 @@ ISSUE_RANGE = {
 }
 
 
-def noise_dn(img, annulus) -> float:
-    """Immerkaer's sigma (DN) over pixels inside ``annulus`` whose gradient is low."""
+#: level bins (DN) over which the flat-area noise is matched between two sets (:func:`noise_dn`)
+LEVEL_BINS = np.arange(0.0, 257.0, 16.0)
+
+
+def flat_pixels(img, annulus):
+    """(flat mask, smoothed image): pixels inside ``annulus`` (eroded 7 x 7) whose gradient
+    is in its lowest 30 %, and the image smoothed by the gradient's Gaussian (sigma 1.5)."""
     g = img.astype(np.float64)
-    k = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
-    r = cv2.filter2D(g, -1, k, borderType=cv2.BORDER_REPLICATE)
-    gx = cv2.Sobel(cv2.GaussianBlur(g, (0, 0), 1.5), cv2.CV_64F, 1, 0)
-    gy = cv2.Sobel(cv2.GaussianBlur(g, (0, 0), 1.5), cv2.CV_64F, 0, 1)
-    grad = np.hypot(gx, gy)
+    sm = cv2.GaussianBlur(g, (0, 0), 1.5)
+    grad = np.hypot(cv2.Sobel(sm, cv2.CV_64F, 1, 0), cv2.Sobel(sm, cv2.CV_64F, 0, 1))
     inner = cv2.erode(annulus.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
-    flat = inner & (grad < np.percentile(grad[inner], 30))
-    return float(np.sqrt(np.pi / 2) / 6.0 * np.mean(np.abs(r[flat])))
+    return inner & (grad < np.percentile(grad[inner], 30)), sm
+
+
+#: Immerkaer's 3 x 3 Laplacian difference and its scale to sigma
+IMMERKAER = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], dtype=np.float64)
+IMMERKAER_C = math.sqrt(math.pi / 2) / 6.0
+
+
+def noise_bins(img, annulus) -> np.ndarray:
+    """(2, bins) count and sum of Immerkaer's |residual| of the flat pixels
+    (:func:`flat_pixels`) in each level bin (:data:`LEVEL_BINS`)."""
+    flat, sm = flat_pixels(img, annulus)
+    r = np.abs(cv2.filter2D(img.astype(np.float64), -1, IMMERKAER, borderType=cv2.BORDER_REPLICATE))
+    b = np.clip(np.digitize(sm[flat], LEVEL_BINS) - 1, 0, len(LEVEL_BINS) - 2)
+    m = len(LEVEL_BINS) - 1
+    return np.stack([np.bincount(b, minlength=m), np.bincount(b, weights=r[flat], minlength=m)])
+
+
+def noise_dn(bins: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """Immerkaer's sigma (DN) from :func:`noise_bins`: over all flat pixels (``weights``
+    None), or the mean of each level bin's sigma weighted by ``weights`` (bins holding
+    under 50 pixels dropped and the weights renormalized; NaN where those hold under half
+    the weight). A sensor's noise depends on the level (photon noise, the sRGB curve's
+    slope), so two sets whose flat areas lie at different levels are compared over one
+    level distribution (:func:`matched_noise`)."""
+    n, s = bins
+    if weights is None:
+        return float(IMMERKAER_C * s.sum() / n.sum())
+    ok = (n >= 50) & (weights > 0)
+    if weights[ok].sum() < 0.5 * weights.sum():
+        return float("nan")
+    return float(IMMERKAER_C * np.sum(weights[ok] * s[ok] / n[ok]) / weights[ok].sum())
+
+
+#: least pooled flat pixels a level bin needs in both sets to be compared in
+MATCH_MIN = 500
+
+
+def matched_noise(real_bins, rend_bins) -> tuple[list, list, np.ndarray]:
+    """Per-view noise of the real and the rendered views over the level bins both sets hold
+    (:data:`MATCH_MIN` pooled flat pixels each), weighted by the real set's count there:
+    the same levels measured on both; returns (real per view, rendered per view, weights)."""
+    rn = np.sum([b[0] for b in real_bins], axis=0)
+    dn = np.sum([b[0] for b in rend_bins], axis=0)
+    w = np.where((rn >= MATCH_MIN) & (dn >= MATCH_MIN), rn, 0.0)
+    if not w.any():
+        nan = [float("nan")]
+        return nan * len(real_bins), nan * len(rend_bins), w
+    return [noise_dn(b, w) for b in real_bins], [noise_dn(b, w) for b in rend_bins], w
 
 
 def rim_width(mean_img, rim) -> float:
@@ -159,7 +211,9 @@ def rim_width(mean_img, rim) -> float:
 
 def measure(grays, rows, cols, rim=None) -> dict:
     """The figures of a set of images, plus ``"per_view"``: each per-view figure's values
-    (mean level, noise, saturation; the corner rate is one found/not per view)."""
+    (mean level, noise over all flat pixels, saturation; the corner rate is one found/not
+    per view), ``"noise_bins"``: each view's :func:`noise_bins`, and ``"level_hist"``: the
+    flat pixels' level distribution over the set (:data:`LEVEL_BINS`, sums to 1)."""
     rim = find_rim(grays) if rim is None else rim
     H, W = grays[0].shape
     y, x = np.mgrid[0:H, 0:W]
@@ -168,14 +222,17 @@ def measure(grays, rows, cols, rim=None) -> dict:
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
     found = [cv2.findChessboardCorners(g, (cols, rows), flags=flags)[0] for g in grays]
     mean = np.mean([g.astype(np.float64) for g in grays], axis=0)
+    bins = [noise_bins(g, ann) for g in grays]
     per = {
         "mean_dn": [float(g[ann].mean()) for g in grays],
-        "noise_dn": [noise_dn(g, ann) for g in grays],
+        "noise_dn": [noise_dn(b) for b in bins],
         "saturated_pct": [float(100 * (g >= 254).mean()) for g in grays],
     }
     return {
         "mean_dn": float(np.mean(per["mean_dn"])),
-        "noise_dn": float(np.median(per["noise_dn"])),
+        "noise_dn": float(np.nanmedian(per["noise_dn"])),
+        "noise_bins": bins,
+        "level_hist": np.sum([b[0] for b in bins], axis=0) / np.sum([b[0] for b in bins]),
         "saturated_pct": float(np.mean(per["saturated_pct"])),
         "rim_10_90_px": rim_width(mean, rim),
         "disc_fraction": float(rim.dead_radius / rim.radius),
@@ -203,14 +260,21 @@ def real_range(grays, figures: dict, seed: int = 0) -> dict:
     interval of found / views (the set's own sampling error); the set-level figures (rim
     width, dark-disc fraction: :func:`calibrate.rim.find_rim` on the set) their min..max
     over ``HALVES`` random halves of the set (the measurement's repeatability), with the
-    whole set's value."""
-    out = {k: (min(v), max(v)) for k, v in figures["per_view"].items()}
+    whole set's value. A half on which find_rim finds no rim (MiniOmni: every half of 8 of
+    15 views; its bright housing needs 10-14) is redrawn one view larger until it does; a
+    subset that finds none measures nothing (its stand-in circle is not the rim)."""
+    out = {k: (float(np.nanmin(v)), float(np.nanmax(v))) for k, v in figures["per_view"].items()}
     out["corners_found_pct"] = wilson(figures["found"], len(grays))
     rng = np.random.default_rng(seed)
     rim_w, disc = [figures["rim_10_90_px"]], [figures["disc_fraction"]]
     for _ in range(HALVES):
-        half = [grays[i] for i in rng.choice(len(grays), (len(grays) + 1) // 2, replace=False)]
-        rim = find_rim(half)
+        for size in range((len(grays) + 1) // 2, len(grays)):  # the least that finds a rim
+            half = [grays[i] for i in rng.choice(len(grays), size, replace=False)]
+            rim = find_rim(half)
+            if rim.found:
+                break
+        if not rim.found:  # no subset found the rim: nothing measured (no stand-in circle)
+            continue
         if rim.dead_radius > 0:
             disc.append(rim.dead_radius / rim.radius)
         w = rim_width(np.mean([g.astype(np.float64) for g in half], axis=0), rim)
@@ -246,19 +310,51 @@ def real_poses(cal, rows, cols, square) -> dict:
 READ_DN, GAIN_DN = 0.8, 0.015
 
 
-def sensor_noise(noise_dn: float, mean_dn: float) -> tuple[float, float]:
-    """(gain_dn, read_noise_dn) whose Poisson-Gaussian noise, at the linear level of
-    ``mean_dn`` (8-bit sRGB) and through the sRGB curve's slope there, is ``noise_dn``: the
-    split of :data:`READ_DN` and :data:`GAIN_DN` scaled by one factor (read x k, gain
-    x k^2)."""
+def _srgb_terms(levels):
+    """Each 8-bit sRGB level's (slope of the encoding in DN per linear DN, linear level in
+    [0, 1]): the sensor's noise at that level in DN is slope x sigma of the linear signal."""
     from omnistereo.dataset.sensor import srgb_decode, srgb_encode
 
-    lin = srgb_decode(mean_dn / 255.0)
+    lin = np.array([srgb_decode(v / 255.0) for v in np.atleast_1d(levels)])
     h = 1e-6
-    slope = float(srgb_encode(np.array(lin + h)) - srgb_encode(np.array(lin - h))) / (2 * h)
-    sigma_lin = math.sqrt(READ_DN**2 + GAIN_DN * 255.0 * lin)  # DN of the linear signal
-    k = noise_dn / (slope * sigma_lin)
-    return GAIN_DN * k * k, READ_DN * k
+    lo = np.maximum(lin - h, 0.0)
+    return (srgb_encode(lin + h) - srgb_encode(lo)) / (lin + h - lo), lin
+
+
+def sensor_noise(levels, sigmas, weights=None) -> tuple[float, float]:
+    """(gain_dn, read_noise_dn) of the Poisson-Gaussian sensor, encoded sRGB and quantized
+    to 8 bits, whose noise best fits the noise ``sigmas`` (DN) measured at the 8-bit levels
+    ``levels`` (DN; ``weights``: each level's weight, e.g. its pixel count; None equal):
+    the variance at a level is slope^2 (read^2 + gain 255 lin) + 1/12 (the quantization's,
+    which a real figure holds), linear in (read^2, gain), fitted by weighted non-negative
+    least squares. One level fixes only the scale: there the split of :data:`READ_DN` and
+    :data:`GAIN_DN` is kept, scaled by one factor (read x k, gain x k^2)."""
+    from scipy.optimize import nnls
+
+    slope, lin = _srgb_terms(levels)
+    v = np.maximum(np.asarray(sigmas, dtype=np.float64) ** 2 - 1.0 / 12.0, 0.0)
+    w = np.ones_like(v) if weights is None else np.asarray(weights, dtype=np.float64)
+    if len(v) == 1:
+        k2 = v[0] / (slope[0] ** 2 * (READ_DN**2 + GAIN_DN * 255.0 * lin[0]))
+        return GAIN_DN * k2, READ_DN * math.sqrt(k2)
+    a = np.stack([slope**2, slope**2 * 255.0 * lin], axis=1) * np.sqrt(w)[:, None]
+    (read2, gain), _res = nnls(a, v * np.sqrt(w))
+    return max(float(gain), 1e-6), math.sqrt(read2)
+
+
+#: levels (DN) at and above which the noise is clipped by the 255 ceiling (not fitted)
+CLIP_DN = 240.0
+
+
+def real_noise_curve(bins) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(levels DN, sigma DN, pixel count) of a set's flat pixels per level bin holding
+    :data:`MATCH_MIN` of them below :data:`CLIP_DN`, pooled over the views
+    (:func:`noise_bins`)."""
+    n = np.sum([b[0] for b in bins], axis=0)
+    s = np.sum([b[1] for b in bins], axis=0)
+    mid = 0.5 * (LEVEL_BINS[1:] + LEVEL_BINS[:-1])
+    ok = (n >= MATCH_MIN) & (mid < CLIP_DN)
+    return mid[ok], IMMERKAER_C * s[ok] / n[ok], n[ok]
 
 
 #: the spec's blur (``blur_sigma_px``, px): its middle widens the rim's ramp
@@ -301,7 +397,7 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
     d["camera"]["mask"]["radius"] += 0.5 * 1.25 * soft
     (tmp / "calib.json").write_text(json.dumps(d))
     got = real_poses(cal, rows, cols, square)
-    gain, read = sensor_noise(real["noise_dn"], real["mean_dn"])
+    gain, read = sensor_noise(*real_noise_curve(real["noise_bins"]))
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
         rows += 1
     (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]
@@ -349,6 +445,11 @@ def main() -> int:
                 name, grays, rows, cols, square, a.samples, a.spp, Path(d), real
             )
             rend = measure(rendered, rrows, cols)
+            # the noise over the levels both sets' flat areas hold (:func:`matched_noise`)
+            real_v, rend_v, _w = matched_noise(real["noise_bins"], rend["noise_bins"])
+            all_real, all_rend = real["noise_dn"], rend["noise_dn"]
+            real["noise_dn"], rend["noise_dn"] = np.nanmedian(real_v), np.nanmedian(rend_v)
+            rng_real["noise_dn"] = (float(np.nanmin(real_v)), float(np.nanmax(real_v)))
             if a.save:
                 a.save.mkdir(parents=True, exist_ok=True)
                 for k, g in enumerate(rendered[:2]):
@@ -359,6 +460,14 @@ def main() -> int:
                 f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views "
                 f"(boards found: real {real['found']}/{len(grays)}, rendered "
                 f"{rend['found']}/{len(rendered)})"
+            )
+            lv = LEVEL_BINS[:-1][_w > 0]
+            print(
+                f"  noise over all flat pixels (unmatched levels): real {all_real:.4f}, rendered "
+                f"{all_rend:.4f} DN; matched over levels {lv.min() if len(lv) else 0:.0f}-"
+                f"{lv.max() + 16 if len(lv) else 0:.0f} DN holding "
+                f"{100 * _w.sum() / sum(b[0].sum() for b in real['noise_bins']):.0f} % of the "
+                "real flat pixels"
             )
             print(f"  {'figure':<20}{'real':>10}{'rendered':>10}   {'this set':<24}{'in':<7}"
                   f"{'real cameras':<24}in")  # fmt: skip
