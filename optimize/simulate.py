@@ -23,6 +23,7 @@ import numpy as np
 
 from optimize.covariance import covariance, covariance_fd, measures
 from optimize.error_model import CameraArrays, point_errors
+from optimize.multi import fused_errors
 from scenes.camera import OmniCamera, cam2world_from_axis, world_to_camera
 from scenes.errors import InputError
 from scenes.outputs import atomic_dir, write_bytes, write_figure, write_json
@@ -52,42 +53,11 @@ def monte_carlo(
     mean_err : (n,) metres, NaN for points not seen by both cameras
     first_err : (n,) metres, the first repetition's errors (one draw per point)
     """
-    if noise not in ("gauss", "uniform"):
-        raise InputError(f"unknown noise {noise!r} (gauss or uniform)")
-    if reps < 1:
-        raise InputError("reps must be >= 1")
-    rng = np.random.default_rng(seed)
-    P = np.asarray(P_world, dtype=float)
-    T = np.asarray(cam2worlds, dtype=float)
-    uv, seen = [], np.ones(len(P), bool)
-    for cam, Ti in zip(cams, T, strict=True):
-        q, ok = cam.project(world_to_camera(Ti, P))
-        uv.append(q)
-        seen &= ok
-    total = np.zeros(len(P))
-    count = np.zeros(len(P))
-    first = None
-    for _ in range(reps):
-        rays = []
-        valid = seen.copy()
-        for cam, Ti, q in zip(cams, T, uv, strict=True):
-            if noise == "gauss":
-                dq = rng.normal(0.0, level, q.shape)
-            else:
-                dq = rng.uniform(-level, level, q.shape)
-            r, ok = cam.unproject(q + dq)
-            valid &= ok
-            rays.append(r @ Ti[:3, :3].T)
-        X, ok, _ = midpoint(T[0, :3, 3], rays[0], T[1, :3, 3], rays[1])
-        valid &= ok
-        err = np.linalg.norm(X - P, axis=1)
-        if first is None:
-            first = np.where(valid, err, np.nan)
-        total += np.where(valid, err, 0.0)
-        count += valid
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = np.where(count > 0, total / count, np.nan)
-    return mean, first
+    if len(cams) != 2:
+        raise InputError("monte_carlo takes two cameras (monte_carlo_n: any number)")
+    # two cameras: the one pair is every point's best pair, so this is monte_carlo_n's
+    # mid-point path, draw for draw
+    return monte_carlo_n(cams, cam2worlds, P_world, "best-pair", noise, level, reps, seed)
 
 
 def cone_rig(positions, region_points, fov_deg: float, size: int):
@@ -345,15 +315,11 @@ def _simulate_rig(rig, P_world, out, noise, level, reps, seed) -> dict:
     cams = rig.omni_cameras()
     T = rig.cam2worlds()
     arr = CameraArrays.from_cameras(cams, T)
-    fusion = (rig.criterion or {}).get("fusion", "best-pair")
-    if len(cams) == 2:
-        mean, _ = monte_carlo(cams, T, P_world, noise, level, reps, seed)
-        E = point_errors(P_world, arr.take(0), arr.take(1))
-    else:
-        from optimize.multi import fused_errors
-
-        mean, _ = monte_carlo_n(cams, T, P_world, fusion, noise, level, reps, seed)
-        E = fused_errors(P_world, arr, fusion)
+    # two cameras: the pair's mid-point against Theorem 2 (best pair, bit for bit; all views
+    # of two rays is the same point and the same E)
+    fusion = (rig.criterion or {}).get("fusion", "best-pair") if len(cams) > 2 else "best-pair"
+    mean, _ = monte_carlo_n(cams, T, P_world, fusion, noise, level, reps, seed)
+    E = fused_errors(P_world, arr, fusion)
     seen = np.isfinite(mean) & np.isfinite(E)
     if not seen.any():
         raise InputError(
