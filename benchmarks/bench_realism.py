@@ -14,13 +14,14 @@ For each set in ``../shared/realdata`` (skipped cleanly when absent): calibrate 
   gain fitted to the set's flat-area noise per level (:func:`real_noise_curve`,
   :func:`sensor_noise`), its soft rim to the set's measured rim
   width (:func:`ramp_width`), its housing to the set's housing level (:func:`housing_level`),
-  ``exposure = 0.65`` for every set; the mask circle extends half the rim's ramp beyond
-  calibrate's (which is the ramp's half-way point).
+  ``exposure = 0.65`` for every set; the calibration's mask circle as calibrate wrote it
+  (the rim's half-way point, where the sensor centres its soft rim).
 
 Then it prints, real against rendered, measured by one code path on both:
 
 * mean level inside the mirror annulus (DN of 255),
-* flat-area noise (DN): Immerkaer's estimator on pixels of low gradient inside the annulus,
+* flat-area noise (DN): Immerkaer's estimator on pixels of low gradient inside the annulus
+  less the rim's 10-90 % width (the edge profile's shoulders are not flat),
   over the level bins both the real and the rendered flat areas hold, weighted by the real
   set's counts there (:func:`matched_noise`: the sensor's noise depends on the level),
 * saturation (% of the frame at >= 254 DN),
@@ -182,9 +183,10 @@ def matched_noise(real_bins, rend_bins) -> tuple[list, list, np.ndarray]:
     return [noise_dn(b, w) for b in real_bins], [noise_dn(b, w) for b in rend_bins], w
 
 
-def rim_width(mean_img, rim) -> float:
-    """10-90 % width (px) of the mean radial profile across the rim, over the azimuths at
-    which the frame holds the profile."""
+def rim_profile(mean_img, rim):
+    """(offsets px, mean radial profile DN) across the rim (-30..30 px from the rim circle,
+    outward positive), over the azimuths at which the frame holds it; None where it holds
+    under 20."""
     H, W = mean_img.shape
     (cx, cy), R = rim.center, rim.radius
     t = np.linspace(0, 2 * np.pi, 720, endpoint=False)
@@ -193,20 +195,42 @@ def rim_width(mean_img, rim) -> float:
     y = cy + (R + s[None, :]) * np.sin(t)[:, None]
     ok = ((x >= 0) & (x <= W - 1) & (y >= 0) & (y <= H - 1)).all(axis=1)
     if ok.sum() < 20:
-        return float("nan")
+        return None
     prof = cv2.remap(
         mean_img.astype(np.float32),
         x[ok].astype(np.float32),
         y[ok].astype(np.float32),
         cv2.INTER_LINEAR,
     ).mean(axis=0)
+    return s, prof
+
+
+def edge_width(s, prof) -> float:
+    """10-90 % width (px) of a profile ``prof`` over offsets ``s`` between its level 20 px
+    inside (``s <= -20``) and 20 px outside (a bright housing: the sign flips)."""
     hi, lo = prof[s <= -20].mean(), prof[s >= 20].mean()
-    f = (prof - lo) / (hi - lo)  # 1 inside, 0 outside (a bright housing: the sign flips)
+    f = (prof - lo) / (hi - lo)  # 1 inside, 0 outside
     above90 = s[f >= 0.9]
     below10 = s[f <= 0.1]
     if not len(above90) or not len(below10):
         return float("nan")
     return float(below10.min() - above90.max()) if below10.min() > above90.max() else 0.0
+
+
+def rim_width(mean_img, rim) -> float:
+    """10-90 % width (px) of the mean radial profile across the rim (:func:`rim_profile`)."""
+    got = rim_profile(mean_img, rim)
+    return float("nan") if got is None else edge_width(*got)
+
+
+def rim_levels(mean_img, rim) -> tuple[float, float]:
+    """(inside, outside) levels (DN) of the mean radial profile 20-30 px either side of the
+    rim (:func:`rim_profile`; NaN where the frame holds too little of it)."""
+    got = rim_profile(mean_img, rim)
+    if got is None:
+        return float("nan"), float("nan")
+    s, prof = got
+    return float(prof[s <= -20].mean()), float(prof[s >= 20].mean())
 
 
 def measure(grays, rows, cols, rim=None) -> dict:
@@ -222,7 +246,10 @@ def measure(grays, rows, cols, rim=None) -> dict:
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
     found = [cv2.findChessboardCorners(g, (cols, rows), flags=flags)[0] for g in grays]
     mean = np.mean([g.astype(np.float64) for g in grays], axis=0)
-    bins = [noise_bins(g, ann) for g in grays]
+    rim_w = rim_width(mean, rim)
+    # the noise away from the rim's edge profile too (its shoulders are not flat areas)
+    flat_ann = ann & (r < rim.radius - 3 - (rim_w if np.isfinite(rim_w) else 0.0))
+    bins = [noise_bins(g, flat_ann) for g in grays]
     per = {
         "mean_dn": [float(g[ann].mean()) for g in grays],
         "noise_dn": [noise_dn(b) for b in bins],
@@ -234,7 +261,8 @@ def measure(grays, rows, cols, rim=None) -> dict:
         "noise_bins": bins,
         "level_hist": np.sum([b[0] for b in bins], axis=0) / np.sum([b[0] for b in bins]),
         "saturated_pct": float(np.mean(per["saturated_pct"])),
-        "rim_10_90_px": rim_width(mean, rim),
+        "rim_10_90_px": rim_w,
+        "rim_levels": rim_levels(mean, rim),
         "disc_fraction": float(rim.dead_radius / rim.radius),
         "corners_found_pct": float(100 * np.mean(found)),
         "found": int(np.sum(found)),
@@ -361,12 +389,30 @@ def real_noise_curve(bins) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 BLUR_SIGMA = (0.4, 0.9)
 
 
-def ramp_width(rim_10_90: float) -> float:
-    """``rim_soft_px`` (the ramp's own 10-90 % width) whose ramp, blurred by the middle of
-    :data:`BLUR_SIGMA` (a Gaussian's 10-90 % width is 2.563 sigma; widths add in
-    quadrature, to first order), measures ``rim_10_90`` px."""
-    g = 2.563 * float(np.mean(BLUR_SIGMA))
-    return math.sqrt(max(rim_10_90**2 - g * g, 0.0))
+def ramp_width(rim_10_90: float, inside_dn: float, outside_dn: float) -> float:
+    """``rim_soft_px`` (the soft rim's own 10-90 % width in the linear signal: a Gaussian
+    edge) whose edge between the linear levels of ``inside_dn`` and ``outside_dn`` (8-bit
+    sRGB), blurred by the middle of :data:`BLUR_SIGMA` (two Gaussians' sigmas add in
+    quadrature) and sRGB-encoded as the sensor writes it, measures ``rim_10_90`` px in DN
+    (:func:`edge_width`; the encoding stretches the dark side); 0 where the blur alone is
+    as wide."""
+    from scipy.optimize import brentq
+    from scipy.special import erfc
+
+    from omnistereo.dataset.sensor import EDGE_10_90, srgb_decode, srgb_encode
+
+    li, lo = srgb_decode(inside_dn / 255.0), srgb_decode(outside_dn / 255.0)
+    s = np.arange(-30.0, 30.25, 0.25)
+    blur = float(np.mean(BLUR_SIGMA))
+
+    def width(soft):
+        sig = math.hypot(soft / EDGE_10_90, blur)
+        lin = lo + (li - lo) * 0.5 * erfc(s / (sig * math.sqrt(2.0)))
+        return edge_width(s, 255.0 * srgb_encode(lin)) - rim_10_90
+
+    if width(0.0) >= 0.0:
+        return 0.0
+    return float(brentq(width, 0.0, 40.0, xtol=1e-3))
 
 
 def housing_level(grays, rim) -> float:
@@ -389,13 +435,10 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
     from omnistereo.cli import main
 
     cal = calibrate(grays, rows, cols, square)
-    soft = ramp_width(real["rim_10_90_px"])
-    d = cal.to_dict()
-    # calibrate's mask circle is the rim's half-way point (find_rim), while the sensor's
-    # soft rim is a ramp of 1.25 x rim_soft_px that ends at the mask circle: the mirror
-    # images the scene half a ramp beyond the measured rim
-    d["camera"]["mask"]["radius"] += 0.5 * 1.25 * soft
-    (tmp / "calib.json").write_text(json.dumps(d))
+    soft = ramp_width(real["rim_10_90_px"], *real["rim_levels"])
+    # the calibration as calibrate wrote it: its mask circle is the rim's half-way point
+    # (find_rim), where the sensor's soft rim (a defocused step) is centred
+    (tmp / "calib.json").write_text(json.dumps(cal.to_dict()))
     got = real_poses(cal, rows, cols, square)
     gain, read = sensor_noise(*real_noise_curve(real["noise_bins"]))
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row

@@ -16,6 +16,7 @@ import pytest
 from omnistereo.cli import main
 from omnistereo.dataset.frame import circle_of, real_frame_entry, rim_m
 from omnistereo.dataset.scene import scene_of_sample
+from omnistereo.dataset.sensor import rim_valid_radius
 from omnistereo.dataset.spec import parse_spec, spec_from_wire, spec_hash, spec_wire
 from scenes.camera import MeiCamera
 from scenes.inputs import read_toml
@@ -156,7 +157,8 @@ k1 = [-0.03, 0.03]
 def test_frame_dataset_sample_is_consistent(tmp_path):
     """A rendered sample on a real frame: the image is the frame's size, black outside the
     housing ring, the valid mask is the camera's (mirror circle cut by the frame, body disc
-    out), labels lie inside it, and the saved intrinsics put the centre where the circle is."""
+    out, the soft rim's band out), labels lie inside it, and the saved intrinsics put the
+    centre where the circle is."""
     out = tmp_path / "D"
     assert main(["dataset", str(_frame_spec(tmp_path)), "--out", str(out), "--limit", "2",
                  "--no-progress"]) == 0  # fmt: skip
@@ -177,7 +179,10 @@ def test_frame_dataset_sample_is_consistent(tmp_path):
         img = cv2.imread(str(s0 / f"{e.name}.png"), cv2.IMREAD_UNCHANGED)
         assert img.shape[:2] == (150, 200)
         valid = cv2.imread(str(s0 / lab["valid"]), cv2.IMREAD_UNCHANGED) == 255
-        assert np.array_equal(valid, cam.valid_mask())
+        # the camera's mask less the soft rim's band (the housing blends in by > 10 %)
+        rv = rim_valid_radius(labels["sensor"], circ)
+        assert rv < circ.radius - 1.0
+        assert np.array_equal(valid, cam.valid_mask() & (circ.radius_map() <= rv))
         assert valid[0].any() and valid[-1].any()  # the frame cuts the circle top and bottom
         r = circ.radius_map()
         assert np.all(img[r > circ.radius + 6.5] == 0)  # beyond the housing ring: black
@@ -441,6 +446,7 @@ def test_real_camera_example_small(tmp_path):
     text = text.replace("rim_px = [300.0, 320.0]", "rim_px = [75.0, 80.0]")
     text = text.replace("[[-25.0, 25.0], [-12.0, 12.0]]", "[[-6.0, 6.0], [-3.0, 3.0]]")
     text = text.replace("spp = 16", "spp = 2").replace("min_square_px = 4.0", "")
+    text = text.replace("rim_soft_px = [7.5, 15.0]", "rim_soft_px = [1.9, 3.75]")  # a quarter
     out = tmp_path / "R"
     argv = ["dataset", str(_write(tmp_path, text)), "--out", str(out), "--limit", "1"]
     assert main([*argv, "--no-progress"]) == 0
@@ -453,7 +459,10 @@ def test_real_camera_example_small(tmp_path):
         jpg = cv2.imread(str(d / f"{e.name}.jpg"), cv2.IMREAD_UNCHANGED)
         assert png.shape == jpg.shape == (150, 200)
         valid = cv2.imread(str(d / f"{e.name}_valid.png"), cv2.IMREAD_UNCHANGED) > 0
-        assert valid[0].any() and valid[-1].any()
+        mask = e.camera().valid_mask()
+        assert mask[0].any() and mask[-1].any()  # the frame cuts the circle top and bottom
+        # the valid pixels: the mask less the soft rim's band
+        assert not (valid & ~mask).any() and (mask & ~valid).any()
         circ = circle_of(e.camera())
         ring = circ.radius_map() > circ.radius + 3
         level = labels["sensor"]["housing_dn"]

@@ -5,13 +5,14 @@ only, small images."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from omnistereo.dataset.frame import Circle
-from omnistereo.dataset.sensor import apply_sensor, quantize, srgb_decode
+from omnistereo.dataset.sensor import apply_sensor, quantize, srgb_decode, srgb_encode
 from tests.tolerances import TOL
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
@@ -111,13 +112,19 @@ def test_ramp_width_measures_the_rim_width_asked_for(bench, want):
     circle = Circle(W, W, c, c, R)
     inside = circle.inside()
     img = np.where(inside, 0.3, 0.0)
-    p = _params(1e-9, 1e-9, rim_soft_px=bench.ramp_width(want), housing_dn=20.0)
+    inside_dn = 255.0 * float(srgb_encode(np.array(0.3)))
+    soft = bench.ramp_width(want, inside_dn, 20.0)
+    p = _params(1e-9, 1e-9, rim_soft_px=soft, housing_dn=20.0)
     p.update(blur_sigma_px=blur, housing_width_px=1000.0, noise_sigma=0.0, photons=None)
     x = apply_sensor(img, p, np.random.default_rng(0), inside, circle)
     dn = quantize(x, "srgb", 8).astype(np.float64)
     got = bench.rim_width(dn, Rim((c, c), R, 0.0, True))
     assert got == pytest.approx(want, abs=TOL["realism_rim_px"])
-    assert bench.ramp_width(want) < want  # the blur's share taken off
+    # the blur's share taken off, the encoding's stretch of the dark side too
+    assert soft < math.sqrt(want**2 - (2.563 * blur) ** 2)
+    assert bench.rim_levels(dn, Rim((c, c), R, 0.0, True)) == pytest.approx(
+        (inside_dn, 20.0), abs=0.5
+    )
 
 
 def test_wilson_interval_is_the_score_interval(bench):

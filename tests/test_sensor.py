@@ -12,7 +12,14 @@ import pytest
 
 from omnistereo.cli import main
 from omnistereo.dataset import Dataset
-from omnistereo.dataset.sensor import LUMA, apply_sensor, sensor_params
+from omnistereo.dataset.frame import Circle
+from omnistereo.dataset.sensor import (
+    EDGE_10_90,
+    LUMA,
+    apply_sensor,
+    rim_valid_radius,
+    sensor_params,
+)
 from omnistereo.dataset.spec import SensorSection, parse_spec
 from scenes.errors import InputError
 
@@ -65,27 +72,42 @@ def test_monochrome_jpeg_dataset(tmp_path):
     assert Dataset(out)[0]["images"]["cam0"].shape == (96, 96)
 
 
-def test_soft_rim_and_housing_ring():
-    """A flat scene fades to the housing level over the stated 10-90 % width inside the rim;
-    the ring holds the housing level out to its width, black beyond."""
-    W = 200
-    s = SensorSection(rim_soft_px=12.0, housing_dn=25.0, housing_width_px=8.0)
+def test_soft_rim_is_a_defocused_step_centred_on_the_rim():
+    """A flat scene inside the rim circle and the housing ring outside it, blurred across the
+    rim: the linear signal's 10-90 % width is the stated one, its half-way point is the rim
+    circle (where find_rim and a calibration's mask put it), the ring holds the housing level
+    and is black beyond; far inside, the scene is untouched. The valid radius is where the
+    scene's weight is 90 %."""
+    W, R, hw = 320, 100.0, 40.0
+    c = (W - 1) / 2
+    circle = Circle(W, W, c, c, R)
+    s = SensorSection(rim_soft_px=12.0, housing_dn=25.0, housing_width_px=hw)
     p = sensor_params(np.random.default_rng(0), s)
-    inside = np.hypot(*(np.mgrid[0:W, 0:W] - (W - 1) / 2)) <= W / 2
-    x = apply_sensor(np.full((W, W, 3), 0.6), p, np.random.default_rng(1), inside)
-    r = np.hypot(*(np.mgrid[0:W, 0:W] - (W - 1) / 2)).ravel()
+    x = apply_sensor(np.full((W, W, 3), 0.6), p, np.random.default_rng(1), circle.inside(), circle)
+    r = circle.radius_map().ravel()
     v = x[..., 0].ravel()
-    order = np.argsort(r)
-    r, v = r[order], v[order]
     lo, hi = 25 / 255, 0.6
     frac = (v - lo) / (hi - lo)
-    sel = r <= W / 2
-    r90 = r[sel][frac[sel] >= 0.9].max()
-    r10 = r[sel][frac[sel] >= 0.1].max()
+    sig = 12.0 / EDGE_10_90
+    band = np.abs(r - R) < 3 * sig
+    # the scene's weight against the radius, fitted as a line through the 10-90 % part
+    mid = band & (frac > 0.1) & (frac < 0.9)
+    slope, icpt = np.polyfit(r[mid], frac[mid], 1)
+    half = (0.5 - icpt) / slope
+    assert half == pytest.approx(R, abs=0.5)
+    r90 = r[band][np.argmin(np.abs(frac[band] - 0.9))]
+    r10 = r[band][np.argmin(np.abs(frac[band] - 0.1))]
     assert r10 - r90 == pytest.approx(12.0, abs=1.0)
-    ring = (r > W / 2 + 0.5) & (r <= W / 2 + 8)
-    assert np.allclose(v[ring], lo) and np.all(v[r > W / 2 + 8] == 0)
-    assert np.allclose(v[r < W / 2 - 20], hi)
-    # not stated: the hard edge on black, as before
+    ring = (r > R + 4 * sig) & (r < R + hw - 4 * sig)
+    assert np.allclose(v[ring], lo, atol=1e-4)  # the Gaussian tail beyond 4 sigma: 3e-5
+    assert np.all(v[r > R + hw + 4 * sig + 1] == 0)
+    assert np.allclose(v[r < R - 5 * sig - 1], hi)
+    # the valid radius: 90 % scene (the 10-90 % band's inner end)
+    rv = rim_valid_radius(p, circle)
+    near = np.abs(r - rv) < 0.5
+    assert np.median(frac[near]) == pytest.approx(0.9, abs=0.02)
+    # not stated: the hard 1 px edge on black, as before
+    inside = np.hypot(*(np.mgrid[0:W, 0:W] - (W - 1) / 2)) <= W / 2
     y = apply_sensor(np.full((W, W, 3), 0.6), sensor_params(None, SensorSection()), None, inside)
     assert np.all(y[inside] == 0.6) and np.all(y[~inside] == 0)
+    assert rim_valid_radius(sensor_params(None, SensorSection()), circle) == R

@@ -21,7 +21,7 @@ Files of a sample (``<cam>`` = camera name):
 ``<cam>_position.exr``      world position of the hit, metres
 ``<cam>_normal.exr``        world shading normal
 ``<cam>_<aov>.npy``         with ``npy``: each AOV above also as a float32 ``.npy`` (numpy alone)
-``<cam>_valid.png``         with a camera body or a calibrated camera: 255 on the valid pixels
+``<cam>_valid.png``         with a body, a calibrated camera or a soft rim: 255 on the valid pixels
 ``<cam>_instance.png``      16-bit instance id: 0 walls/nothing, boards and props as in
                             ``labels.json``, 65535 where a pixel's samples hit different shapes
 ``labels.json``             the render contract's labels plus board poses, props, room, lighting,
@@ -45,7 +45,7 @@ import numpy as np
 
 from omnistereo.dataset.frame import circle_of, hardware_label
 from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
-from omnistereo.dataset.sensor import _rim, apply_sensor, quantize
+from omnistereo.dataset.sensor import _rim, apply_sensor, quantize, rim_valid_radius
 from omnistereo.dataset.spec import (
     AOV_OUTPUTS,
     MIXED_ID,
@@ -249,17 +249,34 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None
     return np.clip(out, 0, MIXED_ID).astype(np.uint16)
 
 
-def valid_mask(entry) -> np.ndarray:
+def valid_mask(entry, sensor: dict | None = None) -> np.ndarray:
     """(H, W) bool: pixel centres inside the rim whose rays leave the viewpoint past the
     camera's body (:meth:`scenes.rig.CameraEntry.rays`: the blind cone is the one rule); a
-    calibrated camera: inside its mask."""
+    calibrated camera: inside its mask. A soft rim (``sensor``'s ``rim_soft_px``) takes
+    off the band where the housing blends into the scene by more than 10 %
+    (:func:`omnistereo.dataset.sensor.rim_valid_radius`)."""
     cam = entry.camera()
     if isinstance(cam, MeiCamera):  # its mask: the mirror circle less the body's disc
-        return cam.valid_mask()
-    W = cam.image_size
-    v, u = np.mgrid[0:W, 0:W]
-    _, _, ok = entry.rays(np.stack([u.ravel(), v.ravel()], 1).astype(float), cam)
-    return ok.reshape(W, W) & _rim(W)
+        ok = cam.valid_mask()
+    else:
+        W = cam.image_size
+        v, u = np.mgrid[0:W, 0:W]
+        _, _, ok = entry.rays(np.stack([u.ravel(), v.ravel()], 1).astype(float), cam)
+        ok = ok.reshape(W, W) & _rim(W)
+    if sensor is not None and sensor.get("rim_soft_px", 0.0) > 0:
+        circle = circle_of(cam)
+        ok = ok & (circle.radius_map() <= rim_valid_radius(sensor, circle))
+    return ok
+
+
+def has_valid_mask(entry, sensor: dict) -> bool:
+    """Whether a camera's samples carry ``<cam>_valid.png``: it has a body, a real frame or
+    a soft rim (else every pixel inside the rim is valid)."""
+    return (
+        entry.body is not None
+        or isinstance(entry.camera(), MeiCamera)
+        or sensor.get("rim_soft_px", 0.0) > 0
+    )
 
 
 def corner_spacing(vis, board) -> dict:
@@ -344,9 +361,10 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         cam = e.camera()
         circle = circle_of(cam)
         real = isinstance(cam, MeiCamera)  # a real frame: the mask is never the whole image
-        if e.body is not None or real:
+        has_valid = has_valid_mask(e, sc["sensor"])
+        if has_valid:
             files[camera_files(e.name)["valid"]] = encode_png(
-                np.where(valid_mask(e), 255, 0).astype(np.uint8), rgb=False
+                np.where(valid_mask(e, sc["sensor"]), 255, 0).astype(np.uint8), rgb=False
             )
         sig = apply_sensor(
             r.image,
@@ -383,7 +401,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 if e.body is not None
                 else {}
             ),
-            **({"valid": fn["valid"]} if real else {}),
+            **({"valid": fn["valid"]} if has_valid else {}),
             # a designed camera on a real frame: what it is built from
             **(
                 {"hardware": hardware_label(hardware[e.name])}

@@ -129,23 +129,68 @@ def apply_sensor(img: np.ndarray, p: dict, rng, inside: np.ndarray, circle=None)
     return x
 
 
+#: a Gaussian edge's 10-90 % width over its sigma (2 x 1.2816)
+EDGE_10_90 = 2.5631
+
+#: the scene's least weight in a valid pixel near a soft rim (the rim's 10-90 % band's inner
+#: end: pixels the housing blends into by more than 10 % are not valid)
+RIM_VALID_WEIGHT = 0.9
+
+
+def rim_sigma(p: dict) -> float:
+    """The soft rim's Gaussian sigma (px) from its stated 10-90 % width (0: a hard edge)."""
+    return float(p.get("rim_soft_px", 0.0)) / EDGE_10_90
+
+
+def rim_valid_radius(p: dict, circle) -> float:
+    """Pixels further than this from the circle's centre are not valid (px): the soft rim's
+    band where the scene's weight falls below :data:`RIM_VALID_WEIGHT` (the circle's radius
+    for a hard rim)."""
+    from scipy.special import ndtri
+
+    sig = rim_sigma(p)
+    return circle.radius - (float(ndtri(RIM_VALID_WEIGHT)) * sig if sig > 0 else 0.0)
+
+
 def _rim_and_housing(x, p, inside, circle):
-    """The scene faded to the housing level inside the rim over ``rim_soft_px`` (a linear
-    ramp of 1.25 x that width ending at the rim: its 10-90 % width is ``rim_soft_px``) and
-    the housing ring outside the rim; returns (signal, pixels kept by the noise steps)."""
+    """The mirror's edge as a defocused step between the scene inside the rim circle and the
+    housing ring outside it (``housing_dn`` out to ``housing_width_px``, black beyond): with
+    ``rim_soft_px`` (the 10-90 % width; sigma = width / 2.563) the scene's weight falls as a
+    Gaussian edge, Phi((R - r) / sigma), half-way on the rim circle (where
+    :func:`calibrate.rim.find_rim` and a calibration's mask put it), and the ring's weight
+    rises as its complement. A stated approximation: the scene is not blurred (its texture
+    and noise stay as rendered), and beyond the rim, where nothing is rendered, it is the
+    scene's value 1.5 px inside the rim on the same radius. Returns (signal, pixels kept by
+    the noise steps)."""
+    import cv2
+    from scipy.special import ndtr
+
     R = circle.radius
     r = circle.radius_map()
-    level = p.get("housing_dn", 0.0) / 255.0
+    level = p.get("housing_dn", 0.0) / 255.0 if "housing_dn" in p else 0.0
     if p.get("encoding") == "srgb":  # the stated 8-bit level is the encoded image's
         level = srgb_decode(level)
-    w = 1.25 * p.get("rim_soft_px", 0.0)
-    s = np.clip((R - r) / w, 0.0, 1.0) if w > 0 else inside.astype(float)
-    s = np.where(inside, s, 0.0)
+    hw = p.get("housing_width_px", 0.0) if "housing_dn" in p else 0.0
+    sig = rim_sigma(p)
+    if sig <= 0:  # the hard edge
+        ring = (r <= R + hw) & ~inside
+        w_scene, w_ring = inside.astype(float), ring.astype(float)
+        keep = inside | ring
+    else:
+        w_scene = ndtr((R - r) / sig)
+        w_ring = ndtr((r - R) / sig) - ndtr((r - R - hw) / sig)
+        keep = inside | (r <= R + max(hw, 4.0 * sig))
+        out = keep & ~inside  # the scene extended outward along its radius
+        if out.any():
+            yy, xx = np.mgrid[0 : circle.height, 0 : circle.width]
+            k = (R - 1.5) / np.maximum(r, 1e-9)
+            mu = (circle.cx + (xx - circle.cx) * k).astype(np.float32)
+            mv = (circle.cy + (yy - circle.cy) * k).astype(np.float32)
+            ext = cv2.remap(x.astype(np.float32), mu, mv, cv2.INTER_LINEAR)
+            x = np.where(out[..., None] if x.ndim == 3 else out, ext, x)
     if x.ndim == 3:
-        s = s[..., None]
-    ring = r <= R + p.get("housing_width_px", 0.0) if "housing_dn" in p else inside
-    x = x * s + level * (1.0 - s) * (ring if x.ndim == 2 else ring[..., None])
-    return x, ring | inside
+        w_scene, w_ring = w_scene[..., None], w_ring[..., None]
+    return x * w_scene + level * w_ring, keep
 
 
 @lru_cache(maxsize=8)

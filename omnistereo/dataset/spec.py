@@ -240,9 +240,10 @@ class SensorSection(_S):
     gain_dn: Range | None = None
     read_noise_dn: Range | None = None
     monochrome: bool = False  # one channel (Rec. 709 luma of the radiance), 1-channel images
-    #: the mirror's edge as real frames show it: the scene fades to the housing over
-    #: ``rim_soft_px`` (10-90 % width, px) inside the rim; a housing ring of ``housing_dn``
-    #: (8-bit DN) ``housing_width_px`` wide outside it (None: a hard 1 px edge on black)
+    #: the mirror's edge as real frames show it: a defocused step between the scene and the
+    #: housing, ``rim_soft_px`` (10-90 % width, px) wide, half-way on the rim circle; a
+    #: housing ring of ``housing_dn`` (8-bit DN) ``housing_width_px`` wide outside it (None:
+    #: a hard 1 px edge on black)
     rim_soft_px: Range | None = None
     housing_dn: Range | None = None
     housing_width_px: Range = 0.0
