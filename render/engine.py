@@ -221,6 +221,7 @@ def render_camera(
     *,
     walls: tuple | None = None,
     extra_shapes: dict | None = None,
+    more=None,
     **kw,
 ) -> CameraRender:
     """Render one camera of a rig (the Mitsuba variant must be set already).
@@ -233,6 +234,10 @@ def render_camera(
     walls : ``(lo, hi)`` corners of a room box, or None
     extra_shapes : Mitsuba shape dicts (name -> dict) in world coordinates; mesh mode moves
         them into its render frame (``to_world`` premultiplied)
+    more : optional ``more(images) -> bool``: while it says True for the images rendered so
+        far, another round of the same scene at ``spp`` (seed :func:`round_seed`) is
+        rendered; the image is the rounds' mean, ``spp`` their total, the AOVs the first
+        round's (exact per pixel)
     """
     import mitsuba as mi
 
@@ -247,10 +252,24 @@ def render_camera(
     mi.render(scene, spp=req["spp"], seed=seed)
     layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
     names = _shape_ids(scene) if "shape_index" in aovs else None
-    seconds = time.perf_counter() - t0
-    r = _unpack(layers, cam.valid_mask(), mode, aovs, names, seconds)
+    inside = cam.valid_mask()
+    r = _unpack(layers, inside, mode, aovs, names, 0.0)
     r.spp = req["spp"]
+    if more is not None:  # further rounds of the loaded scene, averaged
+        images = [r.image]
+        while more(images):
+            mi.render(scene, spp=req["spp"], seed=round_seed(seed, len(images)))
+            layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
+            images.append(_unpack(layers, inside, mode, (), None, 0.0).image)
+        r.image = np.mean(np.stack(images), axis=0, dtype=np.float64).astype(np.float32)
+        r.spp *= len(images)
+    r.seconds = time.perf_counter() - t0
     return r
+
+
+def round_seed(seed: int, k: int) -> int:
+    """The render seed of round ``k`` of :func:`render_camera`'s ``more`` (0: ``seed``)."""
+    return int((seed + k * 0x9E3779B9) % 2**32)
 
 
 def _shape_ids(scene) -> tuple[str, ...]:

@@ -157,6 +157,22 @@ BAD_SPECS = [
     ("bad texture", '[dataset]\nsamples = 2\n[scene]\ntextures = ["marble"]\n', "textures"),
     ("bad lighting", '[dataset]\nsamples = 2\n[lighting]\nmode = "sun"\n', "mode"),
     ("not toml", "[dataset\n", "spec.toml"),
+    (
+        "path_noise with emitter lighting",
+        "[dataset]\nsamples = 2\n[lighting]\npath_noise = 0.05\n",
+        "path_noise applies to mode = 'path'",
+    ),
+    (
+        "max_spp under two rounds",
+        '[dataset]\nsamples = 2\nspp = 16\n[lighting]\nmode = "path"\npath_noise = 0.05\n'
+        "max_spp = 24\n",
+        "at least twice",
+    ),
+    (
+        "path_noise zero",
+        '[dataset]\nsamples = 2\n[lighting]\nmode = "path"\npath_noise = 0\n',
+        "path_noise",
+    ),
 ]
 
 

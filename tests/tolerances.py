@@ -93,4 +93,9 @@ TOL = {
     # profile is sampled every 0.25 px)
     "realism_noise_rel": 0.03,
     "realism_rim_px": 0.5,
+    # path_noise (issue 16 item 5): the median relative error against a 16x reference over
+    # what the stated noise predicts (relative; measured 0.6 % and 9 % on the two cameras;
+    # the estimate is a median of per-pixel spreads from a few rounds, and path-tracing
+    # errors are not normal)
+    "path_noise_rel": 0.2,
 }

@@ -45,7 +45,7 @@ import numpy as np
 
 from omnistereo.dataset.frame import circle_of, hardware_label
 from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
-from omnistereo.dataset.sensor import _rim, apply_sensor, quantize, rim_valid_radius
+from omnistereo.dataset.sensor import LUMA, _rim, apply_sensor, quantize, rim_valid_radius
 from omnistereo.dataset.spec import (
     AOV_OUTPUTS,
     MIXED_ID,
@@ -296,6 +296,47 @@ def corner_spacing(vis, board) -> dict:
     return out
 
 
+#: the least radiance (luma) a pixel's mean needs to count as lit in the noise estimate
+LIT_LUMA = 1e-4
+
+
+def mc_noise(images) -> float:
+    """The relative standard error of the mean of ``images`` (rounds of one render, each
+    (H, W, 3) radiance, luma): per pixel the rounds' variance over the squared mean, its
+    median over the lit pixels (:data:`LIT_LUMA`) corrected for the few rounds it comes
+    from, over the rounds; inf with one round or none lit."""
+    if len(images) < 2:
+        return float("inf")
+    y = np.stack([np.asarray(i, dtype=np.float64) @ np.array(LUMA) for i in images])
+    m = y.mean(axis=0)
+    lit = m > LIT_LUMA
+    if not lit.any():
+        return float("inf")
+    from scipy.stats import chi2
+
+    # the median of a per-pixel variance from n rounds is sigma^2 x median(chi2(n-1)) / (n-1):
+    # corrected, so that few rounds do not understate the noise (two: by a third)
+    n = len(images)
+    rel2 = y.var(axis=0, ddof=1)[lit] / m[lit] ** 2
+    return float(np.sqrt(np.median(rel2) * (n - 1) / chi2.median(n - 1) / n))
+
+
+def noise_rounds(target: float, max_spp: int, spp: int):
+    """``render_camera``'s ``more``: another round while the rounds' :func:`mc_noise` is
+    above ``target`` and another round keeps within ``max_spp`` (at least two rounds: one
+    has no spread to measure). Its ``.got`` holds {spp, rounds, noise} at the end."""
+
+    def more(images) -> bool:
+        got = mc_noise(images)
+        more.got = {"spp": int(spp * len(images)), "rounds": len(images), "noise": got}
+        if len(images) < 2:
+            return True
+        return got > target and (len(images) + 1) * spp <= max_spp
+
+    more.got = None
+    return more
+
+
 def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> dict[str, bytes]:
     """Render sample ``index`` of ``spec`` (a :class:`Spec` or its canonical JSON) and return
     its files, ``meta.json`` included. A pure function of (spec, index)."""
@@ -319,6 +360,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
     n_l, light_power, light_state = sc["lights"]
     files: dict[str, bytes] = {}
     cams_labels = {}
+    path_noise: dict[str, dict] = {}
     for k, e in enumerate(rig.cameras):
         shapes = world.room_shell(
             lo,
@@ -347,6 +389,13 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 )
             else:
                 shapes.update(world.prop_shapes(props, lighting, sc["wall_brightness"]))
+        more = None
+        if spec.lighting.path_noise is not None:
+            more = noise_rounds(
+                spec.lighting.path_noise,
+                spec.lighting.max_spp,
+                scn.effective_spp(spec.dataset.spp),
+            )
         r = render_camera(
             e,
             [] if lighting == "path" else boards,
@@ -357,7 +406,10 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             integrator=lighting,
             max_depth=spec.lighting.max_depth if lighting == "path" else None,
             aovs=aovs,
+            more=more,
         )
+        if more is not None:
+            path_noise[e.name] = more.got
         cam = e.camera()
         circle = circle_of(cam)
         real = isinstance(cam, MeiCamera)  # a real frame: the mask is never the whole image
@@ -475,6 +527,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             "mode": mode,
             "sampler": scn.DEFAULT_SAMPLER,
             "integrator": lighting,
+            **({"path_noise": path_noise} if path_noise else {}),
         },
         "instance_ids": {
             "0": "room, lights or nothing",

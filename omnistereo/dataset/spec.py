@@ -216,9 +216,17 @@ class LightingSection(_S):
     light_size: tuple[Num, Num] = (0.1, 0.25)
     #: windows: bright panels in the side walls, part of the one light mesh (``power``)
     windows: IntRange = 0
+    #: ``path`` mode: the Monte Carlo noise a sample is rendered to, the relative standard
+    #: error of a pixel's radiance (median over the lit pixels); rounds of ``spp`` samples
+    #: are added until the estimate (from the rounds' spread) is at most this, or
+    #: ``max_spp`` is reached (None: one round of ``spp``)
+    path_noise: float | None = Field(default=None, gt=0.0, le=1.0)
+    max_spp: Int = Field(default=1024, ge=1, le=65536)
 
     @model_validator(mode="after")
     def _ok(self):
+        if self.path_noise is not None and self.mode != "path":
+            raise ValueError("path_noise applies to mode = 'path' (emitter renders are noise-free)")
         _check_range(self.lights, "lights", 0, 16)
         _check_range(self.power, "power", 0.0, 1e6)
         _check_range(self.light_size, "light_size", 0.001, 0.5)
@@ -349,6 +357,16 @@ class Spec(_S):
     #: filled by :func:`load_spec` for ``rig.file`` / ``rig.room``: the rig every sample uses
     fixed_rig: dict | None = None
     layout_version: Int = LAYOUT_VERSION
+
+    @model_validator(mode="after")
+    def _rounds(self):
+        if self.lighting.path_noise is not None and self.lighting.max_spp < 2 * self.dataset.spp:
+            raise ValueError(
+                f"lighting.max_spp ({self.lighting.max_spp}) must be at least twice "
+                f"dataset.spp ({self.dataset.spp}): path_noise measures the spread of two "
+                "rounds or more"
+            )
+        return self
 
 
 # --- spec reading, hashing -----------------------------------------------------------------
@@ -534,7 +552,13 @@ LATER_KEYS = {
         "min_square_px": None,
         "hands": 0.0,
     },
-    ("lighting",): {"visible_lights": False, "light_size": [0.1, 0.25], "windows": 0},
+    ("lighting",): {
+        "visible_lights": False,
+        "light_size": [0.1, 0.25],
+        "windows": 0,
+        "path_noise": None,
+        "max_spp": 1024,
+    },
     ("sensor",): {
         "exposure": 1.0,
         "gain_dn": None,
