@@ -69,7 +69,7 @@ RIG = ROOT / "scenes" / "examples" / "dataset-calibration-rig.json"
 SPEC = """
 [dataset]
 samples = {n}
-seed = 3
+seed = {seed}
 spp = {spp}
 outputs = ["png8"]
 [rig]
@@ -89,7 +89,7 @@ distance = [{d0:.4f}, {d1:.4f}]
 near = [{d0:.4f}, {d1:.4f}]
 min_cameras = 1
 rim_fraction = [{f0:.4f}, {f1:.4f}]
-clearance = 0.0
+clearance = 0.05
 tilt_deg = [{t0:.2f}, {t1:.2f}]
 [lighting]
 mode = "emitter"
@@ -319,11 +319,10 @@ def real_poses(cal, rows, cols, square) -> dict:
     radius, and the board's tilt from facing the camera (degrees), each (min, max) over the
     calibrated views."""
     cam = cal.camera
-    local = np.array([(cols - 1) / 2 * square, (rows - 1) / 2 * square, 0.0])
     dist, frac, tilt = [], [], []
     for p in np.asarray(cal.poses, dtype=float).reshape(-1, 6):
         R = cv2.Rodrigues(p[:3])[0]
-        c = R @ local + p[3:]
+        c = p[3:]  # the board's centre: calibrate's board frame is centred on it
         uv, _ok = cam.project(c[None])
         dist.append(np.linalg.norm(c))
         frac.append(np.hypot(uv[0, 0] - cal.rim.center[0], uv[0, 1] - cal.rim.center[1]))
@@ -425,7 +424,7 @@ def housing_level(grays, rim) -> float:
     return float(np.median(m[ring])) if ring.any() else float("nan")
 
 
-def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
+def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict, seed=3, cal=None):
     """Calibrate the real set, then render ``n`` samples of its board with that calibration
     for each camera of the rig, each sample's board placed for its reference camera
     (:func:`omnistereo.dataset.scene.calibration_role`) over the real captures' own ranges
@@ -434,7 +433,7 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
     camera's view of the same board is incidental, often a few px a square)."""
     from omnistereo.cli import main
 
-    cal = calibrate(grays, rows, cols, square)
+    cal = calibrate(grays, rows, cols, square) if cal is None else cal
     soft = ramp_width(real["rim_10_90_px"], *real["rim_levels"])
     # the calibration as calibrate wrote it: its mask circle is the rim's half-way point
     # (find_rim), where the sensor's soft rim (a defocused step) is centred
@@ -445,14 +444,14 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
         rows += 1
     (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]
     text = SPEC.format(
-        n=n, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows,
+        n=n, seed=seed, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows,
         cols=cols, square=square, d0=d0, d1=d1, f0=f0, f1=f1, t0=t0, t1=t1,
         soft=soft, housing=housing_level(grays, cal.rim),
         gain=gain, read=read, b0=BLUR_SIGMA[0], b1=BLUR_SIGMA[1],
     )  # fmt: skip
-    spec = tmp / f"{name}.toml"
+    spec = tmp / f"{name}-{seed}.toml"
     spec.write_text(text)
-    out = tmp / name
+    out = tmp / f"{name}-{seed}"
     if main(["dataset", str(spec), "--out", str(out), "--no-progress"]) != 0:
         raise SystemExit(f"{name}: the dataset failed")
     rig = load_rig(RIG)
@@ -465,16 +464,68 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict):
     return cal, views, rows
 
 
+KEYS = ("mean_dn", "noise_dn", "saturated_pct", "rim_10_90_px", "disc_fraction",
+        "corners_found_pct")  # fmt: skip
+
+
+def compare(name, grays, rows, cols, square, real, rng_real, cal, samples, spp, seed, tmp, save):
+    """One rendered set against the real one: prints the table, returns {figure: (in this
+    set's range, in the real cameras' range)}."""
+    cal, rendered, rrows = render_like(
+        name, grays, rows, cols, square, samples, spp, tmp, real, seed=seed, cal=cal
+    )
+    rend = measure(rendered, rrows, cols)
+    # the noise over the levels both sets' flat areas hold (:func:`matched_noise`)
+    real_v, rend_v, _w = matched_noise(real["noise_bins"], rend["noise_bins"])
+    all_real, all_rend = real["noise_dn"], rend["noise_dn"]
+    real = {**real, "noise_dn": float(np.nanmedian(real_v))}
+    rend["noise_dn"] = float(np.nanmedian(rend_v))
+    rng_real = {**rng_real, "noise_dn": (float(np.nanmin(real_v)), float(np.nanmax(real_v)))}
+    if save:
+        save.mkdir(parents=True, exist_ok=True)
+        for k, g in enumerate(rendered[:2]):
+            cv2.imwrite(str(save / f"{name}-{seed}-{k}.png"), g)
+    c = cal.camera
+    print(
+        f"\n{name}, seed {seed}: {len(grays)} real views {grays[0].shape[::-1]}, calibrated xi "
+        f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views "
+        f"(boards found: real {real['found']}/{len(grays)}, rendered "
+        f"{rend['found']}/{len(rendered)})"
+    )
+    lv = LEVEL_BINS[:-1][_w > 0]
+    print(
+        f"  noise over all flat pixels (unmatched levels): real {all_real:.4f}, rendered "
+        f"{all_rend:.4f} DN; matched over levels {lv.min() if len(lv) else 0:.0f}-"
+        f"{lv.max() + 16 if len(lv) else 0:.0f} DN holding "
+        f"{100 * _w.sum() / sum(b[0].sum() for b in real['noise_bins']):.0f} % of the "
+        "real flat pixels"
+    )
+    print(f"  {'figure':<20}{'real':>10}{'rendered':>10}   {'this set':<24}{'in':<7}"
+          f"{'real cameras':<24}in")  # fmt: skip
+    out = {}
+    for k in KEYS:
+        lo, hi = rng_real[k]
+        wide = ISSUE_RANGE.get(k, (lo, hi))
+        wlo, whi = min(lo, wide[0]), max(hi, wide[1])
+        own, ok = lo <= rend[k] <= hi, wlo <= rend[k] <= whi
+        out[k] = (own, ok)
+        print(
+            f"  {k:<20}{real[k]:>10.4f}{rend[k]:>10.4f}   [{lo:9.4f}, {hi:9.4f}]  "
+            f"{own!s:<7}[{wlo:9.4f}, {whi:9.4f}]  {ok}"
+        )
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=default_root())
     ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--spp", type=int, default=8)
+    ap.add_argument("--seed", type=int, default=3, help="the rendered dataset's seed (first)")
+    ap.add_argument("--seeds", type=int, default=1, help="render this many seeds from --seed")
     ap.add_argument("--save", type=Path, help="also write the rendered images' first two here")
     a = ap.parse_args()
-    keys = ("mean_dn", "noise_dn", "saturated_pct", "rim_10_90_px", "disc_fraction",
-            "corners_found_pct")  # fmt: skip
-    verdicts, own_all = [], []
+    tally = {}  # (set, figure) -> [(own, real cameras)] over the seeds
     with tempfile.TemporaryDirectory() as d:
         for name in SETS:
             got = load_set(a.root, name)
@@ -484,52 +535,23 @@ def main() -> int:
             _paths, grays, rows, cols, square = got
             real = measure(grays, rows, cols)
             rng_real = real_range(grays, real)
-            cal, rendered, rrows = render_like(
-                name, grays, rows, cols, square, a.samples, a.spp, Path(d), real
-            )
-            rend = measure(rendered, rrows, cols)
-            # the noise over the levels both sets' flat areas hold (:func:`matched_noise`)
-            real_v, rend_v, _w = matched_noise(real["noise_bins"], rend["noise_bins"])
-            all_real, all_rend = real["noise_dn"], rend["noise_dn"]
-            real["noise_dn"], rend["noise_dn"] = np.nanmedian(real_v), np.nanmedian(rend_v)
-            rng_real["noise_dn"] = (float(np.nanmin(real_v)), float(np.nanmax(real_v)))
-            if a.save:
-                a.save.mkdir(parents=True, exist_ok=True)
-                for k, g in enumerate(rendered[:2]):
-                    cv2.imwrite(str(a.save / f"{name}-{k}.png"), g)
-            c = cal.camera
-            print(
-                f"\n{name}: {len(grays)} real views {grays[0].shape[::-1]}, calibrated xi "
-                f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views "
-                f"(boards found: real {real['found']}/{len(grays)}, rendered "
-                f"{rend['found']}/{len(rendered)})"
-            )
-            lv = LEVEL_BINS[:-1][_w > 0]
-            print(
-                f"  noise over all flat pixels (unmatched levels): real {all_real:.4f}, rendered "
-                f"{all_rend:.4f} DN; matched over levels {lv.min() if len(lv) else 0:.0f}-"
-                f"{lv.max() + 16 if len(lv) else 0:.0f} DN holding "
-                f"{100 * _w.sum() / sum(b[0].sum() for b in real['noise_bins']):.0f} % of the "
-                "real flat pixels"
-            )
-            print(f"  {'figure':<20}{'real':>10}{'rendered':>10}   {'this set':<24}{'in':<7}"
-                  f"{'real cameras':<24}in")  # fmt: skip
-            for k in keys:
-                lo, hi = rng_real[k]
-                wide = ISSUE_RANGE.get(k, (lo, hi))
-                wlo, whi = min(lo, wide[0]), max(hi, wide[1])
-                own, ok = lo <= rend[k] <= hi, wlo <= rend[k] <= whi
-                verdicts.append(ok)
-                own_all.append(own)
-                print(
-                    f"  {k:<20}{real[k]:>10.4f}{rend[k]:>10.4f}   [{lo:9.4f}, {hi:9.4f}]  "
-                    f"{own!s:<7}[{wlo:9.4f}, {whi:9.4f}]  {ok}"
-                )
-    if verdicts:
-        print(
-            f"\nevery rendered figure within the real range (real cameras): {all(verdicts)}; "
-            f"within its own set's range: {sum(own_all)} of {len(own_all)}"
-        )
+            cal = calibrate(grays, rows, cols, square)
+            for seed in range(a.seed, a.seed + a.seeds):
+                res = compare(name, grays, rows, cols, square, real, rng_real, cal,
+                              a.samples, a.spp, seed, Path(d), a.save)  # fmt: skip
+                for k, v in res.items():
+                    tally.setdefault((name, k), []).append(v)
+    if tally:
+        runs = len(next(iter(tally.values())))
+        own = sum(v[0] for vs in tally.values() for v in vs)
+        wide = sum(v[1] for vs in tally.values() for v in vs)
+        n = sum(len(vs) for vs in tally.values())
+        print(f"\nover {runs} seed(s) from {a.seed}: figures within their own set's range "
+              f"{own} of {n}, within the real cameras' range {wide} of {n}")  # fmt: skip
+        if runs > 1:
+            for (name, k), vs in tally.items():
+                print(f"  {name:<10}{k:<20} own {sum(v[0] for v in vs)}/{runs}, "
+                      f"real cameras {sum(v[1] for v in vs)}/{runs}")  # fmt: skip
     return 0
 
 

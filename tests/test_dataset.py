@@ -8,6 +8,7 @@ from __future__ import annotations
 import filecmp
 import importlib.util
 import json
+import math
 import os
 import signal
 import subprocess
@@ -526,3 +527,24 @@ def test_example_specs_validate():
         spec = load_spec(EXAMPLES / name)
         assert spec.dataset.samples >= 100
     assert load_spec(EXAMPLES / "dataset-calibration.toml").fixed_rig is not None
+
+
+def test_board_gap_is_the_distance_to_the_board_rectangle():
+    """The placements' camera clearance: the distance to the board itself (border included),
+    not to its circumscribed sphere, so near calibration views at real distances are allowed."""
+    from omnistereo.dataset.scene import board_gap
+    from scenes.targets import Checkerboard
+
+    b = Checkerboard("b", 5, 6, 0.1, (1.0, 2.0, 1.5), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))
+    right, up, n = b.frame()
+    hw, hh = b.board_half_size
+    c = np.array(b.center)
+    assert board_gap(b, [c + 0.15 * n]) == pytest.approx(0.15)  # in front: the plane
+    assert board_gap(b, [c + 0.15 * n + 0.9 * hw * right]) == pytest.approx(0.15)
+    assert board_gap(b, [c + (hw + 0.3) * right]) == pytest.approx(0.3)  # beside the edge
+    corner = c + hw * right + hh * up
+    assert board_gap(b, [corner + 0.3 * right + 0.4 * n]) == pytest.approx(0.5)
+    # the nearest of several points; inside the sphere but 0.15 m from the board
+    assert math.hypot(hw, hh) > 0.15
+    far = c + 5.0 * n
+    assert board_gap(b, [far, c - 0.15 * n]) == pytest.approx(0.15)

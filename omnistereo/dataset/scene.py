@@ -242,7 +242,7 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Check
                 for o in boards
             ):
                 continue
-            if np.min(np.linalg.norm(P - center, axis=1)) < r_b + bs.clearance:
+            if board_gap(b, P) < bs.clearance:
                 continue
             m = len(seen_whole(rig, [*boards, b], hardware=hardware)[b.name])
             if m > best_n:
@@ -252,6 +252,17 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Check
         if best is not None:
             boards.append(best)
     return boards
+
+
+def board_gap(b: Checkerboard, P) -> float:
+    """The least distance (m) from the points ``P`` (n, 3) (the cameras' viewpoints) to the
+    board's rectangle (its white border included)."""
+    right, up, n = b.frame()
+    X = np.asarray(P, dtype=float).reshape(-1, 3) - np.asarray(b.center, dtype=float)
+    hw, hh = b.board_half_size
+    dx = np.maximum(np.abs(X @ right) - hw, 0.0)
+    dy = np.maximum(np.abs(X @ up) - hh, 0.0)
+    return float(np.min(np.sqrt(dx * dx + dy * dy + (X @ n) ** 2)))
 
 
 def _pose_ok(b: Checkerboard, boards, P, lo, hi, clearance: float = 0.2) -> bool:
@@ -266,7 +277,7 @@ def _pose_ok(b: Checkerboard, boards, P, lo, hi, clearance: float = 0.2) -> bool
         for o in boards
     ):
         return False
-    return bool(np.min(np.linalg.norm(P - c, axis=1)) >= r_b + clearance)
+    return board_gap(b, P) >= clearance
 
 
 def calibration_role(rig: Rig, index: int) -> tuple[str, bool]:

@@ -145,7 +145,7 @@ class BoardsSection(_S):
     placement: Literal["random", "calibration"] = "random"
     near: Range = (0.6, 1.2)  # calibration: distance of a one-camera board from its camera
     rim_fraction: Range = (0.25, 0.85)  # calibration: image radius / rim radius of its centre
-    #: least gap (metres) between a board's circumscribed sphere and every camera
+    #: least distance (metres) from every camera's viewpoint to the board (border included)
     clearance: Num = Field(default=0.2, ge=0.0, le=10.0)
     #: least corner spacing in pixels for a camera to count as seeing a board (None: any);
     #: a board that fewer than its cameras see so is flagged (corners closer are unresolvable)
