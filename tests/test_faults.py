@@ -22,7 +22,10 @@ ROOT = Path(__file__).resolve().parents[1]
 ROOM = ROOT / "scenes" / "examples" / "paper-room.toml"
 
 #: seconds after the start at which a run is killed (import, render, write phases; on this
-#: 2-core machine a render here takes ~2.5 s, an evaluate ~6 s)
+#: 2-core machine a render here takes ~1.2-2.5 s, an evaluate ~6 s, longer under load). Once
+#: a run has ended on its own before its kill time, the later times cannot interrupt a run
+#: either: the loop stops there and that run, a complete one after the killed ones, is the
+#: test's last run (its result and the temporaries it removed are checked as the final run's)
 RENDER_KILL_AFTER = (0.5, 1.5, 2.0, 2.5, 3.0, 4.0)
 EVALUATE_KILL_AFTER = (1.0, 4.0, 7.0)
 
@@ -68,7 +71,9 @@ def _no_visible_temporaries(parent: Path, allowed: set[str]) -> None:
     assert all(n.startswith(".") for n in extra), extra
 
 
-def _kill_run(argv, after: float, sig: int) -> int:
+def _kill_run(argv, after: float, sig: int) -> bool:
+    """Run the CLI, send ``sig`` after ``after`` seconds; True if it was sent (False: the run
+    had ended on its own, exit 0)."""
     p = subprocess.Popen(
         [sys.executable, "-m", "omnistereo.cli", *map(str, argv)],
         stdout=subprocess.DEVNULL,
@@ -76,11 +81,15 @@ def _kill_run(argv, after: float, sig: int) -> int:
         text=True,
         cwd=ROOT,
     )
+    killed = False
     try:
         p.wait(timeout=after)
     except subprocess.TimeoutExpired:
         p.send_signal(sig)
+        killed = True
     _, err = p.communicate(timeout=120)
+    if not killed:
+        assert (p.returncode, err) == (0, ""), (p.returncode, err)
     if sig in (signal.SIGINT, signal.SIGTERM):
         # a signal Python sees: exit 0 (it came after the work) or 1 with our one line; never
         # a traceback, an abort (-6: a native thread pool at interpreter exit) or a silent
@@ -89,7 +98,7 @@ def _kill_run(argv, after: float, sig: int) -> int:
             p.returncode,
             err,
         )
-    return p.returncode
+    return killed
 
 
 @pytest.fixture(scope="module")
@@ -115,19 +124,23 @@ def test_killed_render_leaves_the_earlier_or_the_new_result_whole(render_refs, t
         shutil.rmtree(out, ignore_errors=True)
         shutil.copytree(render_refs / "s0", out)
         argv = ["render", render_refs / "rig.json", "--spp", "32", "--seed", "1", "--out", out]
-        _kill_run(argv, after, sig)
+        killed = _kill_run(argv, after, sig)
         now = _tree(out)
         assert now in (old, new), f"killed after {after} s: a mixed directory"
         outcomes.append("old" if now == old else "new")
         labels = json.loads((out / "labels.json").read_text())
         assert labels["render"]["seed"] == (0 if now == old else 1)
         _no_visible_temporaries(tmp_path, {"o"})
+        if not killed:  # ended before `after`: so would every later run (see RENDER_KILL_AFTER)
+            break
     print(f"render killed by {signal.Signals(sig).name} at {RENDER_KILL_AFTER} s: {outcomes}")
     assert outcomes[0] == "old"  # killed while starting: the test did interrupt a run
-    if sig != signal.SIGKILL:  # a signal Python sees: the run cleaned up after itself
-        assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
-    # the next complete run removes what the killed ones left
-    _cli("render", render_refs / "rig.json", "--spp", "32", "--seed", "1", "--out", out)
+    if killed:
+        if sig != signal.SIGKILL:  # a signal Python sees: the run cleaned up after itself
+            assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
+        # the next complete run removes what the killed ones left
+        _cli("render", render_refs / "rig.json", "--spp", "32", "--seed", "1", "--out", out)
+    # else the last run above was that complete run
     assert _tree(out) == new
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
@@ -163,14 +176,17 @@ def test_killed_evaluate_leaves_the_earlier_or_the_new_result_whole(evaluate_ref
         shutil.copytree(evaluate_refs / "s0", out)
         before = _tree(out)
         argv = ["evaluate", evaluate_refs / "rig.json", "--spp", "8", "--seed", "1", "--out", out]
-        _kill_run(argv, after, sig)
+        killed = _kill_run(argv, after, sig)
         untouched = _tree(out) == before
         assert untouched or _evaluate_whole(out, evaluate_refs / "s1", 1), f"after {after} s"
         outcomes.append("old" if untouched else "new")
         _no_visible_temporaries(tmp_path, {"o"})
+        if not killed:  # ended before `after`: the complete run after the killed ones
+            break
     print(f"evaluate killed by {sig.name} at {EVALUATE_KILL_AFTER} s: {outcomes}")
     assert outcomes[0] == "old"
-    _cli("evaluate", evaluate_refs / "rig.json", "--spp", "8", "--seed", "1", "--out", out)
+    if killed:  # else the last run above was the complete one
+        _cli("evaluate", evaluate_refs / "rig.json", "--spp", "8", "--seed", "1", "--out", out)
     assert _evaluate_whole(out, evaluate_refs / "s1", 1)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
 
