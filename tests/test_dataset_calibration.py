@@ -70,8 +70,40 @@ def test_calibration_placement_refuses_ranges():
             parse_spec(d, "t")
 
 
+def _shared_calibrate(monkeypatch):
+    """``calibrate.intrinsics.calibrate`` computed once per distinct call: `calibrate` and
+    `calibrate-rig` are given the same left images (same paths, arguments and pixels), so
+    the rig's left camera starts from the very fit the `calibrate` command made (calibrate
+    is deterministic: its threads do independent items). Returns the list of reused keys."""
+    import copy
+    import hashlib
+    import inspect
+
+    import calibrate.intrinsics as ci
+    import calibrate.stereo as cs
+
+    real, done, hits = ci.calibrate, {}, []
+    sig = inspect.signature(real)
+
+    def shared(images, *args, **kw):
+        pix = tuple(hashlib.sha256(np.ascontiguousarray(im).tobytes()).hexdigest() for im in images)
+        call = sig.bind(images, *args, **kw)
+        call.apply_defaults()
+        key = (pix, repr({k: v for k, v in call.arguments.items() if k != "images"}))
+        if key in done:
+            hits.append(key)
+        else:
+            done[key] = real(images, *args, **kw)
+        return copy.deepcopy(done[key])
+
+    monkeypatch.setattr(ci, "calibrate", shared)
+    monkeypatch.setattr(cs, "calibrate", shared)
+    return hits
+
+
 @pytest.mark.slow
-def test_calibrate_and_calibrate_rig_on_the_example(tmp_path, capsys):
+def test_calibrate_and_calibrate_rig_on_the_example(tmp_path, capsys, monkeypatch):
+    hits = _shared_calibrate(monkeypatch)
     spec = _small_spec(tmp_path)
     out = tmp_path / "C"
     assert main(["dataset", str(spec), "--out", str(out), "--limit", str(SAMPLES)]) == 0
@@ -99,6 +131,7 @@ def test_calibrate_and_calibrate_rig_on_the_example(tmp_path, capsys):
     argv += ["--board", board, "--square", sq]
     capsys.readouterr()
     assert main([*argv, "--out", str(rig_out)]) == 0
+    assert len(hits) == 1  # the rig's left camera: the fit `calibrate` made above
     text = capsys.readouterr().out
     assert "warning" not in text
     got = json.loads(rig_out.read_text())
