@@ -461,10 +461,13 @@ def test_bounds_refused_before_work():
 
 
 # ------------------------------------------------------------------ the command and its files
+PAGE_ARGS = ("--sensor-mm", "6.4", "--spp", "4")
+
+
 @pytest.fixture(scope="module")
 def page(tmp_path_factory):
     out = tmp_path_factory.mktemp("preview") / "P"
-    rc = main(["preview", str(PAPER), "--out", str(out), "--sensor-mm", "6.4", "--spp", "4"])
+    rc = main(["preview", str(PAPER), "--out", str(out), *PAGE_ARGS])
     assert rc == 0
     return out
 
@@ -493,10 +496,11 @@ def test_preview_writes_page_json_and_figures(page):
     assert not list(page.parent.glob(".P.*")), "no temporaries or locks left"
 
 
-def test_same_seed_same_bytes(tmp_path):
-    a, b = tmp_path / "a", tmp_path / "b"
-    for d in (a, b):
-        assert main(["preview", str(PAPER), "--out", str(d), "--no-render"]) == 0
+def test_same_seed_same_bytes(page, tmp_path):
+    """The shared page made again with its arguments (the rendered views included): every
+    file the same bytes."""
+    a, b = page, tmp_path / "b"
+    assert main(["preview", str(PAPER), "--out", str(b), *PAGE_ARGS]) == 0
     names = sorted(p.name for p in a.iterdir())
     assert names == sorted(p.name for p in b.iterdir())
     for n in names:
