@@ -420,15 +420,19 @@ def _check_report_html(out, rep):
     assert set(rep["curves"]) == set(per_key(rep["first_order"]))
 
 
-def test_failed_study_leaves_the_earlier_result_whole(tmp_path, monkeypatch):
+def test_failed_study_leaves_the_earlier_result_whole(study_a, tmp_path, monkeypatch):
+    """The earlier result: the shared study's output (a whole tolerance result, copied)."""
+    import shutil
+
     from omnistereo.cli import main
     from omnistereo.commands import tolerance as cmd
 
     rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
     out = tmp_path / "out"
     argv = ["tolerance", str(rig), "--step", "0.5", "--trials", "0", "--out", str(out)]
-    assert main(argv) == 0
+    shutil.copytree(study_a[1], out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert "tolerance.json" in before and "report.html" in before
 
     def boom(rep):
         raise RuntimeError("disk on fire")
