@@ -16,12 +16,20 @@ import pytest
 from calibrate.synth import render_views, ring_poses
 from scenes.camera import MeiCamera, ValidMask
 from tests.browser import broken_images, offline_tab
+from tests.calibrate_memo import share_calibrations
 
 ROWS, COLS, SQ = 6, 9, 0.06
 
 
 @pytest.fixture(scope="module")
-def calibrated(tmp_path_factory):
+def fits():
+    """The module's calibration fits: the tests that calibrate :func:`calibrated`'s images
+    again (a failing report, the twin) reuse its fit (tests/calibrate_memo.py)."""
+    return {}
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory, fits):
     """A small real-style set (480 x 360, distortion, camera body) calibrated by the CLI with
     --report; returns (folder, argv image paths, CALIB dict, report dict)."""
     from omnistereo.cli import main
@@ -40,7 +48,9 @@ def calibrated(tmp_path_factory):
         paths.append(p)
     out, rep = d / "calib.json", d / "report"
     argv = ["calibrate", *map(str, paths), "--board", f"{ROWS}x{COLS}", "--square", str(SQ)]
-    assert main([*argv, "--out", str(out), "--report", str(rep)]) == 0
+    with pytest.MonkeyPatch.context() as mp:
+        share_calibrations(mp, fits)
+        assert main([*argv, "--out", str(out), "--report", str(rep)]) == 0
     return (
         d,
         paths,
@@ -127,7 +137,7 @@ def test_bad_report_refused_before_any_work(case, noise_views, tmp_path, capfd):
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
 
 
-def test_failure_while_writing_the_report_leaves_neither(calibrated, tmp_path, monkeypatch):
+def test_failure_while_writing_the_report_leaves_neither(calibrated, fits, tmp_path, monkeypatch):
     """The calibration and its report are committed together (all or nothing): a write that
     fails in the report leaves no CALIB.json either."""
     import omnistereo.calibration_report as R
@@ -138,11 +148,12 @@ def test_failure_while_writing_the_report_leaves_neither(calibrated, tmp_path, m
         raise OutputFault("disk full (simulated)")
 
     monkeypatch.setattr(R, "render_html", broken)
+    hits = share_calibrations(monkeypatch, fits)
     _d, paths, _cal, _rep = calibrated
     out, rep = tmp_path / "calib.json", tmp_path / "report"
     rc = main(["calibrate", *map(str, paths), "--board", f"{ROWS}x{COLS}", "--square", str(SQ),
                "--out", str(out), "--report", str(rep)])  # fmt: skip
-    assert rc == 1
+    assert rc == 1 and len(hits) == 1  # the fixture's fit, then the report failed
     assert not out.exists() and not rep.exists()
     assert not list(tmp_path.iterdir())  # no temporaries left either
 
@@ -183,7 +194,7 @@ def test_projection_sigma_is_the_covariance_propagated():
 
 
 @pytest.mark.slow
-def test_digital_twin_lands_on_the_detected_corners(calibrated, tmp_path):
+def test_digital_twin_lands_on_the_detected_corners(calibrated, fits, tmp_path, monkeypatch):
     """Issue 17.6 on the synthetic set: each used view rendered through the fitted camera at
     its fitted pose (Mitsuba, omni_mei); the render's corners lie on the detected ones within
     the calibration's rms, view by view, and the overlays are written."""
@@ -192,11 +203,12 @@ def test_digital_twin_lands_on_the_detected_corners(calibrated, tmp_path):
 
     if not {"llvm_ad_rgb", "cuda_ad_rgb"} & set(available_variants()):
         pytest.skip("no JIT Mitsuba variant here (the twin renders in analytic mode)")
+    hits = share_calibrations(monkeypatch, fits)
     _d, paths, _cal, _rep = calibrated
     out, rep = tmp_path / "calib.json", tmp_path / "report"
     rc = main(["calibrate", *map(str, paths), "--board", f"{ROWS}x{COLS}", "--square", str(SQ),
                "--out", str(out), "--report", str(rep), "--twin"])  # fmt: skip
-    assert rc == 0
+    assert rc == 0 and len(hits) == 1  # the fixture's fit, its twin rendered here
     data = json.loads((rep / "calibration_report.json").read_text())
     cal = json.loads(out.read_text())
     tw = data["twin"]

@@ -19,6 +19,7 @@ from omnistereo.dataset.scene import calibration_role, scene_of_sample
 from omnistereo.dataset.spec import load_spec, parse_spec
 from scenes.errors import InputError
 from scenes.rig import load_rig
+from tests.calibrate_memo import share_calibrations
 from tests.tolerances import TOL
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,40 +71,10 @@ def test_calibration_placement_refuses_ranges():
             parse_spec(d, "t")
 
 
-def _shared_calibrate(monkeypatch):
-    """``calibrate.intrinsics.calibrate`` computed once per distinct call: `calibrate` and
-    `calibrate-rig` are given the same left images (same paths, arguments and pixels), so
-    the rig's left camera starts from the very fit the `calibrate` command made (calibrate
-    is deterministic: its threads do independent items). Returns the list of reused keys."""
-    import copy
-    import hashlib
-    import inspect
-
-    import calibrate.intrinsics as ci
-    import calibrate.stereo as cs
-
-    real, done, hits = ci.calibrate, {}, []
-    sig = inspect.signature(real)
-
-    def shared(images, *args, **kw):
-        pix = tuple(hashlib.sha256(np.ascontiguousarray(im).tobytes()).hexdigest() for im in images)
-        call = sig.bind(images, *args, **kw)
-        call.apply_defaults()
-        key = (pix, repr({k: v for k, v in call.arguments.items() if k != "images"}))
-        if key in done:
-            hits.append(key)
-        else:
-            done[key] = real(images, *args, **kw)
-        return copy.deepcopy(done[key])
-
-    monkeypatch.setattr(ci, "calibrate", shared)
-    monkeypatch.setattr(cs, "calibrate", shared)
-    return hits
-
-
 @pytest.mark.slow
 def test_calibrate_and_calibrate_rig_on_the_example(tmp_path, capsys, monkeypatch):
-    hits = _shared_calibrate(monkeypatch)
+    # calibrate-rig's left camera: the fit the calibrate command made on the same images
+    hits = share_calibrations(monkeypatch)
     spec = _small_spec(tmp_path)
     out = tmp_path / "C"
     assert main(["dataset", str(spec), "--out", str(out), "--limit", str(SAMPLES)]) == 0
