@@ -6,6 +6,7 @@ circle. See docs/architecture.md, "Layout"."""
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -52,17 +53,21 @@ def _files(package: str) -> list[Path]:
     return sorted((ROOT / package).rglob("*.py"))
 
 
-GRAPH = {
-    str(f.relative_to(ROOT)): _imports(f)
-    for pkg in PACKAGES
-    for f in _files(pkg)
-    if "examples" not in f.parts
-}
+@functools.cache
+def _graph() -> dict:
+    """{file: the modules it imports} of every package file (parsed when a test first asks,
+    not at collection: every xdist worker collects this module)."""
+    return {
+        str(f.relative_to(ROOT)): _imports(f)
+        for pkg in PACKAGES
+        for f in _files(pkg)
+        if "examples" not in f.parts
+    }
 
 
 def _breaks(package: str, forbidden) -> list[str]:
     bad = []
-    for rel, mods in GRAPH.items():
+    for rel, mods in _graph().items():
         if not rel.startswith(package + "/"):
             continue
         for m in sorted(mods):
@@ -116,7 +121,7 @@ def _find_cycle(edges: dict) -> list:
 
 def test_command_layer_has_no_circle():
     """Module-level and lazy imports between omnistereo modules form a DAG."""
-    mods = {_modname(ROOT / rel): deps for rel, deps in GRAPH.items() if rel.startswith("omni")}
+    mods = {_modname(ROOT / rel): deps for rel, deps in _graph().items() if rel.startswith("omni")}
     edges = {m: {d for d in deps if d in mods and d != m} for m, deps in mods.items()}
     assert len(edges) > 10 and any(edges.values())  # the graph was read
     cycle = _find_cycle(edges)
