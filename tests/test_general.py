@@ -38,18 +38,25 @@ def room(**over):
 
 # ------------------------------------------------------------------ cones
 def _brute_cap(u):
+    """The smallest cap holding the unit vectors ``u``, by trying every cap through two of them
+    (their mid-direction) and through three (the normal of their plane): all candidates at
+    once, as numpy arrays (the same arithmetic as a loop over the pairs and triples)."""
     best = np.inf
-    for a, b in itertools.combinations(range(len(u)), 2):
-        x = u[a] + u[b]
-        x /= np.linalg.norm(x)
-        if (u @ x >= x @ u[a] - 1e-9).all():
-            best = min(best, math.acos(np.clip(x @ u[a], -1, 1)))
-    for a, b, c in itertools.combinations(range(len(u)), 3):
-        x = np.cross(u[b] - u[a], u[c] - u[a])
-        x /= np.linalg.norm(x)
-        x *= np.sign(x @ u[a])
-        if (u @ x >= x @ u[a] - 1e-9).all():
-            best = min(best, math.acos(np.clip(x @ u[a], -1, 1)))
+    a, b = np.array(list(itertools.combinations(range(len(u)), 2))).T
+    x = u[a] + u[b]
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    c = np.einsum("kj,kj->k", x, u[a])
+    ok = (x @ u.T >= c[:, None] - 1e-9).all(axis=1)
+    if ok.any():
+        best = min(best, float(np.arccos(np.clip(c[ok], -1, 1)).min()))
+    a, b, t = np.array(list(itertools.combinations(range(len(u)), 3))).T
+    x = np.cross(u[b] - u[a], u[t] - u[a])
+    x /= np.linalg.norm(x, axis=1, keepdims=True)
+    x *= np.sign(np.einsum("kj,kj->k", x, u[a]))[:, None]
+    c = np.einsum("kj,kj->k", x, u[a])
+    ok = (x @ u.T >= c[:, None] - 1e-9).all(axis=1)
+    if ok.any():
+        best = min(best, float(np.arccos(np.clip(c[ok], -1, 1)).min()))
     return best
 
 
