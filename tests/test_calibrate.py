@@ -171,10 +171,11 @@ def test_evaluate_closes_the_loop_on_the_example_room(tmp_path, variant):
     assert rep["error_3d_m"]["max"] < 0.01
     p = rep["points"][0]
     assert {"board", "row", "col", "measured", "truth", "predicted_E"} <= set(p)
-    # Table III setting: +-5 px noise, seeded: same seed, same numbers
+    # Table III setting: +-5 px noise, seeded: same seed, same numbers (at 4 spp: the noise is
+    # 100 times the detection error; measured 3D error max 22.71 cm at 4 spp, 22.75 at 16)
     for k in (1, 2):
         assert (
-            main([*argv[:-2], "--out", str(tmp_path / f"n{k}"), "--noise-px", "5", "--spp", "16"])
+            main([*argv[:-2], "--out", str(tmp_path / f"n{k}"), "--noise-px", "5", "--spp", "4"])
             == 0
         )
     a, b = (json.loads((tmp_path / f"n{k}" / "report.json").read_text()) for k in (1, 2))
