@@ -19,6 +19,7 @@ from omnistereo.dataset.scene import calibration_role, scene_of_sample
 from omnistereo.dataset.spec import load_spec, parse_spec
 from scenes.errors import InputError
 from scenes.rig import load_rig
+from tests.calibrate_memo import share_calibrations
 from tests.tolerances import TOL
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,7 +72,9 @@ def test_calibration_placement_refuses_ranges():
 
 
 @pytest.mark.slow
-def test_calibrate_and_calibrate_rig_on_the_example(tmp_path, capsys):
+def test_calibrate_and_calibrate_rig_on_the_example(tmp_path, capsys, monkeypatch):
+    # calibrate-rig's left camera: the fit the calibrate command made on the same images
+    hits = share_calibrations(monkeypatch)
     spec = _small_spec(tmp_path)
     out = tmp_path / "C"
     assert main(["dataset", str(spec), "--out", str(out), "--limit", str(SAMPLES)]) == 0
@@ -99,6 +102,7 @@ def test_calibrate_and_calibrate_rig_on_the_example(tmp_path, capsys):
     argv += ["--board", board, "--square", sq]
     capsys.readouterr()
     assert main([*argv, "--out", str(rig_out)]) == 0
+    assert len(hits) == 1  # the rig's left camera: the fit `calibrate` made above
     text = capsys.readouterr().out
     assert "warning" not in text
     got = json.loads(rig_out.read_text())
