@@ -153,8 +153,21 @@ def projection_sigma(cal, step_px: float = 8.0):
     return xs, ys, sig.reshape(len(ys), len(xs))
 
 
+def residual_stats(pairs):
+    """(residuals (n, 2) of every view's corners, NaN where unused; their median norm; the
+    magnification of the views' and of the field's residual arrows: a median arrow ~3 and
+    ~4 px) from :func:`_reprojected`'s pairs."""
+    res = np.concatenate([o - p for o, p in pairs]) if pairs else np.zeros((0, 2))
+    norms = np.linalg.norm(res, axis=1)
+    med = float(np.nanmedian(norms)) if np.isfinite(norms).any() else 0.0
+    mag_view = float(np.clip(3.0 / max(med, 1e-3), 1.0, 200.0))
+    mag_field = float(np.clip(4.0 / max(med, 1e-3), 1.0, 400.0))
+    return res, med, mag_view, mag_field
+
+
 def _figures(res, sigma_grid, size):
-    """The residual histogram against its Gaussian and the uncertainty map (matplotlib)."""
+    """The residual histogram against its Gaussian and (``sigma_grid`` not None:
+    :func:`projection_sigma`'s grid) the uncertainty map (matplotlib)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -176,6 +189,8 @@ def _figures(res, sigma_grid, size):
     ax.legend(fontsize=8)
     fig.tight_layout()
     figs["residuals.png"] = fig
+    if sigma_grid is None:
+        return figs, sd
     xs, ys, sig = sigma_grid
     fig, ax = plt.subplots(figsize=(7.0, 7.0 * size[1] / size[0] + 0.6), dpi=100)
     finite = np.isfinite(sig)
@@ -195,11 +210,7 @@ def report_data(cal, gray, names, rows, cols, square, twin: bool = False):
     ``gray`` the images in the order of ``names`` (as the views name them); ``twin``: also
     the digital-twin check (:mod:`omnistereo.calibration_twin`: a Mitsuba render per view)."""
     pairs = _reprojected(cal, rows, cols, square)
-    res = np.concatenate([o - p for o, p in pairs]) if pairs else np.zeros((0, 2))
-    norms = np.linalg.norm(res, axis=1)
-    med = float(np.nanmedian(norms)) if np.isfinite(norms).any() else 0.0
-    mag_view = float(np.clip(3.0 / max(med, 1e-3), 1.0, 200.0))  # a median arrow ~3 px
-    mag_field = float(np.clip(4.0 / max(med, 1e-3), 1.0, 400.0))
+    res, med, mag_view, mag_field = residual_stats(pairs)
     index = {v["image"]: k for k, v in enumerate(cal.views)}
     pictures = {}
     by_name = dict(zip(names, gray, strict=True))

@@ -301,6 +301,7 @@ KINDS = {
     "export": "omnistereo export",
     "tolerance": "omnistereo tolerance",
     "calibration-report": "omnistereo calibrate --report",
+    "rig-calibration-report": "omnistereo calibrate-rig --report",
 }
 #: the kind of a result is recorded by the file only that command writes at its top: the
 #: first of its files in this list (no marker file is added, so every result keeps exactly
@@ -318,6 +319,7 @@ SIGNATURES = (
     ("tolerance.json", "tolerance"),
     ("labels.json", "render"),
     ("calibration_report.json", "calibration-report"),
+    ("rig_calibration_report.json", "rig-calibration-report"),
 )
 #: files by which an existing directory is recognised as an earlier omnistereo result: only
 #: such a directory (or an empty one) is replaced whole; any other is refused, so

@@ -31,6 +31,13 @@ def add_parser(sub) -> None:
         help="view index whose board frame is the world (default: the first camera's frame)",
     )
     r.add_argument("--out", type=Path, required=True, help="rig JSON")
+    r.add_argument(
+        "--report",
+        type=Path,
+        help="also write an HTML report (DIR): the rig's uncertainty (intrinsics, baselines, "
+        "rotations +- 1 sigma), the cameras and boards in plan and 3-D, per camera the "
+        "per-view residuals, their distribution, coverage, the views not used and why",
+    )
     r.set_defaults(func=run)
 
 
@@ -39,23 +46,36 @@ def run(args) -> int:
 
     from calibrate.images import check_board, read_images
     from calibrate.stereo import calibrate_rig
-    from scenes.outputs import check_output, validate_name
+    from scenes.outputs import all_or_nothing, check_output, real_path, validate_name
     from scenes.rig import save_rig
 
     rows, cols = parse_board(args.board, args.square)
     check_board(rows, cols, args.square)
-    check_output(args.out, want_dir=False, kind="rig")
-    names, sets, paths = [], [], []
+    check_output(args.out, want_dir=False, kind="rig")  # a bad --out costs nothing
+    names, paths = [], []
     for cam in args.camera:
         if len(cam) < 2:
             raise InputError("--camera needs a name and at least one image")
         names.append(validate_name(cam[0], "camera name"))
-        sets.append(read_images(cam[1:]))
         paths.append(list(cam[1:]))
     if len(set(names)) != len(names):
         raise InputError("--camera names must be distinct")
+    if args.report is not None:
+        if real_path(args.report) == real_path(args.out):
+            raise InputError(f"--report {args.report} is the --out file")
+        check_output(
+            args.report, kind="rig-calibration-report", inputs=[p for ps in paths for p in ps]
+        )
+    sets = [read_images(p) for p in paths]
     rc = calibrate_rig(sets, names, rows, cols, args.square, args.model, args.world_board, paths)
-    save_rig(rc.rig(args.world_board), args.out)
+    with all_or_nothing():  # the rig and its report: both written or neither
+        save_rig(rc.rig(args.world_board), args.out)
+        if args.report is not None:
+            from calibrate.corners import _gray
+            from omnistereo.rig_calibration_report import write_report
+
+            gray = [[_gray(im) for im in s] for s in sets]
+            write_report(args.report, rc, gray, paths, rows, cols, args.square, args.world_board)
     for n, c, s in zip(rc.names, rc.calibrations, rc.std, strict=True):
         si = s["intrinsics"]
         print(
@@ -69,5 +89,5 @@ def run(args) -> int:
     )
     for w in rc.warnings:
         print(f"warning: {w}")
-    print(f"wrote {args.out}")
+    print(f"wrote {args.out}" + (f" and {args.report}" if args.report else ""))
     return 0
