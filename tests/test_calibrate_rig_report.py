@@ -58,7 +58,7 @@ def rig(tmp_path_factory):
     T12 = np.eye(4)  # camera 1 -> camera 2
     T12[:3, :3] = cv2.Rodrigues(np.array([0.02, -0.03, 0.05]))[0]
     T12[:3, 3] = [-0.25, 0.02, 0.01]
-    p1 = ring_poses(N_VIEWS, math.radians(60), math.radians(75), 1.0, seed=8)
+    p1 = ring_poses(N_VIEWS, math.radians(55), math.radians(70), 0.8, seed=8)
     p2 = [(T12[:3, :3] @ R, T12[:3, :3] @ t + T12[:3, 3]) for R, t in p1]
     hide = [None] * N_VIEWS
     hide[COVERED] = [(0, 0, 400, 300)]
@@ -214,16 +214,14 @@ def test_same_input_same_bytes(rig, tmp_path):
 
 
 def test_same_fit_same_report_bytes(rig, tmp_path, monkeypatch):
-    """The report of one fit written twice: the same bytes (and those of the CLI's run)."""
+    """The report of the fixture's fit written again by the command: the same bytes."""
     from omnistereo.cli import main
 
     _replay(monkeypatch, rig["rc"])
-    digests = []
-    for k in range(2):
-        rep = tmp_path / f"report{k}"
-        assert main(_argv(rig["paths"], tmp_path / f"rig{k}.json", rep)) == 0
-        digests.append(_digests(rep))
-    assert digests[0] == digests[1] == _digests(rig["dir"] / "report")
+    rep = tmp_path / "report"
+    assert main(_argv(rig["paths"], tmp_path / "rig.json", rep)) == 0
+    assert _digests(rep) == _digests(rig["dir"] / "report")
+    assert (tmp_path / "rig.json").read_bytes() == (rig["dir"] / "rig.json").read_bytes()
 
 
 def test_failure_while_writing_the_report_leaves_neither(rig, tmp_path, monkeypatch):
