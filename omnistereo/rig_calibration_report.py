@@ -136,9 +136,8 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
                 "magnification": mag_field,
             }
         )
-    world2c1 = np.linalg.inv(rc.cam2world[0])
-    boards = [
-        {"view": k, "board_to_world": (np.linalg.inv(world2c1) @ rc.boards[k]).tolist()}
+    boards = [  # board -> camera 1 -> world
+        {"view": k, "board_to_world": (rc.cam2world[0] @ rc.boards[k]).tolist()}
         for k in rc.shared_views
     ]
     data = {

@@ -258,7 +258,8 @@ def noise_views(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "case", ["foreign-folder", "same-as-out", "a-file", "an-input", "a-calibrate-report"]
+    "case",
+    ["foreign-folder", "same-as-out", "out-inside", "a-file", "an-input", "a-calibrate-report"],
 )
 def test_bad_report_refused_before_any_work(case, noise_views, tmp_path, capfd):
     """Refused with one line and exit 2 before an image is decoded (the images are noise:
@@ -272,6 +273,8 @@ def test_bad_report_refused_before_any_work(case, noise_views, tmp_path, capfd):
         (rep / "photo.jpg").write_bytes(b"mine")
     elif case == "same-as-out":
         rep = out
+    elif case == "out-inside":  # the report folder replaced whole would take the rig with it
+        out = rep / "rig.json"
     elif case == "a-file":
         rep.write_bytes(b"not a folder")
     elif case == "an-input":

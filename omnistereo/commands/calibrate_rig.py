@@ -63,6 +63,11 @@ def run(args) -> int:
     if args.report is not None:
         if real_path(args.report) == real_path(args.out):
             raise InputError(f"--report {args.report} is the --out file")
+        if real_path(args.out).is_relative_to(real_path(args.report)):
+            raise InputError(
+                f"--out {args.out} is inside --report {args.report} (the report folder is "
+                "replaced whole): give the rig JSON another place"
+            )
         check_output(
             args.report, kind="rig-calibration-report", inputs=[p for ps in paths for p in ps]
         )
