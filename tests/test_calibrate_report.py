@@ -111,7 +111,9 @@ def noise_views(tmp_path):
     return paths
 
 
-@pytest.mark.parametrize("case", ["foreign-folder", "same-as-out", "a-file", "an-input"])
+@pytest.mark.parametrize(
+    "case", ["foreign-folder", "same-as-out", "a-file", "an-input", "out-inside-report"]
+)
 def test_bad_report_refused_before_any_work(case, noise_views, tmp_path, capfd):
     """Refused with one line and exit 2 before an image is decoded (the images are noise:
     had the calibration run, it would fail with another message); nothing written."""
@@ -126,6 +128,8 @@ def test_bad_report_refused_before_any_work(case, noise_views, tmp_path, capfd):
         rep = out
     elif case == "a-file":
         rep.write_bytes(b"not a folder")
+    elif case == "out-inside-report":  # the report folder is replaced whole: out would go
+        out = rep / "calib.json"
     else:
         rep = noise_views[0]
     before = sorted(p.name for p in tmp_path.rglob("*"))

@@ -74,6 +74,11 @@ def run(args) -> int:
     if args.report is not None:
         if real_path(args.report) == real_path(args.out):
             raise InputError(f"--report {args.report} is the --out file")
+        if real_path(args.out).is_relative_to(real_path(args.report)):
+            raise InputError(
+                f"--out {args.out} is inside --report {args.report} (the report folder is "
+                "replaced whole): put the calibration elsewhere"
+            )
         check_output(args.report, kind="calibration-report", inputs=args.images)
     images = read_images(args.images)
     cal = calibrate(
