@@ -98,7 +98,7 @@ lights = [1, 3]
 power = [3.0, 6.0]
 light_size = [0.03, 0.06]
 [sensor]
-exposure = 0.65
+exposure = {exposure:.5f}
 monochrome = true
 gain_dn = {gain:.5f}
 read_noise_dn = {read:.4f}
@@ -107,7 +107,8 @@ vignetting = [0.0, 0.2]
 rim_soft_px = {soft:.3f}
 housing_dn = {housing:.3f}
 housing_width_px = 1000.0  # the housing fills the frame outside the mirror
-encoding = "srgb"
+encoding = "{enc}"
+{gamma_line}
 """
 
 
@@ -332,33 +333,39 @@ def real_poses(cal, rows, cols, square) -> dict:
             (("distance", dist), ("rim_fraction", frac), ("tilt_deg", tilt))}  # fmt: skip
 
 
+#: the exposure of the renders under sRGB (other tone curves: the exposure that keeps the
+#: real set's mean level where this one puts it)
+EXPOSURE = 0.65
+
 #: the sensor's noise split (``scenes/examples/dataset-real-camera.toml``'s middle): read
 #: noise (DN) and gain (DN per electron), scaled together to a real set's noise
 READ_DN, GAIN_DN = 0.8, 0.015
 
 
-def _srgb_terms(levels):
-    """Each 8-bit sRGB level's (slope of the encoding in DN per linear DN, linear level in
-    [0, 1]): the sensor's noise at that level in DN is slope x sigma of the linear signal."""
-    from omnistereo.dataset.sensor import srgb_decode, srgb_encode
+def _tone_terms(levels, encoding="srgb", gamma=None):
+    """Each 8-bit level's (slope of the encoding in DN per linear DN, linear level in
+    [0, 1]) under ``encoding`` (:func:`omnistereo.dataset.sensor.encode`): the sensor's
+    noise at that level in DN is slope x sigma of the linear signal."""
+    from omnistereo.dataset.sensor import decode, encode
 
-    lin = np.array([srgb_decode(v / 255.0) for v in np.atleast_1d(levels)])
+    lin = np.array([decode(v / 255.0, encoding, gamma) for v in np.atleast_1d(levels)])
     h = 1e-6
     lo = np.maximum(lin - h, 0.0)
-    return (srgb_encode(lin + h) - srgb_encode(lo)) / (lin + h - lo), lin
+    return (encode(lin + h, encoding, gamma) - encode(lo, encoding, gamma)) / (lin + h - lo), lin
 
 
-def sensor_noise(levels, sigmas, weights=None) -> tuple[float, float]:
-    """(gain_dn, read_noise_dn) of the Poisson-Gaussian sensor, encoded sRGB and quantized
-    to 8 bits, whose noise best fits the noise ``sigmas`` (DN) measured at the 8-bit levels
-    ``levels`` (DN; ``weights``: each level's weight, e.g. its pixel count; None equal):
-    the variance at a level is slope^2 (read^2 + gain 255 lin) + 1/12 (the quantization's,
-    which a real figure holds), linear in (read^2, gain), fitted by weighted non-negative
-    least squares. One level fixes only the scale: there the split of :data:`READ_DN` and
-    :data:`GAIN_DN` is kept, scaled by one factor (read x k, gain x k^2)."""
+def sensor_noise(levels, sigmas, weights=None, encoding="srgb", gamma=None):
+    """(gain_dn, read_noise_dn) of the Poisson-Gaussian sensor, encoded by ``encoding``
+    (sRGB by default) and quantized to 8 bits, whose noise best fits the noise ``sigmas``
+    (DN) measured at the 8-bit levels ``levels`` (DN; ``weights``: each level's weight,
+    e.g. its pixel count; None equal): the variance at a level is slope^2 (read^2 + gain
+    255 lin) + 1/12 (the quantization's, which a real figure holds), linear in (read^2,
+    gain), fitted by weighted non-negative least squares. One level fixes only the scale:
+    there the split of :data:`READ_DN` and :data:`GAIN_DN` is kept, scaled by one factor
+    (read x k, gain x k^2)."""
     from scipy.optimize import nnls
 
-    slope, lin = _srgb_terms(levels)
+    slope, lin = _tone_terms(levels, encoding, gamma)
     v = np.maximum(np.asarray(sigmas, dtype=np.float64) ** 2 - 1.0 / 12.0, 0.0)
     w = np.ones_like(v) if weights is None else np.asarray(weights, dtype=np.float64)
     if len(v) == 1:
@@ -367,6 +374,35 @@ def sensor_noise(levels, sigmas, weights=None) -> tuple[float, float]:
     a = np.stack([slope**2, slope**2 * 255.0 * lin], axis=1) * np.sqrt(w)[:, None]
     (read2, gain), _res = nnls(a, v * np.sqrt(w))
     return max(float(gain), 1e-6), math.sqrt(read2)
+
+
+def model_noise(levels, gain, read, encoding="srgb", gamma=None) -> np.ndarray:
+    """The sensor's noise (DN) at 8-bit ``levels`` (:func:`sensor_noise`'s model)."""
+    slope, lin = _tone_terms(levels, encoding, gamma)
+    return np.sqrt(slope**2 * (read**2 + gain * 255.0 * lin) + 1.0 / 12.0)
+
+
+#: the tone curves :func:`fit_tone` tries besides sRGB: power laws of these exponents
+GAMMAS = np.round(np.arange(1.0, 3.0001, 0.05), 2)
+
+
+def fit_tone(levels, sigmas, weights, candidates=None) -> dict:
+    """The tone curve (sRGB, or a power law of :data:`GAMMAS`) and its Poisson-Gaussian
+    noise (:func:`sensor_noise`) that fit a real set's noise-vs-level curve best: the least
+    weighted rms relative misfit of :func:`model_noise`. Real cameras' curves are not
+    always sRGB (a rising noise curve needs a near-linear one). ``candidates``: the
+    (encoding, gamma) pairs to try (default sRGB and the power laws)."""
+    best = None
+    if candidates is None:
+        candidates = [("srgb", None), *(("gamma", float(x)) for x in GAMMAS)]
+    for enc, g in candidates:
+        gain, read = sensor_noise(levels, sigmas, weights, enc, g)
+        rel = model_noise(levels, gain, read, enc, g) / np.asarray(sigmas) - 1.0
+        w = np.asarray(weights, dtype=np.float64)
+        mis = float(np.sqrt(np.sum(w * rel**2) / np.sum(w)))
+        if best is None or mis < best["misfit"]:
+            best = {"encoding": enc, "gamma": g, "gain": gain, "read": read, "misfit": mis}
+    return best
 
 
 #: levels (DN) at and above which the noise is clipped by the 255 ceiling (not fitted)
@@ -388,7 +424,7 @@ def real_noise_curve(bins) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 BLUR_SIGMA = (0.4, 0.9)
 
 
-def ramp_width(rim_10_90: float, inside_dn: float, outside_dn: float) -> float:
+def ramp_width(rim_10_90: float, inside_dn: float, outside_dn: float, encoding="srgb", gamma=None):
     """``rim_soft_px`` (the soft rim's own 10-90 % width in the linear signal: a Gaussian
     edge) whose edge between the linear levels of ``inside_dn`` and ``outside_dn`` (8-bit
     sRGB), blurred by the middle of :data:`BLUR_SIGMA` (two Gaussians' sigmas add in
@@ -398,16 +434,16 @@ def ramp_width(rim_10_90: float, inside_dn: float, outside_dn: float) -> float:
     from scipy.optimize import brentq
     from scipy.special import erfc
 
-    from omnistereo.dataset.sensor import EDGE_10_90, srgb_decode, srgb_encode
+    from omnistereo.dataset.sensor import EDGE_10_90, decode, encode
 
-    li, lo = srgb_decode(inside_dn / 255.0), srgb_decode(outside_dn / 255.0)
+    li, lo = decode(inside_dn / 255.0, encoding, gamma), decode(outside_dn / 255.0, encoding, gamma)
     s = np.arange(-30.0, 30.25, 0.25)
     blur = float(np.mean(BLUR_SIGMA))
 
     def width(soft):
         sig = math.hypot(soft / EDGE_10_90, blur)
         lin = lo + (li - lo) * 0.5 * erfc(s / (sig * math.sqrt(2.0)))
-        return edge_width(s, 255.0 * srgb_encode(lin)) - rim_10_90
+        return edge_width(s, 255.0 * encode(lin, encoding, gamma)) - rim_10_90
 
     if width(0.0) >= 0.0:
         return 0.0
@@ -432,21 +468,29 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict, 
     deliberate captures: only the reference camera's view is its counterpart (the other
     camera's view of the same board is incidental, often a few px a square)."""
     from omnistereo.cli import main
+    from omnistereo.dataset.sensor import decode
 
     cal = calibrate(grays, rows, cols, square) if cal is None else cal
-    soft = ramp_width(real["rim_10_90_px"], *real["rim_levels"])
+    # sRGB: rendering with the tone curve that fits the real noise curve best (fit_tone,
+    # printed) matched worse over seeds 3-7 (39 of 60 figures against 45, 2026-12-23)
+    enc, gam = "srgb", None
+    soft = ramp_width(real["rim_10_90_px"], *real["rim_levels"], enc, gam)
     # the calibration as calibrate wrote it: its mask circle is the rim's half-way point
     # (find_rim), where the sensor's soft rim (a defocused step) is centred
     (tmp / "calib.json").write_text(json.dumps(cal.to_dict()))
     got = real_poses(cal, rows, cols, square)
-    gain, read = sensor_noise(*real_noise_curve(real["noise_bins"]))
+    gain, read = sensor_noise(*real_noise_curve(real["noise_bins"]), enc, gam)
+    # the exposure that keeps the real mean level where sRGB at EXPOSURE puts it
+    m = real["mean_dn"] / 255.0
+    exposure = EXPOSURE * decode(m, enc, gam) / decode(m, "srgb")
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
         rows += 1
     (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]
     text = SPEC.format(
         n=n, seed=seed, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows,
         cols=cols, square=square, d0=d0, d1=d1, f0=f0, f1=f1, t0=t0, t1=t1,
-        soft=soft, housing=housing_level(grays, cal.rim),
+        soft=soft, housing=housing_level(grays, cal.rim), exposure=exposure, enc=enc,
+        gamma_line="" if gam is None else f"gamma = {gam}",
         gain=gain, read=read, b0=BLUR_SIGMA[0], b1=BLUR_SIGMA[1],
     )  # fmt: skip
     spec = tmp / f"{name}-{seed}.toml"
@@ -491,6 +535,13 @@ def compare(name, grays, rows, cols, square, real, rng_real, cal, samples, spp, 
         f"{c.xi:.3f}, rms {cal.rms_px:.3f} px; {len(rendered)} rendered views "
         f"(boards found: real {real['found']}/{len(grays)}, rendered "
         f"{rend['found']}/{len(rendered)})"
+    )
+    tone = fit_tone(*real_noise_curve(real["noise_bins"]))
+    srgb = fit_tone(*real_noise_curve(real["noise_bins"]), candidates=[("srgb", None)])
+    print(
+        f"  the real noise-vs-level curve's best tone curve: {tone['encoding']} "
+        f"{tone['gamma'] or ''} (rms misfit {tone['misfit']:.3f}; sRGB's, rendered: "
+        f"{srgb['misfit']:.3f})"
     )
     lv = LEVEL_BINS[:-1][_w > 0]
     print(

@@ -17,6 +17,7 @@ from omnistereo.dataset.sensor import (
     EDGE_10_90,
     LUMA,
     apply_sensor,
+    quantize,
     rim_valid_radius,
     sensor_params,
 )
@@ -111,3 +112,58 @@ def test_soft_rim_is_a_defocused_step_centred_on_the_rim():
     y = apply_sensor(np.full((W, W, 3), 0.6), sensor_params(None, SensorSection()), None, inside)
     assert np.all(y[inside] == 0.6) and np.all(y[~inside] == 0)
     assert rim_valid_radius(sensor_params(None, SensorSection()), circle) == R
+
+
+def test_gamma_tone_curve_round_trips_and_draws_last():
+    """``encoding = "gamma"``: the written value is signal^(1/gamma); decode inverts it;
+    the housing level is stated in that encoding; specs without it keep their draws."""
+    from omnistereo.dataset.sensor import decode, encode
+
+    x = np.linspace(0.0, 1.0, 101)
+    for g in (1.0, 1.25, 2.4):
+        y = encode(x, "gamma", g)
+        assert np.allclose(y, x ** (1 / g))
+        assert all(
+            decode(float(v), "gamma", g) == pytest.approx(u, abs=1e-12)
+            for u, v in zip(x, y, strict=True)
+        )
+    assert decode(0.5, "srgb") == pytest.approx(0.2140, abs=1e-4)
+    s = SensorSection(encoding="gamma", gamma=(1.1, 1.3), housing_dn=40.0, housing_width_px=5.0)
+    p = sensor_params(np.random.default_rng(0), s)
+    q = sensor_params(
+        np.random.default_rng(0), SensorSection(housing_dn=40.0, housing_width_px=5.0)
+    )
+    assert 1.1 <= p["gamma"] <= 1.3 and "gamma" not in q
+    assert {k: v for k, v in p.items() if k not in ("gamma", "encoding")} == {
+        k: v for k, v in q.items() if k != "encoding"
+    }
+    W = 64
+    c = (W - 1) / 2
+    circle = Circle(W, W, c, c, 20.0)
+    img = apply_sensor(
+        np.full((W, W, 3), 0.5), p, np.random.default_rng(1), circle.inside(), circle
+    )
+    ring = (circle.radius_map() > 21.0) & (circle.radius_map() < 24.0)
+    assert np.allclose(quantize(img, "gamma", 8, p["gamma"])[ring], 40)
+    with pytest.raises(ValueError, match="applies to encoding"):
+        SensorSection(gamma=1.5)
+
+
+def test_fit_tone_recovers_a_power_law_sensor():
+    """bench_realism's tone-curve fit: the noise-vs-level curve of a gamma 1.25 sensor
+    (its own model) is fitted back to gamma 1.25 and its gain and read noise."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import bench_realism as bench
+
+    levels = np.arange(24.0, 200.0, 16.0)
+    sig = bench.model_noise(levels, 0.02, 0.4, "gamma", 1.25)
+    got = bench.fit_tone(levels, sig, np.ones_like(levels))
+    assert got["encoding"] == "gamma" and got["gamma"] == pytest.approx(1.25)
+    assert got["gain"] == pytest.approx(0.02, rel=1e-3) and got["read"] == pytest.approx(
+        0.4, rel=1e-2
+    )
+    srgb = bench.model_noise(levels, 0.02, 0.4, "srgb")
+    assert bench.fit_tone(levels, srgb, np.ones_like(levels))["encoding"] == "srgb"

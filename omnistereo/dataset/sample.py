@@ -425,14 +425,14 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             circle.inside(),
             circle,
         )
-        enc = sc["sensor"]["encoding"]
+        enc, gam = sc["sensor"]["encoding"], sc["sensor"].get("gamma")
         fn = camera_files(e.name)
         if "png8" in outs:
-            files[fn["png8"]] = encode_png(quantize(sig, enc, 8))
+            files[fn["png8"]] = encode_png(quantize(sig, enc, 8, gam))
         if "png16" in outs:
-            files[fn["png16"]] = encode_png(quantize(sig, enc, 16))
+            files[fn["png16"]] = encode_png(quantize(sig, enc, 16, gam))
         if "jpeg" in outs:
-            files[fn["jpeg"]] = jpeg_bytes(quantize(sig, enc, 8), spec.sensor.jpeg_quality)
+            files[fn["jpeg"]] = jpeg_bytes(quantize(sig, enc, 8, gam), spec.sensor.jpeg_quality)
         if "exr" in outs:
             files[fn["exr"]] = exr_bytes(sig.astype(np.float32))
         for o in AOV_OUTPUTS:

@@ -25,6 +25,25 @@ def srgb_decode(y: float) -> float:
     return y / 12.92 if y <= 0.04045 else ((y + 0.055) / 1.055) ** 2.4
 
 
+def encode(x: np.ndarray, encoding: str, gamma: float | None = None) -> np.ndarray:
+    """Linear [0, 1] -> the written image's encoding: ``linear`` (as is), ``srgb``
+    (IEC 61966-2-1) or ``gamma`` (a plain power law, x^(1/gamma): a camera's tone curve)."""
+    if encoding == "srgb":
+        return srgb_encode(x)
+    if encoding == "gamma":
+        return np.power(np.clip(x, 0.0, 1.0), 1.0 / float(gamma))
+    return x
+
+
+def decode(y: float, encoding: str, gamma: float | None = None) -> float:
+    """The inverse of :func:`encode` for one value in [0, 1]."""
+    if encoding == "srgb":
+        return srgb_decode(y)
+    if encoding == "gamma":
+        return min(max(float(y), 0.0), 1.0) ** float(gamma)
+    return float(y)
+
+
 def sensor_params(rng, s: SensorSection) -> dict:
     p = {
         "noise_sigma": _u(rng, s.noise_sigma),
@@ -51,6 +70,8 @@ def sensor_params(rng, s: SensorSection) -> dict:
         p["housing_width_px"] = _u(rng, s.housing_width_px)
     if s.defocus_px is not None:
         p["defocus_px"] = _u(rng, s.defocus_px)
+    if s.encoding == "gamma":
+        p["gamma"] = _u(rng, s.gamma)
     return p
 
 
@@ -168,8 +189,7 @@ def _rim_and_housing(x, p, inside, circle):
     R = circle.radius
     r = circle.radius_map()
     level = p.get("housing_dn", 0.0) / 255.0 if "housing_dn" in p else 0.0
-    if p.get("encoding") == "srgb":  # the stated 8-bit level is the encoded image's
-        level = srgb_decode(level)
+    level = decode(level, p.get("encoding", "linear"), p.get("gamma"))  # stated encoded
     hw = p.get("housing_width_px", 0.0) if "housing_dn" in p else 0.0
     sig = rim_sigma(p)
     if sig <= 0:  # the hard edge
@@ -222,8 +242,9 @@ def _rim(W: int) -> np.ndarray:
     return m
 
 
-def quantize(x: np.ndarray, encoding: str, bits: int) -> np.ndarray:
-    y = srgb_encode(x) if encoding == "srgb" else x
+def quantize(x: np.ndarray, encoding: str, bits: int, gamma: float | None = None) -> np.ndarray:
+    """Linear signal -> ``bits``-bit integers in ``encoding`` (:func:`encode`)."""
+    y = encode(x, encoding, gamma)
     top = (1 << bits) - 1
     z = y * top
     np.rint(z, out=z)

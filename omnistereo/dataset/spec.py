@@ -256,7 +256,9 @@ class SensorSection(_S):
     housing_dn: Range | None = None
     housing_width_px: Range = 0.0
     jpeg_quality: Int = Field(default=95, ge=1, le=100)  # for outputs "jpeg"
-    encoding: Literal["linear", "srgb"] = "linear"
+    encoding: Literal["linear", "srgb", "gamma"] = "linear"
+    #: ``encoding = "gamma"``: the tone curve's exponent (written value = signal^(1/gamma))
+    gamma: Range = 2.2
 
     @model_validator(mode="after")
     def _ok(self):
@@ -277,6 +279,9 @@ class SensorSection(_S):
         if self.housing_dn is not None:
             _check_range(self.housing_dn, "housing_dn", 0.0, 255.0)
         _check_range(self.housing_width_px, "housing_width_px", 0.0, 1000.0)
+        _check_range(self.gamma, "gamma", 0.2, 5.0)
+        if self.gamma != 2.2 and self.encoding != "gamma":
+            raise ValueError("gamma applies to encoding = 'gamma'")
         if self.read_noise_dn is not None:
             if self.noise_sigma != 0.0:
                 raise ValueError("give noise_sigma or read_noise_dn, not both")
@@ -569,6 +574,7 @@ LATER_KEYS = {
         "housing_dn": None,
         "housing_width_px": 0.0,
         "defocus_px": None,
+        "gamma": 2.2,
     },
 }
 
