@@ -23,6 +23,7 @@ import pytest
 from calibrate.synth import render_views, ring_poses
 from scenes.camera import MeiCamera, ValidMask
 from tests.browser import broken_images, offline_tab
+from tests.calibrate_memo import share_calibrations
 
 ROWS, COLS, SQ = 6, 9, 0.06
 N_VIEWS, COVERED = 5, 2
@@ -81,10 +82,13 @@ def rig(tmp_path_factory):
         return made["rc"]
 
     out, rep = d / "rig.json", d / "report"
+    fits: dict = {}  # each camera's own calibrate() fit, for the rerun (calibrate_memo)
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(S, "calibrate_rig", spy)
+        share_calibrations(mp, fits)
         assert main(_argv(dirs, out, rep)) == 0
     return {
+        "fits": fits,
         "dir": d,
         "paths": dirs,
         "rc": made["rc"],
@@ -200,14 +204,16 @@ def _digests(folder):
     }
 
 
-@pytest.mark.slow
-def test_same_input_same_bytes(rig, tmp_path):
-    """The whole command again (the fit included) on the same images: the same rig JSON and
-    the same report, byte for byte."""
+def test_same_input_same_bytes(rig, tmp_path, monkeypatch):
+    """The whole command again on the same images, the joint fit included (each camera's own
+    calibrate() fit is the fixture's: calibrate's determinism is tests/test_calibrate.py's):
+    the same rig JSON and the same report, byte for byte."""
     from omnistereo.cli import main
 
+    hits = share_calibrations(monkeypatch, rig["fits"])
     out, rep = tmp_path / "rig.json", tmp_path / "report"
     assert main(_argv(rig["paths"], out, rep)) == 0
+    assert len(hits) == 2  # both cameras' own fits reused: the joint fit ran again
     assert out.read_bytes() == (rig["dir"] / "rig.json").read_bytes()
     first = _digests(rig["dir"] / "report")
     assert len(first) == 9 and _digests(rep) == first
