@@ -14,8 +14,10 @@ For each set in ``../shared/realdata`` (skipped cleanly when absent): calibrate 
   gain fitted to the set's flat-area noise per level (:func:`real_noise_curve`,
   :func:`sensor_noise`), its soft rim to the set's measured rim
   width (:func:`ramp_width`), its housing to the set's housing level (:func:`housing_level`),
-  ``exposure = 0.65`` for every set; the calibration's mask circle as calibrate wrote it
-  (the rim's half-way point, where the sensor centres its soft rim).
+  the exposure set as a user sets a camera's: rendered at 0.65, then corrected once so that
+  the mean level inside the annulus is the real set's (the random rooms are darker or
+  brighter than the real room); the calibration's mask circle as calibrate wrote it (the
+  rim's half-way point, where the sensor centres its soft rim).
 
 Then it prints, real against rendered, measured by one code path on both:
 
@@ -31,15 +33,18 @@ Then it prints, real against rendered, measured by one code path on both:
   normalize) on the raw images,
 
 each against two ranges: *this set*'s own (:func:`real_range`: per-view figures their
-min..max over the views, the corner rate Wilson's 95 % interval of found / views, the
-set-level figures their min..max over random halves of the set), and *real cameras*' (this
-set's widened to the issue's four real sets where the issue states a range: noise 0.6-2.0
-DN, saturation 0-2 %, rim 7.5-20 px, disc 0.14-0.24). The pass line is the second; the count
-of figures within the first is printed beside it. Independent outcomes: mean level,
-saturation, disc fraction, corner rate; noise, rim width and housing are set from the real
-set, so their rows check that the sensor model renders what it is told.
+min..max over the views, the set-level figures their min..max over random halves of the
+set), and *real cameras*' (this set's widened to the issue's four real sets where the issue
+states a range: noise 0.6-2.0 DN, saturation 0-2 %, rim 7.5-20 px, disc 0.14-0.24). The
+corner rate is judged by Fisher's exact test of the two rates (:func:`corner_rates_agree`:
+both come from few views; the printed range is the real rate's Wilson 95 % interval).
+The pass line is the second; the count of figures within the first is printed beside it.
+Independent outcomes: saturation, disc fraction, corner rate; noise, rim width, housing and
+(through the exposure) the mean level are set from the real set, so their rows check that
+the sensor model renders what it is told.
 
-Run: ``.venv/bin/python benchmarks/bench_realism.py [--root DIR] [--samples N] [--spp S]``.
+Run: ``.venv/bin/python benchmarks/bench_realism.py [--root DIR] [--samples N] [--spp S]
+[--seed S --seeds K]``.
 """
 
 from __future__ import annotations
@@ -279,6 +284,20 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (100 * (c - m) / (1 + z * z / n), 100 * (c + m) / (1 + z * z / n))
 
 
+#: the least two-sided p of Fisher's exact test at which two corner-detection rates agree
+FISHER_P = 0.05
+
+
+def corner_rates_agree(k_real: int, n_real: int, k_rend: int, n_rend: int) -> bool:
+    """Whether the real and the rendered boards-found rates are consistent (Fisher's exact
+    test, two-sided p >= :data:`FISHER_P`): both are rates from few views, so the rendered
+    one is not compared as if exact against the real one's interval."""
+    from scipy.stats import fisher_exact
+
+    table = [[k_real, n_real - k_real], [k_rend, n_rend - k_rend]]
+    return bool(fisher_exact(table)[1] >= FISHER_P)
+
+
 #: random halves of a real set over which the set-level figures' repeatability is measured
 HALVES = 8
 
@@ -460,7 +479,10 @@ def housing_level(grays, rim) -> float:
     return float(np.median(m[ring])) if ring.any() else float("nan")
 
 
-def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict, seed=3, cal=None):
+def render_like(
+    name, grays, rows, cols, square, n, spp, tmp: Path, real: dict, seed=3, cal=None,
+    fit_exposure=True,
+):  # fmt: skip
     """Calibrate the real set, then render ``n`` samples of its board with that calibration
     for each camera of the rig, each sample's board placed for its reference camera
     (:func:`omnistereo.dataset.scene.calibration_role`) over the real captures' own ranges
@@ -486,25 +508,45 @@ def render_like(name, grays, rows, cols, square, n, spp, tmp: Path, real: dict, 
     if rows % 2 == cols % 2:  # calibration placement wants odd x even: one more row
         rows += 1
     (d0, d1), (f0, f1), (t0, t1) = got["distance"], got["rim_fraction"], got["tilt_deg"]
-    text = SPEC.format(
-        n=n, seed=seed, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows,
-        cols=cols, square=square, d0=d0, d1=d1, f0=f0, f1=f1, t0=t0, t1=t1,
-        soft=soft, housing=housing_level(grays, cal.rim), exposure=exposure, enc=enc,
-        gamma_line="" if gam is None else f"gamma = {gam}",
-        gain=gain, read=read, b0=BLUR_SIGMA[0], b1=BLUR_SIGMA[1],
-    )  # fmt: skip
-    spec = tmp / f"{name}-{seed}.toml"
-    spec.write_text(text)
-    out = tmp / f"{name}-{seed}"
-    if main(["dataset", str(spec), "--out", str(out), "--no-progress"]) != 0:
-        raise SystemExit(f"{name}: the dataset failed")
     rig = load_rig(RIG)
-    views = []  # the reference camera's image of each sample whose board it sees whole
-    for i, d in enumerate(sorted(out.glob("samples/*"))):
-        labels = json.loads((d / "labels.json").read_text())
-        ref = calibration_role(rig, i)[0]
-        if labels["targets"] and ref in labels["targets"][0]["seen_whole_by"]:
-            views.append(cv2.imread(str(d / f"{ref}.png"), cv2.IMREAD_GRAYSCALE))
+
+    def render(exposure, tag):
+        text = SPEC.format(
+            n=n, seed=seed, spp=spp, rig=RIG.as_posix(), calib="calib.json", rows=rows,
+            cols=cols, square=square, d0=d0, d1=d1, f0=f0, f1=f1, t0=t0, t1=t1,
+            soft=soft, housing=housing_level(grays, cal.rim), exposure=exposure, enc=enc,
+            gamma_line="" if gam is None else f"gamma = {gam}",
+            gain=gain, read=read, b0=BLUR_SIGMA[0], b1=BLUR_SIGMA[1],
+        )  # fmt: skip
+        spec = tmp / f"{name}-{seed}-{tag}.toml"
+        spec.write_text(text)
+        out = tmp / f"{name}-{seed}-{tag}"
+        if main(["dataset", str(spec), "--out", str(out), "--no-progress"]) != 0:
+            raise SystemExit(f"{name}: the dataset failed")
+        views = []  # the reference camera's image of each sample whose board it sees whole
+        for i, d in enumerate(sorted(out.glob("samples/*"))):
+            labels = json.loads((d / "labels.json").read_text())
+            ref = calibration_role(rig, i)[0]
+            if labels["targets"] and ref in labels["targets"][0]["seen_whole_by"]:
+                views.append(cv2.imread(str(d / f"{ref}.png"), cv2.IMREAD_GRAYSCALE))
+        return views
+
+    views = render(exposure, "a")
+    if fit_exposure and views:
+        # the exposure a user sets on the camera: the rendered mean level inside the annulus
+        # (the calibration's rim and dead disc) brought to the real set's, one correction
+        # in linear light (the random rooms' brightness differs from the real room's)
+        (cx, cy), R, R0 = cal.rim.center, cal.rim.radius, cal.rim.dead_radius
+        y, x = np.mgrid[0 : views[0].shape[0], 0 : views[0].shape[1]]
+        r = np.hypot(x - cx, y - cy)
+        ann = (r < R - 3) & (r > R0 + 3)
+        got_dn = float(np.mean([v[ann].mean() for v in views]))
+        exposure *= decode(m, enc, gam) / decode(got_dn / 255.0, enc, gam)
+        views = render(exposure, "b")
+    print(
+        f"  {name}: exposure {exposure:.4f}"
+        + (" (fitted to the real mean level)" if fit_exposure else "")
+    )
     return cal, views, rows
 
 
@@ -559,6 +601,8 @@ def compare(name, grays, rows, cols, square, real, rng_real, cal, samples, spp, 
         wide = ISSUE_RANGE.get(k, (lo, hi))
         wlo, whi = min(lo, wide[0]), max(hi, wide[1])
         own, ok = lo <= rend[k] <= hi, wlo <= rend[k] <= whi
+        if k == "corners_found_pct":  # two rates, each from few views: Fisher's exact test
+            own = ok = corner_rates_agree(real["found"], len(grays), rend["found"], len(rendered))
         out[k] = (own, ok)
         print(
             f"  {k:<20}{real[k]:>10.4f}{rend[k]:>10.4f}   [{lo:9.4f}, {hi:9.4f}]  "

@@ -134,3 +134,14 @@ def test_wilson_interval_is_the_score_interval(bench):
         assert 0.0 <= lo <= 100 * k / n <= hi <= 100.0
         for q in (lo / 100, hi / 100):  # each end solves |k/n - q| = z sqrt(q (1 - q) / n)
             assert (k / n - q) ** 2 == pytest.approx(z * z * q * (1 - q) / n, abs=1e-12)
+
+
+def test_corner_rates_agree_is_fishers_exact_test(bench):
+    """Two boards-found rates from few views: consistent unless the exact test says not."""
+    from scipy.stats import fisher_exact
+
+    assert bench.corner_rates_agree(10, 15, 5, 8)  # 67 % of 15 and 62 % of 8
+    assert bench.corner_rates_agree(10, 15, 3, 8)  # 38 % of 8: p = 0.22
+    assert not bench.corner_rates_agree(15, 15, 1, 8)  # all against one in eight
+    p = fisher_exact([[10, 5], [0, 8]])[1]
+    assert (p >= bench.FISHER_P) == bench.corner_rates_agree(10, 15, 0, 8)
