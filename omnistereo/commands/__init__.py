@@ -119,3 +119,17 @@ def check_seed(seed: int) -> None:
     from render.settings import check_seed as _check
 
     _check(seed)
+
+
+def check_report_place(report, out, what: str) -> None:
+    """``--report DIR`` beside ``--out FILE``: not the same path, and ``out`` not inside the
+    report folder (which is replaced whole). ``what``: the --out file's name in the message."""
+    from scenes.outputs import real_path
+
+    if real_path(report) == real_path(out):
+        raise InputError(f"--report {report} is the --out file")
+    if real_path(out).is_relative_to(real_path(report)):
+        raise InputError(
+            f"--out {out} is inside --report {report} (the report folder is replaced whole): "
+            f"give {what} another place"
+        )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from omnistereo.commands import add, parse_board
+from omnistereo.commands import add, check_report_place, parse_board
 from omnistereo.console import out
 from scenes.errors import InputError
 
@@ -61,7 +61,7 @@ def parse_center(text):
 def run(args) -> int:
     from calibrate.images import check_board, read_images
     from calibrate.intrinsics import calibrate
-    from scenes.outputs import all_or_nothing, check_output, real_path, write_json_atomic
+    from scenes.outputs import all_or_nothing, check_output, write_json_atomic
 
     rows, cols = parse_board(args.board, args.square)
     check_board(rows, cols, args.square)
@@ -72,13 +72,7 @@ def run(args) -> int:
     if args.twin and args.report is None:
         raise InputError("--twin needs --report DIR (the twin check is a section of the report)")
     if args.report is not None:
-        if real_path(args.report) == real_path(args.out):
-            raise InputError(f"--report {args.report} is the --out file")
-        if real_path(args.out).is_relative_to(real_path(args.report)):
-            raise InputError(
-                f"--out {args.out} is inside --report {args.report} (the report folder is "
-                "replaced whole): put the calibration elsewhere"
-            )
+        check_report_place(args.report, args.out, "the calibration")
         check_output(args.report, kind="calibration-report", inputs=args.images)
     images = read_images(args.images)
     cal = calibrate(

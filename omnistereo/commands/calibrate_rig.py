@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from omnistereo.commands import add, parse_board
+from omnistereo.commands import add, check_report_place, parse_board
 from omnistereo.commands.calibrate import MODELS
 from scenes.errors import InputError
 
@@ -46,7 +46,7 @@ def run(args) -> int:
 
     from calibrate.images import check_board, read_images
     from calibrate.stereo import calibrate_rig
-    from scenes.outputs import all_or_nothing, check_output, real_path, validate_name
+    from scenes.outputs import all_or_nothing, check_output, validate_name
     from scenes.rig import save_rig
 
     rows, cols = parse_board(args.board, args.square)
@@ -61,13 +61,7 @@ def run(args) -> int:
     if len(set(names)) != len(names):
         raise InputError("--camera names must be distinct")
     if args.report is not None:
-        if real_path(args.report) == real_path(args.out):
-            raise InputError(f"--report {args.report} is the --out file")
-        if real_path(args.out).is_relative_to(real_path(args.report)):
-            raise InputError(
-                f"--out {args.out} is inside --report {args.report} (the report folder is "
-                "replaced whole): give the rig JSON another place"
-            )
+        check_report_place(args.report, args.out, "the rig JSON")
         check_output(
             args.report, kind="rig-calibration-report", inputs=[p for ps in paths for p in ps]
         )
