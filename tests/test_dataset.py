@@ -170,6 +170,11 @@ BAD_SPECS = [
         "at least twice",
     ),
     (
+        "max_spp without path_noise",
+        '[dataset]\nsamples = 2\n[lighting]\nmode = "path"\nmax_spp = 64\n',
+        "max_spp applies with path_noise",
+    ),
+    (
         "path_noise zero",
         '[dataset]\nsamples = 2\n[lighting]\nmode = "path"\npath_noise = 0\n',
         "path_noise",

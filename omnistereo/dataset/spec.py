@@ -227,6 +227,8 @@ class LightingSection(_S):
     def _ok(self):
         if self.path_noise is not None and self.mode != "path":
             raise ValueError("path_noise applies to mode = 'path' (emitter renders are noise-free)")
+        if self.max_spp != 1024 and self.path_noise is None:
+            raise ValueError("max_spp applies with path_noise (it caps the rounds)")
         _check_range(self.lights, "lights", 0, 16)
         _check_range(self.power, "power", 0.0, 1e6)
         _check_range(self.light_size, "light_size", 0.001, 0.5)
