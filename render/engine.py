@@ -234,10 +234,10 @@ def render_camera(
     walls : ``(lo, hi)`` corners of a room box, or None
     extra_shapes : Mitsuba shape dicts (name -> dict) in world coordinates; mesh mode moves
         them into its render frame (``to_world`` premultiplied)
-    more : optional ``more(images) -> bool``: while it says True for the images rendered so
-        far, another round of the same scene at ``spp`` (seed :func:`round_seed`) is
-        rendered; the image is the rounds' mean, ``spp`` their total, the AOVs the first
-        round's (exact per pixel)
+    more : optional ``more(image) -> bool``, called with each round's image (the first
+        included): while it says True, another round of the same scene at ``spp`` (seed
+        :func:`round_seed`) is rendered; the image is the rounds' mean, ``spp`` their
+        total, the AOVs the first round's (exact per pixel)
     """
     import mitsuba as mi
 
@@ -255,14 +255,16 @@ def render_camera(
     inside = cam.valid_mask()
     r = _unpack(layers, inside, mode, aovs, names, 0.0)
     r.spp = req["spp"]
-    if more is not None:  # further rounds of the loaded scene, averaged
-        images = [r.image]
-        while more(images):
-            mi.render(scene, spp=req["spp"], seed=round_seed(seed, len(images)))
+    if more is not None:  # further rounds of the loaded scene, averaged (a running sum)
+        total, n, image = r.image.astype(np.float64), 1, r.image
+        while more(image):
+            mi.render(scene, spp=req["spp"], seed=round_seed(seed, n))
             layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
-            images.append(_unpack(layers, inside, mode, (), None, 0.0).image)
-        r.image = np.mean(np.stack(images), axis=0, dtype=np.float64).astype(np.float32)
-        r.spp *= len(images)
+            image = _unpack(layers, inside, mode, (), None, 0.0).image
+            total += image
+            n += 1
+        r.image = (total / n).astype(np.float32)
+        r.spp *= n
     r.seconds = time.perf_counter() - t0
     return r
 

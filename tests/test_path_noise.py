@@ -51,16 +51,20 @@ def test_mc_noise_is_the_relative_standard_error_of_the_mean():
 
 
 def test_rounds_stop_at_the_target_or_the_cap():
-    more = noise_rounds(0.05, max_spp=64, spp=8)
+    """``noise_rounds`` is fed one round at a time; its running estimate is mc_noise's."""
     flat = np.full((8, 8, 3), 0.5)
-    assert more([flat])  # one round: always a second (no spread yet)
-    assert not more([flat, flat])  # no spread: below any target
+    more = noise_rounds(0.05, max_spp=64, spp=8)
+    assert more(flat)  # one round: always a second (no spread yet)
+    assert not more(flat)  # no spread: below any target
     noisy = [
-        flat * (1 + 0.5 * np.random.default_rng(k).standard_normal((8, 8, 1))) for k in range(7)
+        flat * (1 + 0.5 * np.random.default_rng(k).standard_normal((8, 8, 1))) for k in range(8)
     ]
-    assert more(noisy[:3])  # far above the target: more
-    assert not more([*noisy, flat])  # 8 rounds of 8: a ninth would pass max_spp
+    more = noise_rounds(0.05, max_spp=64, spp=8)
+    said = [more(im) for im in noisy]
+    assert said == [True] * 7 + [False]  # far above the target; a ninth would pass max_spp
     assert more.got["rounds"] == 8 and more.got["spp"] == 64
+    assert more.got["noise"] == pytest.approx(mc_noise(noisy), rel=1e-12)
+    assert mc_noise(noisy) > 0.05
 
 
 @pytest.mark.slow

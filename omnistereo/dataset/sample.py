@@ -269,16 +269,6 @@ def valid_mask(entry, sensor: dict | None = None) -> np.ndarray:
     return ok
 
 
-def has_valid_mask(entry, sensor: dict) -> bool:
-    """Whether a camera's samples carry ``<cam>_valid.png``: it has a body, a real frame or
-    a soft rim (else every pixel inside the rim is valid)."""
-    return (
-        entry.body is not None
-        or isinstance(entry.camera(), MeiCamera)
-        or sensor.get("rim_soft_px", 0.0) > 0
-    )
-
-
 def corner_spacing(vis, board) -> dict:
     """``{camera: the least image distance between neighbouring visible corners of
     ``board``, px (None when no two neighbours are seen)}``."""
@@ -305,10 +295,15 @@ def mc_noise(images) -> float:
     (H, W, 3) radiance, luma): per pixel the rounds' variance over the squared mean, its
     median over the lit pixels (:data:`LIT_LUMA`) corrected for the few rounds it comes
     from, over the rounds; inf with one round or none lit."""
-    if len(images) < 2:
+    y = [np.asarray(i, dtype=np.float64) @ np.array(LUMA) for i in images]
+    return _mc_noise(sum(y), sum(v * v for v in y), len(y))
+
+
+def _mc_noise(s1, s2, n: int) -> float:
+    """:func:`mc_noise` from the rounds' per-pixel luma sums ``s1`` and ``s2`` (of squares)."""
+    if n < 2:
         return float("inf")
-    y = np.stack([np.asarray(i, dtype=np.float64) @ np.array(LUMA) for i in images])
-    m = y.mean(axis=0)
+    m = s1 / n
     lit = m > LIT_LUMA
     if not lit.any():
         return float("inf")
@@ -316,22 +311,27 @@ def mc_noise(images) -> float:
 
     # the median of a per-pixel variance from n rounds is sigma^2 x median(chi2(n-1)) / (n-1):
     # corrected, so that few rounds do not understate the noise (two: by a third)
-    n = len(images)
-    rel2 = y.var(axis=0, ddof=1)[lit] / m[lit] ** 2
+    var = np.maximum(s2[lit] - s1[lit] * m[lit], 0.0) / (n - 1)
+    rel2 = var / m[lit] ** 2
     return float(np.sqrt(np.median(rel2) * (n - 1) / chi2.median(n - 1) / n))
 
 
 def noise_rounds(target: float, max_spp: int, spp: int):
-    """``render_camera``'s ``more``: another round while the rounds' :func:`mc_noise` is
-    above ``target`` and another round keeps within ``max_spp`` (at least two rounds: one
-    has no spread to measure). Its ``.got`` holds {spp, rounds, noise} at the end."""
+    """``render_camera``'s ``more``, fed each round's image: another round while the rounds'
+    :func:`mc_noise` (from running luma sums) is above ``target`` and another round keeps
+    within ``max_spp`` (at least two rounds: one has no spread to measure). Its ``.got``
+    holds {spp, rounds, noise} at the end."""
+    acc = {"s1": 0.0, "s2": 0.0, "n": 0}
 
-    def more(images) -> bool:
-        got = mc_noise(images)
-        more.got = {"spp": int(spp * len(images)), "rounds": len(images), "noise": got}
-        if len(images) < 2:
+    def more(image) -> bool:
+        y = np.asarray(image, dtype=np.float64) @ np.array(LUMA)
+        acc["s1"], acc["s2"], acc["n"] = acc["s1"] + y, acc["s2"] + y * y, acc["n"] + 1
+        n = acc["n"]
+        got = _mc_noise(acc["s1"], acc["s2"], n)
+        more.got = {"spp": int(spp * n), "rounds": n, "noise": got}
+        if n < 2:
             return True
-        return got > target and (len(images) + 1) * spp <= max_spp
+        return got > target and (n + 1) * spp <= max_spp
 
     more.got = None
     return more
@@ -413,7 +413,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         cam = e.camera()
         circle = circle_of(cam)
         real = isinstance(cam, MeiCamera)  # a real frame: the mask is never the whole image
-        has_valid = has_valid_mask(e, sc["sensor"])
+        # a body, a real frame or a soft rim: not every pixel inside the rim is valid
+        has_valid = e.body is not None or real or sc["sensor"].get("rim_soft_px", 0.0) > 0
         if has_valid:
             files[camera_files(e.name)["valid"]] = encode_png(
                 np.where(valid_mask(e, sc["sensor"]), 255, 0).astype(np.uint8), rgb=False

@@ -202,15 +202,24 @@ def _rim_and_housing(x, p, inside, circle):
         keep = inside | (r <= R + max(hw, 4.0 * sig))
         out = keep & ~inside  # the scene extended outward along its radius
         if out.any():
-            yy, xx = np.mgrid[0 : circle.height, 0 : circle.width]
-            k = (R - 1.5) / np.maximum(r, 1e-9)
-            mu = (circle.cx + (xx - circle.cx) * k).astype(np.float32)
-            mv = (circle.cy + (yy - circle.cy) * k).astype(np.float32)
+            mu, mv = _inward_maps(circle)
             ext = cv2.remap(x.astype(np.float32), mu, mv, cv2.INTER_LINEAR)
             x = np.where(out[..., None] if x.ndim == 3 else out, ext, x)
     if x.ndim == 3:
         w_scene, w_ring = w_scene[..., None], w_ring[..., None]
     return x * w_scene + level * w_ring, keep
+
+
+@lru_cache(maxsize=8)
+def _inward_maps(circle) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) float32 maps for ``cv2.remap``: each pixel's point 1.5 px inside the rim on
+    its own radius (read-only; once per circle)."""
+    yy, xx = np.mgrid[0 : circle.height, 0 : circle.width]
+    k = (circle.radius - 1.5) / np.maximum(circle.radius_map(), 1e-9)
+    mu = (circle.cx + (xx - circle.cx) * k).astype(np.float32)
+    mv = (circle.cy + (yy - circle.cy) * k).astype(np.float32)
+    mu.flags.writeable = mv.flags.writeable = False
+    return mu, mv
 
 
 @lru_cache(maxsize=8)
