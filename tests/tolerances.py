@@ -98,4 +98,7 @@ TOL = {
     # the estimate is a median of per-pixel spreads from a few rounds, and path-tracing
     # errors are not normal)
     "path_noise_rel": 0.2,
+    # panoramas: lookup vs the model's projection (px); rectified triangulation (metres)
+    "pano_px": 1e-6,
+    "rectified_m": 1e-9,
 }
