@@ -30,6 +30,23 @@ Formats
     :math:`f = \gamma/(1+\xi)`, :math:`\beta = 1`. With distortion or skew there is no exact
     conversion: refused, or with ``fit=True`` fitted by least squares over the camera's valid
     pixels and written with the fit's residual (``fit_rms_px``, ``fit_max_px``).
+``colmap``
+    COLMAP's ``cameras.txt`` (``CAMERA_ID MODEL WIDTH HEIGHT PARAMS[]``, ids 1..N in the
+    rig's order): the ``EUCM`` model (``fx fy cx cy alpha beta``), exact for an undistorted,
+    unskewed camera, else fitted (``--fit``) with its residual in the header comments.
+    COLMAP puts pixel centres at +0.5, so ``cx, cy`` are ours + 0.5. COLMAP's own projection
+    code drops points with ``z <= 0`` (beyond 90 degrees from the axis, which an omni camera
+    sees): the file holds the model; the header states the valid pixels COLMAP cannot use.
+``colmap-images``
+    COLMAP's ``images.txt`` for the rig: one image per camera (``IMAGE_ID QW QX QY QZ TX TY TZ
+    CAMERA_ID NAME`` world->camera, then an empty 2-D point line), named ``<camera>.png``.
+``ros``
+    ROS ``sensor_msgs/CameraInfo`` YAML (camera_calibration_parsers' layout) of one camera.
+    ROS knows no omni model: the nearest it knows is ``equidistant`` (Kannala-Brandt, what
+    ``cv::fisheye`` computes, which holds only rays less than 90 degrees off the axis), fitted
+    by least squares over the camera's valid pixels whose rays are within ``ros_theta_max``
+    (89 deg) of the axis; the header states the fit's rms and max residual (px) and the share
+    of valid pixels it covers.
 ``camodocal``
     camodocal's ``MEI`` YAML (``model_type: MEI``, ``mirror_parameters/xi``,
     ``distortion_parameters/k1 k2 p1 p2``, ``projection_parameters/gamma1 gamma2 u0 v0``),
@@ -52,7 +69,7 @@ from scenes.inputs import Num, Vec3, read_json_object, validate
 from scenes.outputs import NAME_RE, check_output, validate_name, write_file_atomic
 from scenes.rig import Mask, MeiSpec, Side, parse_rig
 
-FORMATS = ("opencv", "kalibr", "eucm", "camodocal")
+FORMATS = ("opencv", "kalibr", "eucm", "camodocal", "colmap", "colmap-images", "ros")
 
 #: relative skew (|skew| / fx) below which a camera counts as unskewed
 _SKEW_TOL = 1e-12
@@ -412,6 +429,149 @@ def camodocal_mei(camera, name: str = "camera") -> str:
     return _fs_text(fs)
 
 
+# --------------------------------------------------------------------------- COLMAP
+def _colmap_eucm(cam: MeiCamera, fit: bool, name: str):
+    """COLMAP EUCM params (its +0.5 pixel centres) and the header lines of one camera."""
+    p = eucm_params(cam, fit, name)
+    params = [p["fx"], p["fy"], p["cx"] + 0.5, p["cy"] + 0.5, p["alpha"], p["beta"]]
+    notes = []
+    if not p["exact"]:
+        notes.append(
+            f"# {name}: EUCM fitted, residual rms {p['fit_rms_px']:.4f} px, "
+            f"max {p['fit_max_px']:.4f} px over the valid pixels"
+        )
+    _, rays = _fit_pixels(cam)
+    behind = float(np.mean(rays[:, 2] <= 0.0)) if len(rays) else 0.0
+    if behind > 0:
+        notes.append(
+            f"# {name}: {100 * behind:.1f} % of the valid pixels see rays beyond 90 deg "
+            "(z <= 0), which COLMAP's projection code does not use"
+        )
+    return params, notes
+
+
+def colmap_cameras(cameras, fit: bool = False) -> str:
+    """COLMAP ``cameras.txt`` of the cameras (module docstring)."""
+    cams = camera_list(cameras)
+    lines, notes = [], []
+    for i, (name, cam, _) in enumerate(cams, start=1):
+        params, n = _colmap_eucm(cam, fit, name)
+        notes += n
+        lines.append(f"{i} EUCM {cam.width} {cam.height} " + " ".join(_num(x) for x in params))
+    head = [
+        "# Camera list with one line of data per camera:",
+        "#   CAMERA_ID, MODEL, WIDTH, HEIGHT, PARAMS[]",
+        f"# Number of cameras: {len(cams)}",
+        "# written by omnistereo: " + ", ".join(f"{i}={c[0]}" for i, c in enumerate(cams, 1)),
+    ]
+    return "\n".join(head + notes + lines) + "\n"
+
+
+def _quat_wxyz(R) -> np.ndarray:
+    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix."""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_matrix(np.asarray(R, dtype=float)).as_quat()
+    q = np.array([w, x, y, z])
+    return -q if q[0] < 0 else q
+
+
+def colmap_images(cameras) -> str:
+    """COLMAP ``images.txt``: the rig's cameras as posed images (world -> camera)."""
+    cams = camera_list(cameras)
+    lines = [
+        "# Image list with two lines of data per image:",
+        "#   IMAGE_ID, QW, QX, QY, QZ, TX, TY, TZ, CAMERA_ID, NAME",
+        "#   POINTS2D[] as (X, Y, POINT3D_ID)",
+        f"# Number of images: {len(cams)}, mean observations per image: 0",
+    ]
+    for i, (name, _, T) in enumerate(cams, start=1):
+        W = _w2c(T)
+        q = _quat_wxyz(W[:3, :3])
+        vals = " ".join(_num(x) for x in (*q, *W[:3, 3]))
+        lines += [f"{i} {vals} {i} {name}.png", ""]
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- ROS
+#: the largest angle from the axis the ROS (equidistant) fit uses, degrees
+ROS_THETA_MAX_DEG = 89.0
+
+
+def kb_project(P_cam, fx, fy, cx, cy, k1, k2, k3, k4):
+    """Kannala-Brandt (``equidistant``, cv::fisheye) projection of camera-frame points
+    (n, 3): ``theta_d = theta (1 + k1 theta^2 + ... + k4 theta^8)``, ``u = fx theta_d x / rho
+    + cx``; valid for ``z > 0`` as cv::fisheye computes it."""
+    P = np.asarray(P_cam, dtype=float)
+    rho = np.hypot(P[:, 0], P[:, 1])
+    th = np.arctan2(rho, P[:, 2])
+    t2 = th * th
+    td = th * (1 + t2 * (k1 + t2 * (k2 + t2 * (k3 + t2 * k4))))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(rho > 0, td / rho, 1.0 / np.maximum(P[:, 2], 1e-300))
+    return np.stack([fx * s * P[:, 0] + cx, fy * s * P[:, 1] + cy], -1)
+
+
+def ros_fit(camera) -> dict:
+    """Least-squares equidistant model of ``camera`` over its valid pixels within
+    :data:`ROS_THETA_MAX_DEG` of the axis: ``K`` parameters, ``D`` (k1..k4), ``rms_px``,
+    ``max_px`` and ``coverage`` (share of the valid pixels the model holds)."""
+    from scipy.optimize import least_squares
+
+    cam = as_mei(camera)
+    uv, rays = _fit_pixels(cam, n=120)
+    keep = rays[:, 2] > math.cos(math.radians(ROS_THETA_MAX_DEG))
+    if keep.sum() < 20:
+        raise InputError("ros: the camera sees too few rays within 89 deg of its axis")
+    coverage = float(keep.mean())
+    uv, rays = uv[keep], rays[keep]
+    s = 1.0 + cam.xi
+    x0 = np.array([cam.fx / s, cam.fy / s, cam.cx, cam.cy, 0.0, 0.0, 0.0, 0.0])
+
+    def res(x):
+        return (kb_project(rays, *x) - uv).ravel()
+
+    sol = least_squares(res, x0, x_scale="jac")
+    r = np.linalg.norm(sol.fun.reshape(-1, 2), axis=1)
+    fx, fy, cx, cy, *D = (float(v) for v in sol.x)
+    return {
+        "fx": fx,
+        "fy": fy,
+        "cx": cx,
+        "cy": cy,
+        "D": D,
+        "rms_px": float(np.sqrt(np.mean(r**2))),
+        "max_px": float(r.max()),
+        "coverage": coverage,
+    }
+
+
+def ros_camera_info(camera, name: str = "camera") -> str:
+    """ROS CameraInfo YAML (camera_calibration_parsers' layout) of one camera (module
+    docstring), the fit's residual in its header."""
+    cam = as_mei(camera)
+    f = ros_fit(cam)
+    K = [f["fx"], 0.0, f["cx"], 0.0, f["fy"], f["cy"], 0.0, 0.0, 1.0]
+    P = [f["fx"], 0.0, f["cx"], 0.0, 0.0, f["fy"], f["cy"], 0.0, 0.0, 0.0, 1.0, 0.0]
+    head = [
+        f"# ROS CameraInfo of {name!s} written by omnistereo: the omni camera refitted as ROS's",
+        f"# 'equidistant' model over {100 * f['coverage']:.1f} % of its valid pixels (rays within",
+        f"# {ROS_THETA_MAX_DEG:g} deg of the axis); residual rms {f['rms_px']:.4f} px, "
+        f"max {f['max_px']:.4f} px.",
+    ]
+    body = [
+        f"image_width: {cam.width}",
+        f"image_height: {cam.height}",
+        f"camera_name: {_yaml_name(name)}",
+        f"camera_matrix:\n  rows: 3\n  cols: 3\n  data: {_seq(K)}",
+        "distortion_model: equidistant",
+        f"distortion_coefficients:\n  rows: 1\n  cols: 4\n  data: {_seq(f['D'])}",
+        f"rectification_matrix:\n  rows: 3\n  cols: 3\n  data: {_seq(np.eye(3).ravel())}",
+        f"projection_matrix:\n  rows: 3\n  cols: 4\n  data: {_seq(P)}",
+    ]
+    return "\n".join(head + body) + "\n"
+
+
 # --------------------------------------------------------------------------- the command
 def export_text(cameras, fmt: str, camera: str | None = None, fit: bool = False) -> str:
     """Text of ``cameras`` in ``fmt`` (one of :data:`FORMATS`); ``camera`` picks one by name
@@ -429,11 +589,17 @@ def export_text(cameras, fmt: str, camera: str | None = None, fit: bool = False)
         return kalibr_camchain(cams)
     if fmt == "eucm":
         return eucm(cams, fit)
+    if fmt == "colmap":
+        return colmap_cameras(cams, fit)
+    if fmt == "colmap-images":
+        return colmap_images(cams)
     if len(cams) > 1:
         raise InputError(
-            "camodocal holds one camera per file: pick one with --camera "
+            f"{fmt} holds one camera per file: pick one with --camera "
             f"({', '.join(c[0] for c in cams)})"
         )
+    if fmt == "ros":
+        return ros_camera_info(cams[0][1], cams[0][0])
     return camodocal_mei(cams[0][1], cams[0][0])
 
 

@@ -405,3 +405,69 @@ def test_export_command_of_names_the_rule_allows(tmp_path):
         else:
             names = [fs.getNode(f"camera_name_{i}").string() for i in (1, 2)]
         assert names == ["cam.1", "1cam"], fmt
+
+
+# ---------------------------------------------------------------- COLMAP, ROS
+def test_colmap_model_reads_back_in_pycolmap_and_projects_like_the_model(tmp_path, rng):
+    pycolmap = pytest.importorskip("pycolmap")
+    from scenes.exports import colmap_cameras, colmap_images
+
+    designed = OmniCamera.from_fov(2.0, 60.0, 600)
+    calibrated = MeiCamera(
+        xi=0.9, fx=300.0, fy=298.0, cx=401.2, cy=298.7, width=800, height=600,
+        mask=ValidMask((400.0, 300.0), 290.0, 40.0),
+    )  # fmt: skip
+    T0 = cam2world_from_axis([-1.0, -0.5, 2.5], [0.2, 1.0, 0.0])
+    T1 = cam2world_from_axis([1.2, -0.4, 2.4], [-0.3, 1.0, 0.1])
+    cams = [("left", designed, T0), ("right", calibrated, T1)]
+    (tmp_path / "cameras.txt").write_text(colmap_cameras(cams))
+    (tmp_path / "images.txt").write_text(colmap_images(cams))
+    (tmp_path / "points3D.txt").write_text("")
+    rec = pycolmap.Reconstruction(str(tmp_path))
+    P = _world_points(rng, cams)
+    for i, (name, cam, T) in enumerate(cams, start=1):
+        img = rec.images[i]
+        assert img.name == f"{name}.png" and img.camera_id == i
+        P_cam = np.asarray([img.cam_from_world() * p for p in P[:200]])
+        assert np.max(np.abs(P_cam - (P[:200] - T[:3, 3]) @ T[:3, :3])) < 1e-9
+        front = P_cam[:, 2] > 1e-6  # COLMAP's projection drops z <= 0
+        uv = np.asarray(rec.cameras[i].img_from_cam(P_cam[front])) - 0.5
+        assert np.max(np.abs(uv - _ours(cam, T, P[:200][front]))) < TOL["opencv_px"]
+
+
+def test_colmap_states_what_a_fit_costs_and_what_it_cannot_use():
+    from scenes.exports import colmap_cameras
+
+    wide = OmniCamera.designed(np.radians(110.0), 60.0, 400)
+    text = colmap_cameras([("w", wide, np.eye(4))])
+    assert "beyond 90 deg" in text  # an omni camera sees behind z = 0
+    with pytest.raises(InputError, match="--fit"):
+        colmap_cameras([("c", _calibrated(skew=0.0), np.eye(4))])
+    fitted = colmap_cameras([("c", _calibrated(skew=0.0), np.eye(4))], fit=True)
+    assert "EUCM fitted, residual rms" in fitted
+
+
+def test_ros_camera_info_reads_back_and_its_stated_residual_is_true(rng):
+    from scenes.exports import export_text, kb_project
+
+    cam = _calibrated(skew=0.0)
+    text = export_text([("left", cam, np.eye(4))], "ros")
+    info = yaml.safe_load(text)
+    assert info["distortion_model"] == "equidistant" and info["camera_name"] == "left"
+    K = np.array(info["camera_matrix"]["data"]).reshape(3, 3)
+    D = np.array(info["distortion_coefficients"]["data"])
+    stated_rms = float(text.split("residual rms ")[1].split(" px")[0])
+    # re-measure on other pixels, through OpenCV's own fisheye projection
+    W, H = cam.size
+    uv = np.stack([rng.uniform(0, W - 1, 6000), rng.uniform(0, H - 1, 6000)], -1)
+    rays, ok = cam.unproject(uv)
+    keep = ok & (rays[:, 2] > np.cos(np.radians(89.0)))
+    pts = np.ascontiguousarray(rays[keep].reshape(-1, 1, 3))
+    q, _ = cv2.fisheye.projectPoints(pts, np.zeros(3), np.zeros(3), K, D)
+    q = q.reshape(-1, 2)
+    ours = kb_project(rays[keep], K[0, 0], K[1, 1], K[0, 2], K[1, 2], *D)
+    assert np.max(np.abs(q - ours)) < 1e-6  # the formula is cv::fisheye's
+    rms = float(np.sqrt(np.mean(np.sum((q - uv[keep]) ** 2, 1))))
+    assert rms == pytest.approx(stated_rms, rel=TOL["eucm_residual_rel"])
+    with pytest.raises(InputError, match="one camera per file"):
+        export_text(_rig_cameras(), "ros")
