@@ -302,6 +302,7 @@ KINDS = {
     "tolerance": "omnistereo tolerance",
     "calibration-report": "omnistereo calibrate --report",
     "rig-calibration-report": "omnistereo calibrate-rig --report",
+    "unwarp": "omnistereo unwarp",
 }
 #: the kind of a result is recorded by the file only that command writes at its top: the
 #: first of its files in this list (no marker file is added, so every result keeps exactly
@@ -318,6 +319,7 @@ SIGNATURES = (
     ("table2.json", "simulate"),
     ("tolerance.json", "tolerance"),
     ("labels.json", "render"),
+    ("unwarp.json", "unwarp"),
     ("calibration_report.json", "calibration-report"),
     ("rig_calibration_report.json", "rig-calibration-report"),
 )

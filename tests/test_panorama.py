@@ -211,3 +211,53 @@ def test_depth_both_ways_and_png16_in_mm():
     assert math.isinf(dp.from_png16_mm(far)[0])
     with pytest.raises(InputError):
         dp.to_png16_mm(z)  # negative z-depth cannot be a PNG
+
+
+def _rig_file(tmp_path):
+    from scenes.rig import CameraEntry, Rig
+
+    cam = OmniCamera.from_fov(1.85, 60.0, 200)
+    T1 = cam2world_from_axis([0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
+    T2 = cam2world_from_axis([0.0, 0.0, 1.6], [0.0, 1.0, 0.0])
+    rig = Rig(cameras=[CameraEntry.from_camera(n, cam, T) for n, T in (("a", T1), ("b", T2))])
+    p = tmp_path / "rig.json"
+    p.write_text(rig.to_json())
+    return p, cam
+
+
+def test_unwarp_command_writes_what_the_maps_give(tmp_path, capsys):
+    import cv2
+
+    from omnistereo.cli import main
+
+    rig, cam = _rig_file(tmp_path)
+    rays, ok = dp.pixel_rays(cam)
+    img = np.where(ok, 255 * _scene_value(np.nan_to_num(rays)), 0).astype(np.uint8)
+    cv2.imwrite(str(tmp_path / "a.png"), img)
+    cv2.imwrite(str(tmp_path / "b.png"), img)
+    out = tmp_path / "pano"
+    argv = ["unwarp", str(rig), str(tmp_path / "a.png"), "--width", "64", "--out", str(out)]
+    assert main(argv) == 0
+    got = cv2.imread(str(out / "a_equirect.png"), cv2.IMREAD_UNCHANGED)
+    uv, good = pano.equirect_map(cam, 64, 32)
+    assert np.array_equal(got, pano.remap(img, uv, good))
+    a, b = str(tmp_path / "a.png"), str(tmp_path / "b.png")
+    rect = ["unwarp", str(rig), a, b, "--to", "rectified", "--width", "64"]
+    assert main([*rect, "--out", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "b_rectified.png").is_file()
+    cube = ["unwarp", str(rig), a, "--to", "cube", "--size", "16"]
+    assert main([*cube, "--out", str(tmp_path / "c")]) == 0
+    assert len(list((tmp_path / "c").glob("a_*_valid.png"))) == 6
+    # bad input: one line, exit 2, nothing written
+    capsys.readouterr()
+    cv2.imwrite(str(tmp_path / "small.png"), img[:100])
+    for bad in (
+        ["unwarp", str(rig), str(tmp_path / "small.png"), "--out", str(tmp_path / "x")],
+        ["unwarp", str(rig), str(tmp_path / "none.png"), "--out", str(tmp_path / "x")],
+        ["unwarp", str(rig), str(tmp_path / "a.png"), "--width", "7", "--out", str(tmp_path / "x")],
+        ["unwarp", str(rig), str(tmp_path / "a.png"), "--out", str(tmp_path / "a.png")],
+    ):
+        assert main(bad) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1, err
+    assert not (tmp_path / "x").exists()

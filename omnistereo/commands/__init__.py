@@ -38,7 +38,11 @@ COMMANDS = {
     ),
     "export": (
         "omnistereo.commands.export",
-        "write a rig's or calibration's cameras for OpenCV, Kalibr, EUCM, camodocal",
+        "write cameras for OpenCV, Kalibr, EUCM, camodocal, COLMAP, ROS",
+    ),
+    "unwarp": (
+        "omnistereo.commands.unwarp",
+        "exact equirect panoramas, cube maps or rectified pairs of omni-images",
     ),
     "dataset": (
         "omnistereo.commands.dataset",
