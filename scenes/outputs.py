@@ -303,6 +303,7 @@ KINDS = {
     "calibration-report": "omnistereo calibrate --report",
     "rig-calibration-report": "omnistereo calibrate-rig --report",
     "unwarp": "omnistereo unwarp",
+    "shards": "omnistereo dataset export",
 }
 #: the kind of a result is recorded by the file only that command writes at its top: the
 #: first of its files in this list (no marker file is added, so every result keeps exactly
@@ -320,6 +321,7 @@ SIGNATURES = (
     ("tolerance.json", "tolerance"),
     ("labels.json", "render"),
     ("unwarp.json", "unwarp"),
+    ("shards.json", "shards"),
     ("calibration_report.json", "calibration-report"),
     ("rig_calibration_report.json", "rig-calibration-report"),
 )
