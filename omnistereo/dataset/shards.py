@@ -13,8 +13,8 @@ Layout of ``OUT`` (written whole and atomically)::
 Samples go in index order, ``samples_per_shard`` to a shard (a shard is also closed before it
 would pass ``max_shard_bytes``). The dataset is verified whole (``dataset verify``'s
 checks) before anything is packed, and the tar members carry no time, owner or mode of this
-machine, so the same dataset gives the same shard bytes. Hugging Face ``datasets`` reads these shards with its
-``webdataset`` builder (``load_dataset("webdataset", data_files=...)``).
+machine, so the same dataset gives the same shard bytes. Hugging Face ``datasets`` reads
+these shards with its ``webdataset`` builder (``load_dataset("webdataset", data_files=...)``).
 """
 
 from __future__ import annotations
