@@ -35,8 +35,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._opencv_omnidir import calibrate_omnidir
 from calibrate.intrinsics import calibrate
+from calibrate.peer import calibrate_omnidir
 from calibrate.synth import corners_truth, render_views, ring_poses
 from scenes.camera import MeiCamera, ValidMask
 
@@ -87,7 +87,7 @@ def make_set(truth: MeiCamera, n=12, seed=4, ss=3, rim_deg=20.0):
 
 
 def opencv_calibrate(images, rows=ROWS, cols=COLS, square=SQUARE):
-    """OpenCV's pipeline (:mod:`benchmarks._opencv_omnidir`): the subpixel window a third of
+    """OpenCV's pipeline (:mod:`calibrate.peer`): the subpixel window a third of
     the corner spacing, 100 iterations to 1e-4; the calibration 300 iterations to 1e-10.
 
     Returns dict(found, views_used, rms, K, xi, D, params) or views_used 0 when it cannot

@@ -28,8 +28,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._opencv_omnidir import calibrate_omnidir
 from calibrate.intrinsics import _pose_rms, _poses, board_points, calibrate
+from calibrate.peer import calibrate_omnidir
 
 
 def default_root() -> Path:
@@ -62,7 +62,7 @@ def load_set(root: Path, name: str):
 
 
 def opencv_pipeline(gray, rows, cols, square):
-    """OpenCV's own (:mod:`benchmarks._opencv_omnidir`): classic detector on the raw images,
+    """OpenCV's own (:mod:`calibrate.peer`): classic detector on the raw images,
     cornerSubPix 5 x 5 (30 iterations to 0.1), cv2.omnidir.calibrate (200 iterations to
     1e-8). Returns a dict (found, used, rms, K, xi, D, params, corners used)."""
     out = calibrate_omnidir(gray, rows, cols, square, window=5, subpix=(30, 0.1), stop=(200, 1e-8))

@@ -304,6 +304,7 @@ KINDS = {
     "rig-calibration-report": "omnistereo calibrate-rig --report",
     "unwarp": "omnistereo unwarp",
     "shards": "omnistereo dataset export",
+    "calibration-bench": "omnistereo calibration-bench",
 }
 #: the kind of a result is recorded by the file only that command writes at its top: the
 #: first of its files in this list (no marker file is added, so every result keeps exactly
@@ -322,6 +323,7 @@ SIGNATURES = (
     ("labels.json", "render"),
     ("unwarp.json", "unwarp"),
     ("shards.json", "shards"),
+    ("calibration_bench.json", "calibration-bench"),
     ("calibration_report.json", "calibration-report"),
     ("rig_calibration_report.json", "rig-calibration-report"),
 )

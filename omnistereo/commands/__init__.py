@@ -36,6 +36,10 @@ COMMANDS = {
         "omnistereo.commands.calibrate_rig",
         "calibrate cameras and their poses from synchronized board views",
     ),
+    "calibration-bench": (
+        "omnistereo.commands.calibration_bench",
+        "known-truth calibration sets: OpenCV, omnistereo and any tool against the truth",
+    ),
     "export": (
         "omnistereo.commands.export",
         "write cameras for OpenCV, Kalibr, EUCM, camodocal, COLMAP, ROS",

@@ -1,6 +1,7 @@
-"""OpenCV's own omnidirectional calibration pipeline, the peer both calibration benchmarks
-run beside omnistereo's (``bench_calibrate_peer.py`` on synthetic sets with known truth,
-``bench_calibrate_real.py`` on the real sets): the classic ``findChessboardCorners``
+"""OpenCV's own omnidirectional calibration pipeline, the peer ``omnistereo
+calibration-bench`` and the calibration benchmarks run beside omnistereo's
+(``bench_calibrate_peer.py`` on synthetic sets with known truth, ``bench_calibrate_real.py``
+on the real sets): the classic ``findChessboardCorners``
 (adaptive threshold + normalize) on the raw omni-image, ``cornerSubPix``, and
 ``cv2.omnidir.calibrate`` (Mei + radtan, skew fixed like ours). One body, so the two
 benchmarks compare against the same peer; each states its window and stopping criteria.
