@@ -33,10 +33,16 @@ def detect(images, rows, cols, square, window=None, subpix=(30, 0.1)):
     points), lists of (n, 1, 3) / (n, 1, 2) float64 arrays, one per image where the board was
     found. ``window``: cornerSubPix half-size in px (None: :func:`subpix_window`);
     ``subpix``: its (iterations, eps)."""
+    objs, imgs, _ = _detect(images, rows, cols, square, window, subpix)
+    return objs, imgs
+
+
+def _detect(images, rows, cols, square, window, subpix):
+    """:func:`detect` and the index of the image each detection came from."""
     obj = board_points(rows, cols, square).reshape(-1, 1, 3).astype(np.float64)
     crit = (EPS_COUNT, *subpix)
-    objs, imgs = [], []
-    for g in images:
+    objs, imgs, which = [], [], []
+    for k, g in enumerate(images):
         ok, c = cv2.findChessboardCorners(g, (cols, rows), flags=DETECT_FLAGS)
         if not ok:
             continue
@@ -44,24 +50,26 @@ def detect(images, rows, cols, square, window=None, subpix=(30, 0.1)):
         c = cv2.cornerSubPix(g, c, (w, w), (-1, -1), crit)
         objs.append(obj)
         imgs.append(c.reshape(-1, 1, 2).astype(np.float64))
-    return objs, imgs
+        which.append(k)
+    return objs, imgs, which
 
 
 def calibrate_omnidir(
     images, rows, cols, square, *, window=None, subpix=(30, 0.1), stop=(200, 1e-8), min_views=3
 ):
     """The whole pipeline on grey images: a dict with ``found`` (boards detected), ``used``
-    (views ``cv2.omnidir.calibrate`` kept), ``rms`` (px), ``K``, ``xi``, ``D``, ``corners``
-    (the used views' (n, 2) corners) and ``params`` (:func:`intrinsics`); ``used`` 0 and no
-    model when fewer than ``min_views`` boards were found or OpenCV gave up (its message in
-    ``error``). ``stop``: the calibration's (iterations, eps)."""
-    objs, imgs = detect(images, rows, cols, square, window, subpix)
+        (views ``cv2.omnidir.calibrate`` kept), ``rms`` (px), ``K``, ``xi``, ``D``, ``corners``
+        (the used views' (n, 2) corners), ``params`` (:func:`intrinsics`) and ``poses`` (image
+    index -> board-to-camera (rvec, tvec) of each used view); ``used`` 0 and no
+        model when fewer than ``min_views`` boards were found or OpenCV gave up (its message in
+        ``error``). ``stop``: the calibration's (iterations, eps)."""
+    objs, imgs, which = _detect(images, rows, cols, square, window, subpix)
     out = {"found": len(imgs), "used": 0, "rms": None}
     if len(imgs) < min_views:
         return out
     H, W = images[0].shape[:2]
     try:
-        rms, K, xi, D, _rv, _tv, idx = cv2.omnidir.calibrate(
+        rms, K, xi, D, rvecs, tvecs, idx = cv2.omnidir.calibrate(
             objs, imgs, (W, H), None, None, None, cv2.omnidir.CALIB_FIX_SKEW, (COUNT_EPS, *stop)
         )
     except cv2.error as err:
@@ -77,6 +85,11 @@ def calibrate_omnidir(
         D=D,
         corners=[imgs[k].reshape(-1, 2) for k in used],
         params=intrinsics(K, xi, D),
+        # board -> camera (rvec, tvec) per image index, for the views OpenCV kept
+        poses={
+            which[k]: (np.asarray(rvecs[j]).ravel(), np.asarray(tvecs[j]).ravel())
+            for j, k in enumerate(used)
+        },
     )
     return out
 

@@ -276,6 +276,8 @@ def run_opencv(s: BenchSet) -> dict:
         p = r["params"]
         H, W = s.images[0].shape[:2]
         out["camera"] = MeiCamera(**p, width=W, height=H)
+        if s.poses is not None:
+            out["poses"] = [r["poses"].get(k) for k in range(len(s.images))]
     if "error" in r:
         out["error"] = r["error"]
     return out

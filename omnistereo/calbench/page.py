@@ -62,7 +62,8 @@ def _row(r: dict) -> list:
 
 HEAD = [
     "tool", "views used", "rms (px)", "band mean (px)", "band max (px)", "mirror mean (px)",
-    "mirror p95 (px)", "mirror max (px)", "not seen by fit", "Δξ", "Δfx (px)", "pose rot (°)", "pose trans (mm)",
+    "mirror p95 (px)", "mirror max (px)", "not seen by fit", "Δξ", "Δfx (px)", "pose rot (°)",
+    "pose trans (mm)",
 ]  # fmt: skip
 
 
