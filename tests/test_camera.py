@@ -522,7 +522,7 @@ def test_mei_valid_region_mask_image_and_far_side():
 def test_mei_radial_fold_is_outside_the_domain():
     # slope of r g(r): 1 + 3 k1 r^2; the domain ends where it falls to _FOLD_SLOPE, before the
     # fold at r^2 = 1/(3*0.5) beyond which points would image twice
-    from scenes.camera import _FOLD_SLOPE
+    from scenes.camera.mei import _FOLD_SLOPE
 
     cam = MeiCamera(xi=0.0, fx=100.0, fy=100.0, cx=50.0, cy=50.0, k1=-0.5, width=101, height=101)
     r_end = math.sqrt((1 - _FOLD_SLOPE) / 1.5)

@@ -139,3 +139,19 @@ def test_the_console_script_imports_only_the_standard_library_first():
         elif isinstance(node, ast.ImportFrom) and node.module:
             top.add(node.module.split(".")[0])
     assert top <= {"__future__", "os", "signal", "sys"}, top
+
+
+#: the camera package's floors, bottom first: a module imports only those below it
+CAMERA_FLOORS = ("ops", "frames", "mei", "hyperbolic", "built")
+
+
+def test_the_camera_package_is_small_files_in_one_direction():
+    """scenes/camera/: no file over 700 lines; frames and ops at the bottom, then Mei's model,
+    the designed camera, the built camera (the ``__init__`` gathers them)."""
+    pkg = ROOT / "scenes" / "camera"
+    long = {f.name: n for f in pkg.glob("*.py") if (n := len(f.read_text().splitlines())) > 700}
+    assert long == {}
+    for i, floor in enumerate(CAMERA_FLOORS):
+        mods = _graph()[f"scenes/camera/{floor}.py"]
+        deps = {m.split(".")[2] for m in mods if m.startswith("scenes.camera.")}
+        assert deps <= set(CAMERA_FLOORS[:i]), (floor, deps)
