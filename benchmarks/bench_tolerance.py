@@ -119,7 +119,7 @@ def budget(step: float) -> None:
     import tempfile
     from pathlib import Path
 
-    from omnistereo import tolerance_page as tp
+    from omnistereo.tolerance import page as tp
     from optimize import tolerance as tl
     from optimize.design import design
     from scenes.room import EXAMPLES, load_room

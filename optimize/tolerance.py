@@ -40,7 +40,7 @@ point (the error maps); :func:`curves` the 3D error against each key alone, the 
 worst-case line beside rigs drawn at :data:`CURVE_FACTORS` times its value (forward model);
 :func:`trial_errors` replays one Monte Carlo trial (the worst one's map). :func:`fit_pose` and
 :meth:`Study.triangulate_models` serve the calibration from renders
-(:mod:`omnistereo.tolerance_calib`).
+(:mod:`omnistereo.tolerance.calibration`).
 
 Triangulation is the least-squares point of all cameras' rays
 (:func:`scenes.triangulation.midpoint_many`; for two cameras the paper's mid-point).

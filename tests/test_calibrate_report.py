@@ -60,7 +60,7 @@ def calibrated(tmp_path_factory, fits):
 
 
 def test_report_numbers_are_the_fits(calibrated):
-    from omnistereo.calibration_report import SECTIONS
+    from omnistereo.calibration.report import SECTIONS
 
     d, _paths, cal, rep = calibrated
     assert rep["rms_px"] == cal["rms_px"] and rep["model"] == cal["model"]
@@ -83,7 +83,7 @@ def test_report_numbers_are_the_fits(calibrated):
 
 @pytest.mark.slow
 def test_report_in_chromium(calibrated):
-    from omnistereo.calibration_report import SECTIONS
+    from omnistereo.calibration.report import SECTIONS
 
     d = calibrated[0]
     with offline_tab(1200, 900) as (tab, problems):
@@ -144,7 +144,7 @@ def test_bad_report_refused_before_any_work(case, noise_views, tmp_path, capfd):
 def test_failure_while_writing_the_report_leaves_neither(calibrated, fits, tmp_path, monkeypatch):
     """The calibration and its report are committed together (all or nothing): a write that
     fails in the report leaves no CALIB.json either."""
-    import omnistereo.calibration_report as R
+    import omnistereo.calibration.report as R
     from omnistereo.cli import main
     from scenes.outputs import OutputFault
 
@@ -163,14 +163,14 @@ def test_failure_while_writing_the_report_leaves_neither(calibrated, fits, tmp_p
 
 
 def test_projection_sigma_is_the_covariance_propagated():
-    """:func:`omnistereo.calibration_report.projection_sigma` against Monte Carlo: intrinsics
+    """:func:`omnistereo.calibration.report.projection_sigma` against Monte Carlo: intrinsics
     drawn from the
     covariance, a fixed ray projected through each draw; the worst-direction 1-sigma of the
     pixels agrees with the map's (2000 seeded draws: ~3 % sampling error)."""
     from types import SimpleNamespace
 
     from calibrate.fit import PARAMS, intrinsics_of, params_of, project_points
-    from omnistereo.calibration_report import projection_sigma
+    from omnistereo.calibration.report import projection_sigma
 
     cam = MeiCamera(
         xi=1.1, fx=300.0, fy=302.0, cx=320.0, cy=240.0, k1=-0.05, k2=0.01, p1=1e-4, p2=-2e-4,

@@ -105,8 +105,8 @@ def _replay(monkeypatch, rc):
 
 
 def test_report_numbers_are_the_joint_fits(rig):
+    from omnistereo.calibration.rig_report import INTRINSICS
     from omnistereo.html import fmt
-    from omnistereo.rig_calibration_report import INTRINSICS
 
     rep, cal, rc = rig["rep"], rig["rig"]["calibration"], rig["rc"]
     assert rep["kind"] == "rig-calibration-report"
@@ -173,7 +173,7 @@ def test_report_numbers_are_the_joint_fits(rig):
 
 
 def _sections(rep):
-    from omnistereo.rig_calibration_report import SECTIONS, camera_sections
+    from omnistereo.calibration.rig_report import SECTIONS, camera_sections
 
     return list(SECTIONS) + camera_sections([c["name"] for c in rep["cameras"]])
 
@@ -233,7 +233,7 @@ def test_same_fit_same_report_bytes(rig, tmp_path, monkeypatch):
 def test_failure_while_writing_the_report_leaves_neither(rig, tmp_path, monkeypatch):
     """The rig JSON and its report are committed together: a write that fails in the report
     leaves no rig JSON either, and no temporaries."""
-    import omnistereo.rig_calibration_report as R
+    import omnistereo.calibration.rig_report as R
     from omnistereo.cli import main
     from scenes.outputs import OutputFault
 

@@ -286,7 +286,7 @@ def _study_rig():
 
 
 def _region(step=0.25):
-    from omnistereo.commands.tolerance import _region as region
+    from optimize.tolerance import region
 
     return region(_study_rig(), None, step)[0]
 
@@ -409,7 +409,7 @@ def test_tolerance_command_outputs_and_determinism(study_a, tmp_path, capsys):
 
 def _check_report_html(out, rep):
     """report.html has every section and shows tolerance.json's budget numbers."""
-    from omnistereo.tolerance_page import SECTIONS, _value
+    from omnistereo.tolerance.page import SECTIONS, _value
     from optimize.tolerance import per_key
 
     html = (out / "report.html").read_text()
@@ -425,7 +425,7 @@ def test_failed_study_leaves_the_earlier_result_whole(study_a, tmp_path, monkeyp
     import shutil
 
     from omnistereo.cli import main
-    from omnistereo.commands import tolerance as cmd
+    from omnistereo.tolerance import study as cmd
 
     rig = _write(tmp_path, "rig.json", parse_rig(_rig()).to_json())
     out = tmp_path / "out"
@@ -678,7 +678,7 @@ def test_per_key_is_the_table_over_cameras():
 
 
 def test_error_map_projection_is_the_largest_along_the_axis(rng):
-    from omnistereo.tolerance_page import project_max
+    from omnistereo.tolerance.page import project_max
 
     g = np.stack(np.meshgrid(np.arange(4), np.arange(3), np.arange(5), indexing="ij"), -1)
     P = 0.25 * g.reshape(-1, 3) + np.array([1.0, -2.0, 0.5])
@@ -698,7 +698,7 @@ def test_error_map_projection_is_the_largest_along_the_axis(rng):
 def test_report_html_in_chromium(study_a, tmp_path):
     """report.html in a real browser (Debian's Chromium, headless, offline): every section
     there and not empty, every figure loaded, no console error, no network request."""
-    from omnistereo.tolerance_page import SECTIONS
+    from omnistereo.tolerance.page import SECTIONS
     from tests.browser import broken_images, chromium_or_skip, offline_tab
 
     chromium_or_skip()
@@ -723,7 +723,7 @@ def test_preview_budget_is_the_first_order_table():
     """The preview's budget table: the example spec, 10 % of E_w, the study's first order
     on the region's grid coarsened to fit; a calibrated rig gets a note instead."""
     from omnistereo.preview.page import SECTIONS
-    from omnistereo.tolerance_page import PREVIEW_BUDGET_EW, preview_budget, preview_section
+    from omnistereo.tolerance.page import PREVIEW_BUDGET_EW, preview_budget, preview_section
     from optimize import tolerance as tl
     from scenes.room import EXAMPLES, load_room
 
@@ -786,7 +786,7 @@ def test_calibration_from_renders_recovers_the_accuracy(tmp_path, capsys, varian
 def test_preview_budget_of_a_point_set_region(tmp_path):
     """A measurement region given as points keeps its points at any step: the preview's
     budget takes every k-th of them (at most PREVIEW_MAX_POINTS), not a coarser grid."""
-    from omnistereo.tolerance_page import PREVIEW_MAX_POINTS, preview_budget
+    from omnistereo.tolerance.page import PREVIEW_MAX_POINTS, preview_budget
     from scenes.room import load_room
 
     rng = np.random.default_rng(4)

@@ -90,7 +90,7 @@ def run(args) -> int:
         write_json_atomic(args.out, cal.to_dict(), kind="calibration")
         if args.report is not None:
             from calibrate.corners import _gray
-            from omnistereo.calibration_report import write_report
+            from omnistereo.calibration.report import write_report
 
             names = [str(p) for p in args.images]
             gray = [_gray(im) for im in images]

@@ -71,7 +71,7 @@ def run(args) -> int:
         save_rig(rc.rig(args.world_board), args.out)
         if args.report is not None:
             from calibrate.corners import _gray
-            from omnistereo.rig_calibration_report import write_report
+            from omnistereo.calibration.rig_report import write_report
 
             gray = [[_gray(im) for im in s] for s in sets]
             write_report(args.report, rc, gray, paths, rows, cols, args.square, args.world_board)

@@ -65,7 +65,7 @@ from omnistereo.preview.figures import (  # noqa: F401
 from omnistereo.preview.interactive import figure_3d, figure_emaps, plotly_div
 from omnistereo.preview.page import SECTIONS, page_html
 from omnistereo.preview.views import panorama, panorama_maps, render_views  # noqa: F401
-from omnistereo.tolerance_page import preview_budget
+from omnistereo.tolerance.page import preview_budget
 from optimize.coverage import error_field  # noqa: F401
 from render.settings import MAX_SEED, MAX_SPP, check_seed, check_spp  # noqa: F401
 from scenes.errors import InputError

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from omnistereo.html import CSS, esc, fmt, fmt_vec, img, pct, table
-from omnistereo.tolerance_page import preview_section
+from omnistereo.tolerance.page import preview_section
 
 #: page sections, in order: (id, title); the browser test checks every one is there
 SECTIONS = (

@@ -15,7 +15,7 @@ seed gives the same bytes.
 * ``curves.png`` -- the worst and median 3D error against each tolerance alone, log-log: the
   first-order worst-case line and Monte Carlo rigs (forward model) beside the first-order
   prediction of the same draw; where the points leave the line the first order parts;
-* ``budget.png`` (:func:`omnistereo.commands.tolerance.budget_figure`) -- the first-order
+* ``budget.png`` (:func:`omnistereo.tolerance.study.budget_figure`) -- the first-order
   budget per tolerance.
 """
 

@@ -12,7 +12,7 @@ intrinsics, the relative poses and the boards' poses adjusted together), nothing
 * per camera: the per-view rms of the joint fit (the corners reprojected through the joint
   camera at the joint board pose ``T_c1->cj T_b->c1``), the views not used and why, the
   residuals' distribution, the residual vectors over the frame and the coverage of the image
-  by corners: the single-camera report's figures (:mod:`omnistereo.calibration_report`).
+  by corners: the single-camera report's figures (:mod:`omnistereo.calibration.report`).
 
 Files in DIR: ``index.html``, ``rig_calibration_report.json`` (the page's numbers; the file
 that marks DIR as this command's result), ``layout.png`` and per camera ``cam<j>/``
@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 
 from calibrate.fit import board_points
-from omnistereo.calibration_report import (
+from omnistereo.calibration.report import (
     _coverage,
     _field,
     _figures,

@@ -15,7 +15,7 @@ What it shows (every number from the fit itself, nothing re-estimated):
 Files in DIR: ``index.html``, ``calibration_report.json`` (the page's numbers; the file that
 marks DIR as this command's result), ``views/NN.png``, ``residuals.png``, ``field.png``,
 ``coverage.png``, ``uncertainty.png`` and, with ``--twin``, ``twin/NN.png`` (the digital-twin
-overlays, :mod:`omnistereo.calibration_twin`). Written atomically
+overlays, :mod:`omnistereo.calibration.twin`). Written atomically
 (:func:`scenes.outputs.atomic_dir`).
 """
 
@@ -208,7 +208,7 @@ def _figures(res, sigma_grid, size):
 def report_data(cal, gray, names, rows, cols, square, twin: bool = False):
     """The page's numbers and pictures: (data dict, {file name: BGR image or figure});
     ``gray`` the images in the order of ``names`` (as the views name them); ``twin``: also
-    the digital-twin check (:mod:`omnistereo.calibration_twin`: a Mitsuba render per view)."""
+    the digital-twin check (:mod:`omnistereo.calibration.twin`: a Mitsuba render per view)."""
     pairs = _reprojected(cal, rows, cols, square)
     res, med, mag_view, mag_field = residual_stats(pairs)
     index = {v["image"]: k for k, v in enumerate(cal.views)}
@@ -228,7 +228,7 @@ def report_data(cal, gray, names, rows, cols, square, twin: bool = False):
     c = cal.camera
     twin_data = None
     if twin:
-        from omnistereo.calibration_twin import twin_summary, twin_views
+        from omnistereo.calibration.twin import twin_summary, twin_views
 
         tv = twin_views(cal, gray, names, rows, cols, square)
         for k, t in enumerate(tv):
