@@ -1,5 +1,7 @@
-"""The small HTML kit every page uses (the preview page, evaluate's report.html): numbers to
-meaningful digits, escaping, figures, tables and the one stylesheet."""
+"""The one page kit every page uses (calibrate's and calibrate-rig's reports, the tolerance
+page, the preview, evaluate's report.html): numbers to meaningful digits, escaping, the
+document shell (doctype, head, header, nav, sections, footer), notes, figures, tables, the one
+stylesheet, and :func:`pyplot` (matplotlib on its file backend, chosen once)."""
 
 from __future__ import annotations
 
@@ -62,6 +64,7 @@ def esc(s) -> str:
 
 
 def img(src, alt, caption, cls="") -> str:
+    """A figure: the image ``src`` with its (HTML) caption; ``cls`` e.g. ``omni``, ``pano``."""
     c = f' class="{cls}"' if cls else ""
     return (
         f'<figure{c}><img src="{esc(src)}" alt="{esc(alt)}" loading="eager">'
@@ -73,3 +76,43 @@ def table(head, rows) -> str:
     h = "".join(f"<th>{esc(x)}</th>" for x in head)
     body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
     return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def note(text: str, tag: str = "p") -> str:
+    """A note paragraph (``text`` is HTML)."""
+    return f'<{tag} class="note">{text}</{tag}>'
+
+
+def section(sid: str, title: str, content: str) -> str:
+    """One section of a page: its anchor ``sid``, its heading and its HTML."""
+    return f'<section id="{esc(sid)}"><h2>{esc(title)}</h2>{content}</section>'
+
+
+def header(title: str, *lines: str) -> str:
+    """The page's banner: the (plain-text) title and lines of HTML under it."""
+    return f"<header><h1>{esc(title)}</h1>" + "".join(f"<p>{p}</p>" for p in lines) + "</header>"
+
+
+def document(title: str, banner: str, order, sections: dict, foot: str = "", css: str = CSS) -> str:
+    """A whole offline page: ``banner`` (:func:`header`), a nav of ``order`` ((id, title)
+    pairs), the sections in that order (``sections[id]``: HTML) and an optional footer note."""
+    nav = "".join(f'<a href="#{esc(sid)}">{esc(t)}</a>' for sid, t in order)
+    body = "".join(section(sid, t, sections[sid]) for sid, t in order)
+    footer = f'<footer class="note" style="padding:10px 24px">{foot}</footer>' if foot else ""
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{esc(title)}</title>"
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<style>{css}</style></head><body>{banner}<nav>{nav}</nav>{body}{footer}</body></html>\n"
+    )
+
+
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg (file) backend: every page's figures draw through this,
+    so no figure needs a display and the backend is chosen in one place."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt

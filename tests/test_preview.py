@@ -428,7 +428,7 @@ def test_scale_bar_clears_a_tall_legend():
 
     from omnistereo.preview import figures as F
 
-    plt = F._plt()
+    plt = F.pyplot()
     for (w, h), moved in (((20.0, 2.0), True), ((10.0, 8.0), False)):
         fig, ax = plt.subplots(figsize=(9.0, max(2.6, 9.0 * h / w * 0.9 + 1.2)), dpi=100)
         for k in range(10):

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from calibrate.fit import PARAMS, board_points, project_points, projection_jacobians
-from omnistereo.html import CSS, esc, fmt, img, table
+from omnistereo.html import document, esc, fmt, header, img, note, pyplot, table
 
 #: page sections, in order: (id, title); the browser test checks every one is there
 SECTIONS = (
@@ -41,13 +41,18 @@ SECTIONS = (
 )
 #: the digital-twin section, present when the report was asked with ``--twin``
 TWIN_SECTION = ("twin", "Digital twin")
+COVERAGE_CAPTION = (
+    "Each used view's board (filled, one colour per view) over the mean image, the mirror "
+    "circle and the camera body's disc in white: where no board lies the calibration is "
+    "extrapolated."
+)
 INVERTED_NOTE = "; the render inverted on the board (the real squares are the other colour)"
 #: thumbnails and full-frame figures are drawn this many pixels wide at most
 THUMB_W = 480
 FRAME_W = 900
 
 
-def _reprojected(cal, rows, cols, square):
+def reprojected(cal, rows, cols, square):
     """(observed, reprojected) corner pixels per used view, (n, 2) each, NaN where unused."""
     obj = board_points(rows, cols, square)
     intr = {k: getattr(cal.camera, k) for k in ("xi", "fx", "fy", "cx", "cy")}
@@ -96,7 +101,7 @@ def _draw_view(gray, obs, pred, mag):
     return im
 
 
-def _field(mean_gray, pairs, mag):
+def field_image(mean_gray, pairs, mag):
     """The residual vectors of every view at their corners over the set's mean image."""
     im, s = _bgr((0.6 * mean_gray).astype(np.uint8), FRAME_W)
     for obs, pred in pairs:
@@ -108,7 +113,7 @@ def _field(mean_gray, pairs, mag):
     return im
 
 
-def _coverage(mean_gray, pairs, cal):
+def coverage_image(mean_gray, pairs, cal):
     """Each view's board outline (the hull of its corners) filled over the mean image, the
     mirror circle and the camera body's disc drawn: the frame's parts no corner constrains
     stay dark."""
@@ -156,7 +161,7 @@ def projection_sigma(cal, step_px: float = 8.0):
 def residual_stats(pairs):
     """(residuals (n, 2) of every view's corners, NaN where unused; their median norm; the
     magnification of the views' and of the field's residual arrows: a median arrow ~3 and
-    ~4 px) from :func:`_reprojected`'s pairs."""
+    ~4 px) from :func:`reprojected`'s pairs."""
     res = np.concatenate([o - p for o, p in pairs]) if pairs else np.zeros((0, 2))
     norms = np.linalg.norm(res, axis=1)
     med = float(np.nanmedian(norms)) if np.isfinite(norms).any() else 0.0
@@ -165,14 +170,10 @@ def residual_stats(pairs):
     return res, med, mag_view, mag_field
 
 
-def _figures(res, sigma_grid, size):
+def residual_figures(res, sigma_grid, size):
     """The residual histogram against its Gaussian and (``sigma_grid`` not None:
     :func:`projection_sigma`'s grid) the uncertainty map (matplotlib)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     figs = {}
     r = res[np.isfinite(res).all(axis=1)]
     sd = float(np.sqrt(np.mean(r**2))) if len(r) else 1.0
@@ -209,7 +210,7 @@ def report_data(cal, gray, names, rows, cols, square, twin: bool = False):
     """The page's numbers and pictures: (data dict, {file name: BGR image or figure});
     ``gray`` the images in the order of ``names`` (as the views name them); ``twin``: also
     the digital-twin check (:mod:`omnistereo.calibration.twin`: a Mitsuba render per view)."""
-    pairs = _reprojected(cal, rows, cols, square)
+    pairs = reprojected(cal, rows, cols, square)
     res, med, mag_view, mag_field = residual_stats(pairs)
     index = {v["image"]: k for k, v in enumerate(cal.views)}
     pictures = {}
@@ -219,10 +220,10 @@ def report_data(cal, gray, names, rows, cols, square, twin: bool = False):
         if g is not None:
             pictures[f"views/{k:02d}.png"] = _draw_view(g, obs, pred, mag_view)
     mean = np.mean(np.stack([g.astype(np.float32) for g in gray]), axis=0)
-    pictures["field.png"] = _field(mean, pairs, mag_field)
-    pictures["coverage.png"] = _coverage(mean, pairs, cal)
+    pictures["field.png"] = field_image(mean, pairs, mag_field)
+    pictures["coverage.png"] = coverage_image(mean, pairs, cal)
     grid = projection_sigma(cal)
-    figs, sd = _figures(res, grid, cal.camera.size)
+    figs, sd = residual_figures(res, grid, cal.camera.size)
     pictures.update(figs)
     sig = grid[2]
     c = cal.camera
@@ -306,18 +307,7 @@ def render_html(data) -> str:
                 for v in data["views"]
             ],
         )
-        + "<h3>Not used</h3>"
-        + (
-            table(
-                ["image", "rms (px)", "why"],
-                [
-                    [esc(r["image"]), fmt(r["rms_px"]), esc(r["reason"])]
-                    for r in data["views_rejected"]
-                ],
-            )
-            if data["views_rejected"]
-            else "<p class='note'>every view was used</p>"
-        ),
+        + rejected_html(data["views_rejected"]),
         "residuals": img(
             "residuals.png",
             "residual histogram",
@@ -335,9 +325,7 @@ def render_html(data) -> str:
         "coverage": img(
             "coverage.png",
             "coverage",
-            "Each used view's board (filled, one colour per view) over the mean image, the "
-            "mirror circle and the camera body's disc in white: where no board lies the "
-            "calibration is extrapolated.",
+            COVERAGE_CAPTION,
             "pano",
         ),
         "uncertainty": img(
@@ -409,30 +397,47 @@ def render_html(data) -> str:
                 else ""
             )
         )
-    nav = "".join(f'<a href="#{sid}">{esc(t)}</a>' for sid, t in order)
-    body = "".join(
-        f'<section id="{sid}"><h2>{esc(title)}</h2>{sections[sid]}</section>'
-        for sid, title in order
+    banner = header(
+        "Calibration report",
+        f"omnistereo calibrate: {n_used} views, model {esc(data['model'])}, rms "
+        f"{fmt(data['rms_px'])} px",
     )
-    head = (
-        "<header><h1>Calibration report</h1>"
-        f"<p>omnistereo calibrate: {n_used} views, model {esc(data['model'])}, rms "
-        f"{fmt(data['rms_px'])} px</p></header><nav>{nav}</nav>"
-    )
-    return (
-        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
-        "<title>Calibration report</title>"
-        f"<style>{CSS}</style></head><body>{head}{body}</body></html>\n"
-    )
+    return document("Calibration report", banner, order, sections)
+
+
+def rejected_html(rejected) -> str:
+    """The views a fit did not use and why (both calibration pages)."""
+    if not rejected:
+        return "<h3>Not used</h3>" + note("every view was used")
+    rows = [[esc(r["image"]), fmt(r["rms_px"]), esc(r["reason"])] for r in rejected]
+    return "<h3>Not used</h3>" + table(["image", "rms (px)", "why"], rows)
+
+
+def write_pictures(tmp, pictures) -> None:
+    """Each picture into ``tmp``: images (arrays) as PNG, matplotlib figures through
+    :func:`scenes.outputs.write_figure`."""
+    from scenes.outputs import encode_png, write_bytes, write_figure
+
+    for name, pic in sorted(pictures.items()):
+        if isinstance(pic, np.ndarray):
+            write_bytes(tmp / name, encode_png(pic, rgb=False))
+        else:
+            write_figure(tmp / name, pic)
+
+
+def close_pictures(pictures) -> None:
+    """Close the matplotlib figures among ``pictures`` (whether or not they were written)."""
+    plt = pyplot()
+    for pic in pictures.values():
+        if not isinstance(pic, np.ndarray):
+            plt.close(pic)
 
 
 def write_report(dest, cal, gray, names, rows, cols, square, twin: bool = False) -> dict:
     """The report in directory ``dest`` (atomic: whole or not at all; inside
     :func:`scenes.outputs.all_or_nothing` it is committed with the calibration). Returns its
     data."""
-    import matplotlib.pyplot as plt
-
-    from scenes.outputs import atomic_dir, encode_png, json_bytes, write_bytes, write_figure
+    from scenes.outputs import atomic_dir, json_bytes, write_bytes
 
     data, pictures = report_data(cal, gray, names, rows, cols, square, twin)
     try:
@@ -440,15 +445,9 @@ def write_report(dest, cal, gray, names, rows, cols, square, twin: bool = False)
             (tmp / "views").mkdir()
             if twin:
                 (tmp / "twin").mkdir()
-            for name, pic in sorted(pictures.items()):
-                if isinstance(pic, np.ndarray):
-                    write_bytes(tmp / name, encode_png(pic, rgb=False))
-                else:
-                    write_figure(tmp / name, pic)
+            write_pictures(tmp, pictures)
             write_bytes(tmp / "index.html", render_html(data).encode())
             write_bytes(tmp / "calibration_report.json", json_bytes(data))
     finally:
-        for pic in pictures.values():
-            if not isinstance(pic, np.ndarray):
-                plt.close(pic)
+        close_pictures(pictures)
     return data

@@ -31,13 +31,17 @@ import numpy as np
 
 from calibrate.fit import board_points
 from omnistereo.calibration.report import (
-    _coverage,
-    _field,
-    _figures,
-    _reprojected,
+    COVERAGE_CAPTION,
+    close_pictures,
+    coverage_image,
+    field_image,
+    rejected_html,
+    reprojected,
+    residual_figures,
     residual_stats,
+    write_pictures,
 )
-from omnistereo.html import CSS, esc, fmt, img, table
+from omnistereo.html import CSS, document, esc, fmt, header, img, pyplot, table
 
 #: the file that holds the page's numbers and marks DIR as this command's result
 DATA_FILE = "rig_calibration_report.json"
@@ -90,13 +94,13 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
     cams, pictures = [], {}
     for j, (name, own) in enumerate(zip(rc.names, rc.calibrations, strict=True)):
         cal, ks = _joint(rc, j, image_names[j])
-        pairs = _reprojected(cal, rows, cols, square)
+        pairs = reprojected(cal, rows, cols, square)
         res, med, _mag_view, mag_field = residual_stats(pairs)
         gray = gray_sets[j]
         mean = np.mean(np.stack([g.astype(np.float32) for g in gray]), axis=0)
-        pictures[f"cam{j}/field.png"] = _field(mean, pairs, mag_field)
-        pictures[f"cam{j}/coverage.png"] = _coverage(mean, pairs, cal)
-        figs, sd = _figures(res, None, cal.camera.size)
+        pictures[f"cam{j}/field.png"] = field_image(mean, pairs, mag_field)
+        pictures[f"cam{j}/coverage.png"] = coverage_image(mean, pairs, cal)
+        figs, sd = residual_figures(res, None, cal.camera.size)
         pictures[f"cam{j}/residuals.png"] = figs["residuals.png"]
         views = []
         for v, k, (o, p) in zip(own.views, ks, pairs, strict=True):
@@ -159,11 +163,7 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
 def _layout(data, rows, cols, square):
     """A plan (world x-y) and a 3-D view of the cameras (their axes drawn) and the boards of
     the shared views (their corner grid's outline, labelled with the view index)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     obj = board_points(rows, cols, square)
     outline = obj[[0, cols - 1, rows * cols - 1, (rows - 1) * cols, 0]]
     cams = [np.asarray(T) for T in data["cam2world"]]
@@ -253,15 +253,7 @@ def _camera_section(j, cam) -> str:
         + "<p class='note'>rms and max: the joint fit's residuals (the joint camera at the "
         "joint board pose); a view not shared by every camera still enters the joint fit "
         "(its board is posed through this camera).</p>"
-        + "<h3>Not used</h3>"
-        + (
-            table(
-                ["image", "rms (px)", "why"],
-                [[esc(r["image"]), fmt(r["rms_px"]), esc(r["reason"])] for r in rej],
-            )
-            if rej
-            else "<p class='note'>every view was used</p>"
-        )
+        + rejected_html(rej)
         + "<h3>Residuals and coverage</h3><div class='cam'>"
         + img(
             f"cam{j}/residuals.png",
@@ -281,9 +273,7 @@ def _camera_section(j, cam) -> str:
         + img(
             f"cam{j}/coverage.png",
             f"{cam['name']} coverage",
-            "Each used view's board (filled, one colour per view) over the mean image, the "
-            "mirror circle and the camera body's disc in white: where no board lies the "
-            "calibration is extrapolated.",
+            COVERAGE_CAPTION,
             "pano",
         )
         + "</div>"
@@ -371,51 +361,33 @@ def render_html(data) -> str:
     order = list(SECTIONS) + camera_sections(names)
     for j, c in enumerate(cams):
         sections[f"cam{j}"] = _camera_section(j, c)
-    nav = "".join(f'<a href="#{sid}">{esc(t)}</a>' for sid, t in order)
-    body = "".join(
-        f'<section id="{sid}"><h2>{esc(title)}</h2>{sections[sid]}</section>'
-        for sid, title in order
-    )
-    head = (
-        "<header><h1>Rig calibration report</h1>"
-        f"<p>omnistereo calibrate-rig: {len(cams)} cameras, {len(data['shared_views'])} "
+    banner = header(
+        "Rig calibration report",
+        f"omnistereo calibrate-rig: {len(cams)} cameras, {len(data['shared_views'])} "
         f"shared views, joint rms {fmt(data['rms_px'])} px"
-        + (f", <b>{len(warn)} warning{'s' if len(warn) != 1 else ''}</b>" if warn else "")
-        + f"</p></header><nav>{nav}</nav>"
+        + (f", <b>{len(warn)} warning{'s' if len(warn) != 1 else ''}</b>" if warn else ""),
     )
     css = CSS + (
         ".warn{background:#fff4e0;border:2px solid #d08000;padding:6px 14px;margin:8px 0;"
         "max-width:1000px;font-size:14px}.warn ul{margin:4px 0}\n"
     )
-    return (
-        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
-        "<title>Rig calibration report</title>"
-        f"<style>{css}</style></head><body>{head}{body}</body></html>\n"
-    )
+    return document("Rig calibration report", banner, order, sections, css=css)
 
 
 def write_report(dest, rc, gray_sets, image_names, rows, cols, square, world_board=None):
     """The report in directory ``dest`` (atomic: whole or not at all; inside
     :func:`scenes.outputs.all_or_nothing` it is committed with the rig JSON). Returns its
     data."""
-    import matplotlib.pyplot as plt
-
-    from scenes.outputs import atomic_dir, encode_png, json_bytes, write_bytes, write_figure
+    from scenes.outputs import atomic_dir, json_bytes, write_bytes
 
     data, pictures = report_data(rc, gray_sets, image_names, rows, cols, square, world_board)
     try:
         with atomic_dir(dest, kind="rig-calibration-report") as tmp:
             for j in range(len(data["cameras"])):
                 (tmp / f"cam{j}").mkdir()
-            for name, pic in sorted(pictures.items()):
-                if isinstance(pic, np.ndarray):
-                    write_bytes(tmp / name, encode_png(pic, rgb=False))
-                else:
-                    write_figure(tmp / name, pic)
+            write_pictures(tmp, pictures)
             write_bytes(tmp / "index.html", render_html(data).encode())
             write_bytes(tmp / DATA_FILE, json_bytes(data))
     finally:
-        for pic in pictures.values():
-            if not isinstance(pic, np.ndarray):
-                plt.close(pic)
+        close_pictures(pictures)
     return data

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from omnistereo.html import pyplot
 from omnistereo.preview.analysis import (
     COVERAGE,
     WALL_MARGIN,
@@ -22,21 +23,12 @@ from scenes.outputs import write_figure
 
 
 # ------------------------------------------------------------------ figures (matplotlib)
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def save_figure(fig, path) -> str:
     """PNG of a matplotlib figure, written checked and fsynced; returns the file name."""
     try:
         write_figure(path, fig, dpi=fig.dpi, metadata={"Software": None}, bbox_inches="tight")
     finally:
-        _plt().close(fig)
+        pyplot().close(fig)
     return Path(path).name
 
 
@@ -364,7 +356,7 @@ def _caption(head: str, said) -> str:
 
 def fig_plan(scene: Scene, props, worst=None, path=None) -> tuple[str, str]:
     """Plan (top view, X-Y) of the room to scale, metres: (file name, caption)."""
-    plt = _plt()
+    plt = pyplot()
     lo, hi = scene.shell_lo, scene.shell_hi
     w, h = hi[0] - lo[0], hi[1] - lo[1]
     fig, ax = plt.subplots(figsize=(9.0, max(2.6, 9.0 * h / w * 0.9 + 1.2)), dpi=100)
@@ -385,7 +377,7 @@ def fig_elevation(scene: Scene, props, profile: dict, worst=None, path=None) -> 
     """Side elevation (the horizontal axis nearest the cameras' optical axes against Z) to
     scale, and beside it E and coverage along the height over the 3D samples (``profile``:
     :func:`~omnistereo.preview.analysis.height_profile`): (file name, caption)."""
-    plt = _plt()
+    plt = pyplot()
     k = side_axis(scene)
     lo, hi = scene.shell_lo, scene.shell_hi
     w, h = hi[k] - lo[k], hi[2] - lo[2]
@@ -481,7 +473,7 @@ def e_scale(slices) -> tuple[float, float]:
 
 
 def fig_emaps(slices, path) -> str:
-    plt = _plt()
+    plt = pyplot()
     rows, cols = slice_grid(len(slices))
     size = _grid_figsize(slices, cols)
     fig, axs = plt.subplots(rows, cols, figsize=size, dpi=100, squeeze=False)
@@ -529,7 +521,7 @@ def _class_maps(slices, classes, colours, labels, title, path, suptitle=None) ->
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    plt = _plt()
+    plt = pyplot()
     rows, cols = slice_grid(len(slices))
     size = _grid_figsize(slices, cols, extra_h=0.4)
     fig, axs = plt.subplots(rows, cols, figsize=size, dpi=100, squeeze=False)
@@ -617,7 +609,7 @@ def fig_pairs(slices, names, path) -> str:
 
 def fig_methods(scene: Scene, rows, path) -> str:
     """Plan view with every method's cameras, to compare where they mount them."""
-    plt = _plt()
+    plt = pyplot()
     lo, hi = scene.shell_lo, scene.shell_hi
     w, h = hi[0] - lo[0], hi[1] - lo[1]
     fig, ax = plt.subplots(figsize=(9.0, max(2.6, 9.0 * h / w * 0.9 + 1.2)), dpi=100)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from omnistereo.html import CSS, esc, fmt, fmt_vec, img, pct, table
+from omnistereo.html import document, esc, fmt, fmt_vec, header, img, pct, table
 from omnistereo.tolerance.page import preview_section
 
 #: page sections, in order: (id, title); the browser test checks every one is there
@@ -75,30 +75,26 @@ def page_html(data: dict, fragments: dict) -> str:
     rig, sheets = data["rig"], data["spec_sheet"]
     v3 = data["e_3d"]
     crit = rig.get("criterion") or {}
-    nav = "".join(f'<a href="#{sid}">{esc(t)}</a>' for sid, t in SECTIONS)
     stereo = stereo_words(len(rig["cameras"]))
-    head = (
-        f"<header><h1>omnistereo design preview: {esc(data['title'])}</h1>"
-        f"<p>source <code>{esc(data['source'])}</code>; rig from "
+    assumed = (
+        "<b>No room given:</b> the measurement region is assumed (a box ahead of the rig); "
+        "pass <code>--room ROOM.toml</code> for the real one."
+    )
+    banner = header(
+        f"omnistereo design preview: {data['title']}",
+        f"source <code>{esc(data['source'])}</code>; rig from "
         f"<b>{esc(rig.get('method') or 'a rig file')}</b>"
         + (
             f", {esc(crit.get('name'))} = {fmt(crit.get('value'))} {esc(crit.get('unit', ''))}"
             f" ({esc(crit.get('over', ''))})"
             if crit
             else ""
-        )
-        + "</p>"
-        f"<p>over the measurement region ({v3.get('points', 0)} samples every "
+        ),
+        f"over the measurement region ({v3.get('points', 0)} samples every "
         f"{fmt(v3.get('step_m'))} m): worst E {fmt(v3.get('max_cm_per_px'))} cm/px, "
         f"mean {fmt(v3.get('mean_cm_per_px'))} cm/px; seen by {stereo} "
-        f"{pct(v3['coverage']['both'])}</p>"
-        + (
-            "<p><b>No room given:</b> the measurement region is assumed (a box ahead of the "
-            "rig); pass <code>--room ROOM.toml</code> for the real one.</p>"
-            if data["room_assumed"]
-            else ""
-        )
-        + f"</header><nav>{nav}</nav>"
+        f"{pct(v3['coverage']['both'])}",
+        *([assumed] if data["room_assumed"] else []),
     )
     figs = data["figures"]
     sec = {}
@@ -315,16 +311,5 @@ def page_html(data: dict, fragments: dict) -> str:
             '<p class="note">Methods are compared when the preview is given a room '
             "(<code>omnistereo preview ROOM.toml</code> or <code>--room</code>).</p>",
         )
-    body = "".join(
-        f'<section id="{sid}"><h2>{esc(title)}</h2>{sec[sid]}</section>' for sid, title in SECTIONS
-    )
-    foot = (
-        '<footer class="note" style="padding:10px 24px">omnistereo preview; numbers in '
-        "<code>preview.json</code>.</footer>"
-    )
-    return (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>omnistereo preview: {esc(data['title'])}</title>"
-        f'<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<style>{CSS}</style></head><body>{head}{body}{foot}</body></html>\n"
-    )
+    foot = "omnistereo preview; numbers in <code>preview.json</code>."
+    return document(f"omnistereo preview: {data['title']}", banner, SECTIONS, sec, foot)

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from omnistereo.html import CSS, esc, fmt, img, table
+from omnistereo.html import document, esc, fmt, header, img, pyplot, table
 
 #: report sections, in order: (id, title); the browser test checks every one is there
 SECTIONS = (
@@ -119,22 +119,13 @@ def budget_sentence(keys: dict, budget_mm: float) -> str:
 
 
 # --------------------------------------------------------------------------- figures
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _save(fig, path: Path) -> str:
     from scenes.outputs import write_figure
 
     try:
         write_figure(path, fig, dpi=fig.dpi, metadata={"Software": None})
     finally:
-        _plt().close(fig)
+        pyplot().close(fig)
     return Path(path).name
 
 
@@ -159,7 +150,7 @@ def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, pa
     """One panel per ``(title, values mm)``, each with its own colour scale."""
     import textwrap
 
-    plt = _plt()
+    plt = pyplot()
     cols = 3
     rows = math.ceil(len(panels) / cols)
     ext = np.ptp(np.asarray(P, dtype=float)[:, list(axes)], axis=0) + step
@@ -194,7 +185,7 @@ def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, pa
 
 def fig_curves(curves: dict, budget_mm: float, path) -> str:
     """Worst (blue) and median (orange) 3D error against each tolerance, log-log."""
-    plt = _plt()
+    plt = pyplot()
     cols = 3
     rows = math.ceil(max(len(curves), 1) / cols)
     fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), dpi=80, squeeze=False)
@@ -329,18 +320,16 @@ def page_html(rep: dict, figs: dict) -> str:
     budget_mm = 1e3 * fo["budget_m"]
     keys = tl.per_key(fo)
     frac = rep["budget"].get("fraction_of_E_w")
-    head = (
-        f"<header><h1>omnistereo tolerance report: {esc(Path(rep['source']).name)}</h1>"
-        f"<p>source <code>{esc(rep['source'])}</code>; {fo['points']} points of the "
+    banner = header(
+        f"omnistereo tolerance report: {Path(rep['source']).name}",
+        f"source <code>{esc(rep['source'])}</code>; {fo['points']} points of the "
         f"{esc(rep['region']['source'])} (every {fmt(rep['region']['step_m'])} m) seen by "
-        f"every camera</p><p>nominal rig: E_w = <b>{fmt(100 * nom['E_w'], 4)} cm/px</b>, mean "
+        "every camera",
+        f"nominal rig: E_w = <b>{fmt(100 * nom['E_w'], 4)} cm/px</b>, mean "
         f"E = {fmt(100 * nom['E_mean'], 4)} cm/px; budget: the assembly may add "
         f"<b>{fmt(budget_mm, 3)} mm</b> to the worst 3D error"
         + (f" ({fmt(100 * frac, 3)} % of E_w x 1 px)" if frac is not None else "")
-        + " (triangulated with the nominal model, no calibration)</p></header>"
-        + "<nav>"
-        + "".join(f'<a href="#{sid}">{esc(t)}</a>' for sid, t in SECTIONS)
-        + "</nav>"
+        + " (triangulated with the nominal model, no calibration)",
     )
     sec = {}
     comb = ""
@@ -520,19 +509,9 @@ def page_html(rep: dict, figs: dict) -> str:
             "rigs).</p>"
         )
     sec["calibration"] = calibration_html(rep.get("calibrated_from_renders"))
-    body = "".join(
-        f'<section id="{sid}"><h2>{esc(title)}</h2>{sec[sid]}</section>' for sid, title in SECTIONS
-    )
-    foot = (
-        '<footer class="note" style="padding:10px 24px">omnistereo tolerance; numbers in '
-        "<code>tolerance.json</code>.</footer>"
-    )
-    return (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>omnistereo tolerance: {esc(Path(rep['source']).name)}</title>"
-        '<meta name="viewport" content="width=device-width, initial-scale=1">'
-        f"<style>{CSS}</style></head><body>{head}{body}{foot}</body></html>\n"
-    )
+    foot = "omnistereo tolerance; numbers in <code>tolerance.json</code>."
+    title = f"omnistereo tolerance: {Path(rep['source']).name}"
+    return document(title, banner, SECTIONS, sec, foot)
 
 
 def calibration_rows(cr: dict) -> list:

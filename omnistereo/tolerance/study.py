@@ -96,11 +96,9 @@ def budget_figure(rep: dict, path: Path) -> None:
     """``budget.png``: per tolerance, the worst 3D error (over cameras) at the spec's value
     and at the largest value within the budget -- the budget line -- against the value, from
     the first-order table (the error grows linearly with each tolerance)."""
-    import matplotlib
+    from omnistereo.html import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     from optimize.tolerance import per_parameter
     from scenes.outputs import write_figure
 
