@@ -8,17 +8,15 @@ import json
 import numpy as np
 
 from omnistereo.calbench import KIND, BenchSet, error_map
-from omnistereo.html import CSS, esc, fmt, img, table
+from omnistereo.html import document, esc, fmt, header, img, note, pyplot, table
 
 
 def _map_png(s: BenchSet, results: list[dict], cams: list) -> bytes:
     import io
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import LogNorm
+
+    plt = pyplot()
 
     have = [(r, c) for r, c in zip(results, cams, strict=True) if c is not None]
     n = max(1, len(have))
@@ -72,7 +70,7 @@ def files(sets: list[BenchSet], scored: dict, cams: dict) -> dict[str, bytes]:
     from scenes.outputs import encode_png, json_bytes
 
     out: dict[str, bytes] = {}
-    sections = []
+    order, sections = [], {}
     record = {"kind": KIND, "sets": {}}
     for s in sets:
         res = scored[s.name]
@@ -90,11 +88,13 @@ def files(sets: list[BenchSet], scored: dict, cams: dict) -> dict[str, bytes]:
             "truth": truth,
             "results": res,
         }
-        sections.append(
-            f"<section><h2>{esc(s.name)}</h2><p class='note'>{len(s.images)} views of a "
-            f"{s.rows}×{s.cols} board ({s.square * 1e3:g} mm squares), truth "
-            f"{esc(truth['class'])}; boards at a median {s.distance:.2f} m. Images in "
-            f"<code>sets/{esc(key)}/</code>.</p>"
+        order.append((key, s.name))
+        sections[key] = (
+            note(
+                f"{len(s.images)} views of a {s.rows}×{s.cols} board ({s.square * 1e3:g} mm "
+                f"squares), truth {esc(truth['class'])}; boards at a median {s.distance:.2f} m. "
+                f"Images in <code>sets/{esc(key)}/</code>."
+            )
             + table(HEAD, [_row(r) for r in res])
             + img(
                 f"{key}_error.png",
@@ -102,21 +102,14 @@ def files(sets: list[BenchSet], scored: dict, cams: dict) -> dict[str, bytes]:
                 "Each tool's model error against the truth at each valid pixel (log scale): "
                 "the truth pixel's ray at the boards' distance, projected by the fitted model.",
             )
-            + "</section>"
         )
-    note = (
-        "<p class='note'>'band': pixels whose viewing angle the boards covered (outside it a "
-        "fit extrapolates); 'mirror': every valid pixel. Δ: fitted − truth. Pose errors are the "
-        "median over the views a tool used (synthetic sets only).</p>"
+    foot = (
+        "'band': pixels whose viewing angle the boards covered (outside it a fit "
+        "extrapolates); 'mirror': every valid pixel. Δ: fitted − truth. Pose errors are the "
+        "median over the views a tool used (synthetic sets only)."
     )
-    page = (
-        "<!doctype html><html lang='en'><head><meta charset='utf-8'>"
-        f"<title>Calibration benchmark</title><style>{CSS}</style></head><body>"
-        "<header><h1>Calibration benchmark</h1><p>every calibrator against the truth</p></header>"
-        + note
-        + "".join(sections)
-        + "</body></html>"
-    )
+    banner = header("Calibration benchmark", "every calibrator against the truth")
+    page = document("Calibration benchmark", banner, order, sections, foot)
     out["index.html"] = page.encode()
     out["calibration_bench.json"] = json_bytes(record)
     json.loads(out["calibration_bench.json"])  # a record that does not parse never lands
