@@ -45,6 +45,26 @@ the sensor model renders what it is told.
 
 Run: ``.venv/bin/python benchmarks/bench_realism.py [--root DIR] [--samples N] [--spp S]
 [--seed S --seeds K]``.
+
+``--gap`` measures instead the *domain gap* between rendered datasets (``--renders DIR``,
+repeatable; by default the first ``--gap-samples`` samples of
+``scenes/examples/dataset-real-camera.toml`` and ``dataset-stereo.toml``, rendered once into
+``--gap-cache`` and resumed from there) and every real set under ``--root`` (one folder per
+camera), on standard image statistics inside the mirror (:mod:`_realism_gap`; ``--region
+frame``: the whole frame):
+
+* each statistic's median per real and per rendered set, and how many have the rendered
+  median inside the real images' range (min..max over every real image; a real set's
+  against the other real sets' images);
+* a classifier (standardized features, logistic regression) trained to tell rendered from
+  real, its balanced accuracy out of fold with a bootstrap 95 % interval, two ways:
+  one real set held out per fold (with a share of the renders), and a stratified group
+  5-fold (a rendered sample's cameras stay in one fold); beside it each real set told from
+  the other real sets the same two ways (leave-set-out needs three real sets or more);
+* ORB keypoint density and match rate: between a rendered sample's cameras (a rig's), and
+  between consecutive views (a real set; a rendered dataset's first camera for comparison).
+
+``docs/realism.md`` says what each figure means and what was measured.
 """
 
 from __future__ import annotations
@@ -54,6 +74,7 @@ import json
 import math
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import cv2
@@ -611,15 +632,184 @@ def compare(name, grays, rows, cols, square, real, rng_real, cal, samples, spp, 
     return out
 
 
+EXAMPLES = ("dataset-real-camera.toml", "dataset-stereo.toml")
+
+
+def example_renders(n: int, cache: Path) -> dict[str, Path]:
+    """The first ``n`` samples of each of :data:`EXAMPLES`, generated into ``cache`` (one
+    folder per spec hash: a changed example renders anew, an unchanged one resumes)."""
+    from omnistereo.dataset import generate
+    from omnistereo.dataset.spec import load_spec, spec_hash
+
+    out = {}
+    for name in EXAMPLES:
+        path = ROOT / "scenes" / "examples" / name
+        spec = load_spec(path)
+        d = cache / f"{path.stem}-{spec_hash(spec)[:12]}"
+        t = time.perf_counter()
+        got = generate(path, d, limit=n, progress=False, spec=spec)
+        print(
+            f"  {path.stem}: {got['made']} sample(s) rendered, {got['skipped']} cached "
+            f"({time.perf_counter() - t:.0f} s) in {d}"
+        )
+        out[path.stem] = d
+    return out
+
+
+def _fmt(v: float) -> str:
+    return f"{v:10.4g}" if np.isfinite(v) else f"{'nan':>10}"
+
+
+def _ba(r) -> str:
+    if r is None:
+        return f"{'n/a':>22}"
+    return f"{r['ba']:5.2f} [{r['ci'][0]:.2f}, {r['ci'][1]:.2f}] n={r['n'][1]}/{r['n'][0]}"
+
+
+def gap(a) -> int:
+    """The domain-gap figures (``--gap``): see the module's docstring."""
+    import _realism_gap as G
+
+    t0 = time.perf_counter()
+    real = G.load_real_sets(a.root, a.region)
+    if not real:
+        print(f"no real sets under {a.root}: nothing to measure against (skipped)")
+        return 0
+    if a.renders:
+        dirs = {Path(d).name: Path(d) for d in a.renders}
+    else:
+        print(f"rendering the examples' first {a.gap_samples} samples (cached):")
+        dirs = example_renders(a.gap_samples, a.gap_cache)
+    rendered = {k: G.load_rendered(d, a.gap_samples if not a.renders else None, a.region)
+                for k, d in dirs.items()}  # fmt: skip
+    rendered = {k: v for k, v in rendered.items() if v}
+    if not rendered:
+        print("no rendered samples found")
+        return 2
+    sift = not a.no_sift
+    # features: real {set: (X, groups)}, rendered {set: (X, groups)} (groups: image / sample)
+    RX, DX = {}, {}
+    for name, s in real.items():
+        X = G.feature_matrix(s["images"], s["masks"], sift)
+        RX[name] = (X, np.array([f"real:{name}:{i}" for i in range(len(X))]))
+    for name, samples in rendered.items():
+        ims = [g for s in samples for g in s["cameras"].values()]
+        ms = [m for s in samples for m in s["masks"].values()]
+        grp = [f"rend:{name}:{s['sample']}" for s in samples for _ in s["cameras"]]
+        DX[name] = (G.feature_matrix(ims, ms, sift), np.array(grp))
+    t_feat = time.perf_counter() - t0
+
+    where = "inside the mirror" if a.region == "mirror" else "whole frame"
+    print(f"\ndomain gap, region: {a.region} ({where})")
+    for name, s in real.items():
+        shp = s["images"][0].shape[::-1]
+        rim = {True: "rim found", False: "no rim: whole frame", None: ""}[s["rim_found"]]
+        print(f"  real {name}: {len(s['images'])} views {shp[0]}x{shp[1]} {rim}")
+    for name, samples in rendered.items():
+        cams = {c: g.shape[::-1] for s in samples for c, g in s["cameras"].items()}
+        sizes = ", ".join(f"{c} {w}x{h}" for c, (w, h) in cams.items())
+        print(f"  rendered {name}: {len(samples)} samples, {len(DX[name][0])} images ({sizes})")
+
+    # the statistics table: medians per set, the real images' range, rendered in range
+    allreal = np.concatenate([v[0] for v in RX.values()])
+    lo, hi = np.nanmin(allreal, axis=0), np.nanmax(allreal, axis=0)
+    cols = [*RX, *DX]
+    meds = {k: np.nanmedian((RX | DX)[k][0], axis=0) for k in cols}
+    print(f"\n  {'statistic (median)':<18}" + "".join(f"{k[:10]:>11}" for k in cols)
+          + f"{'real min':>11}{'real max':>11}")  # fmt: skip
+    for i, f in enumerate(G.FEATURES):
+        row = "".join(
+            f" {_fmt(meds[k][i])}" + ("*" if k in DX and not lo[i] <= meds[k][i] <= hi[i] else " ")
+            for k in cols
+        )
+        print(f"  {f:<18}{row[:-1]} {_fmt(lo[i])} {_fmt(hi[i])}")
+    print("  (* a rendered median outside the real images' range)")
+    n_f = len(G.FEATURES)
+    print(f"\n  statistics with the median inside the real range (of {n_f}):")
+    for k in DX:
+        print(f"    rendered {k:<22}{int(G.in_range_count(meds[k], allreal).sum()):>3} "
+              "(range: every real image)")  # fmt: skip
+    for k in RX:
+        others = [v[0] for n, v in RX.items() if n != k]
+        if others:
+            got = int(G.in_range_count(meds[k], np.concatenate(others)).sum())
+            print(f"    real {k:<26}{got:>3} (range: the other real sets' images)")
+
+    # the classifier
+    print("\n  classifier: balanced accuracy [bootstrap 95 %] n=positive/negative images "
+          "(0.5: indistinguishable, 1.0: always told apart)")  # fmt: skip
+    print(f"  {'told from':<34}{'one real set held out':>36}{'group 5-fold':>36}")
+    Xall = np.concatenate([v[0] for v in DX.values()])
+    gall = np.concatenate([v[1] for v in DX.values()])
+    rows = [("rendered (all) vs real", Xall, gall, RX)]
+    rows += [(f"rendered {k} vs real", *DX[k], RX) for k in DX] if len(DX) > 1 else []
+    rows += [(f"real {k} vs other real", *RX[k], {n: v for n, v in RX.items() if n != k})
+             for k in RX if len(RX) > 1]  # fmt: skip
+    figs = {}
+    for label, X, g, neg in rows:
+        lso = G.one_against(X, g, neg, "leave-set-out", a.seed)
+        kf = G.one_against(X, g, neg, "kfold", a.seed)
+        figs[label] = (lso, kf)
+        print(f"  {label:<34}{_ba(lso):>36}{_ba(kf):>36}")
+    if len(RX) < 3:
+        print(f"  ({len(RX)} real sets: a real set against the others held out one per fold "
+              "needs 3 or more; the group 5-fold is the like-for-like figure)")  # fmt: skip
+
+    # keypoints and matching
+    print("\n  ORB keypoints per 1e5 px (median) and match rate (good ratio-test matches /"
+          " keypoints of the image with fewer; median [min, max])")  # fmt: skip
+    io = G.FEATURES.index("orb_per_1e5")
+
+    def mr(v):
+        if not v:
+            return "n/a"
+        return f"{np.median(v):.3f} [{min(v):.3f}, {max(v):.3f}] over {len(v)} pairs"
+
+    for k, s in real.items():
+        rates = G.consecutive_match_rates(s["images"], s["masks"])
+        print(f"    real {k:<22} density {meds[k][io]:7.0f}  consecutive views: {mr(rates)}")
+    for k, samples in rendered.items():
+        rig = G.rig_match_rates(samples)
+        first = next(iter(samples[0]["cameras"]))
+        seq = [s for s in samples if first in s["cameras"]]
+        cons = G.consecutive_match_rates(
+            [s["cameras"][first] for s in seq], [s["masks"][first] for s in seq]
+        )
+        print(f"    rendered {k:<18} density {meds[k][io]:7.0f}  between a sample's cameras: "
+              f"{mr(rig)}; consecutive samples ({first}): {mr(cons)}")  # fmt: skip
+    print(f"\n  features {t_feat:.1f} s, all {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=default_root())
+    ap.add_argument("--gap", action="store_true", help="the domain-gap figures (see --help)")
+    ap.add_argument(
+        "--renders",
+        action="append",
+        type=Path,
+        help="--gap: a rendered dataset folder (repeatable; default: the examples)",
+    )
+    ap.add_argument(
+        "--gap-samples",
+        type=int,
+        default=4,
+        help="--gap: samples of each example rendered (or read, with --renders: all)",
+    )
+    ap.add_argument(
+        "--gap-cache", type=Path, default=Path(tempfile.gettempdir()) / "omnistereo-realism-gap"
+    )
+    ap.add_argument("--region", choices=("mirror", "frame"), default="mirror")
+    ap.add_argument("--no-sift", action="store_true", help="--gap: skip SIFT (the slowest)")
     ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--spp", type=int, default=8)
     ap.add_argument("--seed", type=int, default=3, help="the rendered dataset's seed (first)")
     ap.add_argument("--seeds", type=int, default=1, help="render this many seeds from --seed")
     ap.add_argument("--save", type=Path, help="also write the rendered images' first two here")
     a = ap.parse_args()
+    if a.gap:
+        return gap(a)
     tally = {}  # (set, figure) -> [(own, real cameras)] over the seeds
     with tempfile.TemporaryDirectory() as d:
         for name in SETS:
