@@ -484,3 +484,17 @@ def rig_match_rates(samples) -> list[float]:
                 match_rate(s["cameras"][a], s["cameras"][b], s["masks"][a], s["masks"][b])[0]
             )
     return out
+
+
+def auc(pos: np.ndarray, neg: np.ndarray) -> np.ndarray:
+    """Per feature: the Mann-Whitney AUC of ``pos`` against ``neg`` (rows images; ties
+    count a half; NaN where a side holds no finite value): the chance a positive image's
+    value exceeds a negative's. 0.5: one distribution, 0 or 1: no overlap at all."""
+    out = np.full(pos.shape[1], np.nan)
+    for j in range(pos.shape[1]):
+        a, b = pos[:, j], neg[:, j]
+        a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+        if len(a) and len(b):
+            d = a[:, None] - b[None, :]
+            out[j] = np.mean(d > 0) + 0.5 * np.mean(d == 0)
+    return out

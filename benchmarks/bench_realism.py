@@ -735,6 +735,24 @@ def gap(a) -> int:
             got = int(G.in_range_count(meds[k], np.concatenate(others)).sum())
             print(f"    real {k:<26}{got:>3} (range: the other real sets' images)")
 
+    # like for like: each set's medians against one real set's images at a time
+    print(f"  {'median inside the range of':<32}" + "".join(f"{k[:12]:>13}" for k in RX))
+    for k in cols:
+        cells = "".join(
+            f"{'-' if k == r else int(G.in_range_count(meds[k], RX[r][0]).sum()):>13}" for r in RX
+        )
+        print(f"    {('real ' if k in RX else 'rendered ') + k:<30}{cells}")
+    # single statistics: how far apart the two distributions are, each statistic alone
+    print("\n  each statistic alone (Mann-Whitney AUC): median |AUC - 0.5| x 2 (0: one"
+          " distribution, 1: none overlap) and statistics with no overlap")  # fmt: skip
+    pairs = [(f"rendered {k} vs real", DX[k][0], allreal) for k in DX]
+    pairs += [(f"real {k} vs real {r}", RX[k][0], RX[r][0]) for k in RX for r in RX if k < r]
+    pairs += [(f"rendered {k} vs real {r}", DX[k][0], RX[r][0]) for k in DX for r in RX]
+    for label, P, N in pairs:
+        d = 2 * np.abs(G.auc(P, N) - 0.5)
+        print(f"    {label:<40}{np.nanmedian(d):6.2f}   no overlap: {int(np.sum(d >= 1.0)):>2}"
+              f" of {int(np.sum(np.isfinite(d)))}")  # fmt: skip
+
     # the classifier
     print("\n  classifier: balanced accuracy [bootstrap 95 %] n=positive/negative images "
           "(0.5: indistinguishable, 1.0: always told apart)")  # fmt: skip
