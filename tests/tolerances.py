@@ -93,6 +93,11 @@ TOL = {
     # profile is sampled every 0.25 px)
     "realism_noise_rel": 0.03,
     "realism_rim_px": 0.5,
+    # bench_realism --gap's image statistics on synthetic images of known statistics:
+    # power-spectrum slope of 1/f^beta noise (absolute; -2.08 measured for -2 through 64 px
+    # Hann tiles), 16 px block std of Gaussian noise (relative; 9.98 for 10 DN)
+    "gap_ps_slope": 0.2,
+    "gap_block_std_rel": 0.03,
     # path_noise (issue 16 item 5): the median relative error against a 16x reference over
     # what the stated noise predicts (relative; measured 0.6 % and 9 % on the two cameras;
     # the estimate is a median of per-pixel spreads from a few rounds, and path-tracing
