@@ -22,6 +22,7 @@ import itertools
 import json
 import math
 import re
+import warnings
 from pathlib import Path
 
 import cv2
@@ -461,7 +462,9 @@ def one_against(X_pos, g_pos, sets_neg: dict, folds: str, seed: int = 0) -> dict
 def in_range_count(med: np.ndarray, X_ref: np.ndarray) -> np.ndarray:
     """Per feature: whether ``med`` lies within min..max of the reference images ``X_ref``
     (NaN features: False)."""
-    lo, hi = np.nanmin(X_ref, axis=0), np.nanmax(X_ref, axis=0)
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column (no SIFT)
+        lo, hi = np.nanmin(X_ref, axis=0), np.nanmax(X_ref, axis=0)
     return (med >= lo) & (med <= hi)
 
 

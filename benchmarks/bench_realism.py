@@ -668,8 +668,11 @@ def _ba(r) -> str:
 
 def gap(a) -> int:
     """The domain-gap figures (``--gap``): see the module's docstring."""
+    import warnings
+
     import _realism_gap as G
 
+    warnings.filterwarnings("ignore", message="All-NaN slice")  # SIFT off: a NaN column
     t0 = time.perf_counter()
     real = G.load_real_sets(a.root, a.region)
     if not real:
@@ -802,7 +805,9 @@ def gap(a) -> int:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=default_root())
-    ap.add_argument("--gap", action="store_true", help="the domain-gap figures (see --help)")
+    ap.add_argument(
+        "--gap", action="store_true", help="the domain-gap figures instead (docs/realism.md)"
+    )
     ap.add_argument(
         "--renders",
         action="append",
