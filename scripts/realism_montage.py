@@ -4,7 +4,7 @@ One row per set: first every real set under ``--root`` (one folder per camera, d
 ``../shared/realdata``), then each rendered dataset folder (``--renders``, repeatable),
 ``--per-set`` images each (views or samples spread evenly over the set; a rendered sample's
 first camera, or ``--camera``), each scaled to fit a ``--tile`` px wide tile (aspect kept,
-letterboxed), the set's name written on its first tile. Images are shown as they are
+letterboxed), the set's name in a bar above it. Images are shown as they are
 (colour renders in colour). Written as a JPEG whose quality is lowered from ``--quality``
 until the file is at most ``--max-kb`` KB.
 
@@ -54,7 +54,9 @@ def real_rows(root: Path, k: int) -> list[tuple[str, list[np.ndarray]]]:
             (p for p in d.iterdir() if p.suffix.lower() in REAL_SUFFIXES), key=natural_key
         )
         if paths:
-            rows.append((f"real: {d.name}", [read_bgr(p) for p in spread(paths, k)]))
+            imgs = [read_bgr(p) for p in spread(paths, k)]
+            h, w = imgs[0].shape[:2]
+            rows.append((f"real: {d.name} ({len(paths)} views, {w}x{h})", imgs))
     return rows
 
 
@@ -65,7 +67,11 @@ def rendered_row(folder: Path, k: int, camera: str | None) -> tuple[str, list[np
         cams = json.loads((d / "labels.json").read_text())["cameras"]
         name = camera if camera in cams else next(iter(cams))
         imgs.append(read_bgr(d / cams[name]["image"]))
-    return f"rendered: {folder.name}", imgs
+    h, w = imgs[0].shape[:2] if imgs else (0, 0)
+    return (
+        f"rendered: {folder.name} ({len(samples)} samples, {w}x{h}; camera shown: the first)",
+        imgs,
+    )
 
 
 def tile(img: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -78,9 +84,16 @@ def tile(img: np.ndarray, w: int, h: int) -> np.ndarray:
     return out
 
 
-def label(img: np.ndarray, text: str) -> None:
-    for colour, thick in (((0, 0, 0), 3), ((255, 255, 255), 1)):
-        cv2.putText(img, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, thick, cv2.LINE_AA)
+#: the height of the label bar above each row, px
+BAR = 22
+
+
+def bar(width: int, text: str) -> np.ndarray:
+    """A dark strip ``width`` px wide holding ``text``."""
+    out = np.full((BAR, width, 3), (15, 15, 15), np.uint8)
+    cv2.putText(out, text, (6, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1,
+                cv2.LINE_AA)  # fmt: skip
+    return out
 
 
 def montage(rows, k: int, w: int) -> np.ndarray:
@@ -90,7 +103,7 @@ def montage(rows, k: int, w: int) -> np.ndarray:
         tiles = [tile(g, w, h) for g in imgs] + [np.full((h, w, 3), PAD, np.uint8)] * (
             k - len(imgs)
         )
-        label(tiles[0], name)
+        lines.append(bar(w * k, name))
         lines.append(np.concatenate(tiles, axis=1))
     return np.concatenate(lines, axis=0)
 
