@@ -7,7 +7,9 @@ machine's load changes them alike; the ratios are the figure):
 * ``example``: the spec as written (rig cameras set to ``--cameras``, default 2, where the
   spec draws a random camera count);
 * ``example + denoise``: the same with the denoiser on, where the spec has a ``denoise`` key
-  (skipped, saying so, where it has none or the denoiser cannot run here);
+  (a bool set true, or its first literal that is not off; ``--denoise-set
+  SECTION.KEY=JSON`` says how instead); skipped, saying so, where it has none or the
+  denoiser cannot run here;
 * ``self-lit``: the same scene in ``emitter`` lighting (faces emit their texture: no light
   transport, one pass; ``path_noise``, ``max_spp``, ``max_depth`` dropped);
 * ``baseline REV`` (``--baseline REV``, repeatable): the example file as it was at git
@@ -329,9 +331,19 @@ def run_variant(name, spec, n, tmp: Path, workers2: bool, warmup: bool) -> dict:
 def examples(a) -> None:
     base = read_spec_text(a.spec)
     variants = [("example", set_cameras(base, a.cameras))]
-    den, why = denoise_on(variants[0][1])
+    if a.denoise_set:  # SECTION.KEY=JSON, as given
+        import json
+
+        key, _, val = a.denoise_set.partition("=")
+        sec, _, name = key.partition(".")
+        den = copy.deepcopy(variants[0][1])
+        den.setdefault(sec, {})[name] = json.loads(val)
+        why = a.denoise_set
+    else:
+        den, why = denoise_on(variants[0][1])
     skipped = []
     if a.denoise and den is not None:
+        print(f"  example + denoise: {why}")
         variants.append(("example + denoise", den))
     elif a.denoise:
         skipped.append(f"example + denoise: skipped ({why})")
@@ -447,6 +459,9 @@ def main() -> None:
     ap.add_argument("--spec", type=Path, default=EXAMPLE)
     ap.add_argument("--cameras", type=int, default=2, help="a random rig's camera count")
     ap.add_argument("--no-denoise", dest="denoise", action="store_false")
+    ap.add_argument("--denoise-set", metavar="SECTION.KEY=JSON",
+                    help='how the denoiser is turned on, e.g. sensor.denoise=true (default: '
+                         "found from the spec's model)")  # fmt: skip
     ap.add_argument("--no-self-lit", dest="self_lit", action="store_false")
     ap.add_argument("--baseline", action="append", help="also the spec file at git rev REV")
     ap.add_argument("--workers-2", choices=("all", "first", "none"), default="first")

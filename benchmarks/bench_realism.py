@@ -652,7 +652,7 @@ def example_renders(n: int, cache: Path) -> dict[str, Path]:
             f"  {path.stem}: {got['made']} sample(s) rendered, {got['skipped']} cached "
             f"({time.perf_counter() - t:.0f} s) in {d}"
         )
-        out[path.stem] = d
+        out[path.stem.removeprefix("dataset-")] = d
     return out
 
 
