@@ -6,10 +6,11 @@ machine's load changes them alike; the ratios are the figure):
 
 * ``example``: the spec as written (rig cameras set to ``--cameras``, default 2, where the
   spec draws a random camera count);
-* ``example + denoise``: the same with the denoiser on, where the spec has a ``denoise`` key
-  (a bool set true, or its first literal that is not off; ``--denoise-set
-  SECTION.KEY=JSON`` says how instead); skipped, saying so, where it has none or the
-  denoiser cannot run here;
+* ``example + denoise``: the same with the denoiser on, where the spec model has a
+  ``denoise`` key (a bool set true, else ``"balanced"`` or its first literal that is not
+  off; ``--denoise-set SECTION.KEY=JSON`` says how instead) -- or ``example without
+  denoise`` where the example turns it on itself; skipped, saying so, where the model has
+  no such key or the denoiser cannot run here;
 * ``self-lit``: the same scene in ``emitter`` lighting (faces emit their texture: no light
   transport, one pass; ``path_noise``, ``max_spp``, ``max_depth`` dropped);
 * ``baseline REV`` (``--baseline REV``, repeatable): the example file as it was at git
@@ -233,9 +234,8 @@ def self_lit(d: dict) -> dict:
     return d
 
 
-def denoise_on(d: dict):
-    """(the spec with its denoiser on, None) or (None, why not): the first section whose
-    model has a ``denoise`` field; a bool is set True, otherwise its first non-off literal."""
+def denoise_field():
+    """(section, key annotation) of the spec model's ``denoise`` key, or None."""
     from omnistereo.dataset.spec import Spec
 
     for sec, field in Spec.model_fields.items():
@@ -245,18 +245,34 @@ def denoise_on(d: dict):
             for arg in typing.get_args(model):  # Optional[Section]
                 fields = getattr(arg, "model_fields", None) or fields
         if fields and "denoise" in fields:
-            ann = fields["denoise"].annotation
-            if ann is bool:
-                val = True
-            else:
-                lits = [a for a in _literals(ann) if a not in (None, False, "none", "off")]
-                if not lits:
-                    return None, f"[{sec}] denoise is {ann}: no value known to turn it on"
-                val = lits[0]
-            d = copy.deepcopy(d)
-            d.setdefault(sec, {})["denoise"] = val
-            return d, f"[{sec}] denoise = {val!r}"
-    return None, "the spec has no denoise key (this checkout has no denoiser)"
+            return sec, fields["denoise"].annotation
+    return None
+
+
+def denoise_variant(d: dict):
+    """(name, the spec with the denoiser toggled, what was done) or (None, None, why not).
+
+    Where the spec turns its denoiser on already: the same without it (the key removed);
+    otherwise with it on: a bool set true, else ``"balanced"`` where the key's literals hold
+    it, else their first value that is not off."""
+    got = denoise_field()
+    if got is None:
+        return None, None, "the spec has no denoise key (this checkout has no denoiser)"
+    sec, ann = got
+    d = copy.deepcopy(d)
+    cur = d.get(sec, {}).get("denoise")
+    if cur not in (None, False):
+        del d[sec]["denoise"]
+        return "example without denoise", d, f"[{sec}] denoise = {cur!r} removed"
+    if ann is bool:
+        val = True
+    else:
+        lits = [a for a in _literals(ann) if isinstance(a, str) and a not in ("none", "off")]
+        if not lits:
+            return None, None, f"[{sec}] denoise is {ann}: no value known to turn it on"
+        val = "balanced" if "balanced" in lits else lits[0]
+    d.setdefault(sec, {})["denoise"] = val
+    return "example + denoise", d, f"[{sec}] denoise = {val!r}"
 
 
 def _literals(ann) -> list:
@@ -338,13 +354,13 @@ def examples(a) -> None:
         sec, _, name = key.partition(".")
         den = copy.deepcopy(variants[0][1])
         den.setdefault(sec, {})[name] = json.loads(val)
-        why = a.denoise_set
+        dname, why = "example + denoise", a.denoise_set
     else:
-        den, why = denoise_on(variants[0][1])
+        dname, den, why = denoise_variant(variants[0][1])
     skipped = []
     if a.denoise and den is not None:
-        print(f"  example + denoise: {why}")
-        variants.append(("example + denoise", den))
+        print(f"  {dname}: {why}")
+        variants.append((dname, den))
     elif a.denoise:
         skipped.append(f"example + denoise: skipped ({why})")
     if a.self_lit:
@@ -366,7 +382,7 @@ def examples(a) -> None:
             w2 = a.workers_2 == "all" or (a.workers_2 == "first" and k == 0)
             try:
                 results.append(run_variant(name, spec, a.samples, Path(d), w2, not a.no_warmup))
-            except Exception as e:
+            except Exception as e:  # the denoiser's package absent here: said, not fatal
                 if "denoise" not in name:
                     raise
                 skipped.append(f"{name}: skipped ({type(e).__name__}: {str(e).splitlines()[0]})")
