@@ -722,7 +722,12 @@ def gap(a) -> int:
           + f"{'real min':>11}{'real max':>11}")  # fmt: skip
     for i, f in enumerate(G.FEATURES):
         row = "".join(
-            f" {_fmt(meds[k][i])}" + ("*" if k in DX and not lo[i] <= meds[k][i] <= hi[i] else " ")
+            f" {_fmt(meds[k][i])}"
+            + (
+                "*"
+                if k in DX and np.isfinite(meds[k][i]) and not lo[i] <= meds[k][i] <= hi[i]
+                else " "
+            )
             for k in cols
         )
         print(f"  {f:<18}{row[:-1]} {_fmt(lo[i])} {_fmt(hi[i])}")
