@@ -411,6 +411,8 @@ def gap_classifier(X, y, groups, folds, seed: int = 0) -> dict:
     pred = np.full(len(y), -1)
     if isinstance(folds, int):
         k = min(folds, *(len(np.unique(groups[y == c])) for c in (0, 1)))
+        if k < 2:
+            raise ValueError("a k-fold needs two groups (images or samples) of each class")
         split = StratifiedGroupKFold(k, shuffle=True, random_state=seed).split(X, y, groups)
         tests = [te for _tr, te in split]
     else:
@@ -444,13 +446,16 @@ def one_against(X_pos, g_pos, sets_neg: dict, folds: str, seed: int = 0) -> dict
 
     ``folds`` "leave-set-out": one negative set held out per fold, with a round-robin share
     of the positive groups (each fold trains on the other negative sets: needs >= 2 of
-    them; None otherwise); "kfold": a stratified group 5-fold over all of them."""
+    them; None otherwise); "kfold": a stratified group 5-fold over all of them (None where
+    a class holds under two groups)."""
     Xn = np.concatenate([v[0] for v in sets_neg.values()])
     gn = np.concatenate([v[1] for v in sets_neg.values()])
     X = np.concatenate([X_pos, Xn])
     y = np.concatenate([np.ones(len(X_pos), int), np.zeros(len(Xn), int)])
     groups = np.concatenate([g_pos, gn])
     if folds == "kfold":
+        if min(len(set(g_pos)), len(set(gn))) < 2:
+            return None
         return gap_classifier(X, y, groups, 5, seed)
     if len(sets_neg) < 2:
         return None
