@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup system demo test lint bench fig12 clean
+.PHONY: setup system demo test lint docs bench fig12 clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,11 @@ lint: $(STAMP)
 
 test: setup lint
 	$(PY) -m pytest -q -n 2 --dist worksteal
+	$(VENV)/bin/mkdocs build --strict -q -d out/site
+
+# the reference site (docs/, mkdocs.yml): broken links and anchors fail it; open out/site/index.html
+docs: $(STAMP)
+	$(VENV)/bin/mkdocs build --strict -d out/site
 
 bench: setup
 	$(PY) benchmarks/bench_error_model.py

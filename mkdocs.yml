@@ -1,0 +1,21 @@
+# The reference site: `make docs` (or `mkdocs build --strict -d out/site`); `make test` builds
+# it strictly, so a broken link or anchor fails the suite. No `nav:` on purpose: every page
+# under docs/ is picked up (pages added later appear without editing this file).
+site_name: omnistereo
+site_description: Design, rendering, calibration and datasets for catadioptric omni-camera rigs
+docs_dir: docs
+site_dir: out/site
+theme:
+  name: mkdocs
+  navigation_depth: 3
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+  - fenced_code
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+  not_found: warn
