@@ -1,4 +1,4 @@
-"""The README's PyTorch wrapper, exactly as printed there, run through a real
+"""The PyTorch wrapper of docs/loading.md, exactly as printed there, run through a real
 ``torch.utils.data.DataLoader`` with :func:`omnistereo.dataset.collate` on rigs of 2 and 3
 cameras (issue 16 item 8). Skipped where torch is not installed (the project does not need
 it; CI does not install it): `pip install torch==2.13.0` to run it."""
@@ -20,10 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _readme_snippet() -> str:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "loading.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     mine = [b for b in blocks if "collate_fn=collate" in b and "import torch" in b]
-    assert len(mine) == 1, "the README's PyTorch wrapper is not where this test looks"
+    assert len(mine) == 1, "docs/loading.md's PyTorch wrapper is not where this test looks"
     return mine[0]
 
 
@@ -41,7 +41,7 @@ def test_readme_pytorch_wrapper_batches_ragged_rigs(tmp_path, monkeypatch, worke
         assert f"num_workers={workers}" in code
     code = code.replace("for b in loader:", "seen = []\nfor b in loader:\n    seen.append(b)")
     ns: dict = {}
-    exec(compile(code, "README.md", "exec"), ns)
+    exec(compile(code, "docs/loading.md", "exec"), ns)
     batches = ns["seen"]
     assert [len(b["index"]) for b in batches] == [4, 1]  # batch_size=4 over 5 samples
     data = ds.Dataset(out)
