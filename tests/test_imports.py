@@ -155,3 +155,17 @@ def test_the_camera_package_is_small_files_in_one_direction():
         mods = _graph()[f"scenes/camera/{floor}.py"]
         deps = {m.split(".")[2] for m in mods if m.startswith("scenes.camera.")}
         assert deps <= set(CAMERA_FLOORS[:i]), (floor, deps)
+
+
+#: the command layer's loose modules: the CLI, the console and the page kit; evaluate's three
+#: modules stay until they move into their own package
+TOP_LEVEL = {"__init__.py", "cli.py", "console.py", "html.py"}
+NOT_YET_PACKAGED = {"pipeline.py", "report.py", "report_html.py"}
+
+
+def test_the_command_layer_top_level_is_packages():
+    loose = {f.name for f in (ROOT / "omnistereo").glob("*.py")}
+    assert loose - TOP_LEVEL - NOT_YET_PACKAGED == set()
+    assert {"calibration", "tolerance", "preview", "dataset", "commands"} <= {
+        d.name for d in (ROOT / "omnistereo").iterdir() if (d / "__init__.py").is_file()
+    }
