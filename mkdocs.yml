@@ -5,9 +5,11 @@ site_name: omnistereo
 site_description: Design, rendering, calibration and datasets for catadioptric omni-camera rigs
 docs_dir: docs
 site_dir: out/site
+use_directory_urls: false   # pages link to page.html: the site reads from file:// too
 theme:
   name: mkdocs
   navigation_depth: 3
+  highlightjs: false         # no CDN: the site works offline
 markdown_extensions:
   - tables
   - toc:
