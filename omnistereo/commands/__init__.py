@@ -36,9 +36,17 @@ COMMANDS = {
         "omnistereo.commands.calibrate_rig",
         "calibrate cameras and their poses from synchronized board views",
     ),
+    "calibration-bench": (
+        "omnistereo.commands.calibration_bench",
+        "known-truth calibration sets: OpenCV, omnistereo and any tool against the truth",
+    ),
     "export": (
         "omnistereo.commands.export",
-        "write a rig's or calibration's cameras for OpenCV, Kalibr, EUCM, camodocal",
+        "write cameras for OpenCV, Kalibr, EUCM, camodocal, COLMAP, ROS",
+    ),
+    "unwarp": (
+        "omnistereo.commands.unwarp",
+        "exact equirect panoramas, cube maps or rectified pairs of omni-images",
     ),
     "dataset": (
         "omnistereo.commands.dataset",
