@@ -7,9 +7,9 @@ docs_dir: docs
 site_dir: out/site
 use_directory_urls: false   # pages link to page.html: the site reads from file:// too
 theme:
-  name: mkdocs
-  navigation_depth: 3
-  highlightjs: false         # no CDN: the site works offline
+  name: readthedocs
+  navigation_depth: 2
+  highlightjs: false         # no CDN: the site works offline, from file:// too
 markdown_extensions:
   - tables
   - toc:
