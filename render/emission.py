@@ -33,7 +33,13 @@ from __future__ import annotations
 
 _registered: set[str] = set()
 #: AOV types the chain reports -> channel suffixes (Mitsuba's ``aov`` integrator's names)
-_AOV_SUFFIXES = {"depth": "T", "position": "XYZ", "sh_normal": "XYZ", "shape_index": "I"}
+_AOV_SUFFIXES = {
+    "depth": "T",
+    "position": "XYZ",
+    "sh_normal": "XYZ",
+    "shape_index": "I",
+    "albedo": "RGB",
+}
 
 
 def _parse_aovs(spec: str, who: str) -> tuple[list, list]:
@@ -63,6 +69,9 @@ def _aov_values(kinds, si, valid) -> list:
         elif kind == "sh_normal":
             n = si.sh_frame.n
             out += [dr.select(valid, v, 0.0) for v in (n.x, n.y, n.z)]
+        elif kind == "albedo":  # as Mitsuba's aov: the BSDF's diffuse reflectance
+            a = si.bsdf().eval_diffuse_reflectance(si, valid)
+            out += [dr.select(valid, a[i], 0.0) for i in range(3)]
         else:  # shape_index: the shape's registry id, as Mitsuba's aov reports it
             sid = mi.Float(dr.reinterpret_array(mi.UInt32, si.shape))
             out.append(dr.select(valid, sid, 0.0))

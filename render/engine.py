@@ -125,6 +125,7 @@ class CameraRender:
     #: (W, W) int32 index into ``shape_names``; -1 where nothing was hit or shapes mix
     shape_index: np.ndarray | None = None
     shape_names: tuple[str, ...] | None = None  # Mitsuba shape ids by ``shape_index``
+    albedo: np.ndarray | None = None  # (W, W, 3) float32 first hit's reflectance, 0: no hit
     aovs: tuple[str, ...] = field(default=())
     spp: int = 0  # samples per pixel taken (the sampler may round the request up)
 
@@ -308,6 +309,8 @@ def _unpack(layers, inside, mode, aovs, names, seconds) -> CameraRender:
         r.position = np.where(hit[..., None], layers["pp"], np.nan).astype(np.float32)
     if "normal" in aovs:
         r.normal = np.where(hit[..., None], layers["nn"], np.nan).astype(np.float32)
+    if "albedo" in aovs:
+        r.albedo = np.where(hit[..., None], layers["al"], 0.0).astype(np.float32)
     if "shape_index" in aovs:
         si = layers["si"]
         si = (si[..., 0] if si.ndim == 3 else si).astype(np.float64)

@@ -433,7 +433,13 @@ def scene_dict(
     """
     integrator = {"type": integrator_type, "max_depth": int(max_depth), "hide_emitters": False}
     if aovs:
-        short = {"depth": "dd", "position": "pp", "normal": "nn", "shape_index": "si"}
+        short = {
+            "depth": "dd",
+            "position": "pp",
+            "normal": "nn",
+            "shape_index": "si",
+            "albedo": "al",
+        }
         spec = ",".join(f"{short[n]}:{t}" for n, t in aovs)
         integrator = {"type": "aov", "aovs": spec, "integrator": integrator}
     return {"type": "scene", "integrator": integrator, "sensor": sensor, **shapes}

@@ -24,6 +24,7 @@ AOV_TYPES = {
     "position": "position",
     "normal": "sh_normal",
     "shape_index": "shape_index",
+    "albedo": "albedo",  # the first hit's diffuse reflectance (the denoiser's guide)
 }
 #: mesh mode's tessellation: one mirror ring per 2 px of image radius (180k triangles at
 #: 600 px). Measured against the analytic sensor at 600 px, 32 spp: mean cornerSubPix shift

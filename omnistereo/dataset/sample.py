@@ -45,7 +45,14 @@ import numpy as np
 
 from omnistereo.dataset.frame import circle_of, hardware_label
 from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
-from omnistereo.dataset.sensor import LUMA, _rim, apply_sensor, quantize, rim_valid_radius
+from omnistereo.dataset.sensor import (
+    LUMA,
+    _rim,
+    apply_sensor,
+    camera_params,
+    quantize,
+    rim_valid_radius,
+)
 from omnistereo.dataset.spec import (
     AOV_OUTPUTS,
     MIXED_ID,
@@ -405,7 +412,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             extra_shapes=shapes,
             integrator=lighting,
             max_depth=spec.lighting.max_depth if lighting == "path" else None,
-            aovs=aovs,
+            aovs=aovs + (("albedo", "normal") if spec.dataset.denoise else ()),
             more=more,
         )
         if more is not None:
@@ -419,9 +426,16 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             files[camera_files(e.name)["valid"]] = encode_png(
                 np.where(valid_mask(e, sc["sensor"]), 255, 0).astype(np.uint8), rgb=False
             )
+        fixed = camera_params(spec.sensor, spec.dataset.seed, k)  # the camera's own optics
+        radiance = r.image
+        if spec.dataset.denoise:
+            from omnistereo.dataset.denoise import denoise_radiance
+
+            radiance = denoise_radiance(r.image, r.albedo, r.normal, cam.valid_mask(),
+                                     spec.dataset.denoise)  # fmt: skip
         sig = apply_sensor(
-            r.image,
-            sc["sensor"],
+            radiance,
+            {**sc["sensor"], **fixed},
             np.random.default_rng(sc["sensor_seeds"][k]),
             circle.inside(),
             circle,
@@ -455,6 +469,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 else {}
             ),
             **({"valid": fn["valid"]} if has_valid else {}),
+            **({"sensor": fixed} if fixed else {}),  # its fixed optics (mirror, lens, pixels)
             # a designed camera on a real frame: what it is built from
             **(
                 {"hardware": hardware_label(hardware[e.name])}

@@ -64,9 +64,15 @@ class DatasetSection(_S):
     spp: Int = Field(default=16, ge=1, le=MAX_SPP)
     mode: Literal["analytic", "mesh"] = "analytic"
     outputs: list[Literal[OUTPUTS]] = Field(default_factory=lambda: ["png8"], min_length=1)
+    #: the path tracer's noise taken out by Intel Open Image Denoise (CPU), guided by the
+    #: albedo and normal AOVs, before the sensor model, at this OIDN quality
+    #: (docs/datasets-optics.md; None: off)
+    denoise: Literal["fast", "balanced", "high"] | None = None
 
     @model_validator(mode="after")
     def _ok(self):
+        if self.denoise and self.mode != "analytic":
+            raise ValueError("denoise needs mode = 'analytic' (its albedo and normal guides)")
         if not (set(IMAGE_OUTPUTS) & set(self.outputs)):
             raise ValueError("outputs needs an image: png8, png16, exr or jpeg")
         aov = set(self.outputs) - {*IMAGE_OUTPUTS, "instance"}  # instance: own pass
@@ -261,9 +267,50 @@ class SensorSection(_S):
     encoding: Literal["linear", "srgb", "gamma"] = "linear"
     #: ``encoding = "gamma"``: the tone curve's exponent (written value = signal^(1/gamma))
     gamma: Range = 2.2
+    # --- optics and sensor realism (docs/datasets-optics.md); every key off by default.
+    # Camera properties (mirror, lens, sensor, housing) are drawn once per camera from the
+    # dataset seed and the camera's place in the rig, the same in every sample
+    #: the mirror's figure error: Gaussian sigma (px) added at the rim along the radius and
+    #: along the circle (tangential), growing as (r / R)^2 from 0 at the centre
+    mirror_blur_px: tuple[Range, Range] | None = None
+    dust: IntRange | None = None  # dust specks on the mirror (soft dark blobs, 1-4 px)
+    smudges: IntRange | None = None  # faint large smudges on the mirror (15-60 px)
+    #: natural vignetting of the camera's lens: cos^4 of the field angle, the rim circle
+    #: seen at half this angle (the pinhole's viewing angle, ``perspective_fov_deg``)
+    cos4_fov_deg: Range | None = None
+    #: mechanical vignetting: the lens barrel clips the aperture, a loss of this fraction at
+    #: the rim, rising smoothly from ``mech_vignetting_start`` (fraction of the radius)
+    mech_vignetting: Range | None = None
+    mech_vignetting_start: Num = Field(default=0.7, ge=0.0, lt=1.0)
+    #: bloom / glare: this fraction of every pixel's light spread by a long-tailed PSF
+    #: (1 / (1 + (r / bloom_radius_px)^2)^1.5), on the linear radiance before clipping
+    bloom: Range | None = None
+    bloom_radius_px: Range = 4.0
+    #: lateral chromatic aberration: red imaged this many px further out at the rim, blue as
+    #: much further in (a radial scale per channel; 0 at the centre; colour sensors)
+    chromatic_px: Range | None = None
+    prnu: Range | None = None  # fixed pixel gain non-uniformity, relative std
+    dsnu_dn: Range | None = None  # fixed dark-signal non-uniformity, std in 8-bit DN
+    #: motion blur: the rig turning about each camera's optical axis by this angle during
+    #: the exposure (degrees, drawn per sample; an image rotation about the mirror's centre)
+    motion_blur_deg: Range | None = None
+    #: the housing graded: its level (8-bit DN) ``housing_grade_px`` out from the rim,
+    #: reached smoothly from ``housing_dn`` at the rim
+    housing_outer_dn: Range | None = None
+    housing_grade_px: Range = 120.0
+    #: the housing textured: relative amplitude of a fixed, radially streaked texture
+    housing_texture: Range | None = None
+    #: a glass tube's reflection: this fraction of the scene at the rim smeared radially
+    #: out into the housing (fading over ``housing_grade_px``)
+    housing_reflect: Range | None = None
+    #: the rim holder: a ring of ``holder_dn`` (8-bit DN) ``holder_width_px`` wide just
+    #: outside the mirror
+    holder_dn: Range | None = None
+    holder_width_px: Range = 6.0
 
     @model_validator(mode="after")
     def _ok(self):
+        self._optics_ok()
         _check_range(self.noise_sigma, "noise_sigma", 0.0, 1.0)
         if self.photons is not None:
             _check_range(self.photons, "photons", 1.0, 1e9)
@@ -289,6 +336,45 @@ class SensorSection(_S):
                 raise ValueError("give noise_sigma or read_noise_dn, not both")
             _check_range(self.read_noise_dn, "read_noise_dn", 0.0, 255.0)
         return self
+
+    def _optics_ok(self):
+        if self.mirror_blur_px is not None:
+            for k, r in zip(("radial", "tangential"), self.mirror_blur_px, strict=True):
+                _check_range(r, f"mirror_blur_px {k}", 0.0, 50.0)
+        for k, lo, hi in (
+            ("dust", 0, 10_000),
+            ("smudges", 0, 100),
+            ("cos4_fov_deg", 0.0, 170.0),
+            ("mech_vignetting", 0.0, 1.0),
+            ("bloom", 0.0, 0.5),
+            ("chromatic_px", -10.0, 10.0),
+            ("prnu", 0.0, 0.5),
+            ("dsnu_dn", 0.0, 50.0),
+            ("motion_blur_deg", 0.0, 90.0),
+            ("housing_outer_dn", 0.0, 255.0),
+            ("housing_texture", 0.0, 1.0),
+            ("housing_reflect", 0.0, 1.0),
+            ("holder_dn", 0.0, 255.0),
+        ):
+            if getattr(self, k) is not None:
+                _check_range(getattr(self, k), k, lo, hi)
+        _check_range(self.bloom_radius_px, "bloom_radius_px", 0.1, 200.0)
+        _check_range(self.housing_grade_px, "housing_grade_px", 1.0, 5000.0)
+        _check_range(self.holder_width_px, "holder_width_px", 0.0, 1000.0)
+        set_ = self.model_fields_set
+        for k, needs in (
+            ("bloom_radius_px", "bloom"),
+            ("mech_vignetting_start", "mech_vignetting"),
+            ("housing_grade_px", "housing_outer_dn' or 'housing_reflect"),
+            ("holder_width_px", "holder_dn"),
+        ):
+            if k in set_ and all(getattr(self, n) is None for n in needs.split("' or '")):
+                raise ValueError(f"{k} applies with {needs}")
+        for k in ("housing_outer_dn", "housing_texture", "housing_reflect", "holder_dn"):
+            if getattr(self, k) is not None and self.housing_dn is None:
+                raise ValueError(f"{k} needs housing_dn (the housing it grades)")
+        if self.chromatic_px is not None and self.monochrome:
+            raise ValueError("chromatic_px applies to colour sensors (monochrome = false)")
 
 
 class FrameSection(_S):
@@ -367,6 +453,10 @@ class Spec(_S):
 
     @model_validator(mode="after")
     def _rounds(self):
+        if self.dataset.denoise and self.lighting.mode == "emitter":
+            raise ValueError(
+                "dataset.denoise applies to path-traced lighting (emitter renders are noise-free)"
+            )
         if self.lighting.path_noise is not None and self.lighting.max_spp < 2 * self.dataset.spp:
             raise ValueError(
                 f"lighting.max_spp ({self.lighting.max_spp}) must be at least twice "
@@ -550,6 +640,7 @@ def load_spec(path) -> Spec:
 #: spec that does not use them keeps its hash (and its samples their bytes)
 LATER_KEYS = {
     (): {"frame": None},
+    ("dataset",): {"denoise": None},
     ("rig",): {"body": None},
     ("scene", "boards"): {
         "placement": "random",
@@ -577,6 +668,24 @@ LATER_KEYS = {
         "housing_width_px": 0.0,
         "defocus_px": None,
         "gamma": 2.2,
+        "mirror_blur_px": None,
+        "dust": None,
+        "smudges": None,
+        "cos4_fov_deg": None,
+        "mech_vignetting": None,
+        "mech_vignetting_start": 0.7,
+        "bloom": None,
+        "bloom_radius_px": 4.0,
+        "chromatic_px": None,
+        "prnu": None,
+        "dsnu_dn": None,
+        "motion_blur_deg": None,
+        "housing_outer_dn": None,
+        "housing_grade_px": 120.0,
+        "housing_texture": None,
+        "housing_reflect": None,
+        "holder_dn": None,
+        "holder_width_px": 6.0,
     },
 }
 
