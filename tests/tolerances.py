@@ -98,4 +98,14 @@ TOL = {
     # the estimate is a median of per-pixel spreads from a few rounds, and path-tracing
     # errors are not normal)
     "path_noise_rel": 0.2,
+    # optics (tests/test_optics.py): bloom's energy against the input's (relative, float64
+    # FFT); a dot's centroid moved by chromatic aberration / kept by symmetric blurs (px;
+    # bilinear resampling); a blur's measured sigma against the stated one (relative: the
+    # polar resampling and the level blend)
+    "bloom_energy_rel": 1e-9,
+    "optics_centroid_px": 0.05,
+    "optics_sigma_rel": 0.15,
+    # the denoiser's error against a long-spp reference over the noisy render's (at most;
+    # measured 0.67 at 64 px, 0.47 at 128 px: small images are mostly fine texture)
+    "denoise_gain": 0.8,
 }

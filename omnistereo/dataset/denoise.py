@@ -38,3 +38,14 @@ def denoise_radiance(
     if inside is not None:
         out[~inside] = 0.0
     return out
+
+
+def denoise_label(quality: str) -> dict:
+    """What the labels record of the denoiser: the library, its version, the quality."""
+    from importlib import metadata
+
+    try:
+        version = metadata.version("pyoidn")
+    except metadata.PackageNotFoundError:
+        version = None
+    return {"library": "Intel Open Image Denoise (pyoidn)", "pyoidn": version, "quality": quality}

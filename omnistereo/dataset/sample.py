@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from omnistereo.dataset.denoise import denoise_label
 from omnistereo.dataset.frame import circle_of, hardware_label
 from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
 from omnistereo.dataset.sensor import (
@@ -544,6 +545,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             "sampler": scn.DEFAULT_SAMPLER,
             "integrator": lighting,
             **({"path_noise": path_noise} if path_noise else {}),
+            **({"denoise": denoise_label(spec.dataset.denoise)} if spec.dataset.denoise else {}),
         },
         "instance_ids": {
             "0": "room, lights or nothing",

@@ -422,6 +422,7 @@ def mirror_dust(p: dict, circle) -> np.ndarray:
         w = -(xx - bx) * s_ + (yy - by) * c
         g = np.exp(-0.5 * ((u / sa) ** 2 + (w / sb) ** 2))
         logt[y0:y1, x0:x1] += np.log1p(-depth * g)
+    logt[circle.radius_map() > circle.radius] = 0.0  # dust lies on the mirror
     return np.exp(logt)
 
 
