@@ -16,7 +16,7 @@ import pytest
 from omnistereo.cli import main
 from omnistereo.dataset.frame import circle_of, real_frame_entry, rim_m
 from omnistereo.dataset.scene import scene_of_sample
-from omnistereo.dataset.sensor import rim_valid_radius
+from omnistereo.dataset.sensor import rim_valid_radius, srgb_decode, srgb_encode
 from omnistereo.dataset.spec import parse_spec, spec_from_wire, spec_hash, spec_wire
 from scenes.camera import MeiCamera
 from scenes.inputs import read_toml
@@ -466,4 +466,10 @@ def test_real_camera_example_small(tmp_path):
         circ = circle_of(e.camera())
         ring = circ.radius_map() > circ.radius + 3
         level = labels["sensor"]["housing_dn"]
-        assert abs(np.median(png[ring]) - level) < 3  # noise and JPEG aside
+        # graded towards housing_outer_dn, plus a glass tube's reflection of the scene (at
+        # most housing_reflect of full scale, linear): between the stated levels
+        own = labels["cameras"][e.name].get("sensor", {})
+        lo = min(level, own.get("housing_outer_dn", level))
+        hi = max(level, own.get("housing_outer_dn", level), own.get("holder_dn", level))
+        hi = 255 * float(srgb_encode(srgb_decode(hi / 255) + own.get("housing_reflect", 0.0)))
+        assert lo - 3 < np.median(png[ring]) < hi + 3  # noise and JPEG aside

@@ -599,7 +599,7 @@ def housing_texture(circle, seed: int) -> np.ndarray:
     the radius, from the camera's ``pattern_seed`` (fixed)."""
     rng = np.random.default_rng([int(seed), 4])
     n = 2048
-    ang = 0.35 * _smooth_loop(n, 3.0, rng) + _smooth_loop(n, 25.0, rng)
+    ang = 0.15 * _smooth_loop(n, 6.0, rng) + _smooth_loop(n, 30.0, rng)
     m = _smooth_loop(1024, 40.0, rng)
     yy, xx = np.mgrid[0 : circle.height, 0 : circle.width]
     th = np.mod(np.arctan2(yy - circle.cy, xx - circle.cx), 2.0 * np.pi) * n / (2.0 * np.pi)
@@ -617,9 +617,8 @@ def housing_level(x: np.ndarray, p: dict, circle, rim_sig: float) -> np.ndarray:
     ``housing_outer_dn``, times (1 + ``housing_texture`` x :func:`housing_texture`), the rim
     holder's ring of ``holder_dn`` over the first ``holder_width_px`` (edges as soft as the
     rim, at least 0.7 px), levels stated encoded (8-bit DN); plus ``housing_reflect`` of the
-    scene at the rim on the same radius (a glass tube's smeared reflection), fading as
-    exp(-(r - R) / housing_grade_px)."""
-    import cv2
+    scene at the rim on the same radius (a glass tube's smeared reflection,
+    :func:`_rim_reflection`), fading as exp(-(r - R) / housing_grade_px)."""
     from scipy.special import ndtr
 
     enc, gam = p.get("encoding", "linear"), p.get("gamma")
@@ -637,11 +636,47 @@ def housing_level(x: np.ndarray, p: dict, circle, rim_sig: float) -> np.ndarray:
         dn = dn * (1.0 - w) + p["holder_dn"] * w
     lin = decode_array(dn / 255.0, enc, gam)
     if p.get("housing_reflect"):
-        mu, mv = _inward_maps(circle)
-        ext = cv2.remap(x.astype(np.float32), mu, mv, cv2.INTER_LINEAR)
-        ext = cv2.GaussianBlur(ext, (0, 0), 2.0)
+        ext = _rim_reflection(x, circle, grade)
         fade = np.where(s > 0, np.exp(-np.maximum(s, 0.0) / grade), 0.0) * p["housing_reflect"]
         if ext.ndim == 3:
             lin, fade = lin[..., None], fade[..., None]
         lin = lin + fade * ext
     return lin
+
+
+#: samples round the rim of :func:`_rim_reflection`'s profile
+RIM_SAMPLES = 2048
+
+
+def _rim_reflection(x, circle, grade):
+    """The scene at the rim (1.5 px inside it) as a function of the angle, smeared out
+    along the radius and ever more along the circle: smoothed over 4 px of the rim's arc at
+    the rim, over ``grade`` / 4 px at ``grade`` out, blended linearly between the two."""
+    import cv2
+
+    n = RIM_SAMPLES
+    th = 2.0 * np.pi * np.arange(n) / n
+    R = circle.radius - 1.5
+    mu = (circle.cx + R * np.cos(th)).astype(np.float32)[None, :]
+    mv = (circle.cy + R * np.sin(th)).astype(np.float32)[None, :]
+    prof = cv2.remap(x.astype(np.float32), mu, mv, cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_REPLICATE)[0]  # fmt: skip
+    prof = prof.reshape(n, -1).astype(np.float64)
+    per_px = n / (2.0 * np.pi * circle.radius)  # samples per px of arc at the rim
+    k = np.fft.rfftfreq(n) * n
+    F = np.fft.rfft(prof, axis=0)
+
+    def smooth(sig_px):
+        g = np.exp(-0.5 * (2.0 * np.pi * k * sig_px * per_px / n) ** 2)
+        return np.fft.irfft(F * g[:, None], n, axis=0)
+
+    near, far = smooth(4.0), smooth(max(grade / 4.0, 4.0))
+    yy, xx = np.mgrid[0 : circle.height, 0 : circle.width]
+    t = np.mod(np.arctan2(yy - circle.cy, xx - circle.cx), 2.0 * np.pi) * n / (2.0 * np.pi)
+    u = np.clip((circle.radius_map() - circle.radius) / grade, 0.0, 1.0)
+    out = []
+    for c in range(prof.shape[1]):
+        a = np.interp(t, np.arange(n + 1), np.append(near[:, c], near[0, c]))
+        b = np.interp(t, np.arange(n + 1), np.append(far[:, c], far[0, c]))
+        out.append(a + (b - a) * u)
+    return out[0] if x.ndim == 2 else np.stack(out, -1)
