@@ -427,7 +427,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             files[camera_files(e.name)["valid"]] = encode_png(
                 np.where(valid_mask(e, sc["sensor"]), 255, 0).astype(np.uint8), rgb=False
             )
-        fixed = camera_params(spec.sensor, spec.dataset.seed, k)  # the camera's own optics
+        fov = getattr(hardware[e.name].camera(), "perspective_fov_deg", None)
+        fixed = camera_params(spec.sensor, spec.dataset.seed, k, fov)  # the camera's optics
         radiance = r.image
         if spec.dataset.denoise:
             from omnistereo.dataset.denoise import denoise_radiance

@@ -11,6 +11,7 @@ from functools import lru_cache
 import numpy as np
 
 from omnistereo.dataset.spec import SensorSection, _i, _u
+from scenes.errors import InputError
 
 # --- sensor model ----------------------------------------------------------------------
 
@@ -110,11 +111,12 @@ CAMERA_KEYS = (
 )
 
 
-def camera_params(s: SensorSection, seed: int, k: int) -> dict:
+def camera_params(s: SensorSection, seed: int, k: int, fov_deg: float | None = None) -> dict:
     """The fixed properties of the rig's camera ``k`` (its place in the rig) in a dataset of
     seed ``seed``: the optics keys that are set, drawn from their ranges once per camera (the
     same in every sample, different between cameras), and ``pattern_seed``, the seed of its
-    fixed patterns (PRNU/DSNU maps, dust, housing texture). Empty when no such key is set."""
+    fixed patterns (PRNU/DSNU maps, dust, housing texture). Empty when no such key is set.
+    ``fov_deg``: the camera's ``perspective_fov_deg``, for ``cos4_fov_deg = "camera"``."""
     if all(getattr(s, n) is None for n in CAMERA_KEYS):
         return {}
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), CAMERA_ENTROPY, int(k)]))
@@ -125,8 +127,13 @@ def camera_params(s: SensorSection, seed: int, k: int) -> dict:
         if getattr(s, n) is not None:
             p[n] = _i(rng, getattr(s, n))
     for n in ("cos4_fov_deg", "chromatic_px", "prnu", "dsnu_dn", "housing_texture"):
-        if getattr(s, n) is not None:
-            p[n] = _u(rng, getattr(s, n))
+        v = getattr(s, n)
+        if v == "camera":  # the lens's own viewing angle
+            if fov_deg is None:
+                raise InputError('cos4_fov_deg = "camera" needs a designed camera (its fov)')
+            p[n] = float(fov_deg)
+        elif v is not None:
+            p[n] = _u(rng, v)
     if s.mech_vignetting is not None:
         p["mech_vignetting"] = _u(rng, s.mech_vignetting)
         p["mech_vignetting_start"] = float(s.mech_vignetting_start)

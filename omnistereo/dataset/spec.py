@@ -276,8 +276,9 @@ class SensorSection(_S):
     dust: IntRange | None = None  # dust specks on the mirror (soft dark blobs, 1-4 px)
     smudges: IntRange | None = None  # faint large smudges on the mirror (15-60 px)
     #: natural vignetting of the camera's lens: cos^4 of the field angle, the rim circle
-    #: seen at half this angle (the pinhole's viewing angle, ``perspective_fov_deg``)
-    cos4_fov_deg: Range | None = None
+    #: seen at half this angle (the pinhole's viewing angle; ``"camera"``: each designed
+    #: camera's own ``perspective_fov_deg``)
+    cos4_fov_deg: Range | Literal["camera"] | None = None
     #: mechanical vignetting: the lens barrel clips the aperture, a loss of this fraction at
     #: the rim, rising smoothly from ``mech_vignetting_start`` (fraction of the radius)
     mech_vignetting: Range | None = None
@@ -356,7 +357,7 @@ class SensorSection(_S):
             ("housing_reflect", 0.0, 1.0),
             ("holder_dn", 0.0, 255.0),
         ):
-            if getattr(self, k) is not None:
+            if getattr(self, k) not in (None, "camera"):
                 _check_range(getattr(self, k), k, lo, hi)
         _check_range(self.bloom_radius_px, "bloom_radius_px", 0.1, 200.0)
         _check_range(self.housing_grade_px, "housing_grade_px", 1.0, 5000.0)
