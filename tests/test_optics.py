@@ -198,6 +198,10 @@ def test_motion_blur_turns_about_the_axis():
 
 
 def test_vignetting_dust_and_housing_levels():
+    lens = camera_params(SensorSection(cos4_fov_deg="camera"), 0, 0, 55.0)
+    assert lens["cos4_fov_deg"] == 55.0  # each camera's own lens
+    with pytest.raises(InputError):
+        camera_params(SensorSection(cos4_fov_deg="camera"), 0, 0, None)
     p = {"cos4_fov_deg": 60.0}
     v = lens_vignetting(p, C)
     assert v[60, 80] == pytest.approx(1.0, abs=1e-3)

@@ -1,5 +1,10 @@
-"""What the dataset denoiser (``[dataset] denoise``, Intel Open Image Denoise) does to corner
-accuracy against the exact labels, and what it costs.
+"""What the dataset's optics keys cost per image, and what the denoiser (``[dataset]
+denoise``, Intel Open Image Denoise) does to corner accuracy against the exact labels and
+what it costs (docs/datasets-optics.md).
+
+**Sensor keys**: ``apply_sensor`` on a random 800 x 600 monochrome and 512 x 512 RGB image,
+each key on alone against the same model without it (the housing keys against a plain
+housing), best of 3, wall and CPU (``time.process_time``) seconds.
 
 Path-traced samples of a lit room with one board (random two-camera rigs, the board 1-1.6 m
 away), each camera rendered in rounds of 4 spp (one scene load; the renderer's ``more``
@@ -13,7 +18,7 @@ image's median relative luma error against the mean of 16 further rounds (64 spp
 lit pixels (what "matched noise" compares; it includes the reference's own noise). Then
 the denoiser's time per 800 x 600 image per quality.
 
-    python benchmarks/bench_denoise.py [--samples 6] [--size 320] [--timing-only]
+    python benchmarks/bench_optics.py [--samples 8] [--size 320] [--timing-only]
 """
 
 from __future__ import annotations
@@ -163,12 +168,68 @@ def timing():
         print(f"  {q:9s} wall {best_w:6.2f} s   CPU {best_c:6.2f} s")
 
 
+def _best(f, *a, n=3):
+    best = (np.inf, np.inf)
+    for _ in range(n):
+        w, c = time.perf_counter(), time.process_time()
+        f(*a)
+        best = (min(best[0], time.perf_counter() - w), min(best[1], time.process_time() - c))
+    return best
+
+
+def sensor_timing():
+    from omnistereo.dataset.frame import Circle
+    from omnistereo.dataset.sensor import apply_sensor
+
+    plain_housing = {"housing_dn": 130.0, "housing_width_px": 1000.0, "rim_soft_px": 10.0}
+    for W, H, R, rgb in ((800, 600, 310.0, False), (512, 512, 256.0, True)):
+        c = Circle(W, H, (W - 1) / 2, (H - 1) / 2, R)
+        rng = np.random.default_rng(0)
+        x = rng.uniform(0, 1, (H, W, 3) if rgb else (H, W))
+        base = {"noise_sigma": 0.0, "photons": None, "blur_sigma_px": 0.0, "vignetting": 0.0,
+                "encoding": "srgb", "pattern_seed": 5}  # fmt: skip
+        keys = {
+            "mirror_blur_px": {"mirror_blur_px": [1.0, 2.0]},
+            "dust + smudges": {"dust": 40, "smudges": 3},
+            "cos4 + mech_vignetting": {
+                "cos4_fov_deg": 60.0,
+                "mech_vignetting": 0.1,
+                "mech_vignetting_start": 0.7,
+            },
+            "bloom": {"bloom": 0.02, "bloom_radius_px": 3.0},
+            "prnu + dsnu": {"prnu": 0.01, "dsnu_dn": 0.5},
+            "motion_blur_deg": {"motion_blur_deg": 0.3},
+            "housing graded, textured, holder, reflect": {
+                **plain_housing,
+                "housing_outer_dn": 170.0,
+                "housing_grade_px": 200.0,
+                "housing_texture": 0.1,
+                "housing_reflect": 0.3,
+                "holder_dn": 190.0,
+                "holder_width_px": 7.0,
+            },
+        }
+        if rgb:
+            keys["chromatic_px"] = {"chromatic_px": 0.4}
+        inside = c.inside()
+        b0 = _best(apply_sensor, x, base, rng, inside, c)
+        bh = _best(apply_sensor, x, {**base, **plain_housing}, rng, inside, c)
+        print(f"{W} x {H} {'RGB' if rgb else 'mono'}: the model without the keys "
+              f"{b0[0]:.3f} s wall, {b0[1]:.3f} s CPU; each key adds")  # fmt: skip
+        for k, e in keys.items():
+            a = _best(apply_sensor, x, {**base, **e}, rng, inside, c)
+            b = bh if k.startswith("housing") else b0
+            print(f"  {k:42s} {a[0] - b[0]:7.3f} s wall {a[1] - b[1]:7.3f} s CPU")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=6)
+    ap.add_argument("--samples", type=int, default=8)
     ap.add_argument("--size", type=int, default=320)
-    ap.add_argument("--timing-only", action="store_true")
+    ap.add_argument("--timing-only", action="store_true", help="skip the corner accuracy")
     a = ap.parse_args(argv)
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    sensor_timing()
     if not a.timing_only:
         summarize(*corner_errors(a.samples, a.size))
     timing()
