@@ -366,10 +366,10 @@ def _per_channel(x: np.ndarray, m: np.ndarray) -> np.ndarray:
     return m[..., None] if x.ndim == 3 and m.ndim == 2 else m
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=8)
 def _fixed_normal(seed: int, j: int, shape: tuple) -> np.ndarray:
-    a = np.random.default_rng([int(seed), int(j)]).standard_normal(shape)
-    a.flags.writeable = False
+    a = np.random.default_rng([int(seed), int(j)]).standard_normal(shape, dtype=np.float32)
+    a.flags.writeable = False  # float32: a 3-camera rig's two patterns in ~20 MB
     return a
 
 
