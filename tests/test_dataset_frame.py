@@ -469,7 +469,7 @@ def test_real_camera_example_small(tmp_path):
         # graded towards housing_outer_dn, plus a glass tube's reflection of the scene (at
         # most housing_reflect of full scale, linear): between the stated levels
         own = labels["cameras"][e.name].get("sensor", {})
-        lo = min(level, own.get("housing_outer_dn", level))
+        lo = min(level, own.get("housing_outer_dn", level), own.get("holder_dn", level))
         hi = max(level, own.get("housing_outer_dn", level), own.get("holder_dn", level))
         hi = 255 * float(srgb_encode(srgb_decode(hi / 255) + own.get("housing_reflect", 0.0)))
         assert lo - 3 < np.median(png[ring]) < hi + 3  # noise and JPEG aside
