@@ -137,7 +137,7 @@ def test_aovs_in_one_render_are_the_aov_integrators(variant, integrator):
     from render.engine import _shape_ids, _split_channels, camera_scene_dict
 
     walls = ((-3.0, -2.0, 0.0), (3.0, 4.0, 3.0))
-    aovs = ("depth", "position", "normal", "shape_index")
+    aovs = ("depth", "position", "normal", "shape_index", "albedo")
     kw = dict(seed=5, walls=walls, aovs=aovs, integrator=integrator)
     for spp in (1, 4):
         d = camera_scene_dict(camera(0.2, 0.1), BOARD, spp=spp, **kw)
@@ -161,7 +161,7 @@ def test_aovs_in_one_render_are_the_aov_integrators(variant, integrator):
         new, ref = got
         assert (new["dd"] > 0).mean() > 0.5  # walls and board are hit
         assert spp > 1 or len(set(new["si"].ravel())) >= 2  # walls and board parts
-        for name in ("<root>", "dd", "pp", "nn", "si"):
+        for name in ("<root>", "dd", "pp", "nn", "si", "al"):
             if spp == 1:
                 assert new[name].tobytes() == ref[name].tobytes(), name
             else:
