@@ -12,6 +12,17 @@ Textures are tileable float32 arrays ``(H, W, 3)`` in ``[0, 1]`` (linear RGB), m
 ``grid``    a 1-tile grid (lines on the tile's border): with ``tile_m = 1`` a 1 m grid
 =========== ===========================================================================
 
+and realistic kinds, low in saturation, whose detail is micro-structure (no pattern that
+repeats inside a tile, no visible seams: every component is periodic on the tile):
+
+============ ==========================================================================
+``plaster``  painted plaster: an off-white with faint roller marks and fine grain
+``concrete`` grey concrete: cloudy mottling, fine grain and small dark pores
+``carpet``   a dark, slightly tinted carpet: strong per-fibre grain over faint mottling
+``wood``     wood grain: stretched fibres and growth rings along u, brown, varnished look
+``fabric``   woven cloth: fine warp and weft over faint mottling (asset detail)
+============ ==========================================================================
+
 A texture is placed on a rectangle with ``tile_m`` metres per tile (``wrap_mode = repeat``),
 so walls of any size show squares of the same physical size.
 
@@ -34,7 +45,12 @@ import numpy as np
 
 from render.scene import _apply, _rect, _transform, box_faces
 
-TEXTURE_KINDS = ("checker", "noise", "stripes", "bricks", "grid")
+TEXTURE_KINDS = (
+    "checker", "noise", "stripes", "bricks", "grid", "plaster", "concrete", "carpet", "wood",
+    "fabric",
+)  # fmt: skip
+#: the realistic kinds (low saturation, micro-detail)
+REAL_TEXTURES = ("plaster", "concrete", "carpet", "wood", "fabric")
 PROP_KINDS = ("box", "sphere", "cylinder", "capsule", "cone")
 LIGHTINGS = ("emitter", "path")
 #: face names of a room shell, in build order
@@ -128,13 +144,85 @@ def grid(
     return img
 
 
+def _field(rng, size: int, beta: float, aniso: float = 1.0) -> np.ndarray:
+    """(size, size) zero-mean unit-std 1/f^beta noise, periodic on the tile; ``aniso`` > 1
+    stretches it along u (x) (fibres, grain)."""
+    w = rng.standard_normal((size, size))
+    f = np.fft.fftfreq(size)
+    r = np.hypot(f[:, None], aniso * f[None, :])
+    r[0, 0] = 1.0
+    spec = np.fft.fft2(w) / r**beta
+    spec[0, 0] = 0.0
+    t = np.real(np.fft.ifft2(spec))
+    return t / max(float(t.std()), 1e-12)
+
+
+def _tinted(rng, lo: float, hi: float, sat: float, hue=None) -> np.ndarray:
+    """(3,) a linear colour of brightness in [lo, hi] tinted by at most ``sat``."""
+    v = rng.uniform(lo, hi)
+    h = rng.uniform(0, 2 * np.pi) if hue is None else hue
+    tint = sat * rng.uniform(0.3, 1.0) * np.cos(h - np.array([0.0, 2.094, -2.094]))
+    return np.clip(v * (1.0 + tint), 0.0, 1.0)
+
+
+def _shade(colour, detail) -> np.ndarray:
+    """(H, W, 3) ``colour`` times ``1 + detail`` (relative brightness), in [0, 1]."""
+    img = np.asarray(colour, dtype=float)[None, None, :] * (1.0 + detail[..., None])
+    return np.clip(img, 0.0, 1.0).astype(np.float32)
+
+
+def plaster(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    c = _tinted(rng, 0.55, 0.85, 0.05, hue=rng.uniform(0.7, 1.4))  # warm whites
+    d = 0.025 * _field(rng, size, 1.6) + 0.012 * _field(rng, size, 0.3)
+    d += 0.01 * _field(rng, size, 1.2, aniso=0.25)  # roller marks, vertical
+    return _shade(c, d)
+
+
+def concrete(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    c = _tinted(rng, 0.28, 0.5, 0.04)
+    d = 0.08 * _field(rng, size, 1.4) + 0.04 * _field(rng, size, 0.4)
+    pores = rng.random((size, size)) < 0.004
+    d = d - 0.35 * pores
+    return _shade(c, d)
+
+
+def carpet(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    c = _tinted(rng, 0.07, 0.25, 0.18)
+    d = 0.18 * _field(rng, size, 0.15) + 0.06 * _field(rng, size, 1.5)
+    return _shade(c, d)
+
+
+def wood(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    v = rng.uniform(0.25, 0.55)
+    c = np.array([v, v * rng.uniform(0.55, 0.66), v * rng.uniform(0.3, 0.42)])
+    y = np.arange(size)[:, None] / size
+    warp = 0.04 * _field(rng, size, 1.8, aniso=6.0)
+    k = int(rng.integers(3, 9))  # growth rings per tile (an integer: periodic)
+    rings = np.sin(2 * np.pi * (k * y + warp))
+    d = 0.07 * rings + 0.06 * _field(rng, size, 0.6, aniso=8.0) + 0.03 * _field(rng, size, 1.5)
+    return _shade(c, d)
+
+
+def fabric(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    c = _tinted(rng, 0.2, 0.6, 0.1)
+    y, x = np.mgrid[0:size, 0:size]
+    n = size // 4  # threads per tile
+    weave = 0.05 * np.sin(2 * np.pi * n * x / size) * np.sin(2 * np.pi * n * y / size)
+    d = weave + 0.05 * _field(rng, size, 0.2) + 0.03 * _field(rng, size, 1.5)
+    return _shade(c, d)
+
+
 def make_texture(kind: str, rng: np.random.Generator | None = None, size: int = TEX_PX):
     """A texture by name (see :data:`TEXTURE_KINDS`); ``grid`` needs no generator."""
     if kind == "grid":
         return grid(size)
     if rng is None:
         raise ValueError(f"texture {kind!r} needs a random generator")
-    fn = {"checker": checker, "noise": noise, "stripes": stripes, "bricks": bricks}.get(kind)
+    fn = {
+        "checker": checker, "noise": noise, "stripes": stripes, "bricks": bricks,
+        "plaster": plaster, "concrete": concrete, "carpet": carpet, "wood": wood,
+        "fabric": fabric,
+    }.get(kind)  # fmt: skip
     if fn is None:
         raise ValueError(f"unknown texture {kind!r} (one of {', '.join(TEXTURE_KINDS)})")
     return fn(rng, size)

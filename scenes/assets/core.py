@@ -1,0 +1,178 @@
+"""Parts, looks and assets: the data every builder returns, and the small mesh helpers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+#: what a part is made of (the renderer maps each to a BSDF, :mod:`render.assets`):
+#: ``paint`` painted plaster / matte paint (diffuse), ``plastic`` rough plastic, ``wood``
+#: varnished wood, ``metal`` rough conductor, ``glass`` thin glass, ``screen`` a glossy
+#: dark display, ``fabric`` cloth (diffuse), ``skin``, ``paper`` (diffuse)
+LOOK_KINDS = ("paint", "plastic", "wood", "metal", "glass", "screen", "fabric", "skin", "paper")
+
+
+@dataclass(frozen=True)
+class Look:
+    """A physically based material description.
+
+    ``colour``: linear RGB albedo (metals: their specular tint); ``roughness``: the
+    microfacet alpha (0.01 polished .. 1 matte); ``texture``: an optional procedural detail
+    texture (a :func:`render.world.make_texture` kind such as ``wood``, ``plaster``,
+    ``concrete``, ``carpet``, ``fabric``) drawn from ``texture_seed``, ``texture_m`` metres
+    per tile, which modulates ``colour`` by its own relative brightness (micro-detail, grain),
+    never replaces it."""
+
+    kind: str
+    colour: tuple
+    roughness: float = 0.5
+    texture: str | None = None
+    texture_seed: int = 0
+    texture_m: float = 0.5
+
+    def __post_init__(self):
+        if self.kind not in LOOK_KINDS:
+            raise ValueError(f"unknown look kind {self.kind!r}")
+
+    def to_dict(self) -> dict:
+        d = {
+            "kind": self.kind,
+            "colour": [round(float(c), 6) for c in self.colour],
+            "roughness": round(float(self.roughness), 6),
+        }
+        if self.texture is not None:
+            d.update(texture=self.texture, texture_seed=int(self.texture_seed),
+                     texture_m=round(float(self.texture_m), 6))  # fmt: skip
+        return d
+
+
+@dataclass
+class Part:
+    """One triangle mesh of an asset with one look; ``smooth``: shade with vertex normals
+    (rounded parts), else flat (boxes)."""
+
+    name: str
+    vertices: np.ndarray  # (n, 3) float64, metres
+    faces: np.ndarray  # (m, 3) int
+    look: Look
+    smooth: bool = False
+
+
+@dataclass
+class Asset:
+    """Parts in the asset's frame (see :mod:`scenes.assets`); ``mount``: ``floor`` (stands
+    anywhere on the floor), ``wall`` (its back, -y, against a wall), ``ceiling`` (along a
+    wall under the ceiling)."""
+
+    kind: str
+    parts: list[Part]
+    mount: str = "floor"
+    meta: dict = field(default_factory=dict)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        V = np.concatenate([p.vertices for p in self.parts])
+        return V.min(axis=0), V.max(axis=0)
+
+    def transformed(self, T) -> Asset:
+        """The asset moved by the 4x4 ``T`` (asset frame -> world)."""
+        T = np.asarray(T, dtype=float)
+        parts = [replace(p, vertices=p.vertices @ T[:3, :3].T + T[:3, 3]) for p in self.parts]
+        return replace(self, parts=parts)
+
+    def merged(self) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]]]:
+        """All parts as one mesh: (vertices, faces, [(first face, end face) per part])."""
+        V, F, spans, nv, nf = [], [], [], 0, 0
+        for p in self.parts:
+            V.append(p.vertices)
+            F.append(np.asarray(p.faces) + nv)
+            spans.append((nf, nf + len(p.faces)))
+            nv += len(p.vertices)
+            nf += len(p.faces)
+        return np.concatenate(V), np.concatenate(F).astype(np.int64), spans
+
+
+# --- mesh helpers ----------------------------------------------------------------------
+
+
+def box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """An axis-aligned box ``lo``-``hi`` as (vertices (8, 3), faces (12, 3)), outward."""
+    import trimesh
+
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    m = trimesh.creation.box(extents=np.maximum(hi - lo, 1e-5))
+    return np.asarray(m.vertices) + 0.5 * (lo + hi), np.asarray(m.faces)
+
+
+def frame_z(d) -> np.ndarray:
+    """(3, 3) a rotation whose third column is the unit ``d``."""
+    z = np.asarray(d, dtype=float)
+    z = z / np.linalg.norm(z)
+    t = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(t, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+def capsule(a, b, r: float, scale=(1.0, 1.0), count: int = 8, x_axis=None):
+    """A capsule of radius ``r`` from point ``a`` to ``b`` (its cross-section scaled by
+    ``scale`` along its local x, y: flattened limbs), as (vertices, faces)."""
+    import trimesh
+
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    L = max(float(np.linalg.norm(b - a)), 1e-4)
+    m = trimesh.creation.capsule(height=L, radius=r, count=[count, count])
+    V = np.asarray(m.vertices, dtype=float) * np.array([scale[0], scale[1], 1.0])
+    R = frame_z(b - a)
+    if x_axis is not None:  # the flattened cross-section's x along x_axis (as far as it can)
+        z = R[:, 2]
+        x = np.asarray(x_axis, dtype=float) - np.dot(x_axis, z) * z
+        if np.linalg.norm(x) > 1e-6:
+            x /= np.linalg.norm(x)
+            R = np.stack([x, np.cross(z, x), z], axis=1)
+    return V @ R.T + 0.5 * (a + b), np.asarray(m.faces)
+
+
+def cylinder(a, b, r: float, sections: int = 16):
+    """A closed cylinder from ``a`` to ``b``, as (vertices, faces)."""
+    import trimesh
+
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    L = max(float(np.linalg.norm(b - a)), 1e-5)
+    m = trimesh.creation.cylinder(radius=r, height=L, sections=sections)
+    return np.asarray(m.vertices) @ frame_z(b - a).T + 0.5 * (a + b), np.asarray(m.faces)
+
+
+def sphere(c, r, scale=(1.0, 1.0, 1.0), subdivisions: int = 2):
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
+    V = np.asarray(m.vertices) * r * np.asarray(scale, dtype=float) + np.asarray(c, dtype=float)
+    return V, np.asarray(m.faces)
+
+
+def join(*meshes) -> tuple[np.ndarray, np.ndarray]:
+    """Several (vertices, faces) as one."""
+    V, F, n = [], [], 0
+    for v, f in meshes:
+        V.append(np.asarray(v, dtype=float))
+        F.append(np.asarray(f) + n)
+        n += len(v)
+    return np.concatenate(V), np.concatenate(F)
+
+
+def rot_z(yaw: float, t=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """4x4: a turn by ``yaw`` (radians) about +z, then the translation ``t``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)
+    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    T[:3, 3] = t
+    return T
+
+
+def grey_colour(rng, lo: float, hi: float, sat: float = 0.08, hue=None) -> tuple:
+    """A low-saturation linear colour of brightness in [lo, hi] (a tint up to ``sat``)."""
+    v = rng.uniform(lo, hi)
+    h = rng.uniform(0, 2 * np.pi) if hue is None else hue
+    tint = sat * rng.uniform(0, 1) * np.array([np.cos(h), np.cos(h - 2.094), np.cos(h + 2.094)])
+    return tuple(float(x) for x in np.clip(v * (1 + tint), 0.0, 1.0))
