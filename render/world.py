@@ -407,9 +407,23 @@ def lights(
 # --- props: clutter and obstacles --------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class PropPart:
+    """Faces ``start:stop`` of a prop's mesh made of one :class:`scenes.assets.Look`
+    (``smooth``: shaded with vertex normals)."""
+
+    name: str
+    start: int
+    stop: int
+    look: object  # scenes.assets.Look
+    smooth: bool = False
+
+
 @dataclass
 class Prop:
-    """A triangle mesh in world metres with a flat material and an instance id (>= 1)."""
+    """A triangle mesh in world metres with a flat material and an instance id (>= 1);
+    an asset's prop (:func:`render.assets.asset_prop`) holds ``parts``, each with its own
+    look (one instance, one occluder)."""
 
     name: str
     kind: str
@@ -419,6 +433,7 @@ class Prop:
     instance_id: int
     material: str = "diffuse"  # diffuse | plastic
     pose: np.ndarray = field(default_factory=lambda: np.eye(4))  # local -> world
+    parts: tuple = ()  # PropPart, for assets
 
     def trimesh(self):
         import trimesh
@@ -436,6 +451,11 @@ class Prop:
             "colour": [float(c) for c in self.colour],
             "pose": np.asarray(self.pose, dtype=float).tolist(),
             "bounds": [lo.tolist(), hi.tolist()],
+            **(
+                {"parts": [{"name": q.name, **q.look.to_dict()} for q in self.parts]}
+                if self.parts
+                else {}
+            ),
         }
 
 
@@ -582,13 +602,51 @@ def _material(prop: Prop, lighting: str, brightness: float) -> dict:
     return {"bsdf": {"type": "diffuse", "reflectance": rgb}}
 
 
+def _ply_bytes(V, F, uv=None) -> bytes:
+    """A binary little-endian PLY of a triangle mesh (with ``u, v`` per vertex if given)."""
+    V = np.asarray(V, dtype="<f4")
+    cols = [V] if uv is None else [V, np.asarray(uv, dtype="<f4")]
+    props = "".join(
+        f"property float {k}\n" for k in ("x", "y", "z", "u", "v")[: 3 + 2 * (uv is not None)]
+    )
+    head = (
+        f"ply\nformat binary_little_endian 1.0\nelement vertex {len(V)}\n{props}"
+        f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
+    verts = np.ascontiguousarray(np.concatenate(cols, axis=1), dtype="<f4").tobytes()
+    face = np.zeros(len(F), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    face["n"], face["i"] = 3, np.asarray(F)
+    return head + verts + face.tobytes()
+
+
+def _mesh_pieces(p: Prop, lighting: str, brightness: float, V: np.ndarray):
+    """``(name, vertices, faces, uv or None, smooth, material)`` for each shape of ``p``:
+    one for a plain prop, one per part for an asset."""
+    if not p.parts:
+        return [(p.name, V, np.asarray(p.faces), None, False, _material(p, lighting, brightness))]
+    from render.assets import box_uv, material
+
+    out = []
+    for q in p.parts:
+        F = np.asarray(p.faces)[q.start : q.stop]
+        used, inv = np.unique(F, return_inverse=True)
+        Vq, Fq = V[used], inv.reshape(F.shape)
+        uv = None
+        if q.look.texture is not None and not q.smooth:
+            Vq, Fq, uv = box_uv(Vq, Fq, q.look.texture_m)
+        mat = material(q.look, lighting, brightness, uv is not None)
+        out.append((f"{p.name}__{q.name}", Vq, Fq, uv, q.smooth, mat))
+    return out
+
+
 def prop_shapes(
     props: list[Prop], lighting: str = "emitter", brightness: float = 1.0, frame=None, ply_dir=None
 ):
     """Shapes for ``mi.load_dict`` (the Mitsuba variant must be set): ``{name: mi.Mesh}``
     built from the vertex buffers, or with ``ply_dir`` ``{name: ply dict}`` (binary PLY files
     named by their content hash in ``ply_dir``, identity ``to_world``), which a renderer can
-    move into its own frame by premultiplying ``to_world``."""
+    move into its own frame by premultiplying ``to_world``. An asset's prop gives one shape
+    per part (``<prop>__<part>``), each with its look's material."""
     import mitsuba as mi
 
     out = {}
@@ -596,36 +654,41 @@ def prop_shapes(
         V = np.asarray(p.vertices, dtype=float)
         if frame is not None:
             V = V @ np.asarray(frame)[:3, :3].T + np.asarray(frame)[:3, 3]
-        mat = _material(p, lighting, brightness)
-        if ply_dir is not None:
-            import hashlib
-            from pathlib import Path
+        for name, Vq, Fq, uv, smooth, mat in _mesh_pieces(p, lighting, brightness, V):
+            if ply_dir is not None:
+                import hashlib
+                from pathlib import Path
 
-            import trimesh
-
-            data = trimesh.exchange.ply.export_ply(
-                trimesh.Trimesh(V, p.faces, process=False), encoding="binary"
+                data = _ply_bytes(Vq, Fq, uv)
+                path = Path(ply_dir) / f"prop-{hashlib.sha256(data).hexdigest()[:20]}.ply"
+                if not path.exists():
+                    path.write_bytes(data)
+                out[name] = {
+                    "type": "ply",
+                    "filename": str(path),
+                    "face_normals": not smooth,
+                    "to_world": mi.ScalarTransform4f(),
+                    **mat,
+                }
+                continue
+            props_ = mi.Properties()
+            for key, val in mat.items():
+                props_[key] = mi.load_dict(val)
+            m = mi.Mesh(name, len(Vq), len(Fq), props=props_, has_vertex_normals=smooth,
+                        has_vertex_texcoords=uv is not None)  # fmt: skip
+            params = mi.traverse(m)
+            params["vertex_positions"] = mi.Float(
+                np.ascontiguousarray(Vq, dtype=np.float32).ravel()
             )
-            path = Path(ply_dir) / f"prop-{hashlib.sha256(data).hexdigest()[:20]}.ply"
-            if not path.exists():
-                path.write_bytes(data)
-            out[p.name] = {
-                "type": "ply",
-                "filename": str(path),
-                "face_normals": True,
-                "to_world": mi.ScalarTransform4f(),
-                **mat,
-            }
-            continue
-        props_ = mi.Properties()
-        for key, val in mat.items():
-            props_[key] = mi.load_dict(val)
-        m = mi.Mesh(p.name, len(V), len(p.faces), props=props_)
-        params = mi.traverse(m)
-        params["vertex_positions"] = mi.Float(np.ascontiguousarray(V, dtype=np.float32).ravel())
-        params["faces"] = mi.UInt32(np.ascontiguousarray(p.faces, dtype=np.uint32).ravel())
-        params.update()
-        out[p.name] = m
+            params["faces"] = mi.UInt32(np.ascontiguousarray(Fq, dtype=np.uint32).ravel())
+            if uv is not None:
+                params["vertex_texcoords"] = mi.Float(
+                    np.ascontiguousarray(uv, dtype=np.float32).ravel()
+                )
+            params.update()
+            if smooth:
+                m.recompute_vertex_normals()
+            out[name] = m
     return out
 
 

@@ -221,7 +221,8 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None
                 "radiance": {"type": "rgb", "value": _id_radiance(k + 1)},
             }
             shapes[name] = d
-    ids = [replace(p, colour=tuple(_id_radiance(p.instance_id))) for p in props]
+    # one emitter per prop (an asset's parts too: parts=())
+    ids = [replace(p, colour=tuple(_id_radiance(p.instance_id)), parts=()) for p in props]
     mode = spec.dataset.mode
     ply = _tmpdir() if mode == "mesh" else None
     shapes.update(world.prop_shapes(ids, "emitter", 1.0, ply_dir=ply))

@@ -421,8 +421,11 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
     hardware = rig
     if spec.frame is not None:
         rig = real_frame_rig(spec, rig, index)
-    kinds = list(spec.scene.textures)
-    tex_kind = {f: str(r_room.choice(kinds)) for f in world.FACES}
+    if spec.scene.style == "indoor":
+        tex_kind = indoor_textures(r_room)
+    else:
+        kinds = list(spec.scene.textures)
+        tex_kind = {f: str(r_room.choice(kinds)) for f in world.FACES}
     tex = {f: world.make_texture(k, r_room) for f, k in tex_kind.items()}
     tile = _u(r_room, spec.scene.tile_m)
     bright = _u(r_room, spec.scene.wall_brightness)
@@ -454,6 +457,15 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         ss_h = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(HANDS_CHILD,))
         props = props + hand_props(np.random.default_rng(ss_h), boards, hands, len(boards)
                                    + len(props) + 1)  # fmt: skip
+    sc_ = spec.scene
+    if sc_.boards.holder > 0 or sc_.people != 0:
+        ss_p = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(PEOPLE_CHILD,))
+        props = props + people_props(np.random.default_rng(ss_p), spec, rig, boards, props, lo,
+                                     hi, hardware, len(boards) + len(props) + 1)  # fmt: skip
+    if sc_.furniture != 0:
+        ss_f = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(FURNITURE_CHILD,))
+        props = props + furnish(np.random.default_rng(ss_f), spec, rig, boards, props, lo, hi,
+                                hardware, len(boards) + len(props) + 1)  # fmt: skip
     r_light = np.random.default_rng(s_light)
     # count, power, and the state every camera's light generator starts from
     lights = (
@@ -488,3 +500,289 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         "sensor_seeds": s_sensor.spawn(n_cam),
         "sensor": sensor_params(np.random.default_rng(s_sensor), spec.sensor),
     }
+
+
+# --- furnished rooms: furniture, people -------------------------------------------------
+
+#: the streams of furniture and people within a sample: ``SeedSequence([seed, i])``'s
+#: children 9 and 10 (after the hands' 8), so specs without them keep every draw
+FURNITURE_CHILD = 9
+PEOPLE_CHILD = 10
+#: least distance (m) from furniture and people to a camera's viewpoint, and between pieces
+CAMERA_CLEARANCE = 0.45
+GAP = 0.03
+#: tries per piece of furniture or person before it is dropped
+PLACE_TRIES = 25
+#: wall textures of ``style = "indoor"``: walls, floor, ceiling
+INDOOR_WALLS = ("plaster", "plaster", "concrete")
+INDOOR_FLOORS = ("carpet", "concrete", "wood")
+
+
+def indoor_textures(rng) -> dict:
+    """``{face: texture kind}`` of an indoor room: the four walls one kind (painted plaster
+    or concrete), a carpet, concrete or wooden floor, a plaster ceiling."""
+    wall = str(rng.choice(INDOOR_WALLS))
+    kinds = {f: wall for f in world.FACES}
+    kinds["wall_z-"] = str(rng.choice(INDOOR_FLOORS))
+    kinds["wall_z+"] = "plaster"
+    return kinds
+
+
+class _Block:
+    """A yaw-oriented box: centre (x, y), half sides, yaw (rad), z range — the collision
+    shape of furniture, people, cameras and boards."""
+
+    def __init__(self, cx, cy, hx, hy, yaw, z0, z1):
+        self.c = np.array([cx, cy], dtype=float)
+        self.h = np.array([hx, hy], dtype=float)
+        self.R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+        self.z = (float(z0), float(z1))
+
+    @classmethod
+    def of_points(cls, P, pad: float = 0.0, yaw: float = 0.0) -> _Block:
+        """The box around the points ``P`` (n, 3) in the frame turned by ``yaw``."""
+        P = np.asarray(P, dtype=float)
+        c, s = math.cos(yaw), math.sin(yaw)
+        q = P[:, :2] @ np.array([[c, -s], [s, c]])  # into the turned frame
+        lo, hi = q.min(axis=0) - pad, q.max(axis=0) + pad
+        mid = np.array([[c, -s], [s, c]]) @ (0.5 * (lo + hi))
+        return cls(mid[0], mid[1], *(0.5 * (hi - lo)), yaw, P[:, 2].min() - pad,
+                   P[:, 2].max() + pad)  # fmt: skip
+
+    def corners(self) -> np.ndarray:
+        s = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float) * self.h
+        return s @ self.R.T + self.c
+
+    def overlaps(self, o: _Block) -> bool:
+        if self.z[1] <= o.z[0] or o.z[1] <= self.z[0]:
+            return False
+        A, B = self.corners(), o.corners()
+        for ax in (*self.R.T, *o.R.T):  # separating axes: the four edge normals
+            a, b = A @ ax, B @ ax
+            if a.max() <= b.min() or b.max() <= a.min():
+                return False
+        return True
+
+
+def _fixed_blocks(rig: Rig, boards, props) -> list[_Block]:
+    """What furniture and people must keep clear of: the cameras (with
+    :data:`CAMERA_CLEARANCE`), the boards and the props already placed."""
+    out = []
+    for e in rig.cameras:
+        x, y, z = e.position
+        r = CAMERA_CLEARANCE
+        out.append(_Block(x, y, r, r, 0.0, z - r, z + r))
+    for b in boards:
+        out.append(_Block.of_points(board_corners_extent(b), 0.05))
+    for p in props:
+        out.append(_Block.of_points(p.vertices, GAP))
+    return out
+
+
+def _seen(rig: Rig, boards, props, hardware) -> dict:
+    """``{(camera, board): visible corners (k, 3)}``: what no new piece may hide."""
+    vis = visibility(rig, boards, props, hardware)
+    return {
+        (e.name, b.name): b.corners_world()[vis[e.name][b.name][1]]
+        for e in rig.cameras
+        for b in boards
+    }
+
+
+def _hides(prop: world.Prop, rig: Rig, seen: dict) -> bool:
+    """Whether ``prop`` hides a corner some camera sees."""
+    pos = {e.name: np.asarray(e.position, dtype=float) for e in rig.cameras}
+    for (cam, _), P in seen.items():
+        if len(P) and world.hidden_by_props(pos[cam], P, [prop]).any():
+            return True
+    return False
+
+
+def _inside(V, lo, hi, margin: float = 0.002) -> bool:
+    """Inside the room's walls and under its ceiling (standing on the floor is inside)."""
+    m = np.array([margin, margin, -1e-9])
+    return bool(np.all(V >= lo + m) and np.all(V <= hi - margin))
+
+
+def _wall_pose(rng, asset, lo, hi, wall: int | None = None):
+    """A pose that puts the asset's back against a random wall (pipes: under the ceiling),
+    facing into the room: (4x4, the wall's length) or None when it does not fit."""
+    from scenes.assets.core import rot_z
+
+    a_lo, a_hi = asset.bounds()
+    w = int(rng.integers(4)) if wall is None else int(wall)  # x-, x+, y-, y+
+    axis, end = w // 2, w % 2
+    other = 1 - axis
+    inward = np.zeros(2)
+    inward[axis] = -1.0 if end else 1.0
+    yaw = math.atan2(inward[1], inward[0]) - math.pi / 2  # local +y -> inward
+    half = max(abs(a_lo[0]), abs(a_hi[0]))
+    t_lo, t_hi = lo[other] + half + 0.02, hi[other] - half - 0.02
+    if t_hi < t_lo:
+        return None
+    t = rng.uniform(t_lo, t_hi)
+    p = np.zeros(3)
+    p[other] = t
+    wall = hi[axis] if end else lo[axis]
+    p[axis] = wall + inward[axis] * (-a_lo[1] + 0.005)
+    if asset.mount == "ceiling":
+        p[other] = 0.5 * (lo[other] + hi[other])
+        p[2] = hi[2] - 0.005
+    return rot_z(yaw, p)
+
+
+def _pieces_fit(cand_V, blocks, lo, hi, block) -> bool:
+    return _inside(cand_V, lo, hi) and not any(block.overlaps(o) for o in blocks)
+
+
+def furnish(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, first_id: int):
+    """``scene.furniture`` pieces from the asset library (:mod:`scenes.assets`): wall kinds
+    with their back against a random wall, pipes and cable trays along a wall under the
+    ceiling, chairs in front of a desk (or anywhere on the floor); each clear of the cameras
+    (:data:`CAMERA_CLEARANCE`), the boards and every piece already placed, inside the room,
+    and hiding no board corner a camera sees. A piece that finds no such place in
+    :data:`PLACE_TRIES` is dropped. Props (one instance each)."""
+    from render.assets import asset_prop
+    from scenes import assets
+    from scenes.assets.core import rot_z
+
+    sc = spec.scene
+    n = _i(rng, sc.furniture)
+    kinds = list(sc.furniture_kinds)
+    blocks = _fixed_blocks(rig, boards, props)
+    seen = _seen(rig, boards, props, hardware)
+    out, desks = [], []
+    for k in range(n):
+        kind = kinds[int(rng.integers(len(kinds)))]
+        seed = int(rng.integers(2**31))
+        for _ in range(PLACE_TRIES):
+            r = np.random.default_rng(seed)
+            wall = int(rng.integers(4))
+            if kind == "pipes":  # as long as the wall
+                other = 1 - wall // 2
+                asset = assets.build(kind, r, length=float(hi[other] - lo[other]) - 0.1)
+            else:
+                asset = assets.build(kind, r)
+            if kind == "chair" and desks and rng.random() < 0.8:  # at a desk, facing it
+                D, (dw, dd) = desks[int(rng.integers(len(desks)))]
+                yaw = math.atan2(D[1, 1], D[0, 1]) + math.pi / 2 + rng.uniform(-0.5, 0.5)
+                at = D[:3, :3] @ (rng.uniform(-dw / 3, dw / 3), dd / 2 + rng.uniform(0.05, 0.35), 0)
+                T = rot_z(yaw, at + D[:3, 3])
+            elif asset.mount == "floor":
+                xy = rng.uniform(lo[:2] + 0.3, hi[:2] - 0.3)
+                T = rot_z(rng.uniform(0, 2 * np.pi), (xy[0], xy[1], 0.0))
+            else:
+                T = _wall_pose(rng, asset, lo, hi, wall)
+                if T is None:
+                    continue
+            placed = asset.transformed(T)
+            V = np.concatenate([p.vertices for p in placed.parts])
+            yaw = math.atan2(T[1, 0], T[0, 0])
+            blk = _Block.of_points(V, GAP, yaw)
+            if not _pieces_fit(V, blocks, lo, hi, blk):
+                continue
+            prop = asset_prop(placed, f"{kind}{k}", first_id + len(out), T)
+            if _hides(prop, rig, seen):
+                continue
+            out.append(prop)
+            blocks.append(blk)
+            if kind in ("desk", "bench"):
+                desks.append((T, asset.meta["footprint"]))
+            break
+    return out
+
+
+def holder_prop(rng, b: Checkerboard, rig: Rig, blocks, lo, hi, seen, instance_id: int):
+    """A person holding board ``b`` at its two side edges in front of their torso (feet on
+    the floor, facing the board's front, 0.2-0.6 m behind it, shoulders a little above its
+    centre): the nearest stance that reaches, keeps the body behind the board, fits the room,
+    keeps clear of the cameras and the other blocks, and hides no corner a camera sees (up
+    to 4 grips at different heights). None when no stance works (a board too high, too low
+    or facing up/down)."""
+    from render.assets import asset_prop
+    from scenes.assets import person
+    from scenes.assets.core import rot_z
+    from scenes.assets.person import PROPORTIONS
+
+    right, up, n = b.frame()
+    f = np.array([n[0], n[1], 0.0])
+    if np.linalg.norm(f) < 0.4:
+        return None
+    f /= np.linalg.norm(f)
+    c = np.asarray(b.center, dtype=float)
+    hw, hh = b.board_half_size
+    seed = int(rng.integers(2**31))
+    H = float(np.clip((c[2] + rng.uniform(0.1, 0.35)) / PROPORTIONS["shoulder"], 1.5, 1.95))
+    yaw = math.atan2(f[1], f[0]) - math.pi / 2
+    for _ in range(4):
+        off = rng.uniform(-0.3, 0.3) * hh
+        for d in np.arange(0.2, 0.62, 0.04):
+            T = rot_z(yaw, (c[0] - d * f[0], c[1] - d * f[1], 0.0))
+            Rw, tw = T[:3, :3], T[:3, 3]
+            grips = []
+            for s in (-1, 1):  # left hand, right hand (the person's right: Rw[:, 0])
+                o = right if np.dot(right, Rw[:, 0] * s) > 0 else -right
+                g = c + hw * o + off * up
+                grips.append(((g - tw) @ Rw, up @ Rw, o @ Rw, n @ Rw))
+            a = person(np.random.default_rng(seed), H, grips)
+            if a is None:
+                continue
+            placed = a.transformed(T)
+            body = np.concatenate([p.vertices for p in placed.parts if p.name != "hands"])
+            q = body - c
+            on = (np.abs(q @ right) < hw + 0.03) & (np.abs(q @ up) < hh + 0.03)
+            if np.any(q[on] @ n > -0.01):  # the body pokes through the board
+                continue
+            V = np.concatenate([p.vertices for p in placed.parts])
+            if not _inside(V, lo, hi):
+                break
+            blk = _Block.of_points(V, GAP, yaw)
+            if any(blk.overlaps(o) for o in blocks):
+                break
+            prop = asset_prop(placed, f"holder_{b.name}", instance_id, T)
+            if _hides(prop, rig, seen):
+                break
+            return prop, blk
+    return None
+
+
+def people_props(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, first_id: int):
+    """People: with ``boards.holder`` probability per board a person holding it
+    (:func:`holder_prop`), and ``scene.people`` bystanders standing on the floor, arms at
+    their sides, facing a random way, placed as furniture is. Props."""
+    from render.assets import asset_prop
+    from scenes.assets import person
+    from scenes.assets.core import rot_z
+
+    blocks = _fixed_blocks(rig, [], props)
+    board_blocks = {b.name: _Block.of_points(board_corners_extent(b), 0.05) for b in boards}
+    seen = _seen(rig, boards, props, hardware)
+    out = []
+    for b in boards:
+        if rng.random() >= spec.scene.boards.holder:
+            continue
+        others = [v for k, v in board_blocks.items() if k != b.name]
+        got = holder_prop(rng, b, rig, blocks + others, lo, hi, seen, first_id + len(out))
+        if got is not None:
+            out.append(got[0])
+            blocks.append(got[1])
+    blocks += list(board_blocks.values())
+    for k in range(_i(rng, spec.scene.people)):
+        seed = int(rng.integers(2**31))
+        for _ in range(PLACE_TRIES):
+            xy = rng.uniform(lo[:2] + 0.3, hi[:2] - 0.3)
+            yaw = rng.uniform(0, 2 * np.pi)
+            T = rot_z(yaw, (xy[0], xy[1], 0.0))
+            a = person(np.random.default_rng(seed))
+            placed = a.transformed(T)
+            V = np.concatenate([p.vertices for p in placed.parts])
+            blk = _Block.of_points(V, GAP, yaw)
+            if not _pieces_fit(V, blocks, lo, hi, blk):
+                continue
+            prop = asset_prop(placed, f"person{k}", first_id + len(out), T)
+            if _hides(prop, rig, seen):
+                continue
+            out.append(prop)
+            blocks.append(blk)
+            break
+    return out

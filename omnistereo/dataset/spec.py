@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from omnistereo.dataset.draw import _i, _u  # noqa: F401  (re-exported)
 from render import world
+from scenes import assets
 from scenes.errors import InputError
 from scenes.inputs import MAX_IMAGE_SIZE, MAX_SEED, MAX_SPP, Int, Num, read_toml, validate
 from scenes.rig import Body, parse_rig
@@ -153,6 +154,10 @@ class BoardsSection(_S):
     #: probability per board of a hand-like occluder over its edge (a prop: labels hide the
     #: corners behind it)
     hands: Num = Field(default=0.0, ge=0.0, le=1.0)
+    #: probability per board of a person holding it at its side edges, in front of their
+    #: torso (a prop: in the labels' objects and the instance mask; never hides a corner a
+    #: camera sees; dropped where no stance fits)
+    holder: Num = Field(default=0.0, ge=0.0, le=1.0)
 
     @model_validator(mode="after")
     def _ok(self):
@@ -190,10 +195,29 @@ class SceneSection(_S):
     wall_brightness: Range = (0.3, 0.7)
     clutter: IntRange = 0
     clutter_size: Range = (0.2, 0.8)
+    #: ``random``: each face a kind from ``textures``; ``indoor``: the four walls one
+    #: realistic kind (painted plaster or concrete), a carpet, concrete or wooden floor, a
+    #: plaster ceiling (``textures`` does not apply)
+    style: Literal["random", "indoor"] = "random"
+    #: pieces of furniture from the asset library per sample (desks with clutter, chairs,
+    #: shelves with books, cabinets, doors, whiteboards, pipes / cable trays, lab benches),
+    #: placed along the walls without overlaps and hiding no board corner a camera sees
+    furniture: IntRange = 0
+    furniture_kinds: list[Literal[assets.FURNITURE_KINDS]] = Field(
+        default_factory=lambda: list(assets.FURNITURE_KINDS), min_length=1
+    )
+    #: people standing in the room (arms at their sides), placed as furniture is
+    people: IntRange = 0
     boards: BoardsSection = Field(default_factory=BoardsSection)
 
     @model_validator(mode="after")
     def _ok(self):
+        if self.style == "indoor" and "textures" in self.model_fields_set:
+            raise ValueError("textures applies to style = 'random' (indoor picks its own)")
+        if "furniture_kinds" in self.model_fields_set and self.furniture == 0:
+            raise ValueError("furniture_kinds applies with furniture > 0")
+        _check_range(self.furniture, "furniture", 0, MAX_CLUTTER)
+        _check_range(self.people, "people", 0, 16)
         for k, r in zip("xyz", self.size, strict=True):
             _check_range(r, f"size {k}", 0.5, 1000.0)
         _check_range(self.tile_m, "tile_m", 0.01, 100.0)
@@ -558,6 +582,13 @@ LATER_KEYS = {
         "clearance": 0.2,
         "min_square_px": None,
         "hands": 0.0,
+        "holder": 0.0,
+    },
+    ("scene",): {
+        "style": "random",
+        "furniture": 0,
+        "furniture_kinds": list(assets.FURNITURE_KINDS),
+        "people": 0,
     },
     ("lighting",): {
         "visible_lights": False,
