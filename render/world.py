@@ -147,13 +147,12 @@ def grid(
 def _field(rng, size: int, beta: float, aniso: float = 1.0) -> np.ndarray:
     """(size, size) zero-mean unit-std 1/f^beta noise, periodic on the tile; ``aniso`` > 1
     stretches it along u (x) (fibres, grain)."""
-    w = rng.standard_normal((size, size))
-    f = np.fft.fftfreq(size)
-    r = np.hypot(f[:, None], aniso * f[None, :])
+    w = rng.standard_normal((size, size)).astype(np.float32)
+    r = np.hypot(np.fft.fftfreq(size)[:, None], aniso * np.fft.rfftfreq(size)[None, :])
     r[0, 0] = 1.0
-    spec = np.fft.fft2(w) / r**beta
+    spec = np.fft.rfft2(w) / (r**beta).astype(np.float32)
     spec[0, 0] = 0.0
-    t = np.real(np.fft.ifft2(spec))
+    t = np.fft.irfft2(spec, s=(size, size))
     return t / max(float(t.std()), 1e-12)
 
 
@@ -436,9 +435,16 @@ class Prop:
     parts: tuple = ()  # PropPart, for assets
 
     def trimesh(self):
+        """The mesh as a trimesh (kept while ``vertices`` and ``faces`` are the same arrays,
+        so its ray-casting tree is built once)."""
         import trimesh
 
-        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+        key = (id(self.vertices), id(self.faces))
+        got = self.__dict__.get("_trimesh")
+        if got is None or got[0] != key:
+            got = (key, trimesh.Trimesh(self.vertices, self.faces, process=False))
+            self.__dict__["_trimesh"] = got
+        return got[1]
 
     def to_dict(self) -> dict:
         lo = self.vertices.min(axis=0)
@@ -695,11 +701,17 @@ def prop_shapes(
 def hidden_by_props(origin, P_world, props: list[Prop], margin: float = 1e-6) -> np.ndarray:
     """(n,) bool: whether the segment from ``origin`` to each point passes through a prop
     (for labels: a corner behind clutter is not observed); :func:`scenes.occlusion.mesh_blocked`
-    per prop."""
-    from scenes.occlusion import mesh_blocked
+    per prop, on the segments that cross the prop's bounding box (slightly padded; the exact
+    test decides)."""
+    from scenes.occlusion import box_blocked, mesh_blocked
 
     P = np.asarray(P_world, dtype=float)
     hidden = np.zeros(len(P), dtype=bool)
     for p in props:
-        hidden |= mesh_blocked(p.trimesh(), origin, P, margin)
+        V = np.asarray(p.vertices, dtype=float)
+        pad = 1e-6 * (1.0 + np.abs(V).max())
+        near = box_blocked(V.min(axis=0) - pad, V.max(axis=0) + pad, origin, P, 0.0)[0]
+        near &= ~hidden
+        if near.any():
+            hidden[near] |= mesh_blocked(p.trimesh(), origin, P[near], margin)
     return hidden

@@ -655,14 +655,15 @@ def furnish(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, first_id
     for k in range(n):
         kind = kinds[int(rng.integers(len(kinds)))]
         seed = int(rng.integers(2**31))
+        built = {}  # the piece, built once (pipes: once per wall direction, as long as it)
         for _ in range(PLACE_TRIES):
-            r = np.random.default_rng(seed)
             wall = int(rng.integers(4))
-            if kind == "pipes":  # as long as the wall
-                other = 1 - wall // 2
-                asset = assets.build(kind, r, length=float(hi[other] - lo[other]) - 0.1)
-            else:
-                asset = assets.build(kind, r)
+            key = 1 - wall // 2 if kind == "pipes" else 0
+            if key not in built:
+                r = np.random.default_rng(seed)
+                kw = {"length": float(hi[key] - lo[key]) - 0.1} if kind == "pipes" else {}
+                built[key] = assets.build(kind, r, **kw)
+            asset = built[key]
             if kind == "chair" and desks and rng.random() < 0.8:  # at a desk, facing it
                 D, (dw, dd) = desks[int(rng.integers(len(desks)))]
                 yaw = math.atan2(D[1, 1], D[0, 1]) + math.pi / 2 + rng.uniform(-0.5, 0.5)

@@ -95,13 +95,16 @@ class Asset:
 # --- mesh helpers ----------------------------------------------------------------------
 
 
+#: a unit box's corners and its 12 outward-wound triangles
+_BOX_V = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], dtype=float)
+_BOX_F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                   [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])  # fmt: skip
+
+
 def box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
     """An axis-aligned box ``lo``-``hi`` as (vertices (8, 3), faces (12, 3)), outward."""
-    import trimesh
-
     lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
-    m = trimesh.creation.box(extents=np.maximum(hi - lo, 1e-5))
-    return np.asarray(m.vertices) + 0.5 * (lo + hi), np.asarray(m.faces)
+    return lo + _BOX_V * np.maximum(hi - lo, 1e-5), _BOX_F.copy()
 
 
 def frame_z(d) -> np.ndarray:
@@ -114,41 +117,76 @@ def frame_z(d) -> np.ndarray:
     return np.stack([x, np.cross(z, x), z], axis=1)
 
 
-def capsule(a, b, r: float, scale=(1.0, 1.0), count: int = 8, x_axis=None):
-    """A capsule of radius ``r`` from point ``a`` to ``b`` (its cross-section scaled by
-    ``scale`` along its local x, y: flattened limbs), as (vertices, faces)."""
-    import trimesh
+def _ring_mesh(rings: np.ndarray, z: np.ndarray, n: int, cap_lo: bool, cap_hi: bool):
+    """A surface of revolution about z: ``rings`` radii at heights ``z``, ``n`` sections;
+    closed by a centre vertex at each end where the end radius is not 0 (``cap_*``)."""
+    a = 2 * np.pi * np.arange(n) / n
+    ca, sa = np.cos(a), np.sin(a)
+    V = [np.stack([r * ca, r * sa, np.full(n, h)], axis=1) for r, h in zip(rings, z, strict=True)]
+    V = np.concatenate(V)
+    F = []
+    j = np.arange(n)
+    k = (j + 1) % n
+    for i in range(len(rings) - 1):
+        b0, b1 = i * n, (i + 1) * n
+        F.append(np.stack([b0 + j, b0 + k, b1 + k], 1))
+        F.append(np.stack([b0 + j, b1 + k, b1 + j], 1))
+    m = len(V)
+    extra = []
+    if cap_lo:
+        extra.append([0.0, 0.0, z[0]])
+        F.append(np.stack([np.full(n, m), k, j], 1))
+    if cap_hi:
+        top = (len(rings) - 1) * n
+        extra.append([0.0, 0.0, z[-1]])
+        F.append(np.stack([np.full(n, m + len(extra) - 1), top + j, top + k], 1))
+    if extra:
+        V = np.concatenate([V, np.asarray(extra, dtype=float)])
+    return V, np.concatenate(F)
 
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    L = max(float(np.linalg.norm(b - a)), 1e-4)
-    m = trimesh.creation.capsule(height=L, radius=r, count=[count, count])
-    V = np.asarray(m.vertices, dtype=float) * np.array([scale[0], scale[1], 1.0])
+
+def _place(V, a, b, x_axis=None):
+    """Local mesh (axis z, centred) onto the segment ``a`` -> ``b``."""
     R = frame_z(b - a)
-    if x_axis is not None:  # the flattened cross-section's x along x_axis (as far as it can)
+    if x_axis is not None:  # the local x along x_axis (as far as it can)
         z = R[:, 2]
         x = np.asarray(x_axis, dtype=float) - np.dot(x_axis, z) * z
         if np.linalg.norm(x) > 1e-6:
             x /= np.linalg.norm(x)
             R = np.stack([x, np.cross(z, x), z], axis=1)
-    return V @ R.T + 0.5 * (a + b), np.asarray(m.faces)
+    return V @ R.T + 0.5 * (a + b)
+
+
+def capsule(a, b, r: float, scale=(1.0, 1.0), count: int = 10, x_axis=None):
+    """A capsule of radius ``r`` from point ``a`` to ``b`` (its cross-section scaled by
+    ``scale`` along its local x, y: flattened limbs), as (vertices, faces)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    L = max(float(np.linalg.norm(b - a)), 1e-4)
+    q = max(2, count // 2)
+    th = np.linspace(-np.pi / 2, 0.0, q + 1)  # a pole to the equator
+    rings = r * np.concatenate([np.cos(th), np.cos(th[::-1])])[1:-1]
+    z = np.concatenate([r * np.sin(th) - L / 2, -r * np.sin(th[::-1]) + L / 2])
+    V, F = _ring_mesh(rings, z[1:-1], count, True, True)
+    V[-2, 2], V[-1, 2] = z[0], z[-1]  # the caps' centres are the poles
+    V = V * np.array([scale[0], scale[1], 1.0])
+    return _place(V, a, b, x_axis), F
 
 
 def cylinder(a, b, r: float, sections: int = 16):
     """A closed cylinder from ``a`` to ``b``, as (vertices, faces)."""
-    import trimesh
-
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     L = max(float(np.linalg.norm(b - a)), 1e-5)
-    m = trimesh.creation.cylinder(radius=r, height=L, sections=sections)
-    return np.asarray(m.vertices) @ frame_z(b - a).T + 0.5 * (a + b), np.asarray(m.faces)
+    V, F = _ring_mesh(np.array([r, r]), np.array([-L / 2, L / 2]), sections, True, True)
+    return _place(V, a, b), F
 
 
 def sphere(c, r, scale=(1.0, 1.0, 1.0), subdivisions: int = 2):
-    import trimesh
-
-    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
-    V = np.asarray(m.vertices) * r * np.asarray(scale, dtype=float) + np.asarray(c, dtype=float)
-    return V, np.asarray(m.faces)
+    """An ellipsoid (UV sphere, ``4 << subdivisions`` sections) centred at ``c``."""
+    n = 4 << subdivisions
+    th = np.linspace(-np.pi / 2, np.pi / 2, n // 2 + 1)[1:-1]
+    V, F = _ring_mesh(np.cos(th), np.sin(th), n, True, True)
+    V[-2, 2], V[-1, 2] = -1.0, 1.0
+    return V * r * np.asarray(scale, dtype=float) + np.asarray(c, dtype=float), F
 
 
 def join(*meshes) -> tuple[np.ndarray, np.ndarray]:

@@ -38,7 +38,7 @@ def metal(rng, lo=0.45, hi=0.75) -> Look:
 
 def painted(rng, lo=0.15, hi=0.75) -> Look:
     """Painted metal or board: semi-gloss, low saturation."""
-    return Look("plastic", grey_colour(rng, lo, hi, 0.15), rng.uniform(0.2, 0.45))
+    return Look("plastic", grey_colour(rng, lo, hi, 0.08), rng.uniform(0.2, 0.45))
 
 
 def _mat_colour(rng, lo=0.08, hi=0.5, sat=0.45) -> tuple:
