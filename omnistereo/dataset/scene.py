@@ -694,16 +694,17 @@ def furnish(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, first_id
 
 
 def holder_prop(rng, b: Checkerboard, rig: Rig, blocks, lo, hi, seen, instance_id: int):
-    """A person holding board ``b`` at its two side edges in front of their torso (feet on
-    the floor, facing the board's front, 0.2-0.6 m behind it, shoulders a little above its
-    centre): the nearest stance that reaches, keeps the body behind the board, fits the room,
-    keeps clear of the cameras and the other blocks, and hides no corner a camera sees (up
-    to 4 grips at different heights). None when no stance works (a board too high, too low
-    or facing up/down)."""
+    """A person holding board ``b`` at its two side edges in front of their torso, facing
+    the board's front: standing with the shoulders a little above its centre, or for a board
+    too low for that, on one knee. The first stance (nearest first, 0.12-0.6 m behind the
+    board; up to 4 grips along the edges, those nearest the shoulders first) that reaches,
+    keeps the body behind the board, fits the room, keeps clear of the cameras and the other
+    blocks and hides no corner a camera sees; None when none does (a board too high, or
+    facing up or down)."""
     from render.assets import asset_prop
     from scenes.assets import person
     from scenes.assets.core import rot_z
-    from scenes.assets.person import PROPORTIONS
+    from scenes.assets.person import PROPORTIONS, arm_reach, shoulders
 
     right, up, n = b.frame()
     f = np.array([n[0], n[1], 0.0])
@@ -713,37 +714,48 @@ def holder_prop(rng, b: Checkerboard, rig: Rig, blocks, lo, hi, seen, instance_i
     c = np.asarray(b.center, dtype=float)
     hw, hh = b.board_half_size
     seed = int(rng.integers(2**31))
-    H = float(np.clip((c[2] + rng.uniform(0.1, 0.35)) / PROPORTIONS["shoulder"], 1.5, 1.95))
+    lift = rng.uniform(0.1, 0.35)  # shoulders above the board's centre
+    H = float(np.clip((c[2] + lift) / PROPORTIONS["shoulder"], 1.5, 1.95))
+    stances = [(H, False)]
+    if c[2] < 1.1:
+        stances.append((float(rng.uniform(1.6, 1.9)), True))
     yaw = math.atan2(f[1], f[0]) - math.pi / 2
-    for _ in range(4):
-        off = rng.uniform(-0.3, 0.3) * hh
-        for d in np.arange(0.2, 0.62, 0.04):
-            T = rot_z(yaw, (c[0] - d * f[0], c[1] - d * f[1], 0.0))
-            Rw, tw = T[:3, :3], T[:3, 3]
-            grips = []
-            for s in (-1, 1):  # left hand, right hand (the person's right: Rw[:, 0])
-                o = right if np.dot(right, Rw[:, 0] * s) > 0 else -right
-                g = c + hw * o + off * up
-                grips.append(((g - tw) @ Rw, up @ Rw, o @ Rw, n @ Rw))
-            a = person(np.random.default_rng(seed), H, grips)
-            if a is None:
-                continue
-            placed = a.transformed(T)
-            body = np.concatenate([p.vertices for p in placed.parts if p.name != "hands"])
-            q = body - c
-            on = (np.abs(q @ right) < hw + 0.03) & (np.abs(q @ up) < hh + 0.03)
-            if np.any(q[on] @ n > -0.01):  # the body pokes through the board
-                continue
-            V = np.concatenate([p.vertices for p in placed.parts])
-            if not _inside(V, lo, hi):
-                break
-            blk = _Block.of_points(V, GAP, yaw)
-            if any(blk.overlaps(o) for o in blocks):
-                break
-            prop = asset_prop(placed, f"holder_{b.name}", instance_id, T)
-            if _hides(prop, rig, seen):
-                break
-            return prop, blk
+    offs0 = [rng.uniform(-0.3, 0.3) * hh] + [k * hh for k in (-0.85, -0.55, 0.55, 0.85)]
+    for H, kneel in stances:
+        reach = 0.985 * arm_reach(H)
+        # grips along the side edges: a random one, then those nearest the shoulders first
+        shoulder = shoulders(H, kneel)[0, 2]
+        offs = offs0[:1] + sorted(offs0[1:], key=lambda o: abs(c[2] + o * up[2] - shoulder))
+        for off in offs[:4]:
+            for d in np.arange(0.12, 0.62, 0.04):
+                T = rot_z(yaw, (c[0] - d * f[0], c[1] - d * f[1], 0.0))
+                Rw, tw = T[:3, :3], T[:3, 3]
+                grips = []
+                for s in (-1, 1):  # left hand, right hand (the person's right: Rw[:, 0])
+                    o = right if np.dot(right, Rw[:, 0] * s) > 0 else -right
+                    g = c + hw * o + off * up
+                    grips.append(((g - tw) @ Rw, up @ Rw, o @ Rw, n @ Rw))
+                S = shoulders(H, kneel)  # out of reach: skip before building the mesh
+                W = [g + 0.055 * o - 0.035 * n_ for g, _, o, n_ in grips]
+                if max(np.linalg.norm(w - sh) for w, sh in zip(W, S, strict=True)) > reach:
+                    continue
+                a = person(np.random.default_rng(seed), H, grips, kneel)
+                if a is None:
+                    continue
+                placed = a.transformed(T)
+                body = np.concatenate([p.vertices for p in placed.parts if p.name != "hands"])
+                q = body - c
+                on = (np.abs(q @ right) < hw + 0.03) & (np.abs(q @ up) < hh + 0.03)
+                if np.any(q[on] @ n > -0.01):  # the body pokes through the board
+                    continue
+                V = np.concatenate([p.vertices for p in placed.parts])
+                blk = _Block.of_points(V, GAP, yaw)
+                if not _inside(V, lo, hi) or any(blk.overlaps(o) for o in blocks):
+                    continue
+                prop = asset_prop(placed, f"holder_{b.name}", instance_id, T)
+                if _hides(prop, rig, seen):
+                    continue
+                return prop, blk
     return None
 
 

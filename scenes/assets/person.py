@@ -30,10 +30,16 @@ PROPORTIONS = {
 FINGER_REACH = 0.035
 
 
-def shoulders(height: float) -> np.ndarray:
-    """(2, 3) left and right shoulder joints of a person of ``height`` (their frame)."""
+def kneel_drop(height: float) -> float:
+    """How much lower the hips (and all above them) are on one knee, metres."""
+    return (PROPORTIONS["hip"] - PROPORTIONS["knee"]) * height
+
+
+def shoulders(height: float, kneel: bool = False) -> np.ndarray:
+    """(2, 3) left and right shoulder joints of a person of ``height`` (their frame),
+    standing or on one knee."""
     P = PROPORTIONS
-    z = P["shoulder"] * height
+    z = P["shoulder"] * height - (kneel_drop(height) if kneel else 0.0)
     w = P["shoulder_half"] * height
     return np.array([[-w, 0.0, z], [w, 0.0, z]])
 
@@ -75,8 +81,9 @@ def _clothes(rng) -> dict:
     }
 
 
-def person(rng, height: float | None = None, grips=None) -> Asset | None:
-    """A person of ``height`` metres (None: 1.55-1.95 m from ``rng``).
+def person(rng, height: float | None = None, grips=None, kneel: bool = False) -> Asset | None:
+    """A person of ``height`` metres (None: 1.55-1.95 m from ``rng``), standing or (``kneel``)
+    on the right knee, the left foot forward (to hold a board low).
 
     ``grips``: None (arms hanging) or two ``(point, edge, outward, normal)`` in the person's
     frame, left hand first: the point on a board's edge to hold, the edge's direction, the
@@ -87,16 +94,29 @@ def person(rng, height: float | None = None, grips=None) -> Asset | None:
     H = float(rng.uniform(1.55, 1.95)) if height is None else float(height)
     look = _clothes(rng)
     build = rng.uniform(0.9, 1.15)  # girth
-    S = shoulders(H)
+    S = shoulders(H, kneel)
+    drop = kneel_drop(H) if kneel else 0.0
     parts = []
     # legs, pelvis, torso, neck, head
-    knee, hip = P["knee"] * H, P["hip"] * H
+    knee, hip = P["knee"] * H, P["hip"] * H - drop
     legs, shoes = [], []
     for s in (-1, 1):
         x = s * P["hip_half"] * H * 1.25
-        legs.append(capsule((x, 0.0, hip), (x, 0.01, knee), 0.07 * build, (1.0, 1.0)))
-        legs.append(capsule((x, 0.01, knee), (x * 1.05, 0.0, 0.09), 0.052 * build))
-        shoes.append(box((x - 0.05, -0.06, 0.0), (x + 0.05, 0.2, 0.08)))
+        if not kneel:
+            legs.append(capsule((x, 0.0, hip), (x, 0.01, knee), 0.07 * build, (1.0, 1.0)))
+            legs.append(capsule((x, 0.01, knee), (x * 1.05, 0.0, 0.09), 0.052 * build))
+            shoes.append(box((x - 0.05, -0.06, 0.0), (x + 0.05, 0.2, 0.08)))
+        elif s < 0:  # the left foot forward: thigh ahead, shin down
+            k = (x, (P["hip"] - P["knee"]) * H, knee)
+            legs.append(capsule((x, 0.0, hip), k, 0.07 * build))
+            legs.append(capsule(k, (x, k[1], 0.09), 0.052 * build))
+            shoes.append(box((x - 0.05, k[1] - 0.06, 0.0), (x + 0.05, k[1] + 0.2, 0.08)))
+        else:  # the right knee on the floor: thigh down, shin back along the floor
+            k = (x, -0.02, 0.06)
+            back = -(knee - 0.09)
+            legs.append(capsule((x, 0.0, hip), k, 0.07 * build))
+            legs.append(capsule(k, (x, back, 0.055), 0.052 * build))
+            shoes.append(box((x - 0.05, back - 0.2, 0.0), (x + 0.05, back + 0.02, 0.08)))
     pelvis = capsule(
         (-P["hip_half"] * H, 0, hip + 0.03),
         (P["hip_half"] * H, 0, hip + 0.03),
@@ -116,9 +136,9 @@ def person(rng, height: float | None = None, grips=None) -> Asset | None:
         S[0] + np.array([0.03, 0, -0.02]), S[1] + np.array([-0.03, 0, -0.02]), 0.065 * build
     )
     parts.append(Part("torso", *join(torso, yoke), look["shirt"], smooth=True))
-    head_z = P["head"] * H
+    head_z = P["head"] * H - drop
     r_head = 0.058 * H
-    neck = capsule((0, 0, S[0, 2] - 0.02), (0, 0.01, P["neck"] * H + 0.02), 0.05)
+    neck = capsule((0, 0, S[0, 2] - 0.02), (0, 0.01, P["neck"] * H - drop + 0.02), 0.05)
     head = sphere((0, 0.01, head_z), r_head, (0.82, 0.95, 1.08))
     parts.append(Part("head", *join(neck, head), look["skin"], smooth=True))
     hair = sphere((0, -0.012, head_z + 0.015), r_head * 1.04, (0.84, 0.96, 1.04))
@@ -159,4 +179,4 @@ def person(rng, height: float | None = None, grips=None) -> Asset | None:
         skin.append(hand)
     parts.append(Part("sleeves", *join(*sleeves), look["shirt"], smooth=True))
     parts.append(Part("hands", *join(*skin), look["skin"], smooth=True))
-    return Asset("person", parts, "floor", {"height": H, "footprint": (0.5, 0.35)})
+    return Asset("person", parts, "floor", {"height": H, "kneel": bool(kneel)})
