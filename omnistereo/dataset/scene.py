@@ -460,8 +460,11 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
     sc_ = spec.scene
     if sc_.boards.holder > 0 or sc_.people != 0:
         ss_p = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(PEOPLE_CHILD,))
-        props = props + people_props(np.random.default_rng(ss_p), spec, rig, boards, props, lo,
-                                     hi, hardware, len(boards) + len(props) + 1)  # fmt: skip
+        people, unheld = people_props(np.random.default_rng(ss_p), spec, rig, boards, props,
+                                      lo, hi, hardware, len(boards) + len(props) + 1)  # fmt: skip
+        props = props + people
+        if unheld:  # said in the labels, never silently
+            notes["boards_without_holder"] = unheld
     if sc_.furniture != 0:
         ss_f = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(FURNITURE_CHILD,))
         props = props + furnish(np.random.default_rng(ss_f), spec, rig, boards, props, lo, hi,
@@ -762,7 +765,8 @@ def holder_prop(rng, b: Checkerboard, rig: Rig, blocks, lo, hi, seen, instance_i
 def people_props(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, first_id: int):
     """People: with ``boards.holder`` probability per board a person holding it
     (:func:`holder_prop`), and ``scene.people`` bystanders standing on the floor, arms at
-    their sides, facing a random way, placed as furniture is. Props."""
+    their sides, facing a random way, placed as furniture is. (props, names of the boards
+    whose holder found no stance)."""
     from render.assets import asset_prop
     from scenes.assets import person
     from scenes.assets.core import rot_z
@@ -770,13 +774,15 @@ def people_props(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, fir
     blocks = _fixed_blocks(rig, [], props)
     board_blocks = {b.name: _Block.of_points(board_corners_extent(b), 0.05) for b in boards}
     seen = _seen(rig, boards, props, hardware)
-    out = []
+    out, missing = [], []
     for b in boards:
         if rng.random() >= spec.scene.boards.holder:
             continue
         others = [v for k, v in board_blocks.items() if k != b.name]
         got = holder_prop(rng, b, rig, blocks + others, lo, hi, seen, first_id + len(out))
-        if got is not None:
+        if got is None:
+            missing.append(b.name)
+        else:
             out.append(got[0])
             blocks.append(got[1])
     blocks += list(board_blocks.values())
@@ -798,4 +804,4 @@ def people_props(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, fir
             out.append(prop)
             blocks.append(blk)
             break
-    return out
+    return out, missing
