@@ -64,6 +64,9 @@ def test_assets_same_seed_same_bytes_and_hands_on_the_grips():
         assert all(len(p.faces) and p.faces.max() < len(p.vertices) for p in a.parts), kind
         if a.mount != "ceiling":
             assert abs(lo[2]) < 1e-9 or a.kind == "whiteboard", kind  # stands on the floor
+    st = assets.board_stand(np.random.default_rng(1), 1.2)  # a tripod up to a board's edge
+    lo, hi = st.bounds()
+    assert 0 <= lo[2] < 0.011 and abs(hi[2] - 1.2) < 0.006 and np.all(hi[:2] - lo[:2] > 0.3)
     # a person holding a board 0.35 m in front at its side edges, 1.3 m high
     n, up = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
     grips = [((-s * 0.35, 0.35, 1.3), up, (-s, 0.0, 0.0), n) for s in (1, -1)]

@@ -458,7 +458,7 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         props = props + hand_props(np.random.default_rng(ss_h), boards, hands, len(boards)
                                    + len(props) + 1)  # fmt: skip
     sc_ = spec.scene
-    if sc_.boards.holder > 0 or sc_.people != 0:
+    if sc_.boards.holder > 0 or sc_.boards.stand > 0 or sc_.people != 0:
         ss_p = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(PEOPLE_CHILD,))
         people, unheld = people_props(np.random.default_rng(ss_p), spec, rig, boards, props,
                                       lo, hi, hardware, len(boards) + len(props) + 1)  # fmt: skip
@@ -762,9 +762,40 @@ def holder_prop(rng, b: Checkerboard, rig: Rig, blocks, lo, hi, seen, instance_i
     return None
 
 
+def stand_prop(rng, b: Checkerboard, rig: Rig, blocks, lo, hi, seen, instance_id: int):
+    """A tripod stand under board ``b``, its clamp on the middle of the bottom edge (1 cm
+    behind the board), turned to face the board's front; None where the edge is less than
+    0.15 m above the floor, the board faces up or down, or the stand does not fit (room,
+    blocks) or would hide a seen corner."""
+    from render.assets import asset_prop
+    from scenes.assets import board_stand
+    from scenes.assets.core import rot_z
+
+    _, up, n = b.frame()
+    if abs(n[2]) > 0.9:
+        return None
+    hh = b.board_half_size[1]
+    edge = np.asarray(b.center, dtype=float) - hh * up - 0.01 * n
+    if edge[2] < 0.15:
+        return None
+    a = board_stand(rng, edge[2])
+    yaw = math.atan2(n[1], n[0]) - math.pi / 2
+    T = rot_z(yaw, (edge[0], edge[1], 0.0))
+    placed = a.transformed(T)
+    V = np.concatenate([p.vertices for p in placed.parts])
+    blk = _Block.of_points(V[V[:, 2] < edge[2] - 0.06], GAP, yaw)  # the clamp touches it
+    if not _inside(V, lo, hi) or any(blk.overlaps(o) for o in blocks):
+        return None
+    prop = asset_prop(placed, f"stand_{b.name}", instance_id, T)
+    if _hides(prop, rig, seen):
+        return None
+    return prop, blk
+
+
 def people_props(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, first_id: int):
     """People: with ``boards.holder`` probability per board a person holding it
-    (:func:`holder_prop`), and ``scene.people`` bystanders standing on the floor, arms at
+    (:func:`holder_prop`), with ``boards.stand`` each other board on a stand
+    (:func:`stand_prop`), and ``scene.people`` bystanders standing on the floor, arms at
     their sides, facing a random way, placed as furniture is. (props, names of the boards
     whose holder found no stance)."""
     from render.assets import asset_prop
@@ -783,6 +814,15 @@ def people_props(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, fir
         if got is None:
             missing.append(b.name)
         else:
+            out.append(got[0])
+            blocks.append(got[1])
+    held = {p.name[len("holder_") :] for p in out}
+    for b in boards:  # the others on stands
+        if b.name in held or rng.random() >= spec.scene.boards.stand:
+            continue
+        others = [v for k, v in board_blocks.items() if k != b.name]
+        got = stand_prop(rng, b, rig, blocks + others, lo, hi, seen, first_id + len(out))
+        if got is not None:
             out.append(got[0])
             blocks.append(got[1])
     blocks += list(board_blocks.values())

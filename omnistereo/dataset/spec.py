@@ -158,6 +158,9 @@ class BoardsSection(_S):
     #: torso (a prop: in the labels' objects and the instance mask; never hides a corner a
     #: camera sees; dropped where no stance fits)
     holder: Num = Field(default=0.0, ge=0.0, le=1.0)
+    #: probability per board that no person holds of a tripod stand holding it by its
+    #: bottom edge (a prop, as the holder; dropped where it does not fit)
+    stand: Num = Field(default=0.0, ge=0.0, le=1.0)
 
     @model_validator(mode="after")
     def _ok(self):
@@ -583,6 +586,7 @@ LATER_KEYS = {
         "min_square_px": None,
         "hands": 0.0,
         "holder": 0.0,
+        "stand": 0.0,
     },
     ("scene",): {
         "style": "random",

@@ -18,11 +18,12 @@ it is made of). The same generator state gives the same bytes.
 ``bench``       a lab bench with instrument boxes (dark fronts, knobs)
 =============== ==================================================================
 
-:func:`person` builds the articulated human proxy (:mod:`scenes.assets.person`).
+:func:`person` builds the articulated human proxy (:mod:`scenes.assets.person`),
+:func:`board_stand` a tripod stand that holds a board by its bottom edge.
 """
 
 from scenes.assets.core import LOOK_KINDS, Asset, Look, Part
-from scenes.assets.furniture import FURNITURE_KINDS, WALL_KINDS, build
+from scenes.assets.furniture import FURNITURE_KINDS, WALL_KINDS, board_stand, build
 from scenes.assets.person import person
 
 __all__ = [
@@ -32,6 +33,7 @@ __all__ = [
     "Asset",
     "Look",
     "Part",
+    "board_stand",
     "build",
     "person",
 ]

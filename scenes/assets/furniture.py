@@ -494,3 +494,20 @@ def build(kind: str, rng, **kw) -> Asset:
     if fn is None:
         raise ValueError(f"unknown furniture {kind!r} (one of {', '.join(FURNITURE_KINDS)})")
     return fn(rng, **kw)
+
+
+def board_stand(rng, top: float) -> Asset:
+    """A tripod stand whose clamp holds a board's bottom edge at height ``top``: a pole from
+    the floor to the clamp, three legs spreading 0.25-0.35 m (origin on the floor under the
+    pole; the clamp's jaw faces +y, the board's front)."""
+    top = float(top)
+    look = metal(rng, 0.1, 0.5) if rng.random() < 0.5 else painted(rng, 0.02, 0.15)
+    r = rng.uniform(0.25, 0.35)
+    hub = min(0.45, 0.6 * top)
+    a0 = rng.uniform(0, 2 * np.pi / 3)
+    legs = [cylinder((0, 0, hub), (r * np.cos(a0 + k * 2.094), r * np.sin(a0 + k * 2.094), 0.011),
+                     0.01, 8) for k in range(3)]  # fmt: skip
+    pole = cylinder((0, 0, 0.5 * hub), (0, 0, top - 0.01), 0.014, 10)
+    clamp = box((-0.04, -0.015, top - 0.04), (0.04, 0.035, top - 0.005))
+    parts = [Part("stand", *join(pole, clamp, *legs), look)]
+    return Asset("stand", parts, "floor", {"height": top})
