@@ -19,12 +19,15 @@ import numpy as np
 from render import world
 from scenes.assets import Asset, Look
 
+#: side of an asset's detail texture, px (parts are small: half the walls' size)
+DETAIL_PX = 128
+
 
 @lru_cache(maxsize=256)
 def detail(kind: str, seed: int) -> np.ndarray:
-    """(TEX_PX, TEX_PX, 3) float32 relative brightness of texture ``kind`` from ``seed``
-    (mean 1 per channel: it modulates a look's colour, never changes it)."""
-    t = world.make_texture(kind, np.random.default_rng(int(seed))).astype(np.float64)
+    """(DETAIL_PX, DETAIL_PX, 3) float32 relative brightness of texture ``kind`` from
+    ``seed`` (mean 1 per channel: it modulates a look's colour, never changes it)."""
+    t = world.make_texture(kind, np.random.default_rng(int(seed)), DETAIL_PX).astype(np.float64)
     return (t / np.maximum(t.reshape(-1, 3).mean(axis=0), 1e-6)).astype(np.float32)
 
 

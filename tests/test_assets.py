@@ -194,3 +194,19 @@ def _exr(data: bytes) -> np.ndarray:
 
     a = np.asarray(read_exr(data), dtype=np.float64)
     return a[..., 0] if a.ndim == 3 else a
+
+
+def test_asset_occlusion_agrees_with_trimesh():
+    """Assets' props occlude by the vectorized segment-triangle test; it gives what
+    trimesh's ray casting gives on random segments through a shelf and a chair."""
+    from render.assets import asset_prop
+    from scenes.occlusion import mesh_blocked
+
+    rng = np.random.default_rng(4)
+    for kind in ("shelf", "chair"):
+        p = asset_prop(assets.build(kind, rng), kind, 1)
+        O = np.array([0.1, 2.0, 1.0])
+        P = rng.uniform([-1.5, -1.0, 0.0], [1.5, 1.5, 1.6], (300, 3))
+        got = world.hidden_by_props(O, P, [p])
+        assert np.array_equal(got, mesh_blocked(p.trimesh(), O, P)), kind
+        assert 0 < got.sum() < len(P), kind

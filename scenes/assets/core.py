@@ -121,16 +121,15 @@ def _ring_mesh(rings: np.ndarray, z: np.ndarray, n: int, cap_lo: bool, cap_hi: b
     """A surface of revolution about z: ``rings`` radii at heights ``z``, ``n`` sections;
     closed by a centre vertex at each end where the end radius is not 0 (``cap_*``)."""
     a = 2 * np.pi * np.arange(n) / n
-    ca, sa = np.cos(a), np.sin(a)
-    V = [np.stack([r * ca, r * sa, np.full(n, h)], axis=1) for r, h in zip(rings, z, strict=True)]
-    V = np.concatenate(V)
-    F = []
+    rings, z = np.asarray(rings, dtype=float), np.asarray(z, dtype=float)
+    V = np.stack([np.outer(rings, np.cos(a)), np.outer(rings, np.sin(a)),
+                  np.repeat(z[:, None], n, axis=1)], axis=-1).reshape(-1, 3)  # fmt: skip
     j = np.arange(n)
     k = (j + 1) % n
-    for i in range(len(rings) - 1):
-        b0, b1 = i * n, (i + 1) * n
-        F.append(np.stack([b0 + j, b0 + k, b1 + k], 1))
-        F.append(np.stack([b0 + j, b1 + k, b1 + j], 1))
+    b0 = (np.arange(len(rings) - 1) * n)[:, None]
+    b1 = b0 + n
+    F = [np.stack([b0 + j, b0 + k, b1 + k], -1).reshape(-1, 3),
+         np.stack([b0 + j, b1 + k, b1 + j], -1).reshape(-1, 3)]  # fmt: skip
     m = len(V)
     extra = []
     if cap_lo:
