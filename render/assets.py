@@ -5,11 +5,7 @@
 screens, ``roughconductor`` (aluminium, tinted by the look's colour) for metal,
 ``thindielectric`` for glass; a look's procedural texture becomes a bitmap albedo on the
 part's box-projected uv (``texture_m`` metres per tile), its detail normalised so that the
-mean albedo is the look's colour. Untextured parts of a prop that share a kind and a
-roughness level are one mesh with their colours per vertex, and share one BSDF across all
-props (:func:`shared_key`): a furnished room holds a few dozen BSDFs, not hundreds, which is
-what the render kernel's compile time grows with (measured: 3.4 s of LLVM time per new
-furnished sample with one BSDF per part). ``lighting = "emitter"``: every part emits its colour (and
+mean albedo is the look's colour. ``lighting = "emitter"``: every part emits its colour (and
 texture) times the room's brightness, as :func:`render.world._material` does for plain props
 (self-lit, noise-free, for exact-label and calibration tests).
 """
@@ -65,85 +61,6 @@ def bsdf(look: Look, textured: bool = False) -> dict:
         "alpha": a,
         "diffuse_reflectance": albedo(look, textured),
     }
-
-
-#: roughness levels the untextured parts' shared BSDFs use (the nearest is taken)
-ALPHAS = (0.03, 0.06, 0.1, 0.2, 0.3, 0.45, 0.7, 1.0)
-#: the per-vertex colour a shared material reads (``mesh_attribute``)
-VERTEX_COLOUR = "vertex_color"
-
-
-def shared_key(look: Look) -> tuple:
-    """Untextured looks with the same key share one BSDF (their colour per vertex): the
-    kind and the roughness level (:data:`ALPHAS`)."""
-    a = min(ALPHAS, key=lambda x: abs(x - float(look.roughness)))
-    return (look.kind, a)
-
-
-#: a texture plugin that passes a nested texture through and states its mean (Mitsuba's
-#: ``mesh_attribute`` has none, and ``roughplastic`` weighs its sampling by the mean: a
-#: mean only steers sampling, the estimate stays unbiased)
-WITH_MEAN = "omni_with_mean"
-_with_mean_variants: set[str] = set()
-
-
-def _register_with_mean() -> None:
-    import mitsuba as mi
-
-    if mi.variant() in _with_mean_variants:
-        return
-
-    class WithMean(mi.Texture):
-        def __init__(self, props):
-            super().__init__(props)
-            self.inner = props["texture"]
-            self.m = float(props["mean"])
-
-        def eval(self, si, active=True):
-            return self.inner.eval(si, active)
-
-        def eval_1(self, si, active=True):
-            return self.inner.eval_1(si, active)
-
-        def eval_3(self, si, active=True):
-            return self.inner.eval_3(si, active)
-
-        def mean(self):
-            return self.m
-
-        def is_spatially_varying(self):
-            return True
-
-        def traverse(self, callback):
-            pass
-
-        def to_string(self):
-            return f"WithMean[{self.m}, {self.inner}]"
-
-    mi.register_texture(WITH_MEAN, lambda props: WithMean(props))
-    _with_mean_variants.add(mi.variant())
-
-
-def shared_material(key: tuple, lighting: str) -> dict:
-    """The material of :func:`shared_key` ``key``: the BSDF of that kind and roughness with
-    the colour read per vertex (path), or an emitter of the per-vertex colour (emitter: the
-    colour there is already times the brightness)."""
-    attr = {"type": "mesh_attribute", "name": VERTEX_COLOUR}
-    if lighting == "emitter":
-        black = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.0] * 3}}
-        return {"bsdf": black, "emitter": {"type": "area", "radiance": attr}}
-    kind, a = key
-    if kind in ("paint", "paper", "fabric"):
-        return {"bsdf": {"type": "diffuse", "reflectance": attr}}
-    if kind == "metal":
-        return {"bsdf": {"type": "roughconductor", "material": "Al", "alpha": a,
-                         "specular_reflectance": attr}}  # fmt: skip
-    if kind == "glass":
-        return {"bsdf": {"type": "thindielectric", "int_ior": 1.5}}
-    _register_with_mean()
-    refl = {"type": WITH_MEAN, "mean": 0.3, "texture": attr}
-    return {"bsdf": {"type": "roughplastic", "distribution": "ggx", "alpha": a,
-                     "diffuse_reflectance": refl}}  # fmt: skip
 
 
 def material(look: Look, lighting: str, brightness: float, textured: bool = False) -> dict:

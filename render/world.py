@@ -625,17 +625,14 @@ def _ply_bytes(V, F, uv=None) -> bytes:
     return head + verts + face.tobytes()
 
 
-def _mesh_pieces(p: Prop, lighting: str, brightness: float, V: np.ndarray, merge: bool):
-    """``(name, vertices, faces, uv or None, smooth, material, colours or None, shared key)``
-    for each shape of ``p``: one for a plain prop; for an asset one per textured part, and
-    (``merge``) one per :func:`render.assets.shared_key` of its untextured parts, their
-    colours per vertex (else one per part)."""
+def _mesh_pieces(p: Prop, lighting: str, brightness: float, V: np.ndarray):
+    """``(name, vertices, faces, uv or None, smooth, material)`` for each shape of ``p``:
+    one for a plain prop, one per part for an asset."""
     if not p.parts:
-        mat = _material(p, lighting, brightness)
-        return [(p.name, V, np.asarray(p.faces), None, False, mat, None, None)]
-    from render.assets import box_uv, material, shared_key, shared_material
+        return [(p.name, V, np.asarray(p.faces), None, False, _material(p, lighting, brightness))]
+    from render.assets import box_uv, material
 
-    out, groups = [], {}
+    out = []
     for q in p.parts:
         F = np.asarray(p.faces)[q.start : q.stop]
         used, inv = np.unique(F, return_inverse=True)
@@ -643,23 +640,8 @@ def _mesh_pieces(p: Prop, lighting: str, brightness: float, V: np.ndarray, merge
         uv = None
         if q.look.texture is not None and not q.smooth:
             Vq, Fq, uv = box_uv(Vq, Fq, q.look.texture_m)
-        if merge and uv is None:
-            groups.setdefault((shared_key(q.look), q.smooth), []).append((Vq, Fq, q.look))
-            continue
         mat = material(q.look, lighting, brightness, uv is not None)
-        out.append((f"{p.name}__{q.name}", Vq, Fq, uv, q.smooth, mat, None, None))
-    for (key, smooth), pieces in groups.items():
-        Vs, Fs, Cs, n = [], [], [], 0
-        for Vq, Fq, look in pieces:
-            Vs.append(Vq)
-            Fs.append(Fq + n)
-            c = np.asarray(look.colour, dtype=float) * (brightness if lighting == "emitter" else 1)
-            Cs.append(np.broadcast_to(c, Vq.shape))
-            n += len(Vq)
-        name = f"{p.name}__{key[0]}{round(100 * key[1])}{'s' if smooth else ''}"
-        mat = shared_material(key, lighting)
-        out.append((name, np.concatenate(Vs), np.concatenate(Fs), None, smooth, mat,
-                    np.concatenate(Cs), key))  # fmt: skip
+        out.append((f"{p.name}__{q.name}", Vq, Fq, uv, q.smooth, mat))
     return out
 
 
@@ -670,19 +652,15 @@ def prop_shapes(
     built from the vertex buffers, or with ``ply_dir`` ``{name: ply dict}`` (binary PLY files
     named by their content hash in ``ply_dir``, identity ``to_world``), which a renderer can
     move into its own frame by premultiplying ``to_world``. An asset's prop gives one shape
-    per textured part and (vertex buffers) one per group of untextured parts sharing a BSDF
-    (``<prop>__<part or group>``), or (PLY) one per part."""
+    per part (``<prop>__<part>``), each with its look's material."""
     import mitsuba as mi
 
-    from render.assets import VERTEX_COLOUR
-
-    out, bsdfs = {}, {}
+    out = {}
     for p in props:
         V = np.asarray(p.vertices, dtype=float)
         if frame is not None:
             V = V @ np.asarray(frame)[:3, :3].T + np.asarray(frame)[:3, 3]
-        pieces = _mesh_pieces(p, lighting, brightness, V, merge=ply_dir is None)
-        for name, Vq, Fq, uv, smooth, mat, colours, key in pieces:
+        for name, Vq, Fq, uv, smooth, mat in _mesh_pieces(p, lighting, brightness, V):
             if ply_dir is not None:
                 import hashlib
                 from pathlib import Path
@@ -700,13 +678,8 @@ def prop_shapes(
                 }
                 continue
             props_ = mi.Properties()
-            for k, val in mat.items():
-                if k == "bsdf" and key is not None:  # one BSDF object per shared key
-                    if key not in bsdfs:
-                        bsdfs[key] = mi.load_dict(val)
-                    props_[k] = bsdfs[key]
-                else:
-                    props_[k] = mi.load_dict(val)
+            for key, val in mat.items():
+                props_[key] = mi.load_dict(val)
             m = mi.Mesh(name, len(Vq), len(Fq), props=props_, has_vertex_normals=smooth,
                         has_vertex_texcoords=uv is not None)  # fmt: skip
             params = mi.traverse(m)
@@ -719,10 +692,6 @@ def prop_shapes(
                     np.ascontiguousarray(uv, dtype=np.float32).ravel()
                 )
             params.update()
-            if colours is not None:
-                m.add_attribute(
-                    VERTEX_COLOUR, 3, mi.Float(np.ascontiguousarray(colours, np.float32).ravel())
-                )
             if smooth:
                 m.recompute_vertex_normals()
             out[name] = m
