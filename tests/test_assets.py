@@ -210,3 +210,45 @@ def test_asset_occlusion_agrees_with_trimesh():
         got = world.hidden_by_props(O, P, [p])
         assert np.array_equal(got, mesh_blocked(p.trimesh(), O, P)), kind
         assert 0 < got.sum() < len(P), kind
+
+
+@pytest.mark.parametrize(
+    "table, fragment",
+    [
+        ('[scene]\nstyle = "indoor"\ntextures = ["noise"]', "textures applies"),
+        ('[scene]\nfurniture_kinds = ["desk"]', "furniture_kinds applies"),
+        ('[scene]\nfurniture_kinds = ["sofa"]', "furniture_kinds"),
+        ("[scene]\nfurniture = [3, 100]", "furniture must be <= 64"),
+        ("[scene]\npeople = -1", "people"),
+        ("[scene.boards]\nholder = 1.5", "holder"),
+        ('[scene.boards]\nstand = "yes"', "stand"),
+    ],
+)
+def test_scene_keys_refused_in_one_line(table, fragment):
+    from scenes.errors import InputError
+
+    with pytest.raises(InputError, match=fragment) as e:
+        parse_spec(tomllib.loads(f"[dataset]\nsamples = 1\n{table}\n"), "spec")
+    assert "\n" not in str(e.value)
+
+
+def test_defaults_keep_the_spec_hash():
+    """The new keys at their defaults leave a spec's hash (and so its samples) as it was."""
+    from omnistereo.dataset.spec import spec_hash
+
+    plain = parse_spec(tomllib.loads("[dataset]\nsamples = 1\n"), "spec")
+    explicit = parse_spec(
+        tomllib.loads(
+            '[dataset]\nsamples = 1\n[scene]\nstyle = "random"\nfurniture = 0\npeople = 0\n'
+            "[scene.boards]\nholder = 0.0\nstand = 0.0\n"
+        ),
+        "spec",
+    )
+    assert spec_hash(plain) == spec_hash(explicit)
+    assert "furniture" not in json.dumps(_spec_dict(plain))
+
+
+def _spec_dict(spec):
+    from omnistereo.dataset.spec import spec_dict
+
+    return spec_dict(spec)
