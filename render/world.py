@@ -193,7 +193,7 @@ def carpet(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
 
 def wood(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
     v = rng.uniform(0.25, 0.55)
-    c = np.array([v, v * rng.uniform(0.55, 0.66), v * rng.uniform(0.3, 0.42)])
+    c = np.array([v, v * rng.uniform(0.62, 0.7), v * rng.uniform(0.42, 0.5)])
     y = np.arange(size)[:, None] / size
     warp = 0.04 * _field(rng, size, 1.8, aniso=6.0)
     k = int(rng.integers(3, 9))  # growth rings per tile (an integer: periodic)

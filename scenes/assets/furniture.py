@@ -17,7 +17,7 @@ def _seed(rng) -> int:
 
 def wood(rng, light=None) -> Look:
     v = rng.uniform(0.25, 0.6) if light is None else light
-    col = (v, v * rng.uniform(0.55, 0.66), v * rng.uniform(0.3, 0.42))
+    col = (v, v * rng.uniform(0.62, 0.7), v * rng.uniform(0.42, 0.5))
     return Look("wood", col, rng.uniform(0.25, 0.45), "wood", _seed(rng), rng.uniform(0.5, 1.0))
 
 
