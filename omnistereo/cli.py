@@ -192,7 +192,10 @@ def _main(argv) -> int:
         # only the command that runs is built in full ("": none, for the top-level --help)
         parser = build_parser(first if first in COMMANDS else "")
         args = parser.parse_args(args_in)
-        code = int(args.func(args) or 0)
+        from scenes.outputs import command_inputs
+
+        with command_inputs(_input_paths(args)):
+            code = int(args.func(args) or 0)
         if _SIGNALS:  # the signal was swallowed by a library; the result is whole but late
             raise _Interrupted
         return code
@@ -224,6 +227,24 @@ def _main(argv) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+#: the arguments that name what a command writes; every other path argument is an input
+OUTPUT_ARGS = ("out", "report", "preview")
+
+
+def _input_paths(args) -> list:
+    """The paths a command reads: its Path arguments (one or a list) but its outputs."""
+    from pathlib import Path
+
+    found = []
+    for name, v in vars(args).items():
+        if name in OUTPUT_ARGS:
+            continue
+        for x in v if isinstance(v, list) else [v]:
+            if isinstance(x, Path):
+                found.append(x)
+    return found
 
 
 def _errors():

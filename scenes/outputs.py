@@ -9,12 +9,18 @@ The promise every command keeps through these helpers:
   ``RENAME_EXCHANGE`` where the kernel has it);
 * a second writer to the same destination is refused (:class:`OutputBusy`, exit 2, naming
   the other process); the lock is ``.NAME.lock`` beside the destination's real path (its
-  folder resolved, so a symlinked folder or ``..`` reaches the same lock), removed on release;
+  folder resolved, so a symlinked folder or ``..`` reaches the same lock), removed on release,
+  and an existing folder is also locked by its identity (device and inode: ``flock`` on the
+  folder itself), so a bind-mount alias of it reaches the same lock;
 * a result is replaced only by the command that made it: a directory result's kind is
   recorded by the file only that command writes in it (:data:`SIGNATURES`) and
   :func:`check_kind` refuses another kind; a dataset is replaced by the dataset command only;
-* an output that is a symlink, device, FIFO or socket, or one of the command's inputs, is
-  refused (a rename would replace the node by a regular file);
+* an output that is a symlink, device, FIFO or socket, that is, holds or lies inside one of
+  the command's inputs (:func:`command_inputs`), or that lies inside another command's
+  result, is refused (a rename would replace the node by a regular file; a result would
+  claim files it does not list);
+* a folder is empty only when it holds nothing at all: one holding only ``.git`` or
+  ``.env`` is the user's, and a result holding a hidden entry is refused too;
 * :func:`all_or_nothing` commits several results together, or none;
 * interrupted runs leave only dot-named temporaries, which the next writer of that
   destination deletes (it holds the lock, so nobody else can be using them);
@@ -254,14 +260,45 @@ def output_lock(dest) -> Iterator[None]:
         if same:
             break
         os.close(fd)
+    dfd = None
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        dfd = _identity_lock(dest)
         yield
     finally:
         with contextlib.suppress(OSError):
             os.unlink(lp)
         os.close(fd)
+        if dfd is not None:
+            os.close(dfd)
+
+
+def _identity_lock(dest: Path) -> int | None:
+    """An existing folder at ``dest`` is locked by its identity too (``flock`` on the folder
+    itself: its device and inode, whatever path reached it), so a second writer through a
+    bind mount or another alias of the folder is refused; return the folder's fd (None: no
+    folder there yet)."""
+    try:
+        dfd = os.open(dest, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(dfd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(dfd)
+        raise OutputBusy(
+            f"{dest}: another omnistereo process is writing this folder (reached by another "
+            "path: a bind mount or an alias); wait for it or choose another --out"
+        ) from None
+    except OSError:  # a file system without flock: the path lock alone
+        os.close(dfd)
+        return None
+    return dfd
+
+
+#: the writer's own temporaries (:func:`_temp_name`) and locks (:func:`_lock_path`)
+_TEMP_RE = re.compile(r"\..+\.(tmp|old)-\d+-[0-9a-f]{8}|\..+\.lock")
 
 
 def _temp_name(dest: Path, kind: str) -> Path:
@@ -395,11 +432,19 @@ def _replaceable(dest: Path) -> None:
             "give a new or empty folder for --out"
         )
     with checked(dest):
-        names = [e.name for e in os.scandir(dest) if not e.name.startswith(".")]
+        names = [e.name for e in os.scandir(dest)]
     if names and not RESULT_FILES.intersection(names):
         raise InputError(
             f"{dest}: exists, is not empty and is not an omnistereo result "
             f"({len(names)} entries, e.g. {sorted(names)[0]!r}); give a new or empty folder"
+        )
+    # hidden entries (.git, .env) are never part of a result: a folder holding one, beside a
+    # result's files, holds something of the user's (the writer's own temporaries aside)
+    hidden = sorted(n for n in names if n.startswith(".") and not _TEMP_RE.fullmatch(n))
+    if hidden:
+        raise InputError(
+            f"{dest}: holds {hidden[0]!r}, which no omnistereo result holds; "
+            "give a new or empty folder"
         )
 
 
@@ -423,14 +468,52 @@ def _node(dest: Path) -> str | None:
     return None
 
 
+#: the files and folders the running command reads (set by the CLI from its arguments,
+#: :func:`command_inputs`): no output of it may be, hold or lie inside one of them
+_INPUTS: contextvars.ContextVar[tuple] = contextvars.ContextVar("omnistereo_inputs", default=())
+
+
+@contextlib.contextmanager
+def command_inputs(paths) -> Iterator[None]:
+    """Within the block, every output (:func:`check_output`, :func:`atomic_dir`,
+    :func:`atomic_file`) is checked against ``paths`` too, as against its own ``inputs``."""
+    token = _INPUTS.set(tuple(Path(p) for p in paths if p is not None))
+    try:
+        yield
+    finally:
+        _INPUTS.reset(token)
+
+
+def _check_inputs(dest: Path, inputs) -> None:
+    """Refuse an output that is one of ``inputs`` (hard links and symlinks included), a folder
+    that holds one (it is replaced whole), or a path inside an input folder."""
+    real = Path(os.path.realpath(dest))
+    for src in inputs:
+        if src is None:
+            continue
+        src = Path(src)
+        if _same(dest, src):
+            raise InputError(f"{dest}: is also an input of this command; give another --out")
+        rsrc = Path(os.path.realpath(src))
+        if rsrc.is_relative_to(real):
+            raise InputError(
+                f"{dest}: holds {src}, an input of this command (the output replaces the "
+                "folder whole); give another --out"
+            )
+        if os.path.isdir(rsrc) and real.is_relative_to(rsrc):
+            raise InputError(
+                f"{dest}: is inside {src}, an input of this command; give another --out"
+            )
+
+
 def _check_dest(dest: Path, want_dir: bool, kind: str | None = None, inputs=()) -> None:
     """Refuse what no write can fix, without touching the file system."""
+    if dest.name == ".." and len(dest.parts) > 1:
+        raise InputError(f"{dest}: ends in '..'; name the folder itself for --out")
     node = _node(dest)
     if node is not None:
         raise InputError(f"{dest}: is {node}; an output must be a new path, a file or a folder")
-    for src in inputs:
-        if src is not None and _same(dest, Path(src)):
-            raise InputError(f"{dest}: is also an input of this command; give another --out")
+    _check_inputs(dest, (*inputs, *_INPUTS.get()))
     if dest.exists():
         if want_dir and not dest.is_dir():
             raise InputError(f"{dest}: exists and is not a directory")
@@ -439,8 +522,8 @@ def _check_dest(dest: Path, want_dir: bool, kind: str | None = None, inputs=()) 
         if want_dir:
             _replaceable(dest)
         check_kind(dest, kind)
-    if kind not in (None, "dataset", "sample"):
-        _outside_datasets(dest)
+    if kind is not None:
+        _outside_results(dest)
     for parent in [dest.parent, *dest.parent.parents]:
         if parent.exists():
             if not parent.is_dir():
@@ -450,13 +533,28 @@ def _check_dest(dest: Path, want_dir: bool, kind: str | None = None, inputs=()) 
             break
 
 
-def _outside_datasets(dest: Path) -> None:
-    """Refuse a result of another command inside a dataset (``dataset verify`` would report
-    it as a stray, and a resume does not expect it): the dataset command alone writes there."""
+def _outside_results(dest: Path) -> None:
+    """Refuse a path inside another command's result (a folder whose top holds one of the
+    :data:`SIGNATURES` files): that result would keep claiming to be whole with a file it
+    does not list, or lose one it does (``render --out EVAL/render``, ``design --out
+    EVAL/rig.json``); inside a dataset only the dataset command writes. The writers' own
+    temporaries (a result being built) and the home folder and root (never results) are
+    not looked into."""
+    home = Path.home().resolve()
     for up in real_path(dest).parents:
-        if any(os.path.exists(up / name) for name, kind in SIGNATURES if kind == "dataset"):
+        if up == home or up == Path(up.anchor):
+            continue
+        if _TEMP_RE.fullmatch(up.name):
+            break  # inside a result being built: that writer's own business
+        found = next((k for name, k in SIGNATURES if os.path.lexists(up / name)), None)
+        if found == "dataset":
             raise InputError(
                 f"{dest}: is inside the dataset {up} (only omnistereo dataset writes there); "
+                "give another --out"
+            )
+        if found is not None:
+            raise InputError(
+                f"{dest}: is inside {up}, a {found} result (made by {KINDS[found]}); "
                 "give another --out"
             )
 

@@ -460,11 +460,11 @@ CASES = [
         "dir",
     ),
     (
-        "render-out-holds-its-input",  # never replaced: not an earlier result
+        "render-out-holds-its-input",  # never replaced: it holds an input
         ["render", "{t}/rig.json", "--out", "{t}"],
         {"rig.json": RIG},
         2,
-        "is not an omnistereo result",
+        "an input of this command",
         "rig.json",
         "file",
     ),

@@ -209,8 +209,13 @@ def test_a_folder_that_is_not_an_earlier_result_is_never_replaced(tmp_path, monk
     assert sorted(p.name for p in tmp_path.iterdir()) == ["Pictures"]
     empty = tmp_path / "empty"
     empty.mkdir()
-    (empty / ".hidden").write_text("dot files do not count")
-    assert check_output(empty) == empty
+    assert check_output(empty) == empty  # empty: holds nothing at all
+    (empty / ".git").mkdir()  # hidden files count: a folder of only .git is not empty
+    with pytest.raises(InputError, match="is not an omnistereo result"):
+        check_output(empty)
+    (empty / "labels.json").write_text("{}")  # nor is a result holding one replaced
+    with pytest.raises(InputError, match="'.git', which no omnistereo result holds"):
+        check_output(empty)
     monkeypatch.chdir(photos)
     for dest in (".", "..", str(tmp_path)):  # the working directory or one above it
         with pytest.raises(InputError, match="working directory"):

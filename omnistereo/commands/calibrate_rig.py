@@ -51,7 +51,6 @@ def run(args) -> int:
 
     rows, cols = parse_board(args.board, args.square)
     check_board(rows, cols, args.square)
-    check_output(args.out, want_dir=False, kind="rig")  # a bad --out costs nothing
     names, paths = [], []
     for cam in args.camera:
         if len(cam) < 2:
@@ -60,11 +59,12 @@ def run(args) -> int:
         paths.append(list(cam[1:]))
     if len(set(names)) != len(names):
         raise InputError("--camera names must be distinct")
+    images = [p for ps in paths for p in ps]
+    # a bad --out costs nothing; never one of the images
+    check_output(args.out, want_dir=False, kind="rig", inputs=images)
     if args.report is not None:
         check_report_place(args.report, args.out, "the rig JSON")
-        check_output(
-            args.report, kind="rig-calibration-report", inputs=[p for ps in paths for p in ps]
-        )
+        check_output(args.report, kind="rig-calibration-report", inputs=images)
     sets = [read_images(p) for p in paths]
     rc = calibrate_rig(sets, names, rows, cols, args.square, args.model, args.world_board, paths)
     with all_or_nothing():  # the rig and its report: both written or neither

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from omnistereo.commands import add
 from scenes.errors import InputError
 
 #: the dataset engines (omnistereo.dataset.runner.ENGINES, restated here so --help needs no
@@ -13,18 +14,16 @@ ENGINES = ("local", "ray")
 
 
 def add_parsers(sub) -> None:
-    d = sub.add_parser(
+    d = add(
+        sub,
         "dataset",
-        help="make (or resume) a seeded dataset of renders with exact labels; 'verify DIR'",
         description="omnistereo dataset SPEC.toml --out DIR  |  omnistereo dataset verify DIR",
     )
     d.add_argument("spec", help="dataset spec (TOML), or the word 'verify'")
     d.add_argument("dir", nargs="?", type=Path, help="with 'verify': the dataset directory")
     d.add_argument("--out", type=Path, help="dataset directory (run again to resume)")
-    d.add_argument("--workers", type=int, default=1, help="worker processes / Ray CPUs (1)")
-    d.add_argument(
-        "--engine", choices=ENGINES, default="local", help="local process pool or Ray (local)"
-    )
+    d.add_argument("--workers", type=int, help="worker processes / Ray CPUs (default: 1)")
+    d.add_argument("--engine", choices=ENGINES, help="local process pool or Ray (default: local)")
     d.add_argument("--ray-address", help="an existing Ray cluster (with --engine ray)")
     d.add_argument(
         "--limit",
@@ -49,8 +48,19 @@ def cmd_dataset(args) -> int:
     if args.spec == "verify":
         if args.dir is None:
             raise InputError("dataset verify: give the dataset directory (dataset verify DIR)")
-        if args.out is not None or args.limit is not None or args.overwrite:
-            raise InputError("dataset verify takes only DIR")
+        given = [
+            flag
+            for flag, v in (
+                ("--out", args.out),
+                ("--limit", args.limit),
+                ("--workers", args.workers),
+                ("--engine", args.engine),
+                ("--ray-address", args.ray_address),
+            )
+            if v is not None
+        ] + ["--overwrite"] * args.overwrite
+        if given:
+            raise InputError(f"dataset verify takes only DIR ({given[0]} means nothing there)")
         bad = ds.verify(args.dir)
         if bad:
             for line in bad:
@@ -68,8 +78,8 @@ def cmd_dataset(args) -> int:
         s = ds.generate(
             spec,
             args.out,
-            workers=args.workers,
-            engine=args.engine,
+            workers=1 if args.workers is None else args.workers,
+            engine=args.engine or "local",
             ray_address=args.ray_address,
             limit=args.limit,
             overwrite=args.overwrite,

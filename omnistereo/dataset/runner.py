@@ -397,8 +397,10 @@ def generate(
         import_trimesh()
     h = spec_hash(spec)
     asked = spec.dataset.samples if limit is None else min(limit, spec.dataset.samples)
-    out = check_output(out, want_dir=True, kind="dataset")
+    out = check_output(out, want_dir=True, kind="dataset", inputs=(spec_path,))
     t0 = time.perf_counter()
+    with checked(out):  # the folder first, so that its identity is locked too
+        out.mkdir(parents=True, exist_ok=True)
     with output_lock(out):
         info = _existing(out, h, overwrite)
         cleaned = _clean_temporaries(out) if out.is_dir() else 0
