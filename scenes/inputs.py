@@ -53,6 +53,8 @@ from scenes.errors import InputError
 #: numbers in room, rig, targets and dataset files: ``"60"`` and ``true`` are refused
 Num = Annotated[float, Strict()]
 Int = Annotated[int, Strict()]
+#: ``"yes"``, ``1`` and ``0`` are refused, not coerced: only ``true`` and ``false``
+Bool = Annotated[bool, Strict()]
 Vec3 = tuple[Num, Num, Num]
 
 MAX_COORD_M = 1e4

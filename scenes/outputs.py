@@ -554,8 +554,8 @@ def _outside_results(dest: Path) -> None:
             )
         if found is not None:
             raise InputError(
-                f"{dest}: is inside {up}, a {found} result (made by {KINDS[found]}); "
-                "give another --out"
+                f"{dest}: is inside {up}, a result of {KINDS[found]} (it would no longer "
+                "be whole); give another --out"
             )
 
 

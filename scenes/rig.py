@@ -160,7 +160,7 @@ class Body(BaseModel):
     length: Annotated[Num, Field(gt=0, le=10.0)] | None = None
     lens_diameter: Annotated[Num, Field(gt=0, le=10.0)] | None = None
     lens_length: Annotated[Num, Field(ge=0, le=10.0)] | None = None
-    struts: Annotated[int, Field(ge=0, le=12)] = 0
+    struts: Annotated[Int, Field(ge=0, le=12)] = 0
     strut_diameter: Annotated[Num, Field(gt=0, le=1.0)] | None = None
     holder_radius: Annotated[Num, Field(gt=0, le=10.0)] | None = None
 

@@ -133,3 +133,39 @@ def check_report_place(report, out, what: str) -> None:
             f"--out {out} is inside --report {report} (the report folder is replaced whole): "
             f"give {what} another place"
         )
+
+
+def check_image_files(paths) -> None:
+    """Before any image is read: each path is a regular file (a folder, a device or a FIFO is
+    named for what it is), and all of them together fit the memory they are read into
+    (``read_images`` holds every file's bytes before decoding: sparse files whose sizes add up
+    past the memory were a MemoryError)."""
+    import os
+    import stat
+
+    from scenes.inputs import mem_available
+
+    total = 0
+    for p in paths:
+        try:
+            st = os.stat(p)
+        except FileNotFoundError:
+            raise InputError(f"{p}: no such image file") from None
+        except OSError as err:
+            raise InputError(f"{p}: cannot read image ({err.strerror})") from None
+        for test, what in (
+            (stat.S_ISDIR, "a directory"),
+            (stat.S_ISCHR, "a character device"),
+            (stat.S_ISBLK, "a block device"),
+            (stat.S_ISFIFO, "a FIFO"),
+            (stat.S_ISSOCK, "a socket"),
+        ):
+            if test(st.st_mode):
+                raise InputError(f"{p}: is {what}, not an image file")
+        total += st.st_size
+    avail = mem_available()
+    if avail is not None and total > avail // 2:
+        raise InputError(
+            f"the images are {total:,} bytes together, over the limit of {avail // 2:,} "
+            "(half the memory available)"
+        )

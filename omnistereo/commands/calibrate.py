@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from omnistereo.commands import add, check_report_place, parse_board
+from omnistereo.commands import add, check_image_files, check_report_place, parse_board
 from omnistereo.console import out
 from scenes.errors import InputError
 
@@ -74,6 +74,7 @@ def run(args) -> int:
     if args.report is not None:
         check_report_place(args.report, args.out, "the calibration")
         check_output(args.report, kind="calibration-report", inputs=args.images)
+    check_image_files(args.images)
     images = read_images(args.images)
     cal = calibrate(
         images,

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from omnistereo.commands import add, check_report_place, parse_board
+from omnistereo.commands import add, check_image_files, check_report_place, parse_board
 from omnistereo.commands.calibrate import MODELS
 from scenes.errors import InputError
 
@@ -41,6 +41,38 @@ def add_parser(sub) -> None:
     r.set_defaults(func=run)
 
 
+def _check_own_views(names, paths) -> None:
+    """Each camera's images are its own: one file given to two cameras is refused."""
+    import os
+
+    seen = {}
+    for name, ps in zip(names, paths, strict=True):
+        for p in ps:
+            st = os.stat(p)
+            other = seen.setdefault((st.st_dev, st.st_ino), (name, p))
+            if other[0] != name:
+                also = "" if str(other[1]) == str(p) else f" (as {other[1]})"
+                raise InputError(
+                    f"{p}: given to camera {other[0]!r}{also} and to camera {name!r}: each "
+                    "camera needs its own views"
+                )
+
+
+def _check_own_images(names, paths, sets) -> None:
+    """The same, for byte-identical copies (two cameras at one place: no baseline)."""
+    import hashlib
+
+    seen = {}
+    for name, ps, ims in zip(names, paths, sets, strict=True):
+        for p, im in zip(ps, ims, strict=True):
+            other = seen.setdefault(hashlib.sha256(im.tobytes()).digest(), (name, p))
+            if other[0] != name:
+                raise InputError(
+                    f"{p}: camera {name!r}'s image is the same as {other[1]} of camera "
+                    f"{other[0]!r}: each camera needs its own views"
+                )
+
+
 def run(args) -> int:
     import numpy as np
 
@@ -60,12 +92,19 @@ def run(args) -> int:
     if len(set(names)) != len(names):
         raise InputError("--camera names must be distinct")
     images = [p for ps in paths for p in ps]
+    if args.world_board is not None and not 0 <= args.world_board < len(paths[0]):
+        raise InputError(
+            f"--world-board must be a view index in 0..{len(paths[0]) - 1}, got {args.world_board}"
+        )
+    check_image_files(images)
+    _check_own_views(names, paths)
     # a bad --out costs nothing; never one of the images
     check_output(args.out, want_dir=False, kind="rig", inputs=images)
     if args.report is not None:
         check_report_place(args.report, args.out, "the rig JSON")
         check_output(args.report, kind="rig-calibration-report", inputs=images)
     sets = [read_images(p) for p in paths]
+    _check_own_images(names, paths, sets)
     rc = calibrate_rig(sets, names, rows, cols, args.square, args.model, args.world_board, paths)
     with all_or_nothing():  # the rig and its report: both written or neither
         save_rig(rc.rig(args.world_board), args.out)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from omnistereo.commands import add, add_mode
 from omnistereo.console import log_to_stdout, out
+from scenes.errors import InputError
 
 
 def add_parser(sub) -> None:
@@ -40,6 +41,26 @@ def add_parser(sub) -> None:
     r.set_defaults(func=run)
 
 
+def check_camera_files(names, source: str) -> None:
+    """Refuse camera names whose files could collide in the render folder (``a`` and
+    ``a_depth`` both write ``a_depth.exr``; ``A`` and ``a`` on a case-insensitive file
+    system), against every file any option writes, ignoring case: the rule ``dataset``
+    applies to its samples."""
+    from render.settings import AOV_TYPES
+
+    owner = {"labels.json": "the render"}
+    for cam in names:
+        files = [f"{cam}.png", f"{cam}.exr"]
+        files += [f"{cam}_{a}.png" if a == "shape_index" else f"{cam}_{a}.exr" for a in AOV_TYPES]
+        for f in files:
+            other = owner.setdefault(f.lower(), cam)
+            if other != cam:
+                raise InputError(
+                    f"{source}: camera {cam!r} would write {f}, which {other!r} also writes: "
+                    "rename one of the cameras"
+                )
+
+
 def run(args) -> int:
     from render.engine import render_rig
     from render.labels import default_boards
@@ -53,6 +74,7 @@ def run(args) -> int:
     check_output(args.out, kind="render")
     check_seed(args.seed)
     rig = load_rig(args.rig)
+    check_camera_files([c.name for c in rig.cameras], str(args.rig))
     boards = load_targets(args.targets) if args.targets else default_boards(rig)
     walls = load_room(args.room).walls() if args.room is not None else None
     labels = render_rig(

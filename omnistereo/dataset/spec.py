@@ -21,7 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from omnistereo.dataset.draw import _i, _u  # noqa: F401  (re-exported)
 from render import world
 from scenes.errors import InputError
-from scenes.inputs import MAX_IMAGE_SIZE, MAX_SEED, MAX_SPP, Int, Num, read_toml, validate
+from scenes.inputs import MAX_IMAGE_SIZE, MAX_SEED, MAX_SPP, Bool, Int, Num, read_toml, validate
 from scenes.rig import Body, parse_rig
 
 LAYOUT_VERSION = 1
@@ -211,7 +211,7 @@ class LightingSection(_S):
     #: ``emitter`` mode: render the ``lights`` (ceiling panels of radiance ``power``) as
     #: visible emitters too — bright, saturating patches as real ceiling lights give; the
     #: scene stays self-lit (``path`` mode always shows its lights)
-    visible_lights: bool = False
+    visible_lights: Bool = False
     #: each light's half side, a fraction of the room's smaller horizontal side
     light_size: tuple[Num, Num] = (0.1, 0.25)
     #: windows: bright panels in the side walls, part of the one light mesh (``power``)
@@ -220,7 +220,7 @@ class LightingSection(_S):
     #: error of a pixel's radiance (median over the lit pixels); rounds of ``spp`` samples
     #: are added until the estimate (from the rounds' spread) is at most this, or
     #: ``max_spp`` is reached (None: one round of ``spp``)
-    path_noise: float | None = Field(default=None, gt=0.0, le=1.0)
+    path_noise: Num | None = Field(default=None, gt=0.0, le=1.0)
     max_spp: Int = Field(default=1024, ge=1, le=65536)
 
     @model_validator(mode="after")
@@ -249,7 +249,7 @@ class SensorSection(_S):
     #: (the same steps as ``photons`` / ``noise_sigma``, stated as a camera's data sheet)
     gain_dn: Range | None = None
     read_noise_dn: Range | None = None
-    monochrome: bool = False  # one channel (Rec. 709 luma of the radiance), 1-channel images
+    monochrome: Bool = False  # one channel (Rec. 709 luma of the radiance), 1-channel images
     #: the mirror's edge as real frames show it: a defocused step between the scene and the
     #: housing, ``rim_soft_px`` (10-90 % width, px) wide, half-way on the rim circle; a
     #: housing ring of ``housing_dn`` (8-bit DN) ``housing_width_px`` wide outside it (None:
