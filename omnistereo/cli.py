@@ -98,6 +98,16 @@ def _unraisable(hook):
     return on_unraisable
 
 
+def _version() -> str:
+    """The installed package's version (pyproject.toml's), or "unknown" when not installed."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("omnistereo")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser(command: str | None = None):
     """The argument parser: every command's (``command`` None), or only ``command``'s in full
     and the others by name (so one command imports only its own module; ``""``: none)."""
@@ -111,12 +121,17 @@ def build_parser(command: str | None = None):
         """argparse that reports bad usage as one line (exit 2) instead of usage + message."""
 
         def error(self, message):
-            raise InputError(f"{self.prog}: {message}")
+            # "omnistereo: error: render: ..." (the program's name once)
+            where = self.prog.removeprefix("omnistereo").strip()
+            raise InputError(f"{where}: {message}" if where else message)
 
     p = _Parser(
         prog="omnistereo",
-        description="Design, render and measure two-omni-camera stereo rigs (Shih & Tsai).",
+        description="Design, render and measure stereo rigs of 2 to 6 omni-cameras (Shih & "
+        "Tsai), and calibrate real ones.",
+        epilog="Run 'omnistereo COMMAND --help' for a command's options.",
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, (module, help_) in COMMANDS.items():
@@ -188,6 +203,14 @@ def _main(argv) -> int:
 
         warnings.showwarning = one_line_warning
         args_in = sys.argv[1:] if argv is None else list(argv)
+        if not args_in:  # a bare "omnistereo": the commands and where to start
+            build_parser("").print_help()
+            print(
+                "omnistereo: error: give a command, e.g. 'omnistereo design ROOM.toml --out "
+                "rig.json' ('omnistereo COMMAND --help' for its options)",
+                file=sys.stderr,
+            )
+            return 2
         first = next((a for a in args_in if not a.startswith("-")), None)
         # only the command that runs is built in full ("": none, for the top-level --help)
         parser = build_parser(first if first in COMMANDS else "")

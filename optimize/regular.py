@@ -254,6 +254,12 @@ def design_regular(room, method: str = "bisection") -> RegularResult:
     frame = regular_frame(room)
     tau = math.radians(cam.perspective_fov_deg) / 2.0
     f = focal_from_tau(cam.image_size, tau)
+    if not 1.0 - frame.Dy * (frame.Dy - 2.0 / math.tan(2.0 * tau)) > 0:  # upper_bound's root
+        raise InputError(
+            f"the placement region is too far from the measurement region ({frame.Dy:.3g} "
+            f"half-widths away) for a {cam.perspective_fov_deg:g} deg pinhole: no mirror sees "
+            "the region's whole edge; move the placement closer or widen perspective_fov_deg"
+        )
     if method == "bisection":
         dx = bisection_dx(frame.Dy, tau, f)
     elif method == "analytic":

@@ -214,7 +214,7 @@ def test_a_folder_that_is_not_an_earlier_result_is_never_replaced(tmp_path, monk
     with pytest.raises(InputError, match="is not an omnistereo result"):
         check_output(empty)
     (empty / "labels.json").write_text("{}")  # nor is a result holding one replaced
-    with pytest.raises(InputError, match="'.git', which no omnistereo result holds"):
+    with pytest.raises(InputError, match=r"'\.git', which no omnistereo result holds"):
         check_output(empty)
     monkeypatch.chdir(photos)
     for dest in (".", "..", str(tmp_path)):  # the working directory or one above it

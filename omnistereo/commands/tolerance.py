@@ -10,7 +10,6 @@ and seed, same bytes (timings go to the console only).
 from __future__ import annotations
 
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -32,10 +31,15 @@ MAX_RENDER_TRIALS = 1000
 
 
 def add_parsers(sub) -> None:
-    t = sub.add_parser(
+    from omnistereo.commands import add
+
+    t = add(
+        sub,
         "tolerance",
-        help="how precisely a rig must be built: first-order budget (+ Monte Carlo check)",
-        description=__doc__.split("\n\n")[0],
+        description="omnistereo tolerance RIG|ROOM --out DIR [--spec TOL.toml] [--budget-cm X] "
+        "[--trials N] [--seed S]: how precisely the rig must be built (assembly-error budget, "
+        "Monte Carlo check). Writes DIR/report.html (the page), tolerance.json, report.md and "
+        "rig.json.",
     )
     t.add_argument("source", type=Path, help="a room (.toml: designed first) or a rig (.json)")
     t.add_argument("--out", type=Path, required=True, help="output directory")
@@ -44,7 +48,8 @@ def add_parsers(sub) -> None:
     g.add_argument(
         "--budget-cm",
         type=float,
-        help=f"3D error the assembly may add, cm (default {DEFAULT_BUDGET_CM:g})",
+        help=f"3-D error the assembly may add, cm of 3-D error (not design's cm/px) "
+        f"(default: {DEFAULT_BUDGET_CM:g})",
     )
     g.add_argument(
         "--budget-ew",
@@ -56,9 +61,9 @@ def add_parsers(sub) -> None:
         "--trials",
         type=int,
         default=DEFAULT_TRIALS,
-        help=f"Monte Carlo rigs drawn from the spec (0: none; default {DEFAULT_TRIALS})",
+        help="Monte Carlo rigs drawn from the spec (0: none)",
     )
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--seed", type=int, default=0, help="random seed (0..2**32-1)")
     t.add_argument(
         "--calibrated",
         action="store_true",
@@ -70,18 +75,20 @@ def add_parsers(sub) -> None:
         type=int,
         default=0,
         help="also render this many drawn rigs (+ the ideal one), detect the corners and "
-        "triangulate them with the nominal model (default 0)",
+        "triangulate them with the nominal model",
     )
     t.add_argument(
         "--calibrate-renders",
         type=int,
         default=0,
         help="also calibrate this many drawn rigs (+ the ideal one) from renders of each built "
-        "camera's calibration views, and triangulate through the calibrated models (default 0)",
+        "camera's calibration views, and triangulate through the calibrated models",
     )
     t.add_argument("--spp", type=int, default=16, help="samples per pixel of those renders")
     t.add_argument("--room", type=Path, help="with a rig: the room whose measurement region to use")
-    t.add_argument("--step", type=float, help="sample spacing of the region, metres")
+    t.add_argument(
+        "--step", type=float, help="sample spacing of the region, metres (default: the room's)"
+    )
     t.set_defaults(func=cmd_tolerance)
 
 
@@ -136,7 +143,10 @@ def cmd_tolerance(args) -> int:
         calibrate_renders=args.calibrate_renders,
     )
     print(summary(rep))
-    print(f"wrote {out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    print(
+        f"wrote {out / 'report.html'} (and tolerance.json, report.md, rig.json) in "
+        f"{time.perf_counter() - t0:.1f} s"
+    )
     return 0
 
 

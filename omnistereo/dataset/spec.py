@@ -459,6 +459,11 @@ def _check_frame(spec: Spec, source: str) -> None:
     from scenes.camera import OmniCamera, eccentricity_for_view
 
     fr = spec.frame
+    bodies = [spec.rig.body]  # it replaces a fixed rig's own bodies
+    if spec.rig.body is None and spec.fixed_rig is not None:
+        bodies = [c.body for c in parse_rig(spec.fixed_rig, source).cameras]
+    if any(b is not None and b.struts for b in bodies):  # checked before anything is written
+        raise InputError(f"{source}: [frame] does not take body.struts (a circle mask cannot)")
     if spec.dataset.mode != "analytic":
         raise InputError(f"{source}: [frame] renders calibrated (Mei) cameras: mode = 'analytic'")
     if "image_size" in spec.dataset.model_fields_set:

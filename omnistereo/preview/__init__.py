@@ -189,8 +189,13 @@ def load_scene(
     if rig_path is not None:
         raise InputError("--rig is for a room source; the rig is the source here")
     rig = load_rig(src)
-    if len(rig.cameras) < 2:
-        raise InputError(f"{src}: a preview needs a rig with at least two cameras")
+    from optimize.multi import MAX_DESIGN_CAMERAS
+
+    if not 2 <= len(rig.cameras) <= MAX_DESIGN_CAMERAS:
+        raise InputError(
+            f"{src}: a preview shows a rig of 2..{MAX_DESIGN_CAMERAS} cameras (what design "
+            f"makes), this one has {len(rig.cameras)}"
+        )
     if room_path is not None:
         return Scene(rig, load_room(room_path), False, str(src)), {}
     return Scene(rig, assumed_room(rig), True, str(src)), {}
