@@ -179,11 +179,27 @@ def main(argv: list[str] | None = None, *, exit_process: bool | None = None) -> 
             signal.signal(sig, signal.SIG_IGN if exit_process else h)
     if _SIGNALS and exit_process:
         try:
+            _release_semaphores()
             sys.stdout.flush()
             sys.stderr.flush()
         finally:
             os._exit(code)
     return code
+
+
+def _release_semaphores() -> None:
+    """Before ``os._exit``: the named semaphores of a worker pool (multiprocessing's queues and
+    locks) are unlinked and unregistered from the resource tracker, as the interpreter's exit
+    would have done (without it the tracker printed "leaked semaphore objects" warnings after
+    "interrupted"). Only multiprocessing's finalizers of priority >= 0 run (its semaphores'
+    cleanup, queues closed): none of them waits for a thread or a process."""
+    util = sys.modules.get("multiprocessing.util")
+    if util is None:
+        return
+    try:
+        util._run_finalizers(0)
+    except Exception:  # the exit status says what happened; nothing here may mask it
+        pass
 
 
 def _say(message: str) -> int:

@@ -29,6 +29,7 @@ spec's wire form (:func:`omnistereo.dataset.spec.spec_wire`), which passes the s
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import shutil
 import time
@@ -150,6 +151,46 @@ def _stop(pool) -> None:
     for p in procs:
         with contextlib.suppress(Exception):
             p.join(5)
+    # its manager thread closes the queues and drops their semaphores: let it finish, so
+    # that no semaphore is half cleaned (unlinked, not yet unregistered) when an interrupted
+    # command ends with os._exit (the resource tracker then warned of "leaked semaphores")
+    thread = getattr(pool, "_executor_manager_thread", None)
+    if thread is not None:
+        with contextlib.suppress(Exception):
+            thread.join(5)
+
+
+@contextlib.contextmanager
+def _sigint_held():
+    """SIGINT blocked in this thread during the block (delivered when it ends): a pool worker
+    spawned meanwhile starts with SIGINT blocked (the mask is inherited), so a Ctrl-C sent
+    to the whole process group while it imports is not a traceback of its own (from its
+    initializer on it ignores SIGINT; this process stops it)."""
+    import signal
+
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+#: the warning filter passed to multiprocessing's helper processes (see below)
+_TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
+
+
+def _quiet_resource_tracker() -> None:
+    """multiprocessing's resource tracker (one helper process, started with the pool's first
+    semaphore) removes every semaphore an interrupted run could not (a Ctrl-C that lands
+    inside a semaphore's own clean-up, between its unlink and its unregistering) and warns
+    of each on stderr after "interrupted" (seen in 1 of 10 runs). The removal is all that
+    matters: its "resource_tracker: ..." warnings are filtered out by the ``-W`` option its
+    interpreter is given (``sys.warnoptions`` are passed on to the processes multiprocessing
+    starts; this process's own filters are not changed)."""
+    import sys
+
+    if _TRACKER_QUIET not in sys.warnoptions:
+        sys.warnoptions.append(_TRACKER_QUIET)
 
 
 def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tuple[int, dict]]:
@@ -164,6 +205,7 @@ def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tup
 
     wire = spec_wire(spec)
     threads = max(1, (os.cpu_count() or 1) // workers)
+    _quiet_resource_tracker()
     ctx = mp.get_context("spawn")  # a fresh Mitsuba per worker (no forked JIT state)
     window = max(2, 2 * workers)
     pos, deaths = 0, 0
@@ -180,7 +222,8 @@ def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tup
             broken = False
             while pos < len(indices):
                 while nxt < len(indices) and len(futs) < window:
-                    futs[indices[nxt]] = pool.submit(_pool_task, indices[nxt])
+                    with _sigint_held():  # a worker starts here: it must never see a Ctrl-C
+                        futs[indices[nxt]] = pool.submit(_pool_task, indices[nxt])
                     nxt += 1
                 i = indices[pos]
                 try:
@@ -245,6 +288,28 @@ def _ray_get(ray, ref, index: int):
         ) from None
 
 
+@contextlib.contextmanager
+def _own_signals(ray):
+    """Keep this process's SIGINT/SIGTERM handlers across ``ray.init``: Ray installs a Python
+    SIGTERM handler that calls ``sys.exit(15)`` (the run ended as exit 15, the command's
+    "interrupted" lost) and its core worker a native one (a 7-line "SIGTERM received ... PC: @"
+    dump, then -15). Ray's Python handler is not installed at all; a signal during the
+    block is held (:func:`scenes.interrupts.deferred`) and delivered after it, once the
+    handlers in place before are installed again (which also replaces the native one)."""
+    from scenes.interrupts import deferred
+
+    utils = getattr(getattr(ray, "_private", None), "utils", None)
+    setter = getattr(utils, "set_sigterm_handler", None)
+    if setter is not None:
+        utils.set_sigterm_handler = lambda handler: None
+    try:
+        with deferred():
+            yield
+    finally:
+        if setter is not None:
+            utils.set_sigterm_handler = setter
+
+
 def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | None):
     import ray
 
@@ -262,7 +327,14 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
 
         watcher = None if address else reaper.start()  # a local Ray: its agents die with us
         try:
-            ray.init(include_dashboard=False, log_to_driver=False, **kw)
+            with _own_signals(ray):
+                # WARNING: no "Started a local Ray instance" line on stderr (stderr is for errors)
+                ray.init(
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    logging_level=logging.WARNING,
+                    **kw,
+                )
         except Exception as err:  # a bad address, no cluster there
             reaper.stop(watcher)
             raise InputError(f"cannot start or reach Ray ({str(err).splitlines()[0]})") from None
