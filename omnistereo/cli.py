@@ -4,20 +4,21 @@ Each command is a module of :mod:`omnistereo.commands` (parser + run). Exit stat
 2 bad input (one line on stderr, no traceback), 1 the machine's fault, an internal error or an
 interruption (one line).
 
-Signals: SIGINT and SIGTERM are honoured from main's first instruction; this module imports
-only the standard library at its top, every other import runs inside main's handler, so a
-Ctrl-C during the imports is "omnistereo: interrupted" too. Once a signal has arrived, any
-error that follows (an extension module turning the KeyboardInterrupt into a RuntimeError, a
-library that swallowed it) is reported as the interruption, and one that landed where Python
-cannot raise it (a weakref callback during garbage collection) is delivered again, and one
-that arrives while Mitsuba's or Dr.Jit's native modules initialise (where an exception aborts
-the process) is delivered when that import has finished. A process
-started as the command (the console script, ``python -m omnistereo.cli``) then ends with
-``os._exit`` after flushing:
-the temporaries and the lock are gone by then (removed while the stack unwound), and no
-native thread pool can abort the interpreter's shutdown ("GIL is released", exit -6); a
-process that finished ignores SIGINT/SIGTERM during the interpreter's teardown, so its exit
-status is the command's.
+Signals: in a process started as the command, SIGINT and SIGTERM are noted from the
+package's first statement (:mod:`omnistereo`; main then says "interrupted" at once) and
+handled from main's first instruction; this module imports only the standard library at its
+top, every other import runs inside main's handler, so a Ctrl-C during the imports is
+"omnistereo: interrupted" too. Once a signal has arrived, any error that follows (an
+extension module turning the KeyboardInterrupt into a RuntimeError, a library that swallowed
+it) is reported as the interruption, one that landed where Python cannot raise it (a weakref
+callback during garbage collection) is delivered again, and one that arrives while Mitsuba's
+or Dr.Jit's native modules initialise (where an exception aborts the process) is delivered
+when that import has finished. A process started as the command then ends with ``os._exit``
+after flushing: the temporaries and the lock are gone by then (removed while the stack
+unwound), and no native thread pool can abort the interpreter's shutdown ("GIL is released",
+exit -6); a process that finished ignores SIGINT/SIGTERM during the interpreter's teardown,
+so its exit status is the command's. What remains of the earliest window (the interpreter's
+own start-up) is in docs/robustness.md.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ from __future__ import annotations
 import os
 import signal
 import sys
+
+# signals that arrived before main() installed its handler, noted from the package's first
+# statement on in a process started as the command (see omnistereo/__init__.py)
+from omnistereo import _EARLY
 
 #: signals received while a command ran (the handler records them, then interrupts)
 _SIGNALS: list[int] = []
@@ -158,12 +163,15 @@ def main(argv: list[str] | None = None, *, exit_process: bool | None = None) -> 
         pass
     _SIGNALS.clear()
     _SAID.clear()
+    if prev:  # a signal before main (the early handler noted it): interrupted, nothing done
+        _SIGNALS.extend(_EARLY)
+        _EARLY.clear()
     hook = sys.unraisablehook
     if prev:
         sys.unraisablehook = _unraisable(hook)
     code = 1
     try:
-        code = _main(argv)
+        code = _say("interrupted") if _SIGNALS else _main(argv)
     except BaseException:  # a signal while the handler itself ran (still interrupted)
         if not _SIGNALS:
             raise
