@@ -24,9 +24,9 @@ def add_parser(sub) -> None:
         "--model",
         choices=("auto", *MODELS),
         default="auto",
-        help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2 "
-        "(default auto: fit with full distortion, keep the simplest model whose residual is "
-        "not worse beyond its noise: a chi-square test at p = 1e-3)",
+        help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2; auto: "
+        "fit with full distortion, keep the simplest model whose residual is not worse beyond "
+        "its noise (a chi-square test at p = 1e-3)",
     )
     c.add_argument("--center", help="mirror circle centre X,Y in pixels (default: found)")
     c.add_argument("--radius", type=float, help="mirror circle radius, pixels (default: found)")
@@ -110,5 +110,6 @@ def run(args) -> int:
         out.print(f"not used: {r['image']}: {r['reason']}")
     for w in cal.warnings:
         out.print(f"warning: {w}")
-    out.print(f"wrote {args.out}" + (f" and {args.report}" if args.report else ""))
+    page = f" and the report {args.report / 'index.html'}" if args.report else ""
+    out.print(f"wrote {args.out}{page}")
     return 0

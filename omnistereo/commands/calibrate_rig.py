@@ -127,5 +127,6 @@ def run(args) -> int:
     )
     for w in rc.warnings:
         print(f"warning: {w}")
-    print(f"wrote {args.out}" + (f" and {args.report}" if args.report else ""))
+    page = f" and the report {args.report / 'index.html'}" if args.report else ""
+    print(f"wrote {args.out}{page}")
     return 0

@@ -44,7 +44,14 @@ def add_parser(sub) -> None:
         "least-squares error",
     )
     d.add_argument(
-        "--budget-cm", type=float, help="with --cameras auto: the worst error allowed, cm/px"
+        "--budget-cm-per-px",
+        "--budget-cm",
+        dest="budget_cm",
+        metavar="CM_PER_PX",
+        type=float,
+        help="with --cameras auto: the worst E_w allowed, cm of 3-D error per pixel of "
+        "detection error (cm/px; not tolerance's --budget-cm, cm of 3-D error); --budget-cm "
+        "is its former name, still accepted",
     )
     d.add_argument(
         "--refine",
@@ -56,7 +63,9 @@ def add_parser(sub) -> None:
     d.add_argument("--out", type=Path, help="write the rig JSON here")
     d.add_argument("--preview", type=Path, help="also write the design's preview page (DIR)")
     d.add_argument(
-        "--sensor-mm", type=float, help="with --preview: the sensor's short side, mm (for the lens)"
+        "--sensor-mm",
+        type=float,
+        help="with --preview: the sensor's short side, mm, for the lens (default: none)",
     )
     d.set_defaults(func=run)
 

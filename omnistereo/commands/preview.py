@@ -18,7 +18,7 @@ def add_preview_options(p) -> None:
         "--sensor-mm",
         type=float,
         help="the sensor's short side, mm (the rim circle must fit it): the spec sheet then "
-        "gives the lens focal length",
+        "gives the lens focal length (default: none, no focal length)",
     )
     p.add_argument(
         "--criteria",

@@ -17,18 +17,20 @@ def add_parser(sub) -> None:
     r = add(sub, "render")
     r.add_argument("rig", type=Path, help="rig JSON (from design --out)")
     r.add_argument("--out", type=Path, required=True, help="output directory")
-    r.add_argument("--targets", type=Path, help="boards (TOML); default: one board both see")
+    r.add_argument(
+        "--targets", type=Path, help="boards (TOML) (default: one board both cameras see)"
+    )
     r.add_argument(
         "--spp",
         type=int,
         default=DEFAULT_SPP,
-        help=f"samples per pixel (1..{MAX_SPP}; default {DEFAULT_SPP}: multijitter's corner "
-        "noise there equals independent sampling's at 64, see benchmarks/bench_corners.py)",
+        help=f"samples per pixel, 1..{MAX_SPP} (at {DEFAULT_SPP}, multijitter's corner noise "
+        "equals independent sampling's at 64: benchmarks/bench_corners.py)",
     )
     r.add_argument(
         "--sampler",
         choices=SAMPLERS,
-        help=f"pixel sampler (default {DEFAULT_SAMPLER}; some round --spp up, labels say to what)",
+        help=f"pixel sampler; some round --spp up, labels say to what (default: {DEFAULT_SAMPLER})",
     )
     r.add_argument("--seed", type=int, default=0, help="sampler seed (0..2**32-1)")
     add_mode(r)

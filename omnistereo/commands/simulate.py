@@ -14,7 +14,9 @@ def add_parser(sub) -> None:
     m = add(sub, "simulate")
     m.add_argument("rig", type=Path, nargs="?", help="rig JSON (with --room for the points)")
     m.add_argument("--room", type=Path, help="room TOML: its measurement samples are the points")
-    m.add_argument("--step", type=float, help="measurement sample spacing, metres")
+    m.add_argument(
+        "--step", type=float, help="measurement sample spacing, metres (default: the room's)"
+    )
     m.add_argument("--table1", action="store_true", help="the paper's Table I (paper room)")
     m.add_argument("--table2", action="store_true", help="the paper's Table II and Fig. 17")
     m.add_argument("--noise", choices=("gauss", "uniform"), default="gauss", help="pixel noise")

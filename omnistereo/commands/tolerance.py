@@ -43,7 +43,7 @@ def add_parsers(sub) -> None:
     )
     t.add_argument("source", type=Path, help="a room (.toml: designed first) or a rig (.json)")
     t.add_argument("--out", type=Path, required=True, help="output directory")
-    t.add_argument("--spec", type=Path, help=f"tolerances (TOML; default {DEFAULT_SPEC.name})")
+    t.add_argument("--spec", type=Path, help=f"tolerances (TOML) (default: {DEFAULT_SPEC.name})")
     g = t.add_mutually_exclusive_group()
     g.add_argument(
         "--budget-cm",
