@@ -14,10 +14,12 @@ import stat
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
 from omnistereo.cli import main
+from optimize.tolerance import DEFAULT_SPEC as DEFAULT_TOLERANCES
 from scenes.room import EXAMPLES
 
 ROOM_TEXT = (EXAMPLES / "paper-room.toml").read_text()
@@ -106,9 +108,21 @@ def _export(src: str, fmt: str = "kalibr", out: str = "{t}/o.yaml") -> list[str]
     return ["export", src, "--format", fmt, "--out", out]
 
 
-# (id, argv ({t} = tmp_path), files {name: text}, exit code, message fragment, out, out kind)
-# out kind: "absent" (must not exist afterwards) or "file"/"dir"/"foreign" (made before: an
-# earlier file, an earlier result, a folder of the user's; must be unchanged)
+class Case(NamedTuple):
+    """One hostile command line and what must come of it."""
+
+    id: str
+    argv: list  # the command line; {t} is tmp_path
+    files: dict  # {name (may hold a folder): text, bytes, or a node from FIFO, DIR, ...}
+    code: int  # the exit status
+    frag: str  # a fragment of the one-line message
+    out: str  # the path (under tmp_path) that must be as it was
+    #: what ``out`` is before the run: "absent" (and after), "file", "dir" (an earlier result
+    #: of the same command), "foreign" (a folder of the user's), "hidden" (a folder holding
+    #: only .git/ and .env), or another command's result ("evaluate", "tolerance", ...)
+    kind: str
+
+
 CASES = [
     # --- numbers in files: strings and bools are not numbers; bounds; non-finite values
     (
@@ -1257,22 +1271,331 @@ CASES = [
         "absent",
     ),
 ]
+CASES = [Case(*c) for c in CASES]
+
+#: a small valid dataset spec; ``extra`` appends tables or keys
+_SPEC = """[dataset]
+samples = 1
+image_size = 64
+spp = 4
+[rig]
+cameras = 2
+"""
+_CAL = ["--board", "7x10", "--square", "0.05"]
+_RIG2 = ["calibrate-rig", "--camera", "l", "{t}/a.png", "--camera", "r"]  # + r's images
+_IMGS = {"a.png": b"not decoded", "b.png": b"not decoded either"}
+_ROOM = str(EXAMPLES / "paper-room.toml")
+
+
+def _rig_n(n: int) -> str:
+    rig = json.loads(RIG)
+    base = rig["cameras"][0]
+    rig["cameras"] = [{**base, "name": f"c{k}", "position": [k - 3.0, -0.5, 1.0]} for k in range(n)]
+    return json.dumps(rig)
+
+
+def _rig_names(a: str, b: str) -> str:
+    rig = json.loads(RIG)
+    rig["cameras"][0]["name"], rig["cameras"][1]["name"] = a, b
+    return json.dumps(rig)
+
+
+# --- an output is never, holds no, and lies inside no input or other command's result; a
+# folder is empty only when it holds nothing; every key typed; arguments checked first
+CASES += [
+    Case(
+        "calibrate-out-is-an-image",
+        ["calibrate", "{t}/a.png", "{t}/b.png", *_CAL, "--out", "{t}/a.png"],
+        _IMGS,
+        2,
+        "is also an input",
+        "a.png",
+        "file",
+    ),
+    Case(
+        "calibrate-out-is-a-hard-link-to-an-image",
+        ["calibrate", "{t}/a.png", "{t}/b.png", *_CAL, "--out", "{t}/h.png"],
+        {**_IMGS, "h.png": ("hardlink", "a.png")},
+        2,
+        "is also an input",
+        "h.png",
+        "file",
+    ),
+    Case(
+        "calibrate-rig-out-is-an-image",
+        [*_RIG2, "{t}/b.png", *_CAL, "--out", "{t}/b.png"],
+        _IMGS,
+        2,
+        "is also an input",
+        "b.png",
+        "file",
+    ),
+    Case(
+        "simulate-out-holds-its-room",
+        ["simulate", "{t}/rig.json", "--room", "{t}/o/room.toml", "--out", "{t}/o"],
+        {"rig.json": RIG, "o/room.toml": ROOM_TEXT},
+        2,
+        "an input of this command",
+        "o",
+        "dir",
+    ),
+    Case(
+        "tolerance-out-holds-its-spec",
+        ["tolerance", "{t}/rig.json", "--spec", "{t}/o/tol.toml", "--out", "{t}/o"],
+        {"rig.json": RIG, "o/tol.toml": DEFAULT_TOLERANCES.read_text()},
+        2,
+        "an input of this command",
+        "o",
+        "dir",
+    ),
+    *(
+        Case(
+            f"{argv[0]}{'-' + argv[-3].strip('-') if argv[-3].startswith('--') else ''}"
+            "-over-only-hidden-files",
+            argv,
+            files,
+            2,
+            "is not an omnistereo result",
+            "o",
+            "hidden",
+        )
+        for argv, files in (
+            (["render", "{t}/rig.json", "--out", "{t}/o"], {"rig.json": RIG}),
+            (["simulate", "--table2", "--out", "{t}/o"], {}),
+            (["evaluate", "{t}/rig.json", "--out", "{t}/o"], {"rig.json": RIG}),
+            (["preview", _ROOM, "--no-render", "--out", "{t}/o"], {}),
+            (["tolerance", "{t}/rig.json", "--trials", "0", "--out", "{t}/o"], {"rig.json": RIG}),
+            (
+                ["calibrate", "{t}/a.png", *_CAL, "--out", "{t}/c.json", "--report", "{t}/o"],
+                _IMGS,
+            ),
+            (
+                [*_RIG2, "{t}/b.png", *_CAL, "--out", "{t}/r.json", "--report", "{t}/o"],
+                _IMGS,
+            ),
+            (["design", _ROOM, "--preview", "{t}/o", "--sensor-mm", "5"], {}),
+        )
+    ),
+    *(
+        Case(f"{name}-inside-{kind}", argv, files, 2, frag, "o", kind)
+        for name, argv, files, kind, frag in (
+            (
+                "render",
+                ["render", "{t}/rig.json", "--out", "{t}/o/render"],
+                {"rig.json": RIG},
+                "evaluate",
+                "a result of omnistereo evaluate",
+            ),
+            (
+                "design",
+                ["design", _ROOM, "--out", "{t}/o/rig.json"],
+                {},
+                "evaluate",
+                "a result of omnistereo evaluate",
+            ),
+            (
+                "design",
+                ["design", _ROOM, "--out", "{t}/o/rig.json"],
+                {},
+                "tolerance",
+                "a result of omnistereo tolerance",
+            ),
+            (
+                "export",
+                _export("{t}/rig.json", out="{t}/o/report.md"),
+                {"rig.json": RIG},
+                "evaluate",
+                "a result of omnistereo evaluate",
+            ),
+            (
+                "calibrate",
+                ["calibrate", "{t}/a.png", *_CAL, "--out", "{t}/o/calibration_report.json"],
+                _IMGS,
+                "calibration-report",
+                "a result of omnistereo calibrate --report",
+            ),
+            (
+                "evaluate",
+                ["evaluate", "{t}/rig.json", "--out", "{t}/o/render/.."],
+                {"rig.json": RIG},
+                "evaluate",
+                "ends in '..'",
+            ),
+        )
+    ),
+    Case(
+        "render-names-a-and-a_depth",
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _rig_names("left", "left_depth")},
+        2,
+        "would write left_depth.exr, which 'left' also writes",
+        "o",
+        "absent",
+    ),
+    Case(
+        "render-names-equal-but-for-case",
+        ["render", "{t}/rig.json", "--out", "{t}/o"],
+        {"rig.json": _rig_names("left", "LEFT")},
+        2,
+        "which 'left' also writes",
+        "o",
+        "absent",
+    ),
+    *(
+        Case(
+            f"dataset-{key}-{value.replace(chr(34), 'string-')}",
+            ["dataset", "{t}/s.toml", "--out", "{t}/o"],
+            {"s.toml": _SPEC + f"[{table}]\n{key} = {value}\n" + extra},
+            2,
+            f"[{table}.{key}]",
+            "o",
+            "absent",
+        )
+        for table, key, value, extra in (
+            ("sensor", "monochrome", '"yes"', ""),
+            ("sensor", "monochrome", "1", ""),
+            ("lighting", "path_noise", '"0.1"', 'mode = "path"\n'),
+            ("lighting", "path_noise", "true", 'mode = "path"\n'),
+            ("lighting", "visible_lights", "1", ""),
+        )
+    ),
+    Case(
+        "dataset-frame-with-struts",
+        ["dataset", "{t}/s.toml", "--out", "{t}/o"],
+        {
+            "s.toml": _SPEC.replace(
+                "cameras = 2",
+                "cameras = 2\nbody = { diameter = 0.03, struts = 3, strut_diameter = 0.003 }",
+            ).replace("image_size = 64\n", "")
+            + "[frame]\nwidth = 120\nheight = 90\nrim_px = 44.0\n"
+        },
+        2,
+        "does not take body.struts",
+        "o",
+        "absent",
+    ),
+    Case(
+        "calibrate-rig-one-image-for-two-cameras",
+        [*_RIG2, "{t}/a.png", *_CAL, "--out", "{t}/r.json"],
+        _IMGS,
+        2,
+        "given to camera 'l' and to camera 'r'",
+        "r.json",
+        "absent",
+    ),
+    *(
+        Case(
+            f"calibrate-rig-world-board-{wb}",
+            [
+                "calibrate-rig",
+                "--camera",
+                "l",
+                "{t}/a.png",
+                "--camera",
+                "r",
+                "{t}/b.png",
+                *_CAL,
+                "--world-board",
+                wb,
+                "--out",
+                "{t}/r.json",
+            ],
+            {},
+            2,
+            "--world-board must be a view index in 0..0",
+            "r.json",
+            "absent",
+        )  # no image exists: the argument is checked first
+        for wb in ("99", "-1")
+    ),
+    Case(
+        "placement-9-km-away",
+        ["design", "{t}/r.toml", "--out", "{t}/o.json"],
+        {
+            "r.toml": _room(
+                "box = { min = [-5.0, -0.5, 2.5], max = [5.0, 0.0, 2.5] }",
+                "box = { min = [-5.0, -9000.5, 2.5], max = [5.0, -9000.0, 2.5] }",
+            )
+        },
+        2,
+        "too far from the measurement region",
+        "o.json",
+        "absent",
+    ),
+    *(
+        Case(
+            f"calibrate-image-{what}",
+            ["calibrate", path, *_CAL, "--out", "{t}/c.json"],
+            files,
+            2,
+            frag,
+            "c.json",
+            "absent",
+        )
+        for what, path, files, frag in (
+            ("folder", "{t}/d", {"d": DIR}, "is a directory, not an image file"),
+            ("dev-zero", "/dev/zero", {}, "is a character device, not an image file"),
+            ("fifo", "{t}/f", {"f": FIFO}, "is a FIFO, not an image file"),
+        )
+    ),
+    Case(
+        "calibrate-sparse-images-past-memory",
+        ["calibrate", "{t}/a.png", "{t}/b.png", *_CAL, "--out", "{t}/c.json"],
+        {"a.png": ("sparse", 2**43), "b.png": ("sparse", 2**43)},
+        2,
+        "(half the memory available)",
+        "c.json",
+        "absent",
+    ),
+    Case(
+        "preview-rig-of-7-cameras",
+        ["preview", _ROOM, "--rig", "{t}/rig.json", "--no-render", "--out", "{t}/o"],
+        {"rig.json": _rig_n(7)},
+        2,
+        "a rig of 2..6 cameras",
+        "o",
+        "absent",
+    ),
+    Case(
+        "dataset-verify-with-workers",
+        ["dataset", "verify", "{t}/D", "--workers", "2"],
+        {},
+        2,
+        "--workers means nothing there",
+        "D",
+        "absent",
+    ),
+    Case(
+        "argparse-error-names-the-program-once",
+        ["render", "{t}/rig.json", "--out", "{t}/o", "--bogus"],
+        {"rig.json": RIG},
+        2,
+        "error: unrecognized arguments: --bogus",
+        "o",
+        "absent",
+    ),
+]
 
 
 #: the file a command's own result holds (what records its kind, scenes.outputs.SIGNATURES)
 OWN_FILE = {"render": "labels.json", "evaluate": "report.json", "preview": "preview.json"}
 OWN_FILE["simulate"] = "simulation.json"
+OWN_FILE.update(tolerance="tolerance.json", calibration_report="calibration_report.json")
+OWN_FILE["calibration-report"] = "calibration_report.json"
 
 
 def _make(tmp_path: Path, files: dict, out: str, kind: str, command: str = "render"):
     for name, content in files.items():
         f = tmp_path / name
+        f.parent.mkdir(parents=True, exist_ok=True)
         if content == FIFO:
             os.mkfifo(f)
         elif content == DIR:
             f.mkdir()
         elif isinstance(content, tuple) and content[0] == "symlink":
             f.symlink_to(content[1])
+        elif isinstance(content, tuple) and content[0] == "hardlink":
+            os.link(tmp_path / content[1], f)
         elif isinstance(content, tuple) and content[0] == "sparse":
             with open(f, "wb") as fh:
                 fh.truncate(content[1])
@@ -1298,6 +1621,13 @@ def _make(tmp_path: Path, files: dict, out: str, kind: str, command: str = "rend
             (p / "meta.json").write_text('{"index": 0}')
         else:
             (p / OWN_FILE[kind]).write_text("{}")
+    elif kind in ("tolerance", "calibration-report"):  # another command's result
+        p.mkdir()
+        (p / OWN_FILE[kind]).write_text("{}")
+    elif kind == "hidden":  # a folder of the user's holding only hidden entries
+        (p / ".git").mkdir(parents=True)
+        (p / ".git" / "HEAD").write_text("ref: refs/heads/main\n")
+        (p / ".env").write_text("TOKEN=1\n")
     elif kind == "foreign":  # a folder of the user's: no omnistereo result file in it
         p.mkdir()
         (p / "holiday.jpg").write_bytes(b"precious")
@@ -1318,14 +1648,15 @@ def _snapshot(p: Path):
         return ("node", st.st_mode, st.st_rdev)
     if p.is_file():
         return p.read_bytes()
-    return {str(q.relative_to(p)): q.read_bytes() for q in p.rglob("*") if q.is_file()}
+    return {str(q.relative_to(p)): q.read_bytes() for q in p.rglob("*") if q.is_file()} | {
+        str(q.relative_to(p)): "folder" for q in p.rglob("*") if q.is_dir()
+    }
 
 
-@pytest.mark.parametrize(
-    "argv,files,code,frag,out,kind", [c[1:] for c in CASES], ids=[c[0] for c in CASES]
-)
-def test_hostile_input(tmp_path, capsys, argv, files, code, frag, out, kind):
-    before = _make(tmp_path, files, out, kind, argv[0])
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_hostile_input(tmp_path, capsys, case):
+    argv, code, frag, out = case.argv, case.code, case.frag, case.out
+    before = _make(tmp_path, case.files, out, case.kind, argv[0])
     listing = sorted(p.name for p in tmp_path.iterdir())
     argv = [a.replace("{t}", str(tmp_path)) for a in argv]
     assert main(argv) == code
