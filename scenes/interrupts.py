@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 
@@ -55,3 +56,32 @@ def deferred() -> Iterator[None]:
                 h(s, None)
             elif h == signal.SIG_DFL:
                 signal.raise_signal(s)
+
+
+@contextlib.contextmanager
+def sigint_held() -> Iterator[None]:
+    """SIGINT blocked in this thread during the block (delivered when it ends): a pool worker
+    spawned meanwhile starts with SIGINT blocked (the mask is inherited), so a Ctrl-C sent
+    to the whole process group while it imports is not a traceback of its own (from its
+    initializer on it ignores SIGINT; this process stops it)."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+#: the warning filter passed to multiprocessing's helper processes (see below)
+_TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
+
+
+def quiet_resource_tracker() -> None:
+    """multiprocessing's resource tracker (one helper process, started with the pool's first
+    semaphore) removes every semaphore an interrupted run could not (a Ctrl-C that lands
+    inside a semaphore's own clean-up, between its unlink and its unregistering) and warns
+    of each on stderr after "interrupted" (seen in 1 of 10 runs). The removal is all that
+    matters: its "resource_tracker: ..." warnings are filtered out by the ``-W`` option its
+    interpreter is given (``sys.warnoptions`` are passed on to the processes multiprocessing
+    starts; this process's own filters are not changed)."""
+    if _TRACKER_QUIET not in sys.warnoptions:
+        sys.warnoptions.append(_TRACKER_QUIET)

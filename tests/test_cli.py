@@ -214,9 +214,11 @@ def _help(*argv) -> str:
         ("design", ["(default: bisection)", "(default: E)"]),
         ("evaluate", ["(default: search)", "(default: 16)", "(default: analytic)"]),
         ("preview", ["(default: bisection)", "(default: 16)"]),
-        ("render", ["default 8", "(default: analytic)", "default multijitter"]),
-        ("simulate", ["(default: gauss)", "(default: 10)"]),
-        ("calibrate", ["default auto"]),
+        ("render", ["(default: 8)", "(default: analytic)", "(default: multijitter)"]),
+        ("simulate", ["(default: gauss)", "(default: 10)", "(default: the room's)"]),
+        ("calibrate", ["(default: auto)"]),
+        ("tolerance", ["(default: 0)", "(default: 16)", "(default: the room's)"]),
+        ("preview", ["(default: none, no focal length)"]),
     ],
 )
 def test_help_says_each_commands_defaults(command, shown):
@@ -258,3 +260,40 @@ def test_one_command_imports_only_its_own_module():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "['omnistereo.commands.export']"
+
+
+def test_help_states_every_default_one_way_in_plain_text():
+    """Every option that has a default says it as "(default: X)", and no other way; no
+    reStructuredText reaches --help; the top level says how many cameras design takes."""
+    import argparse
+    import re
+
+    from omnistereo.cli import build_parser
+
+    p = build_parser()
+    sub = next(a for a in p._actions if a.dest == "command").choices
+    for name, sp in sub.items():
+        text = " ".join(sp.format_help().split())
+        for a in sp._actions:
+            d = a.default
+            if a.option_strings and a.dest != "help" and d not in (None, False, argparse.SUPPRESS):
+                assert f"(default: {d})" in text, (name, a.option_strings)
+        odd = [m for m in re.findall(r"\(?default[^)]*", text) if not m.startswith("(default: ")]
+        assert odd == [], (name, odd)
+        assert not re.search(r"``|:(func|mod|class|data):", text), name
+    top = " ".join(_help().split())
+    assert "2 to 6 omni-cameras" in top and "two-omni-camera" not in top
+
+
+def test_version_and_a_bare_command(capsys):
+    from omnistereo.cli import _version
+
+    with pytest.raises(SystemExit) as e:
+        from omnistereo.cli import build_parser
+
+        build_parser("").parse_args(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"omnistereo {_version()}"
+    assert main([]) == 2  # the commands on stdout, the hint as the one line on stderr
+    out, err = capsys.readouterr()
+    assert "calibrate-rig" in out and err.count("\n") == 1 and "give a command" in err
+    assert main(["--version"]) == 0

@@ -1443,7 +1443,7 @@ CASES += [
     ),
     *(
         Case(
-            f"dataset-{key}-{value.replace(chr(34), 'string-')}",
+            f"dataset-{key}-{value.strip(chr(34))}{'-string' if value[0] == chr(34) else ''}",
             ["dataset", "{t}/s.toml", "--out", "{t}/o"],
             {"s.toml": _SPEC + f"[{table}]\n{key} = {value}\n" + extra},
             2,

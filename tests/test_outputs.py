@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,6 +32,8 @@ from scenes.outputs import (
     write_json_atomic,
     write_png,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _tree(d):
@@ -492,3 +495,47 @@ def test_write_exr_is_the_one_encoder_read_back_exactly(tmp_path):
         got = read_exr(p.read_bytes())
         assert np.array_equal(got.reshape(want.shape), want)
         assert np.array_equal(np.array(mi.Bitmap(str(p))).reshape(want.shape), want)
+
+
+# --- one writer per folder, however it is reached (the lock is keyed on its identity) ------
+_HOLD = (
+    "import sys, time; from scenes.outputs import output_lock\n"
+    "with output_lock(sys.argv[1]):\n"
+    "    print('locked', flush=True); time.sleep(30)\n"
+)
+
+
+def _holder(path):
+    p = subprocess.Popen(
+        [sys.executable, "-c", _HOLD, str(path)], stdout=subprocess.PIPE, text=True, cwd=ROOT
+    )
+    assert p.stdout.readline().strip() == "locked"
+    return p
+
+
+def test_a_second_writer_through_a_bind_mount_is_refused(tmp_path):
+    """A bind mount of the folder is another path to the same folder (same device and inode):
+    the path lock (.NAME.lock beside it) differs, the folder's own lock does not."""
+    real = tmp_path / "D"
+    real.mkdir()
+    (real / "dataset.json").write_text("{}")
+    alias = tmp_path / "mnt" / "X"
+    alias.mkdir(parents=True)
+    r = subprocess.run(["mount", "--bind", str(real), str(alias)], capture_output=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot bind-mount here ({r.stderr.decode().strip()})")
+    try:
+        assert os.path.samefile(real, alias) and real.resolve() != alias.resolve()
+        p = _holder(real)
+        try:
+            with pytest.raises(OutputBusy, match="reached by another path"):
+                with output_lock(alias):
+                    pass
+        finally:
+            p.kill()
+            p.wait()
+        with output_lock(alias):  # free again once the first writer is gone
+            pass
+    finally:
+        subprocess.run(["umount", "-l", str(alias)], check=False)
+    assert sorted(os.listdir(real)) == ["dataset.json"]  # the lock left nothing in it

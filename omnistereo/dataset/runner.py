@@ -59,6 +59,7 @@ from omnistereo.dataset.verify import (
     strays,
 )
 from scenes.errors import InputError
+from scenes.interrupts import quiet_resource_tracker, sigint_held
 from scenes.outputs import atomic_dir, atomic_file, check_output, checked, json_bytes, write_bytes
 
 ENGINES = ("local", "ray")
@@ -160,39 +161,6 @@ def _stop(pool) -> None:
             thread.join(5)
 
 
-@contextlib.contextmanager
-def _sigint_held():
-    """SIGINT blocked in this thread during the block (delivered when it ends): a pool worker
-    spawned meanwhile starts with SIGINT blocked (the mask is inherited), so a Ctrl-C sent
-    to the whole process group while it imports is not a traceback of its own (from its
-    initializer on it ignores SIGINT; this process stops it)."""
-    import signal
-
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
-
-
-#: the warning filter passed to multiprocessing's helper processes (see below)
-_TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
-
-
-def _quiet_resource_tracker() -> None:
-    """multiprocessing's resource tracker (one helper process, started with the pool's first
-    semaphore) removes every semaphore an interrupted run could not (a Ctrl-C that lands
-    inside a semaphore's own clean-up, between its unlink and its unregistering) and warns
-    of each on stderr after "interrupted" (seen in 1 of 10 runs). The removal is all that
-    matters: its "resource_tracker: ..." warnings are filtered out by the ``-W`` option its
-    interpreter is given (``sys.warnoptions`` are passed on to the processes multiprocessing
-    starts; this process's own filters are not changed)."""
-    import sys
-
-    if _TRACKER_QUIET not in sys.warnoptions:
-        sys.warnoptions.append(_TRACKER_QUIET)
-
-
 def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tuple[int, dict]]:
     if workers <= 1:
         ensure_variant(spec.dataset.mode)
@@ -205,7 +173,7 @@ def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tup
 
     wire = spec_wire(spec)
     threads = max(1, (os.cpu_count() or 1) // workers)
-    _quiet_resource_tracker()
+    quiet_resource_tracker()
     ctx = mp.get_context("spawn")  # a fresh Mitsuba per worker (no forked JIT state)
     window = max(2, 2 * workers)
     pos, deaths = 0, 0
@@ -222,7 +190,7 @@ def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tup
             broken = False
             while pos < len(indices):
                 while nxt < len(indices) and len(futs) < window:
-                    with _sigint_held():  # a worker starts here: it must never see a Ctrl-C
+                    with sigint_held():  # a worker starts here: it must never see a Ctrl-C
                         futs[indices[nxt]] = pool.submit(_pool_task, indices[nxt])
                     nxt += 1
                 i = indices[pos]
