@@ -431,8 +431,8 @@ def _replaceable(dest: Path) -> None:
             f"{dest}: is the working directory, one above it, the home folder or the root; "
             "give a new or empty folder for --out"
         )
-    with checked(dest):
-        names = [e.name for e in os.scandir(dest)]
+    with checked(dest):  # a writer's own temporaries aside (an interrupted run's leftovers)
+        names = [e.name for e in os.scandir(dest) if not _TEMP_RE.fullmatch(e.name)]
     if names and not RESULT_FILES.intersection(names):
         raise InputError(
             f"{dest}: exists, is not empty and is not an omnistereo result "
@@ -440,7 +440,7 @@ def _replaceable(dest: Path) -> None:
         )
     # hidden entries (.git, .env) are never part of a result: a folder holding one, beside a
     # result's files, holds something of the user's (the writer's own temporaries aside)
-    hidden = sorted(n for n in names if n.startswith(".") and not _TEMP_RE.fullmatch(n))
+    hidden = sorted(n for n in names if n.startswith("."))
     if hidden:
         raise InputError(
             f"{dest}: holds {hidden[0]!r}, which no omnistereo result holds; "
