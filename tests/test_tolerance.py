@@ -394,7 +394,8 @@ def test_tolerance_command_outputs_and_determinism(study_a, tmp_path, capsys):
     _check_report_html(a, rep)
     assert rep["monte_carlo"]["trials"] == 3 and rep["nominal"]["E_w"] > 0
     assert "pinhole_x" in (a / "report.md").read_text()
-    assert "pinhole_x +-" in capsys.readouterr().out
+    cap = capsys.readouterr()  # the summary and the page's path on stdout; stderr is for errors
+    assert "pinhole_x +-" in cap.out and str(b / "report.html") in cap.out and cap.err == ""
     # the budget as a fraction of E_w: the same sensitivities, every bound scaled (and another
     # seed: other draws, other curves)
     assert main([*argv, "--out", str(tmp_path / "c"), "--budget-ew", "0.1", "--seed", "8"]) == 0
