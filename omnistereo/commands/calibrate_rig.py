@@ -106,8 +106,16 @@ def run(args) -> int:
     sets = [read_images(p) for p in paths]
     _check_own_images(names, paths, sets)
     rc = calibrate_rig(sets, names, rows, cols, args.square, args.model, args.world_board, paths)
+    from pydantic import ValidationError
+
+    from scenes.inputs import one_line
+
+    try:
+        rig = rc.rig(args.world_board)
+    except ValidationError as err:  # e.g. two cameras found at one place: one line, exit 2
+        raise InputError(one_line(err, "calibrate-rig: the calibrated rig")) from None
     with all_or_nothing():  # the rig and its report: both written or neither
-        save_rig(rc.rig(args.world_board), args.out)
+        save_rig(rig, args.out)
         if args.report is not None:
             from calibrate.corners import _gray
             from omnistereo.rig_calibration_report import write_report
