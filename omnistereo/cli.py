@@ -4,20 +4,21 @@ Each command is a module of :mod:`omnistereo.commands` (parser + run). Exit stat
 2 bad input (one line on stderr, no traceback), 1 the machine's fault, an internal error or an
 interruption (one line).
 
-Signals: SIGINT and SIGTERM are honoured from main's first instruction; this module imports
-only the standard library at its top, every other import runs inside main's handler, so a
-Ctrl-C during the imports is "omnistereo: interrupted" too. Once a signal has arrived, any
-error that follows (an extension module turning the KeyboardInterrupt into a RuntimeError, a
-library that swallowed it) is reported as the interruption, and one that landed where Python
-cannot raise it (a weakref callback during garbage collection) is delivered again, and one
-that arrives while Mitsuba's or Dr.Jit's native modules initialise (where an exception aborts
-the process) is delivered when that import has finished. A process
-started as the command (the console script, ``python -m omnistereo.cli``) then ends with
-``os._exit`` after flushing:
-the temporaries and the lock are gone by then (removed while the stack unwound), and no
-native thread pool can abort the interpreter's shutdown ("GIL is released", exit -6); a
-process that finished ignores SIGINT/SIGTERM during the interpreter's teardown, so its exit
-status is the command's.
+Signals: in a process started as the command, SIGINT and SIGTERM are noted from the
+package's first statement (:mod:`omnistereo`; main then says "interrupted" at once) and
+handled from main's first instruction; this module imports only the standard library at its
+top, every other import runs inside main's handler, so a Ctrl-C during the imports is
+"omnistereo: interrupted" too. Once a signal has arrived, any error that follows (an
+extension module turning the KeyboardInterrupt into a RuntimeError, a library that swallowed
+it) is reported as the interruption, one that landed where Python cannot raise it (a weakref
+callback during garbage collection) is delivered again, and one that arrives while Mitsuba's
+or Dr.Jit's native modules initialise (where an exception aborts the process) is delivered
+when that import has finished. A process started as the command then ends with ``os._exit``
+after flushing: the temporaries and the lock are gone by then (removed while the stack
+unwound), and no native thread pool can abort the interpreter's shutdown ("GIL is released",
+exit -6); a process that finished ignores SIGINT/SIGTERM during the interpreter's teardown,
+so its exit status is the command's. What remains of the earliest window (the interpreter's
+own start-up) is in docs/robustness.md.
 """
 
 from __future__ import annotations
@@ -25,6 +26,10 @@ from __future__ import annotations
 import os
 import signal
 import sys
+
+# signals that arrived before main() installed its handler, noted from the package's first
+# statement on in a process started as the command (see omnistereo/__init__.py)
+from omnistereo import _EARLY
 
 #: signals received while a command ran (the handler records them, then interrupts)
 _SIGNALS: list[int] = []
@@ -98,6 +103,16 @@ def _unraisable(hook):
     return on_unraisable
 
 
+def _version() -> str:
+    """The installed package's version (pyproject.toml's), or "unknown" when not installed."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("omnistereo")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
 def build_parser(command: str | None = None):
     """The argument parser: every command's (``command`` None), or only ``command``'s in full
     and the others by name (so one command imports only its own module; ``""``: none)."""
@@ -111,12 +126,17 @@ def build_parser(command: str | None = None):
         """argparse that reports bad usage as one line (exit 2) instead of usage + message."""
 
         def error(self, message):
-            raise InputError(f"{self.prog}: {message}")
+            # "omnistereo: error: render: ..." (the program's name once)
+            where = self.prog.removeprefix("omnistereo").strip()
+            raise InputError(f"{where}: {message}" if where else message)
 
     p = _Parser(
         prog="omnistereo",
-        description="Design, render and measure two-omni-camera stereo rigs (Shih & Tsai).",
+        description="Design, render and measure stereo rigs of 2 to 6 omni-cameras (Shih & "
+        "Tsai), and calibrate real ones.",
+        epilog="Run 'omnistereo COMMAND --help' for a command's options.",
     )
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, (module, help_) in COMMANDS.items():
@@ -143,12 +163,15 @@ def main(argv: list[str] | None = None, *, exit_process: bool | None = None) -> 
         pass
     _SIGNALS.clear()
     _SAID.clear()
+    if prev:  # a signal before main (the early handler noted it): interrupted, nothing done
+        _SIGNALS.extend(_EARLY)
+        _EARLY.clear()
     hook = sys.unraisablehook
     if prev:
         sys.unraisablehook = _unraisable(hook)
     code = 1
     try:
-        code = _main(argv)
+        code = _say("interrupted") if _SIGNALS else _main(argv)
     except BaseException:  # a signal while the handler itself ran (still interrupted)
         if not _SIGNALS:
             raise
@@ -164,11 +187,27 @@ def main(argv: list[str] | None = None, *, exit_process: bool | None = None) -> 
             signal.signal(sig, signal.SIG_IGN if exit_process else h)
     if _SIGNALS and exit_process:
         try:
+            _release_semaphores()
             sys.stdout.flush()
             sys.stderr.flush()
         finally:
             os._exit(code)
     return code
+
+
+def _release_semaphores() -> None:
+    """Before ``os._exit``: the named semaphores of a worker pool (multiprocessing's queues and
+    locks) are unlinked and unregistered from the resource tracker, as the interpreter's exit
+    would have done (without it the tracker printed "leaked semaphore objects" warnings after
+    "interrupted"). Only multiprocessing's finalizers of priority >= 0 run (its semaphores'
+    cleanup, queues closed): none of them waits for a thread or a process."""
+    util = sys.modules.get("multiprocessing.util")
+    if util is None:
+        return
+    try:
+        util._run_finalizers(0)
+    except Exception:  # the exit status says what happened; nothing here may mask it
+        pass
 
 
 def _say(message: str) -> int:
@@ -188,11 +227,22 @@ def _main(argv) -> int:
 
         warnings.showwarning = one_line_warning
         args_in = sys.argv[1:] if argv is None else list(argv)
+        if not args_in:  # a bare "omnistereo": the commands and where to start
+            build_parser("").print_help()
+            print(
+                "omnistereo: error: give a command, e.g. 'omnistereo design ROOM.toml --out "
+                "rig.json' ('omnistereo COMMAND --help' for its options)",
+                file=sys.stderr,
+            )
+            return 2
         first = next((a for a in args_in if not a.startswith("-")), None)
         # only the command that runs is built in full ("": none, for the top-level --help)
         parser = build_parser(first if first in COMMANDS else "")
         args = parser.parse_args(args_in)
-        code = int(args.func(args) or 0)
+        from scenes.outputs import command_inputs
+
+        with command_inputs(_input_paths(args)):
+            code = int(args.func(args) or 0)
         if _SIGNALS:  # the signal was swallowed by a library; the result is whole but late
             raise _Interrupted
         return code
@@ -224,6 +274,24 @@ def _main(argv) -> int:
             file=sys.stderr,
         )
         return 1
+
+
+#: the arguments that name what a command writes; every other path argument is an input
+OUTPUT_ARGS = ("out", "report", "preview")
+
+
+def _input_paths(args) -> list:
+    """The paths a command reads: its Path arguments (one or a list) but its outputs."""
+    from pathlib import Path
+
+    found = []
+    for name, v in vars(args).items():
+        if name in OUTPUT_ARGS:
+            continue
+        for x in v if isinstance(v, list) else [v]:
+            if isinstance(x, Path):
+                found.append(x)
+    return found
 
 
 def _errors():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from omnistereo.commands import add, check_report_place, parse_board
+from omnistereo.commands import add, check_image_files, check_report_place, parse_board
 from omnistereo.console import out
 from scenes.errors import InputError
 
@@ -24,9 +24,9 @@ def add_parser(sub) -> None:
         "--model",
         choices=("auto", *MODELS),
         default="auto",
-        help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2 "
-        "(default auto: fit with full distortion, keep the simplest model whose residual is "
-        "not worse beyond its noise: a chi-square test at p = 1e-3)",
+        help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2; auto: "
+        "fit with full distortion, keep the simplest model whose residual is not worse beyond "
+        "its noise (a chi-square test at p = 1e-3)",
     )
     c.add_argument("--center", help="mirror circle centre X,Y in pixels (default: found)")
     c.add_argument("--radius", type=float, help="mirror circle radius, pixels (default: found)")
@@ -74,6 +74,7 @@ def run(args) -> int:
     if args.report is not None:
         check_report_place(args.report, args.out, "the calibration")
         check_output(args.report, kind="calibration-report", inputs=args.images)
+    check_image_files(args.images)
     images = read_images(args.images)
     cal = calibrate(
         images,
@@ -109,5 +110,6 @@ def run(args) -> int:
         out.print(f"not used: {r['image']}: {r['reason']}")
     for w in cal.warnings:
         out.print(f"warning: {w}")
-    out.print(f"wrote {args.out}" + (f" and {args.report}" if args.report else ""))
+    page = f" and the report {args.report / 'index.html'}" if args.report else ""
+    out.print(f"wrote {args.out}{page}")
     return 0

@@ -29,6 +29,7 @@ spec's wire form (:func:`omnistereo.dataset.spec.spec_wire`), which passes the s
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import shutil
 import time
@@ -58,6 +59,7 @@ from omnistereo.dataset.verify import (
     strays,
 )
 from scenes.errors import InputError
+from scenes.interrupts import quiet_resource_tracker, sigint_held
 from scenes.outputs import atomic_dir, atomic_file, check_output, checked, json_bytes, write_bytes
 
 ENGINES = ("local", "ray")
@@ -150,6 +152,13 @@ def _stop(pool) -> None:
     for p in procs:
         with contextlib.suppress(Exception):
             p.join(5)
+    # its manager thread closes the queues and drops their semaphores: let it finish, so
+    # that no semaphore is half cleaned (unlinked, not yet unregistered) when an interrupted
+    # command ends with os._exit (the resource tracker then warned of "leaked semaphores")
+    thread = getattr(pool, "_executor_manager_thread", None)
+    if thread is not None:
+        with contextlib.suppress(Exception):
+            thread.join(5)
 
 
 def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tuple[int, dict]]:
@@ -164,6 +173,7 @@ def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tup
 
     wire = spec_wire(spec)
     threads = max(1, (os.cpu_count() or 1) // workers)
+    quiet_resource_tracker()
     ctx = mp.get_context("spawn")  # a fresh Mitsuba per worker (no forked JIT state)
     window = max(2, 2 * workers)
     pos, deaths = 0, 0
@@ -180,7 +190,8 @@ def _local(spec: Spec, h: str, indices: list[int], workers: int) -> Iterator[tup
             broken = False
             while pos < len(indices):
                 while nxt < len(indices) and len(futs) < window:
-                    futs[indices[nxt]] = pool.submit(_pool_task, indices[nxt])
+                    with sigint_held():  # a worker starts here: it must never see a Ctrl-C
+                        futs[indices[nxt]] = pool.submit(_pool_task, indices[nxt])
                     nxt += 1
                 i = indices[pos]
                 try:
@@ -245,6 +256,28 @@ def _ray_get(ray, ref, index: int):
         ) from None
 
 
+@contextlib.contextmanager
+def _own_signals(ray):
+    """Keep this process's SIGINT/SIGTERM handlers across ``ray.init``: Ray installs a Python
+    SIGTERM handler that calls ``sys.exit(15)`` (the run ended as exit 15, the command's
+    "interrupted" lost) and its core worker a native one (a 7-line "SIGTERM received ... PC: @"
+    dump, then -15). Ray's Python handler is not installed at all; a signal during the
+    block is held (:func:`scenes.interrupts.deferred`) and delivered after it, once the
+    handlers in place before are installed again (which also replaces the native one)."""
+    from scenes.interrupts import deferred
+
+    utils = getattr(getattr(ray, "_private", None), "utils", None)
+    setter = getattr(utils, "set_sigterm_handler", None)
+    if setter is not None:
+        utils.set_sigterm_handler = lambda handler: None
+    try:
+        with deferred():
+            yield
+    finally:
+        if setter is not None:
+            utils.set_sigterm_handler = setter
+
+
 def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | None):
     import ray
 
@@ -262,7 +295,14 @@ def _ray(spec: Spec, h: str, indices: list[int], workers: int, address: str | No
 
         watcher = None if address else reaper.start()  # a local Ray: its agents die with us
         try:
-            ray.init(include_dashboard=False, log_to_driver=False, **kw)
+            with _own_signals(ray):
+                # WARNING: no "Started a local Ray instance" line on stderr (stderr is for errors)
+                ray.init(
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    logging_level=logging.WARNING,
+                    **kw,
+                )
         except Exception as err:  # a bad address, no cluster there
             reaper.stop(watcher)
             raise InputError(f"cannot start or reach Ray ({str(err).splitlines()[0]})") from None
@@ -397,8 +437,10 @@ def generate(
         import_trimesh()
     h = spec_hash(spec)
     asked = spec.dataset.samples if limit is None else min(limit, spec.dataset.samples)
-    out = check_output(out, want_dir=True, kind="dataset")
+    out = check_output(out, want_dir=True, kind="dataset", inputs=(spec_path,))
     t0 = time.perf_counter()
+    with checked(out):  # the folder first, so that its identity is locked too
+        out.mkdir(parents=True, exist_ok=True)
     with output_lock(out):
         info = _existing(out, h, overwrite)
         cleaned = _clean_temporaries(out) if out.is_dir() else 0
