@@ -16,7 +16,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from calibrate.rim import Rim
 from scenes.camera import (
@@ -105,11 +104,33 @@ def project_points(P_cam, intr: dict):
     return np.stack([intr["fx"] * xd + intr["cx"], intr["fy"] * yd + intr["cy"]], -1)
 
 
+def rotations(rv) -> np.ndarray:
+    """Rotation matrices of rotation vectors ``rv`` (n, 3) -> (n, 3, 3) (Rodrigues, as
+    ``cv2.Rodrigues``; vectorized, and no scipy.spatial: 0.6 s of a process's start-up)."""
+    rv = np.asarray(rv, dtype=float).reshape(-1, 3)
+    th = np.linalg.norm(rv, axis=1)
+    small = th < 1e-8
+    ts = np.where(small, 1.0, th)
+    a = np.where(small, 1.0 - th**2 / 6.0, np.sin(ts) / ts)
+    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
+    K = _skew(rv)
+    return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
+
+
+def _skew(rv) -> np.ndarray:
+    """The cross-product matrices ``[v]_x`` of vectors (n, 3) -> (n, 3, 3)."""
+    z = np.zeros(len(rv))
+    x, y, w = rv[:, 0], rv[:, 1], rv[:, 2]
+    return np.stack(
+        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2
+    )
+
+
 def board_points_in_cameras(poses, obj) -> np.ndarray:
     """Board corners in the camera frame for every view: (n_views * n, 3), view-major.
     ``poses`` (n_views, 6): rotation vector then translation (board -> camera)."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 6)
-    R = Rotation.from_rotvec(poses[:, :3]).as_matrix()
+    R = rotations(poses[:, :3])
     return (np.einsum("vij,nj->vni", R, obj) + poses[:, None, 3:]).reshape(-1, 3)
 
 
@@ -139,9 +160,7 @@ def _left_jacobian(rv):
     ts = np.where(small, 1.0, th)
     a = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(ts)) / ts**2)
     b = np.where(small, 1.0 / 6.0 - th**2 / 120.0, (ts - np.sin(ts)) / ts**3)
-    z = np.zeros(len(rv))
-    x, y, w = rv[:, 0], rv[:, 1], rv[:, 2]
-    K = np.stack([np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2)
+    K = _skew(rv)
     return np.eye(3) + a[:, None, None] * K + b[:, None, None] * (K @ K)
 
 
@@ -190,7 +209,7 @@ def _jacobian_blocks(p, obj, obs, model, f0=None):
         n_i, names = len(PARAMS[model]), PARAMS[model]
         intr = intrinsics_of(p, model)
     poses = np.asarray(p[n_i:], dtype=float).reshape(-1, 6)
-    X = np.einsum("vij,nj->vni", Rotation.from_rotvec(poses[:, :3]).as_matrix(), obj)
+    X = np.einsum("vij,nj->vni", rotations(poses[:, :3]), obj)
     P = (X + poses[:, None, 3:]).reshape(-1, 3)
     Ji, JP = projection_jacobians(P, intr, names)
     # d(u, v)/d(rv) = -JP [X]_x J_l: each row a of JP gives -a^T [X]_x = (X x a)^T
@@ -456,8 +475,8 @@ def _per_view(sol, obs):
 
 def choose_model(model: str, size=None, rim: Rim | None = None) -> str:
     """The model the fit uses: the one asked for; ``auto`` fits ``mei-radtan`` (the most
-    general) and :func:`_simplest_model` then keeps the simplest model the data do not
-    reject."""
+    general), then :func:`nested_fits` and :func:`select_model` keep the simplest model
+    that is not beaten beyond chance and beyond a practical floor."""
     if model == "auto":
         return "mei-radtan"
     if model not in MODELS:
@@ -465,32 +484,144 @@ def choose_model(model: str, size=None, rim: Rim | None = None) -> str:
     return model
 
 
-#: ``auto`` keeps a simpler model unless its residual exceeds the full model's by more than
-#: chance allows: the likelihood-ratio statistic (SSR_simple - SSR_full) / sigma^2 above the
-#: chi-square quantile at this level (degrees of freedom: the parameters dropped)
+#: ``auto`` keeps a simpler model unless a richer one fits better beyond chance: the
+#: likelihood-ratio statistic (SSR_simple - SSR_rich) / sigma^2 above the chi-square quantile
+#: at this level (degrees of freedom: the parameters added) ...
 MODEL_TEST_P = 1e-3
+#: ... and only where it predicts held-out views better by more than this practical floor
+#: (pixels: sqrt(held_simple^2 - held_rich^2), the held-out misfit the richer model removes).
+#: The chi-square test's noise model is independent corner noise; the corner detector's own
+#: bias is not (systematic over the image, 0.01 px levels on renders), so the test alone, and
+#: even held-out views, call a richer model needed where it only fits that bias -- and let
+#: xi trade with k1. Measured here: renders of ideal cameras gain at most 0.0032 px on
+#: held-out views from distortion terms; real-style sets with distortion 0.007-0.2 px.
+PRACTICAL_PX = 0.005
 
 
-def _simplest_model(sol, obj, dets, ids, full):
-    """``auto``: ``ideal``, then ``mei``, each refitted on the final corners from the full
-    fit; the first whose residual increase is within its noise (:data:`MODEL_TEST_P`) is
-    kept, else the full model. Returns (model, solution)."""
-    from scipy.special import chdtri  # chi-square quantile (scipy.stats: 0.5 s to import)
+def chi2_quantile(dof: int, p: float) -> float:
+    """The chi-square quantile exceeded with probability ``p`` at ``dof`` degrees of freedom
+    (Wilson-Hilferty; within 3 % of the exact value for dof >= 1 at p = 1e-3: a model
+    test's threshold, without importing scipy.special at start-up)."""
+    from statistics import NormalDist
 
-    obs = [dets[i] for i in ids]
-    n_i = len(PARAMS[full])
-    m = 2 * sum(int(np.isfinite(o[:, 0]).sum()) for o in obs)
-    ssr = 2.0 * sol.cost
-    s2 = ssr / max(1, m - len(sol.x))
-    intr = intrinsics_of(sol.x, full)
-    for simple in MODELS[: MODELS.index(full)]:
-        start = dict(intr, k1=0.0, k2=0.0, p1=0.0, p2=0.0)
-        p = np.concatenate([params_of(start, simple), sol.x[n_i:]])
-        alt = _adjust(obj, obs, p, simple)
-        dof = n_i - len(PARAMS[simple])
-        if (2.0 * alt.cost - ssr) / max(s2, 1e-300) <= chdtri(dof, MODEL_TEST_P):
-            return simple, alt
-    return full, sol
+    z = NormalDist().inv_cdf(1.0 - p)
+    k = float(dof)
+    return k * (1.0 - 2.0 / (9.0 * k) + z * math.sqrt(2.0 / (9.0 * k))) ** 3
+
+
+def nested_fits(sol, obj, obs, model):
+    """The fits of every model up to ``model`` (:data:`MODELS` order, each nested in the
+    next) on the same corners, each started from the previous model's optimum (the richer
+    model's extra parameters zero), so that none ends above its submodel's cost (LM accepts
+    only steps that lower it). ``sol``: a fit of ``model`` reached otherwise (the pipeline's);
+    kept where its cost is lower. ``ideal`` starts from ``sol``'s intrinsics without
+    distortion. Returns {model: LMResult}."""
+    n_i = len(PARAMS[model])
+    poses = sol.x[n_i:]
+    intr = intrinsics_of(sol.x, model)
+    out = {}
+    prev = None
+    for m in MODELS[: MODELS.index(model) + 1]:
+        if prev is None:
+            start = dict(intr, k1=0.0, k2=0.0, p1=0.0, p2=0.0)
+        else:
+            start = intrinsics_of(out[prev].x, prev)
+            poses = out[prev].x[len(PARAMS[prev]) :]
+        fit = _adjust(obj, obs, np.concatenate([params_of(start, m), poses]), m)
+        if m == model and sol.cost < fit.cost:
+            fit = sol
+        if prev is not None and fit.cost > out[prev].cost:  # cannot happen (see above)
+            raise AssertionError(f"{m} ended above {prev}'s cost")
+        out[m] = fit
+        prev = m
+    return out
+
+
+def held_out_ssr(fit, obj, obs, model) -> float:
+    """Leave-one-view-out prediction error of a fit: for each view, the intrinsics refitted
+    without it, its pose refitted under them, its residuals' sum of squares; summed over the
+    views. Linearized at the optimum (one Gauss-Newton step per fold on the intrinsics'
+    normal equations with every pose eliminated: n_i x n_i algebra per view, no refits):
+    view v's reduced curvature ``S_v = A_v - B_v C_v^-1 B_v^T`` and gradient ``g_v``; the
+    fold's step ``d = -(S - S_v)^-1 (g - g_v)``; the held-out view's error
+    ``f_v^T P_v f_v + 2 g_v . d + d^T S_v d`` (``P_v`` the projection off its pose's
+    columns). A richer model that only fits the views' own noise predicts the others no
+    better."""
+    stacked = np.concatenate(obs).astype(float)
+    f = fit.fun
+    Ji, D = _jacobian_blocks(fit.x, obj, stacked, model, f)
+    n_v = len(obs)
+    n_i = Ji.shape[1]
+    Jv = Ji.reshape(n_v, -1, n_i)
+    Dv = D.reshape(n_v, -1, 6)
+    fv = f.reshape(n_v, -1)
+    Dt = Dv.transpose(0, 2, 1)
+    C = Dt @ Dv + 1e-12 * np.eye(6)  # (n_v, 6, 6)
+    B = Jv.transpose(0, 2, 1) @ Dv  # (n_v, n_i, 6)
+    A = Jv.transpose(0, 2, 1) @ Jv
+    d = (Dt @ fv[:, :, None])[:, :, 0]  # (n_v, 6)
+    a = np.einsum("vmi,vm->vi", Jv, fv)
+    CiBt = np.linalg.solve(C, B.transpose(0, 2, 1))  # (n_v, 6, n_i)
+    Cid = np.linalg.solve(C, d[:, :, None])[:, :, 0]
+    S_v = A - B @ CiBt
+    g_v = a - np.einsum("vic,vc->vi", B, Cid)
+    ff = np.einsum("vm,vm->v", fv, fv) - np.einsum("vc,vc->v", d, Cid)
+    S, g = S_v.sum(axis=0), g_v.sum(axis=0)
+    total = 0.0
+    for v in range(n_v):  # n_v solves of n_i x n_i
+        step = -np.linalg.lstsq(S - S_v[v], g - g_v[v], rcond=1e-12)[0]
+        total += float(ff[v] + 2.0 * g_v[v] @ step + step @ S_v[v] @ step)
+    return total
+
+
+def select_model(fits: dict, obj, obs) -> tuple[str, dict]:
+    """``auto``'s choice among nested fits (:func:`nested_fits`): the simplest model that no
+    richer one beats on three counts at once: its fit beyond chance (:data:`MODEL_TEST_P`),
+    its prediction of held-out views (:func:`held_out_ssr`) better, by more than the
+    practical floor (:data:`PRACTICAL_PX`, the held-out misfit it removes). Returns (model,
+    the numbers it was decided on: per model rms and held-out rms in px, per comparison the
+    statistic, its threshold, the held-out gain)."""
+    names = list(fits)
+    n_c = sum(int(np.isfinite(o[:, 0]).sum()) for o in obs)
+    m_resid = 2 * n_c
+    rich = fits[names[-1]]
+    s2 = 2.0 * rich.cost / max(1, m_resid - len(rich.x))
+    rms = {m: math.sqrt(2.0 * f.cost / max(1, n_c)) for m, f in fits.items()}
+    held = {
+        m: math.sqrt(max(0.0, held_out_ssr(f, obj, obs, m)) / max(1, n_c)) for m, f in fits.items()
+    }
+    info = {
+        "models": {m: {"rms_px": rms[m], "held_out_rms_px": held[m]} for m in names},
+        "tests": [],
+        "rule": (
+            f"the simplest model no richer one beats beyond chance (chi-square, p = "
+            f"{MODEL_TEST_P:g}) and on held-out views by more than {PRACTICAL_PX:g} px"
+        ),
+    }
+    chosen = names[-1]
+    for i, m in enumerate(names):
+        needed = False
+        for r in names[i + 1 :]:
+            dof = len(PARAMS[r]) - len(PARAMS[m])
+            stat = 2.0 * (fits[m].cost - fits[r].cost) / max(s2, 1e-300)
+            gain = math.copysign(math.sqrt(abs(held[m] ** 2 - held[r] ** 2)), held[m] - held[r])
+            beats = stat > chi2_quantile(dof, MODEL_TEST_P) and gain > PRACTICAL_PX
+            info["tests"].append(
+                {
+                    "simple": m,
+                    "rich": r,
+                    "chi2": stat,
+                    "chi2_limit": chi2_quantile(dof, MODEL_TEST_P),
+                    "held_out_gain_px": gain,
+                    "rich_needed": beats,
+                }
+            )
+            needed |= beats
+        if not needed:
+            chosen = m
+            break
+    info["chosen"] = chosen
+    return chosen, info
 
 
 def _uncertainty(sol, model, m):

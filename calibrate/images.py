@@ -6,8 +6,8 @@
   its PNG / JPEG / BMP header *before* decoding (at least :data:`MIN_SIDE` and at most
   :data:`MAX_PIXELS` pixels; all images together at most :data:`MAX_TOTAL_PIXELS`), a
   PNG that ends in its IEND chunk and a JPEG that ends in its EOI marker (truncated files are
-  refused, not half decoded); the same bytes given twice are refused (one view counted as
-  many);
+  refused, not half decoded); one file given twice is refused; two files of the same bytes
+  are read (the calibration uses such a repeated view once and says so);
 * decoding with OpenCV's and libpng's own stderr messages silenced, so a bad image is
   answered with our one line only.
 
@@ -134,17 +134,21 @@ def read_images(paths) -> list[np.ndarray]:
         total += w * h
         if total > MAX_TOTAL_PIXELS:
             raise InputError(f"the images hold more than {MAX_TOTAL_PIXELS:,} pixels together")
-        digest = hashlib.sha256(data).digest()
-        if digest in seen:
-            other = "given twice" if seen[digest] == p else f"the same image as {seen[digest]}"
-            raise InputError(f"{p}: {other} (each view counts once)")
-        seen[digest] = p
+        if p.resolve() in seen:
+            raise InputError(f"{p}: given twice (each view counts once)")
+        seen[p.resolve()] = True
         datas.append((p, data))
     out = []
+    decoded: dict = {}  # bytes -> image: a repeated image is decoded once
     for p, data in datas:
+        digest = hashlib.sha256(data).digest()
+        if digest in decoded:
+            out.append(decoded[digest])
+            continue
         with _quiet_stderr():
             img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise InputError(f"{p}: cannot decode image")
+        decoded[digest] = img
         out.append(img)
     return out

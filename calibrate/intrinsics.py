@@ -63,13 +63,14 @@ from calibrate.fit import (
     _init_pose,
     _per_view,
     _pose_rms,
-    _simplest_model,
     _start_vector,
     _view_rms,
     board_points,
     choose_model,
     fitted_camera,
     intrinsics_of,
+    nested_fits,
+    select_model,
 )
 
 # MODELS, _poses, CENTRE_WARN_PX: re-exported (callers imported them from here before the
@@ -124,6 +125,23 @@ def calibrate(
     size = (W, H)
     check_board(rows, cols, square)
     _check_views(gray, names, center, radius)
+    # an image given twice (byte-identical pixels) is one view: used once, said so
+    same = _duplicates(gray)
+    warnings = [f"{names[i]}: the same image as {names[j]}; used once" for i, j in same.items()]
+    if same:
+        keep = [i for i in range(len(gray)) if i not in same]
+        duplicates = [
+            {"image": names[i], "rms_px": None, "reason": f"the same image as {names[j]}"}
+            for i, j in same.items()
+        ]
+        gray, names = [gray[i] for i in keep], [names[i] for i in keep]
+        if len(gray) < MIN_VIEWS:
+            raise InputError(
+                f"need at least {MIN_VIEWS} different images; {len(gray)} after "
+                f"{len(same)} repeated one(s)"
+            )
+    else:
+        duplicates = []
     rim = find_rim(gray, center, radius)
     auto = model == "auto" and not radial
     model = "mei" if radial and model == "auto" else choose_model(model)
@@ -235,9 +253,17 @@ def calibrate(
             sol = fresh
     except InputError:
         pass
+    # every model nested in the one fitted, each from its submodel's optimum: none ends
+    # above its submodel's cost; ``auto`` keeps the simplest one not beaten in practice
+    obs = [dets[i] for i in ids]
+    fits = nested_fits(sol, obj, obs, model)
+    choice = None
     if auto:
-        model, sol = _simplest_model(sol, obj, dets, ids, model)
-    return _result(sol, ids, dets, obj, model, size, rim, rejected, names)
+        model, choice = select_model(fits, obj, obs)
+    sol = fits[model]
+    cal = _result(sol, ids, dets, obj, model, size, rim, rejected, names, choice, warnings)
+    cal.rejected.extend(duplicates)
+    return cal
 
 
 def _plane_corners(item, args):
@@ -293,23 +319,30 @@ def _search_missing(item, args):
 
 
 def _check_views(gray, names, center, radius):
-    """Refused before any work: an image smaller than a board can be seen in, the same image
-    twice (one view counted as many), a mirror circle outside the frame."""
-    import hashlib
-
+    """Refused before any work: an image smaller than a board can be seen in, a mirror
+    circle outside the frame."""
     H, W = gray[0].shape
     if min(W, H) < MIN_SIDE:
         raise InputError(f"images are {W}x{H}: at least {MIN_SIDE} px a side needed")
-    seen = {}
-    for g, n in zip(gray, names, strict=True):
-        h = hashlib.sha256(np.ascontiguousarray(g).tobytes()).digest()
-        if h in seen:
-            raise InputError(f"{n}: the same image as {seen[h]} (each view once)")
-        seen[h] = n
     if center is not None and not (0 <= center[0] <= W - 1 and 0 <= center[1] <= H - 1):
         raise InputError(f"--center ({center[0]:g}, {center[1]:g}) is outside the {W}x{H} image")
     if radius is not None and not (0 < radius <= math.hypot(W, H)):
         raise InputError(f"--radius {radius:g} px does not fit a {W}x{H} image")
+
+
+def _duplicates(gray) -> dict:
+    """Images whose pixels repeat an earlier one's: {index: index of its first copy} (one
+    view counted twice would weigh it double and fake the fit's confidence)."""
+    import hashlib
+
+    seen, same = {}, {}
+    for k, g in enumerate(gray):
+        h = hashlib.sha256(np.ascontiguousarray(g).tobytes()).digest()
+        if h in seen:
+            same[k] = seen[h]
+        else:
+            seen[h] = k
+    return same
 
 
 def _each(items, fn, *args):

@@ -14,6 +14,12 @@ from scenes.camera import MeiCamera, eccentricity_from_xi, focal_from_gamma
 
 #: a principal point known worse than this (1 sigma, px) is flagged in the result
 CENTRE_WARN_PX = 0.2
+#: xi (so eps and f) and k1 with a correlation beyond this are reported as not determined:
+#: the fit moves along their valley at almost no cost (the detector's bias, not the camera,
+#: then picks the point), so a value with its sigma would be a confident wrong answer
+XI_K1_CORR = 0.99
+#: the parameters that move along the xi - k1 valley (the projection stays determined)
+VALLEY = ("xi", "eccentricity", "f", "k1")
 
 
 @dataclass
@@ -29,6 +35,10 @@ class Calibration:
     poses: list = field(default_factory=list)  # (rvec, tvec) board -> camera per used view
     #: the intrinsics' covariance (PARAMS[model] order, sigma^2 (J^T J)^+), not in CALIB.json
     cov: np.ndarray | None = None
+    #: parameters the images do not determine -> why (empty: all determined)
+    not_determined: dict = field(default_factory=dict)
+    #: ``auto``'s choice: each nested model's rms and held-out rms, the tests, the rule
+    model_choice: dict | None = None
 
     @property
     def xi(self) -> float:
@@ -64,13 +74,25 @@ class Calibration:
         c = self.camera
         W, H = c.size
         K = c.K.tolist()
+        nd = self.not_determined
+
+        def known(name, value):
+            return None if name in nd else value
+
         return {
             "model": self.model,
             "camera": c.to_dict(),
-            "eccentricity": self.eccentricity,
-            "xi": c.xi,
+            "eccentricity": known("eccentricity", self.eccentricity),
+            "xi": known("xi", c.xi),
             "gamma": self.gamma,
-            "f": self.f,
+            "f": known("f", self.f),
+            "not_determined": {
+                "params": [k for k in VALLEY if k in nd],
+                "reason": next(iter(nd.values()), None),
+            }
+            if nd
+            else None,
+            "model_choice": self.model_choice,
             "principal_point": [c.cx, c.cy],
             "radial": [c.k1, c.k2],
             "distortion": {"k1": c.k1, "k2": c.k2, "p1": c.p1, "p2": c.p2},
@@ -91,7 +113,7 @@ class Calibration:
         }
 
 
-def _result(sol, ids, dets, obj, model, size, rim, rejected, names):
+def _result(sol, ids, dets, obj, model, size, rim, rejected, names, choice=None, warnings=()):
     n_i = len(PARAMS[model])
     intr = intrinsics_of(sol.x, model)
     cam = fitted_camera(intr, size, rim)
@@ -114,7 +136,7 @@ def _result(sol, ids, dets, obj, model, size, rim, rejected, names):
         if n not in used and n not in gone
     ]
     std, corr, cov = _uncertainty(sol, model, 2 * n_used)
-    warnings = []
+    warnings = list(warnings)
     if rim is not None and not rim.found:
         warnings.append(
             f"mirror rim not measured in the images: the valid mask is the frame's inscribed "
@@ -127,10 +149,16 @@ def _result(sol, ids, dets, obj, model, size, rim, rejected, names):
             f"principal point poorly determined: +-({std['cx']:.2f}, {std['cy']:.2f}) px "
             "(1 sigma); add views spread all around the mirror, near its rim and its centre"
         )
-    if model != "ideal" and abs(corr.get("xi_k1", 0.0)) > 0.99:
-        warnings.append(
-            f"xi and k1 are nearly interchangeable here (correlation {corr['xi_k1']:.3f}): "
-            "their individual values are uncertain, the projection is not"
+    nd = {}
+    if abs(corr.get("xi_k1", 0.0)) > XI_K1_CORR:
+        why = (
+            f"xi and k1 trade (correlation {corr['xi_k1']:.4f}): these images do not determine "
+            "xi, eps, f or k1 apart (the projection they give together is determined); add "
+            "views nearer the mirror's rim and centre, or fit --model ideal if the lens has "
+            "no distortion"
         )
+        nd = {k: why for k in VALLEY}
+        std = {k: None if k in nd else v for k, v in std.items()}  # no sigma for a non-value
+        warnings.append(f"not determined: {why}")
     poses = [(q[:3].tolist(), q[3:].tolist()) for q in sol.x[n_i:].reshape(-1, 6)]
-    return Calibration(cam, model, rms, std, views, rejected, rim, warnings, poses, cov)
+    return Calibration(cam, model, rms, std, views, rejected, rim, warnings, poses, cov, nd, choice)

@@ -106,7 +106,8 @@ def test_covariance_from_blocks_equals_the_dense_pseudo_inverse():
     a, _, _ = F._uncertainty(sol, model, m)
     b, _, _ = F._uncertainty(SimpleNamespace(jac=sol.jac, fun=sol.fun, x=sol.x), model, m)
     for k in F.PARAMS[model]:
-        assert abs(a[k] - b[k]) <= 1e-6 * b[k]
+        # equal to rounding: J^T J of mei-radtan is ill-conditioned (xi - k1), 1e-5 relative
+        assert abs(a[k] - b[k]) <= 2e-5 * b[k]
 
 
 def test_board_polarity_measured_on_the_boards():
@@ -132,3 +133,76 @@ def test_board_polarity_measured_on_the_boards():
     grays = [imgs[k] if imgs[k].ndim == 2 else imgs[k][..., 0] for k in ok]
     assert board_polarity(grays, [uv[k] for k in ok], rows, cols) == 1.0
     assert board_polarity([255 - g for g in grays], [uv[k] for k in ok], rows, cols) == -1.0
+
+
+def _ideal_problem(noise, k1=0.0, seed=3, n_v=8):
+    """Corners of a camera without distortion (or with ``k1``), noisy: (obj, obs list, p of
+    the ideal model at the truth)."""
+    intr = dict(INTR, xi=0.84, fx=352.0, fy=352.0, k1=k1, k2=0.0, p1=0.0, p2=0.0)
+    rng = np.random.default_rng(seed)
+    obj = F.board_points(7, 10, 0.08)
+    rv = rng.normal(0.0, 0.5, (n_v, 3))
+    t = rng.normal(0.0, 0.25, (n_v, 3)) + np.array([0.0, 0.0, 0.9])
+    poses = np.concatenate([rv, t], 1)
+    obs = F.project_points(F.board_points_in_cameras(poses, obj), intr)
+    obs = obs + rng.normal(0.0, noise, obs.shape)
+    return obj, np.split(obs, n_v), np.concatenate([F.params_of(intr, "ideal"), poses.ravel()])
+
+
+def test_nested_fit_never_ends_above_its_submodel():
+    """A mei-radtan fit stopped along the xi - k1 valley (as a pipeline's fit can stall
+    there) ends above the ideal model it contains; the nested fits start each model from its
+    submodel's optimum, so mei <= ideal and mei-radtan <= mei in cost, and the stalled fit is
+    replaced."""
+    obj, obs, p = _ideal_problem(0.01)
+    start = np.concatenate([F.params_of(dict(INTR, xi=0.95, fx=330.0, fy=331.0, cx=300.0,
+                                             cy=301.0, k1=0.05, k2=0.0, p1=0.0, p2=0.0),
+                                        "mei-radtan"), p[4:]])  # fmt: skip
+    stalled = F._adjust(obj, obs, start, "mei-radtan", max_iter=3)
+    fits = F.nested_fits(stalled, obj, obs, "mei-radtan")
+    assert list(fits) == ["ideal", "mei", "mei-radtan"]
+    assert stalled.cost > fits["ideal"].cost  # the case to be fixed
+    assert fits["mei"].cost <= fits["ideal"].cost
+    assert fits["mei-radtan"].cost <= fits["mei"].cost
+
+
+@pytest.mark.parametrize(("k1", "want"), [(0.0, "ideal"), (-0.2, "mei")])
+def test_auto_keeps_the_simplest_model_that_predicts_held_out_views(k1, want):
+    """No distortion: ideal (the distortion terms do not predict held-out views better);
+    k1 = -0.2: mei, its held-out gain far above the practical floor. The held-out error
+    (linearized leave-one-view-out) is at least the fit's own."""
+    obj, obs, p = _ideal_problem(0.02, k1=k1)
+    x0 = np.concatenate([F.params_of(F.intrinsics_of(p, "ideal"), "mei-radtan"), p[4:]])
+    sol = F._adjust(obj, obs, x0, "mei-radtan")
+    fits = F.nested_fits(sol, obj, obs, "mei-radtan")
+    model, info = F.select_model(fits, obj, obs)
+    assert model == want and info["chosen"] == want
+    for v in info["models"].values():
+        assert v["held_out_rms_px"] >= v["rms_px"]
+
+
+def test_xi_traded_with_k1_is_reported_not_determined():
+    """mei on boards that let xi and k1 trade (correlation > 0.99): xi, eps, f and k1 have
+    no value and no sigma in CALIB.json, the console says NOT DETERMINED; the camera keeps
+    its xi (the projection is determined). The ideal model (no k1) determines xi."""
+    from calibrate.result import _result
+    from omnistereo.commands.calibrate import summary
+
+    obj, obs, p = _problem("mei")
+    obs = np.split(obs, 8)
+    dets = dict(enumerate(obs))
+    names = [f"v{k}" for k in range(8)]
+    for model, nd in (("mei", True), ("ideal", False)):
+        x = p if model == "mei" else np.concatenate([F.params_of(INTR, "ideal"), p[7:]])
+        sol = F._adjust(obj, obs, x, model)
+        cal = _result(sol, list(range(8)), dets, obj, model, (720, 480), None, [], names)
+        d = cal.to_dict()
+        text = "\n".join(summary(cal))
+        if nd:
+            assert set(d["not_determined"]["params"]) == {"xi", "eccentricity", "f", "k1"}
+            assert d["xi"] is None and d["std"]["xi"] is None and d["std"]["k1"] is None
+            assert d["camera"]["xi"] == pytest.approx(sol.x[0])
+            assert "xi = NOT DETERMINED" in text and "+- " + f"{0:.5f}" not in text
+        else:
+            assert d["not_determined"] is None and d["xi"] == pytest.approx(sol.x[0])
+            assert "NOT DETERMINED" not in text and d["std"]["xi"] > 0

@@ -111,9 +111,23 @@ def test_header_limit_is_checked_before_any_decode(tmp_path, monkeypatch):
     assert not called
 
 
-def test_api_refuses_the_same_view_twice():
+def test_repeated_image_files_are_read_one_file_twice_refused(views, tmp_path):
+    """Two files of the same bytes are read (the calibration uses the view once, see
+    tests/test_calibrate_real.py); one file named twice is refused."""
+    from calibrate.images import read_images
+
+    a, b, _c = views
+    twin = tmp_path / "twin.png"
+    twin.write_bytes(a.read_bytes())
+    imgs = read_images([a, b, twin])
+    assert len(imgs) == 3 and np.array_equal(imgs[0], imgs[2])
+    with pytest.raises(InputError, match="given twice"):
+        read_images([a, b, a])
+
+
+def test_too_few_different_images_refused():
     from calibrate.intrinsics import calibrate
 
     img = (np.random.default_rng(2).random((64, 64)) * 255).astype(np.uint8)
-    with pytest.raises(InputError, match="same image"):
+    with pytest.raises(InputError, match="different images"):
         calibrate([img, img.copy(), img + 1], 6, 8, 0.04, names=["a", "b", "c"])

@@ -428,7 +428,9 @@ def test_real_rim_measured_where_opencv_puts_the_centre():
 def test_auto_keeps_distortion_a_square_centred_image_shows():
     """Issue 17: ``auto`` is decided by the residuals, not by the frame: a square image whose
     mirror circle is the inscribed one (what our renders look like) but whose lens distorts
-    keeps distortion (its residual without it is worse beyond its noise)."""
+    keeps distortion (its residual without it is worse beyond its noise, and it predicts
+    held-out views better). The set holds two repeated images (a public fisheye set does):
+    each is used once, listed as not used and warned about; the others calibrate as usual."""
     from calibrate.intrinsics import calibrate
 
     W = 480
@@ -439,9 +441,15 @@ def test_auto_keeps_distortion_a_square_centred_image_shows():
     )  # fmt: skip
     poses = ring_poses(6, math.radians(55), cam.phi_max - math.radians(22), 0.9, seed=6)
     images = render_views(cam, poses, ROWS, COLS, SQ, ss=2, seed=6)
-    cal = calibrate(images, ROWS, COLS, SQ)
+    names = [f"v{k}" for k in range(6)] + ["again1", "again4"]
+    cal = calibrate([*images, images[1].copy(), images[4]], ROWS, COLS, SQ, names=names)
     assert cal.model in ("mei", "mei-radtan")
     assert cal.camera.k1 < 0 and cal.rms_px < TOL["calib_real_rms_px"]
+    assert cal.model_choice["chosen"] == cal.model
+    assert [v["image"] for v in cal.views] == names[:6]
+    dup = {r["image"]: r["reason"] for r in cal.rejected}
+    assert dup == {"again1": "the same image as v1", "again4": "the same image as v4"}
+    assert sum("used once" in w for w in cal.warnings) == 2
 
 
 def test_raw_detector_global_pass_first_keeps_opencvs_boards():

@@ -25,8 +25,9 @@ def add_parser(sub) -> None:
         choices=("auto", *MODELS),
         default="auto",
         help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2 "
-        "(default auto: fit with full distortion, keep the simplest model whose residual is "
-        "not worse beyond its noise: a chi-square test at p = 1e-3)",
+        "(default auto: every model fitted, each from the simpler one's optimum; the "
+        "simplest kept unless a richer one fits better beyond chance, chi-square p = 1e-3, "
+        "and predicts held-out views better by > 0.005 px; see docs/calibrate.md)",
     )
     c.add_argument("--center", help="mirror circle centre X,Y in pixels (default: found)")
     c.add_argument("--radius", type=float, help="mirror circle radius, pixels (default: found)")
@@ -95,19 +96,51 @@ def run(args) -> int:
             names = [str(p) for p in args.images]
             gray = [_gray(im) for im in images]
             write_report(args.report, cal, gray, names, rows, cols, args.square, args.twin)
-    s = cal.std
-    c = cal.camera
-    out.print(
-        f"{len(cal.views)} views used ({len(cal.rejected)} not used), model {cal.model}: "
-        f"xi = {c.xi:.5f} +- {s['xi']:.5f}, fx = {c.fx:.3f} +- {s['fx']:.3f} px, "
-        f"fy = {c.fy:.3f} +- {s['fy']:.3f} px, centre ({c.cx:.3f}, {c.cy:.3f}) +- "
-        f"({s['cx']:.3f}, {s['cy']:.3f}) px; RMS reprojection {cal.rms_px:.4f} px"
-    )
-    if cal.eccentricity is not None:
-        out.print(f"eps = {cal.eccentricity:.5f} +- {s['eccentricity']:.5f}, f = {cal.f:.3f} px")
-    for r in cal.rejected:
-        out.print(f"not used: {r['image']}: {r['reason']}")
-    for w in cal.warnings:
-        out.print(f"warning: {w}")
+    for line in summary(cal):
+        out.print(line)
     out.print(f"wrote {args.out}" + (f" and {args.report}" if args.report else ""))
     return 0
+
+
+def summary(cal) -> list:
+    """The console lines of a calibration: values with their 1 sigma, NOT DETERMINED where
+    the images do not determine a parameter (never a number with a sigma there), auto's
+    comparison of the models, the views not used and the warnings."""
+    lines: list = []
+    s = cal.std
+    c = cal.camera
+    nd = cal.not_determined
+
+    def pm(name, value, digits, unit=""):
+        if name in nd:
+            return f"{name} = NOT DETERMINED ({value:.{digits}f} in the camera)"
+        return f"{name} = {value:.{digits}f} +- {s[name]:.{digits}f}{unit}"
+
+    lines.append(
+        f"{len(cal.views)} views used ({len(cal.rejected)} not used), model {cal.model}: "
+        f"{pm('xi', c.xi, 5)}, {pm('fx', c.fx, 3, ' px')}, {pm('fy', c.fy, 3, ' px')}, "
+        f"centre ({c.cx:.3f}, {c.cy:.3f}) +- ({s['cx']:.3f}, {s['cy']:.3f}) px; "
+        f"RMS reprojection {cal.rms_px:.4f} px"
+    )
+    if cal.eccentricity is not None:
+        if nd:
+            lines.append("eps, f = NOT DETERMINED (they follow xi)")
+        else:
+            lines.append(
+                f"eps = {cal.eccentricity:.5f} +- {s['eccentricity']:.5f}, f = {cal.f:.3f} px"
+            )
+    mc = cal.model_choice
+    if mc is not None:
+        lines.append(
+            "model auto: "
+            + ", ".join(
+                f"{m} rms {v['rms_px']:.4f} px (held-out {v['held_out_rms_px']:.4f})"
+                for m, v in mc["models"].items()
+            )
+            + f" -> {mc['chosen']}"
+        )
+    for r in cal.rejected:
+        lines.append(f"not used: {r['image']}: {r['reason']}")
+    for w in cal.warnings:
+        lines.append(f"warning: {w}")
+    return lines
