@@ -4,6 +4,10 @@ run beside omnistereo's (``bench_calibrate_peer.py`` on synthetic sets with know
 (adaptive threshold + normalize) on the raw omni-image, ``cornerSubPix``, and
 ``cv2.omnidir.calibrate`` (Mei + radtan, skew fixed like ours). One body, so the two
 benchmarks compare against the same peer; each states its window and stopping criteria.
+
+Run as a script it is the peer *process* ``bench_calibrate_real.py`` times against
+``omnistereo calibrate``, as a user of OpenCV would run it (imports OpenCV and numpy only):
+``python benchmarks/_opencv_omnidir.py --board 6x8 --square 0.042 --out R.json IMAGES...``.
 """
 
 from __future__ import annotations
@@ -11,13 +15,20 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from calibrate.intrinsics import board_points
-
 #: classic detector flags (more accurate than the SB detector on curved boards)
 DETECT_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
 #: OpenCV's (count, eps) stopping pairs as its TermCriteria
 EPS_COUNT = cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER
 COUNT_EPS = cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS
+
+
+def object_points(rows: int, cols: int, square: float) -> np.ndarray:
+    """The board's corners as OpenCV's samples write them (origin at the first corner, row
+    major, z = 0), (rows*cols, 3). omnistereo centres its board; the calibration is the same
+    either way (measured on both real sets: rms and xi agree to 1e-13)."""
+    obj = np.zeros((rows * cols, 3))
+    obj[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square
+    return obj
 
 
 def subpix_window(corners, rows: int, cols: int) -> int:
@@ -32,7 +43,7 @@ def detect(images, rows, cols, square, window=None, subpix=(30, 0.1)):
     points), lists of (n, 1, 3) / (n, 1, 2) float64 arrays, one per image where the board was
     found. ``window``: cornerSubPix half-size in px (None: :func:`subpix_window`);
     ``subpix``: its (iterations, eps)."""
-    obj = board_points(rows, cols, square).reshape(-1, 1, 3).astype(np.float64)
+    obj = object_points(rows, cols, square).reshape(-1, 1, 3)
     crit = (EPS_COUNT, *subpix)
     objs, imgs = [], []
     for g in images:
@@ -90,3 +101,36 @@ def intrinsics(K, xi, D) -> dict:
         "cy": float(K[1, 2]),
         **dict(zip(("k1", "k2", "p1", "p2"), (float(x) for x in D), strict=True)),
     }
+
+
+def main(argv=None) -> int:
+    """The peer process: read the images (grey), the whole pipeline, a JSON of the result
+    (used, rms, K, xi, D, the used views' corners)."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(description="OpenCV's omnidir calibration pipeline")
+    ap.add_argument("images", nargs="+")
+    ap.add_argument("--board", required=True, help="inner corners ROWSxCOLS")
+    ap.add_argument("--square", type=float, required=True)
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args(argv)
+    rows, cols = (int(v) for v in args.board.lower().split("x"))
+    gray = [cv2.imread(p, cv2.IMREAD_GRAYSCALE) for p in args.images]
+    r = calibrate_omnidir(gray, rows, cols, args.square, window=5, subpix=(30, 0.1))
+    out = {"found": r["found"], "used": r["used"], "rms": r["rms"]}
+    if r["used"]:
+        out.update(
+            K=r["K"].tolist(),
+            xi=r["xi"],
+            D=r["D"].tolist(),
+            corners=[c.tolist() for c in r["corners"]],
+        )
+    with open(args.out, "w") as f:
+        json.dump(out, f)
+    print(f"{r['used']} views used, rms {r['rms']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,25 +1,36 @@
 """Real cameras: OpenCV's omnidir pipeline and omnistereo's ``calibrate``, side by side.
 
-On each set in ``../shared/realdata`` (skipped cleanly when absent), in the same process on
-the same decoded images:
+On each set in ``../shared/realdata`` (skipped cleanly when absent), and on any folder given
+with ``--extra`` (e.g. small render sets), each tool **as a user runs it, as a process** on the
+same image files:
 
-* OpenCV: classic ``findChessboardCorners`` (adaptive threshold + normalize) on the raw
-  images, ``cornerSubPix`` 5 x 5, ``cv2.omnidir.calibrate`` (Mei + radtan, skew fixed);
-* omnistereo: :func:`calibrate.intrinsics.calibrate` (``--model auto``).
+* OpenCV: ``python benchmarks/_opencv_omnidir.py`` -- classic ``findChessboardCorners``
+  (adaptive threshold + normalize) on the raw images, ``cornerSubPix`` 5 x 5,
+  ``cv2.omnidir.calibrate`` (Mei + radtan, skew fixed); imports OpenCV and numpy only;
+* omnistereo: ``python -m omnistereo.cli calibrate IMAGES --board .. --square .. --out ..``
+  (``--model auto``), start-up and imports included.
 
-Printed per set and tool: boards found / views used, rms, xi, centre, time; then the time
-ratio and the rms of *our exported intrinsics on OpenCV's own corners* (poses refitted)
-against OpenCV's own optimum there. The goals (issue 17): time ratio <= 2, views used >=
-OpenCV's, rms <= OpenCV's, the ratio on OpenCV's corners <= 1.25.
+Printed per set and tool: views used, rms, wall and CPU time (user + system of the process,
+best of ``--repeat``); then the CPU-time ratio (ours / OpenCV's) against the goal (<= 2, and
+<= 1 where the set has >= 15 images), and the rms of *our exported intrinsics on OpenCV's own
+corners* (poses refitted) against OpenCV's own optimum there (goal <= 1.25).
 
-Run: ``.venv/bin/python benchmarks/bench_calibrate_real.py [--root DIR] [--repeat N]``.
+:func:`compare` runs both pipelines in one process (the test suite's check of the goals on
+the views and the rms).
+
+Run: ``.venv/bin/python benchmarks/bench_calibrate_real.py [--root DIR] [--repeat N]
+[--extra DIR ROWSxCOLS SQUARE ...]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import resource
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -28,7 +39,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._opencv_omnidir import calibrate_omnidir
+from benchmarks._opencv_omnidir import calibrate_omnidir, intrinsics
 from calibrate.intrinsics import _pose_rms, _poses, board_points, calibrate
 
 
@@ -122,39 +133,112 @@ def compare(gray, rows, cols, square, names=None, repeat=1):
     }
 
 
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_process(cmd) -> tuple[float, float]:
+    """(wall s, CPU s: user + system) of one process run to completion (stdout discarded)."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=REPO, env=env)
+    t1 = time.perf_counter()
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return t1 - t0, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def compare_processes(paths, rows, cols, square, repeat=1) -> dict:
+    """Both tools as processes on the same files (best of ``repeat``, runs interleaved); the
+    numbers of their outputs."""
+    paths = [str(p) for p in paths]
+    board = ["--board", f"{rows}x{cols}", "--square", str(square)]
+    with tempfile.TemporaryDirectory() as tmp:
+        ours_out, cv_out = Path(tmp) / "calib.json", Path(tmp) / "opencv.json"
+        ours_cmd = [sys.executable, "-m", "omnistereo.cli", "calibrate", *paths, *board]
+        cv_cmd = [sys.executable, str(REPO / "benchmarks" / "_opencv_omnidir.py"), *paths]
+        t_us, t_cv = [], []
+        for _ in range(repeat):
+            t_cv.append(run_process([*cv_cmd, *board, "--out", str(cv_out)]))
+            ours_out.unlink(missing_ok=True)
+            t_us.append(run_process([*ours_cmd, "--out", str(ours_out)]))
+        ours, ocv = json.loads(ours_out.read_text()), json.loads(cv_out.read_text())
+    cpu_us, cpu_cv = min(c for _, c in t_us), min(c for _, c in t_cv)
+    out = {
+        "n": len(paths),
+        "opencv": dict(ocv, wall=min(w for w, _ in t_cv), cpu=cpu_cv),
+        "omnistereo": {
+            "used": len(ours["views"]),
+            "rms": ours["rms_px"],
+            "model": ours["model"],
+            "not_determined": (ours.get("not_determined") or {}).get("params", []),
+            "wall": min(w for w, _ in t_us),
+            "cpu": cpu_us,
+            "camera": ours["camera"],
+        },
+        "cpu_ratio": cpu_us / cpu_cv,
+        "goal": 1.0 if len(paths) >= 15 else 2.0,
+    }
+    if ocv["used"]:
+        size = tuple(ours["size"])
+        corners = [np.asarray(c, dtype=float) for c in ocv["corners"]]
+        mine = {
+            k: ours["camera"][k] for k in ("xi", "fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2")
+        }
+        theirs = intrinsics(np.asarray(ocv["K"]), ocv["xi"], np.asarray(ocv["D"]))
+        out["ours_on_opencv_corners"] = rms_on_corners(mine, corners, rows, cols, square, size)
+        out["opencv_on_opencv_corners"] = rms_on_corners(theirs, corners, rows, cols, square, size)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=default_root(), help="folder of the real sets")
     ap.add_argument("--repeat", type=int, default=1, help="best of N timings")
     ap.add_argument("--sets", nargs="*", default=list(SETS), choices=list(SETS))
+    ap.add_argument(
+        "--extra",
+        nargs=3,
+        action="append",
+        default=[],
+        metavar=("DIR", "ROWSxCOLS", "SQUARE"),
+        help="also a folder of *.png/*.jpg images of a ROWSxCOLS board (e.g. renders)",
+    )
     args = ap.parse_args(argv)
+    todo = []
     for name in args.sets:
         s = load_set(args.root, name)
         if s is None:
             print(f"{name}: not in {args.root} (skipped)")
             continue
-        paths, gray, rows, cols, square = s
-        r = compare(gray, rows, cols, square, [str(p) for p in paths], args.repeat)
+        todo.append((name, s[0], *s[2:]))
+    for d, board, square in args.extra:
+        rows, cols = (int(v) for v in board.lower().split("x"))
+        paths = sorted(p for p in Path(d).iterdir() if p.suffix.lower() in (".png", ".jpg"))
+        todo.append((d, paths, rows, cols, float(square)))
+    worst = 0.0
+    for name, paths, rows, cols, square in todo:
+        r = compare_processes(paths, rows, cols, square, args.repeat)
         o, u = r["opencv"], r["omnistereo"]
-        K = o["K"]
-        print(f"{name}: {len(gray)} images {gray[0].shape[1]}x{gray[0].shape[0]}, {rows}x{cols}")
+        print(f"{name}: {r['n']} images, {rows}x{cols}")
         print(
-            f"  OpenCV    : found {o['found']:2d} used {o['used']:2d}  rms {o['rms']:.4f} px  "
-            f"xi {o['xi']:.4f}  centre ({K[0, 2]:.1f}, {K[1, 2]:.1f})  {o['time']:.2f} s "
-            f"(cpu {o['cpu']:.2f} s)"
+            f"  OpenCV    : found {o['found']:2d} used {o['used']:2d}  rms {o['rms'] or 0:.4f} px"
+            f"  {o['wall']:.2f} s wall, {o['cpu']:.2f} s CPU (process)"
         )
+        nd = f", not determined: {', '.join(u['not_determined'])}" if u["not_determined"] else ""
         print(
-            f"  omnistereo: found {u['found']:2d} used {u['used']:2d}  rms {u['rms']:.4f} px  "
-            f"xi {u['xi']:.4f}  centre ({u['centre'][0]:.1f}, {u['centre'][1]:.1f})  "
-            f"{u['time']:.2f} s (cpu {u['cpu']:.2f} s)  model {u['model']}"
+            f"  omnistereo: used {u['used']:2d}          rms {u['rms']:.4f} px"
+            f"  {u['wall']:.2f} s wall, {u['cpu']:.2f} s CPU (process), model {u['model']}{nd}"
         )
-        print(
-            f"  time ratio {r['time_ratio']:.2f} (cpu {r['cpu_ratio']:.2f}, {os.cpu_count()} "
-            f"cores, load {os.getloadavg()[0]:.1f}); on OpenCV's corners: ours "
-            f"{r['ours_on_opencv_corners']:.4f} px vs OpenCV's optimum "
-            f"{r['opencv_on_opencv_corners']:.4f} px "
-            f"({r['ours_on_opencv_corners'] / r['opencv_on_opencv_corners']:.3f}x)"
+        line = (
+            f"  CPU time ratio {r['cpu_ratio']:.2f} (goal <= {r['goal']:g}: "
+            f"{'met' if r['cpu_ratio'] <= r['goal'] else 'NOT met'}; {os.cpu_count()} cores, "
+            f"load {os.getloadavg()[0]:.1f})"
         )
+        if "ours_on_opencv_corners" in r:
+            a, b = r["ours_on_opencv_corners"], r["opencv_on_opencv_corners"]
+            line += f"; on OpenCV's corners ours {a:.4f} px vs its optimum {b:.4f} ({a / b:.3f}x)"
+        print(line)
+        worst = max(worst, r["cpu_ratio"] / r["goal"])
     return 0
 
 

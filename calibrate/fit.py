@@ -119,11 +119,10 @@ def rotations(rv) -> np.ndarray:
 
 def _skew(rv) -> np.ndarray:
     """The cross-product matrices ``[v]_x`` of vectors (n, 3) -> (n, 3, 3)."""
-    z = np.zeros(len(rv))
-    x, y, w = rv[:, 0], rv[:, 1], rv[:, 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2
-    )
+    K = np.zeros((len(rv), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -rv[:, 2], rv[:, 1], -rv[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = rv[:, 2], -rv[:, 1], rv[:, 0]
+    return K
 
 
 def board_points_in_cameras(poses, obj) -> np.ndarray:
@@ -493,9 +492,11 @@ MODEL_TEST_P = 1e-3
 #: The chi-square test's noise model is independent corner noise; the corner detector's own
 #: bias is not (systematic over the image, 0.01 px levels on renders), so the test alone, and
 #: even held-out views, call a richer model needed where it only fits that bias -- and let
-#: xi trade with k1. Measured here: renders of ideal cameras gain at most 0.0032 px on
-#: held-out views from distortion terms; real-style sets with distortion 0.007-0.2 px.
-PRACTICAL_PX = 0.005
+#: xi trade with k1. Measured here (docs/calibrate.md): renders of cameras without
+#: distortion gain up to 0.0069 px on held-out views from distortion terms (400 px, 70 deg);
+#: real-style sets with k1 = -0.02 to -0.08 gain 0.02-0.24 px. Tangential terms of 2e-4
+#: gain 0.007 px: below the floor, not kept (the fit without them is 0.001 px worse).
+PRACTICAL_PX = 0.01
 
 
 def chi2_quantile(dof: int, p: float) -> float:

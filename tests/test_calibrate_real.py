@@ -190,7 +190,7 @@ def test_calibrate_real_style_set_cli(tmp_path, para_set):
         np.zeros(3),
         np.zeros(3),
         K,
-        c["xi"],
+        c["opencv_omnidir"]["xi"],
         np.array([c["opencv_omnidir"]["D"]]),
     )
     np.testing.assert_allclose(

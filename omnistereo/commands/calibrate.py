@@ -27,7 +27,7 @@ def add_parser(sub) -> None:
         help="ideal: xi, gamma, centre; mei: + fx != fy, k1, k2; mei-radtan: + p1, p2 "
         "(default auto: every model fitted, each from the simpler one's optimum; the "
         "simplest kept unless a richer one fits better beyond chance, chi-square p = 1e-3, "
-        "and predicts held-out views better by > 0.005 px; see docs/calibrate.md)",
+        "and predicts held-out views better by > 0.01 px; see docs/calibrate.md)",
     )
     c.add_argument("--center", help="mirror circle centre X,Y in pixels (default: found)")
     c.add_argument("--radius", type=float, help="mirror circle radius, pixels (default: found)")
