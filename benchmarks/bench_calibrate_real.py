@@ -215,7 +215,6 @@ def main(argv=None) -> int:
         rows, cols = (int(v) for v in board.lower().split("x"))
         paths = sorted(p for p in Path(d).iterdir() if p.suffix.lower() in (".png", ".jpg"))
         todo.append((d, paths, rows, cols, float(square)))
-    worst = 0.0
     for name, paths, rows, cols, square in todo:
         r = compare_processes(paths, rows, cols, square, args.repeat)
         o, u = r["opencv"], r["omnistereo"]
@@ -238,7 +237,6 @@ def main(argv=None) -> int:
             a, b = r["ours_on_opencv_corners"], r["opencv_on_opencv_corners"]
             line += f"; on OpenCV's corners ours {a:.4f} px vs its optimum {b:.4f} ({a / b:.3f}x)"
         print(line)
-        worst = max(worst, r["cpu_ratio"] / r["goal"])
     return 0
 
 

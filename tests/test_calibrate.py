@@ -184,10 +184,15 @@ def test_evaluate_closes_the_loop_on_the_example_room(tmp_path, variant):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("eps", "fov", "seed"), [(1.8, 50.0, 3), (2.2, 60.0, 7)])
-def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed):
-    """12 rendered views around the camera; goals: eps and f within 0.5 %, centre 0.3 px.
-    Measured: eps 0.02-0.03 %, f 0.03 %, centre 0.02-0.08 px, RMS 0.023 px."""
+@pytest.mark.parametrize(
+    ("eps", "fov", "seed", "size", "spp"),
+    [(1.8, 50.0, 3, 600, 32), (2.2, 60.0, 7, 400, 16), (1.4, 70.0, 5, 400, 16)],
+)
+def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed, size, spp):
+    """12 rendered views around the camera, ``--model auto``; goals: eps and f within 0.5 %,
+    centre 0.3 px, the ideal model kept (the distortion terms fit the corner detector's bias
+    there: on the 1.4 / 70 deg set they cut the held-out rms by 0.0069 px, the chi-square
+    test alone keeps them, and eps then misses by 12 %). Measured: eps 0.003-0.06 %."""
     import cv2
 
     from omnistereo.cli import main
@@ -202,6 +207,7 @@ def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed):
                     axis=[0, 0, 1],
                     eccentricity=eps,
                     perspective_fov_deg=fov,
+                    image_size=size,
                 ),
                 dict(
                     CAM,
@@ -210,6 +216,7 @@ def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed):
                     axis=[0, 0, 1],
                     eccentricity=eps,
                     perspective_fov_deg=fov,
+                    image_size=size,
                 ),
             ]
         }
@@ -231,7 +238,7 @@ def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed):
             tuple(-d + rng.normal(0, 0.2, 3)),
             tuple(rng.normal(0, 1, 3)),
         )
-        img = to_png8(render_camera(e, [b], mode="analytic", spp=32, seed=k).image)
+        img = to_png8(render_camera(e, [b], mode="analytic", spp=spp, seed=k).image)
         paths.append(tmp_path / f"v{k}.png")
         cv2.imwrite(str(paths[-1]), img)
     out = tmp_path / "calib.json"
@@ -245,6 +252,7 @@ def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed):
     assert len(c["views"]) >= 10 and c["rms_px"] < 0.1
     assert set(c["std"]) >= {"xi", "gamma", "cx", "cy", "eccentricity", "f"}
     assert set(c["opencv_omnidir"]) == {"K", "xi", "D", "image_size"}
-    assert c["model"] == "ideal"  # a square render whose rim is the inscribed circle
+    assert c["model"] == "ideal" and c["model_choice"]["chosen"] == "ideal"
+    assert c["not_determined"] is None
     assert c["views"][0]["image"] == str(paths[0]) and len(c["views"][0]["corners"]) == 70
     assert c["xi"] == pytest.approx(cam.xi, rel=0.005)
