@@ -515,8 +515,9 @@ def nested_fits(sol, obj, obs, model):
     next) on the same corners, each started from the previous model's optimum (the richer
     model's extra parameters zero), so that none ends above its submodel's cost (LM accepts
     only steps that lower it). ``sol``: a fit of ``model`` reached otherwise (the pipeline's);
-    kept where its cost is lower. ``ideal`` starts from ``sol``'s intrinsics without
-    distortion. Returns {model: LMResult}."""
+    kept where its cost is lower, and without the refit where it is already no worse than
+    its submodel's. ``ideal`` starts from ``sol``'s intrinsics without distortion. Returns
+    {model: LMResult}."""
     n_i = len(PARAMS[model])
     poses = sol.x[n_i:]
     intr = intrinsics_of(sol.x, model)
@@ -528,9 +529,12 @@ def nested_fits(sol, obj, obs, model):
         else:
             start = intrinsics_of(out[prev].x, prev)
             poses = out[prev].x[len(PARAMS[prev]) :]
-        fit = _adjust(obj, obs, np.concatenate([params_of(start, m), poses]), m)
-        if m == model and sol.cost < fit.cost:
-            fit = sol
+        if m == model and prev is not None and sol.cost <= out[prev].cost:
+            fit = sol  # already no worse than its submodel: no refit needed
+        else:
+            fit = _adjust(obj, obs, np.concatenate([params_of(start, m), poses]), m)
+            if m == model and sol.cost < fit.cost:
+                fit = sol
         if prev is not None and fit.cost > out[prev].cost:  # cannot happen (see above)
             raise AssertionError(f"{m} ended above {prev}'s cost")
         out[m] = fit

@@ -247,12 +247,15 @@ def calibrate(
     sol, ids = _reject(sol, obj, dets, ids, model, rejected, names)
     # the xi - focal - k1 valley is flat: a fit that wandered along it while other views
     # were in play can stall there; a fresh start on the final corners, keep the better
-    try:
-        fresh, ids2 = _fit(start, size, [dets[i] for i in ids], ids, obj, model)
-        if ids2 == ids and fresh.cost < sol.cost:
-            sol = fresh
-    except InputError:
-        pass
+    # (``auto``: the nested fits below are such fresh starts, through the simpler models;
+    # measured on both real sets and seven synthetic ones: the same result, 0.15 s less)
+    if not auto:
+        try:
+            fresh, ids2 = _fit(start, size, [dets[i] for i in ids], ids, obj, model)
+            if ids2 == ids and fresh.cost < sol.cost:
+                sol = fresh
+        except InputError:
+            pass
     # every model nested in the one fitted, each from its submodel's optimum: none ends
     # above its submodel's cost; ``auto`` keeps the simplest one not beaten in practice
     obs = [dets[i] for i in ids]
