@@ -256,5 +256,7 @@ def test_calibrate_recovers_known_intrinsics(tmp_path, variant, eps, fov, seed, 
     assert set(c["opencv_omnidir"]) == {"K", "xi", "D", "image_size"}
     assert c["model"] == "ideal" and c["model_choice"]["chosen"] == "ideal"
     assert c["not_determined"] is None
-    assert c["views"][0]["image"] == str(paths[0]) and len(c["views"][0]["corners"]) == 70
+    left_out = {r["image"] for r in c["views_rejected"]}
+    assert [v["image"] for v in c["views"]] == [str(p) for p in paths if str(p) not in left_out]
+    assert len(c["views"][0]["corners"]) == 70
     assert c["xi"] == pytest.approx(cam.xi, rel=0.005)
