@@ -27,11 +27,15 @@ Images may have any size. The pipeline:
    through the model and its pose (:func:`calibrate.corners.find_board_on_plane`), those
    corners kept unless they fit clearly worse than the present ones (:func:`_better`); refit.
    Views that do not fit (rms above ``max(0.1 px, 4 x median)``) are dropped one at a time
-   and listed. ``auto``: the fit runs with ``mei-radtan``, then the simplest model whose
-   residual is not worse beyond its noise is kept (:func:`_simplest_model`).
+   and listed. Then every model up to the one fitted, in order, each from the previous
+   one's optimum (:func:`calibrate.fit.nested_fits`: none ends above its submodel);
+   ``auto`` (fitted as ``mei-radtan``) keeps the simplest that no richer one beats beyond
+   chance and on held-out views by a practical amount (:func:`calibrate.fit.select_model`;
+   docs/calibrate.md). A repeated image is used once (listed, warned).
 4. Uncertainty: the covariance ``sigma^2 (J^T J)^+`` at the optimum (``sigma^2`` the residual
    variance), propagated to ``eps`` and ``f`` by the delta method. A centre known to worse
-   than :data:`CENTRE_WARN_PX` is reported as poorly determined.
+   than :data:`CENTRE_WARN_PX` is reported as poorly determined; where xi and k1 trade
+   (:data:`calibrate.result.XI_K1_CORR`) xi, eps, f and k1 are reported not determined.
 """
 
 from __future__ import annotations
