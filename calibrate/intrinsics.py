@@ -27,11 +27,15 @@ Images may have any size. The pipeline:
    through the model and its pose (:func:`calibrate.corners.find_board_on_plane`), those
    corners kept unless they fit clearly worse than the present ones (:func:`_better`); refit.
    Views that do not fit (rms above ``max(0.1 px, 4 x median)``) are dropped one at a time
-   and listed. ``auto``: the fit runs with ``mei-radtan``, then the simplest model whose
-   residual is not worse beyond its noise is kept (:func:`_simplest_model`).
+   and listed. Then every model up to the one fitted, in order, each from the previous
+   one's optimum (:func:`calibrate.fit.nested_fits`: none ends above its submodel);
+   ``auto`` (fitted as ``mei-radtan``) keeps the simplest that no richer one beats beyond
+   chance and on held-out views by a practical amount (:func:`calibrate.fit.select_model`;
+   docs/calibrate.md). A repeated image is used once (listed, warned).
 4. Uncertainty: the covariance ``sigma^2 (J^T J)^+`` at the optimum (``sigma^2`` the residual
    variance), propagated to ``eps`` and ``f`` by the delta method. A centre known to worse
-   than :data:`CENTRE_WARN_PX` is reported as poorly determined.
+   than :data:`CENTRE_WARN_PX` is reported as poorly determined; where xi and k1 trade
+   (:data:`calibrate.result.XI_K1_CORR`) xi, eps, f and k1 are reported not determined.
 """
 
 from __future__ import annotations
@@ -63,13 +67,14 @@ from calibrate.fit import (
     _init_pose,
     _per_view,
     _pose_rms,
-    _simplest_model,
     _start_vector,
     _view_rms,
     board_points,
     choose_model,
     fitted_camera,
     intrinsics_of,
+    nested_fits,
+    select_model,
 )
 
 # MODELS, _poses, CENTRE_WARN_PX: re-exported (callers imported them from here before the
@@ -124,6 +129,23 @@ def calibrate(
     size = (W, H)
     check_board(rows, cols, square)
     _check_views(gray, names, center, radius)
+    # an image given twice (byte-identical pixels) is one view: used once, said so
+    same = _duplicates(gray)
+    warnings = [f"{names[i]}: the same image as {names[j]}; used once" for i, j in same.items()]
+    if same:
+        keep = [i for i in range(len(gray)) if i not in same]
+        duplicates = [
+            {"image": names[i], "rms_px": None, "reason": f"the same image as {names[j]}"}
+            for i, j in same.items()
+        ]
+        gray, names = [gray[i] for i in keep], [names[i] for i in keep]
+        if len(gray) < MIN_VIEWS:
+            raise InputError(
+                f"need at least {MIN_VIEWS} different images; {len(gray)} after "
+                f"{len(same)} repeated one(s)"
+            )
+    else:
+        duplicates = []
     rim = find_rim(gray, center, radius)
     auto = model == "auto" and not radial
     model = "mei" if radial and model == "auto" else choose_model(model)
@@ -229,15 +251,26 @@ def calibrate(
     sol, ids = _reject(sol, obj, dets, ids, model, rejected, names)
     # the xi - focal - k1 valley is flat: a fit that wandered along it while other views
     # were in play can stall there; a fresh start on the final corners, keep the better
-    try:
-        fresh, ids2 = _fit(start, size, [dets[i] for i in ids], ids, obj, model)
-        if ids2 == ids and fresh.cost < sol.cost:
-            sol = fresh
-    except InputError:
-        pass
+    # (``auto``: the nested fits below are such fresh starts, through the simpler models;
+    # measured on both real sets and seven synthetic ones: the same result, 0.15 s less)
+    if not auto:
+        try:
+            fresh, ids2 = _fit(start, size, [dets[i] for i in ids], ids, obj, model)
+            if ids2 == ids and fresh.cost < sol.cost:
+                sol = fresh
+        except InputError:
+            pass
+    # every model nested in the one fitted, each from its submodel's optimum: none ends
+    # above its submodel's cost; ``auto`` keeps the simplest one not beaten in practice
+    obs = [dets[i] for i in ids]
+    fits = nested_fits(sol, obj, obs, model)
+    choice = None
     if auto:
-        model, sol = _simplest_model(sol, obj, dets, ids, model)
-    return _result(sol, ids, dets, obj, model, size, rim, rejected, names)
+        model, choice = select_model(fits, obj, obs)
+    sol = fits[model]
+    cal = _result(sol, ids, dets, obj, model, size, rim, rejected, names, choice, warnings)
+    cal.rejected.extend(duplicates)
+    return cal
 
 
 def _plane_corners(item, args):
@@ -293,23 +326,30 @@ def _search_missing(item, args):
 
 
 def _check_views(gray, names, center, radius):
-    """Refused before any work: an image smaller than a board can be seen in, the same image
-    twice (one view counted as many), a mirror circle outside the frame."""
-    import hashlib
-
+    """Refused before any work: an image smaller than a board can be seen in, a mirror
+    circle outside the frame."""
     H, W = gray[0].shape
     if min(W, H) < MIN_SIDE:
         raise InputError(f"images are {W}x{H}: at least {MIN_SIDE} px a side needed")
-    seen = {}
-    for g, n in zip(gray, names, strict=True):
-        h = hashlib.sha256(np.ascontiguousarray(g).tobytes()).digest()
-        if h in seen:
-            raise InputError(f"{n}: the same image as {seen[h]} (each view once)")
-        seen[h] = n
     if center is not None and not (0 <= center[0] <= W - 1 and 0 <= center[1] <= H - 1):
         raise InputError(f"--center ({center[0]:g}, {center[1]:g}) is outside the {W}x{H} image")
     if radius is not None and not (0 < radius <= math.hypot(W, H)):
         raise InputError(f"--radius {radius:g} px does not fit a {W}x{H} image")
+
+
+def _duplicates(gray) -> dict:
+    """Images whose pixels repeat an earlier one's: {index: index of its first copy} (one
+    view counted twice would weigh it double and fake the fit's confidence)."""
+    import hashlib
+
+    seen, same = {}, {}
+    for k, g in enumerate(gray):
+        h = hashlib.sha256(np.ascontiguousarray(g).tobytes()).digest()
+        if h in seen:
+            same[k] = seen[h]
+        else:
+            seen[h] = k
+    return same
 
 
 def _each(items, fn, *args):
