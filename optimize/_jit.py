@@ -362,9 +362,10 @@ def _av_f(M, g, nc, u0, u1, u2):
 
 
 @_jit
-def all_views(D, G, seen, lattice, steps, n_starts, max_cond, out):
+def all_views(D, G, seen, lattice, steps, n_starts, max_cond, weighted, out):
     """E_av at every point (``multi.all_views_from_rays``, the numpy reference): D (N, n, 3),
-    G (N, n), seen (N, n) bool, lattice (L, 3) -> out (n,)."""
+    G (N, n), seen (N, n) bool, lattice (L, 3), weighted: rays weighted by
+    ``multi.ray_weights`` (else alike) -> out (n,)."""
     N, n = G.shape
     L = lattice.shape[0]
     M = np.empty((N, 3, 3))
@@ -377,14 +378,22 @@ def all_views(D, G, seen, lattice, steps, n_starts, max_cond, out):
     for p in range(n):
         nc = 0
         A[:] = 0.0
+        gmin = _INF
+        for i in range(N):
+            if seen[i, p] and G[i, p] > 0.0 and G[i, p] < gmin:
+                gmin = G[i, p]
         for i in range(N):
             if seen[i, p]:
+                gi = G[i, p] if G[i, p] < _INF else 0.0
+                wt = 1.0
+                if weighted:
+                    wt = (gmin / gi) ** 2 if gi > 0.0 and gmin < _INF else 0.0
                 for a in range(3):
                     for b in range(3):
-                        q = (1.0 if a == b else 0.0) - D[i, p, a] * D[i, p, b]
+                        q = ((1.0 if a == b else 0.0) - D[i, p, a] * D[i, p, b]) * wt
                         Q[nc, a, b] = q
                         A[a, b] += q
-                g[nc] = G[i, p] if G[i, p] < _INF else 0.0
+                g[nc] = gi
                 nc += 1
         if nc < 2:
             out[p] = _INF

@@ -128,11 +128,13 @@ def _hemisphere(n: int) -> np.ndarray:
     return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
 
 
-def all_views_from_rays(D, G, seen):
-    """E_av from rays: ``D`` (N, ..., 3) unit rays camera -> point, ``G`` (N, ...) =
-    |OP| / sqrt(R), ``seen`` (N, ...) bool. Returns (...) float, ``inf`` where fewer than two
-    cameras see the point or their rays are (near) parallel (``A``'s condition number at or
-    above ``1 / MIN_SIN``, the rule of :func:`scenes.triangulation.midpoint_many`).
+def all_views_from_rays(D, G, seen, weighted: bool = True):
+    """E of the (weighted) least-squares point of the rays alone: ``D`` (N, ..., 3) unit rays
+    camera -> point, ``G`` (N, ...) = |OP| / sqrt(R), ``seen`` (N, ...) bool; ``weighted``:
+    inverse-variance weights (:func:`ray_weights`), else every ray alike (the unweighted
+    N-view mid-point). Returns (...) float, ``inf`` where fewer than two cameras see the
+    point or their rays are (near) parallel (``A``'s condition number at or above
+    ``1 / MIN_SIN``, the rule of :func:`scenes.triangulation.midpoint_many`).
 
     The compiled kernel (``_jit.all_views``) when available, else
     :func:`all_views_from_rays_numpy` (the reference it is tested against)."""
@@ -141,7 +143,7 @@ def all_views_from_rays(D, G, seen):
     n = math.prod(lead)
     kernel = kernels.get("all_views", numpy_seconds=2e-5 * n * D.shape[0])
     if kernel is None:
-        return all_views_from_rays_numpy(D, G, seen)
+        return all_views_from_rays_numpy(D, G, seen, weighted)
     out = np.empty(n)
     N = D.shape[0]
     kernel(
@@ -152,18 +154,55 @@ def all_views_from_rays(D, G, seen):
         ASCENT_STEPS,
         LATTICE_STARTS,
         1.0 / MIN_SIN,
+        bool(weighted),
         out,
     )
     return out.reshape(lead)
 
 
-def all_views_from_rays_numpy(D, G, seen):
+def best_pair_from_rays(D, G, seen):
+    """Best-pair E (Theorem 2, :func:`optimize.general._pair_e`) from the same rays as
+    :func:`all_views_from_rays`: (...) float."""
+    from optimize.general import _pair_e
+
+    D = np.asarray(D, dtype=float)
+    G = np.where(np.asarray(seen, dtype=bool), np.asarray(G, dtype=float), np.inf)
+    best = np.full(D.shape[1:-1], np.inf)
+    for i, j in pairs_of(D.shape[0]):
+        c = np.einsum("...k,...k->...", D[i], D[j])
+        best = np.minimum(best, _pair_e(G[i], G[j], c))
+    return best
+
+
+def fused_from_rays(D, G, seen):
+    """The all-views fusion's E from rays: the smaller of the weighted least-squares
+    point's E and the best pair's (see the module text), (...) float."""
+    return np.minimum(all_views_from_rays(D, G, seen), best_pair_from_rays(D, G, seen))
+
+
+def ray_weights(G, seen) -> np.ndarray:
+    """(N, ...) inverse-variance weights of the rays, ``1 / G_i^2`` relative to the best ray
+    seen (1 for it; 0 for rays not seen): ``G_i = |O_i P| / sqrt(R_i)`` is how far one pixel
+    of detection error moves ray ``i`` at the point, in any direction, so its variance there
+    is ``G_i^2`` per px^2 (the error model's per-ray covariance, isotropic about the ray)."""
+    G = np.asarray(G, dtype=float)
+    seen = np.asarray(seen, dtype=bool) & np.isfinite(G) & (G > 0)
+    g = np.where(seen, G, np.inf)
+    gmin = g.min(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = np.where(seen, (gmin / np.where(seen, g, 1.0)) ** 2, 0.0)
+    return np.nan_to_num(w, nan=0.0)
+
+
+def all_views_from_rays_numpy(D, G, seen, weighted: bool = True):
     """:func:`all_views_from_rays` in numpy (the reference, and the fallback)."""
     D = np.asarray(D, dtype=float)
     seen = np.asarray(seen, dtype=bool)
     g = np.where(seen, np.nan_to_num(G, posinf=0.0), 0.0)
     eye = np.eye(3)
+    wt = ray_weights(g, seen) if weighted else seen.astype(float)
     Q = np.where(seen[..., None, None], eye - D[..., :, None] * D[..., None, :], 0.0)
+    Q = Q * wt[..., None, None]
     A = Q.sum(axis=0)
     w, V = np.linalg.eigh(A)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -195,14 +234,103 @@ def all_views_from_rays_numpy(D, G, seen):
     return np.where(ok, best, np.inf)
 
 
-def all_view_errors(P, cams: CameraArrays, seen=None, dA: float = 1.0):
-    """All-views E at every point: ``(E (n,), seen (N, n))`` (``seen`` combined with each
-    camera's view)."""
+def view_rays(P, cams: CameraArrays, seen=None):
+    """The rays of every camera to the points: ``(D (N, n, 3), G (N, n), seen (N, n))``
+    (``seen`` combined with each camera's view)."""
     P = np.asarray(P, dtype=float)
     (dx, dy, dz), G, ok = ray_terms(P[:, 0], P[:, 1], P[:, 2], cams)
     seen = ok if seen is None else (ok & np.asarray(seen, dtype=bool))
     D = np.nan_to_num(np.stack([dx, dy, dz], axis=-1), nan=0.0)
-    return math.sqrt(dA) * all_views_from_rays(D, G, seen), seen
+    return D, G, seen
+
+
+def all_view_errors(P, cams: CameraArrays, seen=None, dA: float = 1.0, parts: bool = False):
+    """All-views E at every point: ``(E (n,), seen (N, n))`` (``seen`` combined with each
+    camera's view). ``parts``: also a dict of the weighted least-squares point's E
+    (``"weighted"``), the best pair's (``"best_pair"``) and where the pair is taken
+    (``"use_pair"``: its E is lower)."""
+    D, G, seen = view_rays(P, cams, seen)
+    s = math.sqrt(dA)
+    E_w = s * all_views_from_rays(D, G, seen)
+    E_bp = s * best_pair_from_rays(D, G, seen)
+    E = np.minimum(E_w, E_bp)
+    if parts:
+        return E, seen, {"weighted": E_w, "best_pair": E_bp, "use_pair": E_bp < E_w}
+    return E, seen
+
+
+def fuse_rays(cams: CameraArrays, O, dirs, good):
+    """The all-views fusion's estimate from measured rays (what ``evaluate`` and
+    ``simulate`` run): the least-squares point, then the inverse-variance weighted one
+    (weights :func:`ray_weights` at the first estimate), then, where the best pair's E at
+    that estimate is below the weighted point's E, the mid-point of that pair instead.
+
+    Parameters
+    ----------
+    cams : CameraArrays, leading shape (N,)
+    O : (N, n, 3) float, ray origins, metres
+    dirs : (N, n, 3) float, ray directions (world)
+    good : (N, n) bool, the rays taking part
+
+    Returns
+    -------
+    P : (n, 3) float, metres (NaN where not ok)
+    ok : (n,) bool
+    pair : (n,) int, the index into :func:`pairs_of` of the pair used, -1 where the weighted
+        point is
+    """
+    from scenes.triangulation import midpoint, midpoint_many
+
+    O = np.asarray(O, dtype=float)
+    dirs = np.asarray(dirs, dtype=float)
+    good = np.asarray(good, dtype=bool)
+    # a measured ray was seen: no view test at the estimate (a point on the rim of a view,
+    # as the corners of a designed region are, falls outside it for half the estimates)
+    cams = unbounded_views(cams)
+    P0, ok0 = midpoint_many(O, dirs, good)
+    at = np.where(ok0[:, None], P0, 0.0)
+    D, G, seen = view_rays(at, cams, good)
+    P, ok = midpoint_many(O, dirs, good, ray_weights(G, seen))
+    ok &= ok0
+    at = np.where(ok[:, None], P, at)
+    D, G, seen = view_rays(at, cams, good)
+    E_w = all_views_from_rays(D, G, seen)
+    pairs = pairs_of(len(O))
+    G_in = np.where(seen, G, np.inf)
+    E_p = np.stack(
+        [
+            _pair_e_rays(G_in[i], G_in[j], np.einsum("nk,nk->n", D[i], D[j]))
+            for i, j in pairs
+        ]
+    )
+    win = np.argmin(E_p, axis=0)
+    use = (E_p[win, np.arange(len(win))] < E_w) & ok
+    pair = np.where(use, win, -1)
+    P = np.where(ok[:, None], P, np.nan)
+    for w, (i, j) in enumerate(pairs):
+        sel = pair == w
+        if sel.any():
+            Xi, oki, _ = midpoint(O[i][sel], dirs[i][sel], O[j][sel], dirs[j][sel])
+            P[sel] = Xi
+            ok[sel] = oki & good[i][sel] & good[j][sel]
+    return np.where(ok[:, None], P, np.nan), ok, pair
+
+
+def unbounded_views(cams: CameraArrays) -> CameraArrays:
+    """``cams`` with the designed cameras' views widened to every ray their mirror images
+    (``phi < pi``), for weighing rays that were measured (calibrated models keep theirs)."""
+    import dataclasses
+
+    if cams.models is not None:
+        return cams
+    wide = np.full(np.shape(cams.phi_max), math.pi - 1e-9)
+    return dataclasses.replace(cams, phi_max=wide)
+
+
+def _pair_e_rays(G1, G2, c):
+    from optimize.general import _pair_e
+
+    return _pair_e(G1, G2, c)
 
 
 def fused_errors(P, cams: CameraArrays, fusion: str = "best-pair", seen=None, dA: float = 1.0):
@@ -246,7 +374,7 @@ class SetObjective:
             return E
         D = np.moveaxis(self.ev.D[sets][:, :, cols], 1, 0)  # (N, s, m, 3)
         G = np.moveaxis(self.ev.G[sets][:, :, cols], 1, 0)
-        return all_views_from_rays(D, G, np.isfinite(G))
+        return fused_from_rays(D, G, np.isfinite(G))
 
     def _max(self, sets, cols) -> np.ndarray:
         per = len(cols) * sets.shape[1] * (9 if self.fusion == "all-views" else 1)

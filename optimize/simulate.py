@@ -246,10 +246,10 @@ def _table1(room, seed, step):
 def monte_carlo_n(cams, cam2worlds, P_world, fusion, noise="gauss", level=1.0, reps=10, seed=0):
     """:func:`monte_carlo` for N >= 2 cameras under a fusion of :mod:`optimize.multi`: each
     point by its best pair (the pair of smallest E at the point, as E_bp defines it;
-    mid-point) or by all the cameras that see it (least squares). Pixels are perturbed camera
-    by camera in the rig's order. Returns (mean_err, first_err) as :func:`monte_carlo`."""
-    from optimize.multi import best_pair_errors
-    from scenes.triangulation import midpoint_many
+    mid-point) or by all the cameras that see it (:func:`optimize.multi.fuse_rays`: inverse-
+    variance weighted least squares, or the best pair where its E at the estimate is lower).
+    Pixels are perturbed camera by camera in the rig's order. Returns (mean_err, first_err) as :func:`monte_carlo`."""
+    from optimize.multi import best_pair_errors, fuse_rays
 
     if noise not in ("gauss", "uniform"):
         raise InputError(f"unknown noise {noise!r} (gauss or uniform)")
@@ -283,7 +283,10 @@ def monte_carlo_n(cams, cam2worlds, P_world, fusion, noise="gauss", level=1.0, r
         X = np.full((len(P), 3), np.nan)
         valid = np.zeros(len(P), bool)
         if fusion == "all-views":
-            X, valid = midpoint_many(O, rays, good)
+            X, valid, _ = fuse_rays(arr, O, rays, good)
+            # a sample counts where every ray E counted kept its pixel (as a best pair's two
+            # rays must): a point on a view's rim loses that ray for half the samples
+            valid &= (good == vis).all(axis=0)
         else:
             for w, (i, j) in enumerate(pairs):
                 sel = win == w

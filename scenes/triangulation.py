@@ -97,8 +97,9 @@ def midpoint_jacobian(O1, d1, O2, d2):
     return J1, J2
 
 
-def midpoint_many(origins, dirs, mask=None):
-    """Least-squares point closest to N >= 2 rays (the N-view mid-point).
+def midpoint_many(origins, dirs, mask=None, weights=None):
+    """Least-squares point closest to N >= 2 rays (the N-view mid-point), each ray's squared
+    distance weighted by ``weights`` (N, ...) when given (e.g. inverse variances).
 
     Parameters
     ----------
@@ -121,6 +122,8 @@ def midpoint_many(origins, dirs, mask=None):
         mask = np.asarray(mask, dtype=bool)
         M = np.where(mask[..., None, None], np.nan_to_num(M), 0.0)
         O = np.where(mask[..., None], O, 0.0)
+    if weights is not None:
+        M = M * np.asarray(weights, dtype=float)[..., None, None]
     A = M.sum(axis=0)
     rhs = np.einsum("n...ij,n...j->...i", M, O)
     with np.errstate(invalid="ignore"):

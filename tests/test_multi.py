@@ -21,6 +21,8 @@ from optimize.multi import (
     all_views_from_rays,
     all_views_from_rays_numpy,
     best_pair_errors,
+    best_pair_from_rays,
+    fuse_rays,
     search_cameras,
 )
 from scenes.room import EXAMPLES, load_room, parse_room
@@ -41,7 +43,8 @@ def _points(rng, n=400):
 
 
 def _worst_by_sampling(P, cams, rng, directions=40000):
-    """max over sampled unit u of sum_i G_i |Q_i A^-1 u| (the definition, brute force)."""
+    """max over sampled unit u of sum_i G_i |w_i Q_i A^-1 u|, A = sum_i w_i Q_i, with the
+    inverse-variance weights w_i = 1 / G_i^2 (the definition, brute force)."""
     (dx, dy, dz), G, ok = ray_terms(P[:, 0], P[:, 1], P[:, 2], cams)
     D = np.stack([dx, dy, dz], axis=-1)
     u = rng.normal(size=(directions, 3))
@@ -52,6 +55,7 @@ def _worst_by_sampling(P, cams, rng, directions=40000):
         if s.sum() < 2:
             continue
         Q = np.eye(3) - D[s, p, :, None] * D[s, p, None, :]
+        Q = Q / G[s, p, None, None] ** 2
         Ai = np.linalg.inv(Q.sum(axis=0))
         out[p] = sum(
             g * np.linalg.norm(u @ (q @ Ai).T, axis=1) for g, q in zip(G[s, p], Q, strict=True)
@@ -95,7 +99,8 @@ def test_all_views_with_two_cameras_equals_theorem2(rng):
 def test_all_views_is_the_maximum_over_every_direction(rng, n):
     cams = _cams(rng, n)
     P = _points(rng, 150)
-    Eav, _ = all_view_errors(P, cams)
+    Eav, _, parts = all_view_errors(P, cams, parts=True)
+    Eav = parts["weighted"]
     brute = _worst_by_sampling(P, cams, rng)
     f = np.isfinite(Eav)
     assert f.sum() > 100
@@ -106,7 +111,8 @@ def test_all_views_is_the_maximum_over_every_direction(rng, n):
 
 def test_all_views_bounds_monte_carlo_triangulation(rng):
     """Turn every ray by its one-pixel angle (scaled down to the linear regime) in random
-    directions and triangulate by least squares: the error never exceeds E_av, and the
+    directions and fuse them as evaluate does (:func:`fuse_rays`: weighted least squares,
+    or the best pair where its E is lower): the error never exceeds the fused E, and the
     worst of the samples comes close to it."""
     cams = _cams(rng, 3)
     P = _points(rng, 30)
@@ -126,7 +132,9 @@ def test_all_views_bounds_monte_carlo_triangulation(rng):
         turn = rho[None, :, None] * (np.cos(t)[..., None] * e1 + np.sin(t)[..., None] * e2)
         dirs = d[None] + turn
         O = np.broadcast_to(cams.position[None], dirs.shape)
-        X, good = midpoint_many(np.moveaxis(O, 1, 0), np.moveaxis(dirs, 1, 0))
+        X, good, _ = fuse_rays(
+            cams, np.moveaxis(O, 1, 0), np.moveaxis(dirs, 1, 0), np.ones((3, trials), bool)
+        )
         assert good.all()
         worst[p] = np.linalg.norm(X - P[p], axis=1).max() / s
     f = worst > 0
@@ -176,9 +184,8 @@ def _exhaustive(cand, M, n, fusion):
     else:
         (dx, dy, dz), G, ok = ray_terms(M[:, 0], M[:, 1], M[:, 2], arr)
         D = np.stack([dx, dy, dz], axis=-1)[T]  # (t, n, m, 3)
-        E = all_views_from_rays_numpy(
-            np.moveaxis(D, 1, 0), G[T].swapaxes(0, 1), ok[T].swapaxes(0, 1)
-        )
+        args = (np.moveaxis(D, 1, 0), G[T].swapaxes(0, 1), ok[T].swapaxes(0, 1))
+        E = np.minimum(all_views_from_rays_numpy(*args), best_pair_from_rays(*args))
     v = E.max(axis=1)
     return float(v.min()), T[int(np.argmin(v))]
 
