@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from calibrate.corners import find_board_on_plane
-from calibrate.triangulate import backproject, triangulate_pair, triangulate_views
+from calibrate.triangulate import backproject, triangulate_pair
 from omnistereo.report import BOARD_COLUMNS, board_rows
 from optimize.error_model import CameraArrays, point_errors
 from render.engine import check_render_request, render_rig
@@ -169,11 +169,130 @@ def _sources(render_dir: Path, alone_dir: Path | None) -> dict:
     return out
 
 
+#: bootstrap resamples of the agreement's interval, and the interval's coverage
+BOOTSTRAP, CONFIDENCE = 2000, 0.95
+#: agreement is called weak when the interval's lower end is below this correlation
+WEAK_CORRELATION = 0.3
+
+
+def agreement(pred, err, det=None, seed: int = 0) -> dict:
+    """How well the predicted E (m/px) of corners ranks their measured 3-D errors (m):
+    Pearson's r with a percentile bootstrap interval (:data:`BOOTSTRAP` resamples of the
+    corners, seeded), the measured error per predicted metre (``error / E``: the pixels of
+    detection error the corner behaved as, median and 95th percentile), and, with ``det``
+    (per-corner detection error against the labels, px), r of ``E * det`` too: the
+    prediction once the detection error actually made is known. ``weak`` with the
+    reasons when the interval's lower end is below :data:`WEAK_CORRELATION`."""
+    pred, err = np.asarray(pred, float), np.asarray(err, float)
+    good = np.isfinite(pred) & np.isfinite(err)
+    out = {"n": int(good.sum())}
+    if good.sum() < 3:
+        out.update(weak=True, reasons=[f"{int(good.sum())} corners: too few to compare"])
+        return out
+    p, e = pred[good], err[good]
+    r = _corr(p, e)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, len(p), (BOOTSTRAP, len(p)))
+    rb = _corr_rows(p[idx], e[idx])
+    lo, hi = np.nanquantile(rb, [(1 - CONFIDENCE) / 2, (1 + CONFIDENCE) / 2])
+    ratio = e / p
+    out.update(
+        r=r,
+        interval=[float(lo), float(hi)],
+        confidence=CONFIDENCE,
+        error_per_E_px={
+            "median": float(np.median(ratio)),
+            "p95": float(np.quantile(ratio, 0.95)),
+        },
+        E_spread=float(p.std() / p.mean()),
+    )
+    if det is not None:
+        d = np.asarray(det, float)[good]
+        f = np.isfinite(d)
+        if f.sum() >= 3:
+            out["r_E_times_detection"] = _corr(p[f] * d[f], e[f])
+            out["r_detection"] = _corr(d[f], e[f])
+    reasons = []
+    if not (lo >= WEAK_CORRELATION):
+        if len(p) < 10:
+            reasons.append(f"{len(p)} corners: too few for a narrow interval")
+        if out["E_spread"] < 0.15:
+            reasons.append(
+                f"predicted E varies little over these corners ({100 * out['E_spread']:.0f}% "
+                "of its mean): the error's spread is the detection noise's, which E does not "
+                "predict corner by corner"
+            )
+        rd, red = out.get("r_detection"), out.get("r_E_times_detection")
+        if rd is not None and red is not None and red > r + 0.2:
+            reasons.append(
+                f"the detection error differs from corner to corner (r of E x detection "
+                f"error {red:.2f} against {r:.2f}): E assumes the same pixel error everywhere"
+            )
+        if not reasons:
+            reasons.append("no cause found among: few corners, flat E, uneven detection")
+    out["weak"] = bool(reasons)
+    if reasons:
+        out["reasons"] = reasons
+    return out
+
+
+def _corr(x, y) -> float:
+    if np.std(x) == 0 or np.std(y) == 0:
+        return float("nan")
+    return float(np.corrcoef(x, y)[0, 1])
+
+
+def _corr_rows(X, Y):
+    """Pearson r of each row pair, (b,)."""
+    X = X - X.mean(axis=1, keepdims=True)
+    Y = Y - Y.mean(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (X * Y).sum(1) / np.sqrt((X * X).sum(1) * (Y * Y).sum(1))
+
+
+def agreement_line(rep) -> str:
+    """One line: the overall agreement, its interval and the reasons when weak."""
+    a = rep["agreement"]["overall"]
+    if "r" not in a:
+        return "; ".join(a.get("reasons", ["none"]))
+    lo, hi = a["interval"]
+    s = (
+        f"r = {fmt(a['r'])} [{fmt(lo)}, {fmt(hi)}] ({100 * a['confidence']:.0f}% bootstrap, "
+        f"{a['n']} corners), error / E median {a['error_per_E_px']['median']:.3f} px"
+    )
+    if a.get("weak"):
+        s += "; weak: " + "; ".join(a["reasons"])
+    return s
+
+
+def agreement_report(points, noise_px: float, seed: int = 0) -> dict:
+    """:func:`agreement` of every corner and of each board's corners."""
+
+    def col(pts, k):
+        return np.array([np.nan if p.get(k) is None else p[k] for p in pts], dtype=float)
+
+    boards = {}
+    for name in dict.fromkeys(p["board"] for p in points):
+        pts = [p for p in points if p["board"] == name]
+        boards[name] = agreement(
+            col(pts, "predicted_E"), col(pts, "error_m"), col(pts, "detection_px"), seed
+        )
+    return {
+        "overall": agreement(
+            col(points, "predicted_E"), col(points, "error_m"), col(points, "detection_px"), seed
+        ),
+        "boards": boards,
+        "noise_px": noise_px,
+    }
+
+
 def _triangulate_board(cams, found, noise_px, rng, method, truth, arr):
     """One board's corners from every camera that found it: the best pair's point (the pair
-    of smallest predicted E at the all-views estimate) and the all-views least-squares
-    point, with the pairs' and all-views' predicted E at the true corners."""
-    from optimize.multi import all_view_errors
+    of smallest predicted E at the all-views estimate) and the all-views point
+    (:func:`optimize.multi.fuse_rays`: inverse-variance weighted least squares, or the best
+    pair where its E is lower), with the pairs' and all-views' predicted E at the true
+    corners."""
+    from optimize.multi import all_view_errors, fuse_rays, unbounded_views
 
     seen = [k for k, e in enumerate(cams) if found[e.name] is not None]
     rays = {}
@@ -186,9 +305,12 @@ def _triangulate_board(cams, found, noise_px, rng, method, truth, arr):
     O = np.stack([np.broadcast_to(rays[k][0], (n, 3)) for k in seen])
     D = np.stack([rays[k][1] for k in seen])
     ok_ray = np.stack([rays[k][2] for k in seen])
-    P_av, ok_av = triangulate_views(O, D, ok_ray)
     sub = arr.take(np.array(seen))
+    P_av, ok_av, _ = fuse_rays(sub, O, np.nan_to_num(D), ok_ray)
     E_av = all_view_errors(truth, sub)[0]
+    # ranking at the estimate: the rays were measured, so no view test there (a corner on
+    # a view's rim would lose its pair for half the estimates)
+    wide = unbounded_views(arr)
     pair_P, pair_ok, pair_pred, pair_rank = [], [], [], []
     pairs = [(a, b) for i, a in enumerate(seen) for b in seen[i + 1 :]]
     for a, b in pairs:
@@ -199,7 +321,7 @@ def _triangulate_board(cams, found, noise_px, rng, method, truth, arr):
         pair_pred.append(point_errors(truth, arr.take(a), arr.take(b)))
         # the choice a user can make without the truth: E at the all-views estimate
         at = np.where(ok_av[:, None], P_av, truth)
-        pair_rank.append(point_errors(at, arr.take(a), arr.take(b)))
+        pair_rank.append(point_errors(at, wide.take(a), wide.take(b)))
     if len(pairs) == 1:
         win = np.zeros(n, dtype=int)
     else:
@@ -246,6 +368,7 @@ def measure(
     for b in boards:
         found = {}
         det_err = []
+        det_cam = {}
         for e in cams:
             path, truth_uv = src[b.name][e.name]
             img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
@@ -256,6 +379,7 @@ def measure(
             if uv is not None:
                 truth = _obs_array(truth_uv)
                 det_err.append(np.linalg.norm(uv - truth, axis=1))
+                det_cam[e.name] = det_err[-1]
         det_err = np.concatenate(det_err) if det_err else np.array([])
         det_all.append(det_err)
         entry = {
@@ -267,6 +391,9 @@ def measure(
             t = _triangulate_board(cams, found, noise_px, rng, method, truth, arr)
             err = np.linalg.norm(t["P"] - truth, axis=1)
             err_av = np.linalg.norm(t["P_av"] - truth, axis=1)
+            sq = np.square(np.stack(list(det_cam.values())))  # rms over the cameras found it
+            with np.errstate(invalid="ignore", divide="ignore"):
+                det_pt = np.sqrt(np.nansum(sq, 0) / np.isfinite(sq).sum(0))
             for n, (r, c) in enumerate(b.corner_ids()):
                 if not t["ok"][n]:
                     continue
@@ -279,6 +406,7 @@ def measure(
                     "truth": truth[n].tolist(),
                     "predicted_E": float(e_) if np.isfinite(e_) else None,
                     "error_m": float(err[n]),
+                    "detection_px": float(det_pt[n]) if np.isfinite(det_pt[n]) else None,
                 }
                 if len(cams) > 2:
                     pt["cameras"] = t["cameras"]
@@ -306,6 +434,7 @@ def measure(
         "error_3d_m": _stats(err),
         "predicted_E_m_per_px": _stats(pred),
         "correlation_predicted_measured": corr,
+        "agreement": agreement_report(points, noise_px, seed),
         "boards": per_board,
         "points": points,
         "detection_ms_per_board_image": 1e3 * t_detect / max(1, n_det),
@@ -509,6 +638,8 @@ def _report_md(rep, boards, out: Path) -> None:
             f"| correlation of predicted E with measured error | "
             f"{fmt(rep['correlation_predicted_measured'])} |",
         ]
+        if "agreement" in rep:
+            lines.append(f"| agreement, predicted vs measured | {agreement_line(rep)} |")
     av = rep.get("error_3d_all_views_m", {})
     if av.get("n"):
         lines += [

@@ -298,10 +298,7 @@ def fuse_rays(cams: CameraArrays, O, dirs, good):
     pairs = pairs_of(len(O))
     G_in = np.where(seen, G, np.inf)
     E_p = np.stack(
-        [
-            _pair_e_rays(G_in[i], G_in[j], np.einsum("nk,nk->n", D[i], D[j]))
-            for i, j in pairs
-        ]
+        [_pair_e_rays(G_in[i], G_in[j], np.einsum("nk,nk->n", D[i], D[j])) for i, j in pairs]
     )
     win = np.argmin(E_p, axis=0)
     use = (E_p[win, np.arange(len(win))] < E_w) & ok

@@ -248,7 +248,8 @@ def monte_carlo_n(cams, cam2worlds, P_world, fusion, noise="gauss", level=1.0, r
     point by its best pair (the pair of smallest E at the point, as E_bp defines it;
     mid-point) or by all the cameras that see it (:func:`optimize.multi.fuse_rays`: inverse-
     variance weighted least squares, or the best pair where its E at the estimate is lower).
-    Pixels are perturbed camera by camera in the rig's order. Returns (mean_err, first_err) as :func:`monte_carlo`."""
+    Pixels are perturbed camera by camera in the rig's order. Returns (mean_err, first_err)
+    as :func:`monte_carlo`."""
     from optimize.multi import best_pair_errors, fuse_rays
 
     if noise not in ("gauss", "uniform"):

@@ -26,7 +26,6 @@ from optimize.multi import (
     search_cameras,
 )
 from scenes.room import EXAMPLES, load_room, parse_room
-from scenes.triangulation import midpoint_many
 from tests.tolerances import TOL
 
 

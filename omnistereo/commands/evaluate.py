@@ -77,12 +77,14 @@ def run(args) -> int:
             f"detection {d.get('mean', float('nan')):.4f} px mean, {d.get('max', 0):.4f} px max;"
             f" corr(E, error) = {pipeline.fmt(rep['correlation_predicted_measured'])}"
         )
+    if e.get("n"):
+        out.print(f"agreement of predicted E with measured error: {pipeline.agreement_line(rep)}")
     av = rep.get("error_3d_all_views_m", {})
     if av.get("n"):
         pairs = ", ".join(f"{k} {v}" for k, v in sorted(rep["best_pair_counts"].items()))
         out.print(
             f"{len(rep['cameras'])} cameras: above, each corner by its best pair ({pairs}); "
-            f"all views (least squares): mean {100 * av['mean']:.3f}, max {100 * av['max']:.3f} cm"
+            f"all views (weighted): mean {100 * av['mean']:.3f}, max {100 * av['max']:.3f} cm"
         )
     out.print(f"report: {args.out / 'report.html'} (and report.md, report.json, preview/)")
     return 0
