@@ -219,15 +219,33 @@ def design_auto(room, budget_m: float, fusion: str = "best-pair", **kw) -> Rig:
             if not tried:
                 raise
             break  # e.g. fewer feasible placements than n: the budget message says the rest
-        tried.append({"cameras": n, "E_w": rig.criterion["value"]})
+        tried.append(_marginal(tried, n, rig.criterion["value"]))
         if rig.criterion["value"] <= budget_m:
             rig.search["tried"] = tried
             return rig
     best = min(tried, key=lambda t: t["E_w"])
     raise InputError(
         f"no rig of 2..{tried[-1]['cameras']} cameras meets {100 * budget_m:g} cm/px "
-        f"(best: {100 * best['E_w']:.3f} cm/px with {best['cameras']})"
+        f"(best: {100 * best['E_w']:.3f} cm/px with {best['cameras']}; E_w by N: "
+        + ", ".join(f"{t['cameras']}: {100 * t['E_w']:.3f}" for t in tried)
+        + ")"
     )
+
+
+#: a camera whose marginal gain is below this fraction of E_w does not pay
+MARGINAL_PAYS = 0.02
+
+
+def _marginal(tried, n, value) -> dict:
+    """One row of ``--cameras auto``'s table: E_w with ``n`` cameras and what the n-th camera
+    gained over ``n - 1`` (m/px and relative; ``pays``: above :data:`MARGINAL_PAYS`)."""
+    row = {"cameras": n, "E_w": float(value)}
+    if tried:
+        prev = tried[-1]["E_w"]
+        row["gain_m"] = float(prev - value)
+        row["gain_rel"] = float((prev - value) / prev) if prev > 0 else 0.0
+        row["pays"] = bool(row["gain_rel"] >= MARGINAL_PAYS)
+    return row
 
 
 def design(room, method: str = "bisection", criterion: str = "E", **search_kw) -> Rig:

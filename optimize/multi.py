@@ -445,6 +445,54 @@ def refine(obj: SetObjective, S: np.ndarray, pool, max_rounds: int = 100):
     return S, value, rounds
 
 
+#: sets within this relative margin of the best value are equals (the spread tie-break;
+#: 0: exactly equal, as when one pair fixes the worst point of both)
+TIE_REL = 0.0
+
+
+def _min_gap(P, sets) -> np.ndarray:
+    """(s,) smallest distance between two cameras of each set."""
+    X = P[np.asarray(sets, dtype=int)]  # (s, N, 3)
+    d = np.linalg.norm(X[:, :, None] - X[:, None, :], axis=-1)
+    d[:, np.arange(X.shape[1]), np.arange(X.shape[1])] = np.inf
+    return d.min(axis=(1, 2))
+
+
+def prefer_spread(obj: SetObjective, P, S, value: float, pool, max_rounds: int = 20):
+    """Among the sets of equal worst error (within :data:`TIE_REL`) one single swap away,
+    move to the one whose closest two cameras are farthest apart, while that grows: the
+    worst point is often fixed by one pair, and the other cameras are then free; a camera
+    beside another adds nothing elsewhere. Returns (set, value, swaps)."""
+    pool = np.asarray(pool, dtype=int)
+    S = np.array(S, dtype=int)
+    bound = value * (1 + TIE_REL)
+    swaps = 0
+    for _ in range(max_rounds):
+        gap = _min_gap(P, S[None])[0]
+        best = (gap, None)
+        for p in range(len(S)):
+            trial = np.repeat(S[None], len(pool), axis=0)
+            trial[:, p] = pool
+            g = _min_gap(P, trial)
+            cand = np.nonzero((g > best[0] * (1 + 1e-12)) & ~_repeats(trial))[0]
+            if not len(cand):
+                continue
+            # the cheap test first: the worst points of the incumbent
+            o = obj.order
+            keep = cand[obj._max(trial[cand], o[:8]) <= bound]
+            if not len(keep):
+                continue
+            v = obj._max(trial[keep], np.arange(obj.m))
+            keep = keep[v <= bound]
+            if len(keep):
+                i = keep[np.argmax(g[keep])]
+                best = (g[i], trial[i].copy())
+        if best[1] is None:
+            break
+        S, swaps = best[1], swaps + 1
+    return S, float(obj(S[None])[0]), swaps
+
+
 def greedy(obj: SetObjective, start, n: int, pool):
     """Grow ``start`` to ``n`` cameras, each time adding the placement of ``pool`` that
     lowers the worst error most, refining by swaps after each addition. Returns (set, value,
@@ -739,6 +787,8 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
         if len(pool) < k:
             S, value, r = refine(obj, S, np.arange(k))
             rounds += r
+        S, value, swaps = prefer_spread(obj, cand.position, S, value, pool)
+        stats["spread_swaps"] = swaps
         stats["refinement_rounds"] = rounds
         stats["method"] = "greedy + local refinement"
         stats["heuristic_value"] = value
@@ -753,6 +803,8 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
             stats.update(st)
             stats["method"] = "exact (pruned triples)"
             stats["heuristic_gap"] = stats["heuristic_value"] / value - 1.0
+            S, value, swaps = prefer_spread(obj, cand.position, S, value, np.arange(k))
+            stats["spread_swaps"] += swaps
     if not np.isfinite(value):
         raise InputError(f"no set of {n} cameras measures every measurement location")
     stats["point_evaluations"] = obj.point_evaluations

@@ -120,6 +120,14 @@ def run(args) -> int:
     else:
         rig = design(room, args.method, args.criterion, **kw)
     print_rig(rig, title=f"{args.room.name}: {args.method}")
+    for t in (rig.search or {}).get("tried", ()):
+        gain = ""
+        if "gain_m" in t:
+            gain = (
+                f", gain of camera {t['cameras']}: {100 * t['gain_m']:.3f} cm/px "
+                f"({100 * t['gain_rel']:.1f}%{'' if t['pays'] else ': does not pay'})"
+            )
+        out.print(f"  {t['cameras']} cameras: E_w {100 * t['E_w']:.3f} cm/px{gain}")
     with all_or_nothing():  # the rig and its preview: both written or neither
         if args.out is not None:
             save_rig(rig, args.out)
