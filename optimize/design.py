@@ -28,19 +28,46 @@ CRITERION_UNITS = {
 }
 
 
-def _entry(name, pos, axis, eps, phi_max, room) -> CameraEntry:
+def _entry(name, pos, axis, eps, phi_max, room, fov_deg=None, rim=None) -> CameraEntry:
     cam = room.camera
+    rim = cam.mirror_rim_radius if rim is None else rim
     return CameraEntry(
         name=name,
         position=tuple(float(x) for x in pos),
         axis=tuple(float(x) for x in axis),
         eccentricity=float(eps),
-        perspective_fov_deg=float(cam.perspective_fov_deg),
+        perspective_fov_deg=float(cam.perspective_fov_deg if fov_deg is None else fov_deg),
         image_size=int(cam.image_size),
         phi_max_deg=math.degrees(phi_max),
-        **({"mirror_rim_radius": cam.mirror_rim_radius} if cam.mirror_rim_radius else {}),
+        **({"mirror_rim_radius": float(rim)} if rim else {}),
         body=cam.body,
     )
+
+
+def _cand_entry(name, cand, n, room) -> CameraEntry:
+    """The rig entry of candidate ``n``: its placement, axis and mirror (a catalogue
+    mirror brings its own lens angle and rim)."""
+    tau = (
+        math.radians(room.camera.perspective_fov_deg) / 2
+        if cand.tau is None
+        else float(cand.tau[n])
+    )
+    fov = None if cand.tau is None else math.degrees(2 * tau)
+    rim = None if cand.rim is None else float(cand.rim[n])
+    phi = float(phi_from_tau(cand.eps[n], tau))
+    return _entry(name, cand.position[n], cand.axis[n], cand.eps[n], phi, room, fov, rim)
+
+
+def _mirror_notes(cand, S) -> dict:
+    """The catalogue mirrors a rig uses: {camera index: name}, and their total price."""
+    if cand.mirror is None:
+        return {}
+    ms = [cand.catalogue[int(cand.mirror[i])] for i in S]
+    prices = [m.price for m in ms]
+    d = {"mirrors": [m.name for m in ms]}
+    if all(p is not None for p in prices):
+        d["price"] = float(sum(prices))
+    return d
 
 
 def design_search(
@@ -54,6 +81,7 @@ def design_search(
     fusion: str = "best-pair",
     exact: bool | None = None,
     refine: bool | None = None,
+    mirrors=None,
 ) -> Rig:
     """Sec. VI search (optimize.general) -> rig, with the search statistics; with
     ``cameras`` > 2 (or all-views fusion) the N-camera search of :mod:`optimize.multi`.
@@ -73,8 +101,8 @@ def design_search(
         raise InputError("--no-prune applies to 2 cameras (best-pair)")
     if refine if refine is not None else multi:
         kw = {"prune": prune, "symmetric": symmetric, "cameras": cameras, "fusion": fusion}
-        return _refined(room, M, C, criterion, kw, exact, t0)
-    cand = candidates(room, M, C)
+        return _refined(room, M, C, criterion, kw, exact, t0, mirrors)
+    cand = candidates(room, M, C, mirrors)
     if multi:
         return _design_n(room, cand, M, C, cameras, fusion, exact, t0, symmetric)
     return _design_pair(room, cand, M, C, criterion, prune, symmetric, t0)
@@ -87,18 +115,9 @@ def _design_pair(room, cand, M, C, criterion, prune, symmetric, t0) -> Rig:
     x0 = _mid_x(room) if symmetric else None
     res = search_pairs(cand, M, criterion, prune=prune, symmetric_about=x0)
     i, j = sorted((res.i, res.j), key=lambda n: cand.position[n][0])
-    cams = [
-        _entry(
-            name,
-            cand.position[n],
-            cand.axis[n],
-            cand.eps[n],
-            float(phi_from_tau(cand.eps[n], math.radians(room.camera.perspective_fov_deg) / 2)),
-            room,
-        )
-        for name, n in (("left", i), ("right", j))
-    ]
+    cams = [_cand_entry(name, cand, n, room) for name, n in (("left", i), ("right", j))]
     stats = dict(res.stats)
+    stats.update(_mirror_notes(cand, (i, j)))
     stats["seconds_total"] = time.perf_counter() - t0
     stats["placement_samples"] = len(C)
     rig = Rig(
@@ -132,18 +151,8 @@ def _design_n(room, cand, M, C, n, fusion, exact, t0, symmetric=False) -> Rig:
     else:
         S, value, stats = search_cameras(cand, M, n, fusion, exact)
     S = sorted(S.tolist(), key=lambda i: tuple(cand.position[i]))
-    tau = math.radians(room.camera.perspective_fov_deg) / 2
-    cams = [
-        _entry(
-            f"cam{k + 1}",
-            cand.position[i],
-            cand.axis[i],
-            cand.eps[i],
-            float(phi_from_tau(cand.eps[i], tau)),
-            room,
-        )
-        for k, i in enumerate(S)
-    ]
+    cams = [_cand_entry(f"cam{k + 1}", cand, i, room) for k, i in enumerate(S)]
+    stats.update(_mirror_notes(cand, S))
     stats["seconds_total"] = time.perf_counter() - t0
     stats["placement_samples"] = len(C)
     return Rig(
@@ -165,7 +174,7 @@ def _design_n(room, cand, M, C, n, fusion, exact, t0, symmetric=False) -> Rig:
 REFINE_POINTS, REFINE_ROUNDS = 64, 12
 
 
-def _refined(room, M, C, criterion, kw, exact, t0) -> Rig:
+def _refined(room, M, C, criterion, kw, exact, t0, mirrors=None) -> Rig:
     """Search, check the rig on the region's 3D grid (the step :func:`coverage_3d` reports,
     obstacles counted), add the grid points worse than the design's E_w (the worst
     :data:`REFINE_POINTS` first) to the samples, and search again, until the grid holds no
@@ -177,7 +186,7 @@ def _refined(room, M, C, criterion, kw, exact, t0) -> Rig:
     added = rounds = 0
     while rounds < REFINE_ROUNDS:
         rounds += 1
-        cand = candidates(room, M, C)
+        cand = candidates(room, M, C, mirrors)
         if kw["cameras"] != 2 or kw["fusion"] != "best-pair":
             rig = _design_n(
                 room, cand, M, C, kw["cameras"], kw["fusion"], exact, t0, kw["symmetric"]
@@ -252,8 +261,19 @@ def design(room, method: str = "bisection", criterion: str = "E", **search_kw) -
     """Optimize a rig for ``room`` with ``method`` and return it in the rig file's form."""
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    mirrors = search_kw.get("mirrors")
     if method == "search":
         rig = design_search(room, criterion, **search_kw)
+        if mirrors is not None and mirrors.catalogue is not None:
+            from optimize.mirrors import MirrorSpec
+
+            free = design_search(
+                room, criterion, **{**search_kw, "mirrors": MirrorSpec(mirrors.limits)}
+            )
+            _catalogue_cost(rig, free.criterion["value"])
+            for k in ("mirrors", "price"):
+                if k in rig.search:
+                    rig.criterion[k] = rig.search[k]
         rig.coverage_3d = coverage_3d(rig, room)
         return rig
     if criterion != "E":
@@ -277,6 +297,11 @@ def design(room, method: str = "bisection", criterion: str = "E", **search_kw) -
             )
         )
     fr = res.frame
+    catalogue = None
+    if mirrors is not None and mirrors.catalogue is not None:
+        cams, catalogue = _regular_from_catalogue(room, cams, mirrors.catalogue)
+    else:
+        _check_limits(cams, mirrors, method)
     rig = Rig(
         method=method,
         criterion={
@@ -297,5 +322,125 @@ def design(room, method: str = "bisection", criterion: str = "E", **search_kw) -
         },
         seconds=res.seconds,
     )
+    if catalogue is not None:
+        rig.criterion.update(
+            value=catalogue["E_w"],
+            over=catalogue["over"],
+            mirrors=catalogue["mirrors"],
+        )
+        rig.criterion.pop("normalized_value")
+        if catalogue.get("price") is not None:
+            rig.criterion["price"] = catalogue["price"]
+        _catalogue_cost(rig, catalogue["free_E_w"])
     rig.coverage_3d = coverage_3d(rig, room)
     return rig
+
+
+def _catalogue_cost(rig, free_value: float) -> None:
+    """Record what buying from the catalogue costs: E_w free (within the limits) against
+    E_w from the catalogue."""
+    v = rig.criterion["value"]
+    rig.criterion["free_value"] = float(free_value)
+    rig.criterion["catalogue_cost_rel"] = float(v / free_value - 1.0)
+
+
+def _check_limits(cams, mirrors, method) -> None:
+    """A regular design (eps in closed form) outside the manufacturable limits is refused,
+    never returned silently."""
+    from optimize.mirrors import MirrorSpec
+
+    lim = (mirrors or MirrorSpec()).limits
+    for e in cams:
+        cam = e.camera()
+        two_c = 2 * cam.c
+        if not lim.eps_min <= cam.eccentricity <= lim.eps_max:
+            what = f"eccentricity {cam.eccentricity:.4g} outside [{lim.eps_min:g}, {lim.eps_max:g}]"
+        elif not lim.rim_min <= cam.rim_radius <= lim.rim_max:
+            what = f"rim radius {cam.rim_radius:g} m outside [{lim.rim_min:g}, {lim.rim_max:g}]"
+        elif not lim.two_c_min <= two_c <= lim.two_c_max:
+            what = f"2c {two_c:.4g} m outside [{lim.two_c_min:g}, {lim.two_c_max:g}]"
+        else:
+            continue
+        raise InputError(
+            f"--method {method} designed camera {e.name} with {what} (the manufacturable "
+            "limits); widen them, give --mirrors, or use --method search (which keeps to them)"
+        )
+
+
+def _regular_from_catalogue(room, cams, catalogue):
+    """The regular design's placements with catalogue mirrors: every pair of mirrors whose
+    views hold what each camera was designed to see, the pair of smallest E_w over the
+    room's measurement samples (brute force; catalogues are short). Returns (entries, info)."""
+    import itertools
+
+    from optimize.error_model import CameraArrays, point_errors
+    from optimize.general import sample_room
+
+    M, _ = sample_room(room)
+    W = room.camera.image_size
+    from scenes.camera import focal_from_tau
+
+    def arrays(e, m):
+        return CameraArrays(
+            np.array(e.position, dtype=float),
+            np.array(e.axis, dtype=float),
+            np.float64(m.eccentricity),
+            np.float64(focal_from_tau(W, m.tau_max)),
+            np.float64(m.phi_max),
+        )
+
+    free = []
+    for e in cams:
+        c = e.camera()
+        free.append(
+            CameraArrays(
+                np.array(e.position, dtype=float),
+                np.array(e.axis, dtype=float),
+                np.float64(c.eccentricity),
+                np.float64(c.f),
+                np.float64(c.phi_max),
+            )
+        )
+    E_free = point_errors(M, free[0], free[1])
+    # the points the regular design measures (it views the region from its near edge; the
+    # far corners may lie outside its cones), for both
+    seen = np.isfinite(E_free)
+    if not seen.any():
+        raise InputError("the regular design sees none of the measurement samples")
+    M = M[seen]
+    free_E = float(E_free[seen].max())
+    fits = [
+        [m for m in catalogue if m.phi_max >= math.radians(e.phi_max_deg) - 1e-12] for e in cams
+    ]
+    if not all(fits):
+        raise InputError("no catalogue mirror views what the regular design needs")
+    best = None
+    for m1, m2 in itertools.product(*fits):
+        v = float(point_errors(M, arrays(cams[0], m1), arrays(cams[1], m2)).max())
+        if best is None or v < best[0]:
+            best = (v, m1, m2)
+    v, *ms = best
+    out = []
+    for e, m in zip(cams, ms, strict=True):
+        out.append(
+            _entry(
+                e.name,
+                e.position,
+                e.axis,
+                m.eccentricity,
+                m.phi_max,
+                room,
+                math.degrees(2 * m.tau_max),
+                m.rim_radius,
+            )
+        )
+    prices = [m.price for m in ms]
+    info = {
+        "E_w": v,
+        "free_E_w": free_E,
+        "over": f"{len(M)} measurement samples the regular design sees (its placements, "
+        "catalogue mirrors)",
+        "mirrors": [m.name for m in ms],
+        "price": float(sum(prices)) if all(p is not None for p in prices) else None,
+    }
+    return out, info

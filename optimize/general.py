@@ -39,7 +39,12 @@ from optimize.cones import hull_vertices, smallest_cones
 from optimize.covariance import CRITERIA as COV_CRITERIA
 from optimize.covariance import ray_jacobians_world
 from optimize.error_model import CameraArrays, ray_terms
-from scenes.camera import eccentricity_for_view, focal_from_tau, phi_from_tau
+from scenes.camera import (
+    DEFAULT_RIM_RADIUS,
+    eccentricity_for_view,
+    focal_from_tau,
+    phi_from_tau,
+)
 from scenes.errors import InputError
 from scenes.triangulation import midpoint_jacobian
 
@@ -58,15 +63,25 @@ class Candidates:
     half: np.ndarray  # (k,) cone half-angle
     eps: np.ndarray  # (k,)
     phi_max: np.ndarray  # (k,) the mirror's half view (>= half)
-    f: float
+    f: float | np.ndarray  # pinhole focal length, px (one, or (k,) with catalogue mirrors)
     dropped: dict = field(default_factory=dict)
+    #: (k,) the lens half-angle and rim radius (m) of each mirror; None: the room's
+    tau: np.ndarray | None = None
+    rim: np.ndarray | None = None
+    #: (k,) index into ``catalogue`` of each candidate's mirror (catalogue designs only)
+    mirror: np.ndarray | None = None
+    catalogue: tuple | None = None
+
+    def focal(self) -> np.ndarray:
+        """(k,) focal length of every candidate, px."""
+        return np.broadcast_to(np.asarray(self.f, dtype=float), self.eps.shape).copy()
 
     def arrays(self, idx=slice(None)) -> CameraArrays:
         return CameraArrays(
             self.position[idx],
             self.axis[idx],
             self.eps[idx],
-            np.full(len(self.eps[idx]), self.f),
+            self.focal()[idx],
             self.phi_max[idx],
         )
 
@@ -91,8 +106,16 @@ def _segments_blocked(C, M, room) -> np.ndarray:
     return occ.blocked(C, M).any(axis=1)
 
 
-def candidates(room, M, C) -> Candidates:
-    """Feasible placements: visible past obstacles, a cone under 180 deg, a possible mirror."""
+def candidates(room, M, C, mirrors=None) -> Candidates:
+    """Feasible placements: visible past obstacles, a cone under 180 deg, a possible mirror.
+
+    ``mirrors``: :class:`optimize.mirrors.MirrorSpec` (None: the default limits). Designed
+    mirrors keep to its limits (:func:`optimize.mirrors.limit_eps`); with a catalogue each
+    placement is one candidate per catalogue mirror whose view holds its cone. A room's
+    fixed mirror (hardware mode) is the user's own and is taken as it is."""
+    from optimize.mirrors import MirrorSpec, limit_eps
+
+    mirrors = MirrorSpec() if mirrors is None else mirrors
     cam = room.camera
     tau = math.radians(cam.perspective_fov_deg) / 2.0
     f = focal_from_tau(cam.image_size, tau)
@@ -102,11 +125,24 @@ def candidates(room, M, C) -> Candidates:
     C = C[~blocked]
     H = hull_vertices(M)
     axis, half = smallest_cones(C, H)
+    if cam.eccentricity is None and mirrors.catalogue is not None:
+        return _catalogue_candidates(room, C, axis, half, mirrors.catalogue, dropped)
+    rim = None
     if cam.eccentricity is None:
-        eps = eccentricity_for_view(half, tau, check=False)
-        phi_max = half
-        feasible = np.isfinite(eps)
-        dropped["no_mirror"] = int((~feasible).sum())
+        eps_view = eccentricity_for_view(half, tau, check=False)
+        rim0 = cam.mirror_rim_radius or DEFAULT_RIM_RADIUS
+        eps, rims, reason = limit_eps(eps_view, tau, rim0, mirrors.limits)
+        feasible = reason == ""
+        dropped["no_mirror"] = int((reason == "no mirror").sum())
+        dropped["eccentricity_below_limit"] = int((reason == "eccentricity below the limit").sum())
+        dropped["mirror_size_outside_limits"] = int(
+            (reason == "mirror size outside the limits").sum()
+        )
+        narrowed = feasible & (eps < eps_view)
+        dropped["eccentricity_lowered_to_limits"] = int(narrowed.sum())  # kept, wider view
+        phi_max = np.where(narrowed, phi_from_tau(np.where(feasible, eps, 2.0), tau), half)
+        if np.any(feasible & (rims != rim0)):
+            rim = rims[feasible]
     else:
         phim = float(phi_from_tau(cam.eccentricity, tau))
         eps = np.full(len(C), float(cam.eccentricity))
@@ -114,7 +150,37 @@ def candidates(room, M, C) -> Candidates:
         feasible = np.isfinite(half) & (half <= phim)
         dropped["cone_exceeds_view"] = int((~feasible).sum())
     return Candidates(
-        C[feasible], axis[feasible], half[feasible], eps[feasible], phi_max[feasible], f, dropped
+        C[feasible],
+        axis[feasible],
+        half[feasible],
+        eps[feasible],
+        phi_max[feasible],
+        f,
+        dropped,
+        rim=rim,
+    )
+
+
+def _catalogue_candidates(room, C, axis, half, catalogue, dropped) -> Candidates:
+    """One candidate per (placement, catalogue mirror whose view holds the cone), placements
+    in order, mirrors in catalogue order within each."""
+    W = room.camera.image_size
+    ok = np.stack([np.isfinite(half) & (half <= m.phi_max) for m in catalogue], axis=1)
+    dropped["no_catalogue_mirror"] = int((~ok.any(axis=1)).sum())
+    p, j = np.nonzero(ok)
+    tau = np.array([m.tau_max for m in catalogue])[j]
+    return Candidates(
+        C[p],
+        axis[p],
+        half[p],
+        np.array([m.eccentricity for m in catalogue])[j],
+        np.array([m.phi_max for m in catalogue])[j],
+        np.array([focal_from_tau(W, t) for t in tau]),
+        dropped,
+        tau=tau,
+        rim=np.array([m.rim_radius for m in catalogue])[j],
+        mirror=j,
+        catalogue=tuple(catalogue),
     )
 
 
@@ -265,12 +331,17 @@ class SearchResult:
     stats: dict
 
 
-def _symmetric_pairs(P, x0):
-    """Pairs mirrored in the plane x = x0 (same y and z), left member first."""
-    key = {tuple(np.round([2 * x0 - p[0], p[1], p[2]], 6)): n for n, p in enumerate(P)}
+def _symmetric_pairs(P, x0, tag=None):
+    """Pairs mirrored in the plane x = x0 (same y and z, and the same ``tag``: a catalogue
+    candidate's mirror), left member first."""
+    tag = np.zeros(len(P), dtype=int) if tag is None else np.asarray(tag)
+    key = {
+        (*np.round([2 * x0 - p[0], p[1], p[2]], 6), int(t)): n
+        for n, (p, t) in enumerate(zip(P, tag, strict=True))
+    }
     ii, jj = [], []
     for n, p in enumerate(P):
-        m = key.get(tuple(np.round(p, 6)))
+        m = key.get((*np.round(p, 6), int(tag[n])))
         if m is not None and p[0] < 2 * x0 - p[0]:
             ii.append(n)
             jj.append(m)
@@ -481,7 +552,7 @@ def search_pairs(
         return True
 
     if symmetric_about is not None:
-        I, J = _by_baseline(P, *_symmetric_pairs(P, symmetric_about))
+        I, J = _by_baseline(P, *_symmetric_pairs(P, symmetric_about, cand.mirror))
         st["pairs"] = len(I)
         run(I, J)
     elif not prune or k <= block_threshold:

@@ -350,10 +350,13 @@ class SetObjective:
     of its value) reaches the incumbent's value, so it never drops the winner.
     """
 
-    def __init__(self, ev, fusion: str):
+    def __init__(self, ev, fusion: str, site=None):
         if fusion not in FUSIONS:
             raise InputError(f"unknown fusion {fusion!r}; choose one of {', '.join(FUSIONS)}")
         self.ev = ev
+        # (k,) placement of each candidate (catalogue mirrors share one): a set holding one
+        # placement twice is two cameras in one spot
+        self.site = None if site is None else np.asarray(site, dtype=int)
         self.fusion = fusion
         self.m = ev.G.shape[1]
         self.order = np.arange(self.m)
@@ -386,14 +389,19 @@ class SetObjective:
         """(s,) worst fused E of each set (every point); ``inf`` with a repeated placement."""
         sets = np.asarray(sets, dtype=int)
         out = self._max(sets, np.arange(self.m))
-        out[_repeats(sets)] = np.inf
+        out[self.repeats(sets)] = np.inf
         return out
+
+    def repeats(self, sets) -> np.ndarray:
+        """(s,) True where a set holds one placement twice."""
+        sets = np.asarray(sets, dtype=int)
+        return _repeats(sets if self.site is None else self.site[sets])
 
     def best(self, sets, bound: float = np.inf):
         """(index, value) of the set of smallest value below ``bound`` (the first on ties),
         or (-1, bound) if none is below it."""
         sets = np.asarray(sets, dtype=int)
-        alive = np.nonzero(~_repeats(sets))[0]
+        alive = np.nonzero(~self.repeats(sets))[0]
         if not len(alive):
             return -1, bound
         partial = np.zeros(len(sets))
@@ -414,6 +422,13 @@ class SetObjective:
         # worst points of the new incumbent first: near-optimal sets share them
         self.order = np.argsort(-self.point_values(sets[i : i + 1])[0], kind="stable")
         return i, float(partial[i])
+
+
+def sites(cand):
+    """(k,) placement index of each candidate (None when every candidate is its own)."""
+    if getattr(cand, "mirror", None) is None:
+        return None
+    return np.unique(cand.position, axis=0, return_inverse=True)[1].ravel()
 
 
 def _repeats(sets) -> np.ndarray:
@@ -474,7 +489,7 @@ def prefer_spread(obj: SetObjective, P, S, value: float, pool, max_rounds: int =
             trial = np.repeat(S[None], len(pool), axis=0)
             trial[:, p] = pool
             g = _min_gap(P, trial)
-            cand = np.nonzero((g > best[0] * (1 + 1e-12)) & ~_repeats(trial))[0]
+            cand = np.nonzero((g > best[0] * (1 + 1e-12)) & ~obj.repeats(trial))[0]
             if not len(cand):
                 continue
             # the cheap test first: the worst points of the incumbent
@@ -679,7 +694,7 @@ def search_symmetric(cand, M, n: int, fusion: str, x0: float):
     from optimize.general import _EvalE, _symmetric_pairs
 
     P = cand.position
-    I, J = _symmetric_pairs(P, x0)
+    I, J = _symmetric_pairs(P, x0, cand.mirror)
     units = np.stack([I, J], axis=1).astype(int)
     centres = np.nonzero(np.abs(P[:, 0] - x0) < 1e-6)[0]
     if n // 2 > len(units) or (n % 2 and not len(centres)):
@@ -687,7 +702,7 @@ def search_symmetric(cand, M, n: int, fusion: str, x0: float):
             f"no symmetric set of {n} cameras: {len(units)} mirror-image placement pairs and "
             f"{len(centres)} placements on x = {x0:g}"
         )
-    obj = SetObjective(_EvalE(cand, M), fusion)
+    obj = SetObjective(_EvalE(cand, M), fusion, sites(cand))
     stats = {"symmetric_about_x": x0, "mirror_pairs": len(units), "centre_placements": len(centres)}
     S, value = _symmetric_greedy(obj, units, centres, n)
     stats["method"] = "greedy + local refinement (symmetric units)"
@@ -756,7 +771,7 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
         raise InputError(f"{n} cameras need {n} feasible placements; {k} found ({cand.dropped})")
     pair = search_pairs(cand, M, "E")
     ev = _EvalE(cand, M)
-    obj = SetObjective(ev, fusion)
+    obj = SetObjective(ev, fusion, sites(cand))
     start = np.array([pair.i, pair.j])
     stats = {"fusion": fusion, "cameras": n, "placements_feasible": k}
     stats["measurement_samples"] = len(M)
@@ -779,7 +794,7 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
         else:
             # all views cost ~100x a pair's E per point: the best-pair answer (fast) and the
             # greedy from the best pair, each refined by all-views swaps; the better one
-            bp = SetObjective(ev, "best-pair")
+            bp = SetObjective(ev, "best-pair", obj.site)
             S_bp, _, r0 = multistart(bp, cand.position, start, n, pool, STARTS)
             S1, v1, r1 = refine(obj, S_bp, pool)
             S2, v2, r2 = greedy(obj, start, n, pool)

@@ -53,6 +53,34 @@ def add_parser(sub) -> None:
         help="search: add the worst points of the 0.25 m grid to the samples until E_w holds "
         "on the whole region (default: on for --cameras > 2 and auto, off for 2)",
     )
+    d.add_argument(
+        "--mirrors",
+        type=Path,
+        metavar="CATALOG.toml",
+        help="pick every camera's mirror from this catalogue ([[mirror]]: name, eccentricity, "
+        "rim_radius, c, price); the report gives E_w free against from the catalogue",
+    )
+    d.add_argument(
+        "--eps-range",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        help="manufacturable eccentricity (default 1.05 10)",
+    )
+    d.add_argument(
+        "--rim-range-mm",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        help="manufacturable mirror rim radius, mm (default 5 250)",
+    )
+    d.add_argument(
+        "--two-c-range-mm",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        help="pinhole distance from the mirror's focus 2c, mm (default 10 1000)",
+    )
     d.add_argument("--out", type=Path, help="write the rig JSON here")
     d.add_argument("--preview", type=Path, help="also write the design's preview page (DIR)")
     d.add_argument(
@@ -86,6 +114,24 @@ def cameras_request(args) -> tuple[int, float | None]:
     return n, None
 
 
+def mirror_request(args):
+    """The :class:`optimize.mirrors.MirrorSpec` of ``--mirrors`` and the ranges."""
+    from optimize.mirrors import MirrorLimits, MirrorSpec, load_catalogue
+
+    lim = MirrorLimits()
+    kw = {}
+    if args.eps_range:
+        kw.update(eps_min=args.eps_range[0], eps_max=args.eps_range[1])
+    if args.rim_range_mm:
+        kw.update(rim_min=args.rim_range_mm[0] / 1e3, rim_max=args.rim_range_mm[1] / 1e3)
+    if args.two_c_range_mm:
+        kw.update(two_c_min=args.two_c_range_mm[0] / 1e3, two_c_max=args.two_c_range_mm[1] / 1e3)
+    if kw:
+        lim = MirrorLimits(**{**lim.__dict__, **kw})
+    cat = None if args.mirrors is None else tuple(load_catalogue(args.mirrors))
+    return MirrorSpec(lim, cat)
+
+
 def run(args) -> int:
     from omnistereo.commands.preview import check_design_preview, design_preview
     from omnistereo.console import print_rig
@@ -100,9 +146,10 @@ def run(args) -> int:
     if args.preview is not None:
         check_design_preview(args)
     n, budget = cameras_request(args)
-    kw = {}
+    mirrors = mirror_request(args)
+    kw = {"mirrors": mirrors}
     if args.method == "search":
-        kw = {"prune": not args.no_prune, "symmetric": args.symmetric}
+        kw.update(prune=not args.no_prune, symmetric=args.symmetric)
         if n != 2 or args.fusion != "best-pair":
             kw.update(cameras=n, fusion=args.fusion)
         if args.refine is not None:
@@ -115,12 +162,22 @@ def run(args) -> int:
     if budget is not None:
         from optimize.design import design_auto
 
-        rig = design_auto(room, budget, args.fusion, refine=args.refine is not False)
+        rig = design_auto(
+            room, budget, args.fusion, refine=args.refine is not False, mirrors=mirrors
+        )
         rig.coverage_3d = coverage_3d(rig, room)
     else:
         rig = design(room, args.method, args.criterion, **kw)
     print_rig(rig, title=f"{args.room.name}: {args.method}")
-    for t in (rig.search or {}).get("tried", ()):
+    crit = rig.criterion or {}
+    if "free_value" in crit:
+        price = f", price {crit['price']:g}" if crit.get("price") is not None else ""
+        names = ", ".join(crit.get("mirrors", ()))
+        out.print(
+            f"catalogue mirrors ({names}{price}): E_w {100 * crit['value']:.3f} cm/px against "
+            f"{100 * crit['free_value']:.3f} free (+{100 * crit['catalogue_cost_rel']:.1f}%)"
+        )
+    for t in (getattr(rig, "search", None) or {}).get("tried", ()):
         gain = ""
         if "gain_m" in t:
             gain = (
