@@ -216,11 +216,14 @@ def agreement(pred, err, det=None, seed: int = 0) -> dict:
     if not (lo >= WEAK_CORRELATION):
         if len(p) < 10:
             reasons.append(f"{len(p)} corners: too few for a narrow interval")
-        if out["E_spread"] < 0.15:
+        scatter = float(ratio.std() / ratio.mean()) if ratio.mean() > 0 else float("inf")
+        out["error_per_E_scatter"] = scatter
+        if out["E_spread"] < scatter:
             reasons.append(
-                f"predicted E varies little over these corners ({100 * out['E_spread']:.0f}% "
-                "of its mean): the error's spread is the detection noise's, which E does not "
-                "predict corner by corner"
+                f"predicted E varies less over these corners ({100 * out['E_spread']:.0f}% of "
+                f"its mean) than the measured error per E scatters ({100 * scatter:.0f}%): E "
+                "bounds the error for the worst pixel error, it cannot rank corners whose E "
+                "is this alike"
             )
         rd, red = out.get("r_detection"), out.get("r_E_times_detection")
         if rd is not None and red is not None and red > r + 0.2:
@@ -277,13 +280,16 @@ def agreement_report(points, noise_px: float, seed: int = 0) -> dict:
         boards[name] = agreement(
             col(pts, "predicted_E"), col(pts, "error_m"), col(pts, "detection_px"), seed
         )
-    return {
-        "overall": agreement(
-            col(points, "predicted_E"), col(points, "error_m"), col(points, "detection_px"), seed
-        ),
-        "boards": boards,
-        "noise_px": noise_px,
-    }
+    overall = agreement(
+        col(points, "predicted_E"), col(points, "error_m"), col(points, "detection_px"), seed
+    )
+    if overall.get("weak") and noise_px == 0 and "r" in overall:
+        overall["reasons"].append(
+            "no noise was added: the errors are the renderer's and detector's (direction and "
+            "size vary with the board's obliquity), not a uniform pixel error; --noise-px "
+            "tests the model"
+        )
+    return {"overall": overall, "boards": boards, "noise_px": noise_px}
 
 
 def _triangulate_board(cams, found, noise_px, rng, method, truth, arr):

@@ -249,10 +249,9 @@ def all_view_errors(P, cams: CameraArrays, seen=None, dA: float = 1.0, parts: bo
     camera's view). ``parts``: also a dict of the weighted least-squares point's E
     (``"weighted"``), the best pair's (``"best_pair"``) and where the pair is taken
     (``"use_pair"``: its E is lower)."""
+    E_bp = best_pair_errors(P, cams, seen, dA)[0]  # best-pair fusion's values exactly
     D, G, seen = view_rays(P, cams, seen)
-    s = math.sqrt(dA)
-    E_w = s * all_views_from_rays(D, G, seen)
-    E_bp = s * best_pair_from_rays(D, G, seen)
+    E_w = math.sqrt(dA) * all_views_from_rays(D, G, seen)
     E = np.minimum(E_w, E_bp)
     if parts:
         return E, seen, {"weighted": E_w, "best_pair": E_bp, "use_pair": E_bp < E_w}
@@ -367,14 +366,15 @@ class SetObjective:
         sets = np.asarray(sets, dtype=int)
         cols = np.arange(self.m) if cols is None else np.asarray(cols, dtype=int)
         self.point_evaluations += len(sets) * len(cols)
+        E = np.full((len(sets), len(cols)), np.inf)
+        for a, b in pairs_of(sets.shape[1]):
+            E = np.minimum(E, self.ev(sets[:, a], sets[:, b], cols))
         if self.fusion == "best-pair":
-            E = np.full((len(sets), len(cols)), np.inf)
-            for a, b in pairs_of(sets.shape[1]):
-                E = np.minimum(E, self.ev(sets[:, a], sets[:, b], cols))
             return E
         D = np.moveaxis(self.ev.D[sets][:, :, cols], 1, 0)  # (N, s, m, 3)
         G = np.moveaxis(self.ev.G[sets][:, :, cols], 1, 0)
-        return fused_from_rays(D, G, np.isfinite(G))
+        # the same pair values as best-pair fusion, bit for bit: never above them
+        return np.minimum(E, all_views_from_rays(D, G, np.isfinite(G)))
 
     def _max(self, sets, cols) -> np.ndarray:
         per = len(cols) * sets.shape[1] * (9 if self.fusion == "all-views" else 1)
