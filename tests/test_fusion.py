@@ -17,7 +17,6 @@ from optimize.mirrors import (
     c_per_rim,
     limit_eps,
     load_catalogue,
-    tau_of_mirror,
 )
 from optimize.multi import (
     SetObjective,
@@ -25,7 +24,6 @@ from optimize.multi import (
     all_views_from_rays_numpy,
     best_pair_errors,
     fuse_rays,
-    prefer_spread,
     search_cameras,
     view_rays,
 )
@@ -268,7 +266,7 @@ def test_three_cameras_are_spread_among_sets_of_equal_value():
     room = _small_room_like()
     M, C = sample_room(room)
     cand = candidates(room, M, C)
-    S, v, st = search_cameras(cand, M, 3, "best-pair", exact=False)
+    S, v, _ = search_cameras(cand, M, 3, "best-pair", exact=False)
     obj = SetObjective(_EvalE(cand, M), "best-pair")
     assert obj(S[None])[0] == v
     ties, gap = 0, _min_gap(cand.position, S[None])[0]
