@@ -649,7 +649,7 @@ def _report_md(rep, boards, out: Path) -> None:
     av = rep.get("error_3d_all_views_m", {})
     if av.get("n"):
         lines += [
-            f"| 3D error, all views (least squares) min / mean / max (cm) | "
+            f"| 3D error, all views (weighted) min / mean / max (cm) | "
             f"{100 * av['min']:.3f} / {100 * av['mean']:.3f} / {100 * av['max']:.3f} |",
             "| corners by best pair | "
             + ", ".join(f"{k}: {v}" for k, v in sorted(rep["best_pair_counts"].items()))

@@ -104,7 +104,8 @@ def page(rep: dict, boards, out: Path) -> str:
         + (
             [
                 _stats_row(
-                    "3D error, all views: least squares of every camera (cm)",
+                    "3D error, all views: weighted least squares of every camera, or the best "
+                    "pair where its E is lower (cm)",
                     rep["error_3d_all_views_m"],
                     100.0,
                     3,

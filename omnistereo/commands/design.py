@@ -41,7 +41,7 @@ def add_parser(sub) -> None:
         choices=FUSIONS,
         default="best-pair",
         help="search with N cameras: a point's error is its best pair's E, or the all-views "
-        "least-squares error",
+        "error (inverse-variance weighted least squares, or the best pair where lower)",
     )
     d.add_argument(
         "--budget-cm", type=float, help="with --cameras auto: the worst error allowed, cm/px"

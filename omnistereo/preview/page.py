@@ -131,8 +131,9 @@ def page_html(data: dict, fragments: dict) -> str:
     which = (
         "for the best camera pair that sees the point past the obstacles"
         if crit.get("fusion", "best-pair") == "best-pair"
-        else "all-views fusion (the rig's): the linearized error of the least-squares "
-        "triangulation from every camera that sees the point past the obstacles"
+        else "all-views fusion (the rig's): the linearized error of the inverse-variance "
+        "weighted least-squares point of every camera that sees the point past the obstacles, "
+        "or the best pair's E where that is lower"
     )
     sec["emaps"] = (
         '<p class="note">E(P) of Theorem 2: centimetres of 3D error per pixel of corner-'
