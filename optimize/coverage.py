@@ -5,9 +5,10 @@ error per pixel of detection error. With more than two cameras a point's E is th
 pair's, or the all-views error (inverse-variance weighted least squares, or the best pair
 where that is lower) for rigs designed with that fusion (:mod:`optimize.multi`). A camera
 "sees" a point when the point is inside its mirror's view (``phi <= phi_max``) and no
-obstacle of the room crosses the segment from the viewpoint to the point (:class:`scenes.occlusion.Occluders`). :func:`error_field` is that rule; :func:`coverage_3d`
-(the numbers a designed rig carries) and the preview's maps and statistics are read from it,
-so a page cannot contradict the rig it shows.
+obstacle of the room crosses the segment from the viewpoint to the point
+(:class:`scenes.occlusion.Occluders`). :func:`error_field` is that rule;
+:func:`coverage_3d` (the numbers a designed rig carries) and the preview's maps and
+statistics are read from it, so a page cannot contradict the rig it shows.
 """
 
 from __future__ import annotations
