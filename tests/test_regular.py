@@ -177,7 +177,12 @@ def test_fixed_eccentricity_is_refused_by_the_regular_methods():
 
 
 def test_far_placement_uses_its_near_side_and_narrow_placement_clips_dx():
-    rig = design(room_with(placement__box={"min": [-5, -10, 2.5], "max": [5, -8, 2.5]}))
+    from optimize.mirrors import MirrorLimits, MirrorSpec
+
+    far = room_with(placement__box={"min": [-5, -10, 2.5], "max": [5, -8, 2.5]})
+    with pytest.raises(InputError, match="eccentricity"):  # a nearly flat mirror (1.5e10)
+        design(far)
+    rig = design(far, mirrors=MirrorSpec(MirrorLimits(eps_max=1e12)))
     assert rig.cameras[0].position[1] == pytest.approx(-8.0)  # D_y = 1.6 > 0.6: nearest allowed
     rig = design(room_with(placement__box={"min": [-2, -0.5, 2.5], "max": [2, 0, 2.5]}))
     assert rig.cameras[0].position[0] == pytest.approx(-2.0)

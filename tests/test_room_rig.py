@@ -35,7 +35,7 @@ def test_example_rooms_load():
     rooms = [
         p
         for p in EXAMPLES.glob("*.toml")
-        if not {"dataset", "tolerances", "board"} & set(read_toml(p))
+        if not {"dataset", "tolerances", "board", "mirror"} & set(read_toml(p))
     ]
     assert {p.name for p in rooms} >= {
         "paper-room.toml",
