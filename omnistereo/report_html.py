@@ -144,7 +144,9 @@ def page(rep: dict, boards, out: Path) -> str:
         '<section id="summary"><h2>Summary</h2>'
         + summary
         + f'<p class="note">Correlation of predicted E with the measured 3D error: '
-        f"<b>{fmt(corr, 3)}</b> over {e3.get('n', 0)} corners.</p></section>"
+        f"<b>{fmt(corr, 3)}</b> over {e3.get('n', 0)} corners.</p>"
+        + _agreement_html(rep)
+        + "</section>"
         '<section id="boards"><h2>Boards</h2>'
         + table(
             [*BOARD_COLUMNS, "hidden by another board"],
@@ -166,4 +168,28 @@ def page(rep: dict, boards, out: Path) -> str:
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>omnistereo evaluate: {esc(Path(rep['source']).name)}</title>"
         f"<style>{CSS}</style></head><body>{head}{body}</body></html>\n"
+    )
+
+
+def _agreement_html(rep) -> str:
+    """The agreement of predicted and measured, overall and per board (interval, reasons)."""
+    from omnistereo.pipeline import agreement_line
+
+    ag = rep.get("agreement")
+    if not ag:
+        return ""
+    rows = []
+    for name, a in ag["boards"].items():
+        iv = a.get("interval", [float("nan")] * 2)
+        rows.append(
+            [
+                esc(name),
+                str(a["n"]),
+                fmt(a.get("r"), 3),
+                f"[{fmt(iv[0], 3)}, {fmt(iv[1], 3)}]",
+                esc("; ".join(a.get("reasons", [])) or "-"),
+            ]
+        )
+    return f'<p class="note">Agreement: {esc(agreement_line(rep))}</p>' + table(
+        ["board", "corners", "r", "95% interval", "weak because"], rows
     )
