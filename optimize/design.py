@@ -236,7 +236,11 @@ def design_auto(room, budget_m: float, fusion: str = "best-pair", **kw) -> Rig:
     raise InputError(
         f"no rig of 2..{tried[-1]['cameras']} cameras meets {100 * budget_m:g} cm/px "
         f"(best: {100 * best['E_w']:.3f} cm/px with {best['cameras']}; E_w by N: "
-        + ", ".join(f"{t['cameras']}: {100 * t['E_w']:.3f}" for t in tried)
+        + ", ".join(
+            f"{t['cameras']}: {100 * t['E_w']:.3f}"
+            + (f" (gain {100 * t['gain_rel']:.1f}%)" if "gain_rel" in t else "")
+            for t in tried
+        )
         + ")"
     )
 
