@@ -309,3 +309,23 @@ def test_agreement_interval_and_reasons(rng):
     w = agreement(flat, rng.uniform(0.001, 0.005, 50), seed=1)
     assert w["weak"] and any("varies less" in r for r in w["reasons"])
     assert agreement(E[:2], err[:2])["weak"]
+
+
+def test_design_cli_takes_a_catalogue_and_limits(tmp_path, capsys):
+    from omnistereo.cli import main
+
+    room = str(EXAMPLES / "paper-room.toml")
+    out = tmp_path / "rig.json"
+    argv = ["design", room, "--method", "bisection", "--mirrors", str(CATALOGUE)]
+    assert main([*argv, "--out", str(out)]) == 0
+    assert "catalogue mirrors (" in capsys.readouterr().out
+    import json
+
+    crit = json.loads(out.read_text())["criterion"]
+    assert crit["value"] >= crit["free_value"] and len(crit["mirrors"]) == 2
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[mirror]]\nname = 'x'\n")
+    for extra in (["--mirrors", str(bad)], ["--eps-range", "3", "2"], ["--eps-range", "1", "1.5"]):
+        assert main(["design", room, "--method", "bisection", *extra]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "error" in err
