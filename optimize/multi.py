@@ -10,25 +10,34 @@ sees it with the smallest E of Theorem 2,
 
 so with two cameras it is the paper's E, bit for bit.
 
-**all views** (``all-views``): the error of the least-squares (N-view mid-point)
-triangulation of every camera that sees the point (:func:`scenes.triangulation.midpoint_many`,
-what ``evaluate`` runs), linearized, under the same digitization model as Theorem 2: camera
-``i``'s ray turns by up to ``1 / sqrt(R_i)`` radians (one pixel), in any direction. With
-``d_i`` the unit ray, ``Q_i = I - d_i d_i^T``, ``A = \sum_i Q_i`` and
-``G_i = |O_i P| / sqrt(R_i)``, a turn ``delta_i`` (normal to ``d_i``) moves the ray by
-``|O_i P| delta_i`` at ``P`` and the least-squares point by
-``dP = A^{-1} \sum_i |O_i P| \delta_i``; its worst length is
+**all views** (``all-views``): every camera that sees the point, fused by inverse-variance
+weights, or the best pair where that is better. Under the same digitization model as
+Theorem 2 camera ``i``'s ray turns by up to ``1 / sqrt(R_i)`` radians (one pixel), in any
+direction, which moves it by ``G_i = |O_i P| / sqrt(R_i)`` at the point: its variance there
+is ``G_i^2`` per px^2 (isotropic about the ray). The weighted least-squares point
+(:func:`scenes.triangulation.midpoint_many` with ``weights``) minimizes
+``sum_i w_i |Q_i (P - O_i)|^2`` with ``w_i = 1 / G_i^2`` and ``Q_i = I - d_i d_i^T``. With
+``A = sum_i w_i Q_i``, a turn ``delta_i`` (normal to ``d_i``) moves it by
+``dP = A^{-1} sum_i w_i |O_i P| Q_i delta_i``; its worst length is
 
-.. math:: E_{av}(P) = \max_{|u| = 1} \sum_i G_i\, |Q_i A^{-1} u|
+.. math:: E_{wls}(P) = \max_{|u| = 1} \sum_i G_i\, |w_i Q_i A^{-1} u|
 
 The maximum of this convex function over the sphere is found by the monotone fixed-point
-ascent ``u <- sum_i G_i Q_i A^{-1} (A^{-1} Q_i u) / |Q_i A^{-1} u|`` (each step cannot
-decrease it) from the three principal directions of ``A`` (``f(u) = f(-u)``); the tests check
-it against dense sampling of the sphere and against Monte Carlo perturbations of the rays.
-Unlike the paper's planar E it counts ray errors out of the epipolar plane too, so
-``E_av >= E`` for two cameras (equal where the worst error lies in that plane), and because
-the least-squares point weighs every ray alike, a far camera's poor ray can make ``E_av``
-exceed the best pair's E at some points (the worst case of an unweighted fit).
+ascent ``u <- sum_i G_i M_i^T (M_i u) / |M_i u|``, ``M_i = w_i Q_i A^{-1}`` (each step cannot
+decrease it) from the three principal directions of ``A`` and the best directions of a
+lattice (``f(u) = f(-u)``); the tests check it against dense sampling of the sphere and
+against Monte Carlo perturbations of the rays. For two cameras it is Theorem 2's E (the
+weights do not move the point of two rays in their plane).
+
+A worst case adds every ray's full pixel, so no fixed linear fusion of three or more rays
+beats the best pair everywhere (three equal rays at 0, 45 and 90 degrees in a plane: 1.50
+against the orthogonal pair's sqrt 2); measured on the shipped rooms' 3-camera rigs, the
+weighted point alone is worse than the best pair at 83-100 % of the samples (and better than
+the unweighted one). The fusion therefore takes, point by point, the weighted point or the
+best pair, whichever has the lower E, choosing at its own estimate (:func:`fuse_rays`, what
+``evaluate`` and ``simulate`` run):
+
+.. math:: E_{av}(P) = \min(E_{wls}(P), E_{bp}(P)) \le E_{bp}(P)
 
 The search (``design --cameras N``) picks ``N`` of the feasible placements of
 :func:`optimize.general.candidates` (each sees the whole measurement region past the
@@ -44,7 +53,9 @@ obstacles) minimizing the worst fused error over the measurement samples ``M``:
   value ``U`` as incumbent, a triple can beat it only if every point is covered by one of its
   three pairs with ``E_ij < U``; per-pair coverage bitsets test all ``C(k, 3)`` triples
   (vectorized), and only the triples that pass are evaluated. The answer is the exact minimum
-  over the same candidates; ``stats["pruning_ratio"]`` is the fraction never evaluated.
+  over the same candidates; ``stats["pruning_ratio"]`` is the fraction never evaluated;
+* among sets of exactly equal value one swap away, the one whose closest two cameras are
+  farthest apart (:func:`prefer_spread`; the worst point is often fixed by one pair).
 """
 
 from __future__ import annotations
@@ -174,12 +185,6 @@ def best_pair_from_rays(D, G, seen):
     return best
 
 
-def fused_from_rays(D, G, seen):
-    """The all-views fusion's E from rays: the smaller of the weighted least-squares
-    point's E and the best pair's (see the module text), (...) float."""
-    return np.minimum(all_views_from_rays(D, G, seen), best_pair_from_rays(D, G, seen))
-
-
 def ray_weights(G, seen) -> np.ndarray:
     """(N, ...) inverse-variance weights of the rays, ``1 / G_i^2`` relative to the best ray
     seen (1 for it; 0 for rays not seen): ``G_i = |O_i P| / sqrt(R_i)`` is how far one pixel
@@ -278,6 +283,7 @@ def fuse_rays(cams: CameraArrays, O, dirs, good):
     pair : (n,) int, the index into :func:`pairs_of` of the pair used, -1 where the weighted
         point is
     """
+    from optimize.general import _pair_e
     from scenes.triangulation import midpoint, midpoint_many
 
     O = np.asarray(O, dtype=float)
@@ -296,9 +302,7 @@ def fuse_rays(cams: CameraArrays, O, dirs, good):
     E_w = all_views_from_rays(D, G, seen)
     pairs = pairs_of(len(O))
     G_in = np.where(seen, G, np.inf)
-    E_p = np.stack(
-        [_pair_e_rays(G_in[i], G_in[j], np.einsum("nk,nk->n", D[i], D[j])) for i, j in pairs]
-    )
+    E_p = np.stack([_pair_e(G_in[i], G_in[j], np.einsum("nk,nk->n", D[i], D[j])) for i, j in pairs])
     win = np.argmin(E_p, axis=0)
     use = (E_p[win, np.arange(len(win))] < E_w) & ok
     pair = np.where(use, win, -1)
@@ -321,12 +325,6 @@ def unbounded_views(cams: CameraArrays) -> CameraArrays:
         return cams
     wide = np.full(np.shape(cams.phi_max), math.pi - 1e-9)
     return dataclasses.replace(cams, phi_max=wide)
-
-
-def _pair_e_rays(G1, G2, c):
-    from optimize.general import _pair_e
-
-    return _pair_e(G1, G2, c)
 
 
 def fused_errors(P, cams: CameraArrays, fusion: str = "best-pair", seen=None, dA: float = 1.0):
