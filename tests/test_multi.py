@@ -381,6 +381,13 @@ def test_evaluate_with_three_cameras_measures_the_corridor_ends(tmp_path):
     assert set(p["pair"]) <= set(p["cameras"]) and len(p["pair"]) == 2
     assert three["error_3d_all_views_m"]["n"] > 0
     assert sum(three["best_pair_counts"].values()) == len(three["points"])
+    # predicted against measured: an interval around r, overall and per measured board
+    ag = three["agreement"]
+    assert ag["overall"]["n"] == len(three["points"])
+    lo, hi = ag["overall"]["interval"]
+    assert lo <= ag["overall"]["r"] <= hi
+    assert set(ag["boards"]) == {p["board"] for p in three["points"]}
+    assert "agreement" in (tmp_path / "e3" / "report.md").read_text()
     for page in ("report.md", "report.html"):  # both pages say it; the 2-camera ones do not
         assert "all views" in (tmp_path / "e3" / page).read_text()
         assert "all views" not in (tmp_path / "e2" / page).read_text()
