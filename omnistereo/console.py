@@ -102,7 +102,11 @@ def print_rig(rig, title: str = "") -> None:
             )
         out.print(line)
         for t in st.get("tried", []):
-            out.print(f"  {t['cameras']} cameras: E_w = {100 * t['E_w']:.3f} cm/px")
+            gain = ""
+            if "gain_m" in t:  # what the N-th camera gained over N - 1
+                gain = f", gain {100 * t['gain_m']:.3f} cm/px ({100 * t['gain_rel']:.1f}%)"
+                gain += "" if t["pays"] else ": does not pay"
+            out.print(f"  {t['cameras']} cameras: E_w = {100 * t['E_w']:.3f} cm/px{gain}")
     elif "search" in extra:
         st = extra["search"]
         out.print(

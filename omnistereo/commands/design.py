@@ -177,14 +177,6 @@ def run(args) -> int:
             f"catalogue mirrors ({names}{price}): E_w {100 * crit['value']:.3f} cm/px against "
             f"{100 * crit['free_value']:.3f} free (+{100 * crit['catalogue_cost_rel']:.1f}%)"
         )
-    for t in (getattr(rig, "search", None) or {}).get("tried", ()):
-        gain = ""
-        if "gain_m" in t:
-            gain = (
-                f", gain of camera {t['cameras']}: {100 * t['gain_m']:.3f} cm/px "
-                f"({100 * t['gain_rel']:.1f}%{'' if t['pays'] else ': does not pay'})"
-            )
-        out.print(f"  {t['cameras']} cameras: E_w {100 * t['E_w']:.3f} cm/px{gain}")
     with all_or_nothing():  # the rig and its preview: both written or neither
         if args.out is not None:
             save_rig(rig, args.out)
