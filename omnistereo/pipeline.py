@@ -285,8 +285,8 @@ def agreement_report(points, noise_px: float, seed: int = 0) -> dict:
     )
     if overall.get("weak") and noise_px == 0 and "r" in overall:
         overall["reasons"].append(
-            "no noise was added: the errors are the renderer's and detector's (direction and "
-            "size vary with the board's obliquity), not a uniform pixel error; --noise-px "
+            "no noise was added: the errors are the renderer's and detector's (their size and "
+            "direction vary from board to board), not a uniform pixel error; --noise-px "
             "tests the model"
         )
     return {"overall": overall, "boards": boards, "noise_px": noise_px}
