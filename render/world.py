@@ -12,6 +12,17 @@ Textures are tileable float32 arrays ``(H, W, 3)`` in ``[0, 1]`` (linear RGB), m
 ``grid``    a 1-tile grid (lines on the tile's border): with ``tile_m = 1`` a 1 m grid
 =========== ===========================================================================
 
+and realistic kinds, low in saturation, whose detail is micro-structure (no pattern that
+repeats inside a tile, no visible seams: every component is periodic on the tile):
+
+============ ==========================================================================
+``plaster``  painted plaster: an off-white with faint roller marks and fine grain
+``concrete`` grey concrete: cloudy mottling, fine grain and small dark pores
+``carpet``   a dark, slightly tinted carpet: strong per-fibre grain over faint mottling
+``wood``     wood grain: stretched fibres and growth rings along u, brown, varnished look
+``fabric``   woven cloth: fine warp and weft over faint mottling (asset detail)
+============ ==========================================================================
+
 A texture is placed on a rectangle with ``tile_m`` metres per tile (``wrap_mode = repeat``),
 so walls of any size show squares of the same physical size.
 
@@ -34,7 +45,12 @@ import numpy as np
 
 from render.scene import _apply, _rect, _transform, box_faces
 
-TEXTURE_KINDS = ("checker", "noise", "stripes", "bricks", "grid")
+TEXTURE_KINDS = (
+    "checker", "noise", "stripes", "bricks", "grid", "plaster", "concrete", "carpet", "wood",
+    "fabric",
+)  # fmt: skip
+#: the realistic kinds (low saturation, micro-detail)
+REAL_TEXTURES = ("plaster", "concrete", "carpet", "wood", "fabric")
 PROP_KINDS = ("box", "sphere", "cylinder", "capsule", "cone")
 LIGHTINGS = ("emitter", "path")
 #: face names of a room shell, in build order
@@ -128,13 +144,84 @@ def grid(
     return img
 
 
+def _field(rng, size: int, beta: float, aniso: float = 1.0) -> np.ndarray:
+    """(size, size) zero-mean unit-std 1/f^beta noise, periodic on the tile; ``aniso`` > 1
+    stretches it along u (x) (fibres, grain)."""
+    w = rng.standard_normal((size, size)).astype(np.float32)
+    r = np.hypot(np.fft.fftfreq(size)[:, None], aniso * np.fft.rfftfreq(size)[None, :])
+    r[0, 0] = 1.0
+    spec = np.fft.rfft2(w) / (r**beta).astype(np.float32)
+    spec[0, 0] = 0.0
+    t = np.fft.irfft2(spec, s=(size, size))
+    return t / max(float(t.std()), 1e-12)
+
+
+def _tinted(rng, lo: float, hi: float, sat: float, hue=None) -> np.ndarray:
+    """(3,) a linear colour of brightness in [lo, hi] tinted by at most ``sat``."""
+    v = rng.uniform(lo, hi)
+    h = rng.uniform(0, 2 * np.pi) if hue is None else hue
+    tint = sat * rng.uniform(0.3, 1.0) * np.cos(h - np.array([0.0, 2.094, -2.094]))
+    return np.clip(v * (1.0 + tint), 0.0, 1.0)
+
+
+def _shade(colour, detail) -> np.ndarray:
+    """(H, W, 3) ``colour`` times ``1 + detail`` (relative brightness), in [0, 1]."""
+    img = np.asarray(colour, dtype=float)[None, None, :] * (1.0 + detail[..., None])
+    return np.clip(img, 0.0, 1.0).astype(np.float32)
+
+
+def plaster(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    c = _tinted(rng, 0.55, 0.85, 0.05, hue=rng.uniform(0.7, 1.4))  # warm whites
+    d = 0.025 * _field(rng, size, 1.6) + 0.012 * _field(rng, size, 0.3)
+    d += 0.01 * _field(rng, size, 1.2, aniso=0.25)  # roller marks, vertical
+    return _shade(c, d)
+
+
+def concrete(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    c = _tinted(rng, 0.28, 0.5, 0.04)
+    d = 0.08 * _field(rng, size, 1.4) + 0.04 * _field(rng, size, 0.4)
+    pores = rng.random((size, size)) < 0.004
+    d = d - 0.35 * pores
+    return _shade(c, d)
+
+
+def carpet(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    c = _tinted(rng, 0.07, 0.25, 0.18)
+    d = 0.18 * _field(rng, size, 0.15) + 0.06 * _field(rng, size, 1.5)
+    return _shade(c, d)
+
+
+def wood(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    v = rng.uniform(0.25, 0.55)
+    c = np.array([v, v * rng.uniform(0.62, 0.7), v * rng.uniform(0.42, 0.5)])
+    y = np.arange(size)[:, None] / size
+    warp = 0.04 * _field(rng, size, 1.8, aniso=6.0)
+    k = int(rng.integers(3, 9))  # growth rings per tile (an integer: periodic)
+    rings = np.sin(2 * np.pi * (k * y + warp))
+    d = 0.07 * rings + 0.06 * _field(rng, size, 0.6, aniso=8.0) + 0.03 * _field(rng, size, 1.5)
+    return _shade(c, d)
+
+
+def fabric(rng: np.random.Generator, size: int = TEX_PX) -> np.ndarray:
+    c = _tinted(rng, 0.2, 0.6, 0.1)
+    y, x = np.mgrid[0:size, 0:size]
+    n = size // 4  # threads per tile
+    weave = 0.05 * np.sin(2 * np.pi * n * x / size) * np.sin(2 * np.pi * n * y / size)
+    d = weave + 0.05 * _field(rng, size, 0.2) + 0.03 * _field(rng, size, 1.5)
+    return _shade(c, d)
+
+
 def make_texture(kind: str, rng: np.random.Generator | None = None, size: int = TEX_PX):
     """A texture by name (see :data:`TEXTURE_KINDS`); ``grid`` needs no generator."""
     if kind == "grid":
         return grid(size)
     if rng is None:
         raise ValueError(f"texture {kind!r} needs a random generator")
-    fn = {"checker": checker, "noise": noise, "stripes": stripes, "bricks": bricks}.get(kind)
+    fn = {
+        "checker": checker, "noise": noise, "stripes": stripes, "bricks": bricks,
+        "plaster": plaster, "concrete": concrete, "carpet": carpet, "wood": wood,
+        "fabric": fabric,
+    }.get(kind)  # fmt: skip
     if fn is None:
         raise ValueError(f"unknown texture {kind!r} (one of {', '.join(TEXTURE_KINDS)})")
     return fn(rng, size)
@@ -319,9 +406,23 @@ def lights(
 # --- props: clutter and obstacles --------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class PropPart:
+    """Faces ``start:stop`` of a prop's mesh made of one :class:`scenes.assets.Look`
+    (``smooth``: shaded with vertex normals)."""
+
+    name: str
+    start: int
+    stop: int
+    look: object  # scenes.assets.Look
+    smooth: bool = False
+
+
 @dataclass
 class Prop:
-    """A triangle mesh in world metres with a flat material and an instance id (>= 1)."""
+    """A triangle mesh in world metres with a flat material and an instance id (>= 1);
+    an asset's prop (:func:`render.assets.asset_prop`) holds ``parts``, each with its own
+    look (one instance, one occluder)."""
 
     name: str
     kind: str
@@ -331,11 +432,19 @@ class Prop:
     instance_id: int
     material: str = "diffuse"  # diffuse | plastic
     pose: np.ndarray = field(default_factory=lambda: np.eye(4))  # local -> world
+    parts: tuple = ()  # PropPart, for assets
 
     def trimesh(self):
+        """The mesh as a trimesh (kept while ``vertices`` and ``faces`` are the same arrays,
+        so its ray-casting tree is built once)."""
         import trimesh
 
-        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+        key = (id(self.vertices), id(self.faces))
+        got = self.__dict__.get("_trimesh")
+        if got is None or got[0] != key:
+            got = (key, trimesh.Trimesh(self.vertices, self.faces, process=False))
+            self.__dict__["_trimesh"] = got
+        return got[1]
 
     def to_dict(self) -> dict:
         lo = self.vertices.min(axis=0)
@@ -348,6 +457,11 @@ class Prop:
             "colour": [float(c) for c in self.colour],
             "pose": np.asarray(self.pose, dtype=float).tolist(),
             "bounds": [lo.tolist(), hi.tolist()],
+            **(
+                {"parts": [{"name": q.name, **q.look.to_dict()} for q in self.parts]}
+                if self.parts
+                else {}
+            ),
         }
 
 
@@ -494,13 +608,51 @@ def _material(prop: Prop, lighting: str, brightness: float) -> dict:
     return {"bsdf": {"type": "diffuse", "reflectance": rgb}}
 
 
+def _ply_bytes(V, F, uv=None) -> bytes:
+    """A binary little-endian PLY of a triangle mesh (with ``u, v`` per vertex if given)."""
+    V = np.asarray(V, dtype="<f4")
+    cols = [V] if uv is None else [V, np.asarray(uv, dtype="<f4")]
+    props = "".join(
+        f"property float {k}\n" for k in ("x", "y", "z", "u", "v")[: 3 + 2 * (uv is not None)]
+    )
+    head = (
+        f"ply\nformat binary_little_endian 1.0\nelement vertex {len(V)}\n{props}"
+        f"element face {len(F)}\nproperty list uchar int vertex_indices\nend_header\n"
+    ).encode()
+    verts = np.ascontiguousarray(np.concatenate(cols, axis=1), dtype="<f4").tobytes()
+    face = np.zeros(len(F), dtype=[("n", "u1"), ("i", "<i4", (3,))])
+    face["n"], face["i"] = 3, np.asarray(F)
+    return head + verts + face.tobytes()
+
+
+def _mesh_pieces(p: Prop, lighting: str, brightness: float, V: np.ndarray):
+    """``(name, vertices, faces, uv or None, smooth, material)`` for each shape of ``p``:
+    one for a plain prop, one per part for an asset."""
+    if not p.parts:
+        return [(p.name, V, np.asarray(p.faces), None, False, _material(p, lighting, brightness))]
+    from render.assets import box_uv, material
+
+    out = []
+    for q in p.parts:
+        F = np.asarray(p.faces)[q.start : q.stop]
+        used, inv = np.unique(F, return_inverse=True)
+        Vq, Fq = V[used], inv.reshape(F.shape)
+        uv = None
+        if q.look.texture is not None and not q.smooth:
+            Vq, Fq, uv = box_uv(Vq, Fq, q.look.texture_m)
+        mat = material(q.look, lighting, brightness, uv is not None)
+        out.append((f"{p.name}__{q.name}", Vq, Fq, uv, q.smooth, mat))
+    return out
+
+
 def prop_shapes(
     props: list[Prop], lighting: str = "emitter", brightness: float = 1.0, frame=None, ply_dir=None
 ):
     """Shapes for ``mi.load_dict`` (the Mitsuba variant must be set): ``{name: mi.Mesh}``
     built from the vertex buffers, or with ``ply_dir`` ``{name: ply dict}`` (binary PLY files
     named by their content hash in ``ply_dir``, identity ``to_world``), which a renderer can
-    move into its own frame by premultiplying ``to_world``."""
+    move into its own frame by premultiplying ``to_world``. An asset's prop gives one shape
+    per part (``<prop>__<part>``), each with its look's material."""
     import mitsuba as mi
 
     out = {}
@@ -508,47 +660,89 @@ def prop_shapes(
         V = np.asarray(p.vertices, dtype=float)
         if frame is not None:
             V = V @ np.asarray(frame)[:3, :3].T + np.asarray(frame)[:3, 3]
-        mat = _material(p, lighting, brightness)
-        if ply_dir is not None:
-            import hashlib
-            from pathlib import Path
+        for name, Vq, Fq, uv, smooth, mat in _mesh_pieces(p, lighting, brightness, V):
+            if ply_dir is not None:
+                import hashlib
+                from pathlib import Path
 
-            import trimesh
-
-            data = trimesh.exchange.ply.export_ply(
-                trimesh.Trimesh(V, p.faces, process=False), encoding="binary"
+                data = _ply_bytes(Vq, Fq, uv)
+                path = Path(ply_dir) / f"prop-{hashlib.sha256(data).hexdigest()[:20]}.ply"
+                if not path.exists():
+                    path.write_bytes(data)
+                out[name] = {
+                    "type": "ply",
+                    "filename": str(path),
+                    "face_normals": not smooth,
+                    "to_world": mi.ScalarTransform4f(),
+                    **mat,
+                }
+                continue
+            props_ = mi.Properties()
+            for key, val in mat.items():
+                props_[key] = mi.load_dict(val)
+            m = mi.Mesh(name, len(Vq), len(Fq), props=props_, has_vertex_normals=smooth,
+                        has_vertex_texcoords=uv is not None)  # fmt: skip
+            params = mi.traverse(m)
+            params["vertex_positions"] = mi.Float(
+                np.ascontiguousarray(Vq, dtype=np.float32).ravel()
             )
-            path = Path(ply_dir) / f"prop-{hashlib.sha256(data).hexdigest()[:20]}.ply"
-            if not path.exists():
-                path.write_bytes(data)
-            out[p.name] = {
-                "type": "ply",
-                "filename": str(path),
-                "face_normals": True,
-                "to_world": mi.ScalarTransform4f(),
-                **mat,
-            }
-            continue
-        props_ = mi.Properties()
-        for key, val in mat.items():
-            props_[key] = mi.load_dict(val)
-        m = mi.Mesh(p.name, len(V), len(p.faces), props=props_)
-        params = mi.traverse(m)
-        params["vertex_positions"] = mi.Float(np.ascontiguousarray(V, dtype=np.float32).ravel())
-        params["faces"] = mi.UInt32(np.ascontiguousarray(p.faces, dtype=np.uint32).ravel())
-        params.update()
-        out[p.name] = m
+            params["faces"] = mi.UInt32(np.ascontiguousarray(Fq, dtype=np.uint32).ravel())
+            if uv is not None:
+                params["vertex_texcoords"] = mi.Float(
+                    np.ascontiguousarray(uv, dtype=np.float32).ravel()
+                )
+            params.update()
+            if smooth:
+                m.recompute_vertex_normals()
+            out[name] = m
+    return out
+
+
+def segments_hit_triangles(O, P, V, F, margin: float = 1e-6) -> np.ndarray:
+    """(n,) True where the segment ``O -> P[i]`` crosses a triangle ``V[F]`` strictly between
+    its ends (parameter in ``(margin, 1 - margin)``): Moller-Trumbore over every segment and
+    triangle at once, in chunks (no Python loop over rays)."""
+    P = np.asarray(P, dtype=float)
+    O = np.asarray(O, dtype=float)
+    T = np.asarray(V, dtype=float)[np.asarray(F)]
+    a, e1, e2 = T[:, 0], T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
+    out = np.zeros(len(P), dtype=bool)
+    step = max(1, 200_000 // max(len(T), 1))
+    for s in range(0, len(P), step):
+        d = P[s : s + step] - O  # (k, 3), t in [0, 1] along it
+        h = np.cross(d[:, None, :], e2[None])  # (k, m, 3)
+        det = np.einsum("kmi,mi->km", h, e1)
+        ok = np.abs(det) > 1e-14
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        sv = O - a  # (m, 3)
+        u = np.einsum("kmi,mi->km", h, sv) * inv
+        q = np.cross(sv, e1)  # (m, 3)
+        v = (d @ q.T) * inv
+        t = np.einsum("mi,mi->m", q, e2)[None, :] * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > margin) & (t < 1 - margin)
+        out[s : s + step] = hit.any(axis=1)
     return out
 
 
 def hidden_by_props(origin, P_world, props: list[Prop], margin: float = 1e-6) -> np.ndarray:
     """(n,) bool: whether the segment from ``origin`` to each point passes through a prop
-    (for labels: a corner behind clutter is not observed); :func:`scenes.occlusion.mesh_blocked`
-    per prop."""
-    from scenes.occlusion import mesh_blocked
+    (for labels: a corner behind clutter is not observed), tested on the segments that cross
+    the prop's bounding box (slightly padded): plain props by
+    :func:`scenes.occlusion.mesh_blocked` (trimesh's first hit), assets' props (many small
+    parts) by :func:`segments_hit_triangles` (every triangle, vectorized)."""
+    from scenes.occlusion import box_blocked, mesh_blocked
 
     P = np.asarray(P_world, dtype=float)
     hidden = np.zeros(len(P), dtype=bool)
     for p in props:
-        hidden |= mesh_blocked(p.trimesh(), origin, P, margin)
+        V = np.asarray(p.vertices, dtype=float)
+        pad = 1e-6 * (1.0 + np.abs(V).max())
+        near = box_blocked(V.min(axis=0) - pad, V.max(axis=0) + pad, origin, P, 0.0)[0]
+        near &= ~hidden
+        if not near.any():
+            continue
+        if p.parts:
+            hidden[near] |= segments_hit_triangles(origin, P[near], V, p.faces, margin)
+        else:
+            hidden[near] |= mesh_blocked(p.trimesh(), origin, P[near], margin)
     return hidden

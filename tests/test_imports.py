@@ -139,3 +139,33 @@ def test_the_console_script_imports_only_the_standard_library_first():
         elif isinstance(node, ast.ImportFrom) and node.module:
             top.add(node.module.split(".")[0])
     assert top <= {"__future__", "os", "signal", "sys"}, top
+
+
+#: the camera package's floors, bottom first: a module imports only those below it
+CAMERA_FLOORS = ("ops", "frames", "mei", "hyperbolic", "built")
+
+
+def test_the_camera_package_is_small_files_in_one_direction():
+    """scenes/camera/: no file over 700 lines; frames and ops at the bottom, then Mei's model,
+    the designed camera, the built camera (the ``__init__`` gathers them)."""
+    pkg = ROOT / "scenes" / "camera"
+    long = {f.name: n for f in pkg.glob("*.py") if (n := len(f.read_text().splitlines())) > 700}
+    assert long == {}
+    for i, floor in enumerate(CAMERA_FLOORS):
+        mods = _graph()[f"scenes/camera/{floor}.py"]
+        deps = {m.split(".")[2] for m in mods if m.startswith("scenes.camera.")}
+        assert deps <= set(CAMERA_FLOORS[:i]), (floor, deps)
+
+
+#: the command layer's loose modules: the CLI, the console and the page kit; evaluate's three
+#: modules stay until they move into their own package
+TOP_LEVEL = {"__init__.py", "cli.py", "console.py", "html.py"}
+NOT_YET_PACKAGED = {"pipeline.py", "report.py", "report_html.py"}
+
+
+def test_the_command_layer_top_level_is_packages():
+    loose = {f.name for f in (ROOT / "omnistereo").glob("*.py")}
+    assert loose - TOP_LEVEL - NOT_YET_PACKAGED == set()
+    assert {"calibration", "tolerance", "preview", "dataset", "commands"} <= {
+        d.name for d in (ROOT / "omnistereo").iterdir() if (d / "__init__.py").is_file()
+    }

@@ -93,9 +93,27 @@ TOL = {
     # profile is sampled every 0.25 px)
     "realism_noise_rel": 0.03,
     "realism_rim_px": 0.5,
+    # bench_realism --gap's image statistics on synthetic images of known statistics:
+    # power-spectrum slope of 1/f^beta noise (absolute; -2.08 measured for -2 through 64 px
+    # Hann tiles), 16 px block std of Gaussian noise (relative; 9.98 for 10 DN)
+    "gap_ps_slope": 0.2,
+    "gap_block_std_rel": 0.03,
     # path_noise (issue 16 item 5): the median relative error against a 16x reference over
     # what the stated noise predicts (relative; measured 0.6 % and 9 % on the two cameras;
     # the estimate is a median of per-pixel spreads from a few rounds, and path-tracing
     # errors are not normal)
     "path_noise_rel": 0.2,
+    # panoramas: lookup vs the model's projection (px); rectified triangulation (metres)
+    "pano_px": 1e-6,
+    "rectified_m": 1e-9,
+    # optics (tests/test_optics.py): bloom's energy against the input's (relative, float64
+    # FFT); a dot's centroid moved by chromatic aberration / kept by symmetric blurs (px;
+    # bilinear resampling); a blur's measured sigma against the stated one (relative: the
+    # polar resampling and the level blend)
+    "bloom_energy_rel": 1e-9,
+    "optics_centroid_px": 0.05,
+    "optics_sigma_rel": 0.15,
+    # the denoiser's error against a long-spp reference over the noisy render's (at most;
+    # measured 0.67 at 64 px, 0.47 at 128 px: small images are mostly fine texture)
+    "denoise_gain": 0.8,
 }

@@ -421,8 +421,11 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
     hardware = rig
     if spec.frame is not None:
         rig = real_frame_rig(spec, rig, index)
-    kinds = list(spec.scene.textures)
-    tex_kind = {f: str(r_room.choice(kinds)) for f in world.FACES}
+    if spec.scene.style == "indoor":
+        tex_kind = indoor_textures(r_room)
+    else:
+        kinds = list(spec.scene.textures)
+        tex_kind = {f: str(r_room.choice(kinds)) for f in world.FACES}
     tex = {f: world.make_texture(k, r_room) for f, k in tex_kind.items()}
     tile = _u(r_room, spec.scene.tile_m)
     bright = _u(r_room, spec.scene.wall_brightness)
@@ -454,6 +457,18 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         ss_h = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(HANDS_CHILD,))
         props = props + hand_props(np.random.default_rng(ss_h), boards, hands, len(boards)
                                    + len(props) + 1)  # fmt: skip
+    sc_ = spec.scene
+    if sc_.boards.holder > 0 or sc_.boards.stand > 0 or sc_.people != 0:
+        ss_p = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(PEOPLE_CHILD,))
+        people, unheld = people_props(np.random.default_rng(ss_p), spec, rig, boards, props,
+                                      lo, hi, hardware, len(boards) + len(props) + 1)  # fmt: skip
+        props = props + people
+        if unheld:  # said in the labels, never silently
+            notes["boards_without_holder"] = unheld
+    if sc_.furniture != 0:
+        ss_f = np.random.SeedSequence([spec.dataset.seed, index], spawn_key=(FURNITURE_CHILD,))
+        props = props + furnish(np.random.default_rng(ss_f), spec, rig, boards, props, lo, hi,
+                                hardware, len(boards) + len(props) + 1)  # fmt: skip
     r_light = np.random.default_rng(s_light)
     # count, power, and the state every camera's light generator starts from
     lights = (
@@ -488,3 +503,345 @@ def scene_of_sample(spec: Spec, index: int) -> dict:
         "sensor_seeds": s_sensor.spawn(n_cam),
         "sensor": sensor_params(np.random.default_rng(s_sensor), spec.sensor),
     }
+
+
+# --- furnished rooms: furniture, people -------------------------------------------------
+
+#: the streams of furniture and people within a sample: ``SeedSequence([seed, i])``'s
+#: children 9 and 10 (after the hands' 8), so specs without them keep every draw
+FURNITURE_CHILD = 9
+PEOPLE_CHILD = 10
+#: least distance (m) from furniture and people to a camera's viewpoint, and between pieces
+CAMERA_CLEARANCE = 0.45
+GAP = 0.03
+#: tries per piece of furniture or person before it is dropped
+PLACE_TRIES = 25
+#: wall textures of ``style = "indoor"``: walls, floor, ceiling
+INDOOR_WALLS = ("plaster", "plaster", "concrete")
+INDOOR_FLOORS = ("carpet", "concrete", "wood")
+
+
+def indoor_textures(rng) -> dict:
+    """``{face: texture kind}`` of an indoor room: the four walls one kind (painted plaster
+    or concrete), a carpet, concrete or wooden floor, a plaster ceiling."""
+    wall = str(rng.choice(INDOOR_WALLS))
+    kinds = {f: wall for f in world.FACES}
+    kinds["wall_z-"] = str(rng.choice(INDOOR_FLOORS))
+    kinds["wall_z+"] = "plaster"
+    return kinds
+
+
+class _Block:
+    """A yaw-oriented box: centre (x, y), half sides, yaw (rad), z range — the collision
+    shape of furniture, people, cameras and boards."""
+
+    def __init__(self, cx, cy, hx, hy, yaw, z0, z1):
+        self.c = np.array([cx, cy], dtype=float)
+        self.h = np.array([hx, hy], dtype=float)
+        self.R = np.array([[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]])
+        self.z = (float(z0), float(z1))
+
+    @classmethod
+    def of_points(cls, P, pad: float = 0.0, yaw: float = 0.0) -> _Block:
+        """The box around the points ``P`` (n, 3) in the frame turned by ``yaw``."""
+        P = np.asarray(P, dtype=float)
+        c, s = math.cos(yaw), math.sin(yaw)
+        q = P[:, :2] @ np.array([[c, -s], [s, c]])  # into the turned frame
+        lo, hi = q.min(axis=0) - pad, q.max(axis=0) + pad
+        mid = np.array([[c, -s], [s, c]]) @ (0.5 * (lo + hi))
+        return cls(mid[0], mid[1], *(0.5 * (hi - lo)), yaw, P[:, 2].min() - pad,
+                   P[:, 2].max() + pad)  # fmt: skip
+
+    def corners(self) -> np.ndarray:
+        s = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=float) * self.h
+        return s @ self.R.T + self.c
+
+    def overlaps(self, o: _Block) -> bool:
+        if self.z[1] <= o.z[0] or o.z[1] <= self.z[0]:
+            return False
+        A, B = self.corners(), o.corners()
+        for ax in (*self.R.T, *o.R.T):  # separating axes: the four edge normals
+            a, b = A @ ax, B @ ax
+            if a.max() <= b.min() or b.max() <= a.min():
+                return False
+        return True
+
+
+def _fixed_blocks(rig: Rig, boards, props) -> list[_Block]:
+    """What furniture and people must keep clear of: the cameras (with
+    :data:`CAMERA_CLEARANCE`), the boards and the props already placed."""
+    out = []
+    for e in rig.cameras:
+        x, y, z = e.position
+        r = CAMERA_CLEARANCE
+        out.append(_Block(x, y, r, r, 0.0, z - r, z + r))
+    for b in boards:
+        out.append(_Block.of_points(board_corners_extent(b), 0.05))
+    for p in props:
+        out.append(_Block.of_points(p.vertices, GAP))
+    return out
+
+
+def _seen(rig: Rig, boards, props, hardware) -> dict:
+    """``{(camera, board): visible corners (k, 3)}``: what no new piece may hide."""
+    vis = visibility(rig, boards, props, hardware)
+    return {
+        (e.name, b.name): b.corners_world()[vis[e.name][b.name][1]]
+        for e in rig.cameras
+        for b in boards
+    }
+
+
+def _hides(prop: world.Prop, rig: Rig, seen: dict) -> bool:
+    """Whether ``prop`` hides a corner some camera sees."""
+    pos = {e.name: np.asarray(e.position, dtype=float) for e in rig.cameras}
+    for (cam, _), P in seen.items():
+        if len(P) and world.hidden_by_props(pos[cam], P, [prop]).any():
+            return True
+    return False
+
+
+def _inside(V, lo, hi, margin: float = 0.002) -> bool:
+    """Inside the room's walls and under its ceiling (standing on the floor is inside)."""
+    m = np.array([margin, margin, -1e-9])
+    return bool(np.all(V >= lo + m) and np.all(V <= hi - margin))
+
+
+def _wall_pose(rng, asset, lo, hi, wall: int | None = None):
+    """A pose that puts the asset's back against a random wall (pipes: under the ceiling),
+    facing into the room: (4x4, the wall's length) or None when it does not fit."""
+    from scenes.assets.core import rot_z
+
+    a_lo, a_hi = asset.bounds()
+    w = int(rng.integers(4)) if wall is None else int(wall)  # x-, x+, y-, y+
+    axis, end = w // 2, w % 2
+    other = 1 - axis
+    inward = np.zeros(2)
+    inward[axis] = -1.0 if end else 1.0
+    yaw = math.atan2(inward[1], inward[0]) - math.pi / 2  # local +y -> inward
+    half = max(abs(a_lo[0]), abs(a_hi[0]))
+    t_lo, t_hi = lo[other] + half + 0.02, hi[other] - half - 0.02
+    if t_hi < t_lo:
+        return None
+    t = rng.uniform(t_lo, t_hi)
+    p = np.zeros(3)
+    p[other] = t
+    wall = hi[axis] if end else lo[axis]
+    p[axis] = wall + inward[axis] * (-a_lo[1] + 0.005)
+    if asset.mount == "ceiling":
+        p[other] = 0.5 * (lo[other] + hi[other])
+        p[2] = hi[2] - 0.005
+    return rot_z(yaw, p)
+
+
+def _pieces_fit(cand_V, blocks, lo, hi, block) -> bool:
+    return _inside(cand_V, lo, hi) and not any(block.overlaps(o) for o in blocks)
+
+
+def furnish(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, first_id: int):
+    """``scene.furniture`` pieces from the asset library (:mod:`scenes.assets`): wall kinds
+    with their back against a random wall, pipes and cable trays along a wall under the
+    ceiling, chairs in front of a desk (or anywhere on the floor); each clear of the cameras
+    (:data:`CAMERA_CLEARANCE`), the boards and every piece already placed, inside the room,
+    and hiding no board corner a camera sees. A piece that finds no such place in
+    :data:`PLACE_TRIES` is dropped. Props (one instance each)."""
+    from render.assets import asset_prop
+    from scenes import assets
+    from scenes.assets.core import rot_z
+
+    sc = spec.scene
+    n = _i(rng, sc.furniture)
+    kinds = list(sc.furniture_kinds)
+    blocks = _fixed_blocks(rig, boards, props)
+    seen = _seen(rig, boards, props, hardware)
+    out, desks = [], []
+    for k in range(n):
+        kind = kinds[int(rng.integers(len(kinds)))]
+        seed = int(rng.integers(2**31))
+        built = {}  # the piece, built once (pipes: once per wall direction, as long as it)
+        for _ in range(PLACE_TRIES):
+            wall = int(rng.integers(4))
+            key = 1 - wall // 2 if kind == "pipes" else 0
+            if key not in built:
+                r = np.random.default_rng(seed)
+                kw = {"length": float(hi[key] - lo[key]) - 0.1} if kind == "pipes" else {}
+                built[key] = assets.build(kind, r, **kw)
+            asset = built[key]
+            if kind == "chair" and desks and rng.random() < 0.8:  # at a desk, facing it
+                D, (dw, dd) = desks[int(rng.integers(len(desks)))]
+                yaw = math.atan2(D[1, 1], D[0, 1]) + math.pi / 2 + rng.uniform(-0.5, 0.5)
+                at = D[:3, :3] @ (rng.uniform(-dw / 3, dw / 3), dd / 2 + rng.uniform(0.05, 0.35), 0)
+                T = rot_z(yaw, at + D[:3, 3])
+            elif asset.mount == "floor":
+                xy = rng.uniform(lo[:2] + 0.3, hi[:2] - 0.3)
+                T = rot_z(rng.uniform(0, 2 * np.pi), (xy[0], xy[1], 0.0))
+            else:
+                T = _wall_pose(rng, asset, lo, hi, wall)
+                if T is None:
+                    continue
+            placed = asset.transformed(T)
+            V = np.concatenate([p.vertices for p in placed.parts])
+            yaw = math.atan2(T[1, 0], T[0, 0])
+            blk = _Block.of_points(V, GAP, yaw)
+            if not _pieces_fit(V, blocks, lo, hi, blk):
+                continue
+            prop = asset_prop(placed, f"{kind}{k}", first_id + len(out), T)
+            if _hides(prop, rig, seen):
+                continue
+            out.append(prop)
+            blocks.append(blk)
+            if kind in ("desk", "bench"):
+                desks.append((T, asset.meta["footprint"]))
+            break
+    return out
+
+
+def holder_prop(rng, b: Checkerboard, rig: Rig, blocks, lo, hi, seen, instance_id: int):
+    """A person holding board ``b`` at its two side edges in front of their torso, facing
+    the board's front: standing with the shoulders a little above its centre, or for a board
+    too low for that, on one knee. The first stance (nearest first, 0.12-0.6 m behind the
+    board; up to 4 grips along the edges, those nearest the shoulders first) that reaches,
+    keeps the body behind the board, fits the room, keeps clear of the cameras and the other
+    blocks and hides no corner a camera sees; None when none does (a board too high, or
+    facing up or down)."""
+    from render.assets import asset_prop
+    from scenes.assets import person
+    from scenes.assets.core import rot_z
+    from scenes.assets.person import PROPORTIONS, arm_reach, shoulders
+
+    right, up, n = b.frame()
+    f = np.array([n[0], n[1], 0.0])
+    if np.linalg.norm(f) < 0.4:
+        return None
+    f /= np.linalg.norm(f)
+    c = np.asarray(b.center, dtype=float)
+    hw, hh = b.board_half_size
+    seed = int(rng.integers(2**31))
+    lift = rng.uniform(0.1, 0.35)  # shoulders above the board's centre
+    H = float(np.clip((c[2] + lift) / PROPORTIONS["shoulder"], 1.5, 1.95))
+    stances = [(H, False)]
+    if c[2] < 1.1:
+        stances.append((float(rng.uniform(1.6, 1.9)), True))
+    yaw = math.atan2(f[1], f[0]) - math.pi / 2
+    offs0 = [rng.uniform(-0.3, 0.3) * hh] + [k * hh for k in (-0.85, -0.55, 0.55, 0.85)]
+    for H, kneel in stances:
+        reach = 0.985 * arm_reach(H)
+        # grips along the side edges: a random one, then those nearest the shoulders first
+        shoulder = shoulders(H, kneel)[0, 2]
+        offs = offs0[:1] + sorted(offs0[1:], key=lambda o: abs(c[2] + o * up[2] - shoulder))
+        for off in offs[:4]:
+            for d in np.arange(0.12, 0.62, 0.04):
+                T = rot_z(yaw, (c[0] - d * f[0], c[1] - d * f[1], 0.0))
+                Rw, tw = T[:3, :3], T[:3, 3]
+                grips = []
+                for s in (-1, 1):  # left hand, right hand (the person's right: Rw[:, 0])
+                    o = right if np.dot(right, Rw[:, 0] * s) > 0 else -right
+                    g = c + hw * o + off * up
+                    grips.append(((g - tw) @ Rw, up @ Rw, o @ Rw, n @ Rw))
+                S = shoulders(H, kneel)  # out of reach: skip before building the mesh
+                W = [g + 0.055 * o - 0.035 * n_ for g, _, o, n_ in grips]
+                if max(np.linalg.norm(w - sh) for w, sh in zip(W, S, strict=True)) > reach:
+                    continue
+                a = person(np.random.default_rng(seed), H, grips, kneel)
+                if a is None:
+                    continue
+                placed = a.transformed(T)
+                body = np.concatenate([p.vertices for p in placed.parts if p.name != "hands"])
+                q = body - c
+                on = (np.abs(q @ right) < hw + 0.03) & (np.abs(q @ up) < hh + 0.03)
+                if np.any(q[on] @ n > -0.01):  # the body pokes through the board
+                    continue
+                V = np.concatenate([p.vertices for p in placed.parts])
+                blk = _Block.of_points(V, GAP, yaw)
+                if not _inside(V, lo, hi) or any(blk.overlaps(o) for o in blocks):
+                    continue
+                prop = asset_prop(placed, f"holder_{b.name}", instance_id, T)
+                if _hides(prop, rig, seen):
+                    continue
+                return prop, blk
+    return None
+
+
+def stand_prop(rng, b: Checkerboard, rig: Rig, blocks, lo, hi, seen, instance_id: int):
+    """A tripod stand under board ``b``, its clamp on the middle of the bottom edge (1 cm
+    behind the board), turned to face the board's front; None where the edge is less than
+    0.15 m above the floor, the board faces up or down, or the stand does not fit (room,
+    blocks) or would hide a seen corner."""
+    from render.assets import asset_prop
+    from scenes.assets import board_stand
+    from scenes.assets.core import rot_z
+
+    _, up, n = b.frame()
+    if abs(n[2]) > 0.9:
+        return None
+    hh = b.board_half_size[1]
+    edge = np.asarray(b.center, dtype=float) - hh * up - 0.01 * n
+    if edge[2] < 0.15:
+        return None
+    a = board_stand(rng, edge[2])
+    yaw = math.atan2(n[1], n[0]) - math.pi / 2
+    T = rot_z(yaw, (edge[0], edge[1], 0.0))
+    placed = a.transformed(T)
+    V = np.concatenate([p.vertices for p in placed.parts])
+    blk = _Block.of_points(V[V[:, 2] < edge[2] - 0.06], GAP, yaw)  # the clamp touches it
+    if not _inside(V, lo, hi) or any(blk.overlaps(o) for o in blocks):
+        return None
+    prop = asset_prop(placed, f"stand_{b.name}", instance_id, T)
+    if _hides(prop, rig, seen):
+        return None
+    return prop, blk
+
+
+def people_props(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, first_id: int):
+    """People: with ``boards.holder`` probability per board a person holding it
+    (:func:`holder_prop`), with ``boards.stand`` each other board on a stand
+    (:func:`stand_prop`), and ``scene.people`` bystanders standing on the floor, arms at
+    their sides, facing a random way, placed as furniture is. (props, names of the boards
+    whose holder found no stance)."""
+    from render.assets import asset_prop
+    from scenes.assets import person
+    from scenes.assets.core import rot_z
+
+    blocks = _fixed_blocks(rig, [], props)
+    board_blocks = {b.name: _Block.of_points(board_corners_extent(b), 0.05) for b in boards}
+    seen = _seen(rig, boards, props, hardware)
+    out, missing = [], []
+    for b in boards:
+        if rng.random() >= spec.scene.boards.holder:
+            continue
+        others = [v for k, v in board_blocks.items() if k != b.name]
+        got = holder_prop(rng, b, rig, blocks + others, lo, hi, seen, first_id + len(out))
+        if got is None:
+            missing.append(b.name)
+        else:
+            out.append(got[0])
+            blocks.append(got[1])
+    held = {p.name[len("holder_") :] for p in out}
+    for b in boards:  # the others on stands
+        if b.name in held or rng.random() >= spec.scene.boards.stand:
+            continue
+        others = [v for k, v in board_blocks.items() if k != b.name]
+        got = stand_prop(rng, b, rig, blocks + others, lo, hi, seen, first_id + len(out))
+        if got is not None:
+            out.append(got[0])
+            blocks.append(got[1])
+    blocks += list(board_blocks.values())
+    for k in range(_i(rng, spec.scene.people)):
+        seed = int(rng.integers(2**31))
+        for _ in range(PLACE_TRIES):
+            xy = rng.uniform(lo[:2] + 0.3, hi[:2] - 0.3)
+            yaw = rng.uniform(0, 2 * np.pi)
+            T = rot_z(yaw, (xy[0], xy[1], 0.0))
+            a = person(np.random.default_rng(seed))
+            placed = a.transformed(T)
+            V = np.concatenate([p.vertices for p in placed.parts])
+            blk = _Block.of_points(V, GAP, yaw)
+            if not _pieces_fit(V, blocks, lo, hi, blk):
+                continue
+            prop = asset_prop(placed, f"person{k}", first_id + len(out), T)
+            if _hides(prop, rig, seen):
+                continue
+            out.append(prop)
+            blocks.append(blk)
+            break
+    return out, missing
