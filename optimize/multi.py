@@ -10,25 +10,34 @@ sees it with the smallest E of Theorem 2,
 
 so with two cameras it is the paper's E, bit for bit.
 
-**all views** (``all-views``): the error of the least-squares (N-view mid-point)
-triangulation of every camera that sees the point (:func:`scenes.triangulation.midpoint_many`,
-what ``evaluate`` runs), linearized, under the same digitization model as Theorem 2: camera
-``i``'s ray turns by up to ``1 / sqrt(R_i)`` radians (one pixel), in any direction. With
-``d_i`` the unit ray, ``Q_i = I - d_i d_i^T``, ``A = \sum_i Q_i`` and
-``G_i = |O_i P| / sqrt(R_i)``, a turn ``delta_i`` (normal to ``d_i``) moves the ray by
-``|O_i P| delta_i`` at ``P`` and the least-squares point by
-``dP = A^{-1} \sum_i |O_i P| \delta_i``; its worst length is
+**all views** (``all-views``): every camera that sees the point, fused by inverse-variance
+weights, or the best pair where that is better. Under the same digitization model as
+Theorem 2 camera ``i``'s ray turns by up to ``1 / sqrt(R_i)`` radians (one pixel), in any
+direction, which moves it by ``G_i = |O_i P| / sqrt(R_i)`` at the point: its variance there
+is ``G_i^2`` per px^2 (isotropic about the ray). The weighted least-squares point
+(:func:`scenes.triangulation.midpoint_many` with ``weights``) minimizes
+``sum_i w_i |Q_i (P - O_i)|^2`` with ``w_i = 1 / G_i^2`` and ``Q_i = I - d_i d_i^T``. With
+``A = sum_i w_i Q_i``, a turn ``delta_i`` (normal to ``d_i``) moves it by
+``dP = A^{-1} sum_i w_i |O_i P| Q_i delta_i``; its worst length is
 
-.. math:: E_{av}(P) = \max_{|u| = 1} \sum_i G_i\, |Q_i A^{-1} u|
+.. math:: E_{wls}(P) = \max_{|u| = 1} \sum_i G_i\, |w_i Q_i A^{-1} u|
 
 The maximum of this convex function over the sphere is found by the monotone fixed-point
-ascent ``u <- sum_i G_i Q_i A^{-1} (A^{-1} Q_i u) / |Q_i A^{-1} u|`` (each step cannot
-decrease it) from the three principal directions of ``A`` (``f(u) = f(-u)``); the tests check
-it against dense sampling of the sphere and against Monte Carlo perturbations of the rays.
-Unlike the paper's planar E it counts ray errors out of the epipolar plane too, so
-``E_av >= E`` for two cameras (equal where the worst error lies in that plane), and because
-the least-squares point weighs every ray alike, a far camera's poor ray can make ``E_av``
-exceed the best pair's E at some points (the worst case of an unweighted fit).
+ascent ``u <- sum_i G_i M_i^T (M_i u) / |M_i u|``, ``M_i = w_i Q_i A^{-1}`` (each step cannot
+decrease it) from the three principal directions of ``A`` and the best directions of a
+lattice (``f(u) = f(-u)``); the tests check it against dense sampling of the sphere and
+against Monte Carlo perturbations of the rays. For two cameras it is Theorem 2's E (the
+weights do not move the point of two rays in their plane).
+
+A worst case adds every ray's full pixel, so no fixed linear fusion of three or more rays
+beats the best pair everywhere (three equal rays at 0, 45 and 90 degrees in a plane: 1.50
+against the orthogonal pair's sqrt 2); measured on the shipped rooms' 3-camera rigs, the
+weighted point alone is worse than the best pair at 83-100 % of the samples (and better than
+the unweighted one). The fusion therefore takes, point by point, the weighted point or the
+best pair, whichever has the lower E, choosing at its own estimate (:func:`fuse_rays`, what
+``evaluate`` and ``simulate`` run):
+
+.. math:: E_{av}(P) = \min(E_{wls}(P), E_{bp}(P)) \le E_{bp}(P)
 
 The search (``design --cameras N``) picks ``N`` of the feasible placements of
 :func:`optimize.general.candidates` (each sees the whole measurement region past the
@@ -44,7 +53,9 @@ obstacles) minimizing the worst fused error over the measurement samples ``M``:
   value ``U`` as incumbent, a triple can beat it only if every point is covered by one of its
   three pairs with ``E_ij < U``; per-pair coverage bitsets test all ``C(k, 3)`` triples
   (vectorized), and only the triples that pass are evaluated. The answer is the exact minimum
-  over the same candidates; ``stats["pruning_ratio"]`` is the fraction never evaluated.
+  over the same candidates; ``stats["pruning_ratio"]`` is the fraction never evaluated;
+* among sets of exactly equal value one swap away, the one whose closest two cameras are
+  farthest apart (:func:`prefer_spread`; the worst point is often fixed by one pair).
 """
 
 from __future__ import annotations
@@ -128,11 +139,13 @@ def _hemisphere(n: int) -> np.ndarray:
     return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
 
 
-def all_views_from_rays(D, G, seen):
-    """E_av from rays: ``D`` (N, ..., 3) unit rays camera -> point, ``G`` (N, ...) =
-    |OP| / sqrt(R), ``seen`` (N, ...) bool. Returns (...) float, ``inf`` where fewer than two
-    cameras see the point or their rays are (near) parallel (``A``'s condition number at or
-    above ``1 / MIN_SIN``, the rule of :func:`scenes.triangulation.midpoint_many`).
+def all_views_from_rays(D, G, seen, weighted: bool = True):
+    """E of the (weighted) least-squares point of the rays alone: ``D`` (N, ..., 3) unit rays
+    camera -> point, ``G`` (N, ...) = |OP| / sqrt(R), ``seen`` (N, ...) bool; ``weighted``:
+    inverse-variance weights (:func:`ray_weights`), else every ray alike (the unweighted
+    N-view mid-point). Returns (...) float, ``inf`` where fewer than two cameras see the
+    point or their rays are (near) parallel (``A``'s condition number at or above
+    ``1 / MIN_SIN``, the rule of :func:`scenes.triangulation.midpoint_many`).
 
     The compiled kernel (``_jit.all_views``) when available, else
     :func:`all_views_from_rays_numpy` (the reference it is tested against)."""
@@ -141,7 +154,7 @@ def all_views_from_rays(D, G, seen):
     n = math.prod(lead)
     kernel = kernels.get("all_views", numpy_seconds=2e-5 * n * D.shape[0])
     if kernel is None:
-        return all_views_from_rays_numpy(D, G, seen)
+        return all_views_from_rays_numpy(D, G, seen, weighted)
     out = np.empty(n)
     N = D.shape[0]
     kernel(
@@ -152,18 +165,49 @@ def all_views_from_rays(D, G, seen):
         ASCENT_STEPS,
         LATTICE_STARTS,
         1.0 / MIN_SIN,
+        bool(weighted),
         out,
     )
     return out.reshape(lead)
 
 
-def all_views_from_rays_numpy(D, G, seen):
+def best_pair_from_rays(D, G, seen):
+    """Best-pair E (Theorem 2, :func:`optimize.general._pair_e`) from the same rays as
+    :func:`all_views_from_rays`: (...) float."""
+    from optimize.general import _pair_e
+
+    D = np.asarray(D, dtype=float)
+    G = np.where(np.asarray(seen, dtype=bool), np.asarray(G, dtype=float), np.inf)
+    best = np.full(D.shape[1:-1], np.inf)
+    for i, j in pairs_of(D.shape[0]):
+        c = np.einsum("...k,...k->...", D[i], D[j])
+        best = np.minimum(best, _pair_e(G[i], G[j], c))
+    return best
+
+
+def ray_weights(G, seen) -> np.ndarray:
+    """(N, ...) inverse-variance weights of the rays, ``1 / G_i^2`` relative to the best ray
+    seen (1 for it; 0 for rays not seen): ``G_i = |O_i P| / sqrt(R_i)`` is how far one pixel
+    of detection error moves ray ``i`` at the point, in any direction, so its variance there
+    is ``G_i^2`` per px^2 (the error model's per-ray covariance, isotropic about the ray)."""
+    G = np.asarray(G, dtype=float)
+    seen = np.asarray(seen, dtype=bool) & np.isfinite(G) & (G > 0)
+    g = np.where(seen, G, np.inf)
+    gmin = g.min(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = np.where(seen, (gmin / np.where(seen, g, 1.0)) ** 2, 0.0)
+    return np.nan_to_num(w, nan=0.0)
+
+
+def all_views_from_rays_numpy(D, G, seen, weighted: bool = True):
     """:func:`all_views_from_rays` in numpy (the reference, and the fallback)."""
     D = np.asarray(D, dtype=float)
     seen = np.asarray(seen, dtype=bool)
     g = np.where(seen, np.nan_to_num(G, posinf=0.0), 0.0)
     eye = np.eye(3)
+    wt = ray_weights(g, seen) if weighted else seen.astype(float)
     Q = np.where(seen[..., None, None], eye - D[..., :, None] * D[..., None, :], 0.0)
+    Q = Q * wt[..., None, None]
     A = Q.sum(axis=0)
     w, V = np.linalg.eigh(A)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -195,14 +239,92 @@ def all_views_from_rays_numpy(D, G, seen):
     return np.where(ok, best, np.inf)
 
 
-def all_view_errors(P, cams: CameraArrays, seen=None, dA: float = 1.0):
-    """All-views E at every point: ``(E (n,), seen (N, n))`` (``seen`` combined with each
-    camera's view)."""
+def view_rays(P, cams: CameraArrays, seen=None):
+    """The rays of every camera to the points: ``(D (N, n, 3), G (N, n), seen (N, n))``
+    (``seen`` combined with each camera's view)."""
     P = np.asarray(P, dtype=float)
     (dx, dy, dz), G, ok = ray_terms(P[:, 0], P[:, 1], P[:, 2], cams)
     seen = ok if seen is None else (ok & np.asarray(seen, dtype=bool))
     D = np.nan_to_num(np.stack([dx, dy, dz], axis=-1), nan=0.0)
-    return math.sqrt(dA) * all_views_from_rays(D, G, seen), seen
+    return D, G, seen
+
+
+def all_view_errors(P, cams: CameraArrays, seen=None, dA: float = 1.0, parts: bool = False):
+    """All-views E at every point: ``(E (n,), seen (N, n))`` (``seen`` combined with each
+    camera's view). ``parts``: also a dict of the weighted least-squares point's E
+    (``"weighted"``), the best pair's (``"best_pair"``) and where the pair is taken
+    (``"use_pair"``: its E is lower)."""
+    E_bp = best_pair_errors(P, cams, seen, dA)[0]  # best-pair fusion's values exactly
+    D, G, seen = view_rays(P, cams, seen)
+    E_w = math.sqrt(dA) * all_views_from_rays(D, G, seen)
+    E = np.minimum(E_w, E_bp)
+    if parts:
+        return E, seen, {"weighted": E_w, "best_pair": E_bp, "use_pair": E_bp < E_w}
+    return E, seen
+
+
+def fuse_rays(cams: CameraArrays, O, dirs, good):
+    """The all-views fusion's estimate from measured rays (what ``evaluate`` and
+    ``simulate`` run): the least-squares point, then the inverse-variance weighted one
+    (weights :func:`ray_weights` at the first estimate), then, where the best pair's E at
+    that estimate is below the weighted point's E, the mid-point of that pair instead.
+
+    Parameters
+    ----------
+    cams : CameraArrays, leading shape (N,)
+    O : (N, n, 3) float, ray origins, metres
+    dirs : (N, n, 3) float, ray directions (world)
+    good : (N, n) bool, the rays taking part
+
+    Returns
+    -------
+    P : (n, 3) float, metres (NaN where not ok)
+    ok : (n,) bool
+    pair : (n,) int, the index into :func:`pairs_of` of the pair used, -1 where the weighted
+        point is
+    """
+    from optimize.general import _pair_e
+    from scenes.triangulation import midpoint, midpoint_many
+
+    O = np.asarray(O, dtype=float)
+    dirs = np.asarray(dirs, dtype=float)
+    good = np.asarray(good, dtype=bool)
+    # a measured ray was seen: no view test at the estimate (a point on the rim of a view,
+    # as the corners of a designed region are, falls outside it for half the estimates)
+    cams = unbounded_views(cams)
+    P0, ok0 = midpoint_many(O, dirs, good)
+    at = np.where(ok0[:, None], P0, 0.0)
+    D, G, seen = view_rays(at, cams, good)
+    P, ok = midpoint_many(O, dirs, good, ray_weights(G, seen))
+    ok &= ok0
+    at = np.where(ok[:, None], P, at)
+    D, G, seen = view_rays(at, cams, good)
+    E_w = all_views_from_rays(D, G, seen)
+    pairs = pairs_of(len(O))
+    G_in = np.where(seen, G, np.inf)
+    E_p = np.stack([_pair_e(G_in[i], G_in[j], np.einsum("nk,nk->n", D[i], D[j])) for i, j in pairs])
+    win = np.argmin(E_p, axis=0)
+    use = (E_p[win, np.arange(len(win))] < E_w) & ok
+    pair = np.where(use, win, -1)
+    P = np.where(ok[:, None], P, np.nan)
+    for w, (i, j) in enumerate(pairs):
+        sel = pair == w
+        if sel.any():
+            Xi, oki, _ = midpoint(O[i][sel], dirs[i][sel], O[j][sel], dirs[j][sel])
+            P[sel] = Xi
+            ok[sel] = oki & good[i][sel] & good[j][sel]
+    return np.where(ok[:, None], P, np.nan), ok, pair
+
+
+def unbounded_views(cams: CameraArrays) -> CameraArrays:
+    """``cams`` with the designed cameras' views widened to every ray their mirror images
+    (``phi < pi``), for weighing rays that were measured (calibrated models keep theirs)."""
+    import dataclasses
+
+    if cams.models is not None:
+        return cams
+    wide = np.full(np.shape(cams.phi_max), math.pi - 1e-9)
+    return dataclasses.replace(cams, phi_max=wide)
 
 
 def fused_errors(P, cams: CameraArrays, fusion: str = "best-pair", seen=None, dA: float = 1.0):
@@ -225,10 +347,13 @@ class SetObjective:
     of its value) reaches the incumbent's value, so it never drops the winner.
     """
 
-    def __init__(self, ev, fusion: str):
+    def __init__(self, ev, fusion: str, site=None):
         if fusion not in FUSIONS:
             raise InputError(f"unknown fusion {fusion!r}; choose one of {', '.join(FUSIONS)}")
         self.ev = ev
+        # (k,) placement of each candidate (catalogue mirrors share one): a set holding one
+        # placement twice is two cameras in one spot
+        self.site = None if site is None else np.asarray(site, dtype=int)
         self.fusion = fusion
         self.m = ev.G.shape[1]
         self.order = np.arange(self.m)
@@ -239,14 +364,15 @@ class SetObjective:
         sets = np.asarray(sets, dtype=int)
         cols = np.arange(self.m) if cols is None else np.asarray(cols, dtype=int)
         self.point_evaluations += len(sets) * len(cols)
+        E = np.full((len(sets), len(cols)), np.inf)
+        for a, b in pairs_of(sets.shape[1]):
+            E = np.minimum(E, self.ev(sets[:, a], sets[:, b], cols))
         if self.fusion == "best-pair":
-            E = np.full((len(sets), len(cols)), np.inf)
-            for a, b in pairs_of(sets.shape[1]):
-                E = np.minimum(E, self.ev(sets[:, a], sets[:, b], cols))
             return E
         D = np.moveaxis(self.ev.D[sets][:, :, cols], 1, 0)  # (N, s, m, 3)
         G = np.moveaxis(self.ev.G[sets][:, :, cols], 1, 0)
-        return all_views_from_rays(D, G, np.isfinite(G))
+        # the same pair values as best-pair fusion, bit for bit: never above them
+        return np.minimum(E, all_views_from_rays(D, G, np.isfinite(G)))
 
     def _max(self, sets, cols) -> np.ndarray:
         per = len(cols) * sets.shape[1] * (9 if self.fusion == "all-views" else 1)
@@ -261,14 +387,19 @@ class SetObjective:
         """(s,) worst fused E of each set (every point); ``inf`` with a repeated placement."""
         sets = np.asarray(sets, dtype=int)
         out = self._max(sets, np.arange(self.m))
-        out[_repeats(sets)] = np.inf
+        out[self.repeats(sets)] = np.inf
         return out
+
+    def repeats(self, sets) -> np.ndarray:
+        """(s,) True where a set holds one placement twice."""
+        sets = np.asarray(sets, dtype=int)
+        return _repeats(sets if self.site is None else self.site[sets])
 
     def best(self, sets, bound: float = np.inf):
         """(index, value) of the set of smallest value below ``bound`` (the first on ties),
         or (-1, bound) if none is below it."""
         sets = np.asarray(sets, dtype=int)
-        alive = np.nonzero(~_repeats(sets))[0]
+        alive = np.nonzero(~self.repeats(sets))[0]
         if not len(alive):
             return -1, bound
         partial = np.zeros(len(sets))
@@ -289,6 +420,13 @@ class SetObjective:
         # worst points of the new incumbent first: near-optimal sets share them
         self.order = np.argsort(-self.point_values(sets[i : i + 1])[0], kind="stable")
         return i, float(partial[i])
+
+
+def sites(cand):
+    """(k,) placement index of each candidate (None when every candidate is its own)."""
+    if getattr(cand, "mirror", None) is None:
+        return None
+    return np.unique(cand.position, axis=0, return_inverse=True)[1].ravel()
 
 
 def _repeats(sets) -> np.ndarray:
@@ -318,6 +456,54 @@ def refine(obj: SetObjective, S: np.ndarray, pool, max_rounds: int = 100):
             break
         value, S[best[1]] = best[0], best[2]
     return S, value, rounds
+
+
+#: sets within this relative margin of the best value are equals (the spread tie-break;
+#: 0: exactly equal, as when one pair fixes the worst point of both)
+TIE_REL = 0.0
+
+
+def _min_gap(P, sets) -> np.ndarray:
+    """(s,) smallest distance between two cameras of each set."""
+    X = P[np.asarray(sets, dtype=int)]  # (s, N, 3)
+    d = np.linalg.norm(X[:, :, None] - X[:, None, :], axis=-1)
+    d[:, np.arange(X.shape[1]), np.arange(X.shape[1])] = np.inf
+    return d.min(axis=(1, 2))
+
+
+def prefer_spread(obj: SetObjective, P, S, value: float, pool, max_rounds: int = 20):
+    """Among the sets of equal worst error (within :data:`TIE_REL`) one single swap away,
+    move to the one whose closest two cameras are farthest apart, while that grows: the
+    worst point is often fixed by one pair, and the other cameras are then free; a camera
+    beside another adds nothing elsewhere. Returns (set, value, swaps)."""
+    pool = np.asarray(pool, dtype=int)
+    S = np.array(S, dtype=int)
+    bound = value * (1 + TIE_REL)
+    swaps = 0
+    for _ in range(max_rounds):
+        gap = _min_gap(P, S[None])[0]
+        best = (gap, None)
+        for p in range(len(S)):
+            trial = np.repeat(S[None], len(pool), axis=0)
+            trial[:, p] = pool
+            g = _min_gap(P, trial)
+            cand = np.nonzero((g > best[0] * (1 + 1e-12)) & ~obj.repeats(trial))[0]
+            if not len(cand):
+                continue
+            # the cheap test first: the worst points of the incumbent
+            o = obj.order
+            keep = cand[obj._max(trial[cand], o[:8]) <= bound]
+            if not len(keep):
+                continue
+            v = obj._max(trial[keep], np.arange(obj.m))
+            keep = keep[v <= bound]
+            if len(keep):
+                i = keep[np.argmax(g[keep])]
+                best = (g[i], trial[i].copy())
+        if best[1] is None:
+            break
+        S, swaps = best[1], swaps + 1
+    return S, float(obj(S[None])[0]), swaps
 
 
 def greedy(obj: SetObjective, start, n: int, pool):
@@ -506,7 +692,7 @@ def search_symmetric(cand, M, n: int, fusion: str, x0: float):
     from optimize.general import _EvalE, _symmetric_pairs
 
     P = cand.position
-    I, J = _symmetric_pairs(P, x0)
+    I, J = _symmetric_pairs(P, x0, cand.mirror)
     units = np.stack([I, J], axis=1).astype(int)
     centres = np.nonzero(np.abs(P[:, 0] - x0) < 1e-6)[0]
     if n // 2 > len(units) or (n % 2 and not len(centres)):
@@ -514,7 +700,7 @@ def search_symmetric(cand, M, n: int, fusion: str, x0: float):
             f"no symmetric set of {n} cameras: {len(units)} mirror-image placement pairs and "
             f"{len(centres)} placements on x = {x0:g}"
         )
-    obj = SetObjective(_EvalE(cand, M), fusion)
+    obj = SetObjective(_EvalE(cand, M), fusion, sites(cand))
     stats = {"symmetric_about_x": x0, "mirror_pairs": len(units), "centre_placements": len(centres)}
     S, value = _symmetric_greedy(obj, units, centres, n)
     stats["method"] = "greedy + local refinement (symmetric units)"
@@ -583,7 +769,7 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
         raise InputError(f"{n} cameras need {n} feasible placements; {k} found ({cand.dropped})")
     pair = search_pairs(cand, M, "E")
     ev = _EvalE(cand, M)
-    obj = SetObjective(ev, fusion)
+    obj = SetObjective(ev, fusion, sites(cand))
     start = np.array([pair.i, pair.j])
     stats = {"fusion": fusion, "cameras": n, "placements_feasible": k}
     stats["measurement_samples"] = len(M)
@@ -606,7 +792,7 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
         else:
             # all views cost ~100x a pair's E per point: the best-pair answer (fast) and the
             # greedy from the best pair, each refined by all-views swaps; the better one
-            bp = SetObjective(ev, "best-pair")
+            bp = SetObjective(ev, "best-pair", obj.site)
             S_bp, _, r0 = multistart(bp, cand.position, start, n, pool, STARTS)
             S1, v1, r1 = refine(obj, S_bp, pool)
             S2, v2, r2 = greedy(obj, start, n, pool)
@@ -614,6 +800,8 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
         if len(pool) < k:
             S, value, r = refine(obj, S, np.arange(k))
             rounds += r
+        S, value, swaps = prefer_spread(obj, cand.position, S, value, pool)
+        stats["spread_swaps"] = swaps
         stats["refinement_rounds"] = rounds
         stats["method"] = "greedy + local refinement"
         stats["heuristic_value"] = value
@@ -628,6 +816,8 @@ def search_cameras(cand, M, n: int, fusion: str = "best-pair", exact: bool | Non
             stats.update(st)
             stats["method"] = "exact (pruned triples)"
             stats["heuristic_gap"] = stats["heuristic_value"] / value - 1.0
+            S, value, swaps = prefer_spread(obj, cand.position, S, value, np.arange(k))
+            stats["spread_swaps"] += swaps
     if not np.isfinite(value):
         raise InputError(f"no set of {n} cameras measures every measurement location")
     stats["point_evaluations"] = obj.point_evaluations
