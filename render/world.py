@@ -232,6 +232,7 @@ def room_shell(
     lighting: str = "emitter",
     brightness: float = 1.0,
     frame=None,
+    openings: dict | None = None,
 ) -> dict:
     """Six textured faces of the box ``lo``-``hi`` (metres), facing inward.
 
@@ -242,6 +243,10 @@ def room_shell(
     tile_m : metres per texture tile on every face
     lighting : ``"emitter"`` (faces emit their texture times ``brightness``) or ``"path"``
         (faces are diffuse with the texture as albedo)
+    openings : ``{face name: [(s0, s1, t0, t1), ...]}``, ``"path"`` only: holes (windows)
+        in a face, in metres along its two axes from its centre
+        (:func:`render.lights.window_openings`); such a face is a mesh with the same uv
+        mapping as the rectangle, its texture continuous round the holes
     """
     if lighting not in LIGHTINGS:
         raise ValueError(f"unknown lighting {lighting!r}")
@@ -259,6 +264,9 @@ def room_shell(
                 "bsdf": black,
                 "emitter": {"type": "area", "radiance": texture_dict(img, rep, brightness)},
             }
+        elif openings and openings.get(name):
+            bsdf = {"type": "diffuse", "reflectance": texture_dict(img, rep)}
+            d = _holed_face(name, T, openings[name], hw, hh, bsdf)
         else:
             d = {
                 "type": "rectangle",
@@ -267,6 +275,40 @@ def room_shell(
             }
         shapes[name] = d
     return shapes
+
+
+def _holed_face(name, T, holes, hw, hh, bsdf):
+    """A rectangle face (``T``: local [-1, 1]^2 -> world, as ``rectangle``) less the
+    ``holes`` ``(s0, s1, t0, t1)`` (metres along its axes from its centre), as an
+    ``mi.Mesh`` of the grid cells outside every hole, with the rectangle's uv."""
+    import mitsuba as mi
+
+    H = np.asarray(holes, dtype=float).reshape(-1, 4)
+    sb = np.unique(np.clip(np.concatenate([[-hw, hw], H[:, 0], H[:, 1]]), -hw, hw))
+    tb = np.unique(np.clip(np.concatenate([[-hh, hh], H[:, 2], H[:, 3]]), -hh, hh))
+    V, UV, F = [], [], []
+    for i in range(len(sb) - 1):
+        for j in range(len(tb) - 1):
+            sm, tm = 0.5 * (sb[i] + sb[i + 1]), 0.5 * (tb[j] + tb[j + 1])
+            inside = (H[:, 0] < sm) & (sm < H[:, 1]) & (H[:, 2] < tm) & (tm < H[:, 3])
+            if inside.any():
+                continue
+            k = len(V)
+            for s_, t_ in ((sb[i], tb[j]), (sb[i + 1], tb[j]), (sb[i + 1], tb[j + 1]),
+                           (sb[i], tb[j + 1])):  # fmt: skip
+                x, y = s_ / hw, t_ / hh
+                V.append((T @ np.array([x, y, 0.0, 1.0]))[:3])
+                UV.append((0.5 * x + 0.5, 0.5 * y + 0.5))
+            F += [(k, k + 1, k + 2), (k, k + 2, k + 3)]  # counter-clockwise: the normal
+    props_ = mi.Properties()
+    props_["bsdf"] = mi.load_dict(bsdf)
+    m = mi.Mesh(name, len(V), len(F), props=props_, has_vertex_texcoords=True)
+    params = mi.traverse(m)
+    params["vertex_positions"] = mi.Float(np.asarray(V, dtype=np.float32).ravel())
+    params["vertex_texcoords"] = mi.Float(np.asarray(UV, dtype=np.float32).ravel())
+    params["faces"] = mi.UInt32(np.asarray(F, dtype=np.uint32).ravel())
+    params.update()
+    return m
 
 
 def light_prop(

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from omnistereo.dataset.draw import _i, _u
 from omnistereo.dataset.frame import circle_of, hardware_label
 from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
 from omnistereo.dataset.sensor import LUMA, _rim, apply_sensor, quantize, rim_valid_radius
@@ -145,6 +146,90 @@ def _lights_in_frame(lo, hi, state, count, power, size, windows, frame):
     return world.prop_shapes([prop], "emitter", 1.0, frame)["lights"]
 
 
+def physical(spec: Spec) -> bool:
+    """Whether the spec's lights are built by :mod:`render.lights` (troffers, lamps, windows
+    open to the sky): off by default, so that earlier specs keep their bytes."""
+    L = spec.lighting
+    return L.mode == "path" and (L.fixture != "flat" or L.outside != "panel" or L.lamps != 0)
+
+
+def light_set(spec: Spec, lo, hi, state, count, power, windows, keep_out=()):
+    """The sample's :class:`render.lights.LightSet`: panels and windows from the generator of
+    ``state`` (the same draws as :func:`_lights_in_frame`), lamps and the sun from a second
+    stream derived from it."""
+    from render.lights import physical_lights
+
+    L = spec.lighting
+    rng = np.random.default_rng(state)
+    rng_new = np.random.default_rng(np.random.SeedSequence([*(int(x) for x in state), 1]))
+    lamps = _i(rng_new, L.lamps)
+    return physical_lights(
+        lo,
+        hi,
+        rng,
+        rng_new,
+        count=count,
+        power=power,
+        size=tuple(L.light_size),
+        windows=windows,
+        window_quads=window_quads,
+        fixture=L.fixture,
+        outside=L.outside,
+        lamps=lamps,
+        lamp_power=_u(rng_new, L.lamp_power),
+        sun_elevation_deg=_pair(L.sun_elevation_deg),
+        turbidity=_pair(L.turbidity),
+        sun_scale=_u(rng_new, L.sun_scale),
+        sky_scale=_u(rng_new, L.sky_scale),
+        keep_out=keep_out,
+    )
+
+
+def _pair(r):
+    return tuple(r) if isinstance(r, (tuple, list)) else (float(r), float(r))
+
+
+class _InFrame:
+    """One of a :class:`render.lights.LightSet`'s objects as a ``frame -> object`` callable
+    (``render_camera``'s ``extra_shapes``); the set's objects are built once per frame."""
+
+    def __init__(self, ls, name: str, cache: dict):
+        self.ls, self.name, self.cache = ls, name, cache
+
+    def __call__(self, frame):
+        key = None if frame is None else np.asarray(frame, dtype=float).tobytes()
+        if self.cache.get("key", 0) != key:
+            self.cache.clear()
+            self.cache.update(key=key, shapes=self.ls.shapes(frame))
+        return self.cache["shapes"][self.name]
+
+
+def light_shapes(ls) -> dict:
+    """``{name: frame -> object}`` of every object of ``ls``."""
+    cache: dict = {}
+    return {n: _InFrame(ls, n, cache) for n in ls.shapes(None)}
+
+
+def exposure_of(spec: Spec, image, mask, ev: float) -> dict | None:
+    """The camera's exposure (``lighting.exposure``): ``{mode, gain, ...}``, None for none;
+    ``ev``: the sample's EV100 for ``ev100``."""
+    from render.lights import auto_exposure, ev100_gain
+
+    L = spec.lighting
+    if L.exposure == "none":
+        return None
+    if L.exposure == "ev100":
+        return {"mode": "ev100", "ev100": ev, "gain": ev100_gain(ev)}
+    gain, level = auto_exposure(image, mask, L.target, L.metering)
+    return {
+        "mode": "auto",
+        "metering": L.metering,
+        "target": float(L.target),
+        "metered": level,
+        "gain": gain,
+    }
+
+
 def window_quads(lo, hi, rng, count: int):
     """``count`` windows: rectangles 0.6-1.5 m wide and 0.8-1.4 m high, their sill 0.7-1.2 m
     above the floor, 1 mm inside a random side wall and facing into the room (area emitters
@@ -196,7 +281,9 @@ def _id_radiance(i: int) -> list:
     return [float(i), float(i) * float(i), 1.0]
 
 
-def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None) -> np.ndarray:
+def instance_image(
+    entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None, fixtures=()
+) -> np.ndarray:
     """(W, W) uint16 instance ids from an emitter-only pass in which every shape emits
     ``(id, id^2, 1)``: a pixel is pure where the variance ``E[id^2] - E[id]^2`` of its
     samples is 0; pixels mixing shapes get :data:`MIXED_ID`, the room and nothing 0.
@@ -222,6 +309,8 @@ def instance_image(entry, boards, props, lo, hi, spec: Spec, seed: int, rig=None
             }
             shapes[name] = d
     ids = [replace(p, colour=tuple(_id_radiance(p.instance_id))) for p in props]
+    # light fixtures (housings, shades, window frames) are the room's: id 0, in front
+    ids += [replace(p, colour=tuple(_id_radiance(0)), name=f"fx_{p.name}") for p in fixtures]
     mode = spec.dataset.mode
     ply = _tmpdir() if mode == "mesh" else None
     shapes.update(world.prop_shapes(ids, "emitter", 1.0, ply_dir=ply))
@@ -361,6 +450,14 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
     files: dict[str, bytes] = {}
     cams_labels = {}
     path_noise: dict[str, dict] = {}
+    ls = None
+    if physical(spec):  # the same lights for every camera
+        keep = [(e.position, 0.6) for e in rig.cameras] + [(b.center, 0.8) for b in boards]
+        ls = light_set(spec, lo, hi, light_state, n_l, light_power, sc["windows"], keep)
+    fixtures = [] if ls is None else ls.fixtures
+    exposures: dict[str, dict] = {}
+    # a stated exposure: one per sample for the whole rig, from its own stream
+    ev = _u(np.random.default_rng([*(int(x) for x in light_state), 2]), spec.lighting.ev100)
     for k, e in enumerate(rig.cameras):
         shapes = world.room_shell(
             lo,
@@ -369,9 +466,12 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             tile_m=sc["tile_m"],
             lighting=lighting,
             brightness=sc["wall_brightness"],
+            openings=None if ls is None else ls.openings,
         )
         n_w = sc["windows"]
-        if (lighting == "path" or spec.lighting.visible_lights) and (n_l > 0 or n_w > 0):
+        if ls is not None:
+            shapes.update(light_shapes(ls))
+        elif (lighting == "path" or spec.lighting.visible_lights) and (n_l > 0 or n_w > 0):
             # the same lights for every camera: a generator from one fixed state
             size = tuple(spec.lighting.light_size)
             shapes["lights"] = partial(
@@ -415,10 +515,15 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         real = isinstance(cam, MeiCamera)  # a real frame: the mask is never the whole image
         # a body, a real frame or a soft rim: not every pixel inside the rim is valid
         has_valid = e.body is not None or real or sc["sensor"].get("rim_soft_px", 0.0) > 0
+        valid = valid_mask(e, sc["sensor"]) if has_valid else None
         if has_valid:
             files[camera_files(e.name)["valid"]] = encode_png(
-                np.where(valid_mask(e, sc["sensor"]), 255, 0).astype(np.uint8), rgb=False
+                np.where(valid, 255, 0).astype(np.uint8), rgb=False
             )
+        ex = exposure_of(spec, r.image, circle.inside() if valid is None else valid, ev)
+        if ex is not None:  # before the sensor: its noise and clipping see the exposed signal
+            exposures[e.name] = ex
+            r.image = (r.image * np.float32(ex["gain"])).astype(np.float32)
         sig = apply_sensor(
             r.image,
             sc["sensor"],
@@ -443,7 +548,9 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                     files[fn[f"npy_{o}"]] = npy_bytes(getattr(r, o))
         if "instance" in outs:
             hw = sc["hardware"]
-            inst = instance_image(e, boards, props, lo, hi, spec, sc["render_seeds"][k], hw)
+            inst = instance_image(
+                e, boards, props, lo, hi, spec, sc["render_seeds"][k], hw, fixtures
+            )
             files[fn["instance"]] = encode_png(inst, rgb=False)
         image = next(fn[o] for o in ("png8", "png16", "jpeg", "exr") if o in outs)
         cams_labels[e.name] = {
@@ -462,7 +569,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 else {}
             ),
         }
-    vis = visibility(rig, boards, props, sc["hardware"])
+    vis = visibility(rig, boards, [*props, *fixtures], sc["hardware"])
     whole = {
         b.name: [e.name for e in rig.cameras if bool(np.all(vis[e.name][b.name][1]))]
         for b in boards
@@ -514,6 +621,13 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             ),
             **({"visible_lights": True} if spec.lighting.visible_lights else {}),
             **({"windows": sc["windows"]} if sc["windows"] else {}),
+            **(
+                {"fixture": spec.lighting.fixture, "outside": spec.lighting.outside}
+                if ls is not None
+                else {}
+            ),
+            **({} if ls is None else ls.label()),
+            **({"exposure": exposures} if exposures else {}),
         },
         "sensor": sc["sensor"],
         "render": {

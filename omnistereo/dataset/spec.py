@@ -222,9 +222,54 @@ class LightingSection(_S):
     #: ``max_spp`` is reached (None: one round of ``spp``)
     path_noise: float | None = Field(default=None, gt=0.0, le=1.0)
     max_spp: Int = Field(default=1024, ge=1, le=65536)
+    # --- physical light (``path`` mode; render.lights) ---
+    #: the ceiling lights: ``flat`` (bare emitting panels) or ``troffer`` (the panel as an
+    #: emitting diffuser recessed in a white housing below the ceiling)
+    fixture: Literal["flat", "troffer"] = "flat"
+    #: what a window is: ``panel`` (a bright panel in the wall) or ``sunsky`` (an opening
+    #: cut in the wall with a reveal and a frame, Mitsuba's sunsky outside)
+    outside: Literal["panel", "sunsky"] = "panel"
+    #: pendant lamps (cord, conical shade, visible bulb and a ``spot`` aimed down), each
+    #: of ``lamp_power`` on-axis intensity (W sr^-1 nm^-1; 0.01 is a 60 W bulb's)
+    lamps: IntRange = 0
+    lamp_power: Range = 0.01
+    #: the sun for ``outside = "sunsky"``: elevation (azimuth uniform), sky turbidity, and
+    #: scales of the sun's and the sky's radiance (sun_scale = 0: an overcast sky)
+    sun_elevation_deg: Range = (15.0, 60.0)
+    turbidity: Range = (2.0, 5.0)
+    sun_scale: Range = 1.0
+    sky_scale: Range = 1.0
+    #: exposure of the rendered radiance before the sensor: ``none`` (as rendered),
+    #: ``auto`` (a gain that puts the ``metering`` level of the valid pixels' luma at
+    #: ``target``, per camera), ``ev100`` (stated: ``ev100`` at ISO 100, see
+    #: render.lights.ev100_gain)
+    exposure: Literal["none", "auto", "ev100"] = "none"
+    target: float = Field(default=0.18, gt=0.0, le=1.0)
+    metering: Literal["median", "mean"] = "median"
+    ev100: Range = 7.0
 
     @model_validator(mode="after")
     def _ok(self):
+        physical = {
+            "fixture": self.fixture != "flat",
+            "outside": self.outside != "panel",
+            "lamps": self.lamps != 0,
+            "exposure": self.exposure != "none",
+        }
+        used = [k for k, v in physical.items() if v]
+        if used and self.mode != "path":
+            raise ValueError(f"{', '.join(used)} apply to mode = 'path' (physical light)")
+        if self.exposure != "ev100" and self.ev100 != 7.0:
+            raise ValueError("ev100 applies to exposure = 'ev100'")
+        if self.exposure != "auto" and (self.target != 0.18 or self.metering != "median"):
+            raise ValueError("target and metering apply to exposure = 'auto'")
+        _check_range(self.lamps, "lamps", 0, 16)
+        _check_range(self.lamp_power, "lamp_power", 0.0, 1e6)
+        _check_range(self.sun_elevation_deg, "sun_elevation_deg", 0.5, 90.0)
+        _check_range(self.turbidity, "turbidity", 1.0, 10.0)
+        _check_range(self.sun_scale, "sun_scale", 0.0, 1e3)
+        _check_range(self.sky_scale, "sky_scale", 0.0, 1e3)
+        _check_range(self.ev100, "ev100", -10.0, 25.0)
         if self.path_noise is not None and self.mode != "path":
             raise ValueError("path_noise applies to mode = 'path' (emitter renders are noise-free)")
         if self.max_spp != 1024 and self.path_noise is None:
@@ -565,6 +610,18 @@ LATER_KEYS = {
         "windows": 0,
         "path_noise": None,
         "max_spp": 1024,
+        "fixture": "flat",
+        "outside": "panel",
+        "lamps": 0,
+        "lamp_power": 0.01,
+        "sun_elevation_deg": [15.0, 60.0],
+        "turbidity": [2.0, 5.0],
+        "sun_scale": 1.0,
+        "sky_scale": 1.0,
+        "exposure": "none",
+        "target": 0.18,
+        "metering": "median",
+        "ev100": 7.0,
     },
     ("sensor",): {
         "exposure": 1.0,
