@@ -143,10 +143,12 @@ def camera_scene_dict(
     *,
     walls: tuple | None = None,
     extra_shapes: dict | None = None,
+    body_look: str = "flat",
     **kw,
 ) -> dict:
     """The Mitsuba scene dictionary :func:`render_camera` renders (variant already set);
-    ``settings`` or its fields as keywords (:meth:`RenderSettings.make`)."""
+    ``settings`` or its fields as keywords (:meth:`RenderSettings.make`); ``body_look``:
+    :func:`render.scene.body_shapes`' ``look`` for the camera's own body."""
     st = RenderSettings.make(settings, **kw)
     mode, spp, seed, sampler = st.mode, st.spp, st.seed, st.sampler
     cam = entry.camera()
@@ -164,7 +166,7 @@ def camera_scene_dict(
         shapes.update(scn.board_shapes(b, frame=frame))
     if walls is not None:
         shapes.update(scn.room_shapes(*walls, frame=frame))
-    shapes.update(scn.body_shapes(entry, frame))  # the camera's own body, if it states one
+    shapes.update(scn.body_shapes(entry, frame, look=body_look))  # its own body, if any
     for name, shape in (extra_shapes or {}).items():
         if name in shapes:
             raise InputError(f"extra shape {name!r} collides with a board or wall shape")
@@ -185,6 +187,8 @@ def camera_scene_dict(
         register()
         make = mei_sensor_dict if isinstance(cam, MeiCamera) else scn.analytic_sensor
         sensor = make(cam, T, spp, seed, sampler)
+        if body_look == "lens" and isinstance(cam, MeiCamera):
+            sensor["mask_r0"] = 0.0  # the body's disc is traced: its lens shows
     depth = st.depth
     # the depth AOV always comes along: it tells hits from misses for the others
     want = ("depth", *(a for a in st.aovs if a != "depth")) if st.aovs else ()
@@ -222,6 +226,7 @@ def render_camera(
     walls: tuple | None = None,
     extra_shapes: dict | None = None,
     more=None,
+    body_look: str = "flat",
     **kw,
 ) -> CameraRender:
     """Render one camera of a rig (the Mitsuba variant must be set already).
@@ -238,6 +243,7 @@ def render_camera(
         included): while it says True, another round of the same scene at ``spp`` (seed
         :func:`round_seed`) is rendered; the image is the rounds' mean, ``spp`` their
         total, the AOVs the first round's (exact per pixel)
+    body_look : ``"flat"`` or ``"lens"`` (:func:`render.scene.body_shapes`)
     """
     import mitsuba as mi
 
@@ -245,14 +251,16 @@ def render_camera(
     aovs, seed, mode = st.aovs, st.seed, st.mode
     cam = entry.built_camera()  # its valid pixels (a misassembled camera's rim moves)
     req = check_render_request(max(cam.size), st, available=2**62)
-    d = camera_scene_dict(entry, boards, st, walls=walls, extra_shapes=extra_shapes)
+    d = camera_scene_dict(
+        entry, boards, st, walls=walls, extra_shapes=extra_shapes, body_look=body_look
+    )
     t0 = time.perf_counter()
     with deferred():  # Python plugins' constructors run inside (see scenes.interrupts)
         scene = mi.load_dict(d)
     mi.render(scene, spp=req["spp"], seed=seed)
     layers = _split_channels(scene.sensors()[0].film().bitmap(raw=False))
     names = _shape_ids(scene) if "shape_index" in aovs else None
-    inside = cam.valid_mask()
+    inside = _traced(cam, body_look)
     r = _unpack(layers, inside, mode, aovs, names, 0.0)
     r.spp = req["spp"]
     if more is not None:  # further rounds of the loaded scene, averaged (a running sum)
@@ -267,6 +275,20 @@ def render_camera(
         r.spp *= n
     r.seconds = time.perf_counter() - t0
     return r
+
+
+def _traced(cam, body_look: str) -> np.ndarray:
+    """The pixels a render keeps: the camera's valid mask, with ``body_look = "lens"`` a
+    calibrated camera's dead disc too (the body drawn there; the labels' valid mask still
+    leaves it out)."""
+    if body_look == "lens" and isinstance(cam, MeiCamera) and cam.mask is not None:
+        from dataclasses import replace
+
+        from scenes.camera import ValidMask
+
+        m = cam.mask
+        return replace(cam, mask=ValidMask(tuple(m.center), float(m.radius))).valid_mask()
+    return cam.valid_mask()
 
 
 def round_seed(seed: int, k: int) -> int:

@@ -94,6 +94,14 @@ class LightSet:
             ]
         return out
 
+    def names(self) -> list[str]:
+        """The keys :meth:`shapes` gives (without building anything)."""
+        out = ["lights"] if self.emitter is not None else []
+        out += [p.name for p in self.fixtures]
+        out += [f"bulb{k}" for k in range(len(self.bulbs))]
+        out += [f"spot{k}" for k in range(len(self.spots))]
+        return out + (["sky", "ground"] if self.sky is not None else [])
+
     def shapes(self, frame=None) -> dict:
         """Mitsuba objects for ``mi.load_dict`` in ``frame`` (the renderer's 4x4 similarity,
         None: world): the emitter mesh, the fixtures, the spots and the sky."""

@@ -443,15 +443,66 @@ def scene_dict(
 BODY_REFLECTANCE = 0.03
 
 
-def body_shapes(entry, frame=None, key: str | None = None) -> dict:
+#: ``look = "lens"`` (lit scenes): the front of the lens barrel as a real lens shows it -
+#: (outer radius as a fraction of the barrel's, material): the coated front glass (a
+#: near-black dielectric coating with a tinted, sharp reflection: the room's lights give it
+#: a highlight), the black aperture ring behind it, the front ring (anodised metal, its
+#: engraving a lighter band); the body's front is dark satin plastic
+LENS_ZONES = (
+    (
+        0.6,
+        {
+            "type": "roughplastic",
+            "diffuse_reflectance": {"type": "rgb", "value": [0.006, 0.006, 0.008]},
+            "specular_reflectance": {"type": "rgb", "value": [0.8, 0.65, 1.0]},
+            "alpha": 0.02,
+        },
+    ),
+    (0.72, {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.012] * 3}}),
+    (
+        0.8,
+        {
+            "type": "roughplastic",
+            "diffuse_reflectance": {"type": "rgb", "value": [0.16] * 3},
+            "alpha": 0.3,
+        },
+    ),
+    (
+        1.0,
+        {
+            "type": "roughconductor",
+            "material": "Al",
+            "specular_reflectance": {"type": "rgb", "value": [0.18] * 3},
+            "alpha": 0.25,
+        },
+    ),
+)
+BODY_SATIN = {
+    "type": "roughplastic",
+    "diffuse_reflectance": {"type": "rgb", "value": [0.035] * 3},
+    "alpha": 0.35,
+}
+
+
+def body_shapes(entry, frame=None, key: str | None = None, look: str = "flat") -> dict:
     """The camera hardware of a rig entry with a :class:`scenes.rig.Body`: the lens barrel and
     the body as closed cylinders (side, front and back disks) on the optical axis behind the
     pinhole, and the mirror holder's struts (:meth:`scenes.rig.Body.strut_cylinders`, open
     cylinders), near-black diffuse (:data:`BODY_REFLECTANCE`); ``{}`` without a body. The front
     faces sit ``1e-4 c`` behind the pinhole so that mesh mode's rays, which start there, do
-    not hit them. World coordinates (or ``frame``'s)."""
+    not hit them. World coordinates (or ``frame``'s).
+
+    ``look = "lens"`` (for lit scenes): the same cylinders (the same blind cone, the same
+    masks) with the materials of a real lens and body (:data:`LENS_ZONES`, :data:`BODY_SATIN`):
+    the lens barrel's front is drawn as concentric disks just in front of it, each zone's
+    disk ``1e-5 c`` nearer the mirror than the next, so a ray meets the innermost zone that
+    covers it. In analytic mode there is no mirror, so the glass reflects what lies behind
+    the viewpoint along the axis, not the mirror's second bounce (mesh mode reflects off the
+    real mirror)."""
     if getattr(entry, "body", None) is None:
         return {}
+    if look not in ("flat", "lens"):
+        raise ValueError(f"unknown body look {look!r}")
     cam = entry.camera()
     T = entry.cam2world()
     bsdf = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [BODY_REFLECTANCE] * 3}}
@@ -465,22 +516,36 @@ def body_shapes(entry, frame=None, key: str | None = None) -> dict:
         front[2, 3] = z0
         back = np.diag([r, r, 1.0, 1.0])
         back[2, 3] = z1
+        lens = look == "lens" and k == 0 and entry.body.lens_length > 0
         for part, kind, M in (
             ("side", "cylinder", side),
             ("front", "disk", front),
             ("back", "disk", back),
         ):
+            b = bsdf if look == "flat" else BODY_SATIN
+            if lens and part == "front":
+                b = LENS_ZONES[-1][1]
             out[f"body_{name}_{k}_{part}"] = {
                 "type": kind,
                 "to_world": _transform(_apply(frame, T @ M)),
-                "bsdf": bsdf,
+                "bsdf": b,
             }
+        if lens:  # the inner zones, each a little nearer the mirror than the one round it
+            n = len(LENS_ZONES) - 1
+            for j, (frac, b) in enumerate(LENS_ZONES[:-1]):
+                M = np.diag([r * frac, -r * frac, -1.0, 1.0])
+                M[2, 3] = z0 - (n - j) * 1e-5 * cam.c
+                out[f"body_{name}_{k}_lens{j}"] = {
+                    "type": "disk",
+                    "to_world": _transform(_apply(frame, T @ M)),
+                    "bsdf": b,
+                }
     for k, (x, y, r, z0, z1) in enumerate(entry.body.strut_cylinders(cam)):
         M = np.diag([r, r, z1 - z0, 1.0])  # the mirror holder's struts: as dark as the body
         M[:3, 3] = (x, y, z0)
         out[f"body_{name}_strut_{k}"] = {
             "type": "cylinder",
             "to_world": _transform(_apply(frame, T @ M)),
-            "bsdf": bsdf,
+            "bsdf": bsdf if look == "flat" else BODY_SATIN,
         }
     return out

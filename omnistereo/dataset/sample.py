@@ -197,8 +197,8 @@ class _InFrame:
         self.ls, self.name, self.cache = ls, name, cache
 
     def __call__(self, frame):
-        key = None if frame is None else np.asarray(frame, dtype=float).tobytes()
-        if self.cache.get("key", 0) != key:
+        key = b"" if frame is None else np.asarray(frame, dtype=float).tobytes()
+        if self.cache.get("key") != key:
             self.cache.clear()
             self.cache.update(key=key, shapes=self.ls.shapes(frame))
         return self.cache["shapes"][self.name]
@@ -207,7 +207,7 @@ class _InFrame:
 def light_shapes(ls) -> dict:
     """``{name: frame -> object}`` of every object of ``ls``."""
     cache: dict = {}
-    return {n: _InFrame(ls, n, cache) for n in ls.shapes(None)}
+    return {n: _InFrame(ls, n, cache) for n in ls.names()}
 
 
 def exposure_of(spec: Spec, image, mask, ev: float) -> dict | None:
@@ -455,6 +455,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         keep = [(e.position, 0.6) for e in rig.cameras] + [(b.center, 0.8) for b in boards]
         ls = light_set(spec, lo, hi, light_state, n_l, light_power, sc["windows"], keep)
     fixtures = [] if ls is None else ls.fixtures
+    lit = {} if ls is None else light_shapes(ls)  # built once for every analytic camera
     exposures: dict[str, dict] = {}
     # a stated exposure: one per sample for the whole rig, from its own stream
     ev = _u(np.random.default_rng([*(int(x) for x in light_state), 2]), spec.lighting.ev100)
@@ -469,8 +470,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             openings=None if ls is None else ls.openings,
         )
         n_w = sc["windows"]
-        if ls is not None:
-            shapes.update(light_shapes(ls))
+        shapes.update(lit)
         elif (lighting == "path" or spec.lighting.visible_lights) and (n_l > 0 or n_w > 0):
             # the same lights for every camera: a generator from one fixed state
             size = tuple(spec.lighting.light_size)
@@ -479,9 +479,11 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             )
         if lighting == "path":
             shapes.update(_lit_boards(boards))
+        look = "lens" if ls is not None else "flat"
         for o in hardware.values():  # the other cameras' hardware (its own: render_camera)
-            if o.name != e.name:
-                shapes.update(scn.body_shapes(o))
+            if o.name != e.name or (look == "lens" and o is not e and e.body is None):
+                # (a real frame's camera: its body is the hardware's, drawn in the disc)
+                shapes.update(scn.body_shapes(o, look=look))
         if props:
             if mode == "mesh":
                 shapes.update(
@@ -507,6 +509,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
             max_depth=spec.lighting.max_depth if lighting == "path" else None,
             aovs=aovs,
             more=more,
+            body_look=look,
         )
         if more is not None:
             path_noise[e.name] = more.got
