@@ -471,7 +471,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         )
         n_w = sc["windows"]
         shapes.update(lit)
-        elif (lighting == "path" or spec.lighting.visible_lights) and (n_l > 0 or n_w > 0):
+        flat = lighting == "path" or spec.lighting.visible_lights  # the flat panels' mesh
+        if ls is None and flat and (n_l > 0 or n_w > 0):
             # the same lights for every camera: a generator from one fixed state
             size = tuple(spec.lighting.light_size)
             shapes["lights"] = partial(
