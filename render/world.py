@@ -29,6 +29,7 @@ each with an ``instance_id`` (1, 2, ...; 0 is "no prop"), turned into ``mi.Mesh`
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -266,7 +267,8 @@ def room_shell(
             }
         elif openings and openings.get(name):
             bsdf = {"type": "diffuse", "reflectance": texture_dict(img, rep)}
-            d = _holed_face(name, T, openings[name], hw, hh, bsdf)
+            # a mesh: built for the renderer's frame when it asks (``frame -> mi.Mesh``)
+            d = partial(_holed_face, name, T, openings[name], hw, hh, bsdf)
         else:
             d = {
                 "type": "rectangle",
@@ -277,12 +279,14 @@ def room_shell(
     return shapes
 
 
-def _holed_face(name, T, holes, hw, hh, bsdf):
+def _holed_face(name, T, holes, hw, hh, bsdf, frame=None):
     """A rectangle face (``T``: local [-1, 1]^2 -> world, as ``rectangle``) less the
     ``holes`` ``(s0, s1, t0, t1)`` (metres along its axes from its centre), as an
-    ``mi.Mesh`` of the grid cells outside every hole, with the rectangle's uv."""
+    ``mi.Mesh`` of the grid cells outside every hole, with the rectangle's uv, in
+    ``frame``."""
     import mitsuba as mi
 
+    T = _apply(frame, T)
     H = np.asarray(holes, dtype=float).reshape(-1, 4)
     sb = np.unique(np.clip(np.concatenate([[-hw, hw], H[:, 0], H[:, 1]]), -hw, hw))
     tb = np.unique(np.clip(np.concatenate([[-hh, hh], H[:, 2], H[:, 3]]), -hh, hh))
