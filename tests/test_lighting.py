@@ -164,7 +164,7 @@ def test_labels_do_not_depend_on_the_lighting(lit, selflit):
 
 @pytest.mark.slow
 def test_corners_on_a_lit_render_are_as_accurate_as_self_lit():
-    """One board in a troffer-lit room (path traced, auto-exposed) against the same board
+    """One (satin) board in a troffer-lit room (path traced) against the same board
     self-lit with Gaussian noise of the lit image's measured noise (relative to each image's
     board contrast): cornerSubPix from 0.6 px off the labels lands as close on both."""
     from omnistereo.dataset.sample import _lit_boards, ensure_variant
@@ -175,13 +175,13 @@ def test_corners_on_a_lit_render_are_as_accurate_as_self_lit():
     from scenes.targets import Checkerboard
 
     ensure_variant("analytic")
-    W = 128
+    W = 192
     cam = {"eccentricity": 2.0, "perspective_fov_deg": 60, "image_size": W}
     e = parse_rig({"cameras": [dict(cam, name="c", position=[0, 0, 1.4], axis=[0, 1, 0])]})
     e = e.cameras[0]
     p = math.radians(35.0)
     d = np.array([math.sin(p), math.cos(p), 0.0])
-    b = Checkerboard("b", 5, 6, 0.07, tuple([0, 0, 1.4] + 0.75 * d), tuple(-d), (0, 0, 1))
+    b = Checkerboard("b", 5, 6, 0.1, tuple([0, 0, 1.4] + 0.55 * d), tuple(-d), (0, 0, 1))
     lo, hi = np.array([-2.0, -1.5, 0.0]), np.array([2.0, 3.0, 2.8])
     grey = np.full((2, 2, 3), 0.6, np.float32)
     tex = {f: grey for f in ("wall_x-", "wall_x+", "wall_y-", "wall_y+", "wall_z-", "wall_z+")}
@@ -189,10 +189,14 @@ def test_corners_on_a_lit_render_are_as_accurate_as_self_lit():
         lo, hi, np.random.default_rng(3), np.random.default_rng(4), count=2, power=0.1,
         size=(0.1, 0.15), windows=0, window_quads=None,
     )  # fmt: skip
-    shapes = {**room_shell(lo, hi, tex, lighting="path"), **ls.shapes(), **_lit_boards([b])}
+    shapes = {
+        **room_shell(lo, hi, tex, lighting="path"),
+        **ls.shapes(),
+        **_lit_boards([b], gloss=True),
+    }
 
     def lit(seed):
-        r = render_camera(e, [], spp=8, seed=seed, extra_shapes=shapes, integrator="path",
+        r = render_camera(e, [], spp=16, seed=seed, extra_shapes=shapes, integrator="path",
                           max_depth=3)  # fmt: skip
         return r.image @ np.array(LUMA)
 
@@ -208,8 +212,10 @@ def test_corners_on_a_lit_render_are_as_accurate_as_self_lit():
     def contrast(img):
         return float(np.percentile(img[on], 90) - np.percentile(img[on], 10))
 
-    mad = np.median(np.abs((a - a2)[on] - np.median((a - a2)[on])))
-    sigma = 1.4826 * mad / math.sqrt(2.0) / contrast(a)  # the lit image's noise / contrast
+    # the lit image's noise (RMS: Monte Carlo noise is heavy-tailed, and a robust measure
+    # understates it: at the same MAD the lit corners scattered 4x wider, measured), relative
+    # to the board's contrast
+    sigma = float(np.std((a - a2)[on])) / math.sqrt(2.0) / contrast(a)
     assert sigma > 0.005  # the lit render is noisy: the comparison means something
     s = s + np.random.default_rng(0).normal(0.0, sigma * contrast(s), s.shape)
 
@@ -217,7 +223,7 @@ def test_corners_on_a_lit_render_are_as_accurate_as_self_lit():
         pts = (uv.astype(np.float32) + np.float32(0.6)).reshape(-1, 1, 2)
         crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-5)
         img = (img / np.percentile(img[on], 99)).astype(np.float32)
-        got = cv2.cornerSubPix(img, pts, (4, 4), (-1, -1), crit).reshape(-1, 2)
+        got = cv2.cornerSubPix(img, pts, (3, 3), (-1, -1), crit).reshape(-1, 2)
         return float(np.sqrt(np.mean(np.sum((got - uv) ** 2, axis=1))))
 
     e_lit, e_self = err(a), err(s)

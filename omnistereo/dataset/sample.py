@@ -262,9 +262,15 @@ def window_quads(lo, hi, rng, count: int):
     return np.array(V, dtype=float).reshape(-1, 3), np.array(F, dtype=int).reshape(-1, 3)
 
 
-def _lit_boards(boards, frame=None) -> dict:
+#: ``gloss``: printed boards' satin finish (rough plastic: a faint, broad sheen from the
+#: lights, as on real boards); their albedo is the checkerboard's
+BOARD_GLOSS_ALPHA = 0.3
+
+
+def _lit_boards(boards, frame=None, gloss: bool = False) -> dict:
     """Boards as diffuse (lit) shapes for path lighting: the render's board geometry and
-    checkerboard texture, as reflectance instead of emitted radiance."""
+    checkerboard texture, as reflectance instead of emitted radiance; ``gloss``: as rough
+    plastic (:data:`BOARD_GLOSS_ALPHA`)."""
     from render import scene as scn
 
     out = {}
@@ -273,6 +279,12 @@ def _lit_boards(boards, frame=None) -> dict:
             d = dict(d)
             em = d.pop("emitter")
             d["bsdf"] = {"type": "diffuse", "reflectance": em["radiance"]}
+            if gloss:
+                d["bsdf"] = {
+                    "type": "roughplastic",
+                    "diffuse_reflectance": em["radiance"],
+                    "alpha": BOARD_GLOSS_ALPHA,
+                }
             out[name] = d
     return out
 
@@ -479,7 +491,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 _lights_in_frame, lo, hi, light_state, n_l, light_power, size, n_w
             )
         if lighting == "path":
-            shapes.update(_lit_boards(boards))
+            shapes.update(_lit_boards(boards, gloss=ls is not None))
         look = "lens" if ls is not None else "flat"
         for o in hardware.values():  # the other cameras' hardware (its own: render_camera)
             if o.name != e.name or (look == "lens" and o is not e and e.body is None):
