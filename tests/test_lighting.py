@@ -228,3 +228,34 @@ def test_corners_on_a_lit_render_are_as_accurate_as_self_lit():
 
     e_lit, e_self = err(a), err(s)
     assert e_lit <= 1.5 * e_self + 0.05, (e_lit, e_self, sigma)
+
+
+def test_the_lens_look_keeps_the_blind_cone():
+    """``body_shapes(look="lens")``: the lens's zone disks lie behind the pinhole (mesh mode's
+    rays start there) and inside the body's blind cone, so masks and the blind radius are
+    those of the flat body; the flat look is the body of before."""
+    from omnistereo.dataset.sample import ensure_variant
+    from render import scene as scn
+    from scenes.rig import parse_rig
+
+    ensure_variant("analytic")
+    cam = {"eccentricity": 2.0, "perspective_fov_deg": 60, "image_size": 64}
+    e = parse_rig(
+        {
+            "cameras": [
+                dict(cam, name="c", position=[0, 0, 1], axis=[0, 1, 0], body={"diameter": 0.05})
+            ]
+        }
+    ).cameras[0]
+    flat, lens = scn.body_shapes(e), scn.body_shapes(e, look="lens")
+    assert flat.keys() < lens.keys()
+    assert all(flat[k]["to_world"] == lens[k]["to_world"] for k in flat)
+    c, T = e.camera().c, e.cam2world()
+    Tinv = np.linalg.inv(T)
+    for k in lens.keys() - flat.keys():  # the zones: disks facing the mirror
+        M = Tinv @ np.array(lens[k]["to_world"].matrix, dtype=float)
+        r, z = abs(M[0, 0]), M[2, 3]
+        assert 2 * c < z < 2 * c + 1e-4 * c
+        assert math.atan2(r, z) < e.blind_phi()
+    with pytest.raises(ValueError):
+        scn.body_shapes(e, look="shiny")
