@@ -159,6 +159,12 @@ def spot_dict(sp: dict, frame, R, s) -> dict:
     }
 
 
+#: the sky's share of emitter sampling against the other emitters' 1 each: from inside a
+#: room most of its samples are blocked by the walls (measured, two windows with sun, 160 px:
+#: one round's MC noise 0.51-0.59 at weight 1, 0.45-0.51 at 0.2)
+SKY_WEIGHT = 0.25
+
+
 def sky_dict(sky: dict, R=None) -> dict:
     """Mitsuba's ``sunsky`` with the sun at ``sky["sun_direction"]`` (world, Z up), turned by
     the frame's rotation ``R`` (Mitsuba 3.9's sunsky is Z up, its sun direction in world
@@ -174,6 +180,7 @@ def sky_dict(sky: dict, R=None) -> dict:
         "turbidity": float(sky["turbidity"]),
         "sun_scale": float(sky["sun_scale"]),
         "sky_scale": float(sky["sky_scale"]),
+        "sampling_weight": SKY_WEIGHT,
     }
 
 
