@@ -75,10 +75,78 @@ def test_report_numbers_are_the_fits(calibrated):
     for sid, title in SECTIONS:
         assert f'<section id="{sid}"><h2>{title}</h2>' in html
     srcs = re.findall(r'<img src="([^"]+)"', html)
-    assert len(srcs) == 4 + len(cal["views"])
+    figures = ["residuals", "field", "radius", "rms", "coverage", "density", "mask", "poses"]
+    views = [f"views/{k:02d}.png" for k in range(len(cal["views"]))]
+    assert sorted(srcs) == sorted([f"{f}.png" for f in [*figures, "uncertainty"]] + views)
     for src in srcs:
         im = cv2.imread(str(d / "report" / src))
         assert im is not None and im.std() > 5, src  # a picture, not a blank
+    # full resolution: each view's picture is the image's size, its thumbnail links to it
+    for src, path in zip(views, _paths, strict=True):
+        assert cv2.imread(str(d / "report" / src)).shape == cv2.imread(str(path)).shape
+        assert f'<a href="{src}" class="full"><figure class="omni"><img src="{src}"' in html
+
+
+def _section(html, sid):
+    return html.split(f'<section id="{sid}">')[1].split("</section>")[0]
+
+
+def test_report_views_worst_first_and_traceable(calibrated):
+    """The views table is worst first; each view's colour (the table's swatch) is the colour of
+    its residual arrows at its own corners in the field picture, and a legend is beside it."""
+    d, _paths, cal, rep = calibrated
+    rms = [v["rms_px"] for v in cal["views"]]
+    assert rep["views_worst_first"] == sorted(range(len(rms)), key=lambda k: -rms[k])
+    views = _section((d / "report" / "index.html").read_text(), "views")
+    rows = re.findall(r'style="background:(#[0-9a-f]{6})"></span>(\d+)</td><td>([^<]+)</td>', views)
+    assert [int(k) for _, k, _ in rows] == rep["views_worst_first"]
+    assert [c for c, _, _ in rows] == [rep["view_colours"][k] for k in rep["views_worst_first"]]
+    field = cv2.imread(str(d / "report" / "field.png"))
+    W = rep["image_size"][0]
+    assert field.shape[1] > W  # the legend strip
+    colours = rep["view_colours"]
+    assert len(set(colours)) == len(colours)
+    for k, (v, hexc) in enumerate(zip(cal["views"], colours, strict=True)):
+        bgr = np.array([int(hexc[i : i + 2], 16) for i in (5, 3, 1)])
+        uv = np.array([c for c in v["corners"] if c is not None])
+        px = field[np.rint(uv[:, 1]).astype(int), np.rint(uv[:, 0]).astype(int)].astype(int)
+        own = np.all(np.abs(px - bgr) <= 2, axis=1).mean()
+        assert own > 0.3, (k, own)  # most of a view's corner dots are its own colour
+
+
+def test_report_states_the_rim_and_radius_check(calibrated):
+    """The found rim and dead disc: the calibration's mask, stated on the page; the radius
+    bins are there; the uncertainty map's cells are finer than 10 px."""
+    from omnistereo.html import fmt
+
+    d, _paths, cal, rep = calibrated
+    m = cal["mask"]
+    assert rep["mask"] == {
+        "center_px": m["center"], "radius_px": m["radius"], "dead_radius_px": m["dead_radius"]
+    }  # fmt: skip
+    text = _section((d / "report" / "index.html").read_text(), "mask")
+    for x in (*m["center"], m["radius"], m["dead_radius"]):
+        assert fmt(x, 5) in text
+    rb = rep["radius_bins"]
+    assert len(rb["radius_px"]) >= 3 and max(map(abs, rb["radial_mean_px"])) < 0.5
+    assert rep["projection_sigma_px"]["step_px"] < 10
+    assert 0 < rep["density"]["valid_cells_with_corners"] <= 1
+
+
+def test_radial_tangential_split():
+    """Residuals built purely radial (outward 0.1 px) and purely tangential (ccw 0.2 px) come
+    back as such from :func:`radial_tangential`."""
+    from omnistereo.calibration.report import radial_tangential
+
+    rng = np.random.default_rng(5)
+    c = np.array([320.0, 240.0])
+    obs = c + rng.uniform(-200, 200, size=(50, 2))
+    u = (obs - c) / np.linalg.norm(obs - c, axis=1)[:, None]
+    perp = np.stack([-u[:, 1], u[:, 0]], -1)  # ccw in (u right, v down) is this sign
+    r, rad, tan = radial_tangential(obs, 0.1 * u + 0.2 * perp, c)
+    np.testing.assert_allclose(r, np.linalg.norm(obs - c, axis=1))
+    np.testing.assert_allclose(rad, 0.1, atol=1e-12)
+    np.testing.assert_allclose(tan, 0.2, atol=1e-12)
 
 
 @pytest.mark.slow
@@ -187,6 +255,8 @@ def test_projection_sigma_is_the_covariance_propagated():
     draws = rng.multivariate_normal(p0, cov, size=2000)
     grid = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
     inside = np.isfinite(sig.ravel())
+    _, ok = cam.unproject(grid)
+    assert np.array_equal(inside, ok & cam.mask.contains(grid))  # the valid region only
     rays, _ok = cam.unproject(grid[inside])
     uv = np.stack([project_points(rays, intrinsics_of(q, model)) for q in draws])  # (D, n, 2)
     d = uv - uv.mean(axis=0)

@@ -27,6 +27,10 @@ from tests.calibrate_memo import share_calibrations
 
 ROWS, COLS, SQ = 6, 9, 0.06
 N_VIEWS, COVERED = 5, 2
+#: each camera's figures on the page
+PER_CAMERA = (
+    "residuals", "field", "radius", "rms", "coverage", "density", "mask", "poses", "uncertainty"
+)  # fmt: skip
 
 
 def _cameras():
@@ -165,8 +169,16 @@ def test_report_numbers_are_the_joint_fits(rig):
     srcs = re.findall(r'<img src="([^"]+)"', html)
     assert sorted(srcs) == sorted(
         ["layout.png"]
-        + [f"cam{j}/{f}" for j in range(2) for f in ("residuals.png", "field.png", "coverage.png")]
+        + [f"cam{j}/{f}.png" for j in range(2) for f in PER_CAMERA]
     )
+    for j, c in enumerate(rep["cameras"]):  # worst first, the rim stated, in the camera's section
+        rms = [v["rms_px"] for v in c["views"]]
+        assert c["views_worst_first"] == sorted(range(len(rms)), key=lambda k: -rms[k])
+        m = rig["rig"]["cameras"][j]["mask"]
+        assert c["mask"]["center_px"] == m["center"] and c["mask"]["radius_px"] == m["radius"]
+        cam_html = html.split(f'<section id="cam{j}">')[1].split("</section>")[0]
+        assert fmt(m["radius"], 5) in cam_html and fmt(m["dead_radius"], 5) in cam_html
+        assert c["projection_sigma_px"]["step_px"] < 10
     for src in srcs:
         im = cv2.imread(str(rig["dir"] / "report" / src))
         assert im is not None and im.std() > 5, src  # a picture, not a blank
@@ -184,7 +196,7 @@ def test_report_in_chromium(rig):
     with offline_tab(1200, 900) as (tab, problems):
         tab.goto((d / "report" / "index.html").as_uri(), wait_until="load")
         n_images, bad = broken_images(tab)
-        assert n_images == 7
+        assert n_images == 1 + 2 * len(PER_CAMERA)
         assert not bad, f"images that did not load: {bad}"
         for sid, title in _sections(rig["rep"]):
             text = tab.inner_text(f"section#{sid}")
@@ -216,7 +228,7 @@ def test_same_input_same_bytes(rig, tmp_path, monkeypatch):
     assert len(hits) == 2  # both cameras' own fits reused: the joint fit ran again
     assert out.read_bytes() == (rig["dir"] / "rig.json").read_bytes()
     first = _digests(rig["dir"] / "report")
-    assert len(first) == 9 and _digests(rep) == first
+    assert len(first) == 3 + 2 * len(PER_CAMERA) and _digests(rep) == first
 
 
 def test_same_fit_same_report_bytes(rig, tmp_path, monkeypatch):

@@ -9,14 +9,19 @@ intrinsics, the relative poses and the boards' poses adjusted together), nothing
   adjustment): per camera its intrinsics +- 1 sigma, and each camera's pose relative to the
   first (``T_c1->cj``): translation, baseline ``|t|`` and rotation vector, each +- 1 sigma;
 * a plan and a 3-D view of the cameras and the boards of the shared views (world frame);
-* per camera: the per-view rms of the joint fit (the corners reprojected through the joint
-  camera at the joint board pose ``T_c1->cj T_b->c1``), the views not used and why, the
-  residuals' distribution, the residual vectors over the frame and the coverage of the image
-  by corners: the single-camera report's figures (:mod:`omnistereo.calibration.report`).
+* per camera: the per-view rms of the joint fit worst first (the corners reprojected through
+  the joint camera at the joint board pose ``T_c1->cj T_b->c1``), the views not used and why,
+  and the single-camera report's figures (:mod:`omnistereo.calibration.report`): the
+  residuals' distribution, the residual vectors over the frame one colour per view, residual
+  against radius (radial and tangential), coverage and observation density, the rim and the
+  dead disc on the mean image, the board poses in the camera's frame and (from the camera's
+  own fit's covariance) the projection uncertainty.
 
 Files in DIR: ``index.html``, ``rig_calibration_report.json`` (the page's numbers; the file
 that marks DIR as this command's result), ``layout.png`` and per camera ``cam<j>/``
-``residuals.png``, ``field.png``, ``coverage.png`` (``j`` from 0 in ``--camera`` order).
+``residuals.png``, ``field.png``, ``radius.png``, ``rms.png``, ``coverage.png``,
+``density.png``, ``mask.png``, ``poses.png``, ``uncertainty.png`` (``j`` from 0 in
+``--camera`` order).
 Written atomically (:func:`scenes.outputs.atomic_dir`); inside
 :func:`scenes.outputs.all_or_nothing` it is committed with the rig JSON.
 """
@@ -31,17 +36,20 @@ import numpy as np
 
 from calibrate.fit import board_points
 from omnistereo.calibration.report import (
-    COVERAGE_CAPTION,
+    CALIB_CSS,
+    camera_figures,
+    camera_figures_html,
     close_pictures,
-    coverage_image,
-    field_image,
+    mask_data,
+    projection_sigma,
     rejected_html,
     reprojected,
     residual_figures,
     residual_stats,
+    views_table,
     write_pictures,
 )
-from omnistereo.html import CSS, document, esc, fmt, header, img, pyplot, table
+from omnistereo.html import document, esc, fmt, header, img, pyplot, table
 
 #: the file that holds the page's numbers and marks DIR as this command's result
 DATA_FILE = "rig_calibration_report.json"
@@ -98,10 +106,10 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
         res, med, _mag_view, mag_field = residual_stats(pairs)
         gray = gray_sets[j]
         mean = np.mean(np.stack([g.astype(np.float32) for g in gray]), axis=0)
-        pictures[f"cam{j}/field.png"] = field_image(mean, pairs, mag_field)
-        pictures[f"cam{j}/coverage.png"] = coverage_image(mean, pairs, cal)
-        figs, sd = residual_figures(res, None, cal.camera.size)
-        pictures[f"cam{j}/residuals.png"] = figs["residuals.png"]
+        grid = projection_sigma(cal) if cal.cov is not None else None
+        figs, sd = residual_figures(res, grid, cal.camera.size)
+        for fname, fig in figs.items():
+            pictures[f"cam{j}/{fname}"] = fig
         views = []
         for v, k, (o, p) in zip(own.views, ks, pairs, strict=True):
             d2 = np.sum((o - p) ** 2, axis=1)
@@ -117,6 +125,11 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
                     "max_px": float(np.sqrt(d2[ok].max())) if ok.any() else None,
                 }
             )
+        pics, extra = camera_figures(
+            f"cam{j}/", cal, pairs, views, mean, mag_field, rows, cols, square
+        )
+        pictures.update(pics)
+        sig = grid[2] if grid is not None else np.full(1, np.nan)
         n = sum(v["corners"] for v in views)
         ss = sum(v["rms_px"] ** 2 * v["corners"] for v in views)
         c = cal.camera
@@ -138,6 +151,19 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
                 "residual_sigma_px": sd,
                 "residual_median_px": med,
                 "magnification": mag_field,
+                "views_worst_first": sorted(range(len(views)), key=lambda k: -views[k]["rms_px"]),
+                "view_colours": extra["colours"],
+                "radius_bins": extra["radius_bins"],
+                "density": extra["density"],
+                "mask": mask_data(c.mask),
+                "projection_sigma_px": None
+                if grid is None
+                else {
+                    "step_px": float(grid[0][1] - grid[0][0]),
+                    "min": float(np.nanmin(sig)) if np.isfinite(sig).any() else None,
+                    "median": float(np.nanmedian(sig)) if np.isfinite(sig).any() else None,
+                    "max": float(np.nanmax(sig)) if np.isfinite(sig).any() else None,
+                },
             }
         )
     boards = [  # board -> camera 1 -> world
@@ -223,6 +249,7 @@ def _vec_pm(v, digits=5):
 
 def _camera_section(j, cam) -> str:
     rej = cam["views_rejected"]
+    figs = camera_figures_html(f"cam{j}/", cam, cam["magnification"])
     warn = "".join(f"<li>{esc(w)}</li>" for w in cam["warnings"])
     return (
         f"<p class='note'>Model <b>{esc(cam['model'])}</b>, image {cam['image_size'][0]} x "
@@ -234,49 +261,52 @@ def _camera_section(j, cam) -> str:
             if warn
             else ""
         )
-        + "<h3>Views</h3>"
-        + table(
-            ["image", "view", "shared", "rms (px)", "max (px)", "corners", "own fit rms (px)"],
-            [
-                [
-                    esc(v["image"]),
-                    str(v["view"]),
-                    fmt(v["shared"]),
-                    fmt(v["rms_px"]),
-                    fmt(v["max_px"]),
-                    str(v["corners"]),
-                    fmt(v["own_rms_px"]),
-                ]
-                for v in cam["views"]
-            ],
+        + "<h3>Views, worst first</h3>"
+        + img(
+            f"cam{j}/rms.png",
+            f"{cam['name']} per-view rms",
+            "Per-view rms of the joint fit, worst first, in the views' colours (dashed: the "
+            "median).",
         )
-        + "<p class='note'>rms and max: the joint fit's residuals (the joint camera at the "
-        "joint board pose); a view not shared by every camera still enters the joint fit "
-        "(its board is posed through this camera).</p>"
+        + views_table(
+            cam["views"],
+            cam["views_worst_first"],
+            cam["view_colours"],
+            ["rig view", "shared", "own fit rms (px)"],
+            lambda v: [str(v["view"]), fmt(v["shared"]), fmt(v["own_rms_px"])],
+        )
+        + "<p class='note'>view: the index in this camera's figures (legend colour); rig view: "
+        "the synchronized view's index. rms and max: the joint fit's residuals (the joint "
+        "camera at the joint board pose); a view not shared by every camera still enters the "
+        "joint fit (its board is posed through this camera).</p>"
         + rejected_html(rej)
-        + "<h3>Residuals and coverage</h3><div class='cam'>"
-        + img(
-            f"cam{j}/residuals.png",
-            f"{cam['name']} residual histogram",
-            "Residual components of every used corner (joint fit) against the Gaussian of "
-            f"the same sigma ({fmt(cam['residual_sigma_px'], 3)} px): heavy tails or a skew "
-            "mean corners that do not fit the model.",
+        + "".join(
+            f"<h3>{esc(title)}</h3>" + body
+            for title, body in (
+                ("Residuals", figs["residuals"]),
+                ("Residual against radius", figs["radius"]),
+                ("Coverage", figs["coverage"]),
+                ("Rim and dead disc", figs["mask"]),
+                ("Board poses (this camera's frame)", figs["poses"]),
+            )
         )
-        + img(
-            f"cam{j}/field.png",
-            f"{cam['name']} residual vector field",
-            f"Residual vectors (yellow, magnified {fmt(cam['magnification'], 3)}x) at every "
-            "used corner (green) over the camera's mean image: a pattern is model error, "
-            "noise points anywhere.",
-            "pano",
-        )
-        + img(
-            f"cam{j}/coverage.png",
-            f"{cam['name']} coverage",
-            COVERAGE_CAPTION,
-            "pano",
-        )
-        + "</div>"
+        + _uncertainty_html(j, cam)
+    )
+
+
+def _uncertainty_html(j, cam) -> str:
+    ps = cam.get("projection_sigma_px")
+    if not ps:
+        return ""
+    return "<h3>Projection uncertainty</h3>" + img(
+        f"cam{j}/uncertainty.png",
+        f"{cam['name']} projection uncertainty",
+        "1-sigma of the pixel a fixed ray projects to (worst direction) from this camera's own "
+        "fit's covariance (the joint adjustment's 1-sigma of each intrinsic is in the table "
+        f"above), log colour scale, {fmt(ps['step_px'], 2)} px cells, inside the valid region "
+        f"only: min {fmt(ps['min'], 3)} px, median {fmt(ps['median'], 3)} px, max "
+        f"{fmt(ps['max'], 3)} px.",
+        "pano",
     )
 
 
@@ -367,11 +397,7 @@ def render_html(data) -> str:
         f"shared views, joint rms {fmt(data['rms_px'])} px"
         + (f", <b>{len(warn)} warning{'s' if len(warn) != 1 else ''}</b>" if warn else ""),
     )
-    css = CSS + (
-        ".warn{background:#fff4e0;border:2px solid #d08000;padding:6px 14px;margin:8px 0;"
-        "max-width:1000px;font-size:14px}.warn ul{margin:4px 0}\n"
-    )
-    return document("Rig calibration report", banner, order, sections, css=css)
+    return document("Rig calibration report", banner, order, sections, css=CALIB_CSS)
 
 
 def write_report(dest, rc, gray_sets, image_names, rows, cols, square, world_board=None):

@@ -5,8 +5,9 @@ sensor, :mod:`render.omni_sensor`) -- and compared with the real image.
 Per view: the corners found in the render by the same board-plane detector the calibration
 uses (:func:`calibrate.corners.find_board_on_plane`, the partial-board one where the rim cuts
 the board) against the corners the calibration used in the real image (mean, rms and largest
-offset over the corners both have), and an overlay (the real image magenta, the render green:
-where they agree the picture is grey). The twin holds when the offsets are within the
+offset over the corners both have), and an overlay (on the board the real image magenta,
+the render green: where they agree the picture is grey; off the board the real image, grey).
+The twin holds when the offsets are within the
 calibration's own rms (the render's corners are the model's prediction; the real corners sit
 on it up to their residuals). Where the real board's squares are the other colour than the
 rendered convention (MiniOmni's: the square inside corner (0, 0) white; with an even
@@ -59,7 +60,9 @@ def twin_views(cal, gray, names, rows, cols, square, spp: int = TWIN_SPP, seed: 
         board_px = cv2.erode((g > 0).astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
         corr = _correlation(g[board_px], photo[board_px])
         shown = np.where(board_px, 255 - g, g) if corr < 0 else g
-        overlay = np.stack([photo, shown, photo], -1)  # BGR: photo magenta, render green
+        # BGR: on the board the photo magenta, the render green (grey where they agree);
+        # elsewhere the photo grey (a magenta frame hid the board at a glance)
+        overlay = np.stack([photo, np.where(board_px, shown, photo), photo], -1)
         out.append(
             {
                 "image": v["image"],
