@@ -168,8 +168,7 @@ def test_report_numbers_are_the_joint_fits(rig):
         assert text in html, text
     srcs = re.findall(r'<img src="([^"]+)"', html)
     assert sorted(srcs) == sorted(
-        ["layout.png"]
-        + [f"cam{j}/{f}.png" for j in range(2) for f in PER_CAMERA]
+        ["layout.png"] + [f"cam{j}/{f}.png" for j in range(2) for f in PER_CAMERA]
     )
     for j, c in enumerate(rep["cameras"]):  # worst first, the rim stated, in the camera's section
         rms = [v["rms_px"] for v in c["views"]]

@@ -656,7 +656,7 @@ def render_html(data) -> str:
     ps = data["projection_sigma_px"]
     views, order, cols = data["views"], data["views_worst_first"], data["view_colours"]
     worst = ", ".join(
-        f"{k}: {esc(views[k]['image'])} {fmt(views[k]['rms_px'], 3)} px" for k in order[:3]
+        f"{k}: {esc(_short(views[k]['image']))} {fmt(views[k]['rms_px'], 3)} px" for k in order[:3]
     )
     rb = data["radius_bins"]
     radial_drift = max(abs(x) for x in rb["radial_mean_px"]) if rb["radial_mean_px"] else None
