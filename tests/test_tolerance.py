@@ -409,6 +409,7 @@ def test_tolerance_command_outputs_and_determinism(study_a, tmp_path, capsys):
 
 def _check_report_html(out, rep):
     """report.html has every section and shows tolerance.json's budget numbers."""
+    from omnistereo.html import fmt
     from omnistereo.tolerance.page import SECTIONS, _value
     from optimize.tolerance import per_key
 
@@ -418,6 +419,17 @@ def _check_report_html(out, rep):
     for key, d in per_key(rep["first_order"]).items():
         assert f"&plusmn;{_value(d['max_within_budget'], d['unit'])}" in html, key
     assert set(rep["curves"]) == set(per_key(rep["first_order"]))
+    # the error map's worst Monte Carlo rig and the Monte Carlo table: one point set, the
+    # numbers of tolerance.json (the map's worst is computed from the map's own values)
+    mc = rep["monte_carlo"]
+    w = [t["worst_mm"] for t in mc["per_trial"]]
+    k = int(np.nanargmax(w))
+    maps = html.split('<section id="maps">')[1].split("</section>")[0]
+    assert f"trial {k}, worst <b>{fmt(w[k], 4)} mm</b>" in maps, maps
+    table = html.split('<section id="montecarlo">')[1].split("</section>")[0]
+    for key in ("worst_mm", "mean_mm", "predicted_worst_mm", "predicted_mean_mm"):
+        assert f"<td>{fmt(mc[key]['max'], 3)}</td>" in table, key
+        assert key not in table  # a column or row is words and a unit, not a raw key
 
 
 def test_failed_study_leaves_the_earlier_result_whole(study_a, tmp_path, monkeypatch):

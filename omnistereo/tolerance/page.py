@@ -147,19 +147,25 @@ def project_max(P, values, step: float, axes: tuple[int, int]):
 
 
 def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, path) -> str:
-    """One panel per ``(title, values mm)``, each with its own colour scale."""
+    """One panel per ``(title, values mm)``, all on one colour scale from 0 mm to the largest
+    value of any panel (a colour means the same error in every panel; square-root spaced)."""
     import textwrap
 
     plt = pyplot()
+    from matplotlib.colors import PowerNorm
+
     cols = 3
     rows = math.ceil(len(panels) / cols)
     ext = np.ptp(np.asarray(P, dtype=float)[:, list(axes)], axis=0) + step
     ph = 3.3 * float(np.clip(ext[1] / ext[0], 0.2, 1.5)) + 1.3  # panel height, inches
     fig, axs = plt.subplots(rows, cols, figsize=(4.6 * cols, ph * rows), dpi=80, squeeze=False)
     names = "XYZ"
+    finite = [np.nanmax(v) for _, v in panels if np.isfinite(v).any()]
+    vmax = max(max(finite), 1e-9) if finite else 1.0
     for ax, (label, v) in zip(axs.ravel(), panels, strict=False):
         im, ext = project_max(P, v, step, axes)
-        h = ax.imshow(im, origin="lower", extent=ext, cmap="magma", interpolation="nearest")
+        h = ax.imshow(im, origin="lower", extent=ext, cmap="magma", interpolation="nearest",
+                      norm=PowerNorm(0.5, vmin=0.0, vmax=vmax))  # fmt: skip
         cb = fig.colorbar(h, ax=ax, fraction=0.046, pad=0.03)
         cb.set_label("mm", fontsize=8)
         cb.ax.tick_params(labelsize=7)
@@ -171,7 +177,11 @@ def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, pa
         ax.set_aspect("equal")
     for ax in axs.ravel()[len(panels) :]:
         ax.axis("off")
-    fig.suptitle(title, fontsize=11)
+    fig.suptitle(
+        f"{title}; one colour scale for every panel, from 0 mm (square root: small errors "
+        "stay visible)",
+        fontsize=10,
+    )
     fig.subplots_adjust(
         left=0.06,
         right=0.94,
@@ -237,8 +247,11 @@ def fig_curves(curves: dict, budget_mm: float, path) -> str:
         ax.tick_params(labelsize=7)
     for ax in axs.ravel()[len(curves) :]:
         ax.axis("off")
-    if curves:
-        axs.ravel()[0].legend(fontsize=6, loc="upper left")
+    H = 3.2 * rows + 0.7  # the legend's band under the panels
+    fig.set_size_inches(4.2 * cols, H)
+    if curves:  # one legend for every panel, under them (not over the first panel's data)
+        handles, labels = axs.ravel()[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
     fig.suptitle(
         "3D error against each tolerance alone (line: first order, worst case over the sign of "
         "each error; dots: drawn rigs)",
@@ -247,8 +260,8 @@ def fig_curves(curves: dict, budget_mm: float, path) -> str:
     fig.subplots_adjust(
         left=0.06,
         right=0.98,
-        bottom=0.5 / (3.2 * rows),
-        top=1 - 0.6 / (3.2 * rows),
+        bottom=1.1 / H,
+        top=1 - 0.6 / H,
         wspace=0.3,
         hspace=0.45,
     )
@@ -263,12 +276,14 @@ def write_figures(rep: dict, st, spec, out: Path) -> dict:
     step = rep["region"]["step_m"]
     panels = [("nominal rig: E x 1 px (Theorem 2)", 1e3 * tl.point_E(st.rig, st.P))]
     mc = rep.get("monte_carlo")
+    worst_trial = None
     if mc and mc["per_trial"]:
         w = [np.nan if t["worst_mm"] is None else t["worst_mm"] for t in mc["per_trial"]]
         if np.isfinite(w).any():
             k = int(np.nanargmax(w))
-            e = 1e3 * tl.trial_errors(st, spec, mc["seed"], k)
-            panels.append((f"worst Monte Carlo rig (trial {k}): 3D error", e))
+            e, ok = trial_map(st, spec, mc["seed"], k)
+            worst_trial = {"trial": k, "worst_mm": float(np.nanmax(e)), "points": int(ok.sum())}
+            panels.append((f"worst Monte Carlo rig (trial {k}), the table's {ok.sum()} points", e))
     maps = tl.key_error_maps(st, spec, keys)
     if spec is not None:
         total = sum(v for key, (t, v) in maps.items() if getattr(spec, key) > 0)
@@ -290,10 +305,24 @@ def write_figures(rep: dict, st, spec, out: Path) -> dict:
             f"3D error over the measurement region, {what}",
             out / f"errors_{name}.png",
         )
+    figs["worst_trial"] = worst_trial
     figs["curves"] = fig_curves(
         rep["curves"], 1e3 * rep["first_order"]["budget_m"], out / "curves.png"
     )
     return figs
+
+
+def trial_map(st, spec, seed: int, index: int):
+    """Monte Carlo trial ``index``'s 3D error (mm) on the Monte Carlo table's point set --
+    the points the built rig still sees and the first order reaches
+    (:func:`optimize.tolerance.monte_carlo`'s) -- NaN elsewhere; ``(values, kept)``."""
+    from optimize import tolerance as tl
+
+    *_, (draws, built) = tl.trial_draws(st, spec, seed, index + 1)
+    err = np.linalg.norm(st.triangulate(built) - st.P, axis=1)
+    lin = np.linalg.norm(st.linear(st.jacobians(spec), draws), axis=1)
+    ok = np.isfinite(err) & np.isfinite(lin)
+    return np.where(ok, 1e3 * err, np.nan), ok
 
 
 # --------------------------------------------------------------------------- the page
@@ -306,10 +335,20 @@ def _pair(d: dict) -> str:
     return f"{fmt(d['mean'], 3)} / {fmt(d['max'], 3)}"
 
 
+#: the Monte Carlo table's rows: tolerance.json's key and its words (every value in mm)
+MC_WORDS = {
+    "worst_mm": "worst 3D error, forward model (mm)",
+    "predicted_worst_mm": "worst 3D error, first-order prediction of the same draw (mm)",
+    "mean_mm": "mean 3D error, forward model (mm)",
+    "predicted_mean_mm": "mean 3D error, first-order prediction (mm)",
+    "calibrated_worst_mm": "worst 3D error after an ideal calibration (mm)",
+    "calibrated_mean_mm": "mean 3D error after an ideal calibration (mm)",
+}
+
+
 def _mc_rows(mc: dict) -> list:
-    keys = ["worst_mm", "predicted_worst_mm", "mean_mm", "predicted_mean_mm"]
-    keys += [k for k in ("calibrated_worst_mm", "calibrated_mean_mm") if k in mc]
-    return [[esc(k)] + [fmt(mc[k][s], 3) for s in ("mean", "p50", "p95", "max")] for k in keys]
+    keys = [k for k in MC_WORDS if k in mc]
+    return [[MC_WORDS[k]] + [fmt(mc[k][s], 3) for s in ("mean", "p50", "p95", "max")] for k in keys]
 
 
 def page_html(rep: dict, figs: dict) -> str:
@@ -393,8 +432,12 @@ def page_html(rep: dict, figs: dict) -> str:
         + img(
             "budget.png",
             "first-order budget",
-            "First-order worst added error against each "
-            "component (dashed: the budget; dot: the spec).",
+            "Per component (one panel each, the worst camera): the worst added 3D error against "
+            "the component's value. The blue line is the first-order sensitivity times the "
+            "value: a straight line through the origin by construction (the forward model's "
+            "departure from it is in the curves below); dashed red: the budget; dotted grey: "
+            "where the line meets it (the largest value within the budget, in the panel's "
+            "title); black dot: the spec's value.",
         )
     )
     crow = []
@@ -431,11 +474,21 @@ def page_html(rep: dict, figs: dict) -> str:
         ],
         crow,
     )
+    wt = figs.get("worst_trial")
+    worst_note = (
+        f" Worst Monte Carlo rig: trial {wt['trial']}, worst <b>{fmt(wt['worst_mm'], 4)} mm</b> "
+        f"over {wt['points']} points: the Monte Carlo table's point set (the points that rig "
+        f"still sees and the first order reaches), not all {fo['points']}."
+        if wt
+        else ""
+    )
     sec["maps"] = (
         '<p class="note">Where the errors are: each panel over the points seen by every '
-        "camera, own colour scale, mm. The nominal rig's error per pixel of detection error "
-        "beside what each tolerance adds to it (first order, the worst sign of every error "
-        "component on every camera).</p>"
+        "camera, all panels on one colour scale from 0 mm (square-root spaced; a colour is the "
+        "same error everywhere). The nominal rig's error per pixel of detection error beside "
+        "what each tolerance adds to it (first order, the worst sign of every error component "
+        "on every "
+        f"camera).{worst_note}</p>"
         + img(figs["plan"], "error maps, plan", "Plan (X-Y): the worst value along Z.")
         + img(figs["elevation"], "error maps, elevation", "Elevation (X-Z): the worst along Y.")
     )
@@ -445,7 +498,12 @@ def page_html(rep: dict, figs: dict) -> str:
         sec["montecarlo"] = (
             f'<p class="note">{mc["trials"]} rigs drawn from the spec (seed {mc["seed"]}, '
             f"{esc(mc['model'])}).</p>"
-            + table(["quantity", "mean", "median", "p95", "max"], _mc_rows(mc))
+            + table(
+                ["over the drawn rigs", "mean", "median", "95th percentile", "max"], _mc_rows(mc)
+            )
+            + '<p class="note">Each rig\'s worst and mean are over the points that rig still sees '
+            "and the first order reaches (those of the region's points every camera sees that "
+            "stay in view when built: the error map's worst-rig panel uses the same set).</p>"
             + f'<p class="note">Measured worst error against the first-order prediction of the '
             f"same draw: {fmt(100 * rel['mean'], 3)} % mean, {fmt(100 * rel['max'], 3)} % at most; "
             f"points lost from view: {fmt(100 * mc['points_lost_frac']['mean'], 3)} %. Where the "

@@ -110,25 +110,32 @@ def budget_figure(rep: dict, path: Path) -> None:
         if d["sensitivity_worst_mm"]
     }
     fig, axes = plt.subplots(4, 4, figsize=(13, 10))
-    fig.subplots_adjust(left=0.05, right=0.98, bottom=0.06, top=0.92, wspace=0.35, hspace=0.55)
+    fig.subplots_adjust(left=0.05, right=0.98, bottom=0.09, top=0.92, wspace=0.35, hspace=0.55)
     for ax, (name, (s, unit, spec)) in zip(axes.ravel(), worst.items(), strict=False):
         tmax = budget_mm / s
         hi = max(3 * tmax, 1.5 * spec)
         t = np.linspace(0.0, hi, 50)
-        ax.plot(t, s * t, color="tab:blue")
-        ax.axhline(budget_mm, color="tab:red", lw=1, ls="--")
-        ax.axvline(tmax, color="tab:red", lw=1)
+        ax.plot(t, s * t, color="tab:blue", label="first order: sensitivity x value")
+        ax.axhline(budget_mm, color="tab:red", lw=1, ls="--", label="budget")
+        ax.axvline(tmax, color="0.4", lw=1, ls=":", label="largest value within the budget")
         if spec:
-            ax.plot([spec], [s * spec], "o", color="black")
+            ax.plot([spec], [s * spec], "o", color="black", label="the spec's value")
         ax.set_title(f"{name} (max +-{tmax:.3g} {unit})", fontsize=9)
         ax.set_xlabel(f"+- {unit}", fontsize=8)
         ax.set_ylabel("worst 3D error, mm", fontsize=8)
         ax.tick_params(labelsize=7)
     for ax in axes.ravel()[len(worst) :]:
         ax.axis("off")
+    if worst:  # one legend under the panels: every line drawn, once
+        seen = {}
+        for ax in axes.ravel()[: len(worst)]:
+            for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+                seen.setdefault(lab, h)
+        fig.legend(list(seen.values()), list(seen), loc="lower center", ncol=4, fontsize=9,
+                   frameon=False)  # fmt: skip
     fig.suptitle(
-        f"Worst added 3D error per tolerance (first order; dashed: the {budget_mm:.3g} mm budget, "
-        "dot: the spec)",
+        f"Worst added 3D error per tolerance component: first order, so each line is straight "
+        f"through the origin by construction (budget {budget_mm:.3g} mm)",
         fontsize=11,
     )
     write_figure(path, fig, dpi=80)
