@@ -732,10 +732,13 @@ def test_report_html_in_chromium(study_a, tmp_path):
 
 
 def test_preview_budget_is_the_first_order_table():
-    """The preview's budget table: the example spec, 10 % of E_w, the study's first order
-    on the region's grid coarsened to fit; a calibrated rig gets a note instead."""
+    """The preview's budget table: the example spec, ``omnistereo tolerance``'s default budget
+    (one definition), the study's first order on the region's grid coarsened to fit, and the
+    page says so where the numbers stand; a calibrated rig gets a note instead."""
+    from omnistereo.commands.tolerance import DEFAULT_BUDGET_CM
+    from omnistereo.html import fmt
     from omnistereo.preview.page import SECTIONS
-    from omnistereo.tolerance.page import PREVIEW_BUDGET_EW, preview_budget, preview_section
+    from omnistereo.tolerance.page import preview_budget, preview_section
     from optimize import tolerance as tl
     from scenes.room import EXAMPLES, load_room
 
@@ -747,12 +750,21 @@ def test_preview_budget_is_the_first_order_table():
     d = preview_budget(rig, room)
     P_all, _ = tl.region(rig, room)
     assert d["E_w"] == tl.nominal_errors(rig, P_all)["E_w"]
-    assert d["budget_m"] == PREVIEW_BUDGET_EW * d["E_w"]
+    assert d["budget_m"] == DEFAULT_BUDGET_CM / 100  # tolerance's default budget
     P, _ = tl.region(rig, room, d["sensitivity_step_m"])
     fo = tl.first_order(rig, P, tl.load_spec(tl.DEFAULT_SPEC), d["budget_m"])
     assert d["per_key"] == tl.per_key(fo) and d["points"] == fo["points"]
+    assert d["sensitivity_step_m"] == 2 * d["step_m"] and d["region_points"] == len(P_all)
+    assert d["subset_of_region"]  # the coarse grid's points are the full grid's
     html = preview_section(d)
     assert "pinhole" in html and "&plusmn;" in html
+    for said in (  # where the numbers stand: the grid they come from, and the full study's
+        f"--step {fmt(d['sensitivity_step_m'])}</code> gives these numbers",
+        f"all {len(P_all)} samples every {fmt(d['step_m'])} m",
+        "the same or tighter",
+        f"adds at most {fmt(1e3 * d['budget_m'], 3)} mm",
+    ):
+        assert said in html, said
     built = parse_rig(_rig({"pinhole_offset_mm": [1.0, 0.0, 0.0]}))
     note = preview_budget(built, None)
     assert set(note) == {"note"} and "assembly" in note["note"]

@@ -51,10 +51,9 @@ KEY_WORDS = {
     "mount_roll_deg": "mounting roll about the axis",
 }
 
-#: the preview's budget: the assembly may add this fraction of the rig's E_w x 1 px
-PREVIEW_BUDGET_EW = 0.1
 #: most region samples the preview's budget uses (beyond, the region's grid step doubles
-#: until they fit: a guide, not the study; ``omnistereo tolerance`` takes them all)
+#: until they fit: a guide, not the study; ``omnistereo tolerance`` takes them all). The
+#: preview's budget is ``omnistereo tolerance``'s default (``DEFAULT_BUDGET_CM``): one budget.
 PREVIEW_MAX_POINTS = 1500
 
 
@@ -624,44 +623,60 @@ def calibration_html(cr: dict | None) -> str:
 
 # --------------------------------------------------------------------------- the preview
 def preview_budget(rig, room) -> dict | None:
-    """The first-order budget of a designed rig for the preview page: the example spec, the
-    budget :data:`PREVIEW_BUDGET_EW` x E_w x 1 px, over at most :data:`PREVIEW_MAX_POINTS` of
-    the measurement region's samples (every k-th); ``{"note": why}`` where it does not apply
-    (a calibrated or misassembled rig, no point seen by every camera)."""
+    """The first-order budget of a designed rig for the preview page: the example spec,
+    ``omnistereo tolerance``'s default budget (the same definition: the 3D error the assembly
+    may add), over at most :data:`PREVIEW_MAX_POINTS` of the measurement region's samples (the
+    grid's step doubled until they fit, else every k-th); ``{"note": why}`` where it does not
+    apply (a calibrated or misassembled rig, no point seen by every camera). With the same
+    grid (``omnistereo tolerance --step`` the preview's ``sensitivity_step_m``) ``tolerance``
+    gives the same numbers."""
+    from omnistereo.commands.tolerance import DEFAULT_BUDGET_CM
     from optimize import tolerance as tl
     from scenes.errors import InputError
 
     try:
-        P, reg = tl.region(rig, room)
-        nominal = tl.nominal_errors(rig, P)
+        P_all, reg = tl.region(rig, room)
+        nominal = tl.nominal_errors(rig, P_all)
         if nominal["E_w"] is None:
             return {"note": "no point of the region has a finite E"}
-        step = reg["step_m"]
+        P, step, every = P_all, reg["step_m"], 1
         while len(P) > PREVIEW_MAX_POINTS:  # a coarser grid keeps the region's corners
             step *= 2.0
             Q, _ = tl.region(rig, room, step)
             if len(Q) >= len(P):  # a point set keeps its points: every k-th of them
-                P = P[:: math.ceil(len(P) / PREVIEW_MAX_POINTS)]
+                every = math.ceil(len(P) / PREVIEW_MAX_POINTS)
+                P = P[::every]
                 break
             P = Q
         st = tl.Study(rig, P)
         spec = tl.load_spec(tl.DEFAULT_SPEC)
-        budget = PREVIEW_BUDGET_EW * nominal["E_w"]
+        budget = DEFAULT_BUDGET_CM / 100.0
         fo = tl.first_order(rig, P, spec, budget, study=st)
     except InputError as e:
         return {"note": str(e)}
     return {
         "budget_m": budget,
-        "fraction_of_E_w": PREVIEW_BUDGET_EW,
         "E_w": nominal["E_w"],
         "step_m": reg["step_m"],
         "points": fo["points"],
         "sensitivity_step_m": step,
+        "sensitivity_every": every,
+        "region_points": len(P_all),
+        "subset_of_region": _subset(P, P_all),
         "spec": tl.DEFAULT_SPEC.name,
         "per_key": tl.per_key(fo),
         "spec_within_budget": fo["within_budget"],
         "spec_worst_case_sum_mm": fo["combined"]["rig"]["worst_case_sum_mm"]["worst"],
     }
+
+
+def _subset(P, P_all) -> bool:
+    """Whether every point of ``P`` is one of ``P_all`` (to 1 um)."""
+
+    def key(A):
+        return {tuple(r) for r in np.rint(np.asarray(A) * 1e6).astype(np.int64)}
+
+    return key(P) <= key(P_all)
 
 
 def preview_section(d: dict | None) -> str:
@@ -672,13 +687,36 @@ def preview_section(d: dict | None) -> str:
         return f'<p class="note">No tolerance budget for this rig: {esc(d["note"])}.</p>'
     mm = 1e3 * d["budget_m"]
     verdict = "within" if d["spec_within_budget"] else "<b>not within</b>"
+    coarse = d["sensitivity_step_m"] != d["step_m"] or d.get("sensitivity_every", 1) > 1
+    if not coarse:
+        grid = (
+            f"the sensitivities over the same {d['points']} points seen by every camera: "
+            "<code>omnistereo tolerance</code> gives the same numbers"
+        )
+    else:
+        which = (
+            f"every {fmt(d['sensitivity_step_m'])} m"
+            if d.get("sensitivity_every", 1) == 1
+            else f"every {d['sensitivity_every']}-th sample"
+        )
+        bound = (
+            "those points are among the full grid's, so over the full grid the worst point can "
+            "only be worse and each tolerance the same or tighter"
+            if d.get("subset_of_region")
+            else "over the full grid each tolerance may come out tighter or looser"
+        )
+        grid = (
+            f"the sensitivities, for speed, over {d['points']} points seen by every camera "
+            f"{which} (<code>omnistereo tolerance --step {fmt(d['sensitivity_step_m'])}</code> "
+            f"gives these numbers; by default it takes all {d.get('region_points', '-')} "
+            f"samples every {fmt(d['step_m'])} m: {bound})"
+        )
     return (
         f'<p class="note">How precisely to build the rig so that the assembly adds at most '
-        f"{fmt(100 * d['fraction_of_E_w'], 3)} % of E_w x 1 px = {fmt(mm, 3)} mm to the worst "
-        f"3D error (first order, nominal model, no calibration, no obstacles; E_w "
-        f"{fmt(100 * d['E_w'], 4)} cm/px over the region every {fmt(d['step_m'])} m, the "
-        f"sensitivities every {fmt(d['sensitivity_step_m'])} m: {d['points']} points seen by "
-        f"every camera). {budget_sentence(d['per_key'], mm)}</p>"
+        f"{fmt(mm, 3)} mm to the worst 3D error (the budget of <code>omnistereo tolerance</code>"
+        f"'s default; first order, nominal model, no calibration, no obstacles). The rig's "
+        f"E_w over the region every {fmt(d['step_m'])} m is {fmt(100 * d['E_w'], 4)} cm/px; "
+        f"{grid}. {budget_sentence(d['per_key'], mm)}</p>"
         + table(BUDGET_HEAD, budget_rows(d["per_key"]))
         + f'<p class="note">Spec: <code>{esc(d["spec"])}</code> (typical machining and mounting '
         f"values); every error of it at its limit adds up to {fmt(d['spec_worst_case_sum_mm'], 3)}"
