@@ -78,6 +78,12 @@ def page(rep: dict, boards, out: Path) -> str:
         f"<p>source <code>{esc(rep['source'])}</code>; rig: <b>{esc(rep['rig']['method'])}</b>"
         + (
             f", {esc(crit.get('name'))} = {fmt(crit.get('value'))} {esc(crit.get('unit', ''))}"
+            + (
+                f" over {esc(crit['over'])} (the preview's worst E is over every sample of the "
+                "region: other points)"
+                if crit.get("over")
+                else ""
+            )
             if crit
             else ""
         )

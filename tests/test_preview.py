@@ -568,6 +568,7 @@ def test_bad_sources_and_outputs(tmp_path, capsys):
 
 
 def test_evaluate_report_html_links_the_preview(tmp_path, paper_rig):
+    from omnistereo.html import esc
     from omnistereo.report_html import LINKED, write_report_html
 
     _, rig = paper_rig
@@ -591,6 +592,10 @@ def test_evaluate_report_html_links_the_preview(tmp_path, paper_rig):
     for sid, _ in LINKED:
         assert f'href="preview/index.html#{sid}"' in html and f'<section id="{sid}">' in page
     assert 'href="../report.html#renders"' in page and '<section id="renders">' in html
+    # two E_w on one page: each says which points it is over, where it stands
+    head, phead = html.split("</header>")[0], page.split("</header>")[0]
+    assert f"over {esc(rig.criterion['over'])}" in head and "over every sample of the" in head
+    assert "criterion above is over its own samples" in phead
     for src in re.findall(r'<img src="([^"]+)"', html):
         assert (tmp_path / src).is_file(), src
 

@@ -93,7 +93,13 @@ def page_html(data: dict, fragments: dict) -> str:
         f"over the measurement region ({v3.get('points', 0)} samples every "
         f"{fmt(v3.get('step_m'))} m): worst E {fmt(v3.get('max_cm_per_px'))} cm/px, "
         f"mean {fmt(v3.get('mean_cm_per_px'))} cm/px; seen by {stereo} "
-        f"{pct(v3['coverage']['both'])}",
+        f"{pct(v3['coverage']['both'])}"
+        + (
+            " (every sample of the region: the design's criterion above is over its own "
+            "samples, so the two worst values differ)"
+            if crit
+            else ""
+        ),
         *([assumed] if data["room_assumed"] else []),
     )
     figs = data["figures"]
