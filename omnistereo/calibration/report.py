@@ -238,13 +238,16 @@ def residual_figures(res, sigma_grid, size):
 
 # ----------------------------------------------------------------- per-view colours, figures
 def view_colours(n: int) -> list:
-    """One distinct colour per view, RGB in [0, 1] (tab20, then hsv past 20 views): the same
-    colour marks a view in the residual field, the coverage, the rms chart, the radius plot,
-    the board poses and the views table."""
+    """One distinct colour per view, RGB in [0, 1] (tab10 up to 9 views, tab20 up to 18,
+    their greys left out: a grey view would vanish on the grey mean image; hsv beyond): the
+    same colour marks a view in the residual field, the coverage, the rms chart, the radius
+    plot, the board poses and the views table."""
     plt = pyplot()
-    if n <= 20:
-        cm = plt.get_cmap("tab20" if n > 10 else "tab10")
-        return [tuple(float(x) for x in cm(k)[:3]) for k in range(n)]
+    for name, grey, size in (("tab10", {7}, 9), ("tab20", {14, 15}, 18)):
+        if n <= size:
+            cm = plt.get_cmap(name)
+            pal = [cm(k) for k in range(cm.N) if k not in grey]
+            return [tuple(float(x) for x in pal[k][:3]) for k in range(n)]
     cm = plt.get_cmap("hsv")
     return [tuple(float(x) for x in cm(k / n)[:3]) for k in range(n)]
 

@@ -6,7 +6,8 @@ Per view: the corners found in the render by the same board-plane detector the c
 uses (:func:`calibrate.corners.find_board_on_plane`, the partial-board one where the rim cuts
 the board) against the corners the calibration used in the real image (mean, rms and largest
 offset over the corners both have), and an overlay (on the board the real image magenta,
-the render green: where they agree the picture is grey; off the board the real image, grey).
+the render green, its dark and light squares matched to the photo's levels: where they agree
+the picture is grey; off the board the real image, grey).
 The twin holds when the offsets are within the
 calibration's own rms (the render's corners are the model's prediction; the real corners sit
 on it up to their residuals). Where the real board's squares are the other colour than the
@@ -60,6 +61,7 @@ def twin_views(cal, gray, names, rows, cols, square, spp: int = TWIN_SPP, seed: 
         board_px = cv2.erode((g > 0).astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
         corr = _correlation(g[board_px], photo[board_px])
         shown = np.where(board_px, 255 - g, g) if corr < 0 else g
+        shown = _matched(shown, photo, board_px)
         # BGR: on the board the photo magenta, the render green (grey where they agree);
         # elsewhere the photo grey (a magenta frame hid the board at a glance)
         overlay = np.stack([photo, np.where(board_px, shown, photo), photo], -1)
@@ -76,6 +78,22 @@ def twin_views(cal, gray, names, rows, cols, square, spp: int = TWIN_SPP, seed: 
             }
         )
     return out
+
+
+def _matched(render, photo, where):
+    """The render's levels on ``where`` mapped linearly so that its dark and its light
+    squares take the photo's mean level over the same pixels: the overlay is then grey where
+    the two agree and coloured only where the edges part, not wherever the photo's contrast
+    is lower than the render's."""
+    r, p = render[where].astype(float), photo[where].astype(float)
+    if r.size < 2 or r.max() == r.min():
+        return render
+    light = r >= 0.5 * (r.min() + r.max())
+    if light.all() or not light.any():
+        return render
+    r0, r1, p0, p1 = r[~light].mean(), r[light].mean(), p[~light].mean(), p[light].mean()
+    m = p0 + (render.astype(float) - r0) * (p1 - p0) / (r1 - r0)
+    return np.where(where, np.clip(np.rint(m), 0, 255), render).astype(np.uint8)
 
 
 def _correlation(a, b) -> float:
