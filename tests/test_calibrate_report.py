@@ -301,3 +301,22 @@ def test_twin_needs_report(noise_views, tmp_path, capfd):
                "--out", str(tmp_path / "c.json"), "--twin"])  # fmt: skip
     assert rc == 2 and "--twin needs --report" in capfd.readouterr().err
     assert not (tmp_path / "c.json").exists()
+
+
+def test_twin_overlay_levels_match_the_photo():
+    """The twin overlay's render is mapped to the photo's levels on the board (its dark and
+    light squares to the photo's means there): a render that agrees with a low-contrast photo
+    comes out at the photo's grey levels (a grey overlay), off the board it is untouched."""
+    from omnistereo.calibration.twin import _matched
+
+    rng = np.random.default_rng(2)
+    yy, xx = np.mgrid[0:120, 0:160]
+    squares = ((yy // 20 + xx // 20) % 2).astype(bool)
+    board = (yy > 10) & (yy < 110) & (xx > 10) & (xx < 150)
+    photo = np.where(squares, 160, 80) + rng.normal(0, 3, squares.shape)
+    photo = np.clip(np.rint(photo), 0, 255).astype(np.uint8)
+    render = np.where(board, np.where(squares, 242, 13), 0).astype(np.uint8)
+    m = _matched(render, photo, board)
+    assert np.abs(m[board & squares].astype(int) - 160).max() <= 1
+    assert np.abs(m[board & ~squares].astype(int) - 80).max() <= 1
+    assert np.array_equal(m[~board], render[~board])
