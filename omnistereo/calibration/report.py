@@ -782,7 +782,7 @@ def twin_html(tw, data) -> str:
             linked(
                 v["picture"],
                 "twin " + v["image"],
-                f"{esc(v['image'])}: outside the board the photo (grey); on the board the photo "
+                f"{esc(v['image'])}: off the board's squares the photo (grey); on them the photo "
                 f"magenta, the render green: grey where they agree, colour fringes where "
                 f"they part{INVERTED_NOTE if v['inverted'] else ''}; click for full size",
                 "omni",

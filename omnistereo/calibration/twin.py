@@ -5,9 +5,9 @@ sensor, :mod:`render.omni_sensor`) -- and compared with the real image.
 Per view: the corners found in the render by the same board-plane detector the calibration
 uses (:func:`calibrate.corners.find_board_on_plane`, the partial-board one where the rim cuts
 the board) against the corners the calibration used in the real image (mean, rms and largest
-offset over the corners both have), and an overlay (on the board the real image magenta,
-the render green, its dark and light squares matched to the photo's levels: where they agree
-the picture is grey; off the board the real image, grey).
+offset over the corners both have), and an overlay (on the board's squares the real image
+magenta, the render green, its dark and light squares matched to the photo's levels: where
+they agree the picture is grey; elsewhere the real image, grey).
 The twin holds when the offsets are within the
 calibration's own rms (the render's corners are the model's prediction; the real corners sit
 on it up to their residuals). Where the real board's squares are the other colour than the
@@ -61,10 +61,11 @@ def twin_views(cal, gray, names, rows, cols, square, spp: int = TWIN_SPP, seed: 
         board_px = cv2.erode((g > 0).astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
         corr = _correlation(g[board_px], photo[board_px])
         shown = np.where(board_px, 255 - g, g) if corr < 0 else g
-        shown = _matched(shown, photo, board_px)
-        # BGR: on the board the photo magenta, the render green (grey where they agree);
+        grid = board_px & _squares_region(real, photo.shape)
+        shown = _matched(shown, photo, grid if grid.any() else board_px)
+        # BGR: on the squares the photo magenta, the render green (grey where they agree);
         # elsewhere the photo grey (a magenta frame hid the board at a glance)
-        overlay = np.stack([photo, np.where(board_px, shown, photo), photo], -1)
+        overlay = np.stack([photo, np.where(grid, shown, photo), photo], -1)
         out.append(
             {
                 "image": v["image"],
@@ -80,9 +81,24 @@ def twin_views(cal, gray, names, rows, cols, square, spp: int = TWIN_SPP, seed: 
     return out
 
 
+def _squares_region(corners, shape):
+    """The board's squares in the image: the hull of the corners found (``corners`` (n, 2),
+    NaN where not) grown by half a square (the median spacing of neighbouring corners); the
+    board's plain margin is left out (its colour is not the squares' convention)."""
+    c = corners[np.isfinite(corners[:, 0])]
+    out = np.zeros(shape, np.uint8)
+    if len(c) < 3:
+        return out > 0
+    step = np.linalg.norm(np.diff(corners, axis=0), axis=1)
+    step = step[np.isfinite(step)]
+    half = max(1, round(0.5 * float(np.median(step)))) if len(step) else 1
+    cv2.fillConvexPoly(out, cv2.convexHull(np.rint(c).astype(np.int32)), 1)
+    return cv2.dilate(out, np.ones((2 * half + 1, 2 * half + 1), np.uint8)) > 0
+
+
 def _matched(render, photo, where):
     """The render's levels on ``where`` mapped linearly so that its dark and its light
-    squares take the photo's mean level over the same pixels: the overlay is then grey where
+    squares take the photo's median level over the same pixels: the overlay is then grey where
     the two agree and coloured only where the edges part, not wherever the photo's contrast
     is lower than the render's."""
     r, p = render[where].astype(float), photo[where].astype(float)
@@ -91,7 +107,9 @@ def _matched(render, photo, where):
     light = r >= 0.5 * (r.min() + r.max())
     if light.all() or not light.any():
         return render
-    r0, r1, p0, p1 = r[~light].mean(), r[light].mean(), p[~light].mean(), p[light].mean()
+    # medians: a blurred photo's squares are pulled toward grey at their edges only
+    r0, r1 = np.median(r[~light]), np.median(r[light])
+    p0, p1 = np.median(p[~light]), np.median(p[light])
     m = p0 + (render.astype(float) - r0) * (p1 - p0) / (r1 - r0)
     return np.where(where, np.clip(np.rint(m), 0, 255), render).astype(np.uint8)
 
