@@ -782,8 +782,9 @@ def twin_html(tw, data) -> str:
             linked(
                 v["picture"],
                 "twin " + v["image"],
-                f"{esc(v['image'])}: off the board's squares the photo (grey); on them the photo "
-                f"magenta, the render green: grey where they agree, colour fringes where "
+                f"{esc(_short(v['image']))}: off the board's inner squares (the corners' "
+                f"hull) the photo (grey); on them the photo magenta, the render green (its "
+                f"levels matched to the photo's): grey where they agree, colour fringes where "
                 f"they part{INVERTED_NOTE if v['inverted'] else ''}; click for full size",
                 "omni",
             )

@@ -5,12 +5,12 @@ sensor, :mod:`render.omni_sensor`) -- and compared with the real image.
 Per view: the corners found in the render by the same board-plane detector the calibration
 uses (:func:`calibrate.corners.find_board_on_plane`, the partial-board one where the rim cuts
 the board) against the corners the calibration used in the real image (mean, rms and largest
-offset over the corners both have), and an overlay (on the board's squares the real image
-magenta, the render green, its dark and light squares matched to the photo's levels: where
-they agree the picture is grey; elsewhere the real image, grey).
-The twin holds when the offsets are within the
-calibration's own rms (the render's corners are the model's prediction; the real corners sit
-on it up to their residuals). Where the real board's squares are the other colour than the
+offset over the corners both have), and an overlay (on the board's inner squares the real
+image magenta, the render green, its dark and light squares matched to the photo's levels:
+where they agree the picture is grey; elsewhere the real image, grey). The twin holds when
+the offsets are within the calibration's own rms (the render's corners are the model's
+prediction; the real corners sit on it up to their residuals). Where the real board's
+squares are the other colour than the
 rendered convention (MiniOmni's: the square inside corner (0, 0) white; with an even
 ``rows + cols`` the corner grid cannot tell), the overlay shows the render inverted on the
 board and says so; the corners compared do not depend on it.
@@ -82,18 +82,15 @@ def twin_views(cal, gray, names, rows, cols, square, spp: int = TWIN_SPP, seed: 
 
 
 def _squares_region(corners, shape):
-    """The board's squares in the image: the hull of the corners found (``corners`` (n, 2),
-    NaN where not) grown by half a square (the median spacing of neighbouring corners); the
-    board's plain margin is left out (its colour is not the squares' convention)."""
+    """The board's inner squares in the image: the hull of the corners found (``corners``
+    (n, 2), NaN where not). The outer ring of squares and the board's plain margin are left
+    out: the margin's colour is not the squares' convention, and how far the ring reaches
+    varies with the mirror's compression."""
     c = corners[np.isfinite(corners[:, 0])]
     out = np.zeros(shape, np.uint8)
-    if len(c) < 3:
-        return out > 0
-    step = np.linalg.norm(np.diff(corners, axis=0), axis=1)
-    step = step[np.isfinite(step)]
-    half = max(1, round(0.5 * float(np.median(step)))) if len(step) else 1
-    cv2.fillConvexPoly(out, cv2.convexHull(np.rint(c).astype(np.int32)), 1)
-    return cv2.dilate(out, np.ones((2 * half + 1, 2 * half + 1), np.uint8)) > 0
+    if len(c) >= 3:
+        cv2.fillConvexPoly(out, cv2.convexHull(np.rint(c).astype(np.int32)), 1)
+    return out > 0
 
 
 def _matched(render, photo, where):
