@@ -216,10 +216,10 @@ def test_failure_while_writing_the_report_leaves_neither(calibrated, fits, tmp_p
     from omnistereo.cli import main
     from scenes.outputs import OutputFault
 
-    def broken(_data):
+    def broken(*_a):
         raise OutputFault("disk full (simulated)")
 
-    monkeypatch.setattr(R, "render_html", broken)
+    monkeypatch.setattr(R, "write_pictures", broken)  # the first write into the report
     hits = share_calibrations(monkeypatch, fits)
     _d, paths, _cal, _rep = calibrated
     out, rep = tmp_path / "calib.json", tmp_path / "report"

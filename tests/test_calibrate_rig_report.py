@@ -218,7 +218,8 @@ def _digests(folder):
 def test_same_input_same_bytes(rig, tmp_path, monkeypatch):
     """The whole command again on the same images, the joint fit included (each camera's own
     calibrate() fit is the fixture's: calibrate's determinism is tests/test_calibrate.py's):
-    the same rig JSON and the same report, byte for byte."""
+    the same rig JSON and the same report, byte for byte (the same fit's report written again
+    is then the same too: no separate test)."""
     from omnistereo.cli import main
 
     hits = share_calibrations(monkeypatch, rig["fits"])
@@ -230,17 +231,6 @@ def test_same_input_same_bytes(rig, tmp_path, monkeypatch):
     assert len(first) == 3 + 2 * len(PER_CAMERA) and _digests(rep) == first
 
 
-def test_same_fit_same_report_bytes(rig, tmp_path, monkeypatch):
-    """The report of the fixture's fit written again by the command: the same bytes."""
-    from omnistereo.cli import main
-
-    _replay(monkeypatch, rig["rc"])
-    rep = tmp_path / "report"
-    assert main(_argv(rig["paths"], tmp_path / "rig.json", rep)) == 0
-    assert _digests(rep) == _digests(rig["dir"] / "report")
-    assert (tmp_path / "rig.json").read_bytes() == (rig["dir"] / "rig.json").read_bytes()
-
-
 def test_failure_while_writing_the_report_leaves_neither(rig, tmp_path, monkeypatch):
     """The rig JSON and its report are committed together: a write that fails in the report
     leaves no rig JSON either, and no temporaries."""
@@ -248,11 +238,11 @@ def test_failure_while_writing_the_report_leaves_neither(rig, tmp_path, monkeypa
     from omnistereo.cli import main
     from scenes.outputs import OutputFault
 
-    def broken(_data):
+    def broken(*_a):
         raise OutputFault("disk full (simulated)")
 
     _replay(monkeypatch, rig["rc"])
-    monkeypatch.setattr(R, "render_html", broken)
+    monkeypatch.setattr(R, "write_pictures", broken)  # the first write into the report
     out, rep = tmp_path / "rig.json", tmp_path / "report"
     assert main(_argv(rig["paths"], out, rep)) == 1
     assert not out.exists() and not rep.exists()
