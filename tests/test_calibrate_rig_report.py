@@ -168,7 +168,9 @@ def test_report_numbers_are_the_joint_fits(rig):
         assert text in html, text
     srcs = re.findall(r'<img src="([^"]+)"', html)
     assert sorted(srcs) == sorted(
-        ["layout.png"] + [f"cam{j}/{f}.png" for j in range(2) for f in PER_CAMERA]
+        ["layout.png"]
+        + [f"cam{j}/{f}.png" for j in range(2) for f in PER_CAMERA]
+        + [f"cam{j}/views/{i:02d}.png" for j, n in enumerate((5, 4)) for i in range(n)]
     )
     for j, c in enumerate(rep["cameras"]):  # worst first, the rim stated, in the camera's section
         rms = [v["rms_px"] for v in c["views"]]
@@ -178,6 +180,11 @@ def test_report_numbers_are_the_joint_fits(rig):
         cam_html = html.split(f'<section id="cam{j}">')[1].split("</section>")[0]
         assert fmt(m["radius"], 5) in cam_html and fmt(m["dead_radius"], 5) in cam_html
         assert c["projection_sigma_px"]["step_px"] < 10
+        for v in c["views"]:  # full resolution, the thumbnail linked to it
+            src = v["picture"]
+            full = cv2.imread(str(rig["dir"] / "report" / src))
+            assert full.shape == cv2.imread(v["image"]).shape
+            assert f'<a href="{src}" class="full"><figure class="omni"><img src="{src}"' in html
     for src in srcs:
         im = cv2.imread(str(rig["dir"] / "report" / src))
         assert im is not None and im.std() > 5, src  # a picture, not a blank
@@ -195,7 +202,7 @@ def test_report_in_chromium(rig):
     with offline_tab(1200, 900) as (tab, problems):
         tab.goto((d / "report" / "index.html").as_uri(), wait_until="load")
         n_images, bad = broken_images(tab)
-        assert n_images == 1 + 2 * len(PER_CAMERA)
+        assert n_images == 1 + 2 * len(PER_CAMERA) + 9  # + each camera's used views
         assert not bad, f"images that did not load: {bad}"
         for sid, title in _sections(rig["rep"]):
             text = tab.inner_text(f"section#{sid}")
@@ -228,7 +235,7 @@ def test_same_input_same_bytes(rig, tmp_path, monkeypatch):
     assert len(hits) == 2  # both cameras' own fits reused: the joint fit ran again
     assert out.read_bytes() == (rig["dir"] / "rig.json").read_bytes()
     first = _digests(rig["dir"] / "report")
-    assert len(first) == 3 + 2 * len(PER_CAMERA) and _digests(rep) == first
+    assert len(first) == 3 + 2 * len(PER_CAMERA) + 9 and _digests(rep) == first
 
 
 def test_failure_while_writing_the_report_leaves_neither(rig, tmp_path, monkeypatch):

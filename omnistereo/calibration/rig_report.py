@@ -20,8 +20,8 @@ intrinsics, the relative poses and the boards' poses adjusted together), nothing
 Files in DIR: ``index.html``, ``rig_calibration_report.json`` (the page's numbers; the file
 that marks DIR as this command's result), ``layout.png`` and per camera ``cam<j>/``
 ``residuals.png``, ``field.png``, ``radius.png``, ``rms.png``, ``coverage.png``,
-``density.png``, ``mask.png``, ``poses.png``, ``uncertainty.png`` (``j`` from 0 in
-``--camera`` order).
+``density.png``, ``mask.png``, ``poses.png``, ``uncertainty.png`` and ``views/NN.png`` (each
+used view at full resolution; ``j`` from 0 in ``--camera`` order).
 Written atomically (:func:`scenes.outputs.atomic_dir`); inside
 :func:`scenes.outputs.all_or_nothing` it is committed with the rig JSON.
 """
@@ -37,15 +37,19 @@ import numpy as np
 from calibrate.fit import board_points
 from omnistereo.calibration.report import (
     CALIB_CSS,
+    _draw_view,
+    _short,
     camera_figures,
     camera_figures_html,
     close_pictures,
+    linked,
     mask_data,
     projection_sigma,
     rejected_html,
     reprojected,
     residual_figures,
     residual_stats,
+    swatch,
     views_table,
     write_pictures,
 )
@@ -103,7 +107,7 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
     for j, (name, own) in enumerate(zip(rc.names, rc.calibrations, strict=True)):
         cal, ks = _joint(rc, j, image_names[j])
         pairs = reprojected(cal, rows, cols, square)
-        res, med, _mag_view, mag_field = residual_stats(pairs)
+        res, med, mag_view, mag_field = residual_stats(pairs)
         gray = gray_sets[j]
         mean = np.mean(np.stack([g.astype(np.float32) for g in gray]), axis=0)
         grid = projection_sigma(cal) if cal.cov is not None else None
@@ -111,7 +115,8 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
         for fname, fig in figs.items():
             pictures[f"cam{j}/{fname}"] = fig
         views = []
-        for v, k, (o, p) in zip(own.views, ks, pairs, strict=True):
+        for i, (v, k, (o, p)) in enumerate(zip(own.views, ks, pairs, strict=True)):
+            pictures[f"cam{j}/views/{i:02d}.png"] = _draw_view(gray[k], o, p, mag_view)
             d2 = np.sum((o - p) ** 2, axis=1)
             ok = np.isfinite(d2)
             views.append(
@@ -123,6 +128,7 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
                     "own_rms_px": v["rms_px"],
                     "corners": int(ok.sum()),
                     "max_px": float(np.sqrt(d2[ok].max())) if ok.any() else None,
+                    "picture": f"cam{j}/views/{i:02d}.png",
                 }
             )
         pics, extra = camera_figures(
@@ -151,6 +157,7 @@ def report_data(rc, gray_sets, image_names, rows, cols, square, world_board=None
                 "residual_sigma_px": sd,
                 "residual_median_px": med,
                 "magnification": mag_field,
+                "magnification_views": mag_view,
                 "views_worst_first": sorted(range(len(views)), key=lambda k: -views[k]["rms_px"]),
                 "view_colours": extra["colours"],
                 "radius_bins": extra["radius_bins"],
@@ -291,6 +298,19 @@ def _camera_section(j, cam) -> str:
             )
         )
         + _uncertainty_html(j, cam)
+        + "<h3>Each view</h3><div class='cam'>"
+        + "".join(
+            linked(
+                v["picture"],
+                f"{cam['name']} {v['image']}",
+                f"{swatch(cam['view_colours'][i])}{i}: {esc(_short(v['image']))}: rms "
+                f"{fmt(v['rms_px'])} px (joint fit); detected corners green, reprojected red, "
+                f"residuals yellow x{fmt(cam['magnification_views'], 3)}; click for full size",
+                "omni",
+            )
+            for i, v in enumerate(cam["views"])
+        )
+        + "</div>"
     )
 
 
@@ -410,7 +430,7 @@ def write_report(dest, rc, gray_sets, image_names, rows, cols, square, world_boa
     try:
         with atomic_dir(dest, kind="rig-calibration-report") as tmp:
             for j in range(len(data["cameras"])):
-                (tmp / f"cam{j}").mkdir()
+                (tmp / f"cam{j}" / "views").mkdir(parents=True)
             write_pictures(tmp, pictures)
             write_bytes(tmp / "index.html", render_html(data).encode())
             write_bytes(tmp / DATA_FILE, json_bytes(data))
