@@ -14,11 +14,10 @@ import time
 from pathlib import Path
 
 from omnistereo.tolerance.study import study, summary
-from optimize.tolerance import DEFAULT_SPEC
+from optimize.tolerance import DEFAULT_BUDGET_CM, DEFAULT_SPEC
 from scenes.errors import InputError
 
 #: default budget: the 3D error the assembly may add, centimetres
-DEFAULT_BUDGET_CM = 1.0
 #: default Monte Carlo trials (forward model, no rendering)
 DEFAULT_TRIALS = 50
 #: largest budget accepted, centimetres (beyond it the first-order table means nothing)

@@ -51,10 +51,9 @@ KEY_WORDS = {
     "mount_roll_deg": "mounting roll about the axis",
 }
 
-#: the preview's budget: the assembly may add this fraction of the rig's E_w x 1 px
-PREVIEW_BUDGET_EW = 0.1
 #: most region samples the preview's budget uses (beyond, the region's grid step doubles
-#: until they fit: a guide, not the study; ``omnistereo tolerance`` takes them all)
+#: until they fit: a guide, not the study; ``omnistereo tolerance`` takes them all). The
+#: preview's budget is ``omnistereo tolerance``'s default (``DEFAULT_BUDGET_CM``): one budget.
 PREVIEW_MAX_POINTS = 1500
 
 
@@ -147,19 +146,25 @@ def project_max(P, values, step: float, axes: tuple[int, int]):
 
 
 def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, path) -> str:
-    """One panel per ``(title, values mm)``, each with its own colour scale."""
+    """One panel per ``(title, values mm)``, all on one colour scale from 0 mm to the largest
+    value of any panel (a colour means the same error in every panel; square-root spaced)."""
     import textwrap
 
     plt = pyplot()
+    from matplotlib.colors import PowerNorm
+
     cols = 3
     rows = math.ceil(len(panels) / cols)
     ext = np.ptp(np.asarray(P, dtype=float)[:, list(axes)], axis=0) + step
     ph = 3.3 * float(np.clip(ext[1] / ext[0], 0.2, 1.5)) + 1.3  # panel height, inches
     fig, axs = plt.subplots(rows, cols, figsize=(4.6 * cols, ph * rows), dpi=80, squeeze=False)
     names = "XYZ"
+    finite = [np.nanmax(v) for _, v in panels if np.isfinite(v).any()]
+    vmax = max(max(finite), 1e-9) if finite else 1.0
     for ax, (label, v) in zip(axs.ravel(), panels, strict=False):
         im, ext = project_max(P, v, step, axes)
-        h = ax.imshow(im, origin="lower", extent=ext, cmap="magma", interpolation="nearest")
+        h = ax.imshow(im, origin="lower", extent=ext, cmap="magma", interpolation="nearest",
+                      norm=PowerNorm(0.5, vmin=0.0, vmax=vmax))  # fmt: skip
         cb = fig.colorbar(h, ax=ax, fraction=0.046, pad=0.03)
         cb.set_label("mm", fontsize=8)
         cb.ax.tick_params(labelsize=7)
@@ -171,7 +176,11 @@ def fig_maps(P, step: float, panels: list, axes: tuple[int, int], title: str, pa
         ax.set_aspect("equal")
     for ax in axs.ravel()[len(panels) :]:
         ax.axis("off")
-    fig.suptitle(title, fontsize=11)
+    fig.suptitle(
+        f"{title}; one colour scale for every panel, from 0 mm (square root: small errors "
+        "stay visible)",
+        fontsize=10,
+    )
     fig.subplots_adjust(
         left=0.06,
         right=0.94,
@@ -237,8 +246,11 @@ def fig_curves(curves: dict, budget_mm: float, path) -> str:
         ax.tick_params(labelsize=7)
     for ax in axs.ravel()[len(curves) :]:
         ax.axis("off")
-    if curves:
-        axs.ravel()[0].legend(fontsize=6, loc="upper left")
+    H = 3.2 * rows + 0.7  # the legend's band under the panels
+    fig.set_size_inches(4.2 * cols, H)
+    if curves:  # one legend for every panel, under them (not over the first panel's data)
+        handles, labels = axs.ravel()[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
     fig.suptitle(
         "3D error against each tolerance alone (line: first order, worst case over the sign of "
         "each error; dots: drawn rigs)",
@@ -247,8 +259,8 @@ def fig_curves(curves: dict, budget_mm: float, path) -> str:
     fig.subplots_adjust(
         left=0.06,
         right=0.98,
-        bottom=0.5 / (3.2 * rows),
-        top=1 - 0.6 / (3.2 * rows),
+        bottom=1.1 / H,
+        top=1 - 0.6 / H,
         wspace=0.3,
         hspace=0.45,
     )
@@ -263,12 +275,14 @@ def write_figures(rep: dict, st, spec, out: Path) -> dict:
     step = rep["region"]["step_m"]
     panels = [("nominal rig: E x 1 px (Theorem 2)", 1e3 * tl.point_E(st.rig, st.P))]
     mc = rep.get("monte_carlo")
+    worst_trial = None
     if mc and mc["per_trial"]:
         w = [np.nan if t["worst_mm"] is None else t["worst_mm"] for t in mc["per_trial"]]
         if np.isfinite(w).any():
             k = int(np.nanargmax(w))
-            e = 1e3 * tl.trial_errors(st, spec, mc["seed"], k)
-            panels.append((f"worst Monte Carlo rig (trial {k}): 3D error", e))
+            e, ok = trial_map(st, spec, mc["seed"], k)
+            worst_trial = {"trial": k, "worst_mm": float(np.nanmax(e)), "points": int(ok.sum())}
+            panels.append((f"worst Monte Carlo rig (trial {k}), the table's {ok.sum()} points", e))
     maps = tl.key_error_maps(st, spec, keys)
     if spec is not None:
         total = sum(v for key, (t, v) in maps.items() if getattr(spec, key) > 0)
@@ -290,10 +304,24 @@ def write_figures(rep: dict, st, spec, out: Path) -> dict:
             f"3D error over the measurement region, {what}",
             out / f"errors_{name}.png",
         )
+    figs["worst_trial"] = worst_trial
     figs["curves"] = fig_curves(
         rep["curves"], 1e3 * rep["first_order"]["budget_m"], out / "curves.png"
     )
     return figs
+
+
+def trial_map(st, spec, seed: int, index: int):
+    """Monte Carlo trial ``index``'s 3D error (mm) on the Monte Carlo table's point set --
+    the points the built rig still sees and the first order reaches
+    (:func:`optimize.tolerance.monte_carlo`'s) -- NaN elsewhere; ``(values, kept)``."""
+    from optimize import tolerance as tl
+
+    *_, (draws, built) = tl.trial_draws(st, spec, seed, index + 1)
+    err = np.linalg.norm(st.triangulate(built) - st.P, axis=1)
+    lin = np.linalg.norm(st.linear(st.jacobians(spec), draws), axis=1)
+    ok = np.isfinite(err) & np.isfinite(lin)
+    return np.where(ok, 1e3 * err, np.nan), ok
 
 
 # --------------------------------------------------------------------------- the page
@@ -306,10 +334,20 @@ def _pair(d: dict) -> str:
     return f"{fmt(d['mean'], 3)} / {fmt(d['max'], 3)}"
 
 
+#: the Monte Carlo table's rows: tolerance.json's key and its words (every value in mm)
+MC_WORDS = {
+    "worst_mm": "worst 3D error, forward model (mm)",
+    "predicted_worst_mm": "worst 3D error, first-order prediction of the same draw (mm)",
+    "mean_mm": "mean 3D error, forward model (mm)",
+    "predicted_mean_mm": "mean 3D error, first-order prediction (mm)",
+    "calibrated_worst_mm": "worst 3D error after an ideal calibration (mm)",
+    "calibrated_mean_mm": "mean 3D error after an ideal calibration (mm)",
+}
+
+
 def _mc_rows(mc: dict) -> list:
-    keys = ["worst_mm", "predicted_worst_mm", "mean_mm", "predicted_mean_mm"]
-    keys += [k for k in ("calibrated_worst_mm", "calibrated_mean_mm") if k in mc]
-    return [[esc(k)] + [fmt(mc[k][s], 3) for s in ("mean", "p50", "p95", "max")] for k in keys]
+    keys = [k for k in MC_WORDS if k in mc]
+    return [[MC_WORDS[k]] + [fmt(mc[k][s], 3) for s in ("mean", "p50", "p95", "max")] for k in keys]
 
 
 def page_html(rep: dict, figs: dict) -> str:
@@ -393,8 +431,12 @@ def page_html(rep: dict, figs: dict) -> str:
         + img(
             "budget.png",
             "first-order budget",
-            "First-order worst added error against each "
-            "component (dashed: the budget; dot: the spec).",
+            "Per component (one panel each, the worst camera): the worst added 3D error against "
+            "the component's value. The blue line is the first-order sensitivity times the "
+            "value: a straight line through the origin by construction (the forward model's "
+            "departure from it is in the curves below); dashed red: the budget; dotted grey: "
+            "where the line meets it (the largest value within the budget, in the panel's "
+            "title); black dot: the spec's value.",
         )
     )
     crow = []
@@ -431,11 +473,21 @@ def page_html(rep: dict, figs: dict) -> str:
         ],
         crow,
     )
+    wt = figs.get("worst_trial")
+    worst_note = (
+        f" Worst Monte Carlo rig: trial {wt['trial']}, worst <b>{fmt(wt['worst_mm'], 4)} mm</b> "
+        f"over {wt['points']} points: the Monte Carlo table's point set (the points that rig "
+        f"still sees and the first order reaches), not all {fo['points']}."
+        if wt
+        else ""
+    )
     sec["maps"] = (
         '<p class="note">Where the errors are: each panel over the points seen by every '
-        "camera, own colour scale, mm. The nominal rig's error per pixel of detection error "
-        "beside what each tolerance adds to it (first order, the worst sign of every error "
-        "component on every camera).</p>"
+        "camera, all panels on one colour scale from 0 mm (square-root spaced; a colour is the "
+        "same error everywhere). The nominal rig's error per pixel of detection error beside "
+        "what each tolerance adds to it (first order, the worst sign of every error component "
+        "on every "
+        f"camera).{worst_note}</p>"
         + img(figs["plan"], "error maps, plan", "Plan (X-Y): the worst value along Z.")
         + img(figs["elevation"], "error maps, elevation", "Elevation (X-Z): the worst along Y.")
     )
@@ -445,7 +497,12 @@ def page_html(rep: dict, figs: dict) -> str:
         sec["montecarlo"] = (
             f'<p class="note">{mc["trials"]} rigs drawn from the spec (seed {mc["seed"]}, '
             f"{esc(mc['model'])}).</p>"
-            + table(["quantity", "mean", "median", "p95", "max"], _mc_rows(mc))
+            + table(
+                ["over the drawn rigs", "mean", "median", "95th percentile", "max"], _mc_rows(mc)
+            )
+            + '<p class="note">Each rig\'s worst and mean are over the points that rig still sees '
+            "and the first order reaches (those of the region's points every camera sees that "
+            "stay in view when built: the error map's worst-rig panel uses the same set).</p>"
             + f'<p class="note">Measured worst error against the first-order prediction of the '
             f"same draw: {fmt(100 * rel['mean'], 3)} % mean, {fmt(100 * rel['max'], 3)} % at most; "
             f"points lost from view: {fmt(100 * mc['points_lost_frac']['mean'], 3)} %. Where the "
@@ -566,44 +623,59 @@ def calibration_html(cr: dict | None) -> str:
 
 # --------------------------------------------------------------------------- the preview
 def preview_budget(rig, room) -> dict | None:
-    """The first-order budget of a designed rig for the preview page: the example spec, the
-    budget :data:`PREVIEW_BUDGET_EW` x E_w x 1 px, over at most :data:`PREVIEW_MAX_POINTS` of
-    the measurement region's samples (every k-th); ``{"note": why}`` where it does not apply
-    (a calibrated or misassembled rig, no point seen by every camera)."""
+    """The first-order budget of a designed rig for the preview page: the example spec,
+    ``omnistereo tolerance``'s default budget (the same definition: the 3D error the assembly
+    may add), over at most :data:`PREVIEW_MAX_POINTS` of the measurement region's samples (the
+    grid's step doubled until they fit, else every k-th); ``{"note": why}`` where it does not
+    apply (a calibrated or misassembled rig, no point seen by every camera). With the same
+    grid (``omnistereo tolerance --step`` the preview's ``sensitivity_step_m``) ``tolerance``
+    gives the same numbers."""
     from optimize import tolerance as tl
     from scenes.errors import InputError
 
     try:
-        P, reg = tl.region(rig, room)
-        nominal = tl.nominal_errors(rig, P)
+        P_all, reg = tl.region(rig, room)
+        nominal = tl.nominal_errors(rig, P_all)
         if nominal["E_w"] is None:
             return {"note": "no point of the region has a finite E"}
-        step = reg["step_m"]
+        P, step, every = P_all, reg["step_m"], 1
         while len(P) > PREVIEW_MAX_POINTS:  # a coarser grid keeps the region's corners
             step *= 2.0
             Q, _ = tl.region(rig, room, step)
             if len(Q) >= len(P):  # a point set keeps its points: every k-th of them
-                P = P[:: math.ceil(len(P) / PREVIEW_MAX_POINTS)]
+                every = math.ceil(len(P) / PREVIEW_MAX_POINTS)
+                P = P[::every]
                 break
             P = Q
         st = tl.Study(rig, P)
         spec = tl.load_spec(tl.DEFAULT_SPEC)
-        budget = PREVIEW_BUDGET_EW * nominal["E_w"]
+        budget = tl.DEFAULT_BUDGET_CM / 100.0
         fo = tl.first_order(rig, P, spec, budget, study=st)
     except InputError as e:
         return {"note": str(e)}
     return {
         "budget_m": budget,
-        "fraction_of_E_w": PREVIEW_BUDGET_EW,
         "E_w": nominal["E_w"],
         "step_m": reg["step_m"],
         "points": fo["points"],
         "sensitivity_step_m": step,
+        "sensitivity_every": every,
+        "region_points": len(P_all),
+        "subset_of_region": _subset(P, P_all),
         "spec": tl.DEFAULT_SPEC.name,
         "per_key": tl.per_key(fo),
         "spec_within_budget": fo["within_budget"],
         "spec_worst_case_sum_mm": fo["combined"]["rig"]["worst_case_sum_mm"]["worst"],
     }
+
+
+def _subset(P, P_all) -> bool:
+    """Whether every point of ``P`` is one of ``P_all`` (to 1 um)."""
+
+    def key(A):
+        return {tuple(r) for r in np.rint(np.asarray(A) * 1e6).astype(np.int64)}
+
+    return key(P) <= key(P_all)
 
 
 def preview_section(d: dict | None) -> str:
@@ -614,13 +686,36 @@ def preview_section(d: dict | None) -> str:
         return f'<p class="note">No tolerance budget for this rig: {esc(d["note"])}.</p>'
     mm = 1e3 * d["budget_m"]
     verdict = "within" if d["spec_within_budget"] else "<b>not within</b>"
+    coarse = d["sensitivity_step_m"] != d["step_m"] or d.get("sensitivity_every", 1) > 1
+    if not coarse:
+        grid = (
+            f"the sensitivities over the same {d['points']} points seen by every camera: "
+            "<code>omnistereo tolerance</code> gives the same numbers"
+        )
+    else:
+        which = (
+            f"every {fmt(d['sensitivity_step_m'])} m"
+            if d.get("sensitivity_every", 1) == 1
+            else f"every {d['sensitivity_every']}-th sample"
+        )
+        bound = (
+            "those points are among the full grid's, so over the full grid the worst point can "
+            "only be worse and each tolerance the same or tighter"
+            if d.get("subset_of_region")
+            else "over the full grid each tolerance may come out tighter or looser"
+        )
+        grid = (
+            f"the sensitivities, for speed, over {d['points']} points seen by every camera "
+            f"{which} (<code>omnistereo tolerance --step {fmt(d['sensitivity_step_m'])}</code> "
+            f"gives these numbers; by default it takes all {d.get('region_points', '-')} "
+            f"samples every {fmt(d['step_m'])} m: {bound})"
+        )
     return (
         f'<p class="note">How precisely to build the rig so that the assembly adds at most '
-        f"{fmt(100 * d['fraction_of_E_w'], 3)} % of E_w x 1 px = {fmt(mm, 3)} mm to the worst "
-        f"3D error (first order, nominal model, no calibration, no obstacles; E_w "
-        f"{fmt(100 * d['E_w'], 4)} cm/px over the region every {fmt(d['step_m'])} m, the "
-        f"sensitivities every {fmt(d['sensitivity_step_m'])} m: {d['points']} points seen by "
-        f"every camera). {budget_sentence(d['per_key'], mm)}</p>"
+        f"{fmt(mm, 3)} mm to the worst 3D error (the budget of <code>omnistereo tolerance</code>"
+        f"'s default; first order, nominal model, no calibration, no obstacles). The rig's "
+        f"E_w over the region every {fmt(d['step_m'])} m is {fmt(100 * d['E_w'], 4)} cm/px; "
+        f"{grid}. {budget_sentence(d['per_key'], mm)}</p>"
         + table(BUDGET_HEAD, budget_rows(d["per_key"]))
         + f'<p class="note">Spec: <code>{esc(d["spec"])}</code> (typical machining and mounting '
         f"values); every error of it at its limit adds up to {fmt(d['spec_worst_case_sum_mm'], 3)}"
