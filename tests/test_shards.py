@@ -60,3 +60,20 @@ def test_a_dataset_that_does_not_verify_is_refused(tiny, tmp_path):
         export_webdataset(tiny, tiny / "samples" / "x")  # inside its own input
     with pytest.raises(InputError, match="samples per shard"):
         export_webdataset(tiny, tmp_path / "S3", samples_per_shard=0)
+
+
+def test_dataset_export_command(tiny, tmp_path, capsys):
+    from omnistereo.cli import main
+
+    out = tmp_path / "S"
+    argv = ["dataset", "export", str(tiny), "--samples-per-shard", "1", "--out", str(out)]
+    assert main(argv) == 0
+    assert len(shard_urls(out)) == 2 and "2 shards" in capsys.readouterr().out
+    for bad in (
+        ["dataset", "export", str(tiny), "--workers", "2", "--out", str(tmp_path / "T")],
+        ["dataset", "export", str(tiny)],
+        ["dataset", str(tiny / "x.toml"), "--format", "webdataset", "--out", str(tmp_path / "T")],
+    ):
+        assert main(bad) == 2
+        assert capsys.readouterr().err.count("\n") == 1
+    assert not (tmp_path / "T").exists()

@@ -1,4 +1,5 @@
-"""``omnistereo dataset SPEC.toml --out DIR [...]`` and ``omnistereo dataset verify DIR``."""
+"""``omnistereo dataset SPEC.toml --out DIR [...]``, ``omnistereo dataset verify DIR`` and
+``omnistereo dataset export DIR --format webdataset --out SHARDS``."""
 
 from __future__ import annotations
 
@@ -17,10 +18,21 @@ def add_parsers(sub) -> None:
     d = add(
         sub,
         "dataset",
-        description="omnistereo dataset SPEC.toml --out DIR  |  omnistereo dataset verify DIR",
+        description="omnistereo dataset SPEC.toml --out DIR  |  omnistereo dataset verify DIR  |  "
+        "omnistereo dataset export DIR --format webdataset --out SHARDS",
     )
-    d.add_argument("spec", help="dataset spec (TOML), or the word 'verify'")
-    d.add_argument("dir", nargs="?", type=Path, help="with 'verify': the dataset directory")
+    d.add_argument("spec", help="dataset spec (TOML), or the word 'verify' or 'export'")
+    d.add_argument(
+        "dir", nargs="?", type=Path, help="with 'verify' or 'export': the dataset directory"
+    )
+    d.add_argument(
+        "--format",
+        choices=("webdataset",),
+        help="export: the shard format (WebDataset tar shards; default: webdataset)",
+    )
+    d.add_argument(
+        "--samples-per-shard", type=int, help="export: samples per shard (default: 1000)"
+    )
     d.add_argument("--out", type=Path, help="dataset directory (run again to resume)")
     d.add_argument("--workers", type=int, help="worker processes / Ray CPUs (default: 1)")
     d.add_argument("--engine", choices=ENGINES, help="local process pool or Ray (default: local)")
@@ -45,6 +57,15 @@ def cmd_dataset(args) -> int:
     from omnistereo import dataset as ds
 
     con = Console(width=None if sys.stdout.isatty() else 120)
+    export_only = [
+        flag
+        for flag, v in (("--format", args.format), ("--samples-per-shard", args.samples_per_shard))
+        if v is not None
+    ]
+    if args.spec == "export":
+        return _export(args)
+    if export_only:
+        raise InputError(f"{export_only[0]} belongs to 'dataset export'")
     if args.spec == "verify":
         if args.dir is None:
             raise InputError("dataset verify: give the dataset directory (dataset verify DIR)")
@@ -103,3 +124,26 @@ def cmd_dataset(args) -> int:
 
 
 run = cmd_dataset
+
+
+def _export(args) -> int:
+    from omnistereo.dataset.shards import export_webdataset
+
+    if args.dir is None or args.out is None:
+        raise InputError("dataset export: give the dataset and --out (dataset export DIR --out S)")
+    given = [
+        flag
+        for flag, v in (
+            ("--limit", args.limit),
+            ("--workers", args.workers),
+            ("--engine", args.engine),
+            ("--ray-address", args.ray_address),
+        )
+        if v is not None
+    ] + ["--overwrite"] * args.overwrite
+    if given:
+        raise InputError(f"dataset export: {given[0]} means nothing there")
+    n = 1000 if args.samples_per_shard is None else args.samples_per_shard
+    index = export_webdataset(args.dir, args.out, samples_per_shard=n)
+    print(f"wrote {args.out}: {len(index['shards'])} shards of {index['samples']} samples")
+    return 0
