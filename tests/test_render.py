@@ -359,7 +359,7 @@ def test_render_request_bounds():
     with pytest.raises(InputError, match="AOVs need"):
         check_render_request(64, 1, 0, "mesh", aovs=("depth",))
     with pytest.raises(InputError, match="unknown AOV"):
-        check_render_request(64, 1, 0, aovs=("albedo",))
+        check_render_request(64, 1, 0, aovs=("curvature",))
 
 
 def _tree(d: Path) -> dict:
@@ -620,7 +620,7 @@ def test_render_settings_are_validated_once_when_made():
     for kw, msg in (
         ({"mode": "ray"}, "unknown mode"),
         ({"sampler": "sobol"}, "unknown sampler"),
-        ({"aovs": ("albedo",)}, "unknown AOV"),
+        ({"aovs": ("curvature",)}, "unknown AOV"),
         ({"mode": "mesh", "aovs": ("depth",)}, "AOVs need --mode analytic"),
         ({"spp": 0}, "--spp must be an integer in [1, "),
         ({"seed": 2**32}, "--seed must be an integer in [0, 2**32)"),
