@@ -261,3 +261,61 @@ def test_unwarp_command_writes_what_the_maps_give(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1, err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow
+def test_dataset_panorama_and_depth_outputs_line_up_with_the_labels(tmp_path):
+    import json
+
+    import cv2
+
+    from omnistereo.dataset.loader import read_exr
+    from omnistereo.dataset.sample import make_sample
+    from omnistereo.dataset.spec import load_spec
+    from scenes.rig import parse_rig
+
+    spec_path = tmp_path / "s.toml"
+    spec_path.write_text(
+        "[dataset]\nsamples = 1\nseed = 3\nimage_size = 128\nspp = 4\nequirect_width = 512\n"
+        'outputs = ["png8", "depth", "instance", "equirect", "depth_z", "depth_mm"]\n'
+        "[rig]\ncameras = 2\n[scene.boards]\nrows = 4\ncols = 5\nsquare = [0.15, 0.2]\n"
+        "distance = [1.4, 1.8]\n"
+    )
+    files = make_sample(load_spec(spec_path), 0)
+
+    def exr(name):
+        a = read_exr(files[name])
+        return a[..., 0] if a.ndim == 3 else a
+
+    labels = json.loads(files["labels.json"])
+    rig = parse_rig(json.loads(files["rig.json"]))
+    for e in rig.cameras:
+        n = e.name
+        depth = exr(f"{n}_depth.exr")
+        mm = cv2.imdecode(np.frombuffer(files[f"{n}_depth_mm.png"], np.uint8), -1)
+        assert mm.dtype == np.uint16
+        hit = depth > 0
+        assert np.max(np.abs(dp.from_png16_mm(mm)[hit] - depth[hit])) <= 0.0005 + 1e-6
+        z = exr(f"{n}_depth_z.exr")
+        rays, _ = dp.pixel_rays(e.camera())
+        assert np.allclose(z[hit], depth[hit] * rays[hit][:, 2], atol=1e-5)
+        # a labelled corner lands in the panorama where its direction says, at its distance
+        lab = labels["cameras"][n]["equirect"]
+        W, H = lab["width"], lab["height"]
+        pd = exr(f"{n}_equirect_depth.exr")
+        T = e.cam2world()
+        R = np.asarray(lab["pano2cam"])
+        checked = 0
+        for t in labels["targets"]:
+            obs = labels["observations"][n][t["name"]]
+            for P, uv in zip(np.asarray(t["corners_world"]), obs, strict=True):
+                if uv is None:
+                    continue
+                d_cam = (P - T[:3, 3]) @ T[:3, :3]
+                i, j = np.rint(pano.dirs_to_equirect(d_cam @ R, W, H)).astype(int)
+                if pd[j, i] > 0:
+                    assert abs(pd[j, i] - np.linalg.norm(d_cam)) < 0.05
+                    checked += 1
+        assert checked > 5
+        valid = cv2.imdecode(np.frombuffer(files[f"{n}_equirect_valid.png"], np.uint8), -1)
+        assert 0.05 < (valid > 0).mean() < 0.95

@@ -46,6 +46,7 @@ import numpy as np
 from omnistereo.dataset.denoise import denoise_label
 from omnistereo.dataset.draw import _i, _u
 from omnistereo.dataset.frame import circle_of, hardware_label
+from omnistereo.dataset.panos import extra_views
 from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
 from omnistereo.dataset.sensor import (
     LUMA,
@@ -57,6 +58,7 @@ from omnistereo.dataset.sensor import (
 )
 from omnistereo.dataset.spec import (
     AOV_OUTPUTS,
+    DEPTH_FORMS,
     MIXED_ID,
     OUTPUTS,
     Spec,
@@ -469,6 +471,8 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
     outs = set(spec.dataset.outputs)
     lighting = spec.lighting.mode
     aovs = tuple(AOV_OUTPUTS[o] for o in OUTPUTS if o in AOV_OUTPUTS and o in outs)
+    if outs & set(DEPTH_FORMS) and "depth" not in aovs:
+        aovs += ("depth",)
     n_l, light_power, light_state = sc["lights"]
     files: dict[str, bytes] = {}
     cams_labels = {}
@@ -587,10 +591,23 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
                 e, boards, props, lo, hi, spec, sc["render_seeds"][k], hw, fixtures
             )
             files[fn["instance"]] = encode_png(inst, rgb=False)
+        pano_label = {}
+        if outs & {"equirect", *DEPTH_FORMS}:
+            extra, pano_label = extra_views(
+                e,
+                quantize(sig, enc, 8, gam),
+                r.depth if "depth" in aovs and (outs & {"depth", *DEPTH_FORMS}) else None,
+                inst if "instance" in outs else None,
+                valid,
+                outs,
+                spec.dataset.equirect_width,
+            )
+            files.update(extra)
         image = next(fn[o] for o in ("png8", "png16", "jpeg", "exr") if o in outs)
         cams_labels[e.name] = {
             **camera_label(e, image=image),
             "render_seed": sc["render_seeds"][k],
+            **({"equirect": pano_label} if pano_label else {}),
             **(
                 {"blind_phi_deg": float(np.degrees(e.blind_phi())), "valid": fn["valid"]}
                 if e.body is not None

@@ -19,6 +19,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from omnistereo.dataset.draw import _i, _u  # noqa: F401  (re-exported)
+from omnistereo.dataset.panos import files_of
 from render import world
 from scenes import assets
 from scenes.errors import InputError
@@ -28,7 +29,13 @@ from scenes.rig import Body, parse_rig
 LAYOUT_VERSION = 1
 #: ``npy`` writes each geometric AOV also as a ``.npy`` (float32, readable with numpy alone)
 #: ``jpeg`` writes the 8-bit image as ``<cam>.jpg`` at ``sensor.jpeg_quality``
-OUTPUTS = ("png8", "png16", "exr", "depth", "position", "normal", "instance", "npy", "jpeg")
+OUTPUTS = (
+    "png8", "png16", "exr", "depth", "position", "normal", "instance", "npy", "jpeg",
+    # omnistereo/dataset/panos.py: an equirect panorama of each camera; depth stated both ways
+    "equirect", "depth_z", "depth_mm",
+)  # fmt: skip
+#: outputs that need the depth AOV rendered
+DEPTH_FORMS = ("depth_z", "depth_mm")
 IMAGE_OUTPUTS = ("png8", "png16", "exr", "jpeg")
 AOV_OUTPUTS = {"depth": "depth", "position": "position", "normal": "normal"}
 MAX_DATASET_SAMPLES = 10_000_000
@@ -69,6 +76,8 @@ class DatasetSection(_S):
     #: albedo and normal AOVs, before the sensor model, at this OIDN quality
     #: (docs/datasets-optics.md; None: off)
     denoise: Literal["fast", "balanced", "high"] | None = None
+    #: with ``equirect``: the panorama's width in pixels (height = width / 2)
+    equirect_width: Int = Field(default=1024, ge=16, le=8192, multiple_of=2)
 
     @model_validator(mode="after")
     def _ok(self):
@@ -76,7 +85,7 @@ class DatasetSection(_S):
             raise ValueError("denoise needs mode = 'analytic' (its albedo and normal guides)")
         if not (set(IMAGE_OUTPUTS) & set(self.outputs)):
             raise ValueError("outputs needs an image: png8, png16, exr or jpeg")
-        aov = set(self.outputs) - {*IMAGE_OUTPUTS, "instance"}  # instance: own pass
+        aov = set(self.outputs) - {*IMAGE_OUTPUTS, "instance", "equirect"}  # instance: own pass
         if aov and self.mode != "analytic":
             raise ValueError(f"outputs {sorted(aov)} need mode = 'analytic'")
         if len(set(self.outputs)) != len(self.outputs):
@@ -558,6 +567,7 @@ def camera_files(name: str) -> dict[str, str]:
         **{f"npy_{o}": f"{name}_{o}.npy" for o in AOV_OUTPUTS},
         "instance": f"{name}_instance.png",
         "valid": f"{name}_valid.png",
+        **files_of(name),
         "opencv": f"{name}_opencv.yaml",
     }
 
@@ -718,7 +728,7 @@ def load_spec(path) -> Spec:
 #: spec that does not use them keeps its hash (and its samples their bytes)
 LATER_KEYS = {
     (): {"frame": None},
-    ("dataset",): {"denoise": None},
+    ("dataset",): {"denoise": None, "equirect_width": 1024},
     ("rig",): {"body": None},
     ("scene", "boards"): {
         "placement": "random",
