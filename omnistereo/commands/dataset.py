@@ -57,29 +57,15 @@ def cmd_dataset(args) -> int:
     from omnistereo import dataset as ds
 
     con = Console(width=None if sys.stdout.isatty() else 120)
-    export_only = [
-        flag
-        for flag, v in (("--format", args.format), ("--samples-per-shard", args.samples_per_shard))
-        if v is not None
-    ]
     if args.spec == "export":
         return _export(args)
+    export_only = _given(args, "format", "samples_per_shard")
     if export_only:
         raise InputError(f"{export_only[0]} belongs to 'dataset export'")
     if args.spec == "verify":
         if args.dir is None:
             raise InputError("dataset verify: give the dataset directory (dataset verify DIR)")
-        given = [
-            flag
-            for flag, v in (
-                ("--out", args.out),
-                ("--limit", args.limit),
-                ("--workers", args.workers),
-                ("--engine", args.engine),
-                ("--ray-address", args.ray_address),
-            )
-            if v is not None
-        ] + ["--overwrite"] * args.overwrite
+        given = _given(args, "out", *GENERATE_ONLY)
         if given:
             raise InputError(f"dataset verify takes only DIR ({given[0]} means nothing there)")
         bad = ds.verify(args.dir)
@@ -125,22 +111,25 @@ def cmd_dataset(args) -> int:
 
 run = cmd_dataset
 
+#: the options only making a dataset takes
+GENERATE_ONLY = ("limit", "workers", "engine", "ray_address", "overwrite")
+
+
+def _given(args, *names) -> list[str]:
+    """The options among ``names`` (argparse dests) the user gave, as flags."""
+    return [
+        "--" + n.replace("_", "-")
+        for n in names
+        if getattr(args, n) is not None and getattr(args, n) is not False
+    ]
+
 
 def _export(args) -> int:
     from omnistereo.dataset.shards import export_webdataset
 
     if args.dir is None or args.out is None:
         raise InputError("dataset export: give the dataset and --out (dataset export DIR --out S)")
-    given = [
-        flag
-        for flag, v in (
-            ("--limit", args.limit),
-            ("--workers", args.workers),
-            ("--engine", args.engine),
-            ("--ray-address", args.ray_address),
-        )
-        if v is not None
-    ] + ["--overwrite"] * args.overwrite
+    given = _given(args, *GENERATE_ONLY)
     if given:
         raise InputError(f"dataset export: {given[0]} means nothing there")
     n = 1000 if args.samples_per_shard is None else args.samples_per_shard
