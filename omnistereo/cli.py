@@ -144,7 +144,7 @@ def build_parser(command: str | None = None):
             sub.add_parser(name, help=help_)
             continue
         m = importlib.import_module(module)
-        (getattr(m, "add_parser", None) or m.add_parsers)(sub)
+        m.add_parser(sub)
     return p
 
 

@@ -175,3 +175,14 @@ def test_the_command_layer_top_level_is_packages():
     assert {"calibration", "tolerance", "preview", "dataset", "commands"} <= {
         d.name for d in (ROOT / "omnistereo").iterdir() if (d / "__init__.py").is_file()
     }
+
+
+def test_every_command_module_has_the_same_shape():
+    """Each command is ``add_parser(sub)`` + ``run(args)`` (cli.py calls nothing else)."""
+    from omnistereo.commands import COMMANDS
+
+    for name, (module, _help) in COMMANDS.items():
+        tree = ast.parse((ROOT / (module.replace(".", "/") + ".py")).read_text())
+        defs = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+        assert {"add_parser", "run"} <= defs, (name, sorted(defs))
+        assert not {d for d in defs if d.startswith("cmd_") or d == "add_parsers"}, name

@@ -14,7 +14,7 @@ from scenes.errors import InputError
 ENGINES = ("local", "ray")
 
 
-def add_parsers(sub) -> None:
+def add_parser(sub) -> None:
     d = add(
         sub,
         "dataset",
@@ -28,7 +28,7 @@ def add_parsers(sub) -> None:
     d.add_argument(
         "--format",
         choices=("webdataset",),
-        help="export: the shard format (WebDataset tar shards; default: webdataset)",
+        help="export: the shard format, WebDataset tar shards (default: webdataset)",
     )
     d.add_argument(
         "--samples-per-shard", type=int, help="export: samples per shard (default: 1000)"
@@ -48,10 +48,10 @@ def add_parsers(sub) -> None:
         help="replace a dataset of another spec in --out (never anything else)",
     )
     d.add_argument("--no-progress", action="store_true", help="no progress bar")
-    d.set_defaults(func=cmd_dataset)
+    d.set_defaults(func=run)
 
 
-def cmd_dataset(args) -> int:
+def run(args) -> int:
     from rich.console import Console
 
     from omnistereo import dataset as ds
@@ -108,8 +108,6 @@ def cmd_dataset(args) -> int:
     )
     return 0
 
-
-run = cmd_dataset
 
 #: the options only making a dataset takes
 GENERATE_ONLY = ("limit", "workers", "engine", "ray_address", "overwrite")

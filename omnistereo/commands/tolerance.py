@@ -28,7 +28,7 @@ MAX_BUDGET_EW = 100.0
 MAX_RENDER_TRIALS = 1000
 
 
-def add_parsers(sub) -> None:
+def add_parser(sub) -> None:
     from omnistereo.commands import add
 
     t = add(
@@ -87,10 +87,10 @@ def add_parsers(sub) -> None:
     t.add_argument(
         "--step", type=float, help="sample spacing of the region, metres (default: the room's)"
     )
-    t.set_defaults(func=cmd_tolerance)
+    t.set_defaults(func=run)
 
 
-def cmd_tolerance(args) -> int:
+def run(args) -> int:
     from render.settings import check_seed, check_spp
     from scenes.outputs import check_output
 
