@@ -16,7 +16,7 @@ the rim where it is strongly curved.
 Reported per set and tool: views used, RMS reprojection error, each parameter's error, and
 the fitted model's projection error against the truth over the whole mirror (pixels, mean
 and max over a grid of the truth's valid pixels) -- the number that matters, since xi, the
-focal length and k1 trade against each other. Also the calibrate memo (issue 9.5): the same
+focal length and k1 trade against each other. Also the calibrate memo: the same
 calibration with the virtual-view cache and the fast check off, then on, as a ratio.
 
 Run: ``.venv/bin/python benchmarks/bench_calibrate_peer.py [--small]``.

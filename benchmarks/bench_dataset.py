@@ -27,7 +27,7 @@ included), checked byte-identical to the 1-worker ones. Rates are samples/s; "pe
 600" scales a rate by the sample's pixel count to two 800 x 600 cameras (linear in pixels:
 an estimate, the goal of 0.25 samples/s is stated for that size).
 
-``--machinery`` runs instead the older figure (issue 10): a fixed small spec (2 cameras,
+``--machinery`` runs instead the older figure: a fixed small spec (2 cameras,
 600 x 600, 16 spp, emitter, PNG + depth), the dataset's time against the bare
 ``render_camera`` time within the same run (goal: machinery <= 10 % over bare rendering).
 

@@ -1,4 +1,4 @@
-"""Time of ``omnistereo preview`` on the paper room (issue 11: <= 15 s on the 2-core machine).
+"""Time of ``omnistereo preview`` on the paper room (goal: <= 15 s on the 2-core machine).
 
 * **cold**: the whole ``omnistereo preview scenes/examples/paper-room.toml --out DIR`` process
   (imports, the bisection design, E maps, coverage, the methods compared, two Mitsuba renders

@@ -1,4 +1,4 @@
-"""Measured realism (issue 16, item 7): real catadioptric images against renders of the same
+"""Measured realism: real catadioptric images against renders of the same
 camera.
 
 For each set in ``../shared/realdata`` (skipped cleanly when absent): calibrate the set with
@@ -138,8 +138,9 @@ encoding = "{enc}"
 """
 
 
-#: real ranges measured on four real catadioptric sets (issue 16's text); the mean level and
-#: the corner rate have none there: only the sets measured here bound them
+#: real ranges measured on four real catadioptric sets (as the dataset-realism issue states
+#: them); the mean level and the corner rate have none there: only the sets measured here
+#: bound them
 ISSUE_RANGE = {
     "noise_dn": (0.6, 2.0),
     "saturated_pct": (0.0, 2.0),

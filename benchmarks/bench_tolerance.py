@@ -1,4 +1,4 @@
-"""Tolerance analysis timings (issue 19), as ratios measured in one run on this machine.
+"""Tolerance analysis timings, as ratios measured in one run on this machine.
 
 * **sensor**: warm ``render_camera`` per frame of the misassembled camera (the issue's: pinhole
   2 mm off the focus across the axis, 1 deg tilt) through the exact non-central sensor

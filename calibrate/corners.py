@@ -71,7 +71,7 @@ def virtual_view(
 ) -> VirtualView:
     """A square pinhole view centred on ``direction`` (omni camera frame), ``half_fov`` rad.
 
-    Memoized (issue 9.5): a calibration searches every image through the same views of the
+    Memoized: a calibration searches every image through the same views of the
     same model, so each distinct (camera, view) is built once; the maps are read-only.
     """
     key = (

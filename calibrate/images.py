@@ -1,4 +1,4 @@
-"""The calibrate command's inputs, checked before any heavy work (issue 18).
+"""The calibrate command's inputs, checked before any heavy work.
 
 * the board: at least 2 x 2 and at most :data:`MAX_BOARD_SIDE` inner corners a side; the
   square between :data:`SQUARE_RANGE` metres;

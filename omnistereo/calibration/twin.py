@@ -1,4 +1,4 @@
-"""The digital-twin check (issue 17.6): each used view rendered as the calibration says it was
+"""The digital-twin check: each used view rendered as the calibration says it was
 taken -- the board at its fitted pose, seen through the fitted camera (Mitsuba's ``omni_mei``
 sensor, :mod:`render.omni_sensor`) -- and compared with the real image.
 

@@ -98,7 +98,7 @@ class DatasetSection(_S):
 class RigSection(_S):
     file: str | None = None  # a rig JSON, relative to the spec file
     room: str | None = None  # a room TOML designed once (bisection)
-    #: with ``room``: design this many cameras by the search (best-pair E, issue 20)
+    #: with ``room``: design this many cameras by the search (best-pair E)
     #: instead of the two of Algorithm 1
     design_cameras: Int | None = Field(default=None, ge=2, le=6)
     cameras: IntRange = 2
