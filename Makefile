@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup system demo test lint docs bench fig12 clean
+.PHONY: setup system demo test test-fast lint docs bench fig12 clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,10 @@ demo: setup
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+
+# the quick loop while developing: every test not marked slow (make test runs them all)
+test-fast: setup lint
+	$(PY) -m pytest -q -n 2 --dist worksteal -m "not slow"
 
 test: setup lint
 	$(PY) -m pytest -q -n 2 --dist worksteal

@@ -327,11 +327,20 @@ def test_old_llvm_falls_back_to_scalar_with_a_warning(tmp_path):
 
 
 def test_llvm_status_here():
+    """The status agrees with drjit's own LLVM version (make test installs libllvm19, so the
+    backend is usable here) and says the version it found."""
+    import drjit as dr
+
+    from render.variants import MIN_LLVM
+
     ok, why = llvm_status()
-    assert isinstance(ok, bool) and why
+    version = tuple(dr.detail.llvm_version()) if dr.has_backend(dr.JitBackend.LLVM) else None
+    assert ok == (version is not None and version[0] >= MIN_LLVM), why
+    if version is not None:
+        assert ".".join(map(str, version)) in why
 
 
-# --- output safety and request bounds (issue 8) ----------------------------------------------
+# --- output safety and request bounds -------------------------------------------------------
 
 
 def test_render_request_bounds():
