@@ -24,7 +24,6 @@ demo: setup
 	$(VENV)/bin/omnistereo evaluate scenes/examples/paper-room.toml --out out/demo/evaluate
 	$(VENV)/bin/omnistereo design scenes/examples/pillared-corridor.toml --method search --cameras auto --budget-cm 6 --out out/demo/rig-corridor.json
 	$(VENV)/bin/omnistereo preview scenes/examples/paper-room.toml --sensor-mm 6.4 --out out/demo/preview
-	@echo "preview: open file://$(CURDIR)/out/demo/preview/index.html"
 	$(VENV)/bin/omnistereo dataset scenes/examples/dataset-calibration.toml --out out/demo/dataset --limit 4
 	$(VENV)/bin/omnistereo dataset verify out/demo/dataset
 	$(VENV)/bin/omnistereo tolerance scenes/examples/paper-room.toml --out out/demo/tolerance --trials 20
