@@ -331,8 +331,8 @@ def _check_calibrated_kernel_reuse():
         return jit_kernels(lambda: render_camera(e, boards, spp=2, seed=0))
 
     small = dict(width=160, height=120, cx=80.0, cy=60.0, fx=45.0, fy=45.0)
-    # warm-up: two cameras and poses (after other tests a first render alone was seen to
-    # launch fewer kernels than a later one: one-time work lands in whichever runs first)
+    # two cameras and poses make the reference set (a first render alone once seemed to
+    # launch fewer kernels: the loader's pool threads went unrecorded, see tests/jitcount.py)
     first = run(_small_calibrated(**small, mask=ValidMask((80.0, 60.0), 58.0, 8.0)), 0.0)
     first |= run(
         _small_calibrated(**{**small, "fx": 46.0}, xi=0.9, mask=ValidMask((80, 60), 58, 7.0)),

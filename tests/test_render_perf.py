@@ -14,7 +14,7 @@ from render.engine import render_camera
 from render.variants import choose_variant
 from scenes.rig import parse_rig
 from scenes.targets import Checkerboard
-from tests.jitcount import jit_kernels
+from tests.jitcount import jit_kernels, jit_launches
 
 pytestmark = pytest.mark.slow
 
@@ -48,6 +48,22 @@ def test_new_poses_and_mirrors_reuse_the_compiled_kernel(variant):
     for cam in (camera(0.3, 0.1), camera(-0.2, -0.15, eps=2.4), camera(0.1, 0.0, eps=1.6)):
         again = jit_kernels(lambda cam=cam: render_camera(cam, BOARD, spp=4, seed=2))
         assert again <= first, (again - first, [len(h) for h in (first, again)])
+
+
+def test_kernel_counts_include_what_the_parallel_loader_launches(variant):
+    """Plugins ``mi.load_dict`` sets up on the thread pool are counted too: 40 emitting
+    rectangles loaded in parallel launch as many kernels as loaded one by one (without
+    this, the history held 2 to 80 of the 80, depending on which thread ran each task)."""
+    import mitsuba as mi
+
+    d = {"type": "scene"}
+    for i in range(40):
+        t = mi.ScalarTransform4f().translate([float(i), 0.0, 0.0])
+        d[f"r{i}"] = {"type": "rectangle", "to_world": t, "emitter": {"type": "area"}}
+    serial = jit_launches(lambda: mi.load_dict(d, parallel=False))
+    assert len(serial) >= 40  # each emitter computes its shape's area
+    for _ in range(5):
+        assert len(jit_launches(lambda: mi.load_dict(d, parallel=True))) == len(serial)
 
 
 def test_kernel_reuse_leaves_images_unchanged(variant):
