@@ -112,14 +112,15 @@ def test_all_views_bounds_monte_carlo_triangulation(rng):
     """Turn every ray by its one-pixel angle (scaled down to the linear regime) in random
     directions and fuse them as evaluate does (:func:`fuse_rays`: weighted least squares,
     or the best pair where its E is lower): the error never exceeds the fused E, and the
-    worst of the samples comes close to it."""
+    worst of the samples comes close to it (600 trials a point: median worst / E 0.99 on
+    three seeds, the bound reached to 1e-4; 4000 gave no more)."""
     cams = _cams(rng, 3)
     P = _points(rng, 30)
     Eav, seen = all_view_errors(P, cams)
     (dx, dy, dz), G, _ = ray_terms(P[:, 0], P[:, 1], P[:, 2], cams)
     D = np.stack([dx, dy, dz], axis=-1)
     r = np.linalg.norm(P[None] - cams.position[:, None], axis=-1)
-    s, trials = 1e-6, 4000
+    s, trials = 1e-6, 600
     worst = np.zeros(len(P))
     for p in np.nonzero(np.isfinite(Eav) & seen.all(axis=0))[0]:
         d = D[:, p]
