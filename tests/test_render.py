@@ -91,6 +91,8 @@ def test_corners_appear_where_the_model_projects_them(variant):
 
     Centred board (phi = 0): the mean offset measures the pixel-centre convention; an
     off-axis board (phi = 45 deg) adds the detector's own scatter on curved squares.
+    Measured at spp 32 (64 gives the same to 0.003 px): mean 0.001 px on axis, 0.009-0.010 px
+    at 45 deg, rms 0.08 px, max 0.095 px.
     """
     rig = rig_of()
     e = rig.cameras[0]
@@ -99,7 +101,7 @@ def test_corners_appear_where_the_model_projects_them(variant):
             b = board_at(phi)
             uv, vis = corner_visibility(e, [b])["b"]
             assert vis.all()
-            img = render_camera(e, [b], mode=mode, spp=64, seed=1).image[..., 0]
+            img = render_camera(e, [b], mode=mode, spp=32, seed=1).image[..., 0]
             d = subpix(img, uv[vis]) - uv[vis]
             assert np.abs(d.mean(axis=0)).max() < mean_tol, (mode, phi)
             assert np.sqrt((d**2).sum(axis=1).mean()) < TOL["corner_rms_px"]
