@@ -121,7 +121,7 @@ def test_evaluate_renders_boards_alone_only_when_they_hide_each_other(tmp_path):
     (tmp_path / "rig.json").write_text(rig.to_json())
     apart = _boards((-0.6, 0.4), (0.6, 0.6))
     assert pipeline.occluded_boards(rig, apart) == []
-    kw = {"boards": apart, "spp": 16}
+    kw = {"boards": apart, "spp": 4}
     per = pipeline.evaluate(tmp_path / "rig.json", tmp_path / "per", per_board=True, **kw)
     auto = pipeline.evaluate(tmp_path / "rig.json", tmp_path / "auto", **kw)
     assert sorted(p.name for p in (tmp_path / "per" / "render_alone").iterdir()) == ["A", "B"]
