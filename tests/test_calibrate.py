@@ -159,13 +159,14 @@ def test_evaluate_closes_the_loop_on_the_example_room(tmp_path, variant):
     from scenes.room import EXAMPLES
 
     out = tmp_path / "e"
-    argv = ["evaluate", str(EXAMPLES / "paper-room.toml"), "--out", str(out), "--spp", "16"]
+    argv = ["evaluate", str(EXAMPLES / "paper-room.toml"), "--out", str(out), "--spp", "8"]
     assert main(argv) == 0
     rep = json.loads((out / "report.json").read_text())
     assert {"detection_px", "error_3d_m", "points", "render"} <= set(rep)
     assert (out / "render" / "labels.json").exists() and (out / "report.md").exists()
-    # measured here at 16 spp: detection 0.06 px mean, 0.35 px max (oblique); 3D error 0.14 cm
-    # mean, 0.43 cm max without added noise; the Y = 0 board is too grazing to detect
+    # measured here at 8 spp: detection 0.041 px mean, 0.21 px max (oblique); 3D error 0.30 cm
+    # max without added noise (16 spp: 0.037, 0.17 px, 0.22 cm; both 140 points); the Y = 0
+    # board is too grazing to detect
     assert rep["detection_px"]["mean"] < 0.1 and rep["detection_px"]["max"] < 0.6
     assert rep["error_3d_m"]["n"] >= 140
     assert rep["error_3d_m"]["max"] < 0.01
