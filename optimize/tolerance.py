@@ -342,12 +342,21 @@ def _fit_central(cam: OmniCamera, P_cam, uv):
         return MeiCamera(**kw, width=W, height=W), rotation_from_vector_deg(x[9:12]), x[12:]
 
     def residual(x):
-        mei, R, t = model(x)
+        try:  # LM is unbounded: a trial step may leave Mei's domain (xi < 0, fx <= 0)
+            mei, R, t = model(x)
+        except InputError:
+            return np.full(uv.size, 1e3)  # as far off as a missed point: the step is refused
         q = rotate(R.T, P_cam - t)
         return np.nan_to_num(_mei_px(mei, q) - uv, nan=1e3).ravel()
 
     sol = least_squares(residual, x0, x_scale=scale, method="lm", xtol=1e-12, ftol=1e-12)
-    return model(sol.x)
+    try:
+        return model(sol.x)
+    except InputError:
+        raise InputError(
+            f"calibration from renders did not converge on {len(uv)} corners (a finer --step "
+            "gives it more)"
+        ) from None
 
 
 def fit_pose(mei, P_cam, uv):
