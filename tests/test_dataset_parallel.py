@@ -58,6 +58,24 @@ def _rig_file(tmp: Path) -> Path:
     return p
 
 
+def _small_example(tmp: Path) -> Path:
+    """The lit, furnished stereo example as shipped, at a test's size (32 px, 2 samples, at
+    most 8 spp in rounds of 2): the path tracer, the lights, the furniture, the optics and
+    the denoiser all run, so their bytes are checked across workers and Ray."""
+    text = (ROOT / "scenes" / "examples" / "dataset-stereo.toml").read_text()
+    for old, new in (
+        ("samples = 1000", "samples = 2"),
+        ("image_size = 512", "image_size = 32"),
+        ("\nspp = 8\n", "\nspp = 2\n"),
+        ("max_spp = 32", "max_spp = 8"),
+    ):
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    p = tmp / "example.toml"
+    p.write_text(text)
+    return p
+
+
 @pytest.fixture(scope="module")
 def specs(tmp_path_factory):
     d = tmp_path_factory.mktemp("specs")
@@ -65,6 +83,7 @@ def specs(tmp_path_factory):
         "random": _write(d, "cameras = [2, 3]\naxis = 'horizontal'", name="random.toml"),
         "room": _write(d, f'room = "{ROOM}"', name="room.toml"),
         "file": _write(d, f'file = "{_rig_file(d)}"', name="file.toml"),
+        "example": _small_example(d),
     }
 
 
@@ -73,7 +92,7 @@ def one_worker(specs, tmp_path_factory):
     """One-worker reference runs of the room and file specs."""
     d = tmp_path_factory.mktemp("ref")
     out = {}
-    for k in ("room", "file"):
+    for k in ("room", "file", "example"):
         out[k] = d / k
         ds.generate(specs[k], out[k], workers=1, progress=False)
     return out
@@ -102,11 +121,11 @@ def test_wire_form_round_trips_through_the_same_validation(specs, source):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("source", ["room", "file"])
+@pytest.mark.parametrize("source", ["room", "file", "example"])
 def test_fixed_rig_two_workers_byte_identical(specs, one_worker, tmp_path, source):
     out = tmp_path / "W2"
     s = ds.generate(specs[source], out, workers=2, progress=False)
-    assert s["made"] == 3
+    assert s["made"] == (2 if source == "example" else 3)
     assert _trees_equal(out, one_worker[source]) == []
     assert ds.verify(out) == []
 
@@ -118,10 +137,10 @@ def test_fixed_rigs_with_ray_byte_identical(specs, one_worker, tmp_path):
 
     ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:  # one local Ray for both specs (it takes seconds to start)
-        for source in ("room", "file"):
+        for source in ("room", "file", "example"):
             out = tmp_path / source
             s = ds.generate(specs[source], out, workers=2, engine="ray", progress=False)
-            assert s["made"] == 3
+            assert s["made"] == (2 if source == "example" else 3)
             assert _trees_equal(out, one_worker[source]) == [], source
     finally:
         ray.shutdown()
