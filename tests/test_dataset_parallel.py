@@ -68,6 +68,7 @@ def _small_example(tmp: Path) -> Path:
         ("image_size = 512", "image_size = 32"),
         ("\nspp = 8\n", "\nspp = 2\n"),
         ("max_spp = 32", "max_spp = 8"),
+        ('# denoise = "fast"', 'denoise = "fast"'),  # its bytes across workers too
     ):
         assert old in text, old
         text = text.replace(old, new, 1)
