@@ -25,6 +25,7 @@ from render.engine import check_render_request, render_rig
 from render.labels import square_for
 from render.settings import RenderSettings
 from scenes.errors import InputError
+from scenes.occlusion import Occluders
 from scenes.outputs import (
     atomic_dir,
     check_output,
@@ -34,7 +35,7 @@ from scenes.outputs import (
     write_text,
 )
 from scenes.rig import Rig
-from scenes.targets import Checkerboard, ray_hits_boards
+from scenes.targets import Checkerboard
 
 #: samples per side of the grid over a board's full extent (border included) tested for
 #: occlusion by the other boards
@@ -91,31 +92,20 @@ def evaluation_boards(rig: Rig, room=None, rows: int = 7, cols: int = 10) -> lis
 
 def occluded_boards(rig: Rig, boards) -> list[str]:
     """Names of the boards part of whose extent (pattern and white border) another board
-    hides from one of the rig's cameras. Only these need a render of their own:
-    elsewhere the joint image holds exactly what the board's own render would (the detector
-    reads the board's extent only)."""
+    hides from one of the rig's cameras (the boards as :class:`scenes.occlusion.Occluders`)
+    or overlaps in its plane (which one a camera sees there is undecided, so it counts as
+    occlusion). Only these need a render of their own: elsewhere the joint image holds
+    exactly what the board's own render would (the detector reads the board's extent only)."""
+    occ = Occluders(boards=list(boards))
+    O = [e.position for e in rig.cameras]
     hidden = []
-    g = np.linspace(-1.0, 1.0, OCCLUSION_GRID)
-    a, b_ = np.meshgrid(g, g, indexing="ij")
     for k, b in enumerate(boards):
-        right, up, _ = b.frame()
-        hw, hh = b.board_half_size
-        P = np.asarray(b.center, float) + (a.ravel() * hw)[:, None] * right
-        P = P + (b_.ravel() * hh)[:, None] * up
-        blocked = any(ray_hits_boards(e.position, P, boards, skip=k).any() for e in rig.cameras)
-        if blocked or any(_overlaps(P, o) for j, o in enumerate(boards) if j != k):
+        P = b.extent_grid(OCCLUSION_GRID)
+        if occ.blocked(O, P, board=k).any() or any(
+            o.covers(P).any() for j, o in enumerate(boards) if j != k
+        ):
             hidden.append(b.name)
     return hidden
-
-
-def _overlaps(P, board, tol: float = 1e-6) -> bool:
-    """Whether points ``P`` (n, 3) of one board lie on ``board`` (coplanar overlap: which one
-    a camera sees there is undecided, so it counts as occlusion)."""
-    right, up, n = board.frame()
-    X = P - np.asarray(board.center, float)
-    hw, hh = board.board_half_size
-    on = (np.abs(X @ n) < tol) & (np.abs(X @ right) <= hw) & (np.abs(X @ up) <= hh)
-    return bool(on.any())
 
 
 def _stats(x) -> dict:

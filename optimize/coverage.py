@@ -37,15 +37,16 @@ def _occluders(occluders) -> Occluders:
 
 
 def visibility(rig: Rig, P, occluders=None) -> tuple[np.ndarray, np.ndarray]:
-    """Per camera and point: inside the mirror's view, and blocked by an obstacle; (N, n)
-    bool each. ``occluders``: :class:`scenes.occlusion.Occluders` (None: no obstacles)."""
+    """Per camera and point: inside the mirror's view, and blocked by an occluder; (N, n)
+    bool each. ``occluders``: :class:`scenes.occlusion.Occluders`, the one set (the room's
+    obstacles; boards, props and the other cameras' bodies where given; None: nothing)."""
     P = np.asarray(P, dtype=float)
     occ = _occluders(occluders)
     in_view = np.array([e.in_view(P) for e in rig.cameras])
     if not occ:
         return in_view, np.zeros_like(in_view)
     O = np.array([e.cam2world()[:3, 3] for e in rig.cameras])
-    return in_view, occ.blocked(O, P)
+    return in_view, occ.blocked(O, P, [e.name for e in rig.cameras])
 
 
 @dataclass

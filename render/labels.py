@@ -2,33 +2,24 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from scenes import occlusion
+from scenes.occlusion import Occluders
 from scenes.rig import CameraEntry, Rig
-from scenes.targets import Checkerboard, ray_hits_boards
+from scenes.targets import Checkerboard
 
 
-def corner_visibility(entry: CameraEntry, boards: list[Checkerboard]):
-    """Per board: (uv (n, 2) with NaN where unseen, visible (n,) bool).
-
-    A corner is seen when it is inside the omni view (``phi <= phi_max``), its board's
-    patterned side faces the camera, and no other board blocks the segment from the viewpoint.
-    """
-    cam = entry.built_camera()  # as built: a misassembled camera's real projection
-    T = entry.cam2world()
-    O = T[:3, 3]
-    out = {}
-    for k, b in enumerate(boards):
-        Pw = b.corners_world()
-        uv, ok = entry.project(Pw, cam)
-        _, _, n = b.frame()
-        facing = (O - Pw) @ n > 0
-        blocked = ray_hits_boards(O, Pw, boards, skip=k)
-        vis = ok & facing & ~blocked
-        uv = uv.copy()
-        uv[~vis] = np.nan
-        out[b.name] = (uv, vis)
-    return out
+def corner_visibility(entry: CameraEntry, boards: list[Checkerboard], occluders=None):
+    """Per board: (uv (n, 2) with NaN where unseen, visible (n,) bool): the one corner
+    visibility (:func:`scenes.occlusion.corner_visibility`: in the omni view, the patterned
+    side facing the camera, no occluder on the segment from the viewpoint) with the boards
+    hiding each other (``occluders``: a :class:`scenes.occlusion.Occluders` for more: its
+    boards are replaced by ``boards``)."""
+    occ = Occluders() if occluders is None else occluders
+    return occlusion.corner_visibility(entry, dataclasses.replace(occ, boards=list(boards)))
 
 
 def _json_points(uv, vis) -> list:

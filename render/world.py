@@ -44,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from render.scene import _apply, _rect, _transform, box_faces
+from scenes import occlusion
 
 TEXTURE_KINDS = (
     "checker", "noise", "stripes", "bricks", "grid", "plaster", "concrete", "carpet", "wood",
@@ -698,51 +699,7 @@ def prop_shapes(
     return out
 
 
-def segments_hit_triangles(O, P, V, F, margin: float = 1e-6) -> np.ndarray:
-    """(n,) True where the segment ``O -> P[i]`` crosses a triangle ``V[F]`` strictly between
-    its ends (parameter in ``(margin, 1 - margin)``): Moller-Trumbore over every segment and
-    triangle at once, in chunks (no Python loop over rays)."""
-    P = np.asarray(P, dtype=float)
-    O = np.asarray(O, dtype=float)
-    T = np.asarray(V, dtype=float)[np.asarray(F)]
-    a, e1, e2 = T[:, 0], T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
-    out = np.zeros(len(P), dtype=bool)
-    step = max(1, 200_000 // max(len(T), 1))
-    for s in range(0, len(P), step):
-        d = P[s : s + step] - O  # (k, 3), t in [0, 1] along it
-        h = np.cross(d[:, None, :], e2[None])  # (k, m, 3)
-        det = np.einsum("kmi,mi->km", h, e1)
-        ok = np.abs(det) > 1e-14
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        sv = O - a  # (m, 3)
-        u = np.einsum("kmi,mi->km", h, sv) * inv
-        q = np.cross(sv, e1)  # (m, 3)
-        v = (d @ q.T) * inv
-        t = np.einsum("mi,mi->m", q, e2)[None, :] * inv
-        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > margin) & (t < 1 - margin)
-        out[s : s + step] = hit.any(axis=1)
-    return out
-
-
 def hidden_by_props(origin, P_world, props: list[Prop], margin: float = 1e-6) -> np.ndarray:
     """(n,) bool: whether the segment from ``origin`` to each point passes through a prop
-    (for labels: a corner behind clutter is not observed), tested on the segments that cross
-    the prop's bounding box (slightly padded): plain props by
-    :func:`scenes.occlusion.mesh_blocked` (trimesh's first hit), assets' props (many small
-    parts) by :func:`segments_hit_triangles` (every triangle, vectorized)."""
-    from scenes.occlusion import box_blocked, mesh_blocked
-
-    P = np.asarray(P_world, dtype=float)
-    hidden = np.zeros(len(P), dtype=bool)
-    for p in props:
-        V = np.asarray(p.vertices, dtype=float)
-        pad = 1e-6 * (1.0 + np.abs(V).max())
-        near = box_blocked(V.min(axis=0) - pad, V.max(axis=0) + pad, origin, P, 0.0)[0]
-        near &= ~hidden
-        if not near.any():
-            continue
-        if p.parts:
-            hidden[near] |= segments_hit_triangles(origin, P[near], V, p.faces, margin)
-        else:
-            hidden[near] |= mesh_blocked(p.trimesh(), origin, P[near], margin)
-    return hidden
+    (:func:`scenes.occlusion.props_blocked`, the occluders' prop test)."""
+    return occlusion.props_blocked(origin, P_world, props, margin)

@@ -114,6 +114,63 @@ class Checkerboard:
         y = -(ids[:, 0] - (self.rows - 1) / 2.0) * self.square
         return np.asarray(self.center, dtype=float) + x[:, None] * right + y[:, None] * up
 
+    # ---- extent (pattern and white border)
+    def extent_corners(self) -> np.ndarray:
+        """(4, 3) the board's outer corners (border included), world metres."""
+        right, up, _ = self.frame()
+        hw, hh = self.board_half_size
+        c = np.asarray(self.center, dtype=float)
+        return np.array([c + sx * hw * right + sy * hh * up for sx in (-1, 1) for sy in (-1, 1)])
+
+    def extent_grid(self, n: int) -> np.ndarray:
+        """(n*n, 3) points on an ``n`` x ``n`` grid over the board's full extent, world."""
+        right, up, _ = self.frame()
+        hw, hh = self.board_half_size
+        g = np.linspace(-1.0, 1.0, n)
+        a, b = np.meshgrid(g, g, indexing="ij")
+        P = np.asarray(self.center, float) + (a.ravel() * hw)[:, None] * right
+        return P + (b.ravel() * hh)[:, None] * up
+
+    def distance_to(self, P) -> float:
+        """The least distance (m) from the points ``P`` (n, 3) to the board's rectangle (its
+        white border included)."""
+        right, up, n = self.frame()
+        X = np.asarray(P, dtype=float).reshape(-1, 3) - np.asarray(self.center, dtype=float)
+        hw, hh = self.board_half_size
+        dx = np.maximum(np.abs(X @ right) - hw, 0.0)
+        dy = np.maximum(np.abs(X @ up) - hh, 0.0)
+        return float(np.min(np.sqrt(dx * dx + dy * dy + (X @ n) ** 2)))
+
+    def pose(self) -> np.ndarray:
+        """4x4 board -> world: columns right, up, normal (of the patterned side), centre."""
+        right, up, n = self.frame()
+        T = np.eye(4)
+        T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right, up, n, np.asarray(self.center, float)
+        return T
+
+    def covers(self, P, tol: float = 1e-6) -> np.ndarray:
+        """(n,) True where points ``P`` lie on the board's extent (within ``tol`` of its
+        plane)."""
+        right, up, n = self.frame()
+        X = np.asarray(P, dtype=float) - np.asarray(self.center, float)
+        hw, hh = self.board_half_size
+        return (np.abs(X @ n) < tol) & (np.abs(X @ right) <= hw) & (np.abs(X @ up) <= hh)
+
+    def segments_hit(self, origins, P, margin: float = 1e-6) -> np.ndarray:
+        """(n,) True where the segment ``origins -> P[i]`` passes through the board's full
+        extent (``origins``: (3,) or (n, 3), metres); ``margin``: the relative length at
+        both ends of the segment that is not tested."""
+        O = np.broadcast_to(np.asarray(origins, dtype=float), np.shape(P))
+        d = np.asarray(P, dtype=float) - O
+        right, up, n = self.frame()
+        c = np.asarray(self.center, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = ((c - O) @ n) / (d @ n)
+        inside_seg = np.isfinite(t) & (t > margin) & (t < 1 - margin)
+        X = O + t[:, None] * d - c
+        hw, hh = self.board_half_size
+        return inside_seg & (np.abs(X @ right) <= hw) & (np.abs(X @ up) <= hh)
+
     def to_dict(self) -> dict:
         return {
             "name": self.name,
@@ -163,38 +220,3 @@ def parse_targets(data: dict, source: str = "targets") -> list[Checkerboard]:
 
 def load_targets(path) -> list[Checkerboard]:
     return parse_targets(read_toml(path), str(path))
-
-
-def ray_hits_boards(origins, targets_pts, boards: list[Checkerboard], skip=None, margin=1e-6):
-    """Whether segments ``origins -> targets_pts`` pass through any board (its full extent).
-
-    Parameters
-    ----------
-    origins : (3,) or (n, 3) float, metres
-    targets_pts : (n, 3) float, metres
-    boards : boards to test against
-    skip : index of a board to ignore (the one the targets lie on), or None
-    margin : relative length at both ends of the segment that is not tested
-
-    Returns
-    -------
-    hit : (n,) bool
-    """
-    O = np.broadcast_to(np.asarray(origins, dtype=float), np.shape(targets_pts))
-    T = np.asarray(targets_pts, dtype=float)
-    d = T - O
-    hit = np.zeros(len(T), dtype=bool)
-    for k, b in enumerate(boards):
-        if k == skip:
-            continue
-        right, up, n = b.frame()
-        c = np.asarray(b.center, dtype=float)
-        den = d @ n
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = ((c - O) @ n) / den
-        inside_seg = np.isfinite(t) & (t > margin) & (t < 1 - margin)
-        X = O + t[:, None] * d - c
-        hw, hh = b.board_half_size
-        inside = (np.abs(X @ right) <= hw) & (np.abs(X @ up) <= hh)
-        hit |= inside_seg & inside
-    return hit

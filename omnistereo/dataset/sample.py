@@ -45,7 +45,7 @@ import numpy as np
 
 from omnistereo.dataset.denoise import denoise_label
 from omnistereo.dataset.frame import circle_of, hardware_label
-from omnistereo.dataset.scene import board_pose, scene_of_sample, visibility
+from omnistereo.dataset.scene import scene_of_sample, visibility
 from omnistereo.dataset.sensor import (
     LUMA,
     _rim,
@@ -499,7 +499,7 @@ def make_sample(spec: Spec | str, index: int, spec_hash_: str | None = None) -> 
         "targets": [
             target_label(
                 b,
-                pose=board_pose(b),
+                pose=b.pose().tolist(),
                 instance_id=k + 1,
                 seen_whole_by=whole[b.name],
                 flagged=len(whole[b.name]) < min_c,

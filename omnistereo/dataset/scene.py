@@ -19,6 +19,13 @@ from omnistereo.dataset.frame import (
 from omnistereo.dataset.sensor import sensor_params
 from omnistereo.dataset.spec import Spec, _i, _tilt, _u, _unit, sample_seed
 from render import world
+from scenes.occlusion import (
+    Occluders,
+    props_blocked,
+    rig_visibility,
+    segments_hit_cylinder,  # noqa: F401 (the dataset's name)
+)
+from scenes.occlusion import bodies_blocked as hidden_by_bodies  # noqa: F401 (the dataset's name)
 from scenes.rig import CameraEntry, Rig, parse_rig
 from scenes.targets import Checkerboard
 
@@ -102,22 +109,6 @@ def fixed_room_box(rng, spec: Spec, rig: Rig):
     return lo, hi
 
 
-def board_corners_extent(b: Checkerboard) -> np.ndarray:
-    """(4, 3) the board's outer corners (border included), world metres."""
-    right, up, _ = b.frame()
-    hw, hh = b.board_half_size
-    c = np.asarray(b.center, dtype=float)
-    return np.array([c + sx * hw * right + sy * hh * up for sx in (-1, 1) for sy in (-1, 1)])
-
-
-def board_pose(b: Checkerboard) -> list:
-    """4x4 board -> world: columns right, up, normal (of the patterned side), centre."""
-    right, up, n = b.frame()
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right, up, n, np.asarray(b.center, dtype=float)
-    return T.tolist()
-
-
 def seen_whole(rig: Rig, boards, props=(), hardware: Rig | None = None) -> dict:
     """``{board: [cameras that see every corner]}`` (boards, props and the other cameras'
     bodies occlude)."""
@@ -128,74 +119,13 @@ def seen_whole(rig: Rig, boards, props=(), hardware: Rig | None = None) -> dict:
     }
 
 
-def segments_hit_cylinder(O, P, T, r, z0, z1) -> np.ndarray:
-    """(n,) True where the segment ``O -> P[i]`` (world) crosses the closed cylinder of radius
-    ``r`` about the z axis of the frame ``T`` (4x4 frame -> world), ``z0 <= z <= z1``: the
-    segment's parameter interval inside the slab meets the one inside the tube."""
-    R, t = T[:3, :3], T[:3, 3]
-    a = (np.asarray(O, dtype=float) - t) @ R  # into the cylinder's frame
-    d = (np.asarray(P, dtype=float) - t) @ R - a
-    n = len(d)
-    lo, hi = np.zeros(n), np.ones(n)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        flat = d[:, 2] == 0  # parallel to the caps: inside the slab or never
-        s0, s1 = (z0 - a[2]) / d[:, 2], (z1 - a[2]) / d[:, 2]
-        in_slab = z0 <= a[2] <= z1
-        lo = np.where(flat, lo if in_slab else np.inf, np.maximum(lo, np.minimum(s0, s1)))
-        hi = np.where(flat, hi, np.minimum(hi, np.maximum(s0, s1)))
-        A = d[:, 0] ** 2 + d[:, 1] ** 2
-        B = 2 * (a[0] * d[:, 0] + a[1] * d[:, 1])
-        C = a[0] ** 2 + a[1] ** 2 - r * r
-        disc = B * B - 4 * A * C
-        q = np.sqrt(np.maximum(disc, 0.0))
-        axial = A == 0  # along the axis: inside the tube or never
-        t0 = np.where(axial, -np.inf if C <= 0 else np.inf, (-B - q) / (2 * A))
-        t1 = np.where(axial, np.inf, (-B + q) / (2 * A))
-    lo = np.maximum(lo, np.where(disc >= 0, t0, np.inf))
-    hi = np.minimum(hi, t1)
-    return lo < hi
-
-
-def hidden_by_bodies(O, P, hardware: Rig | None, skip: str) -> np.ndarray:
-    """(n,) True where the segment ``O -> P[i]`` crosses the body (:class:`scenes.rig.Body`)
-    of a camera of ``hardware`` other than ``skip`` (the rendered camera bodies)."""
-    hid = np.zeros(len(P), dtype=bool)
-    for o in hardware.cameras if hardware is not None else ():
-        if o.name == skip or o.body is None:
-            continue
-        T, cam = o.cam2world(), o.camera()
-        for r, z0, z1 in o.body.cylinders(cam.c):
-            hid |= segments_hit_cylinder(O, P, T, r, z0, z1)
-        for x, y, r, z0, z1 in o.body.strut_cylinders(cam):  # its mirror holder's struts
-            S = T.copy()
-            S[:3, 3] = T[:3, :3] @ (x, y, 0.0) + T[:3, 3]
-            hid |= segments_hit_cylinder(O, P, S, r, z0, z1)
-    return hid
-
-
 def visibility(rig: Rig, boards, props=(), hardware: Rig | None = None) -> dict:
-    """``{camera: {board: (uv (n, 2) NaN where unseen, visible (n,) bool)}}`` — the render
-    labels' visibility, plus occlusion by props and by the other cameras' bodies
-    (``hardware``: the designed entries, default ``rig``)."""
-    from render.labels import corner_visibility
-
+    """``{camera: {board: (uv (n, 2) NaN where unseen, visible (n,) bool)}}``: the one
+    corner visibility (:func:`scenes.occlusion.corner_visibility`) with the boards, the props
+    and the other cameras' bodies as occluders (``hardware``: the designed entries, default
+    ``rig``)."""
     hardware = rig if hardware is None else hardware
-    bodies = any(o.body is not None for o in hardware.cameras)
-    out = {}
-    for e in rig.cameras:
-        cv = corner_visibility(e, list(boards))
-        if props or bodies:
-            O = np.asarray(e.position, dtype=float)
-            for b in boards:
-                uv, vis = cv[b.name]
-                hid = world.hidden_by_props(O, b.corners_world(), list(props))
-                hid |= hidden_by_bodies(O, b.corners_world(), hardware, e.name)
-                vis = vis & ~hid
-                uv = uv.copy()
-                uv[~vis] = np.nan
-                cv[b.name] = (uv, vis)
-        out[e.name] = cv
-    return out
+    return rig_visibility(rig, Occluders(list(boards), list(props), hardware))
 
 
 def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Checkerboard]:
@@ -233,7 +163,7 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Check
                 tuple(map(float, normal)),
                 up,
             )
-            ext = board_corners_extent(b)
+            ext = b.extent_corners()
             if np.any(ext < lo + 0.05) or np.any(ext > hi - 0.05):
                 continue
             r_b = math.hypot(*b.board_half_size)
@@ -242,7 +172,7 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Check
                 for o in boards
             ):
                 continue
-            if board_gap(b, P) < bs.clearance:
+            if b.distance_to(P) < bs.clearance:
                 continue
             m = len(seen_whole(rig, [*boards, b], hardware=hardware)[b.name])
             if m > best_n:
@@ -255,19 +185,14 @@ def place_boards(rng, spec: Spec, rig: Rig, lo, hi, hardware=None) -> list[Check
 
 
 def board_gap(b: Checkerboard, P) -> float:
-    """The least distance (m) from the points ``P`` (n, 3) (the cameras' viewpoints) to the
-    board's rectangle (its white border included)."""
-    right, up, n = b.frame()
-    X = np.asarray(P, dtype=float).reshape(-1, 3) - np.asarray(b.center, dtype=float)
-    hw, hh = b.board_half_size
-    dx = np.maximum(np.abs(X @ right) - hw, 0.0)
-    dy = np.maximum(np.abs(X @ up) - hh, 0.0)
-    return float(np.min(np.sqrt(dx * dx + dy * dy + (X @ n) ** 2)))
+    """The least distance (m) from the points ``P`` (the cameras' viewpoints) to the board's
+    rectangle (:meth:`scenes.targets.Checkerboard.distance_to`)."""
+    return b.distance_to(P)
 
 
 def _pose_ok(b: Checkerboard, boards, P, lo, hi, clearance: float = 0.2) -> bool:
     """Inside the room, clear of the other boards and of the cameras."""
-    ext = board_corners_extent(b)
+    ext = b.extent_corners()
     if np.any(ext < lo + 0.05) or np.any(ext > hi - 0.05):
         return False
     r_b = math.hypot(*b.board_half_size)
@@ -277,7 +202,7 @@ def _pose_ok(b: Checkerboard, boards, P, lo, hi, clearance: float = 0.2) -> bool
         for o in boards
     ):
         return False
-    return board_gap(b, P) >= clearance
+    return b.distance_to(P) >= clearance
 
 
 def calibration_role(rig: Rig, index: int) -> tuple[str, bool]:
@@ -576,7 +501,7 @@ def _fixed_blocks(rig: Rig, boards, props) -> list[_Block]:
         r = CAMERA_CLEARANCE
         out.append(_Block(x, y, r, r, 0.0, z - r, z + r))
     for b in boards:
-        out.append(_Block.of_points(board_corners_extent(b), 0.05))
+        out.append(_Block.of_points(b.extent_corners(), 0.05))
     for p in props:
         out.append(_Block.of_points(p.vertices, GAP))
     return out
@@ -596,7 +521,7 @@ def _hides(prop: world.Prop, rig: Rig, seen: dict) -> bool:
     """Whether ``prop`` hides a corner some camera sees."""
     pos = {e.name: np.asarray(e.position, dtype=float) for e in rig.cameras}
     for (cam, _), P in seen.items():
-        if len(P) and world.hidden_by_props(pos[cam], P, [prop]).any():
+        if len(P) and props_blocked(pos[cam], P, [prop]).any():
             return True
     return False
 
@@ -803,7 +728,7 @@ def people_props(rng, spec: Spec, rig: Rig, boards, props, lo, hi, hardware, fir
     from scenes.assets.core import rot_z
 
     blocks = _fixed_blocks(rig, [], props)
-    board_blocks = {b.name: _Block.of_points(board_corners_extent(b), 0.05) for b in boards}
+    board_blocks = {b.name: _Block.of_points(b.extent_corners(), 0.05) for b in boards}
     seen = _seen(rig, boards, props, hardware)
     out, missing = [], []
     for b in boards:
