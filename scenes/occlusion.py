@@ -212,6 +212,9 @@ class Occluders:
         out = np.zeros((len(O), len(P)), dtype=bool)
         for lo, hi in self.boxes:
             out |= box_blocked(lo, hi, O, P)
+        bodies = self._has_bodies()
+        if not (self.boards or self.meshes or self.props or bodies):
+            return out
         for a in range(len(O)):
             todo = ~out[a]
             for k, b in enumerate(self.boards):
@@ -225,7 +228,7 @@ class Occluders:
             if self.props and todo.any():
                 out[a, todo] |= props_blocked(O[a], P[todo], self.props)
                 todo = ~out[a]
-            if self._has_bodies() and todo.any():
+            if bodies and todo.any():
                 skip = None if cameras is None else cameras[a]
                 out[a, todo] |= bodies_blocked(O[a], P[todo], self.hardware, skip)
         return out
