@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 #: the evaluate table per board (terminal, report.md, report.html: one definition)
 BOARD_COLUMNS = ("board", "detected", "detection mean / max (px)", "3D error mean / max (cm)")
 
@@ -52,3 +54,25 @@ def criteria_table(rows: dict):
             f"{r['design_seconds']:.2f}",
         )
     return t
+
+
+def fmt(x, digits: int = 3) -> str:
+    """A report number to meaningful digits (``-`` for None/NaN)."""
+    if x is None or not np.isfinite(x):
+        return "-"
+    return f"{x:.{digits}f}"
+
+
+def agreement_line(rep) -> str:
+    """One line: the overall agreement, its interval and the reasons when weak."""
+    a = rep["agreement"]["overall"]
+    if "r" not in a:
+        return "; ".join(a.get("reasons", ["none"]))
+    lo, hi = a["interval"]
+    s = (
+        f"r = {fmt(a['r'])} [{fmt(lo)}, {fmt(hi)}] ({100 * a['confidence']:.0f}% bootstrap, "
+        f"{a['n']} corners), error / E median {a['error_per_E_px']['median']:.3f} px"
+    )
+    if a.get("weak"):
+        s += "; weak: " + "; ".join(a["reasons"])
+    return s

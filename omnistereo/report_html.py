@@ -18,7 +18,7 @@ from pathlib import Path
 
 from omnistereo.html import CSS, esc, fmt, img, table
 from omnistereo.preview import Scene, assumed_room, build_into
-from omnistereo.report import BOARD_COLUMNS, board_rows
+from omnistereo.report import BOARD_COLUMNS, agreement_line, board_rows
 from scenes.outputs import write_bytes
 
 #: preview sections a report links (id, what the link says)
@@ -78,6 +78,12 @@ def page(rep: dict, boards, out: Path) -> str:
         f"<p>source <code>{esc(rep['source'])}</code>; rig: <b>{esc(rep['rig']['method'])}</b>"
         + (
             f", {esc(crit.get('name'))} = {fmt(crit.get('value'))} {esc(crit.get('unit', ''))}"
+            + (
+                f" over {esc(crit['over'])} (the preview's worst E is over every sample of the "
+                "region: other points)"
+                if crit.get("over")
+                else ""
+            )
             if crit
             else ""
         )
@@ -104,7 +110,8 @@ def page(rep: dict, boards, out: Path) -> str:
         + (
             [
                 _stats_row(
-                    "3D error, all views: least squares of every camera (cm)",
+                    "3D error, all views: weighted least squares of every camera, or the best "
+                    "pair where its E is lower (cm)",
                     rep["error_3d_all_views_m"],
                     100.0,
                     3,
@@ -143,7 +150,9 @@ def page(rep: dict, boards, out: Path) -> str:
         '<section id="summary"><h2>Summary</h2>'
         + summary
         + f'<p class="note">Correlation of predicted E with the measured 3D error: '
-        f"<b>{fmt(corr, 3)}</b> over {e3.get('n', 0)} corners.</p></section>"
+        f"<b>{fmt(corr, 3)}</b> over {e3.get('n', 0)} corners.</p>"
+        + _agreement_html(rep)
+        + "</section>"
         '<section id="boards"><h2>Boards</h2>'
         + table(
             [*BOARD_COLUMNS, "hidden by another board"],
@@ -165,4 +174,27 @@ def page(rep: dict, boards, out: Path) -> str:
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>omnistereo evaluate: {esc(Path(rep['source']).name)}</title>"
         f"<style>{CSS}</style></head><body>{head}{body}</body></html>\n"
+    )
+
+
+def _agreement_html(rep) -> str:
+    """The agreement of predicted and measured, overall and per board (interval, reasons)."""
+
+    ag = rep.get("agreement")
+    if not ag:
+        return ""
+    rows = []
+    for name, a in ag["boards"].items():
+        iv = a.get("interval", [float("nan")] * 2)
+        rows.append(
+            [
+                esc(name),
+                str(a["n"]),
+                fmt(a.get("r"), 3),
+                f"[{fmt(iv[0], 3)}, {fmt(iv[1], 3)}]",
+                esc("; ".join(a.get("reasons", [])) or "-"),
+            ]
+        )
+    return f'<p class="note">Agreement: {esc(agreement_line(rep))}</p>' + table(
+        ["board", "corners", "r", "95% interval", "weak because"], rows
     )

@@ -101,6 +101,9 @@ MAX_TRIALS = 100_000
 SPEC_KEYS = tuple(dict.fromkeys(p.spec for p in PARAMETERS))
 
 #: the documented example spec (typical machining and mounting values, with sources)
+#: the 3D error (cm) the assembly may add, by default: ``omnistereo tolerance --budget-cm``
+#: and the preview's build-tolerance table use this one value
+DEFAULT_BUDGET_CM = 1.0
 DEFAULT_SPEC = Path(__file__).resolve().parents[1] / "scenes" / "examples" / "tolerances.toml"
 
 

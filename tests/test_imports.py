@@ -128,17 +128,23 @@ def test_command_layer_has_no_circle():
     assert cycle == [], " -> ".join(cycle)
 
 
-def test_the_console_script_imports_only_the_standard_library_first():
-    """cli.py's top imports nothing of the project or a third party: a Ctrl-C during the
-    imports then lands inside main's handler (omnistereo: interrupted)."""
-    tree = ast.parse((ROOT / "omnistereo" / "cli.py").read_text())
+def _top_imports(path) -> set[str]:
     top = set()
-    for node in tree.body:
+    for node in ast.parse(path.read_text()).body:
         if isinstance(node, ast.Import):
             top.update(a.name.split(".")[0] for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module:
             top.add(node.module.split(".")[0])
-    assert top <= {"__future__", "os", "signal", "sys"}, top
+    return top
+
+
+def test_the_console_script_imports_only_the_standard_library_first():
+    """cli.py's top imports nothing of the project or a third party but the package itself,
+    whose ``__init__`` imports only the standard library: a Ctrl-C during the imports then
+    lands inside main's handler (omnistereo: interrupted)."""
+    top = _top_imports(ROOT / "omnistereo" / "cli.py")
+    assert top <= {"__future__", "os", "signal", "sys", "omnistereo"}, top
+    assert _top_imports(ROOT / "omnistereo" / "__init__.py") <= {"_signal", "sys"}
 
 
 #: the camera package's floors, bottom first: a module imports only those below it

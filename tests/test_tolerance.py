@@ -394,7 +394,8 @@ def test_tolerance_command_outputs_and_determinism(study_a, tmp_path, capsys):
     _check_report_html(a, rep)
     assert rep["monte_carlo"]["trials"] == 3 and rep["nominal"]["E_w"] > 0
     assert "pinhole_x" in (a / "report.md").read_text()
-    assert "pinhole_x +-" in capsys.readouterr().out
+    cap = capsys.readouterr()  # the summary and the page's path on stdout; stderr is for errors
+    assert "pinhole_x +-" in cap.out and str(b / "report.html") in cap.out and cap.err == ""
     # the budget as a fraction of E_w: the same sensitivities, every bound scaled (and another
     # seed: other draws, other curves)
     assert main([*argv, "--out", str(tmp_path / "c"), "--budget-ew", "0.1", "--seed", "8"]) == 0
@@ -409,6 +410,7 @@ def test_tolerance_command_outputs_and_determinism(study_a, tmp_path, capsys):
 
 def _check_report_html(out, rep):
     """report.html has every section and shows tolerance.json's budget numbers."""
+    from omnistereo.html import fmt
     from omnistereo.tolerance.page import SECTIONS, _value
     from optimize.tolerance import per_key
 
@@ -418,6 +420,17 @@ def _check_report_html(out, rep):
     for key, d in per_key(rep["first_order"]).items():
         assert f"&plusmn;{_value(d['max_within_budget'], d['unit'])}" in html, key
     assert set(rep["curves"]) == set(per_key(rep["first_order"]))
+    # the error map's worst Monte Carlo rig and the Monte Carlo table: one point set, the
+    # numbers of tolerance.json (the map's worst is computed from the map's own values)
+    mc = rep["monte_carlo"]
+    w = [t["worst_mm"] for t in mc["per_trial"]]
+    k = int(np.nanargmax(w))
+    maps = html.split('<section id="maps">')[1].split("</section>")[0]
+    assert f"trial {k}, worst <b>{fmt(w[k], 4)} mm</b>" in maps, maps
+    table = html.split('<section id="montecarlo">')[1].split("</section>")[0]
+    for key in ("worst_mm", "mean_mm", "predicted_worst_mm", "predicted_mean_mm"):
+        assert f"<td>{fmt(mc[key]['max'], 3)}</td>" in table, key
+        assert key not in table  # a column or row is words and a unit, not a raw key
 
 
 def test_failed_study_leaves_the_earlier_result_whole(study_a, tmp_path, monkeypatch):
@@ -720,11 +733,14 @@ def test_report_html_in_chromium(study_a, tmp_path):
 
 
 def test_preview_budget_is_the_first_order_table():
-    """The preview's budget table: the example spec, 10 % of E_w, the study's first order
-    on the region's grid coarsened to fit; a calibrated rig gets a note instead."""
+    """The preview's budget table: the example spec, ``omnistereo tolerance``'s default budget
+    (one definition), the study's first order on the region's grid coarsened to fit, and the
+    page says so where the numbers stand; a calibrated rig gets a note instead."""
+    from omnistereo.html import fmt
     from omnistereo.preview.page import SECTIONS
-    from omnistereo.tolerance.page import PREVIEW_BUDGET_EW, preview_budget, preview_section
+    from omnistereo.tolerance.page import preview_budget, preview_section
     from optimize import tolerance as tl
+    from optimize.tolerance import DEFAULT_BUDGET_CM
     from scenes.room import EXAMPLES, load_room
 
     assert "tolerance" in dict(SECTIONS)
@@ -735,12 +751,21 @@ def test_preview_budget_is_the_first_order_table():
     d = preview_budget(rig, room)
     P_all, _ = tl.region(rig, room)
     assert d["E_w"] == tl.nominal_errors(rig, P_all)["E_w"]
-    assert d["budget_m"] == PREVIEW_BUDGET_EW * d["E_w"]
+    assert d["budget_m"] == DEFAULT_BUDGET_CM / 100  # tolerance's default budget
     P, _ = tl.region(rig, room, d["sensitivity_step_m"])
     fo = tl.first_order(rig, P, tl.load_spec(tl.DEFAULT_SPEC), d["budget_m"])
     assert d["per_key"] == tl.per_key(fo) and d["points"] == fo["points"]
+    assert d["sensitivity_step_m"] == 2 * d["step_m"] and d["region_points"] == len(P_all)
+    assert d["subset_of_region"]  # the coarse grid's points are the full grid's
     html = preview_section(d)
     assert "pinhole" in html and "&plusmn;" in html
+    for said in (  # where the numbers stand: the grid they come from, and the full study's
+        f"--step {fmt(d['sensitivity_step_m'])}</code> gives these numbers",
+        f"all {len(P_all)} samples every {fmt(d['step_m'])} m",
+        "the same or tighter",
+        f"adds at most {fmt(1e3 * d['budget_m'], 3)} mm",
+    ):
+        assert said in html, said
     built = parse_rig(_rig({"pinhole_offset_mm": [1.0, 0.0, 0.0]}))
     note = preview_budget(built, None)
     assert set(note) == {"note"} and "assembly" in note["note"]

@@ -277,7 +277,16 @@ def run_opencv(s: BenchSet) -> dict:
         H, W = s.images[0].shape[:2]
         out["camera"] = MeiCamera(**p, width=W, height=H)
         if s.poses is not None:
-            out["poses"] = [r["poses"].get(k) for k in range(len(s.images))]
+            # OpenCV's board origin is its first corner; ours (the truth's) the board's centre
+            import cv2
+
+            c = np.array([(s.cols - 1) / 2 * s.square, (s.rows - 1) / 2 * s.square, 0.0])
+            out["poses"] = [
+                None
+                if (q := r["poses"].get(k)) is None
+                else (q[0], q[1] + cv2.Rodrigues(np.asarray(q[0], dtype=float))[0] @ c)
+                for k in range(len(s.images))
+            ]
     if "error" in r:
         out["error"] = r["error"]
     return out

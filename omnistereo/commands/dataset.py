@@ -1,10 +1,12 @@
-"""``omnistereo dataset SPEC.toml --out DIR [...]`` and ``omnistereo dataset verify DIR``."""
+"""``omnistereo dataset SPEC.toml --out DIR [...]``, ``omnistereo dataset verify DIR`` and
+``omnistereo dataset export DIR --format webdataset --out SHARDS``."""
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
+from omnistereo.commands import add
 from scenes.errors import InputError
 
 #: the dataset engines (omnistereo.dataset.runner.ENGINES, restated here so --help needs no
@@ -13,18 +15,27 @@ ENGINES = ("local", "ray")
 
 
 def add_parsers(sub) -> None:
-    d = sub.add_parser(
+    d = add(
+        sub,
         "dataset",
-        help="make (or resume) a seeded dataset of renders with exact labels; 'verify DIR'",
-        description="omnistereo dataset SPEC.toml --out DIR  |  omnistereo dataset verify DIR",
+        description="omnistereo dataset SPEC.toml --out DIR  |  omnistereo dataset verify DIR  |  "
+        "omnistereo dataset export DIR --format webdataset --out SHARDS",
     )
-    d.add_argument("spec", help="dataset spec (TOML), or the word 'verify'")
-    d.add_argument("dir", nargs="?", type=Path, help="with 'verify': the dataset directory")
-    d.add_argument("--out", type=Path, help="dataset directory (run again to resume)")
-    d.add_argument("--workers", type=int, default=1, help="worker processes / Ray CPUs (1)")
+    d.add_argument("spec", help="dataset spec (TOML), or the word 'verify' or 'export'")
     d.add_argument(
-        "--engine", choices=ENGINES, default="local", help="local process pool or Ray (local)"
+        "dir", nargs="?", type=Path, help="with 'verify' or 'export': the dataset directory"
     )
+    d.add_argument(
+        "--format",
+        choices=("webdataset",),
+        help="export: the shard format (WebDataset tar shards; default: webdataset)",
+    )
+    d.add_argument(
+        "--samples-per-shard", type=int, help="export: samples per shard (default: 1000)"
+    )
+    d.add_argument("--out", type=Path, help="dataset directory (run again to resume)")
+    d.add_argument("--workers", type=int, help="worker processes / Ray CPUs (default: 1)")
+    d.add_argument("--engine", choices=ENGINES, help="local process pool or Ray (default: local)")
     d.add_argument("--ray-address", help="an existing Ray cluster (with --engine ray)")
     d.add_argument(
         "--limit",
@@ -46,11 +57,31 @@ def cmd_dataset(args) -> int:
     from omnistereo import dataset as ds
 
     con = Console(width=None if sys.stdout.isatty() else 120)
+    export_only = [
+        flag
+        for flag, v in (("--format", args.format), ("--samples-per-shard", args.samples_per_shard))
+        if v is not None
+    ]
+    if args.spec == "export":
+        return _export(args)
+    if export_only:
+        raise InputError(f"{export_only[0]} belongs to 'dataset export'")
     if args.spec == "verify":
         if args.dir is None:
             raise InputError("dataset verify: give the dataset directory (dataset verify DIR)")
-        if args.out is not None or args.limit is not None or args.overwrite:
-            raise InputError("dataset verify takes only DIR")
+        given = [
+            flag
+            for flag, v in (
+                ("--out", args.out),
+                ("--limit", args.limit),
+                ("--workers", args.workers),
+                ("--engine", args.engine),
+                ("--ray-address", args.ray_address),
+            )
+            if v is not None
+        ] + ["--overwrite"] * args.overwrite
+        if given:
+            raise InputError(f"dataset verify takes only DIR ({given[0]} means nothing there)")
         bad = ds.verify(args.dir)
         if bad:
             for line in bad:
@@ -68,8 +99,8 @@ def cmd_dataset(args) -> int:
         s = ds.generate(
             spec,
             args.out,
-            workers=args.workers,
-            engine=args.engine,
+            workers=1 if args.workers is None else args.workers,
+            engine=args.engine or "local",
             ray_address=args.ray_address,
             limit=args.limit,
             overwrite=args.overwrite,
@@ -93,3 +124,26 @@ def cmd_dataset(args) -> int:
 
 
 run = cmd_dataset
+
+
+def _export(args) -> int:
+    from omnistereo.dataset.shards import export_webdataset
+
+    if args.dir is None or args.out is None:
+        raise InputError("dataset export: give the dataset and --out (dataset export DIR --out S)")
+    given = [
+        flag
+        for flag, v in (
+            ("--limit", args.limit),
+            ("--workers", args.workers),
+            ("--engine", args.engine),
+            ("--ray-address", args.ray_address),
+        )
+        if v is not None
+    ] + ["--overwrite"] * args.overwrite
+    if given:
+        raise InputError(f"dataset export: {given[0]} means nothing there")
+    n = 1000 if args.samples_per_shard is None else args.samples_per_shard
+    index = export_webdataset(args.dir, args.out, samples_per_shard=n)
+    print(f"wrote {args.out}: {len(index['shards'])} shards of {index['samples']} samples")
+    return 0

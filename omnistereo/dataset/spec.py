@@ -22,7 +22,7 @@ from omnistereo.dataset.draw import _i, _u  # noqa: F401  (re-exported)
 from render import world
 from scenes import assets
 from scenes.errors import InputError
-from scenes.inputs import MAX_IMAGE_SIZE, MAX_SEED, MAX_SPP, Int, Num, read_toml, validate
+from scenes.inputs import MAX_IMAGE_SIZE, MAX_SEED, MAX_SPP, Bool, Int, Num, read_toml, validate
 from scenes.rig import Body, parse_rig
 
 LAYOUT_VERSION = 1
@@ -244,7 +244,7 @@ class LightingSection(_S):
     #: ``emitter`` mode: render the ``lights`` (ceiling panels of radiance ``power``) as
     #: visible emitters too — bright, saturating patches as real ceiling lights give; the
     #: scene stays self-lit (``path`` mode always shows its lights)
-    visible_lights: bool = False
+    visible_lights: Bool = False
     #: each light's half side, a fraction of the room's smaller horizontal side
     light_size: tuple[Num, Num] = (0.1, 0.25)
     #: windows: bright panels in the side walls, part of the one light mesh (``power``)
@@ -253,11 +253,56 @@ class LightingSection(_S):
     #: error of a pixel's radiance (median over the lit pixels); rounds of ``spp`` samples
     #: are added until the estimate (from the rounds' spread) is at most this, or
     #: ``max_spp`` is reached (None: one round of ``spp``)
-    path_noise: float | None = Field(default=None, gt=0.0, le=1.0)
+    path_noise: Num | None = Field(default=None, gt=0.0, le=1.0)
     max_spp: Int = Field(default=1024, ge=1, le=65536)
+    # --- physical light (``path`` mode; render.lights) ---
+    #: the ceiling lights: ``flat`` (bare emitting panels) or ``troffer`` (the panel as an
+    #: emitting diffuser recessed in a white housing below the ceiling)
+    fixture: Literal["flat", "troffer"] = "flat"
+    #: what a window is: ``panel`` (a bright panel in the wall) or ``sunsky`` (an opening
+    #: cut in the wall with a reveal and a frame, Mitsuba's sunsky outside)
+    outside: Literal["panel", "sunsky"] = "panel"
+    #: pendant lamps (cord, conical shade, visible bulb and a ``spot`` aimed down), each
+    #: of ``lamp_power`` on-axis intensity (W sr^-1 nm^-1; 0.01 is a 60 W bulb's)
+    lamps: IntRange = 0
+    lamp_power: Range = 0.01
+    #: the sun for ``outside = "sunsky"``: elevation (azimuth uniform), sky turbidity, and
+    #: scales of the sun's and the sky's radiance (sun_scale = 0: an overcast sky)
+    sun_elevation_deg: Range = (15.0, 60.0)
+    turbidity: Range = (2.0, 5.0)
+    sun_scale: Range = 1.0
+    sky_scale: Range = 1.0
+    #: exposure of the rendered radiance before the sensor: ``none`` (as rendered),
+    #: ``auto`` (a gain that puts the ``metering`` level of the valid pixels' luma at
+    #: ``target``, per camera), ``ev100`` (stated: ``ev100`` at ISO 100, see
+    #: render.lights.ev100_gain)
+    exposure: Literal["none", "auto", "ev100"] = "none"
+    target: float = Field(default=0.18, gt=0.0, le=1.0)
+    metering: Literal["median", "mean"] = "median"
+    ev100: Range = 7.0
 
     @model_validator(mode="after")
     def _ok(self):
+        physical = {
+            "fixture": self.fixture != "flat",
+            "outside": self.outside != "panel",
+            "lamps": self.lamps != 0,
+            "exposure": self.exposure != "none",
+        }
+        used = [k for k, v in physical.items() if v]
+        if used and self.mode != "path":
+            raise ValueError(f"{', '.join(used)} apply to mode = 'path' (physical light)")
+        if self.exposure != "ev100" and self.ev100 != 7.0:
+            raise ValueError("ev100 applies to exposure = 'ev100'")
+        if self.exposure != "auto" and (self.target != 0.18 or self.metering != "median"):
+            raise ValueError("target and metering apply to exposure = 'auto'")
+        _check_range(self.lamps, "lamps", 0, 16)
+        _check_range(self.lamp_power, "lamp_power", 0.0, 1e6)
+        _check_range(self.sun_elevation_deg, "sun_elevation_deg", 0.5, 90.0)
+        _check_range(self.turbidity, "turbidity", 1.0, 10.0)
+        _check_range(self.sun_scale, "sun_scale", 0.0, 1e3)
+        _check_range(self.sky_scale, "sky_scale", 0.0, 1e3)
+        _check_range(self.ev100, "ev100", -10.0, 25.0)
         if self.path_noise is not None and self.mode != "path":
             raise ValueError("path_noise applies to mode = 'path' (emitter renders are noise-free)")
         if self.max_spp != 1024 and self.path_noise is None:
@@ -282,7 +327,7 @@ class SensorSection(_S):
     #: (the same steps as ``photons`` / ``noise_sigma``, stated as a camera's data sheet)
     gain_dn: Range | None = None
     read_noise_dn: Range | None = None
-    monochrome: bool = False  # one channel (Rec. 709 luma of the radiance), 1-channel images
+    monochrome: Bool = False  # one channel (Rec. 709 luma of the radiance), 1-channel images
     #: the mirror's edge as real frames show it: a defocused step between the scene and the
     #: housing, ``rim_soft_px`` (10-90 % width, px) wide, half-way on the rim circle; a
     #: housing ring of ``housing_dn`` (8-bit DN) ``housing_width_px`` wide outside it (None:
@@ -577,6 +622,11 @@ def _check_frame(spec: Spec, source: str) -> None:
     from scenes.camera import OmniCamera, eccentricity_for_view
 
     fr = spec.frame
+    bodies = [spec.rig.body]  # it replaces a fixed rig's own bodies
+    if spec.rig.body is None and spec.fixed_rig is not None:
+        bodies = [c.body for c in parse_rig(spec.fixed_rig, source).cameras]
+    if any(b is not None and b.struts for b in bodies):  # checked before anything is written
+        raise InputError(f"{source}: [frame] does not take body.struts (a circle mask cannot)")
     if spec.dataset.mode != "analytic":
         raise InputError(f"{source}: [frame] renders calibrated (Mei) cameras: mode = 'analytic'")
     if "image_size" in spec.dataset.model_fields_set:
@@ -692,6 +742,18 @@ LATER_KEYS = {
         "windows": 0,
         "path_noise": None,
         "max_spp": 1024,
+        "fixture": "flat",
+        "outside": "panel",
+        "lamps": 0,
+        "lamp_power": 0.01,
+        "sun_elevation_deg": [15.0, 60.0],
+        "turbidity": [2.0, 5.0],
+        "sun_scale": 1.0,
+        "sky_scale": 1.0,
+        "exposure": "none",
+        "target": 0.18,
+        "metering": "median",
+        "ev100": 7.0,
     },
     ("sensor",): {
         "exposure": 1.0,
