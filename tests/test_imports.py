@@ -175,3 +175,28 @@ def test_the_command_layer_top_level_is_packages():
     assert {"calibration", "tolerance", "preview", "dataset", "commands"} <= {
         d.name for d in (ROOT / "omnistereo").iterdir() if (d / "__init__.py").is_file()
     }
+
+
+#: the occluders' segment tests, written once in scenes/occlusion.py (a board's own is
+#: scenes.targets.Checkerboard.segments_hit)
+VISIBILITY = {
+    "box_blocked",
+    "mesh_blocked",
+    "segments_hit_triangles",
+    "segments_hit_cylinder",
+    "props_blocked",
+    "bodies_blocked",
+    "rig_visibility",
+}
+
+
+def test_visibility_geometry_is_written_once():
+    """No module but scenes/occlusion.py defines the visibility geometry (render labels, the
+    dataset, evaluate and coverage import it from there)."""
+    where: dict = {name: [] for name in VISIBILITY}
+    for pkg in PACKAGES:
+        for f in _files(pkg):
+            for node in ast.walk(ast.parse(f.read_text())):
+                if isinstance(node, ast.FunctionDef) and node.name in VISIBILITY:
+                    where[node.name].append(str(f.relative_to(ROOT)))
+    assert where == {name: ["scenes/occlusion.py"] for name in VISIBILITY}
