@@ -177,6 +177,17 @@ def test_the_command_layer_top_level_is_packages():
     }
 
 
+def test_every_command_module_has_the_same_shape():
+    """Each command is ``add_parser(sub)`` + ``run(args)`` (cli.py calls nothing else)."""
+    from omnistereo.commands import COMMANDS
+
+    for name, (module, _help) in COMMANDS.items():
+        tree = ast.parse((ROOT / (module.replace(".", "/") + ".py")).read_text())
+        defs = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+        assert {"add_parser", "run"} <= defs, (name, sorted(defs))
+        assert not {d for d in defs if d.startswith("cmd_") or d == "add_parsers"}, name
+
+
 #: the occluders' segment tests, written once in scenes/occlusion.py (a board's own is
 #: scenes.targets.Checkerboard.segments_hit)
 VISIBILITY = {

@@ -91,6 +91,8 @@ def test_corners_appear_where_the_model_projects_them(variant):
 
     Centred board (phi = 0): the mean offset measures the pixel-centre convention; an
     off-axis board (phi = 45 deg) adds the detector's own scatter on curved squares.
+    Measured at spp 32 (64 gives the same to 0.003 px): mean 0.001 px on axis, 0.009-0.010 px
+    at 45 deg, rms 0.08 px, max 0.095 px.
     """
     rig = rig_of()
     e = rig.cameras[0]
@@ -99,7 +101,7 @@ def test_corners_appear_where_the_model_projects_them(variant):
             b = board_at(phi)
             uv, vis = corner_visibility(e, [b])["b"]
             assert vis.all()
-            img = render_camera(e, [b], mode=mode, spp=64, seed=1).image[..., 0]
+            img = render_camera(e, [b], mode=mode, spp=32, seed=1).image[..., 0]
             d = subpix(img, uv[vis]) - uv[vis]
             assert np.abs(d.mean(axis=0)).max() < mean_tol, (mode, phi)
             assert np.sqrt((d**2).sum(axis=1).mean()) < TOL["corner_rms_px"]
@@ -327,11 +329,20 @@ def test_old_llvm_falls_back_to_scalar_with_a_warning(tmp_path):
 
 
 def test_llvm_status_here():
+    """The status agrees with drjit's own LLVM version (make test installs libllvm19, so the
+    backend is usable here) and says the version it found."""
+    import drjit as dr
+
+    from render.variants import MIN_LLVM
+
     ok, why = llvm_status()
-    assert isinstance(ok, bool) and why
+    version = tuple(dr.detail.llvm_version()) if dr.has_backend(dr.JitBackend.LLVM) else None
+    assert ok == (version is not None and version[0] >= MIN_LLVM), why
+    if version is not None:
+        assert ".".join(map(str, version)) in why
 
 
-# --- output safety and request bounds (issue 8) ----------------------------------------------
+# --- output safety and request bounds -------------------------------------------------------
 
 
 def test_render_request_bounds():
@@ -359,7 +370,7 @@ def test_render_request_bounds():
     with pytest.raises(InputError, match="AOVs need"):
         check_render_request(64, 1, 0, "mesh", aovs=("depth",))
     with pytest.raises(InputError, match="unknown AOV"):
-        check_render_request(64, 1, 0, aovs=("albedo",))
+        check_render_request(64, 1, 0, aovs=("curvature",))
 
 
 def _tree(d: Path) -> dict:
@@ -620,7 +631,7 @@ def test_render_settings_are_validated_once_when_made():
     for kw, msg in (
         ({"mode": "ray"}, "unknown mode"),
         ({"sampler": "sobol"}, "unknown sampler"),
-        ({"aovs": ("albedo",)}, "unknown AOV"),
+        ({"aovs": ("curvature",)}, "unknown AOV"),
         ({"mode": "mesh", "aovs": ("depth",)}, "AOVs need --mode analytic"),
         ({"spp": 0}, "--spp must be an integer in [1, "),
         ({"seed": 2**32}, "--seed must be an integer in [0, 2**32)"),
