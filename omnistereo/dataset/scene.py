@@ -267,7 +267,7 @@ HANDS_CHILD = 8
 
 
 def hand_props(rng, boards, probability: float, first_id: int) -> list[world.Prop]:
-    """Hand-like occluders over the boards' edges (issue 16, item 6): with ``probability``
+    """Hand-like occluders over the boards' edges: with ``probability``
     per board, a skin-coloured capsule (radius 35-50 mm, 15-25 cm long: a hand and wrist)
     2-6 cm in front of the board's patterned side, reaching across a random point of its
     outer edge past the white border over 0.5-2 squares, as a hand holding it. Props: they
