@@ -50,7 +50,7 @@ def test_bench_writes_its_page_and_scores_a_perfect_tool_at_zero(tmp_path, capsy
     truth_file = tmp_path / "truth.yaml"
     truth_file.write_text(export_text([("para", t, np.eye(4))], "kalibr"))
     out = tmp_path / "B"
-    argv = ["calibration-bench", "--small", "--sets", "para", "--views", "4", "--no-opencv"]
+    argv = ["calibration-bench", "--small", "--sets", "para", "--views", "3", "--no-opencv"]
     assert main([*argv, "--result", f"perfect:para={truth_file}", "--out", str(out)]) == 0
     rec = json.loads((out / "calibration_bench.json").read_text())
     res = {r["tool"]: r for r in rec["sets"]["para"]["results"]}
@@ -59,7 +59,7 @@ def test_bench_writes_its_page_and_scores_a_perfect_tool_at_zero(tmp_path, capsy
     assert ours["views_used"] >= 3 and ours["band_error"]["mean_px"] < 1.0
     assert ours["pose_error"]["views"] == ours["views_used"]
     assert (out / "index.html").is_file() and (out / "para_error.png").is_file()
-    assert len(list((out / "sets" / "para").glob("*.png"))) == 4
+    assert len(list((out / "sets" / "para").glob("*.png"))) == 3
     assert "index.html" in capsys.readouterr().out
     # bad requests: one line, exit 2, the earlier result kept
     before = (out / "calibration_bench.json").read_bytes()

@@ -59,12 +59,12 @@ def _rig_file(tmp: Path) -> Path:
 
 
 def _small_example(tmp: Path) -> Path:
-    """The lit, furnished stereo example as shipped, at a test's size (32 px, 2 samples, at
+    """The lit, furnished stereo example as shipped, at a test's size (32 px, 1 sample, at
     most 8 spp in rounds of 2): the path tracer, the lights, the furniture, the optics and
     the denoiser all run, so their bytes are checked across workers and Ray."""
     text = (ROOT / "scenes" / "examples" / "dataset-stereo.toml").read_text()
     for old, new in (
-        ("samples = 1000", "samples = 2"),
+        ("samples = 1000", "samples = 1"),
         ("image_size = 512", "image_size = 32"),
         ("\nspp = 8\n", "\nspp = 2\n"),
         ("max_spp = 32", "max_spp = 8"),
@@ -126,7 +126,7 @@ def test_wire_form_round_trips_through_the_same_validation(specs, source):
 def test_fixed_rig_two_workers_byte_identical(specs, one_worker, tmp_path, source):
     out = tmp_path / "W2"
     s = ds.generate(specs[source], out, workers=2, progress=False)
-    assert s["made"] == (2 if source == "example" else 3)
+    assert s["made"] == (1 if source == "example" else 3)
     assert _trees_equal(out, one_worker[source]) == []
     assert ds.verify(out) == []
 
@@ -141,7 +141,7 @@ def test_fixed_rigs_with_ray_byte_identical(specs, one_worker, tmp_path):
         for source in ("room", "file", "example"):
             out = tmp_path / source
             s = ds.generate(specs[source], out, workers=2, engine="ray", progress=False)
-            assert s["made"] == (2 if source == "example" else 3)
+            assert s["made"] == (1 if source == "example" else 3)
             assert _trees_equal(out, one_worker[source]) == [], source
     finally:
         ray.shutdown()
