@@ -217,12 +217,13 @@ def test_a_sigkilled_pool_worker_is_survived_byte_identical(specs, one_worker, t
             # a worker started: kill it (what the OOM killer does). The pool spawns workers on
             # demand, so with one sample left after the first kill there is only one to see
             # (waiting for two made the test fail "nothing was tested" on a quiet machine)
+            # killed at once: with a warm kernel cache a 64 px sample takes well under the
+            # 0.3 s this once waited, and a worker that has finished cannot be killed
             if w:
-                time.sleep(0.3)  # inside its sample by now
                 with contextlib.suppress(ProcessLookupError):
                     os.kill(w[0], signal.SIGKILL)
                     killed = w[0]
-            time.sleep(0.05)
+            time.sleep(0.01)
         _, err = p.communicate(timeout=180)
     except subprocess.TimeoutExpired:
         os.killpg(p.pid, signal.SIGKILL)
