@@ -12,6 +12,7 @@ from scenes.errors import InputError
 
 def add_parser(sub) -> None:
     from optimize.general import CRITERIA
+    from optimize.mirrors import MirrorLimits
     from optimize.multi import FUSIONS, MAX_DESIGN_CAMERAS
 
     d = add(sub, "design")
@@ -67,27 +68,20 @@ def add_parser(sub) -> None:
         help="pick every camera's mirror from this catalogue ([[mirror]]: name, eccentricity, "
         "rim_radius, c, price); the report gives E_w free against from the catalogue",
     )
-    d.add_argument(
-        "--eps-range",
-        type=float,
-        nargs=2,
-        metavar=("MIN", "MAX"),
-        help="manufacturable eccentricity (default: 1.05 10)",
-    )
-    d.add_argument(
-        "--rim-range-mm",
-        type=float,
-        nargs=2,
-        metavar=("MIN", "MAX"),
-        help="manufacturable mirror rim radius, mm (default: 5 250)",
-    )
-    d.add_argument(
-        "--two-c-range-mm",
-        type=float,
-        nargs=2,
-        metavar=("MIN", "MAX"),
-        help="pinhole distance from the mirror's focus 2c, mm (default: 10 1000)",
-    )
+    lim = MirrorLimits()  # the help states the limits the code applies
+    for flag, what, lo, hi, scale in (
+        ("--eps-range", "manufacturable eccentricity", lim.eps_min, lim.eps_max, 1.0),
+        ("--rim-range-mm", "manufacturable mirror rim radius, mm", lim.rim_min, lim.rim_max, 1e3),
+        ("--two-c-range-mm", "pinhole distance from the mirror's focus 2c, mm", lim.two_c_min,
+         lim.two_c_max, 1e3),
+    ):  # fmt: skip
+        d.add_argument(
+            flag,
+            type=float,
+            nargs=2,
+            metavar=("MIN", "MAX"),
+            help=f"{what} (default: {lo * scale:g} {hi * scale:g})",
+        )
     d.add_argument("--out", type=Path, help="write the rig JSON here")
     d.add_argument("--preview", type=Path, help="also write the design's preview page (DIR)")
     d.add_argument(
